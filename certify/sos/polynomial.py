@@ -1,0 +1,520 @@
+"""Sparse multivariate polynomials whose coefficients are affine in decision variables.
+
+A :class:`Polynomial` over the variables ``(x_1, ..., x_n)`` is stored as
+
+* ``exponents``: int64 array of shape (M, n), one row per monomial (rows unique), and
+* a sparse coefficient tensor in COO form, one entry ``(row, param, var, value)`` meaning
+  ``value * theta_param * z_var * x**exponents[row]``, where ``theta_0 = 1`` and ``theta_k``
+  (k >= 1) is a program parameter, ``z_0 = 1`` and ``z_j`` (j >= 1) is decision variable j-1
+  of the owning :class:`~certify.sos.program.SOSProgram`.
+
+So a coefficient is ``c0 + sum_k theta_k c_k + sum_j z_j (d_j + sum_k theta_k d_jk)``: affine in
+the decision variables ``z`` with data that is affine in the parameters ``theta``. Products of
+two decision-dependent (or two parameter-dependent) polynomials are rejected with a clear
+message, so every identity stays linear in ``z`` and DPP-compliant in ``theta``.
+
+Polynomials are immutable; all operations are vectorised numpy on the COO arrays.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from numbers import Number
+from typing import Any
+
+import numpy as np
+
+from certify.errors import CertifyError
+
+__all__ = ["Polynomial", "unique_rows", "monomial_keys"]
+
+
+def monomial_keys(exps: np.ndarray, base: int | None = None) -> np.ndarray | None:
+    """Integer keys (shape (M,)) encoding exponent rows (shape (M, n)) in mixed radix ``base``.
+
+    Returns ``None`` when the keys would overflow int64 (callers fall back to ``np.unique``).
+    """
+    exps = np.asarray(exps, dtype=np.int64)
+    m, n = exps.shape
+    if n == 0:
+        return np.zeros(m, dtype=np.int64)
+    if base is None:
+        base = int(exps.max(initial=0)) + 1
+    if n * np.log2(max(base, 2)) >= 62:
+        return None
+    weights = base ** np.arange(n, dtype=np.int64)
+    return exps @ weights
+
+
+def unique_rows(exps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unique rows of ``exps`` (shape (E, n)) and the inverse map (shape (E,))."""
+    exps = np.asarray(exps, dtype=np.int64)
+    if exps.shape[0] == 0:
+        return exps.reshape(0, exps.shape[1]), np.zeros(0, dtype=np.int64)
+    keys = monomial_keys(exps)
+    if keys is None:
+        uniq, inv = np.unique(exps, axis=0, return_inverse=True)
+        return uniq, inv.reshape(-1)
+    _, first, inv = np.unique(keys, return_index=True, return_inverse=True)
+    return exps[first], inv.reshape(-1)
+
+
+def _as_variables(variables: Iterable[Any]) -> tuple[str, ...]:
+    names = tuple(str(v) for v in variables)
+    if len(set(names)) != len(names):
+        raise CertifyError(f"polynomial variables must be distinct, got {names}")
+    return names
+
+
+class Polynomial:
+    """Immutable sparse polynomial with coefficients affine in decision variables.
+
+    Build with :meth:`variable`, :meth:`constant`, :meth:`from_terms`, :meth:`from_sympy`, or
+    from an :class:`~certify.sos.program.SOSProgram` (``free_poly``, ``sos_poly``, ``scalar``,
+    ``parameter``). Supports ``+ - *`` with numbers and polynomials, ``**`` (int >= 0),
+    division by numbers, :meth:`diff`, :meth:`gradient`, :meth:`subs`, :meth:`evaluate`.
+    """
+
+    __slots__ = ("variables", "exponents", "_r", "_p", "_v", "_c", "_owner")
+
+    def __init__(self, variables, exponents, rows, params, dvars, values, owner=None, *, _canonical=False):
+        self.variables: tuple[str, ...] = tuple(variables)
+        n = len(self.variables)
+        exponents = np.asarray(exponents, dtype=np.int64).reshape(-1, n)
+        rows = np.asarray(rows, dtype=np.int64).reshape(-1)
+        params = np.asarray(params, dtype=np.int64).reshape(-1)
+        dvars = np.asarray(dvars, dtype=np.int64).reshape(-1)
+        values = np.asarray(values, dtype=float).reshape(-1)
+        if not _canonical:
+            exponents, rows, params, dvars, values = _canonicalize(exponents[rows], params, dvars, values)
+        self.exponents = exponents
+        self._r, self._p, self._v, self._c = rows, params, dvars, values
+        self._owner = owner if (np.any(params) or np.any(dvars)) else None
+        for a in (self.exponents, self._r, self._p, self._v, self._c):
+            a.setflags(write=False)
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def _from_entries(cls, variables, entry_exps, params, dvars, values, owner=None) -> Polynomial:
+        """Build from per-entry exponents (shape (E, n)) and entry arrays (shape (E,))."""
+        e, r, p, v, c = _canonicalize(entry_exps, params, dvars, values)
+        return cls(variables, e, r, p, v, c, owner, _canonical=True)
+
+    @classmethod
+    def zero(cls, variables: Sequence[str]) -> Polynomial:
+        variables = _as_variables(variables)
+        z = np.zeros(0, dtype=np.int64)
+        return cls(variables, np.zeros((0, len(variables)), dtype=np.int64), z, z, z, np.zeros(0), _canonical=True)
+
+    @classmethod
+    def constant(cls, c: float, variables: Sequence[str]) -> Polynomial:
+        """The constant polynomial ``c`` in ``variables``."""
+        variables = _as_variables(variables)
+        return cls._from_entries(variables, np.zeros((1, len(variables)), dtype=np.int64), [0], [0], [float(c)])
+
+    @classmethod
+    def variable(cls, name: str, variables: Sequence[str]) -> Polynomial:
+        """The polynomial ``x_name`` in ``variables`` (``name`` must be one of them)."""
+        variables = _as_variables(variables)
+        if name not in variables:
+            raise CertifyError(f"variable {name!r} is not one of {variables}")
+        e = np.zeros((1, len(variables)), dtype=np.int64)
+        e[0, variables.index(name)] = 1
+        return cls._from_entries(variables, e, [0], [0], [1.0])
+
+    @classmethod
+    def variables_of(cls, variables: Sequence[str]) -> tuple[Polynomial, ...]:
+        """All coordinate polynomials ``(x_1, ..., x_n)``."""
+        variables = _as_variables(variables)
+        return tuple(cls.variable(v, variables) for v in variables)
+
+    @classmethod
+    def from_terms(cls, exponents, coefficients, variables: Sequence[str]) -> Polynomial:
+        """Numeric polynomial sum_i coefficients[i] * x**exponents[i]; exponents shape (M, n)."""
+        variables = _as_variables(variables)
+        exps = np.asarray(exponents, dtype=np.int64).reshape(-1, len(variables))
+        coefs = np.asarray(coefficients, dtype=float).reshape(-1)
+        if exps.shape[0] != coefs.shape[0]:
+            raise CertifyError(f"{exps.shape[0]} exponent rows but {coefs.shape[0]} coefficients")
+        if np.any(exps < 0):
+            raise CertifyError("exponents must be nonnegative integers")
+        z = np.zeros(len(coefs), dtype=np.int64)
+        return cls._from_entries(variables, exps, z, z, coefs)
+
+    @classmethod
+    def from_sympy(cls, expr, variables: Sequence[Any]) -> Polynomial:
+        """Numeric polynomial from a sympy expression polynomial in ``variables`` (Symbols or names)."""
+        import sympy
+
+        syms = [v if isinstance(v, sympy.Symbol) else sympy.Symbol(str(v)) for v in variables]
+        try:
+            poly = sympy.Poly(sympy.sympify(expr), *syms)
+        except sympy.PolynomialError as exc:
+            raise CertifyError(f"expression {expr} is not a polynomial in {syms}: {exc}") from exc
+        terms = poly.terms()
+        exps = [list(m) for m, _ in terms]
+        try:
+            coefs = [float(c) for _, c in terms]
+        except TypeError as exc:
+            free = sorted(str(s) for s in poly.free_symbols_in_domain) if hasattr(poly, "free_symbols_in_domain") else []
+            raise CertifyError(
+                f"expression {expr} has non-numeric coefficients (symbols {free or 'other than the variables'}); "
+                "substitute numbers or use program parameters"
+            ) from exc
+        return cls.from_terms(np.array(exps, dtype=np.int64).reshape(-1, len(syms)), coefs, [str(s) for s in syms])
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], variables: Sequence[str] | None = None) -> Polynomial:
+        """Inverse of :meth:`to_dict` (numeric polynomials only)."""
+        variables = data.get("variables", variables)
+        if variables is None:
+            raise CertifyError("polynomial dict has no 'variables'")
+        return cls.from_terms(np.array(data["exponents"], dtype=np.int64).reshape(-1, len(variables)), data["coefficients"], variables)
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def nvars(self) -> int:
+        return len(self.variables)
+
+    @property
+    def degree(self) -> int:
+        """Total degree (0 for constant and zero polynomials)."""
+        return int(self.exponents.sum(axis=1).max(initial=0))
+
+    @property
+    def nterms(self) -> int:
+        return int(self.exponents.shape[0])
+
+    @property
+    def has_decision(self) -> bool:
+        """True when some coefficient depends on a decision variable."""
+        return bool(np.any(self._v))
+
+    @property
+    def has_parameters(self) -> bool:
+        return bool(np.any(self._p))
+
+    @property
+    def is_numeric(self) -> bool:
+        return not (self.has_decision or self.has_parameters)
+
+    @property
+    def coefficients(self) -> np.ndarray:
+        """Numeric coefficients, shape (M,), aligned with ``exponents``."""
+        self._require_numeric("coefficients")
+        out = np.zeros(self.nterms)
+        np.add.at(out, self._r, self._c)
+        return out
+
+    def _require_numeric(self, what: str) -> None:
+        if self.has_decision:
+            raise CertifyError(f"{what}: polynomial has decision-variable coefficients; use result.value(p) first")
+        if self.has_parameters:
+            raise CertifyError(f"{what}: polynomial has parameter coefficients; use prog.parameter_value(p) or result.value(p) first")
+
+    def entries(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """COO coefficient tensor (row, param, var, value), each shape (E,)."""
+        return self._r, self._p, self._v, self._c
+
+    # ------------------------------------------------------------------ arithmetic
+    def _coerce(self, other) -> Polynomial:
+        if isinstance(other, Polynomial):
+            if other.variables != self.variables:
+                raise CertifyError(
+                    f"polynomials in different variables {self.variables} and {other.variables}; "
+                    "build both over the same variable tuple"
+                )
+            if self._owner is not None and other._owner is not None and self._owner is not other._owner:
+                raise CertifyError("polynomials with decision variables of two different SOS programs cannot be combined")
+            return other
+        if isinstance(other, (Number, np.number)) and not isinstance(other, complex):
+            return Polynomial.constant(float(other), self.variables)
+        raise TypeError(f"cannot combine Polynomial with {type(other).__name__}")
+
+    def __add__(self, other) -> Polynomial:
+        other = self._coerce(other)
+        owner = self._owner or other._owner
+        exps = np.vstack([self.exponents[self._r], other.exponents[other._r]])
+        return Polynomial._from_entries(
+            self.variables, exps, np.concatenate([self._p, other._p]), np.concatenate([self._v, other._v]),
+            np.concatenate([self._c, other._c]), owner,
+        )
+
+    __radd__ = __add__
+
+    def __neg__(self) -> Polynomial:
+        return Polynomial(self.variables, self.exponents, self._r, self._p, self._v, -self._c, self._owner, _canonical=True)
+
+    def __pos__(self) -> Polynomial:
+        return self
+
+    def __sub__(self, other) -> Polynomial:
+        return self + (-self._coerce(other))
+
+    def __rsub__(self, other) -> Polynomial:
+        return self._coerce(other) + (-self)
+
+    def __mul__(self, other) -> Polynomial:
+        if isinstance(other, (Number, np.number)) and not isinstance(other, (Polynomial, complex)):
+            s = float(other)
+            if s == 0.0:
+                return Polynomial.zero(self.variables)
+            return Polynomial(self.variables, self.exponents, self._r, self._p, self._v, self._c * s, self._owner, _canonical=True)
+        other = self._coerce(other)
+        if self.has_decision and other.has_decision:
+            raise CertifyError(
+                "product of two polynomials that both have decision-variable coefficients is not affine "
+                "(decision x decision); fix one factor (e.g. bisect on it with prog.parameter) or use an S-procedure multiplier"
+            )
+        if self.has_parameters and other.has_parameters:
+            raise CertifyError(
+                "product of two parameter-dependent polynomials is not affine in the parameters; declare the "
+                "product as its own parameter (e.g. theta2 = gamma**2)"
+            )
+        na, nb = self._c.size, other._c.size
+        if na == 0 or nb == 0:
+            return Polynomial.zero(self.variables)
+        ia = np.repeat(np.arange(na), nb)
+        ib = np.tile(np.arange(nb), na)
+        exps = self.exponents[self._r[ia]] + other.exponents[other._r[ib]]
+        return Polynomial._from_entries(
+            self.variables, exps, self._p[ia] + other._p[ib], self._v[ia] + other._v[ib],
+            self._c[ia] * other._c[ib], self._owner or other._owner,
+        )
+
+    __rmul__ = __mul__
+
+    def __truediv__(self, other) -> Polynomial:
+        if isinstance(other, (Number, np.number)) and not isinstance(other, complex):
+            return self * (1.0 / float(other))
+        raise TypeError("polynomials can only be divided by numbers")
+
+    def __pow__(self, k: int) -> Polynomial:
+        if not isinstance(k, (int, np.integer)) or k < 0:
+            raise CertifyError(f"polynomial powers must be integers >= 0, got {k!r}")
+        if k >= 2 and self.has_decision:
+            raise CertifyError("power >= 2 of a polynomial with decision-variable coefficients is not affine")
+        if k >= 2 and self.has_parameters:
+            raise CertifyError("power >= 2 of a parameter-dependent polynomial is not affine in the parameters")
+        result = Polynomial.constant(1.0, self.variables)
+        base = self
+        while k:
+            if k & 1:
+                result = result * base
+            k >>= 1
+            if k:
+                base = base * base
+        return result
+
+    # ------------------------------------------------------------------ calculus & substitution
+    def _var_index(self, var) -> int:
+        if isinstance(var, Polynomial):
+            nz = np.flatnonzero(var.exponents.sum(axis=0))
+            if var.nterms != 1 or nz.size != 1 or var.exponents[0, nz[0]] != 1:
+                raise CertifyError("expected a coordinate polynomial such as Polynomial.variable('x', vars)")
+            return int(nz[0])
+        if isinstance(var, (int, np.integer)):
+            return int(var)
+        name = str(var)
+        if name not in self.variables:
+            raise CertifyError(f"variable {name!r} is not one of {self.variables}")
+        return self.variables.index(name)
+
+    def diff(self, var) -> Polynomial:
+        """Partial derivative d/d``var`` (name, index, or coordinate Polynomial)."""
+        i = self._var_index(var)
+        a = self.exponents[self._r, i]
+        keep = a > 0
+        exps = self.exponents[self._r[keep]].copy()
+        exps[:, i] -= 1
+        return Polynomial._from_entries(self.variables, exps, self._p[keep], self._v[keep], self._c[keep] * a[keep], self._owner)
+
+    def gradient(self) -> tuple[Polynomial, ...]:
+        """(dp/dx_1, ..., dp/dx_n)."""
+        return tuple(self.diff(i) for i in range(self.nvars))
+
+    def jacobian(self) -> tuple[Polynomial, ...]:
+        """Jacobian of the scalar polynomial: the 1 x n row, returned as the gradient tuple."""
+        return self.gradient()
+
+    def subs(self, mapping: Mapping[Any, Any]) -> Polynomial:
+        """Substitute polynomials (or numbers) for variables: ``p.subs({'x': q, 'y': 2.0})``.
+
+        Keys are names or coordinate polynomials. The result lives in the variables of the
+        substituted polynomials (all must share one tuple), followed by any remaining variables
+        of ``self`` not in that tuple; if only numbers are substituted it keeps ``self.variables``.
+        """
+        idx_map: dict[int, Any] = {self._var_index(k): v for k, v in mapping.items()}
+        targets = {v.variables for v in idx_map.values() if isinstance(v, Polynomial)}
+        if len(targets) > 1:
+            raise CertifyError(f"substituted polynomials use different variable tuples {sorted(targets)}")
+        new_vars = targets.pop() if targets else self.variables
+        remaining = [self.variables[i] for i in range(self.nvars) if i not in idx_map]
+        new_vars = tuple(new_vars) + tuple(v for v in remaining if v not in new_vars)
+        images: list[Polynomial] = []
+        for i, name in enumerate(self.variables):
+            img = idx_map.get(i)
+            if img is None:
+                images.append(Polynomial.variable(name, new_vars))
+            elif isinstance(img, Polynomial):
+                images.append(img if img.variables == new_vars else img._extend(new_vars))
+            else:
+                images.append(Polynomial.constant(float(img), new_vars))
+        if self.nterms == 0:
+            return Polynomial.zero(new_vars)
+        maxdeg = self.exponents.max(axis=0)
+        powers = []
+        for i in range(self.nvars):
+            pw = [Polynomial.constant(1.0, new_vars)]
+            for _ in range(int(maxdeg[i])):
+                pw.append(pw[-1] * images[i])
+            powers.append(pw)
+        # Coefficient of each monomial as a degree-0 polynomial, then multiply by the image monomial.
+        pieces = []
+        zero_row = np.zeros((1, len(new_vars)), dtype=np.int64)
+        for m in range(self.nterms):
+            sel = self._r == m
+            coef = Polynomial._from_entries(new_vars, np.repeat(zero_row, int(sel.sum()), axis=0), self._p[sel], self._v[sel], self._c[sel], self._owner)
+            term = coef
+            for i in np.flatnonzero(self.exponents[m]):
+                term = term * powers[i][int(self.exponents[m, i])]
+            pieces.append(term)
+        return Polynomial.sum(pieces, new_vars)
+
+    def _extend(self, new_vars: tuple[str, ...]) -> Polynomial:
+        """Same polynomial expressed in a superset of variables ``new_vars``."""
+        missing = [v for v in self.variables if v not in new_vars]
+        if missing:
+            raise CertifyError(f"variables {missing} are not in {new_vars}")
+        exps = np.zeros((self.nterms, len(new_vars)), dtype=np.int64)
+        for i, v in enumerate(self.variables):
+            exps[:, new_vars.index(v)] = self.exponents[:, i]
+        return Polynomial._from_entries(new_vars, exps[self._r], self._p, self._v, self._c, self._owner)
+
+    def in_variables(self, new_vars: Sequence[str]) -> Polynomial:
+        """Re-express in a superset (or reordering) of the variables."""
+        return self._extend(_as_variables(new_vars))
+
+    @staticmethod
+    def sum(polys: Iterable[Polynomial], variables: Sequence[str]) -> Polynomial:
+        """Sum of many polynomials in one canonicalisation (faster than repeated +)."""
+        polys = list(polys)
+        variables = _as_variables(variables)
+        if not polys:
+            return Polynomial.zero(variables)
+        owners = {id(p._owner): p._owner for p in polys if p._owner is not None}
+        if len(owners) > 1:
+            raise CertifyError("polynomials with decision variables of two different SOS programs cannot be combined")
+        for p in polys:
+            if p.variables != variables:
+                raise CertifyError(f"polynomials in different variables {p.variables} and {variables}")
+        return Polynomial._from_entries(
+            variables,
+            np.vstack([p.exponents[p._r] for p in polys]),
+            np.concatenate([p._p for p in polys]),
+            np.concatenate([p._v for p in polys]),
+            np.concatenate([p._c for p in polys]),
+            next(iter(owners.values()), None),
+        )
+
+    # ------------------------------------------------------------------ numeric use
+    def evaluate(self, points) -> np.ndarray | float:
+        """Values at ``points`` of shape (N, nvars) -> shape (N,); a single point (nvars,) -> float."""
+        self._require_numeric("evaluate")
+        pts = np.asarray(points, dtype=float)
+        single = pts.ndim == 1
+        pts = np.atleast_2d(pts)
+        if pts.shape[1] != self.nvars:
+            raise CertifyError(f"points have {pts.shape[1]} columns, polynomial has {self.nvars} variables {self.variables}")
+        mons = np.ones((pts.shape[0], self.nterms))
+        for i in range(self.nvars):
+            col = self.exponents[:, i]
+            if np.any(col):
+                mons *= pts[:, i : i + 1] ** col[None, :]
+        out = mons @ self.coefficients
+        return float(out[0]) if single else out
+
+    __call__ = evaluate
+
+    def numeric(self, decision_values: np.ndarray | None = None, parameter_values: np.ndarray | None = None) -> Polynomial:
+        """Numeric polynomial after fixing decision values z (shape (D,)) and parameters theta (shape (K,))."""
+        v = self._c.copy()
+        if np.any(self._v):
+            if decision_values is None:
+                raise CertifyError("polynomial has decision-variable coefficients; pass decision values")
+            z = np.concatenate([[1.0], np.asarray(decision_values, dtype=float)])
+            v = v * z[self._v]
+        if np.any(self._p):
+            if parameter_values is None:
+                raise CertifyError("polynomial has parameter coefficients; pass parameter values")
+            th = np.concatenate([[1.0], np.asarray(parameter_values, dtype=float)])
+            v = v * th[self._p]
+        z0 = np.zeros_like(self._r)
+        return Polynomial._from_entries(self.variables, self.exponents[self._r], z0, z0, v)
+
+    def value(self, result) -> Polynomial | float:
+        """Numeric value in a solved program: ``result.value(self)``."""
+        return result.value(self)
+
+    def to_sympy(self, symbols: Sequence[Any] | None = None):
+        """sympy expression (numeric polynomials only); ``symbols`` default to Symbols named like the variables."""
+        import sympy
+
+        self._require_numeric("to_sympy")
+        syms = [sympy.Symbol(v) for v in self.variables] if symbols is None else list(symbols)
+        if len(syms) != self.nvars:
+            raise CertifyError(f"need {self.nvars} symbols, got {len(syms)}")
+        terms = []
+        for e, c in zip(self.exponents, self.coefficients):
+            terms.append(sympy.Float(c) * sympy.Mul(*[s**int(k) for s, k in zip(syms, e) if k]))
+        return sympy.Add(*terms)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready dict {'variables', 'exponents', 'coefficients'} (numeric only)."""
+        return {
+            "variables": list(self.variables),
+            "exponents": self.exponents.tolist(),
+            "coefficients": [float(c) for c in self.coefficients],
+        }
+
+    def max_abs_coefficient(self) -> float:
+        return float(np.abs(self.coefficients).max(initial=0.0))
+
+    def support(self) -> np.ndarray:
+        """Exponents (shape (M, n)) of monomials with any structurally nonzero coefficient."""
+        return self.exponents
+
+    def __repr__(self) -> str:
+        if self.is_numeric:
+            if self.nterms == 0:
+                return "Polynomial(0)"
+            return f"Polynomial({self.to_sympy()})"
+        return f"Polynomial(<{self.nterms} monomials in {self.variables}, decision={self.has_decision}, parameters={self.has_parameters}>)"
+
+
+def _canonicalize(entry_exps, params, dvars, values):
+    """Merge duplicate (monomial, param, var) entries, drop zeros, drop empty monomials."""
+    entry_exps = np.asarray(entry_exps, dtype=np.int64)
+    n = entry_exps.shape[1] if entry_exps.ndim == 2 else 0
+    keep = values != 0.0
+    if not np.all(keep):
+        entry_exps, params, dvars, values = entry_exps[keep], params[keep], dvars[keep], values[keep]
+    if values.size == 0:
+        z = np.zeros(0, dtype=np.int64)
+        return np.zeros((0, n), dtype=np.int64), z, z, z, np.zeros(0)
+    uniq, rows = unique_rows(entry_exps)
+    order = np.lexsort((dvars, params, rows))
+    rows, params, dvars, values = rows[order], params[order], dvars[order], values[order]
+    new = np.ones(rows.size, dtype=bool)
+    new[1:] = (rows[1:] != rows[:-1]) | (params[1:] != params[:-1]) | (dvars[1:] != dvars[:-1])
+    starts = np.flatnonzero(new)
+    vals = np.add.reduceat(values, starts)
+    rows, params, dvars = rows[starts], params[starts], dvars[starts]
+    nz = vals != 0.0
+    rows, params, dvars, vals = rows[nz], params[nz], dvars[nz], vals[nz]
+    used = np.unique(rows)
+    if used.size != uniq.shape[0]:
+        remap = np.full(uniq.shape[0], -1, dtype=np.int64)
+        remap[used] = np.arange(used.size)
+        uniq, rows = uniq[used], remap[rows]
+    return uniq, rows, params, dvars, vals
