@@ -496,6 +496,9 @@ def _canonicalize(entry_exps, params, dvars, values):
     """Merge duplicate (monomial, param, var) entries, drop zeros, drop empty monomials."""
     entry_exps = np.asarray(entry_exps, dtype=np.int64)
     n = entry_exps.shape[1] if entry_exps.ndim == 2 else 0
+    params = np.asarray(params, dtype=np.int64).reshape(-1)
+    dvars = np.asarray(dvars, dtype=np.int64).reshape(-1)
+    values = np.asarray(values, dtype=float).reshape(-1)
     keep = values != 0.0
     if not np.all(keep):
         entry_exps, params, dvars, values = entry_exps[keep], params[keep], dvars[keep], values[keep]

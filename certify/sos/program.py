@@ -111,10 +111,15 @@ class SOSProgram:
 
     ``margin`` (>= 0) is the default strict-feasibility margin: every Gram matrix is
     constrained by Q - margin*I in its cone; it is recorded in the result and the certificate.
+    ``verification`` ("sound" default, or "numerical": tolerance test, not a proof) decides
+    when an optimal solve is reported "feasible"; see :func:`certify.sos.verify.verify`.
     """
 
-    def __init__(self, variables: Sequence[str], *, margin: float = 0.0, name: str = "sos"):
+    def __init__(self, variables: Sequence[str], *, margin: float = 0.0, name: str = "sos", verification: str = "sound"):
         self.variables = _as_variables(variables)
+        if verification not in ("sound", "numerical"):
+            raise CertifyError(f"verification must be 'sound' or 'numerical', got {verification!r}")
+        self.verification_level = verification
         if margin < 0:
             raise CertifyError(f"margin must be >= 0, got {margin}")
         self.margin = float(margin)
@@ -291,8 +296,8 @@ class SOSProgram:
         name = self._unique_name(name, "nonneg_on")
         dmax = max([p.degree] + [g.degree for g in gs] + [e.degree for e in es])
         dmax += dmax % 2
-        mdeg = _per_item(multiplier_degree, len(gs), [dmax - g.degree for g in gs], "multiplier_degree")
-        edeg = _per_item(eq_multiplier_degree, len(es), [dmax - e.degree for e in es], "eq_multiplier_degree")
+        mdeg = _per_item(multiplier_degree, len(gs), [dmax - g.degree for g in gs], "multiplier_degree", even=True)
+        edeg = _per_item(eq_multiplier_degree, len(es), [dmax - e.degree for e in es], "eq_multiplier_degree", even=False)
         q = p
         mults, terms = [], []
         for k, (g, d) in enumerate(zip(gs, mdeg)):
@@ -378,9 +383,9 @@ class SOSProgram:
         return result
 
 
-def _per_item(value, count: int, default: list[int], what: str) -> list[int]:
+def _per_item(value, count: int, default: list[int], what: str, even: bool) -> list[int]:
     if value is None:
-        return [d - d % 2 for d in default]
+        return [d - d % 2 for d in default] if even else list(default)
     if isinstance(value, (int, np.integer)):
         return [int(value)] * count
     value = list(value)

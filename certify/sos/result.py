@@ -1,0 +1,271 @@
+"""Outcome of an SOS solve: status, timings, numeric values, verification, certificate data.
+
+After an "optimal" solver status the numeric solution is post-processed (Löfberg 2009):
+multiplier Gram matrices with lambda_min below a tiny floor are lifted to it (eigenvalue
+clipping), then the decision vector is projected in least squares onto the stacked coefficient
+identities A z + b = 0 moving only absorbing-Gram entries and free-polynomial coefficients.
+The certificate is built from the projected values and re-checked by :func:`verify`; the result
+is "feasible" only if that check passes.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from certify.errors import CertifyError
+
+from .polynomial import Polynomial
+from .verify import CERTIFICATE_FORMAT, VerificationReport, verify
+
+__all__ = ["SOSResult", "make_result"]
+
+FEASIBLE, INFEASIBLE, UNKNOWN = "feasible", "infeasible", "unknown"
+
+
+@dataclass(frozen=True, eq=False)
+class SOSResult:
+    """Result of ``SOSProgram.solve``.
+
+    status: "feasible" (solver optimal AND verification passed), "infeasible" (solver proved the
+    program, with its bases and margins, infeasible), or "unknown" (anything else; never feasible).
+    solve_time: the solver's own time (s); build_time: assembly + cvxpy compilation of this call (s).
+    """
+
+    status: str
+    solver_status: str
+    message: str
+    objective: float | None
+    solve_time: float
+    build_time: float
+    verification: VerificationReport | None
+    margin: float
+    timings: dict[str, float] = field(default_factory=dict)
+    _z: np.ndarray | None = field(default=None, repr=False)
+    _theta: np.ndarray | None = field(default=None, repr=False)
+    _certificate: dict[str, Any] | None = field(default=None, repr=False)
+    _program: Any = field(default=None, repr=False)
+
+    @property
+    def feasible(self) -> bool:
+        return self.status == FEASIBLE
+
+    def _require_values(self) -> None:
+        if self._z is None:
+            raise CertifyError(f"no numeric solution: status {self.status} ({self.solver_status}): {self.message}")
+
+    def value(self, x):
+        """Numeric value: Polynomial -> numeric Polynomial (degree 0 -> float); GramHandle -> list of
+        Gram matrices; GramBlock -> matrix (N, N)."""
+        from .program import GramBlock, GramHandle
+
+        self._require_values()
+        if isinstance(x, GramHandle):
+            return self.gram(x)
+        if isinstance(x, GramBlock):
+            return x.matrix(self._z)
+        if isinstance(x, (int, float, np.number)):
+            return float(x)
+        if not isinstance(x, Polynomial):
+            raise CertifyError(f"cannot take the value of {type(x).__name__}")
+        num = x.numeric(self._z, self._theta)
+        if x.degree == 0:
+            return float(num.coefficients.sum()) if num.nterms else 0.0
+        return num
+
+    def gram(self, handle) -> list[np.ndarray]:
+        """Numeric Gram matrices (each (N_b, N_b)) of a GramHandle."""
+        self._require_values()
+        return [b.matrix(self._z) for b in handle.blocks]
+
+    def certificate_data(self) -> dict[str, Any]:
+        """Plain JSON-ready certificate (bases, Gram matrices, multipliers, identities); see :func:`verify`."""
+        if self._certificate is None:
+            raise CertifyError(f"no certificate: status {self.status} ({self.solver_status}): {self.message}")
+        return json.loads(json.dumps(self._certificate))
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "status": self.status,
+            "solver_status": self.solver_status,
+            "message": self.message,
+            "objective": self.objective,
+            "solve_time": self.solve_time,
+            "build_time": self.build_time,
+            "margin": self.margin,
+            "timings": dict(self.timings),
+            "verification": None if self.verification is None else self.verification.to_json(),
+        }
+
+
+def _objective_value(prog, z, theta) -> float | None:
+    if prog._objective is None:
+        return None
+    return float(prog._objective.numeric(z, theta).coefficients.sum())
+
+
+def make_result(prog, outcome, theta: np.ndarray, wall: float) -> SOSResult:
+    """Interpret a SolverOutcome: map statuses, post-process, verify."""
+    import time
+
+    from .lowering import _Rows  # noqa: F401  (kept for symmetry with lowering)
+
+    t0 = time.perf_counter()
+    comp = prog._compiled
+    first = comp.solves == 1
+    build = (outcome.assemble_time if first else 0.0) + outcome.compile_time
+    timings = {
+        "assemble": outcome.assemble_time if first else 0.0,
+        "compile": outcome.compile_time,
+        "solver": outcome.solver_time,
+        "solver_call": outcome.extra.get("solver_call_time", outcome.solver_time),
+    }
+    margin = max([prog.margin] + [b.margin for b in prog._blocks])
+    st, raw = outcome.cvx_status, outcome.solver_status
+    common = dict(solver_status=raw, solve_time=outcome.solver_time, build_time=build, margin=margin, _program=prog, _theta=theta)
+
+    def finish(status, message, objective=None, verification=None, z=None, cert=None):
+        timings["postprocess"] = time.perf_counter() - t0
+        timings["total"] = wall + timings["postprocess"]
+        return SOSResult(status, message=message, objective=objective, verification=verification, timings=timings, _z=z, _certificate=cert, **common)
+
+    if st == "optimal" and outcome.z is not None:
+        z = _postprocess(prog, comp, outcome.z, theta)
+        cert = certificate(prog, z, theta)
+        report = verify(cert, level=prog.verification_level)
+        obj = _objective_value(prog, z, theta)
+        if report.passed:
+            return finish(FEASIBLE, f"solved and verified ({report.level})", obj, report, z, cert)
+        msg = "solver reported optimal but the certificate failed verification: " + "; ".join(report.failures[:3])
+        if report.notes:
+            msg += ". " + report.notes[-1]
+        return finish(UNKNOWN, msg, obj, report, z, cert)
+    if st == "infeasible":
+        msg = "solver proved infeasibility"
+        if margin > 0:
+            msg += f" of the program with Gram margin {margin:g} (Q - margin*I in the cone); a smaller margin may be feasible"
+        return finish(INFEASIBLE, msg)
+    if st == "user_limit":
+        if "time" in raw.lower():
+            msg = f"time limit of {outcome.time_limit:g} s reached"
+        else:
+            msg = f"solver stopped at its iteration limit ({raw})"
+        return finish(UNKNOWN, msg)
+    messages = {
+        "optimal_inaccurate": "solver stopped at an inaccurate solution",
+        "infeasible_inaccurate": "solver found the program almost infeasible (inaccurate)",
+        "unbounded": "objective unbounded (dual infeasible): add bounds on the objective variables",
+        "unbounded_inaccurate": "objective probably unbounded (inaccurate)",
+        "solver_error": "solver failed with a numerical error",
+    }
+    msg = messages.get(st, f"solver status {st}")
+    if outcome.error:
+        msg += f": {outcome.error}"
+    return finish(UNKNOWN, msg)
+
+
+def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Clip multiplier Grams to a tiny eigenvalue floor, then project onto the identities."""
+    from .program import KIND_FREE, KIND_GRAM_ABS, KIND_GRAM_MULT
+
+    z = z.copy()
+    kinds = prog.kinds
+    if z.size > kinds.size:
+        z = z[: kinds.size]
+    a = comp.eq_mats[0][0].copy()
+    b = comp.eq_mats[0][1].copy()
+    for k, (ak, bk) in enumerate(comp.eq_mats[1:]):
+        a = a + theta[k] * ak
+        b = b + theta[k] * bk
+    a = sp.csc_matrix(a[:, : kinds.size])
+    if a.shape[0] == 0:
+        return z
+    # 1. all Gram and free entries may move (multipliers 100x less), 2. clip multipliers, 3. re-project.
+    weights = np.zeros(kinds.size)
+    weights[(kinds == KIND_FREE) | (kinds == KIND_GRAM_ABS)] = 1.0
+    weights[kinds == KIND_GRAM_MULT] = 1e-2
+    z = _project(a, b, z, weights)
+    for block in prog._blocks:
+        if block.role != "multiplier" or block.size == 0:
+            continue
+        q = block.matrix(z)
+        lam, vec = np.linalg.eigh(q)
+        floor = 1e3 * block.size * 2.0**-52 * max(1.0, float(np.abs(lam).max()))
+        floor = max(floor, block.margin)
+        if lam[0] < floor:
+            q = (vec * np.maximum(lam, floor)) @ vec.T
+            i, j = np.triu_indices(block.size)
+            z[block.offset : block.offset + block.nentries] = q[i, j]
+    weights[kinds == KIND_GRAM_MULT] = 0.0
+    return _project(a, b, z, weights)
+
+
+def _project(a: sp.csc_matrix, b: np.ndarray, z: np.ndarray, weights: np.ndarray, passes: int = 3) -> np.ndarray:
+    """Weighted least-norm correction dz (dz_j = w_j y_j) with a (z + dz) + b = 0, by LSQR."""
+    cols = np.flatnonzero(weights)
+    if cols.size == 0:
+        return z
+    aj = a[:, cols] @ sp.diags(weights[cols])
+    best = z
+    best_res = float(np.abs(a @ z + b).max(initial=0.0))
+    cur = z.copy()
+    for _ in range(passes):
+        r = a @ cur + b
+        res = float(np.abs(r).max(initial=0.0))
+        if res < best_res:
+            best, best_res = cur.copy(), res
+        if res == 0.0:
+            break
+        y = spla.lsqr(aj, -r, atol=1e-16, btol=1e-16, conlim=1e14, iter_lim=5 * max(aj.shape))[0]
+        cur = cur.copy()
+        cur[cols] += weights[cols] * y
+    res = float(np.abs(a @ cur + b).max(initial=0.0))
+    if res < best_res:
+        best = cur
+    return best
+
+
+def certificate(prog, z: np.ndarray, theta: np.ndarray) -> dict[str, Any]:
+    """Plain-number certificate of the program at decision values z (D,) and parameters theta (K,)."""
+
+    def pd(p: Polynomial) -> dict[str, Any]:
+        num = p.numeric(z, theta)
+        return {"exponents": num.exponents.tolist(), "coefficients": [float(c) for c in num.coefficients]}
+
+    grams = [
+        {"name": b.name, "cone": b.cone, "role": b.role, "margin": b.margin, "basis": b.basis.tolist(), "gram": b.matrix(z).tolist()}
+        for b in prog._blocks
+    ]
+    identities = []
+    for ident in prog._identities:
+        if ident.kind == "equal":
+            identities.append({"name": ident.name, "kind": "equal", "lhs": pd(ident.lhs), "rhs": pd(ident.rhs)})
+            continue
+        identities.append({
+            "name": ident.name,
+            "kind": "sos",
+            "p": pd(ident.p),
+            "ineq_terms": [{"g": pd(g), "grams": [b.name for b in h.blocks]} for g, h in ident.ineq_terms],
+            "eq_terms": [{"e": pd(e), "l": pd(lj)} for e, lj in ident.eq_terms],
+            "grams": [b.name for b in ident.absorbing.blocks],
+        })
+    kinds = prog.kinds
+    inequalities = [{"name": prog._scalar_names.get(int(i), f"z{i}"), "value": float(z[i])} for i in np.flatnonzero(kinds == 1)]
+    for name, expr in prog._ineqs:
+        inequalities.append({"name": name, "value": float(expr.numeric(z, theta).coefficients.sum())})
+    return {
+        "format": CERTIFICATE_FORMAT,
+        "variables": list(prog.variables),
+        "margin": prog.margin,
+        "parameters": {n: float(v) for n, v in zip(prog._param_names, theta)},
+        "scalars": {name: float(z[i]) for i, name in prog._scalar_names.items()},
+        "objective": _objective_value(prog, z, theta),
+        "grams": grams,
+        "identities": identities,
+        "inequalities": inequalities,
+    }

@@ -1,0 +1,301 @@
+"""Solver-free re-verification of SOS certificates (plain-number data).
+
+Criterion (Löfberg 2009, "Pre- and post-processing sum-of-squares programs in practice", with
+the residual absorbed explicitly). For an "sos" identity
+
+    p - sum_i sigma_i g_i - sum_j l_j e_j = sum_b m_b' Q_b m_b,      sigma_i = sum m' Q m,
+
+all numbers float64 as stored, the checker
+
+1. computes the coefficient residual r (one entry per monomial alpha) of the identity and a
+   rounding bound delta_alpha = 2 (L + 2) u a_alpha, where a_alpha is the same sum with every
+   term replaced by its absolute value, L the number of summands and u = 2^-53; set
+   rho_alpha = |r_alpha| + delta_alpha;
+2. assigns every monomial alpha with rho_alpha > 0 to one entry (i, j) of one absorbing Gram
+   block with m_i + m_j = alpha (a diagonal entry when 2 m_i = alpha, else a symmetric
+   off-diagonal pair carrying rho_alpha / 2 each); this defines E_b with
+   m' (Q + E) m = p exactly and ||E_b||_2 <= ||E_b||_F <= N_b max_alpha rho_alpha;
+   a monomial that no entry can absorb must have |r_alpha| <= delta_alpha (zero up to rounding);
+3. accepts block b iff  lambda_min(Q_b) - s_b > ||E_b||_F,  with s_b = 10 N_b u ||Q_b||_F the
+   eigen-solver's error bound; then Q_b + E_b is positive definite, so the identity holds with
+   a PSD Gram matrix and the left side is SOS.
+
+Every multiplier Gram matrix (role "multiplier") must satisfy lambda_min(Q) - s > 0.
+"equal" identities (definitions p == q with no Gram matrix to absorb into) pass when
+max |p - q| <= equal_tol * max(1, max|coefficients|); scalar inequalities when value >= -ineq_tol.
+A negative eigenvalue, an unabsorbable residual, or a broken identity fails verification.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from certify.errors import CertifyError
+
+from .basis import gram_pairs
+from .polynomial import Polynomial, monomial_keys
+
+__all__ = ["VerificationReport", "verify", "CERTIFICATE_FORMAT", "CRITERION", "NUMERICAL_CRITERION"]
+
+CERTIFICATE_FORMAT = "certify.sos.certificate/1"
+U = 2.0**-53
+CRITERION = (
+    "for each absorbing Gram block: lambda_min(Q) - 10*N*u*||Q||_F > ||E||_F, where E places each "
+    "coefficient residual |r_a| + rounding bound on one Gram entry producing monomial a "
+    "(||E||_F <= N*max|r|, Löfberg 2009); multiplier Grams: lambda_min(Q) - 10*N*u*||Q||_F > 0; "
+    "unabsorbable residuals must be at rounding level"
+)
+NUMERICAL_CRITERION = (
+    "NOT a proof: lambda_min(Q) >= -tol*max(1, ||Q||_2) for every Gram and max coefficient residual <= tol*max(1, scale)"
+)
+
+
+@dataclass(frozen=True)
+class VerificationReport:
+    """Outcome of re-checking a certificate.
+
+    gram_min_eigenvalues: block name -> lambda_min(Q) of the stored (projected) Gram matrix.
+    gram_required: block name -> the lower bound lambda_min had to exceed (||E||_F + s, or s).
+    identity_residuals: identity name -> max_alpha |r_alpha| (coefficient residual).
+    margin: the largest Gram margin (Q - margin*I in the cone) used when solving.
+    """
+
+    passed: bool
+    gram_min_eigenvalues: dict[str, float]
+    gram_required: dict[str, float]
+    identity_residuals: dict[str, float]
+    margin: float
+    failures: tuple[str, ...] = ()
+    criterion: str = CRITERION
+    notes: tuple[str, ...] = field(default=())
+    level: str = "sound"
+    sound_passed: bool = False
+    numerical_passed: bool = False
+
+    @property
+    def min_eigenvalue(self) -> float:
+        return min(self.gram_min_eigenvalues.values(), default=float("inf"))
+
+    @property
+    def max_residual(self) -> float:
+        return max(self.identity_residuals.values(), default=0.0)
+
+    def to_json(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["failures"], d["notes"] = list(self.failures), list(self.notes)
+        return d
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> VerificationReport:
+        d = dict(d)
+        d["failures"], d["notes"] = tuple(d.get("failures", ())), tuple(d.get("notes", ()))
+        return cls(**d)
+
+
+def _poly(d: dict[str, Any], variables) -> Polynomial:
+    return Polynomial.from_terms(np.array(d["exponents"], dtype=np.int64).reshape(-1, len(variables)), d["coefficients"], variables)
+
+
+def _abs(p: Polynomial) -> Polynomial:
+    return Polynomial.from_terms(p.exponents, np.abs(p.coefficients), p.variables)
+
+
+def gram_polynomial(basis: np.ndarray, q: np.ndarray, variables) -> Polynomial:
+    """m' Q m for basis (N, n) and symmetric Q (N, N), assembled in bulk (no symbolic expansion)."""
+    i, j, exps = gram_pairs(basis)
+    vals = np.where(i == j, 1.0, 2.0) * q[i, j]
+    return Polynomial.from_terms(exps, vals, variables)
+
+
+def verify(data: dict[str, Any], *, level: str = "sound", equal_tol: float = 1e-8, ineq_tol: float = 1e-9,
+           numerical_tol: float = 1e-7) -> VerificationReport:
+    """Re-check a certificate dict (from ``SOSResult.certificate_data()``) without any solver.
+
+    ``level="sound"`` (default) applies the criterion of the module docstring. ``level="numerical"``
+    is the usual tolerance test of SOS toolboxes and is NOT a proof: every Gram lambda_min >=
+    -numerical_tol * max(1, ||Q||_2) and every identity residual <= numerical_tol * max(1, scale).
+    It exists because a polynomial on the boundary of the SOS cone (every Gram matrix singular,
+    e.g. p with real zeros such as (x^2 - y^2)^2 + 1) can never pass the sound test in floating
+    point. Both verdicts are always reported (``sound_passed``, ``numerical_passed``).
+    """
+    if level not in ("sound", "numerical"):
+        raise CertifyError(f"verification level must be 'sound' or 'numerical', got {level!r}")
+    if isinstance(data, str):
+        data = json.loads(data)
+    if data.get("format") != CERTIFICATE_FORMAT:
+        raise CertifyError(f"not an SOS certificate (format {data.get('format')!r}, expected {CERTIFICATE_FORMAT!r})")
+    variables = tuple(data["variables"])
+    failures: list[str] = []
+    notes: list[str] = []
+    grams: dict[str, tuple[np.ndarray, np.ndarray, dict]] = {}
+    min_eig: dict[str, float] = {}
+    slack: dict[str, float] = {}
+    for g in data["grams"]:
+        basis = np.array(g["basis"], dtype=np.int64).reshape(-1, len(variables))
+        q = np.array(g["gram"], dtype=float).reshape(basis.shape[0], basis.shape[0])
+        if not np.all(np.isfinite(q)):
+            failures.append(f"Gram {g['name']}: non-finite entries")
+            q = np.nan_to_num(q)
+        asym = float(np.abs(q - q.T).max(initial=0.0))
+        if asym > 0:
+            notes.append(f"Gram {g['name']}: asymmetry {asym:.2e} removed by symmetrising")
+        q = 0.5 * (q + q.T)
+        grams[g["name"]] = (basis, q, g)
+        n = basis.shape[0]
+        min_eig[g["name"]] = float(np.linalg.eigvalsh(q)[0]) if n else float("inf")
+        slack[g["name"]] = 10.0 * n * U * float(np.linalg.norm(q))
+    required: dict[str, float] = {name: slack[name] for name in grams}
+    residuals: dict[str, float] = {}
+    scales: dict[str, float] = {}
+    hard_failures: list[str] = []
+
+    absorbing = set()
+    for ident in data["identities"]:
+        name = ident["name"]
+        if ident["kind"] == "equal":
+            lhs, rhs = _poly(ident["lhs"], variables), _poly(ident["rhs"], variables)
+            r = lhs - rhs
+            scale = max(1.0, lhs.max_abs_coefficient(), rhs.max_abs_coefficient())
+            residuals[name] = r.max_abs_coefficient()
+            scales[name] = scale
+            if residuals[name] > equal_tol * scale:
+                hard_failures.append(f"identity {name}: residual {residuals[name]:.3e}")
+                failures.append(f"identity {name}: max coefficient residual {residuals[name]:.3e} > {equal_tol:.1e} * {scale:.3g}")
+            continue
+        if ident["kind"] != "sos":
+            raise CertifyError(f"identity {name}: unknown kind {ident['kind']!r}")
+        pieces = [_poly(ident["p"], variables)]
+        abs_pieces = [_abs(pieces[0])]
+        for term in ident.get("ineq_terms", []):
+            g = _poly(term["g"], variables)
+            for bname in term["grams"]:
+                basis, q, _ = _gram(grams, bname, name)
+                pieces.append(-(gram_polynomial(basis, q, variables) * g))
+                abs_pieces.append(gram_polynomial(basis, np.abs(q), variables) * _abs(g))
+        for term in ident.get("eq_terms", []):
+            e, lj = _poly(term["e"], variables), _poly(term["l"], variables)
+            pieces.append(-(lj * e))
+            abs_pieces.append(_abs(lj) * _abs(e))
+        blocks = []
+        for bname in ident["grams"]:
+            basis, q, _ = _gram(grams, bname, name)
+            absorbing.add(bname)
+            blocks.append((bname, basis, q))
+            pieces.append(-gram_polynomial(basis, q, variables))
+            abs_pieces.append(gram_polynomial(basis, np.abs(q), variables))
+        nsum = sum(pc.nterms for pc in pieces)
+        r = Polynomial.sum(pieces, variables)
+        a = Polynomial.sum(abs_pieces, variables)
+        residuals[name] = r.max_abs_coefficient()
+        scales[name] = a.max_abs_coefficient()
+        # rho on the monomials of a (a superset of r's support).
+        rho = 2.0 * (nsum + 2) * U * a.coefficients
+        if r.nterms:
+            ka, kr = _keys(a.exponents, r.exponents)
+            pos = {k: t for t, k in enumerate(ka)}
+            r_on_a = np.zeros(a.nterms)
+            missing = []
+            for t, k in enumerate(kr):
+                if k in pos:
+                    r_on_a[pos[k]] = r.coefficients[t]
+                else:
+                    missing.append(t)
+            if missing:  # r nonzero where a is zero cannot happen in exact arithmetic
+                failures.append(f"identity {name}: residual outside the support of its terms")
+            exact = np.abs(r_on_a)
+        else:
+            exact = np.zeros(a.nterms)
+        rho_total = exact + rho
+        _absorb(name, a.exponents, rho_total, exact, rho, blocks, min_eig, slack, required, failures)
+
+    for name, (basis, q, g) in grams.items():
+        if name in absorbing:
+            continue
+        if not min_eig[name] - slack[name] > 0:
+            failures.append(f"multiplier Gram {name}: lambda_min {min_eig[name]:.3e} is not > {slack[name]:.1e}")
+
+    for ineq in data.get("inequalities", []):
+        val = float(ineq["value"])
+        if val < -ineq_tol * max(1.0, abs(val)):
+            failures.append(f"inequality {ineq['name']}: value {val:.3e} < 0")
+            hard_failures.append(failures[-1])
+
+    margin = max([float(g.get("margin", 0.0)) for _, _, g in grams.values()] + [float(data.get("margin", 0.0))])
+    sound = not failures
+    num_fail = list(hard_failures)
+    for name, (basis, q, g) in grams.items():
+        scale = max(1.0, float(np.abs(np.linalg.eigvalsh(q)).max(initial=0.0))) if basis.shape[0] else 1.0
+        if min_eig[name] < -numerical_tol * scale:
+            num_fail.append(f"Gram {name}: lambda_min {min_eig[name]:.3e} < -{numerical_tol:.1e} * {scale:.3g}")
+    for name, res in residuals.items():
+        if res > numerical_tol * max(1.0, scales.get(name, 1.0)):
+            num_fail.append(f"identity {name}: residual {res:.3e} > {numerical_tol:.1e}")
+    numerical = not num_fail
+    if not sound and numerical:
+        notes.append(
+            "the Gram matrices are numerically PSD but fail the sound test: the polynomial is probably on the "
+            "boundary of the SOS cone (singular Gram, e.g. real zeros), which floating point cannot certify; "
+            "use a Gram margin or a positive-definite formulation (or level='numerical', which is not a proof)"
+        )
+    if level == "numerical":
+        return VerificationReport(numerical, min_eig, required, residuals, margin, tuple(num_fail), NUMERICAL_CRITERION,
+                                  tuple(notes), "numerical", sound, numerical)
+    return VerificationReport(sound, min_eig, required, residuals, margin, tuple(failures), CRITERION, tuple(notes),
+                              "sound", sound, numerical)
+
+
+def _gram(grams, bname, ident):
+    if bname not in grams:
+        raise CertifyError(f"identity {ident} refers to unknown Gram block {bname!r}")
+    return grams[bname]
+
+
+def _keys(*exps_list):
+    base = int(max(int(e.max(initial=0)) for e in exps_list)) + 1
+    out = []
+    for e in exps_list:
+        k = monomial_keys(e, base)
+        out.append([tuple(row) for row in e.tolist()] if k is None else k.tolist())
+    return out
+
+
+def _absorb(name, mono_exps, rho_total, exact, rho, blocks, min_eig, slack, required, failures) -> None:
+    """Assign residual monomials to Gram entries and check lambda_min - slack > ||E||_F per block."""
+    if not blocks:
+        bad = exact > rho
+        if np.any(bad):
+            failures.append(f"identity {name}: residual {exact.max():.3e} and no Gram matrix to absorb it")
+        return
+    pair_exps = [gram_pairs(b)[2] for _, b, _ in blocks]
+    keys = _keys(mono_exps, *pair_exps) if pair_exps else [[]]
+    slot: dict[Any, tuple[int, bool]] = {}
+    for bi, (bname, basis, _) in enumerate(blocks):
+        i, j, _ = gram_pairs(basis)
+        diag = (i == j).tolist()
+        for k, d in zip(keys[bi + 1], diag):
+            old = slot.get(k)
+            if old is None or (d and not old[1]):
+                slot[k] = (bi, d)
+    e2 = np.zeros(len(blocks))
+    unabsorbed = 0.0
+    for t, k in enumerate(keys[0]):
+        if rho_total[t] == 0.0:
+            continue
+        s = slot.get(k)
+        if s is None:
+            if exact[t] > rho[t]:
+                unabsorbed = max(unabsorbed, float(exact[t]))
+            continue
+        bi, d = s
+        e2[bi] += rho_total[t] ** 2 if d else 0.5 * rho_total[t] ** 2
+    if unabsorbed > 0:
+        failures.append(f"identity {name}: residual {unabsorbed:.3e} on a monomial no Gram entry can absorb")
+    for bi, (bname, basis, _) in enumerate(blocks):
+        need = float(np.sqrt(e2[bi])) + slack[bname]
+        required[bname] = need
+        if not min_eig[bname] > need:
+            failures.append(f"Gram {bname} of identity {name}: lambda_min {min_eig[bname]:.3e} is not > required {need:.3e}")
