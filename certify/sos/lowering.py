@@ -18,6 +18,7 @@ The solver name appears only here.
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -340,7 +341,9 @@ def run_solver(comp: _Compiled, theta: np.ndarray, *, time_limit: float, verbose
                              comp.assemble_time, time.perf_counter() - t_wall, time_limit, None, error=str(exc))
     call_time = time.perf_counter() - t1
     try:
-        comp.problem.unpack_results(raw, chain, inv)
+        with warnings.catch_warnings():  # inaccuracy is reported through the status, not a warning
+            warnings.simplefilter("ignore")
+            comp.problem.unpack_results(raw, chain, inv)
     except Exception as exc:
         return SolverOutcome("solver_error", f"{_raw_status(raw)} ({exc})", None, None, call_time, compile_time,
                              comp.assemble_time, time.perf_counter() - t_wall, time_limit, None, error=str(exc))

@@ -174,6 +174,7 @@ def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray) -> np.ndarray:
     from .program import KIND_FREE, KIND_GRAM_ABS, KIND_GRAM_MULT
 
     z = z.copy()
+    prog._kept_basis = {}
     kinds = prog.kinds
     if z.size > kinds.size:
         z = z[: kinds.size]
@@ -202,6 +203,31 @@ def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray) -> np.ndarray:
             i, j = np.triu_indices(block.size)
             z[block.offset : block.offset + block.nentries] = q[i, j]
     weights[kinds == KIND_GRAM_MULT] = 0.0
+    # Structural Newton bases can be larger than the numeric support: basis monomials whose Gram
+    # diagonal is (numerically) zero must have zero rows; fix them to exactly 0, snap negligible
+    # free coefficients to 0, and re-project with the remaining entries.
+    keep: dict[int, np.ndarray] = {}
+    for block in prog._blocks:
+        if block.role != "absorbing" or block.size == 0:
+            continue
+        q = block.matrix(z)
+        d = np.diag(q)
+        drop = d <= 1e-10 * max(1.0, float(np.abs(d).max()))
+        if np.any(drop) and not np.all(drop):
+            q[drop, :] = 0.0
+            q[:, drop] = 0.0
+            i, j = np.triu_indices(block.size)
+            z[block.offset : block.offset + block.nentries] = q[i, j]
+            fixed = drop[i] | drop[j]
+            weights[block.offset + np.flatnonzero(fixed)] = 0.0
+            keep[block.index] = ~drop
+    free = kinds == KIND_FREE
+    if np.any(free):
+        scale = max(1.0, float(np.abs(z[free]).max()))
+        tiny = free & (np.abs(z) < 1e-12 * scale)
+        z[tiny] = 0.0
+        weights[tiny] = 0.0
+    prog._kept_basis = keep
     return _project(a, b, z, weights)
 
 
@@ -237,10 +263,14 @@ def certificate(prog, z: np.ndarray, theta: np.ndarray) -> dict[str, Any]:
         num = p.numeric(z, theta)
         return {"exponents": num.exponents.tolist(), "coefficients": [float(c) for c in num.coefficients]}
 
-    grams = [
-        {"name": b.name, "cone": b.cone, "role": b.role, "margin": b.margin, "basis": b.basis.tolist(), "gram": b.matrix(z).tolist()}
-        for b in prog._blocks
-    ]
+    keep = getattr(prog, "_kept_basis", {})
+    grams = []
+    for b in prog._blocks:
+        basis, q = b.basis, b.matrix(z)
+        k = keep.get(b.index)
+        if k is not None:  # zero rows removed by post-processing
+            basis, q = basis[k], q[np.ix_(k, k)]
+        grams.append({"name": b.name, "cone": b.cone, "role": b.role, "margin": b.margin, "basis": basis.tolist(), "gram": q.tolist()})
     identities = []
     for ident in prog._identities:
         if ident.kind == "equal":

@@ -1,0 +1,97 @@
+"""Sparse polynomial type: arithmetic, calculus, substitution, evaluation, sympy round trip."""
+
+import numpy as np
+import pytest
+import sympy
+
+from certify.errors import CertifyError
+from certify.sos import Polynomial, SOSProgram
+from certify.sos.basis import monomials, newton_basis, sign_symmetry_classes
+
+V = ("x", "y", "z")
+X, Y, Z = sympy.symbols("x y z")
+
+
+def P(expr):
+    return Polynomial.from_sympy(expr, [X, Y, Z])
+
+
+def same(p, expr):
+    return sympy.expand(p.to_sympy([X, Y, Z]) - expr) == 0
+
+
+def test_arithmetic_matches_sympy():
+    a, b = X**2 * Y - 3 * Z + 1, (X - Y) ** 2 + Z**3
+    pa, pb = P(a), P(b)
+    assert same(pa + pb, a + b)
+    assert same(pa - pb, a - b)
+    assert same(pa * pb, sympy.expand(a * b))
+    assert same(pa**3, sympy.expand(a**3))
+    assert same(2 - pa / 4, 2 - a / 4)
+    assert same(pa * 0, sympy.Integer(0))
+    assert (pa - pa).nterms == 0
+
+
+def test_diff_gradient_subs_evaluate():
+    a = X**3 * Y + 2 * X * Z**2 - Y
+    pa = P(a)
+    assert same(pa.diff("x"), sympy.diff(a, X))
+    grad = pa.gradient()
+    assert all(same(g, sympy.diff(a, s)) for g, s in zip(grad, (X, Y, Z)))
+    x, y, z = Polynomial.variables_of(V)
+    sub = pa.subs({"x": y + 1, "z": 2.0})
+    assert same(sub, sympy.expand(a.subs({X: Y + 1, Z: 2})))
+    pts = np.random.default_rng(0).normal(size=(50, 3))
+    f = sympy.lambdify((X, Y, Z), a)
+    assert np.allclose(pa.evaluate(pts), f(*pts.T))
+    assert pa.evaluate(pts[0]) == pytest.approx(f(*pts[0]))
+    assert pa.degree == 4
+
+
+def test_subs_into_other_variables():
+    p = P(X**2 + Y * Z)
+    u, v = Polynomial.variables_of(("u", "v"))
+    q = p.subs({"x": u + v, "y": u, "z": v})
+    assert q.variables == ("u", "v")
+    U, W = sympy.symbols("u v")
+    assert sympy.expand(q.to_sympy([U, W]) - ((U + W) ** 2 + U * W)) == 0
+
+
+def test_decision_rules_and_errors():
+    prog = SOSProgram(("x", "y"))
+    x, y = Polynomial.variables_of(("x", "y"))
+    c = prog.free_poly(2)
+    t = prog.scalar("t")
+    th = prog.parameter("theta", 1.0)
+    (c * (x + y) + t * x).nterms  # data x decision is fine
+    th * c  # parameter x decision is fine (DPP)
+    with pytest.raises(CertifyError, match="decision x decision"):
+        c * t
+    with pytest.raises(CertifyError, match="not affine"):
+        c**2
+    with pytest.raises(CertifyError, match="parameter"):
+        th * th
+    with pytest.raises(CertifyError, match="decision-variable"):
+        c.evaluate(np.zeros((1, 2)))
+    with pytest.raises(CertifyError, match="different variables"):
+        x + Polynomial.variable("x", ("x",))
+    other = SOSProgram(("x", "y")).free_poly(1)
+    with pytest.raises(CertifyError, match="two different SOS programs"):
+        c + other
+
+
+def test_sympy_rejects_non_polynomial():
+    with pytest.raises(CertifyError):
+        Polynomial.from_sympy(sympy.sin(X), [X])
+
+
+def test_newton_basis_and_symmetry():
+    motzkin = np.array([[4, 2], [2, 4], [2, 2], [0, 0]])
+    basis = newton_basis(motzkin)
+    assert sorted(map(tuple, basis.tolist())) == [(0, 0), (1, 1), (1, 2), (2, 1)]
+    quartic = np.array([[4, 0], [2, 2], [0, 4]])
+    b = newton_basis(quartic)
+    assert sorted(map(tuple, b.tolist())) == [(0, 2), (1, 1), (2, 0)]
+    classes = sign_symmetry_classes(quartic, b)
+    assert sorted(len(c) for c in classes) == [1, 2]
+    assert monomials(3, 2).shape == (10, 3)

@@ -1,0 +1,165 @@
+"""Known answers of the SOS engine: SOS / not SOS, bounds, Lyapunov, S-procedure, cones, parameters."""
+
+import json
+
+import numpy as np
+import pytest
+
+from certify.errors import CertifyError
+from certify.sos import Polynomial, SOSProgram, verify
+
+V2 = ("x", "y")
+x, y = Polynomial.variables_of(V2)
+MOTZKIN = x**4 * y**2 + x**2 * y**4 - 3 * x**2 * y**2 + 1
+
+
+def solve_sos(p, **kw):
+    prog = SOSProgram(V2, **kw)
+    prog.add_sos(p)
+    return prog.solve(time_limit=20)
+
+
+def test_interior_sos_is_feasible_and_sound():
+    r = solve_sos((x**2 + y**2) ** 2)
+    assert r.status == "feasible" and r.solver_status == "Solved"
+    assert r.verification.passed and r.verification.level == "sound"
+    assert r.verification.min_eigenvalue > 0
+    assert r.verification.max_residual < 1e-12
+    data = r.certificate_data()
+    json.dumps(data)
+    assert verify(data).passed
+
+
+def test_boundary_sos_is_feasible_numerically_and_honest_when_sound():
+    p = (x**2 - y**2) ** 2 + 1  # every Gram matrix is singular (top form has real zeros)
+    r = solve_sos(p, verification="numerical")
+    assert r.status == "feasible"
+    assert r.verification.numerical_passed
+    strict = solve_sos(p)
+    assert strict.status == "unknown" and strict.solver_status == "Solved"
+    assert "boundary of the SOS cone" in strict.message
+
+
+def test_motzkin_not_sos_but_times_multiplier_is():
+    assert solve_sos(MOTZKIN).status == "infeasible"
+    r = solve_sos((x**2 + y**2 + 1) * MOTZKIN, verification="numerical")
+    assert r.status == "feasible"
+    # Motzkin has real zeros (+-1, +-1): no positive-definite Gram exists, the sound test must refuse.
+    assert not r.verification.sound_passed
+
+
+def test_lower_bound_recovers_known_minimum():
+    # x^4 + y^4 - 4xy + 1 has minimum -1 at (1, 1) and (-1, -1).
+    prog = SOSProgram(V2, margin=1e-7)
+    g = prog.scalar("gamma")
+    prog.add_sos(x**4 + y**4 - 4 * x * y + 1 - g)
+    prog.maximize(g)
+    r = prog.solve(time_limit=20)
+    assert r.status == "feasible" and r.verification.sound_passed
+    assert r.objective == pytest.approx(-1.0, abs=1e-5)
+    assert r.objective <= -1.0 + 1e-9  # a certified bound is below the true minimum
+    assert r.value(g) == pytest.approx(r.objective)
+    assert r.verification.margin == 1e-7
+
+
+def test_quartic_lyapunov_three_states():
+    X = ("x1", "x2", "x3")
+    x1, x2, x3 = Polynomial.variables_of(X)
+    f = [-x1 - x1**3 + x2 * x3 + x2**2, -x2 - x2**3 - x1 * x3 - x1 * x2, -x3 - x3**3]
+    prog = SOSProgram(X)
+    v = prog.free_poly(4, min_degree=2)
+    n2 = x1**2 + x2**2 + x3**2
+    prog.add_sos(v - 0.01 * n2)
+    vdot = Polynomial.sum([v.diff(s) * fi for s, fi in zip(X, f)], X)
+    prog.add_sos(-vdot - 0.01 * n2)
+    r = prog.solve(time_limit=30)
+    assert r.status == "feasible", r.message
+    vn = r.value(v)
+    assert vn.degree == 4
+    pts = np.random.default_rng(1).uniform(-2, 2, size=(500, 3))
+    vdn = Polynomial.sum([vn.diff(s) * fi for s, fi in zip(X, f)], X)
+    assert np.all(vn.evaluate(pts) > 0)
+    assert np.all(vdn.evaluate(pts) < 0)
+    assert verify(r.certificate_data()).passed
+
+
+def test_s_procedure_on_box_needs_multipliers():
+    p = 2.5 - x**2 - y**2  # >= 0.5 on [-1, 1]^2, negative far away
+    assert solve_sos(p).status == "infeasible"
+    prog = SOSProgram(V2)
+    cert = prog.add_nonneg_on(p, ineqs=[1 - x**2, 1 - y**2], multiplier_degree=2)
+    r = prog.solve(time_limit=20)
+    assert r.status == "feasible" and r.verification.sound_passed
+    s1 = r.value(cert.multipliers[0][0])
+    assert np.all(s1.evaluate(np.random.default_rng(2).normal(size=(100, 2))) >= -1e-9)
+    data = r.certificate_data()
+    assert data["identities"][0]["ineq_terms"] and verify(data).passed
+
+
+def test_equality_multiplier_on_circle():
+    # x + 1.5 >= 0 on the circle x^2 + y^2 = 1 (needs the free multiplier l(x, y)).
+    prog = SOSProgram(V2)
+    prog.add_nonneg_on(x + 1.5, eqs=[x**2 + y**2 - 1], eq_multiplier_degree=2)
+    r = prog.solve(time_limit=20)
+    assert r.status == "feasible", r.message
+
+
+def test_dsos_sdsos_sos_bound_ordering():
+    p = x**4 + y**4 + x**2 + y**2 + 0.8 * x**3 * y - 0.6 * x * y**3 + 1.5 * x * y + x - y
+    bounds = {}
+    for cone in ("dsos", "sdsos", "sos"):
+        prog = SOSProgram(V2, verification="numerical")
+        g = prog.scalar("g")
+        prog.add_sos(p - g, cone=cone)
+        prog.maximize(g)
+        r = prog.solve(time_limit=20)
+        assert r.status == "feasible", (cone, r.message)
+        bounds[cone] = r.objective
+    assert bounds["dsos"] < bounds["sdsos"] - 1e-3
+    assert bounds["sdsos"] < bounds["sos"] - 1e-3
+    pts = np.random.default_rng(3).normal(size=(2000, 2))
+    assert bounds["sos"] <= p.evaluate(pts).min() + 1e-9
+
+
+def test_parameter_resolve_without_rebuild():
+    # p_gamma = x^4 + y^4 + 1 - gamma * (x^2 + y^2) is nonnegative (and SOS) iff gamma <= sqrt(2).
+    prog = SOSProgram(V2)
+    gam = prog.parameter("gamma", 1.0)
+    prog.add_sos(x**4 + y**4 + 1 - gam * (x**2 + y**2))
+    r1 = prog.solve(time_limit=20)
+    assert r1.status == "feasible"
+    compiled = prog._compiled
+    outcomes = {}
+    for val in (1.2, 1.4, 1.5, 3.0):
+        prog.set_parameters(gamma=val)
+        r = prog.solve(time_limit=20)
+        assert prog._compiled is compiled and r.timings["assemble"] == 0.0
+        outcomes[val] = r.status
+    assert outcomes[1.2] == "feasible" and outcomes[1.4] == "feasible"
+    assert outcomes[1.5] == "infeasible" and outcomes[3.0] == "infeasible"
+    assert r1.certificate_data()["parameters"] == {"gamma": 1.0}
+
+
+def test_time_limit_is_unknown_with_message():
+    prog = SOSProgram(V2)
+    prog.add_sos((x**2 + y**2 + 1) ** 3)
+    r = prog.solve(time_limit=1e-9)
+    assert r.status == "unknown"
+    assert "time limit" in r.message and r.solver_status == "MaxTime"
+    with pytest.raises(CertifyError, match="no numeric solution"):
+        r.value(x)
+
+
+def test_scalar_constraints_and_missing_parameter():
+    prog = SOSProgram(V2)
+    t = prog.scalar("t", nonneg=True)
+    prog.add_le(t, 3.0)
+    prog.add_sos(x**2 + t)
+    prog.maximize(t)
+    r = prog.solve(time_limit=20)
+    assert r.status == "feasible" and r.objective == pytest.approx(3.0, abs=1e-6)
+    prog2 = SOSProgram(V2)
+    th = prog2.parameter("th")
+    prog2.add_sos(x**2 + th)
+    with pytest.raises(CertifyError, match="no value"):
+        prog2.solve()
