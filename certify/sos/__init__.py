@@ -1,6 +1,32 @@
 """certify.sos: a fast, self-checking sum-of-squares engine (knows nothing about CBFs).
 
-placeholder docstring, rewritten below.
+Polynomials (:class:`Polynomial`, immutable): exponents (M, n) + a sparse COO coefficient
+tensor whose entries are affine in decision variables z (D,) with data affine in parameters
+theta (K,). ``+ - *``, ``**``, ``diff``, ``gradient``/``jacobian``, ``subs``, ``evaluate``
+(points (N, n) -> (N,)), ``from_sympy``/``to_sympy``. decision x decision raises CertifyError.
+
+Programs::
+
+    prog = SOSProgram(("x", "y"), margin=0.0, verification="sound")
+    x, y = Polynomial.variables_of(prog.variables)
+    g = prog.scalar("gamma")                      # degree-0 decision Polynomial
+    h = prog.add_sos(p - g, cone="sos")           # Newton + sign-symmetry basis, Gram handle
+    prog.add_nonneg_on(q, ineqs=[1 - x**2], eqs=[], multiplier_degree=2)   # Putinar
+    s, hs = prog.sos_poly(4, cone="sdsos"); c = prog.free_poly(3)
+    th = prog.parameter("theta", 1.0)             # multiplies data, re-solve without rebuild
+    prog.maximize(g); r = prog.solve(time_limit=60)
+    r.status in {"feasible", "infeasible", "unknown"}; r.value(g); r.verification
+    verify(r.certificate_data())                  # solver-free re-check
+    prog.set_parameters(theta=2.0); prog.solve()  # re-uses the compiled cvxpy problem
+
+Lowering: ONE sparse equality (A_0 + sum_k theta_k A_k) z + b(theta) == 0 for every
+coefficient identity, one stacked inequality, one PSD constraint per Gram block of size >= 3,
+one vectorised SOC for all 2x2 SOS blocks and SDSOS pairs; Clarabel (default) or SCS.
+
+Verification (see :mod:`certify.sos.verify`): residual r of each identity is absorbed into its
+Gram matrix as E with ||E||_F <= N max|r|; accepted iff lambda_min(Q) - 10 N u ||Q||_F > ||E||_F
+(Löfberg 2009). "feasible" means solver optimal AND this check passed on the exported numbers.
+Full documentation: docs/sos.md.
 """
 
 from .basis import monomials, newton_basis, sign_symmetry_classes
