@@ -1,10 +1,24 @@
 """certify: is a CBF safety filter safe for the whole state?
 
-The public Python API; see README.md for a tour.
+The public Python API (see README.md)::
+
+    import certify as cf
+    p = cf.load_problem("problems/cartpole-drag.toml")
+    nf = cf.normal_form(p)          # also cf.analyze(p)
+    zd = cf.zero_dynamics(nf)
 """
 
 from certify.errors import AnalysisError, CertifyError, ProblemError, SolverError
+from certify.normal_form import NormalForm, normal_form
+from certify.problem import Problem, load_problem, make_problem
+from certify.zero_dynamics import ZeroDynamics, zero_dynamics
 
 __version__ = "0.1.0"
 
-__all__ = ["AnalysisError", "CertifyError", "ProblemError", "SolverError", "__version__"]
+analyze = normal_form
+"""Alias: ``cf.analyze(problem)`` derives the normal form."""
+
+__all__ = [
+    "AnalysisError", "CertifyError", "NormalForm", "Problem", "ProblemError", "SolverError", "ZeroDynamics",
+    "__version__", "analyze", "load_problem", "make_problem", "normal_form", "zero_dynamics",
+]

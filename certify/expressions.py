@@ -255,7 +255,8 @@ class _Builder:
 
     def call(self, node: ast.Call) -> sympy.Expr:
         if not isinstance(node.func, ast.Name):
-            raise self.fail("only calls of the listed functions are allowed, not " + self._describe(node.func))
+            raise self.fail(f"calling the result of {self._describe(node.func)} is not allowed "
+                            "(only the listed functions may be called)")
         function = node.func.id
         if function not in FUNCTIONS:
             raise self.fail(f"call of {function!r} is not allowed (allowed: {', '.join(FUNCTIONS)})")

@@ -241,6 +241,8 @@ def h_only_shift(q_xi: Sequence[sympy.Expr], eta: Sequence[sympy.Expr], xi: Sequ
         return list(eta)
     F_eta = sympy.Matrix(q_xi).jacobian(eta_symbols)
     F = [sympy.Matrix(q_xi).diff(z) for z in xi_symbols]
+    if all(entry == 0 for M in F[1:] for entry in M):
+        return list(eta)  # already sees xi_1 = h only
     parts = [F_eta] + F[1:]
     if any(entry.free_symbols for M in parts for entry in M):
         return None

@@ -69,7 +69,8 @@ def gamma_from_k(k: Sequence[sympy.Expr], *, where: str | None = None) -> tuple[
         raise ProblemError(f"the roots of {shown} are not all real ({', '.join(sympy.sstr(b) for b in bad)}): "
                            "k must have negative real roots; give [cbf] gamma instead", where=where, key="cbf.k")
     if any(not (root < 0) for root in roots):
-        raise ProblemError(f"the roots of {shown} ({', '.join(sympy.sstr(x) for x in roots)}) must all be negative",
+        raise ProblemError(f"the roots of {shown} are {', '.join(sympy.sstr(x) for x in roots)}: they must all be "
+                           "negative (k_1 .. k_r are the coefficients of (s + gamma_1)...(s + gamma_r))",
                            where=where, key="cbf.k")
     return tuple(sorted((sympy.nsimplify(-root) if root.is_Float else -root for root in roots), key=float))
 
@@ -362,6 +363,8 @@ def normal_form(problem: Problem) -> NormalForm:
     q_phi = tuple(tidy(q.subs(to_phi)) for q in q_xi)
     manifold_phi = tuple(tidy(e.subs(to_phi)) for e in inversion.manifold)
     only_h = internal_coordinates.sees_only_h(q_phi, phi_symbols, inversion.leftover, manifold_phi)
+    if style == "h-only" and not only_h:
+        style = "plain"
     inversion = Inversion(inversion.solved, inversion.leftover, manifold_phi, inversion.injective, inversion.notes)
 
     jacobian = sympy.Matrix(list(xi) + list(eta)).jacobian(problem.states)

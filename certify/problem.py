@@ -385,7 +385,12 @@ def _parameters(read: _Reader, data: Mapping[str, Any], declared: set[str],
             parsed = check_sympy_expression(value, set(), where=read.where, key=path) if not value.free_symbols \
                 else value.subs({sympy.Symbol(p): v for p, v in values.items()})
         else:
-            parsed = parse_expression(value, values, where=read.where, key=path)
+            later = {name: sympy.Symbol(name) for name in table if name not in values and name != key}
+            parsed = parse_expression(value, values | later, where=read.where, key=path)
+            uses_later = sorted(str(s) for s in parsed.free_symbols if str(s) in later)
+            if uses_later:
+                raise read.fail(path, f"uses {', '.join(uses_later)}, declared later: a parameter may only refer "
+                                      "to parameters above it")
         if parsed.free_symbols:
             raise read.fail(path, f"a parameter must evaluate to a number (uses {parsed.free_symbols})")
         if parsed.is_real is False or not parsed.is_finite:

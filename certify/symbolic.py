@@ -67,7 +67,13 @@ def tidy(expr: sympy.Expr, budget: float = 1.0) -> sympy.Expr:
         pass
     except (sympy.PolynomialError, TypeError, ValueError, RecursionError):
         pass
-    return min(candidates, key=sympy.count_ops)
+    angles = _trig_arguments(expr)
+    # Shortest first, but never trade the user's angles for new ones (sin(2*theta) for sin*cos).
+    return min(candidates, key=lambda c: (not _trig_arguments(c) <= angles, sympy.count_ops(c)))
+
+
+def _trig_arguments(expr: sympy.Expr) -> set[sympy.Expr]:
+    return {f.args[0] for f in expr.atoms(sympy.sin, sympy.cos, sympy.tan)}
 
 
 @dataclass(frozen=True)

@@ -44,6 +44,23 @@ def zero_dynamics(nf: NormalForm) -> ZeroDynamics:
     manifold = [tidy(e.subs(on_manifold)) for e in nf.inversion.manifold]
     leftover = list(nf.inversion.leftover)
 
+    eliminated, free_inputs = None, tuple(nf.inputs)
+    if nf.multi_input:
+        to_phi = dict(zip(nf.xi_symbols, nf.cascade.T.inv() * sympy.Matrix(nf.phi_symbols)))
+        mu_rhs = nf.mu.subs(nf.inversion.solved).subs(to_phi).subs(on_manifold)
+        for u in nf.inputs:
+            coefficient = tidy(sympy.diff(mu_rhs, u))
+            if coefficient.is_number and coefficient != 0:
+                value = (MU - mu_rhs.subs(u, 0)) / coefficient
+                q = [expr.subs(u, value) for expr in q]
+                eliminated = u
+                break
+        if eliminated is None:  # no input enters mu with a constant coefficient: keep mu(x, u) = mu
+            manifold.append(tidy(MU - mu_rhs))
+        free_inputs = tuple(u for u in nf.inputs if u != eliminated)
+    else:
+        free_inputs = ()
+
     # Leftover states that a manifold equation fixes uniquely (e.g. thetadot*sin(theta) = 0 gives
     # thetadot = 0 away from the singular set) are substituted.
     changed = True
@@ -65,23 +82,6 @@ def zero_dynamics(nf: NormalForm) -> ZeroDynamics:
             if changed:
                 break
     manifold = [e for e in manifold if e != 0]
-
-    eliminated, free_inputs = None, tuple(nf.inputs)
-    if nf.multi_input:
-        to_phi = dict(zip(nf.xi_symbols, nf.cascade.T.inv() * sympy.Matrix(nf.phi_symbols)))
-        mu_rhs = nf.mu.subs(nf.inversion.solved).subs(to_phi).subs(on_manifold)
-        for u in nf.inputs:
-            coefficient = tidy(sympy.diff(mu_rhs, u))
-            if coefficient.is_number and coefficient != 0:
-                value = (MU - mu_rhs.subs(u, 0)) / coefficient
-                q = [expr.subs(u, value) for expr in q]
-                eliminated = u
-                break
-        if eliminated is None:  # no input enters mu with a constant coefficient: keep mu(x, u) = mu
-            manifold.append(tidy(MU - mu_rhs))
-        free_inputs = tuple(u for u in nf.inputs if u != eliminated)
-    else:
-        free_inputs = ()
 
     q = tuple(tidy(expr) for expr in q)
     result = dict(eta=nf.eta_symbols, mu=MU, q=q, leftover=tuple(leftover), manifold=tuple(manifold),
