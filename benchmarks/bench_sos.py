@@ -55,6 +55,23 @@ def case_large():
     return {"name": "large: degree-12 bound, 3 vars (84x84 Gram, 7056 entries)", "xs": xs, "p": sp.expand(base + pert), "kind": "bound"}
 
 
+def case_large_even():
+    xs = sp.symbols("x1 x2 x3")
+    rng = np.random.default_rng(1)
+    base = (1 + sum(s**2 for s in xs)) ** 6
+    mons = 2 * monomials(3, 5)  # even exponents only: sign-symmetric in every variable
+    coefs = rng.normal(scale=0.3, size=mons.shape[0])
+    pert = sum(float(c) * sp.Mul(*[s**int(e) for s, e in zip(xs, row)]) for c, row in zip(coefs, mons))
+    return {"name": "large even: degree-12 bound, 3 vars (nominal 84x84 Gram, 7056 entries; sign symmetry splits it)",
+            "xs": xs, "p": sp.expand(base + pert), "kind": "bound"}
+
+
+def best_of(fn, case, repeats):
+    """Run ``fn(case)`` ``repeats`` times and keep the fastest (warm caches for every engine alike)."""
+    runs = [fn(case) for _ in range(repeats)]
+    return min(runs, key=lambda r: r["total"])
+
+
 # --------------------------------------------------------------------------- certify.sos
 def run_certify(case):
     t0 = time.perf_counter()
@@ -216,12 +233,13 @@ def rel(a, b):
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     quick = "--quick" in argv
-    cases = [case_lyapunov(), case_motzkin(), case_roa()] + ([] if quick else [case_large()])
+    cases = [case_lyapunov(), case_motzkin(), case_roa()] + ([] if quick else [case_large_even(), case_large()])
     rows = []
     for case in cases:
-        ours = run_certify(case)
-        sos = run_sumofsquares(case)
-        naive = run_naive(case)
+        reps = 1 if case["name"].startswith("large") else 3
+        ours = best_of(run_certify, case, reps)
+        sos = best_of(run_sumofsquares, case, reps)
+        naive = best_of(run_naive, case, reps)
         rows.append((case, ours, sos, naive))
         print(case["name"], {k: ours[k] for k in ("build", "solve", "total", "objective", "status")},
               {k: sos[k] for k in ("build", "solve", "total", "objective")}, {k: naive[k] for k in ("build", "solve", "total", "objective")}, flush=True)
@@ -229,9 +247,12 @@ def main(argv=None):
     lines = ["## certify.sos (SOS engine)", "", machine_line(), "",
              "Times in seconds (build = model + lowering + cvxpy compile; solve = solver's own time; total = wall incl. "
              "post-processing and verification). SumOfSquares.py 1.3 runs on picos with CVXOPT (no Clarabel in picos); "
-             "certify.sos and the naive formulation use Clarabel. Objective agreement: |obj - obj_certify| / max(1, |obj_certify|).",
+             "certify.sos and the naive formulation use Clarabel. Objective agreement: |obj - obj_certify| / max(1, |obj_certify|). "
+             "Small programs: best of 3 runs per engine; large programs: one run. certify.sos runs with verification='numerical' "
+             "here (objectives at the optimum are on the boundary of the SOS cone; the 'sound' column below says whether the "
+             "strict floating-point test also passed).",
              "",
-             "| program | Gram entries | certify build | certify solve | certify total | SoS.py total | naive total | SoS.py / certify | naive / certify | build / solve (certify) | obj. agreement SoS.py | obj. agreement naive |",
+             "| program | Gram entries (certify, after reduction) | certify build | certify solve | certify total | SoS.py total | naive total | SoS.py / certify | naive / certify | build / solve (certify) | obj. agreement SoS.py | obj. agreement naive |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for case, o, s, n in rows:
         ag_s, ag_n = rel(s["objective"], o["objective"]), rel(n["objective"], o["objective"])
@@ -244,7 +265,7 @@ def main(argv=None):
     lines.append("")
     lines.append("Statuses (certify / SoS.py / naive): " + "; ".join(
         f"{c['name']}: {o['status']} (sound: {o['sound']}) / {s['status']} / {n['status']}" for c, o, s, n in rows))
-    big = rows[-1][0] if not quick else case_motzkin()
+    big = rows[-1][0]
     if not quick:
         rr = resolve_ratio(big, [-10.0, -20.0, -30.0, -40.0])
         lines += ["", "Parameter re-solve (large program, gamma as a cvxpy Parameter, no rebuild): "

@@ -95,3 +95,13 @@ def test_newton_basis_and_symmetry():
     classes = sign_symmetry_classes(quartic, b)
     assert sorted(len(c) for c in classes) == [1, 2]
     assert monomials(3, 2).shape == (10, 3)
+
+
+def test_dict_round_trip_and_decision_substitution():
+    p = P(X**3 - 2 * X * Y + 0.5)
+    assert same(Polynomial.from_dict(p.to_dict()), X**3 - 2 * X * Y + 0.5)
+    prog = SOSProgram(V)
+    c = prog.free_poly(2)
+    x, y, z = Polynomial.variables_of(V)
+    shifted = c.subs({"x": x + 1})  # decision coefficients survive a data substitution
+    assert shifted.has_decision and shifted.degree == 2

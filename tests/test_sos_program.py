@@ -163,3 +163,29 @@ def test_scalar_constraints_and_missing_parameter():
     prog2.add_sos(x**2 + th)
     with pytest.raises(CertifyError, match="no value"):
         prog2.solve()
+
+
+def test_certificate_json_round_trip_and_gram_values():
+    prog = SOSProgram(V2, margin=1e-6)
+    s, hs = prog.sos_poly(2, name="s")
+    prog.add_equal(s, x**2 + x * y + y**2 + 1)
+    h = prog.add_sos((x**2 + y**2) ** 2 + s)
+    r = prog.solve(time_limit=20)
+    assert r.status == "feasible", r.message
+    q = r.value(hs)[0]
+    assert q.shape == (3, 3) and np.linalg.eigvalsh(q).min() >= 1e-6 - 1e-9
+    assert len(r.gram(h)) == len(h.blocks)
+    data = json.loads(json.dumps(r.certificate_data()))
+    rep = verify(data)
+    assert rep.passed and rep.margin == 1e-6
+    assert type(rep).from_json(rep.to_json()) == rep
+    assert json.dumps(r.to_json())
+
+
+def test_scs_backend_reports_a_status():
+    prog = SOSProgram(V2, verification="numerical")
+    prog.add_sos(x**2 + y**2 + 1)
+    r = prog.solve(time_limit=20, solver="scs")
+    assert r.status in {"feasible", "unknown"} and r.solver_status
+    with pytest.raises(CertifyError, match="unknown solver"):
+        SOSProgram(V2).solve(solver="mosek")

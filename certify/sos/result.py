@@ -237,6 +237,23 @@ def _project(a: sp.csc_matrix, b: np.ndarray, z: np.ndarray, weights: np.ndarray
     if cols.size == 0:
         return z
     aj = a[:, cols] @ sp.diags(weights[cols])
+    if aj.shape[0] * aj.shape[1] <= 2_000_000:  # small: dense least-norm solve is faster than LSQR
+        dense = aj.toarray()
+        best = z
+        best_res = float(np.abs(a @ z + b).max(initial=0.0))
+        cur = z.copy()
+        gram = dense @ dense.T  # (R, R); least-norm y = A' G^+ (-r), pseudo-inverse by eigh
+        w, u = np.linalg.eigh(gram)
+        keep = w > 1e-12 * max(float(w.max(initial=0.0)), 1e-300)
+        u, w = u[:, keep], w[keep]
+        for _ in range(3):
+            y = dense.T @ (u @ ((u.T @ -(a @ cur + b)) / w))
+            cur = cur.copy()
+            cur[cols] += weights[cols] * y
+            res = float(np.abs(a @ cur + b).max(initial=0.0))
+            if res < best_res:
+                best, best_res = cur.copy(), res
+        return best
     best = z
     best_res = float(np.abs(a @ z + b).max(initial=0.0))
     cur = z.copy()
