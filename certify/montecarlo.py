@@ -1,0 +1,271 @@
+"""Monte Carlo validation of a certificate: many closed-loop runs from sampled initial states.
+
+The certification code gives samplers ``rng, count -> (count, n) array`` built from its
+certified region (inside) and, optionally, from outside it. Every inside run must stay
+bounded; a divergent inside run is a counterexample and is flagged loudly
+(``MonteCarloResult.divergent_inside`` and ``message``); the caller turns it into `refuted`.
+
+Closed-form controllers run as one casadi graph: an augmented RK4 step that also tracks
+min h, per-state min/max and max |eta| is ``mapaccum``-ed over each time window and
+``map``-ped over all initial states (threads). QP controllers fall back to one
+``simulate()`` per initial state.
+
+The per-run judgement matches ``simulate()``: blow-up (non-finite or |x|_inf > bound), leaving
+the [domain] box, drift (max |x_i| over [0.75, 1] t_final exceeds that over [0.5, 0.75] by more
+than max(0.05, 5 %); ``simulate`` additionally asks the growth to be monotone), safety (h >= -tol);
+converged: every state within 1e-3 (1 + |x_final|) over the last 10 % of the horizon (range test).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import casadi
+import numpy as np
+
+from certify.errors import ProblemError
+from certify.filters import Controller, build_controller
+from certify.problem import Problem
+from certify.simulate import BLOWUP_BOUND, SAFETY_TOL, rk4_step, simulate
+
+Sampler = Callable[[np.random.Generator, int], np.ndarray]
+WINDOWS = (0.5, 0.25, 0.15, 0.10)
+"""Fractions of the horizon run as separate mapaccum windows (drift and convergence tests)."""
+
+
+@dataclass(frozen=True, eq=False)
+class RunBatch:
+    """Per-run outcomes of one batch (arrays of length ``count``; ``x0`` is (count, n))."""
+
+    x0: np.ndarray
+    bounded: np.ndarray
+    converged: np.ndarray
+    safe: np.ndarray
+    blew_up: np.ndarray
+    min_h: np.ndarray
+    max_abs_eta: np.ndarray
+    final_state: np.ndarray
+    reasons: tuple[str, ...]
+
+    @property
+    def count(self) -> int:
+        return len(self.x0)
+
+    def fraction(self, flags: np.ndarray) -> float:
+        return float(np.mean(flags)) if self.count else float("nan")
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "runs": self.count,
+            "fraction_bounded": self.fraction(self.bounded),
+            "fraction_converged": self.fraction(self.converged),
+            "fraction_safe": self.fraction(self.safe),
+            "blow_ups": int(np.sum(self.blew_up)),
+            "min_h": float(np.nanmin(self.min_h)) if self.count else None,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class MonteCarloResult:
+    """Outcome of a Monte Carlo validation. ``refuted`` is True iff some inside run diverged."""
+
+    problem: str
+    controller: str
+    gamma: tuple[float, ...]
+    t_final: float
+    dt: float
+    inside: RunBatch
+    outside: RunBatch | None
+    divergent_inside: tuple[tuple[tuple[float, ...], str], ...]
+    message: str
+
+    @property
+    def refuted(self) -> bool:
+        return bool(self.divergent_inside)
+
+    @property
+    def fraction_bounded(self) -> float:
+        return self.inside.fraction(self.inside.bounded)
+
+    @property
+    def fraction_converged(self) -> float:
+        return self.inside.fraction(self.inside.converged)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "problem": self.problem,
+            "controller": self.controller,
+            "gamma": list(self.gamma),
+            "t_final": self.t_final,
+            "dt": self.dt,
+            "inside": self.inside.to_json(),
+            "outside": self.outside.to_json() if self.outside is not None else None,
+            "refuted": self.refuted,
+            "divergent_inside": [{"x0": list(x0), "reason": reason} for x0, reason in self.divergent_inside],
+            "message": self.message,
+        }
+
+
+def monte_carlo(
+    problem: Problem,
+    controller: str | Controller = "filter",
+    *,
+    inside_sampler: Sampler,
+    outside_sampler: Sampler | None = None,
+    runs: int = 100,
+    outside_runs: int | None = None,
+    gamma: float | None = None,
+    kappa=None,
+    t_final: float | None = None,
+    dt: float | None = None,
+    seed: int = 0,
+    blowup_bound: float = BLOWUP_BOUND,
+    safety_tol: float = SAFETY_TOL,
+    progress: Callable[[int, int], None] | None = None,
+) -> MonteCarloResult:
+    """Simulate ``runs`` initial states from ``inside_sampler`` (and optionally outside) and judge each."""
+    if runs < 1:
+        raise ProblemError(f"runs must be at least 1, got {runs}")
+    control = controller if isinstance(controller, Controller) else build_controller(
+        problem, controller, gamma=gamma, kappa=kappa)
+    horizon = float(problem.t_final if t_final is None else t_final)
+    period = float(problem.dt if dt is None else dt)
+    rng = np.random.default_rng(seed)
+    batches = []
+    total = runs + (0 if outside_sampler is None else (outside_runs or runs))
+    done = 0
+    for sampler, count in ((inside_sampler, runs), (outside_sampler, outside_runs or runs)):
+        if sampler is None:
+            batches.append(None)
+            continue
+        x0 = np.asarray(sampler(rng, count), dtype=float)
+        if x0.shape != (count, problem.n):
+            raise ProblemError(f"the sampler returned shape {x0.shape}, expected ({count}, {problem.n})")
+
+        def tick(k: int, offset=done) -> None:
+            if progress is not None:
+                progress(offset + k, total)
+
+        if control.closed_form:
+            batch = _batch_compiled(problem, control, x0, horizon, period, blowup_bound, safety_tol, tick)
+        else:
+            batch = _batch_python(problem, control, x0, horizon, period, blowup_bound, safety_tol, kappa, tick)
+        done += count
+        batches.append(batch)
+    inside, outside = batches
+    divergent = tuple((tuple(float(v) for v in inside.x0[i]), inside.reasons[i])
+                      for i in np.flatnonzero(~inside.bounded))
+    if divergent:
+        message = (f"REFUTED: {len(divergent)} of {inside.count} runs from inside the region diverged "
+                   f"(first x0 = {[round(v, 6) for v in divergent[0][0]]}: {divergent[0][1]})")
+    else:
+        message = (f"all {inside.count} runs from inside the region stayed bounded "
+                   f"({100 * inside.fraction(inside.converged):.0f} % converged)")
+    if outside is not None:
+        message += f"; outside: {100 * outside.fraction(outside.bounded):.0f} % of {outside.count} bounded"
+    return MonteCarloResult(problem.name, control.name, control.gamma, horizon, period, inside, outside,
+                            divergent, message)
+
+
+def _batch_compiled(problem: Problem, control: Controller, x0: np.ndarray, horizon: float, dt: float,
+                    bound: float, safety_tol: float, tick) -> RunBatch:
+    system = control.system
+    n = problem.n
+    x = system.x_sx
+    p = len(system.nf.eta)
+    # augmented state: x, min h, per-window min x, per-window max x, max |eta|, max |x|_inf
+    z = casadi.SX.sym("z", n + 1 + 2 * n + p + 1)
+    xk = z[:n]
+    u = control.law(xk)
+    x_next = rk4_step(system, dt)(xk, u)
+    h_next = system.h(x_next)
+    eta_next = system.eta(x_next) if p else casadi.SX(0, 1)
+    parts = [x_next, casadi.fmin(z[n], h_next), casadi.fmin(z[n + 1:2 * n + 1], x_next),
+             casadi.fmax(z[2 * n + 1:3 * n + 1], x_next)]
+    if p:
+        parts.append(casadi.fmax(z[3 * n + 1:3 * n + 1 + p], casadi.fabs(eta_next)))
+    parts.append(casadi.fmax(z[-1], casadi.mmax(casadi.fabs(x_next))))
+    step = casadi.Function("mc_step", [z], [casadi.vertcat(*parts)])
+    total = int(round(horizon / dt))
+    sizes = [int(round(f * total)) for f in WINDOWS[:-1]]
+    sizes.append(total - sum(sizes))
+    count = len(x0)
+    h0 = np.asarray(system.h.map(count)(x0.T)).ravel()
+    eta0 = np.abs(np.asarray(system.eta.map(count)(x0.T)).T.reshape(count, p)) if p else np.zeros((count, 0))
+    Z = np.hstack([x0, h0[:, None], x0, x0, eta0, np.max(np.abs(x0), axis=1)[:, None]])
+    windows = []
+    threads = 2
+    for size in sizes:
+        if size <= 0:
+            windows.append((Z[:, n + 1:2 * n + 1].copy(), Z[:, 2 * n + 1:3 * n + 1].copy()))
+            continue
+        mapped = step.fold(size).map(count, "thread", threads)
+        Z = np.asarray(mapped(Z.T)).T
+        windows.append((Z[:, n + 1:2 * n + 1].copy(), Z[:, 2 * n + 1:3 * n + 1].copy()))
+        # reset the per-window extremes to the current state
+        Z[:, n + 1:2 * n + 1] = Z[:, :n]
+        Z[:, 2 * n + 1:3 * n + 1] = Z[:, :n]
+        tick(0)
+    tick(count)
+    final = Z[:, :n]
+    min_h = Z[:, n]
+    max_eta = Z[:, 3 * n + 1:3 * n + 1 + p]
+    peak = Z[:, -1]
+    blew = ~np.all(np.isfinite(final), axis=1) | ~np.isfinite(peak) | (peak > bound)
+    lows = np.min(np.stack([w[0] for w in windows]), axis=0)
+    highs = np.max(np.stack([w[1] for w in windows]), axis=0)
+    third = np.maximum(np.abs(windows[1][0]), np.abs(windows[1][1]))
+    fourth = np.maximum(np.maximum(np.abs(windows[2][0]), np.abs(windows[2][1])),
+                        np.maximum(np.abs(windows[3][0]), np.abs(windows[3][1])))
+    last_range = windows[3][1] - windows[3][0]
+    bounded = np.ones(count, dtype=bool)
+    converged = np.zeros(count, dtype=bool)
+    reasons = []
+    for i in range(count):
+        reason = _judge(problem, blew[i], lows[i], highs[i], third[i], fourth[i])
+        bounded[i] = reason is None
+        reasons.append(reason or "bounded")
+        if bounded[i]:
+            converged[i] = bool(np.max(last_range[i]) < 1e-3 * (1 + np.max(np.abs(final[i]))))
+    safe = min_h >= -safety_tol
+    return RunBatch(x0, bounded, converged, safe, blew, min_h, max_eta, final, tuple(reasons))
+
+
+def _judge(problem: Problem, blew: bool, low: np.ndarray, high: np.ndarray, third: np.ndarray,
+           fourth: np.ndarray) -> str | None:
+    if blew:
+        return "blow-up"
+    for state, (lo, hi) in problem.bounds.items():
+        i = problem.states.index(state)
+        if low[i] < float(lo) - 1e-9 or high[i] > float(hi) + 1e-9:
+            return f"{state} left the domain [{float(lo):.4g}, {float(hi):.4g}]"
+    for i, state in enumerate(problem.states):
+        if fourth[i] > third[i] + max(0.05, 0.05 * third[i]):
+            return f"{state} still drifting at the end (|{state}| {third[i]:.3g} -> {fourth[i]:.3g})"
+    return None
+
+
+def _batch_python(problem, control, x0, horizon, dt, bound, safety_tol, kappa, tick) -> RunBatch:
+    results = []
+    for i, start in enumerate(x0):
+        results.append(simulate(problem, control, x0=start, t_final=horizon, dt=dt, blowup_bound=bound,
+                                safety_tol=safety_tol, kappa=kappa))
+        tick(i + 1)
+    return RunBatch(
+        x0=x0, bounded=np.array([r.bounded for r in results]), converged=np.array([r.converged for r in results]),
+        safe=np.array([r.safe for r in results]), blew_up=np.array([r.blew_up for r in results]),
+        min_h=np.array([r.min_h for r in results]), max_abs_eta=np.array([r.max_abs_eta for r in results]),
+        final_state=np.array([r.final_state for r in results]),
+        reasons=tuple(r.bounded_reason if not r.bounded else "bounded" for r in results))
+
+
+def box_sampler(low, high) -> Sampler:
+    """Uniform initial states in the box [low, high] (a simple sampler for tests and the CLI)."""
+    low, high = np.asarray(low, dtype=float), np.asarray(high, dtype=float)
+
+    def sample(rng: np.random.Generator, count: int) -> np.ndarray:
+        return rng.uniform(low, high, size=(count, len(low)))
+
+    return sample
