@@ -199,7 +199,7 @@ def run_naive(case):
             cons.append(sum(terms) + const == 0)
     objective = cp.Maximize(var_of(g)) if g is not None else cp.Minimize(0)
     prob = cp.Problem(objective, cons)
-    data = prob.get_problem_data(cp.CLARABEL)  # compile, counted as build
+    prob.get_problem_data(cp.CLARABEL)  # compile, counted as build
     t_build = time.perf_counter() - t0
     prob.solve(solver=cp.CLARABEL)
     total = time.perf_counter() - t0
@@ -235,8 +235,10 @@ def main(argv=None):
     quick = "--quick" in argv
     cases = [case_lyapunov(), case_motzkin(), case_roa()] + ([] if quick else [case_large_even(), case_large()])
     rows = []
+    for fn in (run_certify, run_sumofsquares, run_naive):  # warm-up: imports, BLAS threads, caches
+        fn(case_motzkin())
     for case in cases:
-        reps = 1 if case["name"].startswith("large") else 3
+        reps = 1 if case["name"].startswith("large") else 5
         ours = best_of(run_certify, case, reps)
         sos = best_of(run_sumofsquares, case, reps)
         naive = best_of(run_naive, case, reps)
@@ -248,7 +250,7 @@ def main(argv=None):
              "Times in seconds (build = model + lowering + cvxpy compile; solve = solver's own time; total = wall incl. "
              "post-processing and verification). SumOfSquares.py 1.3 runs on picos with CVXOPT (no Clarabel in picos); "
              "certify.sos and the naive formulation use Clarabel. Objective agreement: |obj - obj_certify| / max(1, |obj_certify|). "
-             "Small programs: best of 3 runs per engine; large programs: one run. certify.sos runs with verification='numerical' "
+             "Every engine is warmed up once; small programs: best of 5 runs per engine; large programs: one run. Other jobs may share the 2 cores, so small-program times are noisy (a few ms). certify.sos runs with verification='numerical' "
              "here (objectives at the optimum are on the boundary of the SOS cone; the 'sound' column below says whether the "
              "strict floating-point test also passed).",
              "",

@@ -189,3 +189,19 @@ def test_scs_backend_reports_a_status():
     assert r.status in {"feasible", "unknown"} and r.solver_status
     with pytest.raises(CertifyError, match="unknown solver"):
         SOSProgram(V2).solve(solver="mosek")
+
+
+def test_region_of_attraction_bisection_with_parameter_in_set():
+    # Time-reversed Van der Pol, V from the linearisation; {V <= rho} is certified for rho <= ~2.3.
+    f = [-y, x + (x**2 - 1) * y]
+    v = 1.5 * x**2 - x * y + y**2
+    vdot = Polynomial.sum([v.diff(i) * fi for i, fi in enumerate(f)], V2)
+    prog = SOSProgram(V2)
+    rho = prog.parameter("rho", 1.0)
+    prog.add_nonneg_on(-vdot - 1e-3 * (x**2 + y**2), ineqs=[rho - v], multiplier_degree=2)
+    status = {}
+    for val in (1.0, 2.0, 4.0):
+        prog.set_parameters(rho=val)
+        status[val] = prog.solve(time_limit=20).status
+    assert status[1.0] == "feasible" and status[2.0] == "feasible"
+    assert status[4.0] == "infeasible"

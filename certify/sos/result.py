@@ -113,8 +113,6 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float) -> SOSResult:
     """Interpret a SolverOutcome: map statuses, post-process, verify."""
     import time
 
-    from .lowering import _Rows  # noqa: F401  (kept for symmetry with lowering)
-
     t0 = time.perf_counter()
     comp = prog._compiled
     first = comp.solves == 1
@@ -135,9 +133,14 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float) -> SOSResult:
         return SOSResult(status, message=message, objective=objective, verification=verification, timings=timings, _z=z, _certificate=cert, **common)
 
     if st == "optimal" and outcome.z is not None:
-        z = _postprocess(prog, comp, outcome.z, theta)
-        cert = certificate(prog, z, theta)
-        report = verify(cert, level=prog.verification_level)
+        # Soundness comes from verify(); post-processing is heuristic, so try a stricter and a
+        # more aggressive zero-row threshold and keep the first certificate that passes.
+        for drop_tol in (1e-10, 1e-7):
+            z = _postprocess(prog, comp, outcome.z, theta, drop_tol)
+            cert = certificate(prog, z, theta)
+            report = verify(cert, level=prog.verification_level)
+            if report.passed:
+                break
         obj = _objective_value(prog, z, theta)
         if report.passed:
             return finish(FEASIBLE, f"solved and verified ({report.level})", obj, report, z, cert)
@@ -169,8 +172,11 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float) -> SOSResult:
     return finish(UNKNOWN, msg)
 
 
-def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    """Clip multiplier Grams to a tiny eigenvalue floor, then project onto the identities."""
+def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray, drop_tol: float = 1e-10) -> np.ndarray:
+    """Project onto the identities, drop zero Gram rows, clip multipliers, re-project.
+
+    Sets ``prog._kept_basis`` (block index -> boolean mask of kept basis rows).
+    """
     from .program import KIND_FREE, KIND_GRAM_ABS, KIND_GRAM_MULT
 
     z = z.copy()
@@ -186,41 +192,37 @@ def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray) -> np.ndarray:
     a = sp.csc_matrix(a[:, : kinds.size])
     if a.shape[0] == 0:
         return z
-    # 1. all Gram and free entries may move (multipliers 100x less), 2. clip multipliers, 3. re-project.
+    # 1. all Gram and free entries may move (multipliers 100x less).
     weights = np.zeros(kinds.size)
     weights[(kinds == KIND_FREE) | (kinds == KIND_GRAM_ABS)] = 1.0
     weights[kinds == KIND_GRAM_MULT] = 1e-2
     z = _project(a, b, z, weights)
-    for block in prog._blocks:
-        if block.role != "multiplier" or block.size == 0:
-            continue
-        q = block.matrix(z)
-        lam, vec = np.linalg.eigh(q)
-        floor = 1e3 * block.size * 2.0**-52 * max(1.0, float(np.abs(lam).max()))
-        floor = max(floor, block.margin)
-        if lam[0] < floor:
-            q = (vec * np.maximum(lam, floor)) @ vec.T
-            i, j = np.triu_indices(block.size)
-            z[block.offset : block.offset + block.nentries] = q[i, j]
     weights[kinds == KIND_GRAM_MULT] = 0.0
-    # Structural Newton bases can be larger than the numeric support: basis monomials whose Gram
-    # diagonal is (numerically) zero must have zero rows; fix them to exactly 0, snap negligible
-    # free coefficients to 0, and re-project with the remaining entries.
     keep: dict[int, np.ndarray] = {}
     for block in prog._blocks:
-        if block.role != "absorbing" or block.size == 0:
+        if block.size == 0:
             continue
         q = block.matrix(z)
+        i, j = np.triu_indices(block.size)
+        # 2. Structural Newton bases can exceed the numeric support: a basis monomial whose Gram
+        # diagonal is (numerically) zero has a zero row in every PSD Gram; make it exactly zero.
         d = np.diag(q)
-        drop = d <= 1e-10 * max(1.0, float(np.abs(d).max()))
+        drop = d <= drop_tol * max(1.0, float(np.abs(d).max()))
         if np.any(drop) and not np.all(drop):
             q[drop, :] = 0.0
             q[:, drop] = 0.0
-            i, j = np.triu_indices(block.size)
-            z[block.offset : block.offset + block.nentries] = q[i, j]
-            fixed = drop[i] | drop[j]
-            weights[block.offset + np.flatnonzero(fixed)] = 0.0
+            weights[block.offset + np.flatnonzero(drop[i] | drop[j])] = 0.0
             keep[block.index] = ~drop
+        # 3. Multipliers are fixed from now on: lift lambda_min to a tiny floor on the kept rows.
+        if block.role == "multiplier":
+            k = ~drop if (np.any(drop) and not np.all(drop)) else np.ones(block.size, dtype=bool)
+            sub = q[np.ix_(k, k)]
+            lam, vec = np.linalg.eigh(sub)
+            floor = max(1e3 * sub.shape[0] * 2.0**-52 * max(1.0, float(np.abs(lam).max())), block.margin)
+            if lam[0] < floor:
+                q[np.ix_(k, k)] = (vec * np.maximum(lam, floor)) @ vec.T
+        z[block.offset : block.offset + block.nentries] = q[i, j]
+    # 4. Snap negligible free coefficients to exactly 0 (structurally absent terms).
     free = kinds == KIND_FREE
     if np.any(free):
         scale = max(1.0, float(np.abs(z[free]).max()))
@@ -228,6 +230,7 @@ def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray) -> np.ndarray:
         z[tiny] = 0.0
         weights[tiny] = 0.0
     prog._kept_basis = keep
+    # 5. Final projection moving only absorbing-Gram and free entries.
     return _project(a, b, z, weights)
 
 
