@@ -90,9 +90,11 @@ def _tex(name: str) -> str:
 
 
 def plot_comparison(results: Sequence[SimulationResult], labels: Sequence[str], path: str | Path,
-                    title: str = "", signals: Sequence[Signal] | None = None, columns: int | None = None) -> Path:
+                    title: str = "", signals: Sequence[Signal] | None = None, columns: int | None = None,
+                    styles: Sequence[int] | None = None) -> Path:
     """Draw ``results`` (runs of one problem) on shared panels and write a PNG to ``path``.
 
+    ``styles`` picks entries of STYLES per run (default 0, 1, 2, ...).
     Runs that stopped early (blow-up) end where they stopped, marked with an x.
     """
     if not results:
@@ -113,7 +115,7 @@ def plot_comparison(results: Sequence[SimulationResult], labels: Sequence[str], 
         for ax, signal in zip(flat, signals):
             for index, (result, label) in enumerate(zip(results, labels)):
                 t, values = signal.values(result)
-                style = STYLES[index % len(STYLES)]
+                style = STYLES[(styles[index] if styles is not None else index) % len(STYLES)]
                 ax.plot(t, values, label=label, **style)
                 if result.blew_up and len(t):
                     ax.plot(t[-1], values[-1], marker="x", color=style["color"], markersize=8)
@@ -164,7 +166,8 @@ def _linear_siso(problem, run, out: Path, a_text: str) -> list[Path]:
         Signal("input", "u", "input $u$"),
     ]
     path = plot_comparison(results, ["Unfiltered (LQR)", "CBF-filtered"], out / "linear-sys-ex.png",
-                           f"Linear single-input system, {a_text} (paper Fig. linear-sys-ex)", signals)
+                           f"Linear single-input system, {a_text} (paper Fig. linear-sys-ex)", signals,
+                           styles=(0, 2))
     return [path]
 
 
@@ -193,11 +196,10 @@ def _linear_mimo(problem, run, out: Path) -> list[Path]:
         Signal("state", "x3", r"$x_3 = \eta$"),
         Signal("input", "u1", "input $u_1$"),
         Signal("input", "u2", "input $u_2$"),
-        Signal("mu", None, r"$\mu(x, u)$"),
     ]
     labels = ["Plain CBF filter", "CBF filter + equality (eq. linear-mimo-ex-internal)"]
     return [plot_comparison(results, labels, out / "linear-mimo.png",
-                            "Linear two-input system, a = 1 (paper Fig. linear-mimo)", signals)]
+                            "Linear two-input system, a = 1 (paper Fig. linear-mimo)", signals, styles=(0, 2))]
 
 
 def _cartpole_mimo(problem, run, out: Path) -> list[Path]:

@@ -1,0 +1,133 @@
+"""`certify simulate FILE`: one closed-loop run, summary or JSON, optional figure."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+from certify.commands import print_json
+from certify.errors import ProblemError
+from certify.filters import CONTROLLERS
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    parser = subparsers.add_parser(
+        "simulate", help="simulate the closed loop under a controller and report boundedness",
+        description="Simulate xdot = f(x) + g(x) u under a controller (RK4, u held over each dt) and report "
+                    "min h, max |eta|, boundedness, convergence and events (singular control, blow-up, "
+                    "safety violation, QP infeasibility).")
+    parser.add_argument("file", help="problem file (.toml)")
+    parser.add_argument("--controller", default="filter", choices=CONTROLLERS,
+                        help="reference: pi_ref; filter: the designed filter ([filter] equalities/CLF if any); "
+                             "plain: min-norm CBF filter ignoring [filter]; baseline: mu = 0; minphase: "
+                             "mu = kappa(eta); clf-cbf-qp: CLF-CBF-QP with [filter] clf (default: filter)")
+    parser.add_argument("--gamma", type=float, default=None,
+                        help="CBF rate gamma_min; the [cbf] profile is scaled so min gamma_i = G")
+    parser.add_argument("--x0", type=float, nargs="+", default=None, metavar="X",
+                        help="initial state, one number per state (default: [simulation] x0)")
+    parser.add_argument("--t-final", type=float, default=None, help="horizon in seconds (default: [simulation])")
+    parser.add_argument("--dt", type=float, default=None, help="control period in seconds (default: [simulation])")
+    parser.add_argument("--method", choices=("casadi", "scipy"), default="casadi",
+                        help="casadi: compiled RK4 (default); scipy: solve_ivp reference path")
+    parser.add_argument("--plot", action="store_true", help="write a PNG of the run under <out>/<problem>/")
+    parser.add_argument("--out", default="results", help="output folder for --plot (default: results)")
+    parser.add_argument("--json", action="store_true", help="print the JSON object of problem-format.md")
+    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                        help="override a [parameters] value (repeatable)")
+    return parser
+
+
+def _parameters(items: list[str]) -> dict[str, float]:
+    values = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            values[name.strip()] = float(value)
+        except ValueError:
+            raise ProblemError(f"--param needs NAME=NUMBER, got {item!r}") from None
+    return values
+
+
+def run(args: argparse.Namespace) -> int:
+    from certify.problem import load_problem
+    from certify.simulate import simulate
+
+    for flag, value in (("--gamma", args.gamma), ("--t-final", args.t_final), ("--dt", args.dt)):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise ProblemError(f"{flag} must be a positive number, got {value}")
+    problem = load_problem(args.file, _parameters(args.param) or None)
+    if args.x0 is not None and len(args.x0) != problem.n:
+        raise ProblemError(f"--x0 has {len(args.x0)} numbers but the problem has {problem.n} states "
+                           f"({', '.join(map(str, problem.states))})", where=problem.source)
+    progress = None
+    if not args.json and sys.stderr.isatty():
+        progress = _progress_bar()
+    result = simulate(problem, args.controller, gamma=args.gamma, x0=args.x0, t_final=args.t_final, dt=args.dt,
+                      method=args.method, progress=progress)
+    if progress is not None:
+        progress(None, None)
+    figure = None
+    if args.plot:
+        from certify.plots import plot_comparison
+
+        figure = plot_comparison([result], [f"{result.controller}, gamma = {min(result.gamma):g}"],
+                                 Path(args.out) / problem.name / f"simulate-{result.controller}.png",
+                                 f"{problem.name}: {result.description}")
+    if args.json:
+        data = result.to_json()
+        if figure is not None:
+            data["figure"] = str(figure)
+        print_json(data)
+    else:
+        _print_summary(result, figure)
+    return 0
+
+
+def _progress_bar():
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    bar = Progress(TextColumn("simulating"), BarColumn(), TextColumn("t = {task.completed:.2f} s"),
+                   TimeRemainingColumn(), transient=True)
+    task = None
+
+    def update(done, total):
+        nonlocal task
+        if done is None:
+            bar.stop()
+            return
+        if task is None:
+            bar.start()
+            task = bar.add_task("sim", total=total)
+        bar.update(task, completed=done)
+
+    return update
+
+
+def _print_summary(result, figure) -> None:
+    def fmt(values):
+        return "[" + ", ".join(f"{v:.4g}" for v in values) + "]"
+
+    lines = [
+        f"{result.problem}: {result.description}",
+        f"  gamma = {fmt(result.gamma)}, dt = {result.dt:g} s, t = 0 .. {result.t_final:g} s"
+        + (f" (stopped early; {result.t_requested:g} s requested)" if result.t_final < result.t_requested - 1e-9
+           else ""),
+        f"  x0          = {fmt(result.x0)}",
+        f"  final state = {fmt(result.final_state)}  ({', '.join(result.states)})",
+        f"  min h       = {result.min_h:.4g}" + ("  (safe)" if result.safe else "  (SAFETY VIOLATED)"),
+        f"  max |eta|   = {fmt(result.max_abs_eta)}  (eta = {', '.join(result.eta_expressions)})",
+        f"  bounded     = {'yes' if result.bounded else 'NO'} ({result.bounded_reason})",
+        f"  converged   = {'yes' if result.converged else 'no'}",
+    ]
+    if result.distance_to_equilibrium is not None:
+        lines.append(f"  distance to the predicted equilibrium {result.equilibrium_kind}: "
+                     f"{result.distance_to_equilibrium:.3g}")
+    lines.append("  events: " + ("none" if not result.events else ""))
+    lines += [f"    - {event}" for event in result.events]
+    if figure is not None:
+        lines.append(f"  figure: {figure}")
+    print("\n".join(lines))
