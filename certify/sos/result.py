@@ -235,44 +235,43 @@ def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray, drop_tol: float =
 
 
 def _project(a: sp.csc_matrix, b: np.ndarray, z: np.ndarray, weights: np.ndarray, passes: int = 3) -> np.ndarray:
-    """Weighted least-norm correction dz (dz_j = w_j y_j) with a (z + dz) + b = 0, by LSQR."""
+    """Weighted least-norm correction dz (dz_j = w_j y_j) with a (z + dz) + b = 0.
+
+    Normal equations G = A_J A_J' (sparse, R x R; diagonal for a pure Gram identity) on the rows
+    that have movable entries, a 1e-14 relative ridge for redundant rows, sparse LU, and a few
+    refinement passes. Keeps the best iterate (max residual), so it never makes z worse.
+    """
     cols = np.flatnonzero(weights)
-    if cols.size == 0:
-        return z
-    aj = a[:, cols] @ sp.diags(weights[cols])
-    if aj.shape[0] * aj.shape[1] <= 2_000_000:  # small: dense least-norm solve is faster than LSQR
-        dense = aj.toarray()
-        best = z
-        best_res = float(np.abs(a @ z + b).max(initial=0.0))
-        cur = z.copy()
-        gram = dense @ dense.T  # (R, R); least-norm y = A' G^+ (-r), pseudo-inverse by eigh
-        w, u = np.linalg.eigh(gram)
-        keep = w > 1e-12 * max(float(w.max(initial=0.0)), 1e-300)
-        u, w = u[:, keep], w[keep]
-        for _ in range(3):
-            y = dense.T @ (u @ ((u.T @ -(a @ cur + b)) / w))
-            cur = cur.copy()
-            cur[cols] += weights[cols] * y
-            res = float(np.abs(a @ cur + b).max(initial=0.0))
-            if res < best_res:
-                best, best_res = cur.copy(), res
-        return best
     best = z
     best_res = float(np.abs(a @ z + b).max(initial=0.0))
+    if cols.size == 0 or best_res == 0.0:
+        return z
+    aj = sp.csr_matrix(a[:, cols] @ sp.diags(weights[cols]))
+    gram = sp.csc_matrix(aj @ aj.T)
+    diag = gram.diagonal()
+    rows = np.flatnonzero(diag > 0)
+    if rows.size == 0:
+        return z
+    g = gram[rows][:, rows]
+    ridge = 1e-14 * float(diag.max())
+    try:
+        lu = spla.splu(sp.csc_matrix(g + ridge * sp.identity(rows.size)))
+        solve = lu.solve
+    except RuntimeError:
+        def solve(rhs):
+            return spla.lsqr(g, rhs, atol=1e-16, btol=1e-16, iter_lim=10 * rows.size)[0]
+    ajr = aj[rows]
     cur = z.copy()
     for _ in range(passes):
         r = a @ cur + b
-        res = float(np.abs(r).max(initial=0.0))
+        y = ajr.T @ solve(-r[rows])
+        cur = cur.copy()
+        cur[cols] += weights[cols] * y
+        res = float(np.abs(a @ cur + b).max(initial=0.0))
         if res < best_res:
             best, best_res = cur.copy(), res
         if res == 0.0:
             break
-        y = spla.lsqr(aj, -r, atol=1e-16, btol=1e-16, conlim=1e14, iter_lim=5 * max(aj.shape))[0]
-        cur = cur.copy()
-        cur[cols] += weights[cols] * y
-    res = float(np.abs(a @ cur + b).max(initial=0.0))
-    if res < best_res:
-        best = cur
     return best
 
 
