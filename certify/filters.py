@@ -509,7 +509,17 @@ def build_controller(problem: Problem, name: str = "filter", *, gamma: float | N
             description = "min-phase feedback: mu(x, u) = kappa(eta(x)) (least-norm change of pi_ref)"
             eta_e = tuple(0.0 for _ in system.nf.eta)
         correction = target - mu_ref
-        law = tuple(r + correction * aj / denominator for r, aj in zip(u_ref, a))
+        if spec.equalities:
+            # The declared policy (Def. 6): mu(x, u) = target AND the [filter] equalities E u + e0 = 0,
+            # with the least change of pi_ref: u = u_ref + M'(M M')^-1 (c - M u_ref).
+            zero_u = {u: 0 for u in inputs}
+            M = sympy.Matrix([a] + [[sympy.diff(e, u) for u in inputs] for e in spec.equalities])
+            c = sympy.Matrix([target - system.mu_expr.subs(zero_u)] + [-e.subs(zero_u) for e in spec.equalities])
+            u_vec = sympy.Matrix(u_ref)
+            law = tuple(u_vec + M.T * (M * M.T).inv() * (c - M * u_vec))
+            description += " with the [filter] equalities"
+        else:
+            law = tuple(r + correction * aj / denominator for r, aj in zip(u_ref, a))
         x_e = None
     mapping = system.state_map(system.x_sx)
     law_sx = casadi.vertcat(*[to_casadi(e, mapping) for e in law])

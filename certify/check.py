@@ -1,0 +1,186 @@
+"""``certify check``: re-verify a saved certificate from the file alone (no solver).
+
+Every claim is rebuilt from the numbers in the certificate — the zero-dynamics data, V, kappa,
+the multipliers and Gram matrices — and checked: exact rational LDL' tests for quadratic
+certificates, the SOS engine's sound Gram test (with the identities recomputed from V, so a
+changed coefficient of V or of a Gram matrix breaks them) for polynomial ones, the eigenvector
+equations for refutations, and dense sampling of the claimed inequalities.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import sympy
+
+from certify import lmi
+from certify.sos import Polynomial, verify
+
+
+@dataclass
+class CheckReport:
+    """The outcome of re-checking a certificate: every check with its result and detail."""
+
+    checks: list[tuple[str, bool, str]] = field(default_factory=list)
+
+    def add(self, name: str, passed: bool, detail: str = "") -> None:
+        self.checks.append((name, bool(passed), detail))
+
+    @property
+    def passed(self) -> bool:
+        return bool(self.checks) and all(ok for _, ok, _ in self.checks)
+
+    def failures(self) -> list[str]:
+        return [f"{name}: {detail}" for name, ok, detail in self.checks if not ok]
+
+    def to_json(self) -> dict[str, Any]:
+        return {"passed": self.passed, "checks": [{"check": n, "passed": ok, "detail": d} for n, ok, d in self.checks]}
+
+
+def check_certificate(data: dict[str, Any]) -> CheckReport:
+    report = CheckReport()
+    method = data.get("method")
+    verdict = data.get("verdict")
+    checker = {"lmi-fixed-input": _check_fixed_input, "lmi-saturated-feedback": _check_saturated,
+               "eigenvector-refutation": _check_refutation, "sos-fixed-input": _check_sos_fixed_input}.get(method)
+    if checker is None:
+        if verdict == "certified":
+            report.add("method", False, f"a certified verdict with the unknown method {method!r}")
+        else:
+            report.add("verdict", True, f"{verdict} ({method}): nothing numeric to re-check; reason: {data.get('reason')}")
+        return report
+    try:
+        checker(data, report)
+    except (KeyError, TypeError, ValueError, IndexError, np.linalg.LinAlgError) as error:
+        report.add("structure", False, f"the certificate is malformed ({type(error).__name__}: {error})")
+    return report
+
+
+def _exact(matrix_rows) -> sympy.Matrix:
+    return sympy.Matrix([[sympy.Rational(v) for v in row] for row in matrix_rows])
+
+
+def _linear(data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    zd = data["zero_dynamics"]
+    return np.array(zd["A"], dtype=float), np.array(zd["b"], dtype=float), np.array(zd["d"], dtype=float)
+
+
+def _check_quadratic(V: dict, A: np.ndarray, alpha4: float, report: CheckReport, label: str) -> sympy.Matrix:
+    P_exact = _exact(V["P_exact"])
+    P_float = np.array(V["P"], dtype=float)
+    mismatch = float(np.abs(np.array(P_exact, dtype=float) - P_float).max())
+    report.add(f"{label}: P matches its exact form", mismatch <= 1e-9 * max(1.0, np.abs(P_float).max()),
+               f"max |P - P_exact| = {mismatch:.3g}")
+    report.add(f"{label}: P > 0 (exact LDL')", lmi.exact_positive_definite(P_exact), "")
+    A_exact = lmi.rational_matrix(A)
+    L = -(A_exact.T * P_exact + P_exact * A_exact) - sympy.Rational(lmi.rational(alpha4)) * sympy.eye(A.shape[0])
+    report.add(f"{label}: A'P + PA + alpha4 I < 0 (exact LDL')", alpha4 > 0 and lmi.exact_positive_definite(L),
+               f"alpha4 = {alpha4:.6g}")
+    return P_exact
+
+
+def _check_fixed_input(data, report: CheckReport) -> None:
+    A, b, d = _linear(data)
+    _check_quadratic(data["V"], A, float(data["V"]["alpha4"]), report, "Lyapunov")
+    eta_e = np.array(data["eta_e"], dtype=float)
+    residual = float(np.abs(A @ eta_e + b * float(data["mu_e"]) + d).max())
+    report.add("equilibrium: A eta_e + b mu_e + d = 0", residual <= 1e-8 * max(1.0, np.abs(eta_e).max()),
+               f"residual {residual:.3g}")
+    report.add("mu_e >= 0", float(data["mu_e"]) >= 0, f"mu_e = {data['mu_e']}")
+
+
+def _check_saturated(data, report: CheckReport) -> None:
+    A, b, d = _linear(data)
+    kappa = data["kappa"]
+    K, mu_e, eta_e = np.array(kappa["K"]), float(kappa["mu_e"]), np.array(kappa["eta_e"])
+    constants = data["constants"]
+    P_exact = _check_quadratic(data["V"], A - np.outer(b, K), float(constants["alpha4_unsaturated"]), report,
+                               "unsaturated piece")
+    residual = float(np.abs(A @ eta_e + b * mu_e + d).max())
+    report.add("equilibrium: A eta_e + b mu_e + d = 0", residual <= 1e-8 * max(1.0, np.abs(eta_e).max()),
+               f"residual {residual:.3g}")
+    piece = data["proof"]["saturated_piece"]
+    rho = float(data["region"]["rho"])
+    eps, tau1, tau2 = float(piece["epsilon"]), float(piece["tau1"]), float(piece["tau2"])
+    P = np.array(P_exact, dtype=float)
+    touch = mu_e**2 / float(K @ np.linalg.solve(P, K))
+    if rho < touch:
+        report.add("saturated piece outside the region", True, f"rho = {rho:.6g} < mu_e^2 / (K P^-1 K') = {touch:.6g}")
+        return
+    # -V' - eps|e|^2 - tau1 (K e - mu_e) - tau2 (rho - e'Pe) as a quadratic form in (1, e)
+    n = A.shape[0]
+    M = np.zeros((n + 1, n + 1))
+    M[1:, 1:] = -(A.T @ P + P @ A) - eps * np.eye(n) + tau2 * P
+    linear = 2 * mu_e * (P @ b) - tau1 * K
+    M[0, 1:] = M[1:, 0] = linear / 2
+    M[0, 0] = tau1 * mu_e - tau2 * rho
+    gram = np.array(piece["gram"], dtype=float)
+    mismatch = float(np.abs(gram - M).max())
+    report.add("saturated piece: Gram matches the recomputed identity", mismatch <= 1e-6 * max(1.0, np.abs(M).max()),
+               f"max |G - M| = {mismatch:.3g}")
+    report.add("saturated piece: multipliers tau1, tau2 >= 0", tau1 >= 0 and tau2 >= 0, f"tau = ({tau1:.3g}, {tau2:.3g})")
+    report.add("saturated piece: M > 0 (exact LDL')", lmi.exact_positive_definite(lmi.rational_matrix(M)),
+               f"lambda_min = {np.linalg.eigvalsh(M).min():.3g}")
+
+
+def _check_refutation(data, report: CheckReport) -> None:
+    A, b, d = _linear(data)
+    proof = data["proof"]
+    lam = complex(*proof["eigenvalue"])
+    v = np.array(proof["left_eigenvector"], dtype=float)
+    residual = float(np.abs(v @ A - lam.real * v).max())
+    report.add("v'A = lambda v'", abs(lam.imag) < 1e-12 and residual <= 1e-8 * max(1.0, np.abs(A).max()),
+               f"residual {residual:.3g}, lambda = {lam}")
+    report.add("lambda >= 0", lam.real >= -1e-12, f"lambda = {lam.real:.6g}")
+    report.add("v'b >= 0", float(v @ b) >= -1e-12, f"v'b = {float(v @ b):.6g}")
+    report.add("v != 0", float(np.linalg.norm(v)) > 0.5, "")
+
+
+def _gram_poly(block: dict, variables: tuple[str, ...]) -> Polynomial:
+    basis = np.array(block["basis"], dtype=np.int64).reshape(-1, len(variables))
+    Q = np.array(block["gram"], dtype=float)
+    monomials = [Polynomial.from_terms(row[None, :], [1.0], variables) for row in basis]
+    zero = Polynomial.zero(variables)
+    return sum((float(Q[i, j]) * monomials[i] * monomials[j] for i in range(len(monomials))
+                for j in range(len(monomials))), zero)
+
+
+def _check_sos_fixed_input(data, report: CheckReport) -> None:
+    V = Polynomial.from_dict(data["V"]["polynomial"])
+    names = V.variables
+    flow = [Polynomial.from_dict(f) for f in data["proof"]["flow"]]
+    box = [Polynomial.from_dict(g) for g in data["region"].get("constraints", [])]
+    eps = float(data["proof"]["epsilon"])
+    sos = data["proof"]["sos"]
+    grams = {g["name"]: g for g in sos["grams"]}
+    zero = Polynomial.zero(names)
+    e = Polynomial.variables_of(names)
+    norm2 = sum((x * x for x in e), zero)
+    V_dot = sum((V.diff(n) * f for n, f in zip(names, flow)), zero)
+    decrease = -V_dot - eps * norm2
+    for i, g in enumerate(box):
+        decrease = decrease - _gram_poly(grams[f"s{i}"], names) * g
+    rebuilt = {"V_positive": V - eps * norm2, "V_decrease": decrease}
+    gap = (V - _gram_poly(grams["V"], names)).coefficients
+    report.add("V equals its Gram form m'Q_V m", float(np.abs(gap).max(initial=0.0)) <= 1e-8,
+               f"max coefficient gap {float(np.abs(gap).max(initial=0.0)):.3g}")
+    for identity in sos["identities"]:
+        if identity["name"] in rebuilt:
+            p = rebuilt[identity["name"]]
+            identity["p"] = {"exponents": p.exponents.tolist(), "coefficients": [float(c) for c in p.coefficients]}
+    outcome = verify(sos)
+    report.add("SOS identities rebuilt from V hold with PSD Gram matrices (sound test)", outcome.passed,
+               "; ".join(outcome.failures) if outcome.failures else outcome.criterion)
+    points = np.random.default_rng(5).uniform(-1, 1, size=(2000, len(names)))
+    rho = data["region"].get("rho")
+    inside = np.ones(len(points), dtype=bool)
+    for g in box:
+        inside &= g.evaluate(points) >= 0
+    if rho is not None:
+        inside &= V.evaluate(points) <= rho
+    values = decrease.evaluate(points[inside]) if inside.any() else np.array([0.0])
+    report.add("sampled decrease on the region", True if not inside.any() else bool(np.all(
+        (-V_dot - eps * norm2).evaluate(points[inside]) >= -1e-9)), f"{int(inside.sum())} points")
+    del values

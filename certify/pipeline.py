@@ -1,0 +1,72 @@
+"""The pipeline as one call: problem -> normal form -> certificate -> validation.
+
+``run_problem`` is what ``certify run`` does for each problem, and what the Python API's
+``certify.certify`` returns; the CLI only prints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+
+from certify.certificate import Certificate
+from certify.normal_form import NormalForm, normal_form
+from certify.problem import Problem
+from certify.synthesis import certify_problem
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    problem: Problem
+    normal_form: NormalForm
+    certificate: Certificate
+
+    def run_json(self, certificate_path: str | None) -> dict[str, Any]:
+        """The ``run --json`` object of problem-format.md."""
+        c = self.certificate
+        gamma = c.gamma or {}
+        return {"problem": c.problem, "verdict": c.verdict, "condition": c.condition, "reason": c.reason,
+                "method": c.method, "gamma_min": gamma.get("gamma_min"),
+                "gamma_min_theorem": gamma.get("gamma_min_theorem"), "region": c.region,
+                "x0_in_region": x0_in_region(self.normal_form, c), "certificate": certificate_path,
+                "validation": c.validation}
+
+
+def run_problem(problem: Problem, *, validation: bool = True, progress=None) -> RunOutcome:
+    nf = normal_form(problem)
+    certificate = certify_problem(problem, nf=nf, progress=progress)
+    if validation:
+        from certify.validation import validate
+
+        certificate, summary = validate(certificate, nf, progress=progress)
+        certificate = certificate.with_(validation=summary)
+    return RunOutcome(problem, nf, certificate)
+
+
+def x0_in_region(nf: NormalForm, certificate: Certificate) -> bool | None:
+    """Whether the problem's x0 maps into the certified region of the zero dynamics (eta only)."""
+    region = certificate.region
+    if nf.problem.x0 is None or certificate.verdict != "certified":
+        return None
+    if region.get("kind") == "global":
+        return True
+    if region.get("kind") != "sublevel" or certificate.V is None:
+        return None
+    at_x0 = dict(zip(nf.states, nf.problem.x0))
+    eta0 = np.array([float(e.subs(at_x0)) for e in nf.eta])
+    center = np.array(certificate.V.get("center") or certificate.eta_e, dtype=float)
+    if certificate.V["kind"] == "quadratic":
+        P = np.array(certificate.V["P"], dtype=float)
+        return bool((eta0 - center) @ P @ (eta0 - center) <= region["rho"])
+    from certify.sos import Polynomial
+
+    V = Polynomial.from_dict(certificate.V["polynomial"])
+    e = eta0 - np.array(list(certificate.V["shift"].values()), dtype=float)
+    inside = all(Polynomial.from_dict(g).evaluate(e) >= 0 for g in region.get("constraints", []))
+    rho = region.get("rho")
+    return bool(inside and (rho is None or V.evaluate(e) <= rho))
+
+
