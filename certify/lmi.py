@@ -92,6 +92,7 @@ class SaturatedFeedback:
     tau: tuple[float, float]
     gram: np.ndarray
     homogeneous: bool
+    r_weight: float = 1.0
 
 
 # ----------------------------------------------------------------------------------------
@@ -340,7 +341,7 @@ def saturated_feedback(A: np.ndarray, b: np.ndarray, d: np.ndarray, names: tuple
     first = feasible(touch * 0.999)
     if first is None:
         return SaturatedFeedback(K, mu_e, eta_e, lyapunov, touch * 0.999, epsilon, (0.0, 0.0),
-                                 np.zeros((n + 1, n + 1)), not np.any(d))
+                                 np.zeros((n + 1, n + 1)), not np.any(d), r_weight)
     best, low = (touch * 0.999, first), touch * 0.999
     high = touch * 2.0
     while (result := feasible(high)) is not None and high < touch * 1e6:
@@ -357,4 +358,23 @@ def saturated_feedback(A: np.ndarray, b: np.ndarray, d: np.ndarray, names: tuple
     rho_value, result = best
     gram = result.gram(handle)[0]
     return SaturatedFeedback(K, mu_e, eta_e, lyapunov, float(rho_value), epsilon,
-                             (result.value(tau1), result.value(tau2)), gram, not np.any(d))
+                             (result.value(tau1), result.value(tau2)), gram, not np.any(d), r_weight)
+
+
+def covering_scale(sat: SaturatedFeedback, eta0: np.ndarray, margin: float = 1.2) -> float:
+    """For homogeneous zero dynamics (d = 0): the smallest s >= 1 with eta0 in the region for mu_e = s mu_e.
+
+    eta_e and the region scale with s (eta_e(s) = s eta_e, rho(s) = s^2 rho), so eta0 is inside iff
+    s^2 (c'Pc - rho) - 2 s c'P eta0 + eta0'P eta0 <= 0 with c = eta_e; returns inf if no s works.
+    """
+    P, c = sat.lyapunov.P, sat.eta_e
+    a = float(c @ P @ c - sat.rho)
+    b = -2.0 * float(c @ P @ eta0)
+    q = float(eta0 @ P @ eta0)
+    if q <= sat.rho:
+        return 1.0
+    if a >= 0:
+        return float("inf")
+    roots = np.roots([a, b, q])
+    s = max((r.real for r in roots if abs(r.imag) < 1e-12 and r.real > 0), default=float("inf"))
+    return max(1.0, margin * s)

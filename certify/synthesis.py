@@ -136,7 +136,7 @@ def _linear_verdict(nf: NormalForm, lz: LinearZeroDynamics, say: Progress, condi
                            method="lmi-fixed-input", reason=reason, mu_e=mu_e, eta_e=eta_e.tolist(),
                            x_e=None if x_e is None else x_e.tolist(),
                            kappa={"kind": "constant", "expression": f"{mu_e:.12g}", "mu_e": mu_e,
-                                  "holds_for_every_mu_e": True},
+                                  "holds_for_every_mu_e": True, "gamma_scaling": _gamma_scaling(nf)},
                            V=V.to_json(), constants=constants,
                            region={"kind": "global", "description": "all of R^N (V is a global Lyapunov function "
                                                                    "of the zero dynamics for every mu_e >= 0)"},
@@ -155,6 +155,14 @@ def _linear_verdict(nf: NormalForm, lz: LinearZeroDynamics, say: Progress, condi
     say(f"{problem.name}: A_eta not Hurwitz ({_eigs(spectrum)}) but positively stabilisable: saturated feedback")
     mu_e = 1.0
     sat = lmi.best_saturated_feedback(A, b, d, names, mu_e, progress=say)
+    if sat is not None and sat.homogeneous and problem.x0 is not None:
+        eta0 = np.array([float(e.subs(dict(zip(nf.states, problem.x0)))) for e in nf.eta])
+        scale = lmi.covering_scale(sat, eta0)
+        if 1.0 < scale < np.inf:
+            say(f"{problem.name}: mu_e scaled to {scale:.4g} so that the region contains x0's eta")
+            scaled = lmi.saturated_feedback(A, b, d, names, scale, r_weight=sat.r_weight, progress=say)
+            if scaled is not None:
+                sat, mu_e = scaled, scale
     if sat is None:
         return Certificate(verdict="inconclusive", condition="positive-feedback", method="lmi-saturated-feedback",
                            reason="A_eta is not Hurwitz and has no real eigenvalue >= 0, so a nonnegative feedback "
@@ -164,7 +172,11 @@ def _linear_verdict(nf: NormalForm, lz: LinearZeroDynamics, say: Progress, condi
     x_e = _state_at(nf, sat.eta_e, mu_e)
     scaling = (f"; the zero dynamics are homogeneous (d = 0), so with mu_e scaled by s the region scales by s: every "
                f"bounded set of initial states is covered by a large enough mu_e (semi-global)" if sat.homogeneous else "")
-    kappa_text = f"max(0, {mu_e:g} - ({' + '.join(f'{k:.6g}*({n} - {e:.6g})' for k, n, e in zip(sat.K, names, sat.eta_e))}))"
+    deviation = sum(sympy.Float(k, 6) * (s - sympy.Float(e, 6)) for k, s, e in zip(sat.K, nf.eta_symbols, sat.eta_e))
+    kappa_text = f"max(0, {mu_e:.6g} - ({sympy.sstr(sympy.expand(deviation))}))"
+    gamma_scale = _gamma_scaling(nf)
+    if gamma_scale:
+        kappa_text = f"(gamma/{gamma_scale['gamma_min']:g})**{gamma_scale['power']}*{kappa_text}"
     reason = (f"A_eta has eigenvalues {_eigs(spectrum)}: not Hurwitz, so no constant mu works, but no real eigenvalue is "
               f">= 0, so mu >= 0 can stabilise it (the paper's Prop. 1 is too strict here). The saturated feedback "
               f"kappa = max(0, mu_e - K (eta - eta_e)) with mu_e = {mu_e:g}, K = {_vec(sat.K)} makes the zero dynamics "
@@ -177,7 +189,7 @@ def _linear_verdict(nf: NormalForm, lz: LinearZeroDynamics, say: Progress, condi
                        method="lmi-saturated-feedback", reason=reason, mu_e=mu_e, eta_e=sat.eta_e.tolist(),
                        x_e=None if x_e is None else x_e.tolist(),
                        kappa={"kind": "saturated-linear", "expression": kappa_text, "mu_e": mu_e, "K": sat.K.tolist(),
-                              "eta_e": sat.eta_e.tolist()},
+                              "eta_e": sat.eta_e.tolist(), "gamma_scaling": _gamma_scaling(nf)},
                        V=sat.lyapunov.to_json() | {"center": sat.eta_e.tolist()}, constants=constants,
                        region={"kind": "sublevel", "rho": sat.rho, "center": sat.eta_e.tolist(),
                                "inner_radius": radius, "homogeneous": sat.homogeneous,
@@ -186,6 +198,15 @@ def _linear_verdict(nf: NormalForm, lz: LinearZeroDynamics, say: Progress, condi
                                                   "gram": sat.gram.tolist(), "basis": ["1", *names]},
                               "unsaturated_piece": "(A - bK)'P + P(A - bK) + alpha4 I < 0, exact rational check"},
                        verification=_saturated_verification(A, b, sat), **base)
+
+
+def _gamma_scaling(nf: NormalForm) -> dict | None:
+    """kappa_gamma = (gamma / gamma_min)^r kappa keeps h_d = Gamma_1 kappa fixed (validation.kappa_expression)."""
+    if not nf.internal_sees_only_h:
+        return None
+    return {"gamma_min": float(min(nf.cascade.gamma)), "power": nf.relative_degree,
+            "meaning": "kappa is certified at the problem's gamma; for gamma_i scaled by s = gamma/gamma_min use "
+                       "s^r kappa (the zero dynamics see mu only through Gamma_1 mu = h)"}
 
 
 def _constants(V: lmi.QuadraticLyapunov, l_phi: float) -> dict:

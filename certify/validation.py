@@ -24,17 +24,32 @@ OUTSIDE_RUNS = 6
 
 
 def kappa_expression(certificate: Certificate, nf: NormalForm) -> sympy.Expr | None:
-    """kappa(eta) as a sympy expression over eta1.. (built from numbers, never parsed)."""
+    """kappa(eta) as a sympy expression over eta1.. and gamma (built from numbers, never parsed).
+
+    When the internal dynamics see phi only through h, the zero dynamics see mu only through
+    Gamma_1 mu = h: the certified feedback is really a target h_d(eta) = Gamma_1 kappa(eta), and
+    for another gamma (all gamma_i scaled by s = gamma / gamma_min) it becomes
+    kappa_gamma = s^r kappa, since 1 / Gamma_1 = gamma_1 ... gamma_r. That is how the paper's
+    cart-pole kappa = gamma^2 (cos theta_d - cos theta_max) behaves, and what makes "gamma large
+    enough" meaningful. ``kappa["gamma_scaling"]`` records the factor used.
+    """
+    from certify.problem import GAMMA
+
     kappa = certificate.kappa
     if kappa is None:
         return None
     if kappa["kind"] == "constant":
-        return sympy.Float(kappa["mu_e"])
-    if kappa["kind"] == "saturated-linear":
+        base = sympy.Float(kappa["mu_e"])
+    elif kappa["kind"] == "saturated-linear":
         deviation = sum(sympy.Float(k) * (s - sympy.Float(e))
                         for k, s, e in zip(kappa["K"], nf.eta_symbols, kappa["eta_e"]))
-        return sympy.Max(0, sympy.Float(kappa["mu_e"]) - deviation)
-    return None
+        base = sympy.Max(0, sympy.Float(kappa["mu_e"]) - deviation)
+    else:
+        return None
+    scaling = kappa.get("gamma_scaling")
+    if scaling:
+        base = (GAMMA / sympy.Float(scaling["gamma_min"])) ** scaling["power"] * base
+    return base
 
 
 def _sampler(certificate: Certificate, nf: NormalForm, inside: bool):
