@@ -1,0 +1,494 @@
+"""Human-readable reports: ``<out>/<problem>/report.md`` and ``report.html``.
+
+A report states the problem (dynamics, h, gamma), the derived normal form and zero dynamics,
+the verdict in a control engineer's words, the certificate's numbers (kappa, V, alphas,
+region), gamma_min against Theorem 2's bound when the gamma stage ran, the closed-loop
+validation, and the figures found next to the certificate. Both files come from one list of
+blocks (``report_blocks``), so Markdown and HTML always say the same thing. The HTML is
+self-contained (inline CSS, MathML for formulas, figures as relative PNG paths): no network.
+"""
+
+from __future__ import annotations
+
+import html
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import sympy
+
+from certify.certificate import Certificate
+from certify.normal_form import NormalForm
+from certify.problem import Problem
+
+# ----------------------------------------------------------------------------------------
+# blocks: the common form of both renderings
+
+
+@dataclass(frozen=True)
+class Math:
+    """Display formula: LaTeX for Markdown and notebooks, presentation MathML for HTML."""
+
+    latex: str
+    mathml: str
+
+
+@dataclass(frozen=True)
+class Block:
+    kind: str  # "h1" | "h2" | "p" | "math" | "table" | "list" | "pre" | "figure" | "verdict"
+    text: str = ""
+    math: Math | None = None
+    rows: tuple[tuple[str, ...], ...] = ()
+    items: tuple[str, ...] = ()
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _eq(lhs: sympy.Basic | str, rhs: sympy.Basic, *, dot: bool = False) -> Math:
+    """``lhs = rhs`` (``lhs`` dotted for a time derivative)."""
+    if isinstance(lhs, str):
+        lhs = sympy.Symbol(lhs)
+    lt, lm = sympy.latex(lhs), sympy.mathml(lhs, printer="presentation")
+    if dot:
+        head, sep, sub = lt.partition("_")
+        lt = rf"\dot{{{head}}}{sep}{sub}"
+        lm = f"<mover>{lm}<mo>&#x02D9;</mo></mover>"
+    return Math(f"{lt} = {sympy.latex(rhs)}",
+                f"<mrow>{lm}<mo>=</mo>{sympy.mathml(rhs, printer='presentation')}</mrow>")
+
+
+def _expr(expr: sympy.Basic) -> Math:
+    return Math(sympy.latex(expr), sympy.mathml(expr, printer="presentation"))
+
+
+def _system(lines: Sequence[Math]) -> Math:
+    """Several equations stacked (aligned at '=' in LaTeX, one row each in MathML)."""
+    latex = r"\begin{aligned}" + r" \\ ".join(m.latex.replace(" = ", " &= ", 1) for m in lines) + r"\end{aligned}"
+    mathml = "<mtable>" + "".join(f"<mtr><mtd>{m.mathml}</mtd></mtr>" for m in lines) + "</mtable>"
+    return Math(latex, mathml)
+
+
+# ----------------------------------------------------------------------------------------
+# the verdict in words
+
+
+def _fmt(value: Any, digits: int = 4) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, (int, float)):
+        return f"{value:.{digits}g}"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_fmt(v, digits) for v in value) + "]"
+    return str(value)
+
+
+def _sentence(text: str) -> str:
+    """Capitalised, ending with a full stop."""
+    text = text.strip()
+    if not text:
+        return text
+    text = text[0].upper() + text[1:]
+    return text if text[-1] in ".!?" else text + "."
+
+
+def _drifting_states(nf: NormalForm, weights: Sequence[float] | None = None) -> list[str]:
+    """States that the internal coordinates (weighted by a left eigenvector) see and h does not."""
+    h_states = nf.problem.h.free_symbols
+    eta = list(nf.eta)
+    if weights is not None and len(weights) == len(eta):
+        combination = sum(sympy.nsimplify(w) * e for w, e in zip(weights, eta) if abs(w) > 1e-12)
+        seen = combination.free_symbols if isinstance(combination, sympy.Basic) else set()
+    else:
+        seen = set().union(*(e.free_symbols for e in eta)) if eta else set()
+    return [str(s) for s in nf.states if s in seen and s not in h_states]
+
+
+def _combination(nf: NormalForm, weights: Sequence[float]) -> str:
+    expr = sum(sympy.nsimplify(round(w, 9)) * e for w, e in zip(weights, nf.eta))
+    return sympy.sstr(sympy.expand(expr))
+
+
+def headline(certificate: Certificate | dict[str, Any], nf: NormalForm | None = None) -> str:
+    """One or two sentences a control engineer understands, built from verdict, condition, proof, validation."""
+    c = certificate.to_json() if isinstance(certificate, Certificate) else certificate
+    verdict, condition, method = c["verdict"], c.get("condition"), c.get("method", "")
+    region = c.get("region") or {}
+    where = "from every initial state" if region.get("kind") == "global" else (
+        "from every initial state in the certified region" if region.get("kind") == "sublevel" else "")
+    run = (c.get("validation") or {}).get("filter_from_x0")
+    if verdict == "certified":
+        if condition == "positive-feedback":
+            text = ("Minimum phase (positive-feedback stabilizable, paper Def. 4): no constant barrier margin works, "
+                    f"but the nonnegative feedback mu = kappa(eta) = {c['kappa']['expression']} keeps the internal "
+                    f"state bounded {where}; the CBF-filtered system stays bounded for gamma large enough "
+                    "(Theorem 2).")
+        elif condition == "closed-loop":
+            policy = (c.get("zero_dynamics") or {}).get("policy", "the declared filter")
+            text = (f"Minimum phase in closed loop (paper Def. 6) under the policy '{policy}': the filter keeps "
+                    f"h >= 0 and the internal state converges {where}.")
+        else:
+            mu_e = c.get("mu_e")
+            text = ("Minimum phase (fixed virtual input, paper Def. 3): the filter keeps h >= 0 and the internal "
+                    "state settles" + (f" (to eta_e = {_fmt(c.get('eta_e'))} with mu_e = {_fmt(mu_e)})"
+                                       if mu_e is not None else "")
+                    + f" {where}, so the whole state stays bounded (Theorem 1).")
+    elif verdict == "refuted":
+        proof = c.get("proof") or {}
+        vector = proof.get("left_eigenvector")
+        if method.startswith("eigenvector-refutation") and vector is not None:
+            eig = proof.get("eigenvalue")
+            eig_text = _fmt(eig[0] if isinstance(eig, list) and len(eig) == 2 and not eig[1] else eig)
+            drifting = _drifting_states(nf, vector) if nf is not None else []
+            grows = f"{_combination(nf, vector)}" if nf is not None else "v'eta"
+            who = ", ".join(drifting) or grows
+            text = (f"Not minimum phase: the filter can keep h >= 0, but {who} drifts. Refuted: every mu >= 0 lets "
+                    f"{who} grow ({grows} obeys d/dt >= {eig_text} * itself along the zero dynamics; the internal "
+                    f"matrix A_eta has the eigenvalue {eig_text} >= 0), whatever filter is used.")
+        elif "simulation" in method:
+            text = "Refuted by simulation: a run from inside the claimed region diverged. " + _sentence(c["reason"])
+        else:
+            drifting = _drifting_states(nf) if nf is not None else []
+            who = (", ".join(drifting) + " drift" + ("s" if len(drifting) == 1 else "")) if drifting else \
+                "the internal state drifts"
+            text = f"Not minimum phase: the filter can keep h >= 0, but {who}. Refuted: " + _sentence(c["reason"])
+    else:
+        text = ("Inconclusive: certify found neither a certificate nor a refutation with the methods it tried. "
+                + _sentence(c["reason"]))
+    if run is not None:
+        safe = "kept h >= 0" if run.get("safe", run.get("min_h", 0) >= -1e-6) else "VIOLATED h >= 0"
+        bounded = "the whole state stayed bounded" if run.get("bounded") else \
+            f"the state did NOT stay bounded ({run.get('bounded_reason', '')})"
+        text += f" In simulation from x0 the {run.get('controller', 'filter')} {safe} (min h = {_fmt(run.get('min_h'))}) " \
+                f"and {bounded}."
+    return text
+
+
+# ----------------------------------------------------------------------------------------
+# the blocks of one report
+
+
+def _problem_blocks(problem: Problem) -> list[Block]:
+    blocks = [Block("h2", "The problem")]
+    params = ", ".join(f"{k} = {sympy.sstr(v)}" for k, v in problem.parameters.items())
+    blocks.append(Block("p", f"States {', '.join(map(str, problem.states))}; inputs "
+                             f"{', '.join(map(str, problem.inputs))}" + (f"; parameters {params}" if params else "")
+                        + f". Source: `{problem.source}`."))
+    x = sympy.Matrix(problem.states)
+    blocks.append(Block("math", math=Math(
+        rf"\dot{{x}} = {sympy.latex(sympy.Matrix(problem.f))} + {sympy.latex(sympy.Matrix(problem.g))}\,"
+        rf"{sympy.latex(sympy.Matrix(problem.inputs))}, \quad x = {sympy.latex(x)}",
+        f"<mrow><mover><mi>x</mi><mo>&#x02D9;</mo></mover><mo>=</mo>"
+        f"{sympy.mathml(sympy.Matrix(problem.f), printer='presentation')}<mo>+</mo>"
+        f"{sympy.mathml(sympy.Matrix(problem.g), printer='presentation')}"
+        f"{sympy.mathml(sympy.Matrix(problem.inputs), printer='presentation')}</mrow>")))
+    blocks.append(Block("p", "Control barrier function (safe set C = {h >= 0}):"))
+    blocks.append(Block("math", math=_eq("h", problem.h)))
+    return blocks
+
+
+def _normal_form_blocks(nf: NormalForm) -> list[Block]:
+    from certify.zero_dynamics import zero_dynamics
+
+    zd = zero_dynamics(nf)
+    c = nf.cascade
+    blocks = [Block("h2", "Normal form and zero dynamics"),
+              Block("p", f"Relative degree r = {nf.relative_degree}; gamma = {_fmt([float(g) for g in c.gamma])}, "
+                         f"k = {_fmt([float(v) for v in c.k])}, Gamma = {_fmt([float(v) for v in c.Gamma])}. "
+                         "The barrier constraint is mu(x, u) >= 0 with")]
+    blocks.append(Block("math", math=_eq("mu", nf.mu)))
+    blocks.append(Block("p", "Cascade coordinates phi = T xi and internal coordinates eta "
+                             f"({nf.eta_style} choice):"))
+    lines = [_eq(s, e) for s, e in zip(nf.phi_symbols, nf.phi)] + [_eq(s, e) for s, e in zip(nf.eta_symbols, nf.eta)]
+    blocks.append(Block("math", math=_system(lines)))
+    blocks.append(Block("p", "Internal dynamics q(eta, phi):"))
+    blocks.append(Block("math", math=_system([_eq(s, q, dot=True) for s, q in zip(nf.eta_symbols, nf.internal)])))
+    blocks.append(Block("p", "CBF zero dynamics (phi = Gamma mu, mu >= 0 the virtual input):"))
+    zlines = [_eq(s, q, dot=True) for s, q in zip(nf.eta_symbols, zd.q)]
+    zlines += [Math(f"0 = {sympy.latex(e)}", f"<mrow><mn>0</mn><mo>=</mo>{sympy.mathml(e, printer='presentation')}"
+                                             "</mrow>") for e in zd.manifold]
+    blocks.append(Block("math", math=_system(zlines)))
+    notes = []
+    if nf.singular_set.equations:
+        notes.append("Singular set (L_g L_f^(r-1) h = 0): " + "; ".join(nf.singular_set.equations)
+                     + (" -- inside the safe set" if nf.singular_set.intersects_safe_set else ""))
+    notes += list(nf.warnings)
+    if notes:
+        blocks.append(Block("list", items=tuple(notes)))
+    return blocks
+
+
+def _numbers_blocks(c: Certificate) -> list[Block]:
+    rows: list[tuple[str, ...]] = [("verdict", f"{c.verdict} ({c.condition or 'no condition'})"), ("method", c.method)]
+    if c.kappa:
+        rows.append(("kappa(eta)", f"{c.kappa.get('expression')} ({c.kappa.get('kind')})"))
+    if c.mu_e is not None:
+        rows.append(("mu_e", _fmt(c.mu_e, 6)))
+    if c.eta_e is not None:
+        rows.append(("eta_e", _fmt(c.eta_e, 6)))
+    if c.x_e is not None:
+        rows.append(("x_e", _fmt(c.x_e, 6)))
+    if c.V:
+        if "P" in c.V:
+            rows.append(("V", "(eta - center)' P (eta - center), P = " + _fmt(c.V["P"], 5)
+                         + f", center = {_fmt(c.V.get('center'), 5)}"))
+        elif "expression" in c.V:
+            rows.append(("V", f"{c.V['expression']} (degree {c.V.get('degree', '?')} polynomial)"))
+    for key in ("alpha1", "alpha2", "alpha3", "alpha4", "l_phi"):
+        if key in c.constants:
+            rows.append((key, _fmt(c.constants[key], 5)))
+    test = c.constants.get("theorem2_test")
+    if isinstance(test, dict):
+        rows.append(("Theorem 2 test a4 > (a3 l_phi/2)^2",
+                     f"{'holds' if test.get('holds') else 'fails'}: {_fmt(test.get('a4'))} vs {_fmt(test.get('rhs'))}"
+                     + (f" ({test['note']})" if test.get("note") else "")))
+    rows.append(("region", f"{c.region.get('kind')}: {c.region.get('description', '')}"))
+    ver = c.verification or {}
+    checks = [f"{k} = {_fmt(v)}" for k, v in ver.items() if not isinstance(v, (dict, list))]
+    if checks:
+        rows.append(("re-verification", "; ".join(checks)))
+    blocks = [Block("h2", "The certificate"), Block("p", c.reason), Block("table", rows=(("quantity", "value"),) + tuple(rows))]
+    if c.notes:
+        blocks.append(Block("list", items=tuple(c.notes)))
+    if c.alternatives:
+        blocks.append(Block("p", "Other policies for the free inputs:"))
+        blocks.append(Block("list", items=tuple(f"{a['policy']}: {a['verdict']} -- {a['reason']}" for a in c.alternatives)))
+    return blocks
+
+
+def _gamma_blocks(c: Certificate) -> list[Block]:
+    blocks = [Block("h2", "CBF rate gamma_min")]
+    g = c.gamma
+    if not g:
+        why = (" A fixed-input certificate needs no gamma condition: it holds for every gamma."
+               if c.verdict == "certified" and c.condition == "fixed-input" else "")
+        blocks.append(Block("p", "Not computed: the gamma_min stage did not run for this certificate (Theorem 2 only "
+                                 "says 'gamma large enough'; certify's gamma stage finds the smallest gamma it can "
+                                 "certify)." + why))
+        return blocks
+    rows = [("quantity", "value"), ("smallest certified gamma_min", _fmt(g.get("gamma_min"))),
+            ("bound from Theorem 2's constants", _fmt(g.get("gamma_min_theorem")))]
+    if g.get("bracket") is not None:
+        rows.append(("bisection bracket", _fmt(g.get("bracket"))))
+    if g.get("steps"):
+        rows.append(("bisection steps", str(len(g["steps"]))))
+    blocks.append(Block("table", rows=tuple(rows)))
+    if g.get("gamma_min") and g.get("gamma_min_theorem"):
+        blocks.append(Block("p", f"The certified gamma_min is {g['gamma_min_theorem'] / g['gamma_min']:.3g} times "
+                                 "smaller than the proof's bound."))
+    return blocks
+
+
+def _validation_blocks(c: Certificate) -> list[Block]:
+    blocks = [Block("h2", "Closed-loop validation")]
+    v = c.validation
+    if not v:
+        blocks.append(Block("p", "Not run (validation off). `certify run FILE` simulates the declared filter from "
+                                 "[simulation] x0 and runs Monte Carlo inside the certified region."))
+        return blocks
+    run = v.get("filter_from_x0")
+    if run:
+        blocks.append(Block("table", rows=(
+            ("filter from x0", "value"), ("controller", f"{run.get('controller')} ({run.get('description', '')})"),
+            ("x0", _fmt(run.get("x0"))), ("horizon", f"{_fmt(run.get('t_final'))} s, dt = {_fmt(run.get('dt'))} s"),
+            ("min h", _fmt(run.get("min_h"))), ("max |eta|", _fmt(run.get("max_abs_eta"))),
+            ("final state", _fmt(run.get("final_state"))), ("bounded", f"{_fmt(run.get('bounded'))} "
+                                                                      f"({run.get('bounded_reason', '')})"),
+            ("converged", _fmt(run.get("converged"))), ("events", "; ".join(run.get("events") or []) or "none"))))
+    mc = v.get("monte_carlo")
+    if mc:
+        blocks.append(Block("p", "Monte Carlo of mu = kappa(eta): " + str(mc.get("message") or mc.get("skipped", ""))))
+    for key in ("alarm", "note"):
+        if v.get(key):
+            blocks.append(Block("p", f"{key.capitalize()}: {v[key]}"))
+    return blocks
+
+
+def report_blocks(problem: Problem, nf: NormalForm, certificate: Certificate,
+                  figures: Sequence[str] = ()) -> list[Block]:
+    """Everything a report says, in order (renderers only format it)."""
+    c = certificate
+    blocks = [Block("h1", f"{problem.title or problem.name} ({problem.name})"),
+              Block("verdict", headline(c, nf), extra={"verdict": c.verdict})]
+    blocks += _problem_blocks(problem)
+    blocks += _normal_form_blocks(nf)
+    blocks += _numbers_blocks(c)
+    blocks += _gamma_blocks(c)
+    blocks += _validation_blocks(c)
+    if figures:
+        blocks.append(Block("h2", "Figures"))
+        blocks += [Block("figure", name) for name in figures]
+    sha = (c.meta or {}).get("problem_sha256", "")
+    software = (c.meta or {}).get("software", {})
+    blocks.append(Block("h2", "Reproduce"))
+    blocks.append(Block("pre", f"certify run {problem.source}\ncertify check certificate.json"))
+    blocks.append(Block("p", f"Problem text sha256 {sha or '-'}; certificate format {c.to_json()['schema_version']}; "
+                             + ", ".join(f"{k} {v}" for k, v in software.items())))
+    return blocks
+
+
+# ----------------------------------------------------------------------------------------
+# renderers
+
+_VERDICT_LABEL = {"certified": "CERTIFIED", "refuted": "REFUTED", "inconclusive": "INCONCLUSIVE"}
+
+
+def _md_cell(text: str) -> str:
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
+def render_markdown(blocks: Sequence[Block]) -> str:
+    out: list[str] = []
+    for b in blocks:
+        if b.kind == "h1":
+            out.append(f"# {b.text}")
+        elif b.kind == "h2":
+            out.append(f"## {b.text}")
+        elif b.kind == "verdict":
+            out.append(f"> **{_VERDICT_LABEL[b.extra['verdict']]}.** {b.text}")
+        elif b.kind == "p":
+            out.append(b.text)
+        elif b.kind == "math":
+            out.append(f"$$\n{b.math.latex}\n$$")
+        elif b.kind == "table":
+            header, *rows = b.rows
+            out.append("\n".join(["| " + " | ".join(map(_md_cell, header)) + " |",
+                                  "|" + "---|" * len(header)]
+                                 + ["| " + " | ".join(map(_md_cell, r)) + " |" for r in rows]))
+        elif b.kind == "list":
+            out.append("\n".join(f"- {item}" for item in b.items))
+        elif b.kind == "pre":
+            out.append(f"```\n{b.text}\n```")
+        elif b.kind == "figure":
+            out.append(f"![{b.text}]({b.text})")
+    return "\n\n".join(out) + "\n"
+
+
+_CSS = """
+body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,sans-serif;max-width:60rem;margin:2rem auto;padding:0 1rem;
+color:#1d2433;line-height:1.5}
+h1{font-size:1.6rem;border-bottom:2px solid #d0d7e2;padding-bottom:.3rem}
+h2{font-size:1.2rem;margin-top:2rem;color:#1f4e9c}
+.verdict{padding:.8rem 1rem;border-left:6px solid;border-radius:4px;font-size:1.05rem}
+.certified{background:#e8f6ec;border-color:#1e8449}.refuted{background:#fbeaea;border-color:#c0392b}
+.inconclusive{background:#fff6e0;border-color:#d68910}
+.label{font-weight:700;letter-spacing:.05em}
+table{border-collapse:collapse;margin:.5rem 0;font-size:.92rem}
+td,th{border:1px solid #d0d7e2;padding:.25rem .6rem;text-align:left;vertical-align:top}
+th{background:#f0f3f8}
+math[display=block]{margin:.6rem 0;overflow-x:auto;font-size:1.05rem}
+pre{background:#f4f6f9;padding:.6rem;border-radius:4px;overflow-x:auto}
+figure{margin:1rem 0}figure img{max-width:100%;border:1px solid #e1e6ee}
+figcaption{font-size:.85rem;color:#5a6475}
+code{background:#f0f3f8;padding:0 .2rem;border-radius:3px}
+"""
+
+
+def _inline(text: str) -> str:
+    escaped = html.escape(text)
+    return re.sub(r"`([^`]+)`", r"<code>\1</code>", escaped)
+
+
+def render_html(blocks: Sequence[Block], title: str = "certify report") -> str:
+    body: list[str] = []
+    for b in blocks:
+        if b.kind == "h1":
+            body.append(f"<h1>{html.escape(b.text)}</h1>")
+        elif b.kind == "h2":
+            body.append(f"<h2>{html.escape(b.text)}</h2>")
+        elif b.kind == "verdict":
+            v = b.extra["verdict"]
+            body.append(f'<p class="verdict {v}"><span class="label">{_VERDICT_LABEL[v]}.</span> {_inline(b.text)}</p>')
+        elif b.kind == "p":
+            body.append(f"<p>{_inline(b.text)}</p>")
+        elif b.kind == "math":
+            body.append(f'<math display="block" alttext="{html.escape(b.math.latex)}">{b.math.mathml}</math>')
+        elif b.kind == "table":
+            header, *rows = b.rows
+            body.append("<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in header) + "</tr>"
+                        + "".join("<tr>" + "".join(f"<td>{_inline(cell)}</td>" for cell in r) + "</tr>" for r in rows)
+                        + "</table>")
+        elif b.kind == "list":
+            body.append("<ul>" + "".join(f"<li>{_inline(i)}</li>" for i in b.items) + "</ul>")
+        elif b.kind == "pre":
+            body.append(f"<pre>{html.escape(b.text)}</pre>")
+        elif b.kind == "figure":
+            name = html.escape(b.text, quote=True)
+            body.append(f'<figure><img src="{name}" alt="{name}"><figcaption>{name}</figcaption></figure>')
+    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>\n"
+            + "\n".join(body) + "\n</body></html>\n")
+
+
+# ----------------------------------------------------------------------------------------
+# files
+
+
+def write_atomic(path: str | Path, text: str) -> Path:
+    """Write ``text`` via a temporary file in the same folder and a rename: never half-written."""
+    import os
+    import tempfile
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as handle:
+            handle.write(text)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def figures_in(folder: str | Path) -> list[str]:
+    """PNG files next to the report, as relative names (sorted)."""
+    folder = Path(folder)
+    return sorted(p.name for p in folder.glob("*.png")) if folder.is_dir() else []
+
+
+@dataclass(frozen=True)
+class Report:
+    """A rendered report (Markdown and HTML); shows itself in Jupyter."""
+
+    problem: str
+    markdown: str
+    html: str
+
+    def _repr_markdown_(self) -> str:
+        return self.markdown
+
+    def _repr_html_(self) -> str:
+        return self.html
+
+    def write(self, folder: str | Path) -> tuple[Path, Path]:
+        """Write report.md and report.html into ``folder`` atomically; returns their paths."""
+        folder = Path(folder)
+        md, page = folder / "report.md", folder / "report.html"
+        write_atomic(md, self.markdown)
+        write_atomic(page, self.html)
+        return md, page
+
+
+def build_report(problem: Problem, nf: NormalForm, certificate: Certificate, figures: Sequence[str] = ()) -> Report:
+    blocks = report_blocks(problem, nf, certificate, figures)
+    return Report(problem.name, render_markdown(blocks),
+                  render_html(blocks, title=f"certify: {problem.name} -- {certificate.verdict}"))
+
+
+def write_report(outcome, out_dir: str | Path = "results") -> tuple[Path, Path]:
+    """Write ``<out_dir>/<problem>/report.md`` and ``report.html`` for a ``RunOutcome``.
+
+    Figures already in that folder (``*.png``) are referenced by relative path.
+    Returns the two paths.
+    """
+    folder = Path(out_dir) / outcome.problem.name
+    report = build_report(outcome.problem, outcome.normal_form, outcome.certificate, figures_in(folder))
+    return report.write(folder)
+
+
+__all__ = ["Report", "build_report", "headline", "render_html", "render_markdown", "report_blocks", "write_report"]
