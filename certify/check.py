@@ -148,21 +148,30 @@ def _gram_poly(block: dict, variables: tuple[str, ...]) -> Polynomial:
 
 
 def _check_sos_fixed_input(data, report: CheckReport) -> None:
+    """Rebuild both SOS identities from V, the flow and the region in the file, then run the sound test."""
     V = Polynomial.from_dict(data["V"]["polynomial"])
     names = V.variables
-    flow = [Polynomial.from_dict(f) for f in data["proof"]["flow"]]
-    box = [Polynomial.from_dict(g) for g in data["region"].get("constraints", [])]
-    eps = float(data["proof"]["epsilon"])
-    sos = data["proof"]["sos"]
+    proof = data["proof"]
+    flow = [Polynomial.from_dict(f) for f in proof["flow"]]
+    inequalities = [Polynomial.from_dict(g) for g in data["region"].get("constraints", [])]
+    equalities = [Polynomial.from_dict(e) for e in data["region"].get("equalities", [])]
+    multipliers = {k: Polynomial.from_dict(v) for k, v in proof.get("multipliers", {}).items()}
+    eps = float(proof["epsilon"])
+    sos = proof["sos"]
     grams = {g["name"]: g for g in sos["grams"]}
     zero = Polynomial.zero(names)
-    e = Polynomial.variables_of(names)
-    norm2 = sum((x * x for x in e), zero)
+    w = Polynomial.variables_of(names)
+    norm2 = sum((x * x for x in w), zero)
+    positive = V - eps * norm2
+    for k, e in enumerate(equalities):
+        positive = positive - multipliers[f"l{k}"] * e
     V_dot = sum((V.diff(n) * f for n, f in zip(names, flow)), zero)
     decrease = -V_dot - eps * norm2
-    for i, g in enumerate(box):
+    for i, g in enumerate(inequalities):
         decrease = decrease - _gram_poly(grams[f"s{i}"], names) * g
-    rebuilt = {"V_positive": V - eps * norm2, "V_decrease": decrease}
+    for k, e in enumerate(equalities):
+        decrease = decrease - multipliers[f"m{k}"] * e
+    rebuilt = {"V_positive": positive, "V_decrease": decrease}
     gap = (V - _gram_poly(grams["V"], names)).coefficients
     report.add("V equals its Gram form m'Q_V m", float(np.abs(gap).max(initial=0.0)) <= 1e-8,
                f"max coefficient gap {float(np.abs(gap).max(initial=0.0)):.3g}")
@@ -173,14 +182,6 @@ def _check_sos_fixed_input(data, report: CheckReport) -> None:
     outcome = verify(sos)
     report.add("SOS identities rebuilt from V hold with PSD Gram matrices (sound test)", outcome.passed,
                "; ".join(outcome.failures) if outcome.failures else outcome.criterion)
-    points = np.random.default_rng(5).uniform(-1, 1, size=(2000, len(names)))
-    rho = data["region"].get("rho")
-    inside = np.ones(len(points), dtype=bool)
-    for g in box:
-        inside &= g.evaluate(points) >= 0
-    if rho is not None:
-        inside &= V.evaluate(points) <= rho
-    values = decrease.evaluate(points[inside]) if inside.any() else np.array([0.0])
-    report.add("sampled decrease on the region", True if not inside.any() else bool(np.all(
-        (-V_dot - eps * norm2).evaluate(points[inside]) >= -1e-9)), f"{int(inside.sum())} points")
-    del values
+    multiplier_grams = [g for name, g in grams.items() if name.startswith("s") and name[1:].isdigit()]
+    report.add("inequality multipliers are SOS", all(np.linalg.eigvalsh(np.array(g["gram"]))[0] >= 0
+                                                     for g in multiplier_grams if g["gram"]), "")

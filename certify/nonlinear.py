@@ -21,18 +21,14 @@ from dataclasses import dataclass
 import numpy as np
 import sympy
 
-from certify import verification
+
 from certify.certificate import Certificate
 from certify.errors import CertifyError
 from certify.normal_form import NormalForm
-from certify.sos import Polynomial, SOSProgram
+
 from certify.symbolic import _SimplifyTimeout, _time_limit, numeric, tidy
 from certify.zero_dynamics import MU, ZeroDynamics
 
-TIME_LIMIT = 60.0
-GRAM_MARGIN = 1e-6
-EPSILON = 1e-3
-"""Decay and positivity margins: V >= EPSILON |e|^2 and -V' >= EPSILON |e|^2 on the region."""
 
 
 @dataclass(frozen=True)
@@ -128,22 +124,56 @@ def _equilibria(nf: NormalForm, zd: ZeroDynamics, say) -> list[Equilibrium] | st
     found = []
     if not zd.leftover:
         branches = _branches(zd, solutions)
+        equations_of = sympy.lambdify([list(zd.eta), MU], list(zd.q), modules="numpy")
+        jacobian_of = sympy.lambdify([list(zd.eta), MU], J, modules="numpy")
         for mu_value in grid:
-            for branch in branches:
-                try:
-                    eta_e = np.array([complex(branch[s].subs(MU, mu_value)) for s in zd.eta])
-                except (TypeError, KeyError):
+            candidates = [np.array([complex(b[s].subs(MU, mu_value)) for s in zd.eta]) for b in branches]
+            candidates += _numeric_roots(equations_of, mu_value, nf, zd)
+            for eta_e in _distinct(candidates):
+                if np.max(np.abs(np.imag(eta_e))) > 1e-9 or not np.all(np.isfinite(np.real(eta_e))):
                     continue
-                if np.max(np.abs(eta_e.imag)) > 1e-9 or not np.all(np.isfinite(eta_e.real)):
+                eta_e = np.real(eta_e)
+                if not _inside_eta_box(nf, zd, eta_e):
                     continue
-                eta_e = eta_e.real
-                Jv = np.array(J.subs(dict(zip(zd.eta, eta_e)) | {MU: mu_value}), dtype=float)
-                eig = np.linalg.eigvals(Jv)
+                eig = np.linalg.eigvals(np.array(jacobian_of(list(eta_e), mu_value), dtype=float))
                 found.append(Equilibrium(float(mu_value), eta_e, float(-eig.real.max()), eig))
     else:
         found = [Equilibrium(float("nan"), np.array([]), float("nan"), np.array([]))]
     say(f"{nf.problem.name}: {len(found)} equilibrium candidate(s) for mu in [{low:.3g}, {high:.3g}]")
     return found
+
+
+def _numeric_roots(equations_of, mu_value: float, nf: NormalForm, zd: ZeroDynamics) -> list[np.ndarray]:
+    """Roots of q(eta, mu) = 0 from a few starting points in the domain (scipy.optimize.root)."""
+    import scipy.optimize
+
+    starts = np.random.default_rng(43).uniform(-1, 1, size=(6, len(zd.eta)))
+    starts[0] = 0.0
+    roots = []
+    for start in starts:
+        with np.errstate(all="ignore"):
+            solution = scipy.optimize.root(lambda e: np.array(equations_of(list(e), mu_value), dtype=float), start)
+        if solution.success and np.max(np.abs(solution.fun)) < 1e-10:
+            roots.append(solution.x.astype(complex))
+    return roots
+
+
+def _distinct(points: list[np.ndarray]) -> list[np.ndarray]:
+    kept: list[np.ndarray] = []
+    for p in points:
+        if all(np.max(np.abs(p - k)) > 1e-7 for k in kept):
+            kept.append(p)
+    return kept
+
+
+def _inside_eta_box(nf: NormalForm, zd: ZeroDynamics, eta_e: np.ndarray) -> bool:
+    """Whether eta_e respects the domain bounds of the states that equal an internal coordinate."""
+    for j, coordinate in enumerate(nf.eta):
+        if coordinate in nf.states and coordinate in nf.problem.bounds:
+            lo, hi = nf.problem.bounds[coordinate]
+            if not float(lo) <= eta_e[j] <= float(hi):
+                return False
+    return True
 
 
 def _branches(zd: ZeroDynamics, solutions) -> list[dict]:
@@ -225,129 +255,89 @@ def _number(text: str) -> sympy.Expr:
 # SOS certificates
 
 
-def _region_constraints(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium, names) -> tuple[list[Polynomial], list[str]]:
-    """Domain bounds (and constraints) in the shifted coordinates e = eta - eta_e, as g(e) >= 0."""
+def _eta_domain(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium):
+    """The domain in eta on the manifold phi = Gamma mu_e: interval bounds and other constraints (>= 0)."""
     xi_on = nf.cascade.T.inv() * nf.cascade.Gamma * sympy.Float(eq.mu_e)
-    e_symbols = [sympy.Symbol(n, real=True) for n in names]
-    shift = {s: e + sympy.Float(c) for s, e, c in zip(zd.eta, e_symbols, eq.eta_e)}
-    state_of = {s: tidy(expr.subs(dict(zip(nf.xi_symbols, xi_on))).subs(shift))
-                for s, expr in nf.inversion.solved.items()}
-    constraints, described = [], []
+    state_of = {s: tidy(expr.subs(dict(zip(nf.xi_symbols, xi_on)))) for s, expr in nf.inversion.solved.items()}
+    bounds, constraints, described = {}, [], []
     for state, (lo, hi) in nf.problem.bounds.items():
         expr = state_of.get(state)
         if expr is None:
             continue
-        g = sympy.expand((expr - lo) * (hi - expr))
-        if not g.free_symbols:
-            if float(g) < 0:
+        described.append(f"{sympy.sstr(lo)} <= {state} <= {sympy.sstr(hi)}")
+        if not expr.free_symbols:
+            if not float(lo) <= float(expr) <= float(hi):
                 raise CertifyError(f"the equilibrium has {state} = {float(expr):.4g} outside the domain [{lo}, {hi}]")
             continue
-        constraints.append(Polynomial.from_sympy(g, e_symbols))
-        described.append(f"{sympy.sstr(lo)} <= {state} <= {sympy.sstr(hi)}")
-    for c in nf.problem.constraints:
-        g = sympy.expand(c.subs(state_of))
-        if g.free_symbols:
-            constraints.append(Polynomial.from_sympy(g, e_symbols))
-            described.append(f"{sympy.sstr(g)} >= 0")
-    return constraints, described
+        offset = expr.subs({s: 0 for s in zd.eta})
+        if expr - offset in zd.eta:
+            bounds[expr - offset] = (float(lo - offset), float(hi - offset))
+        else:
+            constraints.append((expr - lo) * (hi - expr))
+    constraints += [c.subs(state_of) for c in nf.problem.constraints if c.subs(state_of).free_symbols]
+    return bounds, constraints, described
 
 
 def _fixed_input_sos(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium, degree: int, say) -> Certificate | None:
-    names = tuple(f"e{i + 1}" for i in range(len(zd.eta)))
-    e_symbols = [sympy.Symbol(n, real=True) for n in names]
-    shift = {s: e + sympy.Float(c) for s, e, c in zip(zd.eta, e_symbols, eq.eta_e)}
-    try:
-        flow = [Polynomial.from_sympy(sympy.expand(q.subs(MU, sympy.Float(eq.mu_e)).subs(shift)), e_symbols)
-                for q in zd.q]
-    except CertifyError as error:
-        say(f"{nf.problem.name}: zero dynamics not polynomial ({error})")
-        return None
-    box, described = _region_constraints(nf, zd, eq, names)
-    e = Polynomial.variables_of(names)
-    zero = Polynomial.zero(names)
-    norm2 = sum((x * x for x in e), zero)
+    from certify.lyapunov import lyapunov_certificate
 
-    prog = SOSProgram(names, margin=GRAM_MARGIN, name=f"fixed-input V degree {degree}")
-    basis = np.vstack([row for row in _monomials(len(names), degree // 2) if row.sum() >= 1])
-    V, _ = prog.sos_poly(basis, name="V")
-    prog.add_sos(V - EPSILON * norm2, basis=basis, name="V_positive")
-    V_dot = sum((V.diff(n) * f for n, f in zip(names, flow)), zero)
-    # Putinar on the domain, with multipliers that vanish at e = 0 (basis degree >= 1): the decrease
-    # condition is zero there, so constant terms in s_i would make it infeasible under a Gram margin.
-    decrease = -V_dot - EPSILON * norm2
-    for i, g in enumerate(box):
-        s_i, _ = prog.sos_poly(max(degree, 2), min_degree=2, name=f"s{i}")
-        decrease = decrease - s_i * g
-    prog.add_sos(decrease, name="V_decrease")
-    # normalise: trace of V's quadratic part = number of states (any positive scale would do)
-    quad = sum((V.diff(n).diff(n) for n in names), zero)
-    prog.add_equal(quad, Polynomial.constant(2.0 * len(names), names))
-    result = prog.solve(time_limit=TIME_LIMIT)
-    say(f"{nf.problem.name}: SOS for V of degree {degree}: {result.status} ({result.solver_status}, "
-        f"{result.solve_time:.2f} s)")
-    if not result.feasible:
+    q = [qi.subs(MU, sympy.Float(eq.mu_e)) for qi in zd.q]
+    bounds, constraints, described = _eta_domain(nf, zd, eq)
+    try:
+        found = lyapunov_certificate(q, zd.eta, eq.eta_e, bounds, constraints, degree, say, nf.problem.name)
+    except CertifyError as error:
+        say(f"{nf.problem.name}: {error}")
         return None
-    V_num = result.value(V)
-    rho = _largest_sublevel(V_num, box, names, say, nf.problem.name) if box else float("inf")
-    V_sym = V_num.to_sympy([sympy.Symbol(n) for n in names])
-    checks = verification.check_lyapunov(V_num, flow, box, names, rho, EPSILON)
-    say(f"{nf.problem.name}: verification: sampled max margin {checks['max_sampled_margin']:.3g}, "
-        f"falsification min {checks['falsification_min']:.3g}")
-    if not checks["passed"]:
-        return Certificate(problem=nf.problem.name, verdict="inconclusive", condition="fixed-input",
-                           method="sos-fixed-input", reason="an SOS certificate was found but failed independent "
-                           f"re-verification ({checks['failure']}); not claimed", verification=checks)
-    alphas = verification.alpha_constants(V_num, flow, names, box, rho, EPSILON)
-    eta_text = ", ".join(f"{s} - ({c:.6g})" for s, c in zip(zd.eta, eq.eta_e))
-    region_text = ("the domain " + "; ".join(described) + (f", within V <= {rho:.4g}" if np.isfinite(rho) else "")
-                   if box else "all of R^N")
+    if found is None:
+        return None
+    rho = found.rho
+    w_symbols = [sympy.Symbol(n) for n in found.names]
+    region_text = ("the domain " + "; ".join(described) if described else "all of R^N") + (
+        f", within V <= {rho:.4g}" if np.isfinite(rho) else "")
+    recast_text = (" (recast exactly: " + "; ".join(found.recast_notes) + ")") if found.recast_notes else ""
     return Certificate(
         problem=nf.problem.name, verdict="certified", condition="fixed-input", method="sos-fixed-input",
         reason=(f"with the constant virtual input mu_e = {eq.mu_e:.6g} the zero dynamics " + _q_text(zd) +
                 f" have the equilibrium eta_e = {np.round(eq.eta_e, 6).tolist()}, and the degree-{degree} polynomial V "
-                f"(in e = eta - eta_e) decreases at rate >= {EPSILON:g} |e|^2 on {region_text}: every state of the "
-                "zero dynamics starting there converges to eta_e (Def. 3, regional), and with a fixed mu the "
-                "CBF-filtered system stays bounded for every gamma (Theorem 1's proof needs no gamma condition)"),
+                f"(in w = z - z_e, z = {', '.join(found.z_of_eta.values())}) decreases at rate >= {found.epsilon:g} "
+                f"|w|^2 on {region_text}{recast_text}: every state of the zero dynamics starting there converges to "
+                "eta_e (Def. 3, regional), and with a fixed mu the CBF-filtered system stays bounded for every gamma "
+                "(Theorem 1's proof needs no gamma condition)"),
         mu_e=eq.mu_e, eta_e=eq.eta_e.tolist(),
         kappa={"kind": "constant", "expression": f"{eq.mu_e:.12g}", "mu_e": eq.mu_e},
-        V={"kind": "polynomial", "variables": list(names), "shift": {n: float(c) for n, c in zip(names, eq.eta_e)},
-           "expression": sympy.sstr(V_sym), "polynomial": V_num.to_dict(), "degree": degree},
-        constants=alphas,
+        V={"kind": "polynomial", "variables": list(found.names), "z_of_eta": found.z_of_eta,
+           "z_e": found.z_e.tolist(), "shift": {n: float(c) for n, c in zip(found.names, found.z_e)},
+           "expression": sympy.sstr(found.V.to_sympy(w_symbols)), "polynomial": found.V.to_dict(), "degree": degree},
+        constants=_alphas(found),
         region={"kind": "sublevel" if np.isfinite(rho) else "global", "rho": rho if np.isfinite(rho) else None,
-                "description": region_text, "constraints": [g.to_dict() for g in box]},
-        proof={"sos": result.certificate_data(), "flow": [f.to_dict() for f in flow], "epsilon": EPSILON},
-        verification=checks | {"sos": result.verification.to_json() if result.verification else None})
+                "description": region_text, "constraints": [g.to_dict() for g in found.inequalities],
+                "equalities": [e.to_dict() for e in found.equalities]},
+        proof={"sos": found.sos_data, "flow": [f.to_dict() for f in found.flow], "denominator": found.denominator.to_dict(),
+               "multipliers": found.multipliers, "epsilon": found.epsilon,
+               "statement": "V - eps|w|^2 - sum l_k e_k and -(grad V . F) - eps|w|^2 - sum s_i g_i - sum m_k e_k are "
+                            "SOS (F = D w', D > 0 proved on the region)"},
+        verification=found.verification | {"sos": (found.sos_data or {}).get("format")})
 
 
-def _monomials(nvars: int, max_degree: int) -> np.ndarray:
-    from certify.sos import monomials
+def _alphas(found) -> dict:
+    """alpha1..4 on the region: alpha1, alpha4 certified via eps; alpha2, alpha3 sampled (stated)."""
+    from certify.verification import sample_region
 
-    return monomials(nvars, max_degree)
-
-
-def _largest_sublevel(V: Polynomial, box: list[Polynomial], names, say, label: str) -> float:
-    """Largest rho with {V <= rho} inside the box: V - rho + s_i g_i SOS for each face (g_i <= 0 outside)."""
-    prog = SOSProgram(names, margin=GRAM_MARGIN, name="largest sublevel set")
-    rho = prog.parameter("rho", 1.0)
-    for g in box:
-        # deg s = deg V - deg g (even): a higher degree would put -s's top part into V - rho + s g.
-        s, _ = prog.sos_poly(max(0, V.degree - g.degree) // 2 * 2)
-        prog.add_sos(V - rho + s * g)
-
-    def ok(value: float) -> bool:
-        prog.set_parameters(rho=value)
-        return prog.solve(time_limit=TIME_LIMIT).feasible
-
-    low, high = 0.0, 1.0
-    while ok(high) and high < 1e8:
-        low, high = high, high * 2
-    for _ in range(25):
-        if high - low <= 0.01 * max(low, 1e-9):
-            break
-        middle = (low + high) / 2
-        if ok(middle):
-            low = middle
-        else:
-            high = middle
-    say(f"{label}: largest certified sublevel set V <= {low:.4g}")
-    return low
+    names = found.names
+    points = sample_region(names, found.inequalities, found.V, found.rho,
+                           radius=float(np.sqrt(found.rho / found.epsilon)) if np.isfinite(found.rho) else 5.0,
+                           count=4000, seed=3)
+    for e in found.equalities:
+        points = points[np.abs(e.evaluate(points)) < 1e-2] if len(points) else points
+    norms = np.sum(points**2, axis=1)
+    keep = norms > 1e-8
+    points, norms = points[keep], norms[keep]
+    result = {"alpha1": found.epsilon, "alpha4": found.epsilon,
+              "alpha_method": "alpha1, alpha4 certified (SOS with margin eps; alpha4 is for D V' with D the common "
+                              "denominator); alpha2, alpha3 sampled on the region"}
+    if len(points):
+        V_values = found.V.evaluate(points)
+        grad = np.stack([found.V.diff(n).evaluate(points) for n in names], axis=1)
+        result.update(alpha2=float(np.max(V_values / norms)),
+                      alpha3=float(np.max(np.linalg.norm(grad, axis=1) / np.sqrt(norms))), samples=int(len(points)))
+    return result

@@ -1,0 +1,280 @@
+"""Polynomial Lyapunov certificates for a (recast) zero dynamics at an equilibrium, by SOS.
+
+Given eta' = q(eta) (the zero dynamics under a fixed mu_e, or under a polynomial feedback), an
+equilibrium eta_e and the domain, ``lyapunov_certificate`` recasts q exactly
+(certify.recast: sin/cos on the circle, rational terms over denominators proved positive),
+shifts to w = z - z_e (z the recast variables) and searches
+
+    V(w) - eps |w|^2 - sum_k l_k e_k                        is SOS   (V positive on the variety)
+    -sum_i dV/dw_i F_i(w) - eps |w|^2 - sum_i s_i g_i - sum_k m_k e_k   is SOS   (decrease on the region)
+
+with F_i = D * w_i' polynomial (D > 0 the common denominator, proved), s_i SOS multipliers that
+vanish at w = 0, l_k, m_k free multipliers of the equalities e_k = 0 (s^2 + c^2 = 1), and the
+region's inequalities g_i >= 0. Then the largest rho with {V <= rho} (on the variety) inside
+the region, and an independent check on the TRUE dynamics (sampling and ipopt with sin/cos).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import casadi
+import numpy as np
+import sympy
+
+from certify.errors import CertifyError
+from certify.recast import Recast, recast
+from certify.sos import Polynomial, SOSProgram, monomials
+
+TIME_LIMIT = 60.0
+GRAM_MARGIN = 1e-6
+EPSILON = 1e-3
+
+
+@dataclass(frozen=True)
+class LyapunovCertificate:
+    """A verified polynomial V for w' = F(w)/D(w) on a region (see module docstring)."""
+
+    names: tuple[str, ...]
+    z_of_eta: dict[str, str]
+    z_e: np.ndarray
+    V: Polynomial
+    flow: tuple[Polynomial, ...]  # F_i = D * w_i'
+    denominator: Polynomial
+    inequalities: tuple[Polynomial, ...]
+    equalities: tuple[Polynomial, ...]
+    rho: float
+    epsilon: float
+    degree: int
+    sos_data: dict
+    multipliers: dict
+    verification: dict
+    recast_notes: tuple[str, ...]
+    region_text: str
+
+
+def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], eta_e: np.ndarray,
+                         bounds: dict, constraints: Sequence[sympy.Expr], degree: int, say,
+                         label: str) -> LyapunovCertificate | None:
+    """Search V of ``degree`` for eta' = q(eta) around eta_e; None when not found or not verified.
+
+    ``bounds``: {eta_j: (lo, hi)} for coordinates with interval bounds; ``constraints``: further
+    expressions of eta that are >= 0 on the domain. Raises CertifyError when q cannot be recast.
+    """
+    rc = recast(list(q) + list(constraints), eta, bounds)
+    z = rc.variables
+    names = tuple(f"w{i + 1}" for i in range(len(z)))
+    w = [sympy.Symbol(n, real=True) for n in names]
+    at_e = dict(zip(eta, [sympy.Float(v) for v in eta_e]))
+    z_e = np.array([float(rc.of[v].subs(at_e)) for v in z])
+    shift = {v: wi + sympy.Float(c) for v, wi, c in zip(z, w, z_e)}
+
+    derivatives = rc.time_derivatives(dict(zip(eta, q)))
+    parts = [rc.rewrite(derivatives[v]) for v in z]
+    denominators = []
+    for _, D in parts:
+        if not D.is_number and all(sympy.simplify(D - other) != 0 for other in denominators):
+            denominators.append(D)
+    common = sympy.Mul(*denominators) if denominators else sympy.Integer(1)
+    flow_z = [sympy.expand(N * sympy.cancel(common / D)) if not D.is_number else sympy.expand(N * common / D)
+              for N, D in parts]
+
+    def poly(expr: sympy.Expr) -> Polynomial:
+        return Polynomial.from_sympy(sympy.expand(expr.subs(shift)), w)
+
+    inequalities = [poly(rc.rewrite(g)[0]) for g in constraints] + [poly(g) for g in rc.inequalities]
+    inequalities += [poly((v - lo) * (hi - v)) for v, (lo, hi) in bounds.items() if v in z]
+    equalities = [poly(e) for e in rc.equalities]
+    flow = [poly(f) for f in flow_z]
+    D_poly = poly(common)
+    for D in denominators:
+        if not _positive_on(poly(D), inequalities, equalities, names):
+            raise CertifyError(f"the denominator {sympy.sstr(D)} could not be proved positive on the region, so "
+                               "the dynamics cannot be multiplied through by it")
+
+    result = _search(names, flow, inequalities, equalities, degree, say, label)
+    if result is None:
+        return None
+    V, sos_data, multipliers = result
+    rho = _largest_sublevel(V, inequalities, equalities, names, say, label) if inequalities else float("inf")
+    check = _check_true_system(V, rc, eta, z, z_e, q, bounds, constraints, D_poly, rho, names)
+    say(f"{label}: verification on the true dynamics: sampled max margin {check['max_sampled_margin']:.3g}, "
+        f"falsification min {check['falsification_min']:.3g}")
+    if not check["passed"]:
+        say(f"{label}: REJECTED by independent verification: {check['failure']}")
+        return None
+    region = "; ".join(rc.notes) if rc.notes else ""
+    return LyapunovCertificate(names, {n: sympy.sstr(rc.of[v]) for n, v in zip(names, z)}, z_e, V, tuple(flow),
+                               D_poly, tuple(inequalities), tuple(equalities), rho, EPSILON, degree, sos_data,
+                               multipliers, check, rc.notes, region)
+
+
+def _search(names, flow, inequalities, equalities, degree, say, label):
+    zero = Polynomial.zero(names)
+    w = Polynomial.variables_of(names)
+    norm2 = sum((x * x for x in w), zero)
+    prog = SOSProgram(names, margin=GRAM_MARGIN, name=f"{label}: V of degree {degree}")
+    basis = np.vstack([row for row in monomials(len(names), degree // 2) if row.sum() >= 1])
+    V, _ = prog.sos_poly(basis, name="V")
+    positive = V - EPSILON * norm2
+    free = {}
+    for k, e in enumerate(equalities):
+        l_k = prog.free_poly(max(degree - e.degree, 0), name=f"l{k}")
+        free[f"l{k}"] = l_k
+        positive = positive - l_k * e
+    prog.add_sos(positive, name="V_positive")
+    V_dot = sum((V.diff(n) * f for n, f in zip(names, flow)), zero)
+    decrease = -V_dot - EPSILON * norm2
+    top = max([degree - 1 + f.degree for f in flow] + [2])
+    top += top % 2
+    for i, g in enumerate(inequalities):
+        s_i, _ = prog.sos_poly(max(top - g.degree, 2) // 2 * 2, min_degree=2, name=f"s{i}")
+        decrease = decrease - s_i * g
+    for k, e in enumerate(equalities):
+        m_k = prog.free_poly(max(top - e.degree, 0), name=f"m{k}")
+        free[f"m{k}"] = m_k
+        decrease = decrease - m_k * e
+    prog.add_sos(decrease, name="V_decrease")
+    quad = sum((V.diff(n).diff(n) for n in names), zero)
+    prog.add_equal(quad.subs({n: 0.0 for n in names}), Polynomial.constant(2.0 * len(names), names))
+    result = prog.solve(time_limit=TIME_LIMIT)
+    say(f"{label}: SOS for V of degree {degree}: {result.status} ({result.solver_status}, {result.solve_time:.2f} s)")
+    if not result.feasible:
+        return None
+    return result.value(V), result.certificate_data(), {k: _numeric_poly(result.value(p), names).to_dict()
+                                                         for k, p in free.items()}
+
+
+def _numeric_poly(value, names) -> Polynomial:
+    """result.value gives a float for degree-0 polynomials: make it a Polynomial again."""
+    return value if isinstance(value, Polynomial) else Polynomial.constant(float(value), names)
+
+
+def _positive_on(D: Polynomial, inequalities, equalities, names) -> bool:
+    """Prove D > 0 on the region: D - sum s_i g_i - sum l_k e_k is SOS with a Gram margin.
+
+    The constant monomial is in the basis and the Gram matrix is >= margin * I, so the SOS part is
+    >= margin > 0 everywhere; on the region the multiplier terms are >= 0, hence D >= margin there.
+    """
+    prog = SOSProgram(names, margin=GRAM_MARGIN, name="denominator positivity")
+    expr = D
+    degree = max([D.degree] + [g.degree for g in inequalities] + [e.degree for e in equalities] + [2])
+    degree += degree % 2
+    for g in inequalities:
+        s, _ = prog.sos_poly(max(degree - g.degree, 0) // 2 * 2)
+        expr = expr - s * g
+    for e in equalities:
+        expr = expr - prog.free_poly(max(degree - e.degree, 0)) * e
+    prog.add_sos(expr, basis=monomials(len(names), degree // 2))
+    return prog.solve(time_limit=TIME_LIMIT).feasible
+
+
+def _largest_sublevel(V, inequalities, equalities, names, say, label) -> float:
+    """Largest rho with {V <= rho} on the variety inside {g_i >= 0}: V - rho + s_i g_i + l e SOS per face."""
+    prog = SOSProgram(names, margin=GRAM_MARGIN, name="largest sublevel set")
+    rho = prog.parameter("rho", 1.0)
+    for g in inequalities:
+        expr = V - rho
+        s, _ = prog.sos_poly(max(0, V.degree - g.degree) // 2 * 2)
+        expr = expr + s * g
+        for e in equalities:
+            expr = expr - prog.free_poly(max(V.degree - e.degree, 0)) * e
+        prog.add_sos(expr)
+
+    def ok(value: float) -> bool:
+        prog.set_parameters(rho=value)
+        return prog.solve(time_limit=TIME_LIMIT).feasible
+
+    low, high = 0.0, 1.0
+    while ok(high) and high < 1e8:
+        low, high = high, high * 2
+    for _ in range(25):
+        if high - low <= 0.01 * max(low, 1e-9):
+            break
+        middle = (low + high) / 2
+        if ok(middle):
+            low = middle
+        else:
+            high = middle
+    say(f"{label}: largest certified sublevel set V <= {low:.4g}")
+    return low
+
+
+# ----------------------------------------------------------------------------------------
+# independent check on the true (unrecast) dynamics
+
+
+def _check_true_system(V: Polynomial, rc: Recast, eta, z, z_e, q, bounds, constraints, D: Polynomial, rho, names):
+    """Sample the domain in the ORIGINAL coordinates and check V >= eps|w|^2, D V' <= -eps|w|^2 there."""
+    rng = np.random.default_rng(17)
+    count = 20000
+    lows = np.array([float(bounds[x][0]) if x in bounds else -3.0 for x in eta])
+    highs = np.array([float(bounds[x][1]) if x in bounds else 3.0 for x in eta])
+    points = rng.uniform(lows, highs, size=(count, len(eta)))
+    z_fun = sympy.lambdify(list(eta), [rc.of[v] for v in z], modules="numpy")
+    q_fun = sympy.lambdify(list(eta), list(q), modules="numpy")
+    dz = rc.time_derivatives(dict(zip(eta, q)))
+    dz_fun = sympy.lambdify(list(eta), [dz[v] for v in z], modules="numpy")
+    g_fun = sympy.lambdify(list(eta), list(constraints), modules="numpy") if constraints else None
+    with np.errstate(all="ignore"):
+        zs = np.column_stack([np.broadcast_to(np.asarray(v, dtype=float), (count,)) for v in z_fun(*points.T)])
+        dzs = np.column_stack([np.broadcast_to(np.asarray(v, dtype=float), (count,)) for v in dz_fun(*points.T)])
+    ws = zs - z_e
+    inside = np.all(np.isfinite(dzs), axis=1)
+    if g_fun is not None:
+        inside &= np.all(np.column_stack([np.broadcast_to(np.asarray(v, dtype=float), (count,))
+                                          for v in g_fun(*points.T)]) >= 0, axis=1)
+    V_values = V.evaluate(ws)
+    if np.isfinite(rho):
+        inside &= V_values <= rho
+    grad = np.column_stack([V.diff(n).evaluate(ws) for n in names])
+    v_dot = np.sum(grad * dzs, axis=1)
+    D_values = D.evaluate(ws)
+    norm2 = np.sum(ws * ws, axis=1)
+    margin_pos = (EPSILON * norm2 - V_values)[inside]
+    margin_dec = (D_values * v_dot + EPSILON * norm2)[inside]
+    report = {"samples": int(inside.sum()), "passed": True, "failure": None,
+              "max_sampled_margin": float(max(margin_pos.max(initial=-np.inf), margin_dec.max(initial=-np.inf))),
+              "method": f"{int(inside.sum())} samples of the domain in the original coordinates (true sin/cos) and "
+                        "ipopt multi-start on the true dynamics"}
+    if margin_pos.size and margin_pos.max() > 1e-9:
+        report.update(passed=False, failure=f"V < eps|w|^2 at a sampled state ({margin_pos.max():.3g})")
+    if margin_dec.size and margin_dec.max() > 1e-9:
+        report.update(passed=False, failure=f"V' > -eps|w|^2/D at a sampled state ({margin_dec.max():.3g})")
+    report["falsification_min"] = _falsify_true(V, rc, eta, z, z_e, q, lows, highs, constraints, D, rho, names)
+    if report["falsification_min"] < -1e-7:
+        report.update(passed=False, failure=f"ipopt found a violation ({report['falsification_min']:.3g})")
+    return report
+
+
+def _falsify_true(V, rc, eta, z, z_e, q, lows, highs, constraints, D, rho, names) -> float:
+    x = casadi.SX.sym("eta", len(eta))
+    from certify.filters import to_casadi as sympy_to_casadi
+
+    mapping = dict(zip(eta, [x[i] for i in range(len(eta))]))
+    z_sx = casadi.vertcat(*[sympy_to_casadi(rc.of[v], mapping) for v in z])
+    dz = rc.time_derivatives(dict(zip(eta, q)))
+    dz_sx = casadi.vertcat(*[sympy_to_casadi(dz[v], mapping) for v in z])
+    w_sx = z_sx - casadi.DM(z_e)
+    from certify.verification import to_casadi
+
+    V_sx = to_casadi(V, w_sx)
+    grad = casadi.vertcat(*[to_casadi(V.diff(n), w_sx) for n in names])
+    norm2 = casadi.sumsqr(w_sx)
+    D_sx = to_casadi(D, w_sx)
+    best = np.inf
+    constraints_sx = [sympy_to_casadi(g, mapping) for g in constraints]
+    if np.isfinite(rho):
+        constraints_sx.append(rho - V_sx)
+    constraints_sx.append(norm2 - 1e-6)
+    for objective in (V_sx - EPSILON * norm2, -D_sx * casadi.dot(grad, dz_sx) - EPSILON * norm2):
+        solver = casadi.nlpsol("falsify", "ipopt", {"x": x, "f": objective, "g": casadi.vertcat(*constraints_sx)},
+                               {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 200})
+        rng = np.random.default_rng(23)
+        for start in rng.uniform(lows, highs, size=(10, len(eta))):
+            out = solver(x0=start, lbx=lows, ubx=highs, lbg=0, ubg=np.inf)
+            stats = solver.stats()
+            if stats.get("return_status") in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+                best = min(best, float(out["f"]))
+    return best
