@@ -234,6 +234,20 @@ class NormalForm:
             })
         return result
 
+    def latex(self) -> str:
+        """phi, eta, mu, the internal and the zero dynamics as one LaTeX ``aligned`` block (no $ delimiters)."""
+        from certify.report import normal_form_math
+
+        return normal_form_math(self).latex
+
+    def _repr_latex_(self) -> str:
+        return f"$$\n{self.latex()}\n$$"
+
+    def _repr_markdown_(self) -> str:
+        from certify.report import normal_form_markdown
+
+        return normal_form_markdown(self)
+
 
 def _rows(matrix: sympy.Matrix) -> list[list[float]]:
     return [[float(matrix[i, j]) for j in range(matrix.cols)] for i in range(matrix.rows)]

@@ -142,7 +142,13 @@ def headline(certificate: Certificate | dict[str, Any], nf: NormalForm | None = 
             eig = proof.get("eigenvalue")
             eig_text = _fmt(eig[0] if isinstance(eig, list) and len(eig) == 2 and not eig[1] else eig)
             drifting = _drifting_states(nf, vector) if nf is not None else []
-            grows = f"{_combination(nf, vector)}" if nf is not None else "v'eta"
+            eta_text = (c.get("meta") or {}).get("eta") or []
+            if nf is not None:
+                grows = _combination(nf, vector)
+            elif len(vector) == len(eta_text) and sum(abs(w) > 1e-12 for w in vector) == 1:
+                grows = next(e for w, e in zip(vector, eta_text) if abs(w) > 1e-12)
+            else:
+                grows = f"v'eta with v = {_fmt(vector)}"
             who = ", ".join(drifting) or grows
             text = (f"Not minimum phase: the filter can keep h >= 0, but {who} drifts. Refuted: every mu >= 0 lets "
                     f"{who} grow ({grows} obeys d/dt >= {eig_text} * itself along the zero dynamics; the internal "
@@ -218,6 +224,25 @@ def _normal_form_blocks(nf: NormalForm) -> list[Block]:
     if notes:
         blocks.append(Block("list", items=tuple(notes)))
     return blocks
+
+
+def normal_form_math(nf: NormalForm) -> Math:
+    """One aligned block: mu, phi, eta, the internal dynamics and the zero dynamics."""
+    from certify.zero_dynamics import zero_dynamics
+
+    zd = zero_dynamics(nf)
+    lines = [_eq("h", nf.problem.h), _eq("mu", nf.mu)]
+    lines += [_eq(s, e) for s, e in zip(nf.phi_symbols, nf.phi)] + [_eq(s, e) for s, e in zip(nf.eta_symbols, nf.eta)]
+    lines += [_eq(s, q, dot=True) for s, q in zip(nf.eta_symbols, nf.internal)]
+    lines += [Math(rf"\text{{zero dynamics: }}{m.latex}", m.mathml)
+              for m in (_eq(s, q, dot=True) for s, q in zip(nf.eta_symbols, zd.q))]
+    return _system(lines)
+
+
+def normal_form_markdown(nf: NormalForm) -> str:
+    """The normal-form section of a report as Markdown (what Jupyter shows for a NormalForm)."""
+    blocks = [Block("p", f"**Normal form of {nf.problem.name}**: {nf.problem.title}")] + _normal_form_blocks(nf)[1:]
+    return render_markdown(blocks)
 
 
 def _numbers_blocks(c: Certificate) -> list[Block]:
