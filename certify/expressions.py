@@ -124,7 +124,11 @@ def _check_power(base: sympy.Expr, exponent: sympy.Expr, *, where: str | None, k
         raise ProblemError(f"complex exponent in {text!r}", where=where, key=key)
     magnitude = abs(float(exponent))
     if base.is_number:
-        base_value = abs(complex(base))
+        try:
+            base_value = abs(complex(base))
+        except (OverflowError, ValueError, TypeError):  # a base beyond float range
+            raise ProblemError(f"power too large in {text!r}: the constant would exceed 2**{MAX_CONSTANT_BITS}",
+                               where=where, key=key) from None
         if base_value > 1.0 and magnitude * math.log2(base_value) > MAX_CONSTANT_BITS:
             raise ProblemError(f"power too large in {text!r}: the constant would exceed 2**{MAX_CONSTANT_BITS}",
                                where=where, key=key)
@@ -133,6 +137,47 @@ def _check_power(base: sympy.Expr, exponent: sympy.Expr, *, where: str | None, k
     elif magnitude > MAX_EXPONENT:
         raise ProblemError(f"exponent {exponent} in {text!r} exceeds the limit {MAX_EXPONENT}",
                            where=where, key=key)
+
+
+_GROWING_FUNCTIONS = (sympy.exp, sympy.sinh, sympy.cosh)
+"""Functions whose value at a large constant would exceed MAX_CONSTANT_BITS (checked before evaluating)."""
+
+_CONSTANT_LIMIT = sympy.Integer(2) ** MAX_CONSTANT_BITS
+
+
+def _check_constant(value: sympy.Expr, fail: Callable[[str], ProblemError]) -> None:
+    """A constant sub-expression must be a finite real number of at most MAX_CONSTANT_BITS bits.
+
+    Catches what the literal checks cannot see: poles (0**-1, log(0), tan(pi/2) -> zoo),
+    undefined values (atan2(0, 0) -> nan) and complex constants (sqrt(-1), log(-1), acos(2),
+    (-8)**(1/3)), which would otherwise enter the problem as I, zoo or nan.
+    """
+    if value.is_Rational:
+        if abs(value) > _CONSTANT_LIMIT:
+            raise fail(f"constant too large: it would exceed 2**{MAX_CONSTANT_BITS}")
+        return
+    if value.has(sympy.zoo, sympy.nan, sympy.oo, -sympy.oo) or value.is_finite is False:
+        raise fail("the constant is not a finite number (a pole or an undefined value such as 0**-1, "
+                   "log(0), atan2(0, 0))")
+    if value.is_real is False:
+        raise fail(f"the constant {sympy.sstr(value)[:40]} is not a real number")
+    try:
+        numeric = sympy.N(value, 15)
+        real, imaginary = (abs(part) for part in numeric.as_real_imag())
+    except (OverflowError, ValueError, TypeError, ZeroDivisionError):
+        raise fail("cannot evaluate the constant") from None
+    if not (real.is_finite and imaginary.is_finite) or real > _CONSTANT_LIMIT:
+        raise fail(f"constant too large: it would exceed 2**{MAX_CONSTANT_BITS}")
+    if imaginary > 1e-12 * max(1, real):
+        raise fail(f"the constant {sympy.sstr(value)[:40]} is not a real number")
+
+
+def _check_combined_powers(value: sympy.Expr, fail: Callable[[str], ProblemError]) -> None:
+    """sympy merges (x**60)**60 into x**3600 and x**64*x**64 into x**128: check the merged exponent."""
+    for factor in value.args if value.is_Mul else (value,):
+        if factor.is_Pow and not factor.base.is_number and factor.exp.is_number and factor.exp.is_real:
+            if abs(factor.exp) > MAX_EXPONENT:
+                raise fail(f"exponent {factor.exp} exceeds the limit {MAX_EXPONENT}")
 
 
 def _tree_depth(tree: ast.AST) -> int:
@@ -217,6 +262,15 @@ class _Builder:
         return ProblemError(f"{message} in {self.text!r}", where=self.where, key=self.key)
 
     def build(self, node: ast.AST) -> sympy.Expr:
+        value = self._build(node)
+        if isinstance(node, (ast.BinOp, ast.UnaryOp, ast.Call)):
+            if value.is_number:
+                _check_constant(value, self.fail)
+            elif isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Pow, ast.Mult)):
+                _check_combined_powers(value, self.fail)
+        return value
+
+    def _build(self, node: ast.AST) -> sympy.Expr:
         if isinstance(node, ast.Constant):
             return _number(node.value, where=self.where, key=self.key, text=self.text)
         if isinstance(node, ast.Name):
@@ -269,7 +323,12 @@ class _Builder:
         if count < least or (most is not None and count > most):
             wanted = f"{least}" if least == most else f"at least {least}"
             raise self.fail(f"{function}() takes {wanted} argument(s), got {count}")
-        return builder(*(self.build(arg) for arg in node.args))
+        args = [self.build(arg) for arg in node.args]
+        if builder in _GROWING_FUNCTIONS and args[0].is_number:
+            # exp(exp(exp(10))) parses instantly but takes minutes to evaluate: bound the argument first.
+            if abs(sympy.N(args[0], 15)) > MAX_CONSTANT_BITS * math.log(2):
+                raise self.fail(f"{function}() of a constant this large would exceed 2**{MAX_CONSTANT_BITS}")
+        return builder(*args)
 
     @staticmethod
     def _describe(node: ast.AST) -> str:
