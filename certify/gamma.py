@@ -1,0 +1,944 @@
+"""The smallest certified gamma_min: a composite Lyapunov certificate of the full closed loop
+(paper Theorem 2, proof in Appendix B: W = U + V, eq. lyapunov-total), found by bisection.
+
+For a gamma profile gamma_i = c_i gamma (gamma = gamma_min) and the feedback kappa >= 0 of the
+zero-dynamics certificate, with dphi = phi - Gamma kappa(eta) the closed loop under
+mu = kappa(eta) is (eq. error-dynamics)
+
+    dphi' = A_gamma dphi - Gamma (dkappa/deta) q(eta, Gamma kappa(eta) + dphi),
+    eta'  = q(eta, Gamma kappa(eta) + dphi).
+
+**Scaled coordinates.** With s = gamma / gamma_ref (gamma_ref the problem's gamma_min) and
+D(s) = diag(1, s, ..., s^(r-1)), A_gamma = diag(-gamma_i) + superdiag(1) satisfies
+D^-1 A_gamma D = s A_ref, and phi_1 = h is unchanged. With w = D^-1 dphi and e = eta - eta_e,
+a kappa that follows gamma (kappa_gamma = s^r kappa, ``kappa["gamma_scaling"]``; it keeps
+h_d = Gamma_1 kappa fixed) gives D^-1 Gamma kappa_gamma = Gamma_ref kappa: when q sees phi only
+through h, the whole closed loop depends on gamma through the single term s A_ref w. Otherwise
+(q sees phi_2.., or kappa does not follow gamma) the data are Laurent polynomials in s; every
+power s^k is its own program parameter, so the compiled SOS program is re-used for every
+bisection step (only ``set_parameters`` changes).
+
+**Certificate.** W(z) = z'Pz, z = (w, e), P free (cross terms included: dphi'P dphi + V(eta) is
+the special case the proof uses), with W' <= -lambda W:
+
+* one piece for a constant kappa (fixed input, Def. 3): global LMI for linear systems, SOS with
+  Putinar multipliers for the domain's bounds (expressed in z) for polynomial ones;
+* two pieces for the saturated kappa = max(0, mu_e - K(eta - eta_e)): the unsaturated piece is
+  linear through the origin (an LMI, global on that piece); the saturated half-space
+  {K e >= mu_e} is certified on the region {W <= 1} by an S-procedure
+  -W' - lambda W - tau1 (K e - mu_e) - tau2 (1 - W) SOS in the basis (1, z), tau1 >= 0 a decision,
+  tau2 > 0 a parameter swept on a grid (tau2 * W would be bilinear). A quadratic W cannot work on
+  a half-space through the equilibrium for unstable A (certify/lmi.py's docstring), hence the
+  offset mu_e > 0 and the regional claim. W is continuous in x (dphi is a Lipschitz function of
+  x) and the flow is continuous, so decrease on each closed piece gives decrease of W's Dini
+  derivative along solutions. The region must contain the problem's x0 (W(z0) <= 1).
+
+mu = kappa(eta) >= 0 holds by construction (max(0, .) or a constant mu_e >= 0), so the barrier
+constraint holds along the certified closed loop; with W as CLF and the lambda found, the
+CLF-CBF-QP (eq. clf-cbf-qp) is feasible on the region (its corollary): u with mu(x, u) = kappa
+satisfies both constraints.
+
+**Fixed input.** For a constant kappa, dkappa/deta = 0 and dphi' = A_gamma dphi decouples:
+Theorem 1's proof gives boundedness for every gamma > 0, so gamma does not matter; the tool
+says so, checks the composite certificate at several gammas and reports gamma_min as the
+smallest gamma checked (``gamma_matters = False``).
+
+A gamma is ``certified`` only if the SOS engine's sound verification passed AND an independent
+check (dense sampling of W' + lambda W <= 0 on the region under the true kappa, and an ipopt
+search per piece, certify.verification.falsify) found no violation. Solver trouble is
+``unknown`` (re-solved once with tighter settings), never success.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+import sympy
+
+from certify import verification
+from certify.certificate import Certificate
+from certify.errors import CertifyError
+from certify.normal_form import NormalForm, cascade
+from certify.sos import Polynomial, SOSProgram, verify
+
+Progress = Callable[[str], None]
+
+TIME_LIMIT = 30.0
+GRAM_MARGIN = 1e-7
+TAU2_GRID = (0.3, 1.0, 0.1, 3.0, 0.03, 10.0, 0.01)
+FIXED_INPUT_FACTORS = (0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
+"""gammas (times the problem's gamma_min) at which a fixed-input composite certificate is checked."""
+TIGHT_OPTIONS = {"max_iter": 400, "tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
+CERTIFIED, NOT_CERTIFIED, UNKNOWN = "certified", "not certified", "unknown"
+S = sympy.Symbol("s_gamma", positive=True)
+
+
+# ----------------------------------------------------------------------------------------
+# the closed loop in scaled coordinates, data as Laurent polynomials in s
+
+
+Laurent = dict  # {power k: Polynomial in z}: sum_k s^k p_k
+
+
+@dataclass(frozen=True)
+class Piece:
+    """One piece of the closed loop: z' = flow(z; s) on {halfspace_j(z) >= 0}."""
+
+    name: str
+    flow: tuple[Laurent, ...]
+    halfspaces: tuple[Polynomial, ...]
+    contains_origin: bool
+    linear: bool
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """The CBF-constrained closed loop under mu = kappa(eta), in z = (w, e) (see module docstring)."""
+
+    variables: tuple[str, ...]
+    r: int
+    pieces: tuple[Piece, ...]
+    box: tuple[Laurent, ...]  # domain bounds in z, g(z; s) >= 0 (polynomial problems)
+    box_text: tuple[str, ...]
+    gamma_ref: float
+    ratios: tuple[float, ...]
+    eta_e: np.ndarray
+    kappa_kind: str
+    kappa_power: int  # kappa_gamma = s^power kappa_ref
+    mu_e: float
+    K: np.ndarray | None
+    sees_only_h: bool
+    notes: tuple[str, ...]
+    z_of_x: Callable[[np.ndarray, float], np.ndarray]
+    powers: tuple[int, ...]
+
+    @property
+    def fixed_input(self) -> bool:
+        return self.kappa_kind == "constant"
+
+    def flow_at(self, piece: Piece, s: float) -> list[Polynomial]:
+        return [_laurent_value(f, s, self.variables) for f in piece.flow]
+
+    def box_at(self, s: float) -> list[Polynomial]:
+        return [_laurent_value(g, s, self.variables) for g in self.box]
+
+
+def _laurent_value(data: Laurent, s: float, variables) -> Polynomial:
+    return sum((float(s) ** k * p for k, p in data.items()), Polynomial.zero(variables))
+
+
+def _laurent(expr: sympy.Expr, symbols: Sequence[sympy.Symbol], variables: tuple[str, ...]) -> Laurent:
+    """Split a polynomial in z with coefficients Laurent in s into {k: p_k}."""
+    groups: dict[int, list] = {}
+    for term in sympy.Add.make_args(sympy.expand(expr)):
+        coefficient, power = term.as_coeff_exponent(S)
+        if S in coefficient.free_symbols:
+            raise CertifyError(f"gamma enters the closed loop non-polynomially ({sympy.sstr(term)})")
+        groups.setdefault(int(power), []).append(coefficient)
+    out = {}
+    for k, terms in groups.items():
+        p = Polynomial.from_sympy(sympy.Add(*terms), list(symbols))
+        keep = np.abs(p.coefficients) > 1e-12 * max(1.0, float(np.abs(p.coefficients).max(initial=0.0)))
+        p = Polynomial.from_terms(p.exponents[keep], p.coefficients[keep], variables) if p.nterms else p
+        if p.nterms:
+            out[k] = p
+    return out or {0: Polynomial.zero(variables)}
+
+
+def _ratios(nf: NormalForm, profile: Sequence[float] | None) -> tuple[float, ...]:
+    r = nf.relative_degree
+    if profile is None:
+        base = [float(g) for g in nf.cascade.gamma]
+    else:
+        base = [float(c) for c in profile]
+        if len(base) != r or any(not (c > 0) for c in base):
+            raise CertifyError(f"a gamma profile needs {r} positive ratios, got {list(profile)}")
+    return tuple(c / min(base) for c in base)
+
+
+def _policy_inputs(nf: NormalForm, mu: sympy.Expr) -> dict:
+    """Several inputs: u of the declared min-norm filter with mu(x, u) = mu (and the [filter] equalities)."""
+    from certify.filters import reference_expressions
+
+    problem = nf.problem
+    u_ref, _ = reference_expressions(problem)
+    rows = [list(nf.LgLf)]
+    targets = [mu - (nf.mu - sum(nf.LgLf[j] * u for j, u in enumerate(nf.inputs)))]
+    for equality in problem.filter.equalities:
+        rows.append([sympy.diff(equality, u) for u in nf.inputs])
+        targets.append(-equality.subs({u: 0 for u in nf.inputs}))
+    M, c, u_ref = sympy.Matrix(rows), sympy.Matrix(targets), sympy.Matrix(list(u_ref))
+    u = u_ref + M.T * (M * M.T).inv() * (c - M * u_ref)
+    return dict(zip(nf.inputs, u))
+
+
+def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[float] | None = None) -> ClosedLoop:
+    """Build the closed loop of the module docstring from the zero-dynamics certificate."""
+    kappa = certificate.kappa or {}
+    kind = kappa.get("kind")
+    if kind not in ("constant", "saturated-linear"):
+        raise CertifyError(f"no composite certificate for a kappa of kind {kind!r} (constant and saturated-linear "
+                           "are supported)")
+    if nf.inversion.leftover:
+        raise CertifyError("the closed loop keeps states that x -> (phi, eta) cannot express")
+    r, N = nf.relative_degree, len(nf.eta)
+    ratios = _ratios(nf, profile)
+    gamma_ref = float(min(nf.cascade.gamma))
+    eta_e = np.array(certificate.eta_e, dtype=float)
+    mu_e = float(kappa.get("mu_e", certificate.mu_e or 0.0))
+    K = np.array(kappa["K"], dtype=float) if kind == "saturated-linear" else None
+    notes = []
+    scaling = kappa.get("gamma_scaling")
+    if scaling:
+        power = int(scaling["power"])
+        if abs(float(scaling["gamma_min"]) - gamma_ref) > 1e-12:
+            raise CertifyError("kappa's gamma_scaling refers to another gamma_min")
+    elif kind == "constant" and nf.internal_sees_only_h:
+        power = r
+        notes.append("the constant kappa = mu_e carries no gamma_scaling; it is taken to follow gamma as "
+                     "mu_e (gamma/gamma_ref)^r, which keeps h_e = Gamma_1 mu_e and the zero dynamics fixed (a fixed "
+                     "mu_e would move h_e = mu_e / (gamma_1...gamma_r) and with it the equilibrium)")
+    else:
+        power = 0
+    names = tuple([f"w{i + 1}" for i in range(r)] + [f"e{j + 1}" for j in range(N)])
+    w = [sympy.Symbol(n, real=True) for n in names[:r]]
+    e = [sympy.Symbol(n, real=True) for n in names[r:]]
+    symbols = w + e
+    gammas = [sympy.nsimplify(c) * sympy.nsimplify(gamma_ref) * S for c in ratios]
+    cas = cascade(gammas)
+    D = sympy.diag(*[S**i for i in range(r)])
+    eta = [sympy.Float(v) + ej for v, ej in zip(eta_e, e)]
+    eta_sub = dict(zip(nf.eta_symbols, eta))
+    sigma = S**power
+
+    def flows(kappa_ref: sympy.Expr, saturated: bool) -> tuple[Laurent, ...]:
+        mu = sigma * kappa_ref
+        phi = cas.Gamma * mu + D * sympy.Matrix(w)
+        xi_of_phi = dict(zip(nf.xi_symbols, cas.T.inv() * phi))
+        if nf.multi_input:
+            inputs = _policy_inputs(nf, nf_mu_symbol)
+            q_x = [expr.subs(inputs) for expr in nf.internal_x]
+            q_x = [expr.subs(nf_mu_symbol, mu) for expr in q_x]
+            q = [sympy.expand(expr.subs(nf.inversion.solved).subs(xi_of_phi).subs(eta_sub)) for expr in q_x]
+        else:
+            q = [sympy.expand(expr.subs(xi_of_phi).subs(eta_sub)) for expr in nf.internal_xi]
+        dkappa = [sympy.diff(sigma * kappa_ref, ej) for ej in e]
+        kappa_dot = sum((dk * qj for dk, qj in zip(dkappa, q)), sympy.Integer(0))
+        A_ref = cascade([sympy.nsimplify(c) * sympy.nsimplify(gamma_ref) for c in ratios]).A_gamma
+        w_dot = S * (A_ref * sympy.Matrix(w)) - (D.inv() * cas.Gamma) * kappa_dot
+        return tuple(_laurent(x, symbols, names) for x in [*list(w_dot), *q])
+
+    from certify.zero_dynamics import MU as nf_mu_symbol
+
+    pieces = []
+    if kind == "constant":
+        flow = flows(sympy.Float(mu_e), False)
+        linear = all(p.degree <= 1 for f in flow for p in f.values())
+        pieces.append(Piece("fixed input", flow, (), True, linear))
+    else:
+        deviation = sum((sympy.Float(k) * ej for k, ej in zip(K, e)), sympy.Integer(0))
+        unsat = flows(sympy.Float(mu_e) - deviation, False)
+        sat = flows(sympy.Integer(0), True)
+        Ke = Polynomial.from_sympy(deviation - sympy.Float(mu_e), symbols)
+        pieces.append(Piece("unsaturated (kappa > 0)", unsat, (-1.0 * Ke,), True, True))
+        pieces.append(Piece("saturated (kappa = 0)", sat, (Ke,), False, True))
+
+    box, box_text = [], []
+    if nf.linear is None and nf.problem.bounds:
+        mu = sigma * sympy.Float(mu_e)
+        phi = cas.Gamma * mu + D * sympy.Matrix(w)
+        xi_of_phi = dict(zip(nf.xi_symbols, cas.T.inv() * phi))
+        for state, (lo, hi) in nf.problem.bounds.items():
+            x_expr = nf.inversion.solved[state].subs(xi_of_phi).subs(eta_sub)
+            g = sympy.expand((x_expr - lo) * (hi - x_expr))
+            box.append(_laurent(g, symbols, names))
+            box_text.append(f"{sympy.sstr(lo)} <= {state} <= {sympy.sstr(hi)}")
+        if nf.problem.constraints:
+            notes.append("the domain's extra constraints are not used by the composite certificate (bounds only)")
+    elif nf.problem.bounds:
+        notes.append("linear system: the composite certificate is global in x (the domain bounds are not needed)")
+
+    xi_fn = sympy.lambdify(nf.states, list(nf.xi), modules="numpy")
+    eta_fn = sympy.lambdify(nf.states, list(nf.eta), modules="numpy")
+
+    def z_of_x(x: np.ndarray, gamma: float) -> np.ndarray:
+        s = gamma / gamma_ref
+        c = cascade([sympy.nsimplify(ci * gamma) for ci in ratios])
+        T = np.array(c.T, dtype=float)
+        Gamma = np.array(c.Gamma, dtype=float).ravel()
+        xi = np.array(xi_fn(*x), dtype=float).ravel()
+        eta0 = np.array(eta_fn(*x), dtype=float).ravel()
+        ee = eta0 - eta_e
+        kap = mu_e if K is None else max(0.0, mu_e - float(K @ ee))
+        dphi = T @ xi - Gamma * kap * s**power
+        return np.concatenate([dphi / s ** np.arange(r), ee])
+
+    powers = sorted({k for piece in pieces for f in piece.flow for k in f} | {k for g in box for k in g})
+    return ClosedLoop(names, r, tuple(pieces), tuple(box), tuple(box_text), gamma_ref, ratios, eta_e, kind, power,
+                      mu_e, K, nf.internal_sees_only_h, tuple(notes), z_of_x, tuple(powers))
+
+
+# ----------------------------------------------------------------------------------------
+# one compiled program for every gamma
+
+
+@dataclass
+class CompositeProgram:
+    """The composite-certificate SOS program, compiled once; gamma enters only through parameters."""
+
+    loop: ClosedLoop
+    prog: SOSProgram
+    W: Polynomial
+    W_handle: Any
+    identities: list[dict]
+    has_region: bool
+    x0_constraint: bool
+    first_solver_time: float | None = None
+    solves: int = 0
+    timings: list[dict] = field(default_factory=list)
+
+
+def _param_name(k: int) -> str:
+    return f"s^{k}" if k >= 0 else f"s^m{-k}"
+
+
+def build_program(loop: ClosedLoop, *, x0: bool, global_: bool) -> CompositeProgram:
+    names = loop.variables
+    n = len(names)
+    prog = SOSProgram(names, margin=GRAM_MARGIN, name="composite W")
+    theta = {k: (1.0 if k == 0 else prog.parameter(_param_name(k), 1.0)) for k in loop.powers}
+    lam = prog.parameter("lambda", 0.01)
+    linear_basis = np.eye(n, dtype=np.int64)
+    W, W_handle = prog.sos_poly(linear_basis, name="W")
+    z = Polynomial.variables_of(names)
+    zero = Polynomial.zero(names)
+    norm2 = sum((x * x for x in z), zero)
+    if global_:
+        prog.add_sos(W - norm2, basis=linear_basis, name="W >= |z|^2")
+    identities = []
+    has_region = any(not p.contains_origin for p in loop.pieces)
+    tau2 = prog.parameter("tau2", 1.0) if has_region else None
+    affine_basis = np.vstack([np.zeros((1, n), dtype=np.int64), linear_basis])
+    for index, piece in enumerate(loop.pieces):
+        W_dot = zero
+        for i, f in enumerate(piece.flow):
+            grad = W.diff(names[i])
+            for k, p in f.items():
+                W_dot = W_dot + (theta[k] * (grad * p) if k else grad * p)
+        claim = -1.0 * W_dot - lam * W
+        record = {"piece": piece.name, "taus": [], "multipliers": [], "tau2": False}
+        if piece.contains_origin and not loop.box:
+            handle_name = f"piece{index}"
+            prog.add_sos(claim, basis=linear_basis, name=handle_name)
+        else:
+            p = claim
+            for j, hs in enumerate(piece.halfspaces if not piece.contains_origin else ()):
+                tau = prog.scalar(f"tau1_{index}_{j}", nonneg=True)
+                p = p - tau * hs
+                record["taus"].append(f"tau1_{index}_{j}")
+            for j, g in enumerate(loop.box):
+                sigma, _ = prog.sos_poly(2, min_degree=2, name=f"sigma_{index}_{j}")
+                for k, gk in g.items():
+                    p = p - (theta[k] * (sigma * gk) if k else sigma * gk)
+                record["multipliers"].append(f"sigma_{index}_{j}")
+            if not piece.contains_origin:
+                p = p - tau2 + tau2 * W
+                record["tau2"] = True
+            handle_name = f"piece{index}"
+            if p.degree <= 2:
+                prog.add_sos(p, basis=affine_basis if not piece.contains_origin else linear_basis,
+                             name=handle_name, symmetry=False)
+            else:
+                prog.add_sos(p, name=handle_name)
+        record["identity"] = handle_name
+        identities.append(record)
+    if x0:
+        pis = {}
+        value = zero
+        for i in range(n):
+            for j in range(i, n):
+                pis[(i, j)] = prog.parameter(f"z0_{i}_{j}", 0.0)
+                coefficient = W.diff(names[i]).diff(names[j]) * (0.5 if i == j else 1.0)
+                value = value + pis[(i, j)] * coefficient
+        prog.add_nonneg(1.0 - value, name="x0 in {W <= 1}")
+    return CompositeProgram(loop, prog, W, W_handle, identities, has_region, x0)
+
+
+# ----------------------------------------------------------------------------------------
+# one gamma
+
+
+@dataclass(frozen=True)
+class StepResult:
+    gamma: float
+    outcome: str
+    detail: str
+    solver_time: float
+    wall_time: float
+    solves: int
+    certificate: dict | None = None
+
+    def to_json(self) -> dict:
+        return {"gamma": self.gamma, "outcome": self.outcome, "detail": self.detail,
+                "solver_time": self.solver_time, "wall_time": self.wall_time, "solves": self.solves}
+
+
+def decay_rate(loop: ClosedLoop, zd_decay: float, gamma: float) -> float:
+    """lambda demanded at gamma: a fixed fraction of the slower of the zero dynamics and h's rates."""
+    return 0.05 * min(zd_decay, gamma * min(loop.ratios))
+
+
+def solve_at(cp: CompositeProgram, gamma: float, *, zd_decay: float, x0: np.ndarray | None,
+             tau2_grid: Sequence[float] = TAU2_GRID, check: bool = True) -> StepResult:
+    """Try to certify one gamma; three outcomes (certified / not certified / unknown)."""
+    loop, prog = cp.loop, cp.prog
+    s = gamma / loop.gamma_ref
+    lam = decay_rate(loop, zd_decay, gamma)
+    values = {_param_name(k): s**k for k in loop.powers if k}
+    values["lambda"] = lam
+    z0 = None
+    if cp.x0_constraint:
+        z0 = loop.z_of_x(x0, gamma)
+        n = len(z0)
+        values.update({f"z0_{i}_{j}": float(z0[i] * z0[j]) * (1.0 if i == j else 1.0)
+                       for i in range(n) for j in range(i, n)})
+    prog.set_parameters(**values)
+    grid = tau2_grid if cp.has_region else (None,)
+    started = time.perf_counter()
+    solver_time, solves, saw_unknown, details = 0.0, 0, False, []
+    for tau2 in grid:
+        if tau2 is not None:
+            prog.set_parameters(tau2=tau2)
+        result = prog.solve(time_limit=TIME_LIMIT)
+        solves += 1
+        solver_time += result.solve_time
+        cp.solves += 1
+        cp.timings.append({"gamma": gamma, "solver": result.solve_time, "wall": result.timings.get("total", None),
+                           "build": result.build_time})
+        if cp.first_solver_time is None:
+            cp.first_solver_time = result.solve_time
+        if result.status == "unknown":
+            result = prog.solve(time_limit=2 * TIME_LIMIT, **TIGHT_OPTIONS)
+            solves += 1
+            solver_time += result.solve_time
+            if result.status == "unknown":
+                saw_unknown = True
+                details.append(f"tau2 = {tau2}: unknown ({result.solver_status}: {result.message})")
+                continue
+        if not result.feasible:
+            details.append(f"tau2 = {tau2}: {result.status} ({result.solver_status})")
+            continue
+        data = _certificate_data(cp, result, gamma, lam, tau2, z0)
+        if check:
+            independent = independent_check(loop, data)
+            data["independent_check"] = independent
+            if not independent["passed"]:
+                saw_unknown = True
+                details.append(f"tau2 = {tau2}: the SOS certificate failed the independent check "
+                               f"({independent['failure']})")
+                continue
+        return StepResult(gamma, CERTIFIED, f"tau2 = {tau2}" if tau2 is not None else "feasible", solver_time,
+                          time.perf_counter() - started, solves, data)
+    outcome = UNKNOWN if saw_unknown else NOT_CERTIFIED
+    return StepResult(gamma, outcome, "; ".join(details), solver_time, time.perf_counter() - started, solves)
+
+
+def _certificate_data(cp: CompositeProgram, result, gamma: float, lam: float, tau2, z0) -> dict:
+    loop = cp.loop
+    s = gamma / loop.gamma_ref
+    names = loop.variables
+    P = result.gram(cp.W_handle)[0]
+    pieces = []
+    for piece, record in zip(loop.pieces, cp.identities):
+        pieces.append({"name": piece.name, "flow": [f.to_dict() for f in loop.flow_at(piece, s)],
+                       "halfspaces": [h.to_dict() for h in piece.halfspaces], "contains_origin": piece.contains_origin,
+                       "identity": record["identity"], "taus": record["taus"], "multipliers": record["multipliers"],
+                       "tau2": record["tau2"]})
+    rho = 1.0 if cp.has_region else None
+    box = [g.to_dict() for g in loop.box_at(s)]
+    if loop.box:
+        rho = _largest_sublevel_in_box(P, loop.box_at(s), names)
+    return {"gamma": gamma, "s": s, "lambda": lam, "tau2": tau2, "variables": list(names), "P": P.tolist(),
+            "rho": rho, "pieces": pieces, "box": box, "z0": None if z0 is None else z0.tolist(),
+            "sos": result.certificate_data(),
+            "sos_verification": result.verification.to_json() if result.verification else None}
+
+
+def _largest_sublevel_in_box(P: np.ndarray, box: list[Polynomial], names) -> float:
+    """Largest c with {z'Pz <= c} inside {g_i >= 0} for g_i = (l(z) - lo)(hi - l(z)), l affine (exact)."""
+    best = np.inf
+    P_inv = np.linalg.inv(P)
+    n = len(names)
+    for g in box:
+        # g = -(a'z)^2 + ... : recover l(z) = a'z + b and the bounds from g's coefficients
+        H = np.zeros((n, n))
+        lin = np.zeros(n)
+        const = 0.0
+        for exponent, c in zip(g.exponents, g.coefficients):
+            degree = int(exponent.sum())
+            idx = [i for i in range(n) for _ in range(exponent[i])]
+            if degree == 2:
+                if idx[0] == idx[1]:
+                    H[idx[0], idx[0]] += c
+                else:
+                    H[idx[0], idx[1]] += c / 2
+                    H[idx[1], idx[0]] += c / 2
+            elif degree == 1:
+                lin[idx[0]] += c
+            else:
+                const += c
+        eig, vec = np.linalg.eigh(-H)
+        a = vec[:, -1] * np.sqrt(max(eig[-1], 0.0))
+        if np.linalg.norm(a) < 1e-14:
+            continue
+        # g = -(a'z)^2 + lin'z + const = -(t - t1)(t - t2) with t = a'z when lin is parallel to a
+        beta = float(lin @ a / (a @ a))
+        roots = np.roots([-1.0, beta, const])
+        t_lo, t_hi = float(min(roots.real)), float(max(roots.real))
+        reach = float(a @ P_inv @ a)
+        for t in (t_lo, t_hi):
+            best = min(best, t * t / reach)
+    return float(best) * (1 - 1e-6)
+
+
+# ----------------------------------------------------------------------------------------
+# independent re-check of one composite certificate (also used by certify check)
+
+
+def rebuild_identities(data: dict) -> tuple[Polynomial, dict[str, Polynomial]]:
+    """W and each piece's claimed SOS polynomial, recomputed from the stored numbers."""
+    names = tuple(data["variables"])
+    n = len(names)
+    z = Polynomial.variables_of(names)
+    zero = Polynomial.zero(names)
+    P = np.array(data["P"], dtype=float)
+    W = sum((float(P[i, j]) * z[i] * z[j] for i in range(n) for j in range(n)), zero)
+    grams = {g["name"]: g for g in data["sos"]["grams"]}
+    scalars = data["sos"].get("scalars", {})
+    box = [Polynomial.from_dict(g) for g in data.get("box", [])]
+    lam = float(data["lambda"])
+    out = {}
+    for piece in data["pieces"]:
+        flow = [Polynomial.from_dict(f) for f in piece["flow"]]
+        W_dot = sum((W.diff(names[i]) * f for i, f in enumerate(flow)), zero)
+        p = -1.0 * W_dot - lam * W
+        for name, hs in zip(piece["taus"], piece["halfspaces"]):
+            p = p - float(scalars[name]) * Polynomial.from_dict(hs)
+        for name, g in zip(piece["multipliers"], box):
+            p = p - _gram_poly(grams[name], names) * g
+        if piece["tau2"]:
+            p = p - float(data["tau2"]) * (1.0 - W)
+        out[piece["identity"]] = p
+    return W, out
+
+
+def _gram_poly(block: dict, names: tuple[str, ...]) -> Polynomial:
+    basis = np.array(block["basis"], dtype=np.int64).reshape(-1, len(names))
+    Q = np.array(block["gram"], dtype=float)
+    monomials = [Polynomial.from_terms(row[None, :], [1.0], names) for row in basis]
+    return sum((float(Q[i, j]) * monomials[i] * monomials[j] for i in range(len(monomials))
+                for j in range(len(monomials))), Polynomial.zero(names))
+
+
+def check_composite(data: dict) -> list[tuple[str, bool, str]]:
+    """Re-verify a stored composite certificate from its numbers alone (no solver)."""
+    checks = []
+    names = tuple(data["variables"])
+    W, claims = rebuild_identities(data)
+    W_gram = _gram_poly(next(g for g in data["sos"]["grams"] if g["name"] == "W"), names)
+    gap = float(np.abs((W - W_gram).coefficients).max(initial=0.0))
+    checks.append(("composite: W equals its Gram form", gap <= 1e-8 * max(1.0, np.abs(data["P"]).max()),
+                   f"max gap {gap:.3g}"))
+    sos = data["sos"]
+    for identity in sos["identities"]:
+        if identity["name"] in claims:
+            p = claims[identity["name"]]
+            identity["p"] = {"exponents": p.exponents.tolist(), "coefficients": [float(c) for c in p.coefficients]}
+    outcome = verify(sos)
+    checks.append(("composite: W' <= -lambda W identities rebuilt from W and the flow, PSD Gram matrices (sound)",
+                   outcome.passed, "; ".join(outcome.failures) if outcome.failures else outcome.criterion))
+    eig = float(np.linalg.eigvalsh(np.array(data["P"], dtype=float)).min())
+    checks.append(("composite: W > 0", eig > 0, f"lambda_min(P) = {eig:.3g}"))
+    if data.get("z0") is not None:
+        z0 = np.array(data["z0"], dtype=float)
+        value = float(W.evaluate(z0))
+        checks.append(("composite: x0 in {W <= 1}", value <= 1 + 1e-9, f"W(z0) = {value:.6g}"))
+    independent = independent_check_data(data, samples=4000, falsify=False)
+    checks.append(("composite: sampled W' + lambda W <= 0 on the region", independent["passed"],
+                   f"{independent['samples']} samples, max {independent['max_sampled']:.3g}"))
+    return checks
+
+
+def independent_check(loop: ClosedLoop, data: dict) -> dict:
+    return independent_check_data(data)
+
+
+def independent_check_data(data: dict, samples: int = 20000, falsify: bool = True) -> dict:
+    """Sample {W <= rho} (and the box) for W' + lambda W <= 0 under the piece that is active, and
+    search each piece with ipopt (certify.verification.falsify) for a violation."""
+    names = tuple(data["variables"])
+    n = len(names)
+    P = np.array(data["P"], dtype=float)
+    z = Polynomial.variables_of(names)
+    zero = Polynomial.zero(names)
+    W = sum((float(P[i, j]) * z[i] * z[j] for i in range(n) for j in range(n)), zero)
+    lam = float(data["lambda"])
+    rho = data["rho"] if data["rho"] is not None else 1.0
+    box = [Polynomial.from_dict(g) for g in data.get("box", [])]
+    rng = np.random.default_rng(3)
+    L = np.linalg.cholesky(P)
+    directions = rng.normal(size=(samples, n))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    radii = rng.uniform(0, 1, size=(samples, 1)) ** (1 / n)
+    points = np.linalg.solve(L.T, (directions * radii * np.sqrt(rho)).T).T
+    inside = np.ones(samples, dtype=bool)
+    for g in box:
+        inside &= g.evaluate(points) >= 0
+    points = points[inside]
+    worst, failure, worst_falsified = -np.inf, None, np.inf
+    for piece in data["pieces"]:
+        flow = [Polynomial.from_dict(f) for f in piece["flow"]]
+        W_dot = sum((W.diff(names[i]) * f for i, f in enumerate(flow)), zero)
+        claim = W_dot + lam * W
+        halfspaces = [Polynomial.from_dict(h) for h in piece["halfspaces"]]
+        mask = np.ones(len(points), dtype=bool)
+        for h in halfspaces:
+            mask &= h.evaluate(points) >= 0
+        if mask.any():
+            values = claim.evaluate(points[mask])
+            scale = W.evaluate(points[mask])
+            worst = max(worst, float(np.max(values)))
+            if np.any(values > 1e-9 * np.maximum(1.0, scale)):
+                failure = f"{piece['name']}: W' + lambda W = {values.max():.3g} > 0 at a sampled point"
+        if falsify:
+            radius = float(np.sqrt(rho / np.linalg.eigvalsh(P).min())) * 1.01
+            value, where = verification.falsify(-1.0 * claim, names, [*halfspaces, *box], W, rho, radius,
+                                                exclude_ball=1e-4 * radius)
+            worst_falsified = min(worst_falsified, value)
+            if value < -1e-7:
+                failure = f"{piece['name']}: ipopt found W' + lambda W = {-value:.3g} > 0 at {np.round(where, 6).tolist()}"
+    return {"passed": failure is None, "failure": failure, "samples": int(len(points)), "max_sampled": worst,
+            "falsification_min": worst_falsified if falsify else None,
+            "method": f"{len(points)} samples of the region" + (", ipopt multi-start per piece" if falsify else "")}
+
+
+# ----------------------------------------------------------------------------------------
+# the theorem's bound (Appendix B)
+
+
+def theorem_bound(nf: NormalForm, certificate: Certificate, loop: ClosedLoop) -> dict:
+    """gamma_min_theorem: the smallest gamma at which the proof's 2x2 matrix (eq. proof-uvdot) is
+    positive definite, every constant evaluated at that gamma; and the literal quartic with the
+    constants frozen at the problem's gamma (eq. proof-gamma-poly)."""
+    constants = certificate.constants or {}
+    a4, a3 = constants.get("alpha4"), constants.get("alpha3")
+    if a4 is None or a3 is None:
+        return {"gamma_min_theorem": None, "reason": "the zero-dynamics certificate has no alpha constants"}
+    a4, a3 = float(a4), float(a3)
+    K = loop.K
+    l_kappa_ref = 0.0 if K is None else float(np.linalg.norm(K))
+    if nf.linear is not None:
+        A_eta = np.array(nf.linear.A_eta, dtype=float)
+        l_eta = float(np.linalg.norm(A_eta, 2))
+        l_eta_method = "exact: spectral norm of A_eta"
+    else:
+        l_eta = constants.get("l_eta")
+        l_eta_method = "from the zero-dynamics certificate"
+        if l_eta is None:
+            l_eta = _sampled_lipschitz(nf, certificate, wrt="eta")
+            l_eta_method = "sampled on the region (max |dq/deta|)"
+    notes = []
+
+    def l_phi_at(gamma: float) -> float:
+        if nf.linear is not None and not nf.multi_input:
+            q = nf.internal_dynamics_for_gamma([c * gamma for c in loop.ratios])
+            B = np.array(sympy.Matrix(q).jacobian(nf.phi_symbols), dtype=float)
+            return float(np.linalg.norm(B, 2))
+        if nf.linear is not None:
+            return float(constants.get("l_phi", 0.0)) * (1.0 if nf.internal_sees_only_h else gamma / loop.gamma_ref)
+        return float(constants.get("l_phi", 0.0))
+
+    if not nf.internal_sees_only_h:
+        notes.append("the internal dynamics see derivatives of h: l_phi = |dq/dphi| grows with gamma (q(eta, phi) = "
+                     "p(eta, T^-1 phi)), so the proof's 'constants independent of gamma' do not hold; l_phi is "
+                     "evaluated at each gamma")
+    if loop.kappa_power and K is not None:
+        notes.append(f"kappa follows gamma (kappa_gamma = (gamma/gamma_ref)^{loop.kappa_power} kappa): l_kappa grows as "
+                     f"gamma^{loop.kappa_power} while ||P Gamma|| decays as gamma^-2, so C1 / gamma^2 = 2 ||P Gamma|| "
+                     "l_kappa l_phi does not vanish as gamma grows; the proof treats l_kappa as gamma-independent")
+
+    def matrix_at(gamma: float) -> dict:
+        c = cascade([sympy.nsimplify(ci * gamma) for ci in loop.ratios])
+        A = np.array(c.A_gamma, dtype=float)
+        Gamma = np.array(c.Gamma, dtype=float).ravel()
+        P = scipy.linalg.solve_continuous_lyapunov(A.T, -np.eye(len(Gamma)))
+        PG = float(np.linalg.norm(P @ Gamma))
+        l_kappa = l_kappa_ref * (gamma / loop.gamma_ref) ** loop.kappa_power
+        l_phi = l_phi_at(gamma)
+        c11 = 1.0 - 2.0 * PG * l_kappa * l_phi
+        X = PG * l_kappa * (l_phi * l_kappa * float(np.linalg.norm(Gamma)) + l_eta)
+        C4 = a3 * l_phi / 2.0
+        # V may be rescaled by any c > 0 (U's scale is fixed by A'P + PA = -I): best c
+        if C4 > 0:
+            c_best = max((a4 * c11 - 2 * X * C4) / (2 * C4**2), 0.0)
+        else:
+            c_best = 1.0
+        det = c_best * a4 * c11 - (X + c_best * C4) ** 2
+        return {"gamma": gamma, "norm_P": float(np.linalg.norm(P, 2)), "norm_Gamma": float(np.linalg.norm(Gamma)),
+                "norm_PGamma": PG, "l_kappa": l_kappa, "l_phi": l_phi, "l_eta": l_eta,
+                "C1": 2.0 * PG * l_kappa * l_phi * gamma**2, "C4": C4, "offdiag_U": X, "c11": c11,
+                "V_scale": c_best, "positive_definite": bool(c11 > 0 and c_best > 0 and det > 0)}
+
+    grid = loop.gamma_ref * np.logspace(-3, 6, 181)
+    evaluated = [matrix_at(float(g)) for g in grid]
+    found = next((m for m in evaluated if m["positive_definite"]), None)
+    gamma_min_theorem, reason = None, None
+    if found is not None:
+        lo = evaluated[max(evaluated.index(found) - 1, 0)]["gamma"]
+        hi = found["gamma"]
+        if lo < hi:
+            for _ in range(40):
+                mid = np.sqrt(lo * hi)
+                if matrix_at(mid)["positive_definite"]:
+                    hi = mid
+                else:
+                    lo = mid
+        if all(m["positive_definite"] for m in evaluated):
+            hi = float(grid[0])
+            reason = f"positive definite at every gamma tried (from {grid[0]:.3g})"
+        gamma_min_theorem = float(hi)
+    else:
+        last = evaluated[-1]
+        reason = (f"eq. proof-uvdot's matrix is not positive definite for any gamma up to {grid[-1]:.3g}: at that gamma "
+                  f"1 - C1/gamma^2 = {last['c11']:.4g}, and the best V scale gives no positive determinant "
+                  "(a4 <= C4^2 after normalisation, or the U-block does not dominate)")
+    # the literal quartic (eq. proof-gamma-poly) with the constants frozen at the problem's gamma
+    ref = matrix_at(loop.gamma_ref)
+    C1 = ref["C1"]
+    g0 = loop.gamma_ref
+    C2 = ref["offdiag_U"] * g0**2  # the U cross term written as C2/gamma^2 (all of it)
+    C3 = 0.0
+    C4 = ref["C4"] * ref["V_scale"] if ref["V_scale"] > 0 else ref["C4"]
+    a4s = a4 * (ref["V_scale"] if ref["V_scale"] > 0 else 1.0)
+    literal = None
+    literal_reason = None
+    if a4s <= C4**2:
+        literal_reason = f"a4 = {a4s:.4g} <= C4^2 = {C4**2:.4g} (after the best rescaling of V)"
+    else:
+        for g in np.logspace(-3, 8, 2000) * g0:
+            if g > np.sqrt(C1) and a4s * g**4 - C1 * a4s * g**2 - (C2 + C3 * g + C4 * g**2) ** 2 > 0:
+                literal = float(g)
+                break
+    return {"gamma_min_theorem": gamma_min_theorem, "reason": reason,
+            "alpha1": constants.get("alpha1"), "alpha2": constants.get("alpha2"), "alpha3": a3, "alpha4": a4,
+            "l_eta": l_eta, "l_eta_method": l_eta_method, "l_kappa_ref": l_kappa_ref,
+            "at_problem_gamma": ref, "at_gamma_min_theorem": matrix_at(gamma_min_theorem) if gamma_min_theorem else None,
+            "literal_quartic": {"C1": C1, "C2": C2, "C3": C3, "C4": C4, "alpha4": a4s, "gamma": literal,
+                                "reason": literal_reason,
+                                "meaning": "eq. proof-gamma-poly with C1..C4 frozen at the problem's gamma, as the "
+                                           "proof claims they are gamma-independent"},
+            "normalisation": "U = dphi'P dphi with A_gamma'P + PA_gamma = -I (eq. lyap) fixes U's scale; V is "
+                             "rescaled by the c > 0 that maximises the determinant of eq. proof-uvdot's matrix (the "
+                             "test a4 > (a3 l_phi/2)^2 alone is not scale-invariant in V)",
+            "notes": notes}
+
+
+def _sampled_lipschitz(nf: NormalForm, certificate: Certificate, wrt: str) -> float:
+    from certify.zero_dynamics import MU, zero_dynamics
+
+    zd = zero_dynamics(nf)
+    J = sympy.Matrix(zd.q).jacobian(zd.eta)
+    f = sympy.lambdify(list(zd.eta) + [MU], J, modules="numpy")
+    eta_e = np.array(certificate.eta_e, dtype=float)
+    rng = np.random.default_rng(0)
+    best = 0.0
+    for _ in range(400):
+        eta = eta_e + rng.uniform(-1, 1, size=len(eta_e)) * 2
+        best = max(best, float(np.linalg.norm(np.array(f(*eta, float(certificate.mu_e or 0.0)), dtype=float), 2)))
+    return best
+
+
+# ----------------------------------------------------------------------------------------
+# bisection
+
+
+@dataclass(frozen=True)
+class GammaResult:
+    """The outcome of the gamma_min search (see module docstring); plain data via ``to_json``."""
+
+    gamma_min: float | None
+    gamma_min_theorem: float | None
+    gamma_matters: bool
+    bracket: tuple[float | None, float | None]
+    steps: tuple[StepResult, ...]
+    region: dict
+    x0_in_region: bool | None
+    certificate: dict | None
+    theorem: dict
+    clf_cbf_qp: dict
+    reason: str
+    profile: tuple[float, ...]
+    tol: float
+    notes: tuple[str, ...] = ()
+    timing: dict = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        ratio = (self.gamma_min_theorem / self.gamma_min if self.gamma_min and self.gamma_min_theorem else None)
+        return {"gamma_min": self.gamma_min, "gamma_min_theorem": self.gamma_min_theorem,
+                "theorem_over_certified": ratio, "gamma_matters": self.gamma_matters,
+                "bracket": list(self.bracket), "steps": [s.to_json() for s in self.steps], "region": self.region,
+                "x0_in_region": self.x0_in_region, "composite": self.certificate, "theorem": self.theorem,
+                "clf_cbf_qp": self.clf_cbf_qp, "reason": self.reason, "profile": list(self.profile), "tol": self.tol,
+                "notes": list(self.notes), "timing": self.timing}
+
+
+def _zd_decay(certificate: Certificate) -> float:
+    zd = certificate.zero_dynamics or {}
+    if zd.get("kind") == "linear":
+        A = np.array(zd["A"], dtype=float)
+        b = np.array(zd["b"], dtype=float)
+        if certificate.kappa and certificate.kappa.get("kind") == "saturated-linear":
+            A = A - np.outer(b, np.array(certificate.kappa["K"], dtype=float))
+        return float(-np.linalg.eigvals(A).real.max())
+    alpha = certificate.constants or {}
+    a2, a4 = alpha.get("alpha2"), alpha.get("alpha4")
+    return float(a4 / a2) if a2 and a4 else 0.1
+
+
+def find_gamma_min(nf: NormalForm, certificate: Certificate, *, profile: Sequence[float] | None = None,
+                   tol: float = 0.02, progress: Progress | None = None, max_doublings: int = 12,
+                   check: bool = True) -> GammaResult:
+    """The smallest gamma_min with a certified composite W (bisection; module docstring)."""
+    say = progress or (lambda message: None)
+    name = nf.problem.name
+    if certificate.verdict != "certified":
+        raise CertifyError(f"{name}: no certified zero-dynamics condition ({certificate.verdict}): gamma_min needs a "
+                           "kappa and V")
+    loop = closed_loop(nf, certificate, profile)
+    x0 = np.array(nf.problem.x0, dtype=float) if nf.problem.x0 is not None else None
+    fixed = loop.fixed_input
+    global_ = fixed and not loop.box
+    cp = build_program(loop, x0=(x0 is not None and not fixed), global_=global_)
+    decay = _zd_decay(certificate)
+    theorem = theorem_bound(nf, certificate, loop)
+    steps: list[StepResult] = []
+    started = time.perf_counter()
+
+    def step(gamma: float) -> StepResult:
+        result = solve_at(cp, gamma, zd_decay=decay, x0=x0, check=check)
+        steps.append(result)
+        say(f"{name}: gamma = {gamma:.5g}: {result.outcome} ({result.solves} solve(s), solver "
+            f"{result.solver_time * 1e3:.1f} ms)")
+        return result
+
+    notes = list(loop.notes)
+    if fixed:
+        tried = [loop.gamma_ref * f for f in FIXED_INPUT_FACTORS]
+        results = [step(g) for g in tried]
+        good = [r for r in results if r.outcome == CERTIFIED]
+        bad = [r for r in results if r.outcome != CERTIFIED]
+        best = min(good, key=lambda r: r.gamma) if good else None
+        reason = ("fixed input (kappa constant): dkappa/deta = 0, so dphi' = A_gamma dphi decouples from eta and "
+                  "dphi -> 0 at rate gamma_min for every gamma > 0; the zero dynamics under the constant mu_e do the "
+                  "rest (Theorem 1's cascade argument). gamma does not matter: gamma_min is reported as the smallest "
+                  f"gamma checked ({tried[0]:.4g}); the composite W was certified at "
+                  f"{len(good)} of {len(tried)} gammas from {tried[0]:.4g} to {tried[-1]:.4g}")
+        if bad:
+            reason += ("; not at " + ", ".join(f"{r.gamma:.4g} ({r.outcome})" for r in bad) +
+                       " (a regional polynomial certificate: the coupling through phi is bounded only on the box)")
+        bracket = (None, best.gamma if best else None)
+        chosen = best
+        gamma_min = best.gamma if best else None
+    else:
+        chosen, lo, hi = None, None, None
+        g = loop.gamma_ref
+        first = step(g)
+        if first.outcome == CERTIFIED:
+            chosen, hi = first, g
+            for _ in range(max_doublings):
+                g = g / 2
+                r = step(g)
+                if r.outcome == CERTIFIED:
+                    chosen, hi = r, g
+                else:
+                    lo = g
+                    break
+        else:
+            lo = g
+            for _ in range(max_doublings):
+                g = g * 2
+                r = step(g)
+                if r.outcome == CERTIFIED:
+                    chosen, hi = r, g
+                    break
+                lo = g
+        if chosen is not None and lo is not None:
+            while hi / lo - 1 > tol:
+                mid = float(np.sqrt(lo * hi))
+                r = step(mid)
+                if r.outcome == CERTIFIED:
+                    chosen, hi = r, mid
+                else:
+                    lo = mid
+        gamma_min = hi if chosen is not None else None
+        bracket = (lo, hi)
+        unknown = [r for r in steps if r.outcome == UNKNOWN]
+        if chosen is None:
+            reason = (f"no composite certificate up to gamma = {g:.4g} (started at the problem's gamma "
+                      f"{loop.gamma_ref:g}, doubling {max_doublings} times)")
+        else:
+            reason = (f"positive feedback (kappa = max(0, mu_e - K(eta - eta_e)), following gamma): the composite "
+                      f"W = z'Pz (z = (D^-1 dphi, eta - eta_e)) decreases at rate lambda on both pieces for gamma >= "
+                      f"{hi:.5g}; at gamma = {lo:.5g} the program is {'infeasible' if lo else ''} "
+                      f"(bracket [{lo:.5g}, {hi:.5g}], relative tolerance {tol:g})") if lo else (
+                      f"certified down to gamma = {hi:.5g} (no failing gamma found while halving)")
+        if unknown:
+            reason += f"; {len(unknown)} step(s) came back unknown and were counted as not certified"
+    region, x0_in = {"kind": "none", "description": "no composite certificate"}, None
+    data = chosen.certificate if chosen else None
+    if data is not None:
+        P = np.array(data["P"])
+        rho = data["rho"]
+        if rho is None:
+            region = {"kind": "global", "description": "all of x (W is a global Lyapunov function of the closed loop)"}
+        else:
+            region = {"kind": "sublevel", "rho": rho,
+                      "description": f"{{x : W(z(x)) <= {rho:.6g}}}, W = z'Pz, z = (D^-1 (phi - Gamma kappa(eta)), "
+                                     f"eta - eta_e) at gamma = {data['gamma']:.5g}" +
+                                     (" within the domain " + "; ".join(loop.box_text) if loop.box_text else "")}
+        if x0 is not None:
+            z0 = loop.z_of_x(x0, data["gamma"])
+            inside = rho is None or float(z0 @ P @ z0) <= rho * (1 + 1e-9)
+            if loop.box:
+                inside = inside and all(g.evaluate(z0) >= 0 for g in loop.box_at(data["s"]))
+            x0_in = bool(inside)
+        data = data | {"eta_e": loop.eta_e.tolist(), "ratios": list(loop.ratios), "gamma_ref": loop.gamma_ref,
+                       "kappa_power": loop.kappa_power, "kappa_kind": loop.kappa_kind, "mu_e": loop.mu_e,
+                       "K": None if loop.K is None else loop.K.tolist(),
+                       "coordinates": "z = (w, e): w = D^-1 (phi - Gamma kappa_gamma(eta)), D = diag(1, s, .., s^(r-1)), "
+                                      "s = gamma / gamma_ref, e = eta - eta_e"}
+    clf = {"feasible_on_region": data is not None,
+           "lambda": data["lambda"] if data else None,
+           "statement": ("with W as the CLF and lambda as certified, u with mu(x, u) = kappa(eta(x)) satisfies "
+                         "L_f W + L_g W u + lambda W <= 0 (the certificate) and the barrier constraint mu >= 0 "
+                         "(kappa >= 0), so the CLF-CBF-QP (eq. clf-cbf-qp) is feasible on the region (corollary)")
+           if data is not None else "no composite certificate, no feasibility claim"}
+    if nf.multi_input:
+        notes.append("several inputs: the closed loop is the declared filter's policy pi with mu = kappa (the "
+                     "corollary of Theorem 2 for the closed-loop condition)")
+    if theorem.get("notes"):
+        notes.extend(theorem["notes"])
+    solver_times = [t["solver"] for t in cp.timings]
+    timing = {"solves": cp.solves, "first_solver_time": cp.first_solver_time, "total_wall": time.perf_counter() - started}
+    return GammaResult(gamma_min, theorem["gamma_min_theorem"], not fixed, bracket, tuple(steps), region, x0_in, data,
+                       theorem, clf, reason, loop.ratios, tol, tuple(notes), timing | {"solver_times": solver_times})
+
+
+def gamma_section(result: GammaResult) -> dict:
+    """The ``Certificate.gamma`` section (JSON)."""
+    return result.to_json()
