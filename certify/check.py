@@ -55,7 +55,22 @@ def check_certificate(data: dict[str, Any]) -> CheckReport:
         checker(data, report)
     except (KeyError, TypeError, ValueError, IndexError, np.linalg.LinAlgError) as error:
         report.add("structure", False, f"the certificate is malformed ({type(error).__name__}: {error})")
+    _check_gamma_section(data, report)
     return report
+
+
+def _check_gamma_section(data, report: CheckReport) -> None:
+    """The composite certificate of gamma_min (certify.gamma), re-checked from its stored numbers."""
+    composite = (data.get("gamma") or {}).get("composite")
+    if not composite:
+        return
+    from certify.gamma import check_composite
+
+    try:
+        for name, ok, detail in check_composite(composite):
+            report.add(name, ok, detail)
+    except (KeyError, TypeError, ValueError, IndexError, StopIteration, np.linalg.LinAlgError) as error:
+        report.add("composite: structure", False, f"the gamma section is malformed ({type(error).__name__}: {error})")
 
 
 def _exact(matrix_rows) -> sympy.Matrix:
