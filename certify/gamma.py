@@ -631,10 +631,23 @@ def independent_check_data(data: dict, samples: int = 20000, falsify: bool = Tru
 # the theorem's bound (Appendix B)
 
 
-def theorem_bound(nf: NormalForm, certificate: Certificate, loop: ClosedLoop) -> dict:
-    """gamma_min_theorem: the smallest gamma at which the proof's 2x2 matrix (eq. proof-uvdot) is
-    positive definite, every constant evaluated at that gamma; and the literal quartic with the
-    constants frozen at the problem's gamma (eq. proof-gamma-poly)."""
+def theorem_bound(nf: NormalForm, certificate: Certificate, loop: ClosedLoop,
+                  fixed_gamma: float | None = None) -> dict:
+    """gamma_min_theorem from Appendix B's constants (eq. proof-uvdot, eq. proof-gamma-poly).
+
+    Two readings are evaluated, each with every constant computed at the gamma tested:
+
+    * ``scaled`` (reported as gamma_min_theorem): the proof's argument with U = w'P_s w,
+      w = D^-1 dphi, (s A_ref)'P_s + P_s (s A_ref) = -I. There Gamma_ref, l_kappa (of kappa_ref) and,
+      when q sees only h, l_phi are gamma-independent, as the proof assumes, and ||P_s|| = ||P_ref||/s
+      (Lemma lem:P), so the matrix of eq. proof-uvdot becomes positive definite for gamma large;
+    * ``literal``: U = dphi'P dphi in the paper's coordinates with the kappa that follows gamma:
+      l_kappa grows as gamma^r while ||P Gamma|| decays as gamma^-2, so 1 - C1/gamma^2 tends to a
+      constant and the bound may not exist (reported with the reason).
+
+    V's scale is free (U's is fixed by eq. lyap): V is replaced by c V with the c > 0 that
+    maximises the determinant, so the test is scale-invariant.
+    """
     constants = certificate.constants or {}
     a4, a3 = constants.get("alpha4"), constants.get("alpha3")
     if a4 is None or a3 is None:
@@ -642,113 +655,110 @@ def theorem_bound(nf: NormalForm, certificate: Certificate, loop: ClosedLoop) ->
     a4, a3 = float(a4), float(a3)
     K = loop.K
     l_kappa_ref = 0.0 if K is None else float(np.linalg.norm(K))
+    r = loop.r
     if nf.linear is not None:
-        A_eta = np.array(nf.linear.A_eta, dtype=float)
-        l_eta = float(np.linalg.norm(A_eta, 2))
+        l_eta = float(np.linalg.norm(np.array(nf.linear.A_eta, dtype=float), 2))
         l_eta_method = "exact: spectral norm of A_eta"
     else:
         l_eta = constants.get("l_eta")
         l_eta_method = "from the zero-dynamics certificate"
         if l_eta is None:
-            l_eta = _sampled_lipschitz(nf, certificate, wrt="eta")
-            l_eta_method = "sampled on the region (max |dq/deta|)"
-    notes = []
+            l_eta = _sampled_lipschitz(nf, certificate)
+            l_eta_method = "sampled: max ||dq/deta|| at mu_e over eta_e + [-2, 2]^N (not a bound)"
+    ref_cascade = cascade([sympy.nsimplify(c * loop.gamma_ref) for c in loop.ratios])
+    A_ref = np.array(ref_cascade.A_gamma, dtype=float)
+    Gamma_ref = np.array(ref_cascade.Gamma, dtype=float).ravel()
+    P_ref = scipy.linalg.solve_continuous_lyapunov(A_ref.T, -np.eye(r))
+    B_xi = None
+    if nf.linear is not None and not nf.multi_input:
+        B_xi = np.array(sympy.Matrix(nf.internal_xi).jacobian(nf.xi_symbols), dtype=float)
+    T_ref = np.array(ref_cascade.T, dtype=float)
 
-    def l_phi_at(gamma: float) -> float:
-        if nf.linear is not None and not nf.multi_input:
-            q = nf.internal_dynamics_for_gamma([c * gamma for c in loop.ratios])
-            B = np.array(sympy.Matrix(q).jacobian(nf.phi_symbols), dtype=float)
-            return float(np.linalg.norm(B, 2))
-        if nf.linear is not None:
-            return float(constants.get("l_phi", 0.0)) * (1.0 if nf.internal_sees_only_h else gamma / loop.gamma_ref)
-        return float(constants.get("l_phi", 0.0))
+    def l_phi_at(s: float, scaled: bool) -> float:
+        if B_xi is not None:  # q = A eta + B_xi xi, xi = T(gamma)^-1 phi, T(gamma) = D T_ref D^-1
+            D = np.diag(s ** np.arange(r))
+            B = B_xi @ D @ np.linalg.inv(T_ref) @ np.linalg.inv(D)
+            return float(np.linalg.norm(B @ D if scaled else B, 2))
+        base = float(constants.get("l_phi", 0.0))
+        if nf.internal_sees_only_h:
+            return base
+        return base * (s ** (r - 1))  # q sees phi_r ~ s^(r-1) w_r: a growth estimate
 
-    if not nf.internal_sees_only_h:
-        notes.append("the internal dynamics see derivatives of h: l_phi = |dq/dphi| grows with gamma (q(eta, phi) = "
-                     "p(eta, T^-1 phi)), so the proof's 'constants independent of gamma' do not hold; l_phi is "
-                     "evaluated at each gamma")
-    if loop.kappa_power and K is not None:
-        notes.append(f"kappa follows gamma (kappa_gamma = (gamma/gamma_ref)^{loop.kappa_power} kappa): l_kappa grows as "
-                     f"gamma^{loop.kappa_power} while ||P Gamma|| decays as gamma^-2, so C1 / gamma^2 = 2 ||P Gamma|| "
-                     "l_kappa l_phi does not vanish as gamma grows; the proof treats l_kappa as gamma-independent")
-
-    def matrix_at(gamma: float) -> dict:
-        c = cascade([sympy.nsimplify(ci * gamma) for ci in loop.ratios])
-        A = np.array(c.A_gamma, dtype=float)
-        Gamma = np.array(c.Gamma, dtype=float).ravel()
-        P = scipy.linalg.solve_continuous_lyapunov(A.T, -np.eye(len(Gamma)))
+    def matrix_at(gamma: float, scaled: bool) -> dict:
+        s = gamma / loop.gamma_ref
+        if scaled:
+            A = s * A_ref
+            Gamma = Gamma_ref * s ** (loop.kappa_power - r)
+            l_kappa = l_kappa_ref
+        else:
+            D = np.diag(s ** np.arange(r))
+            A = D @ (s * A_ref) @ np.linalg.inv(D)
+            Gamma = Gamma_ref * s ** (-(r - np.arange(r)))
+            l_kappa = l_kappa_ref * s**loop.kappa_power
+        P = P_ref / s if scaled else scipy.linalg.solve_continuous_lyapunov(A.T, -np.eye(r))
         PG = float(np.linalg.norm(P @ Gamma))
-        l_kappa = l_kappa_ref * (gamma / loop.gamma_ref) ** loop.kappa_power
-        l_phi = l_phi_at(gamma)
+        l_phi = l_phi_at(s, scaled)
         c11 = 1.0 - 2.0 * PG * l_kappa * l_phi
         X = PG * l_kappa * (l_phi * l_kappa * float(np.linalg.norm(Gamma)) + l_eta)
         C4 = a3 * l_phi / 2.0
-        # V may be rescaled by any c > 0 (U's scale is fixed by A'P + PA = -I): best c
-        if C4 > 0:
-            c_best = max((a4 * c11 - 2 * X * C4) / (2 * C4**2), 0.0)
-        else:
-            c_best = 1.0
+        c_best = max((a4 * c11 - 2 * X * C4) / (2 * C4**2), 0.0) if C4 > 0 else 1.0
         det = c_best * a4 * c11 - (X + c_best * C4) ** 2
         return {"gamma": gamma, "norm_P": float(np.linalg.norm(P, 2)), "norm_Gamma": float(np.linalg.norm(Gamma)),
                 "norm_PGamma": PG, "l_kappa": l_kappa, "l_phi": l_phi, "l_eta": l_eta,
-                "C1": 2.0 * PG * l_kappa * l_phi * gamma**2, "C4": C4, "offdiag_U": X, "c11": c11,
+                "C1": 2.0 * PG * l_kappa * l_phi * gamma**2, "C4": C4, "offdiag_U": X, "one_minus_C1_over_g2": c11,
                 "V_scale": c_best, "positive_definite": bool(c11 > 0 and c_best > 0 and det > 0)}
 
-    grid = loop.gamma_ref * np.logspace(-3, 6, 181)
-    evaluated = [matrix_at(float(g)) for g in grid]
-    found = next((m for m in evaluated if m["positive_definite"]), None)
-    gamma_min_theorem, reason = None, None
-    if found is not None:
-        lo = evaluated[max(evaluated.index(found) - 1, 0)]["gamma"]
-        hi = found["gamma"]
-        if lo < hi:
-            for _ in range(40):
-                mid = np.sqrt(lo * hi)
-                if matrix_at(mid)["positive_definite"]:
-                    hi = mid
-                else:
-                    lo = mid
-        if all(m["positive_definite"] for m in evaluated):
-            hi = float(grid[0])
-            reason = f"positive definite at every gamma tried (from {grid[0]:.3g})"
-        gamma_min_theorem = float(hi)
-    else:
-        last = evaluated[-1]
-        reason = (f"eq. proof-uvdot's matrix is not positive definite for any gamma up to {grid[-1]:.3g}: at that gamma "
-                  f"1 - C1/gamma^2 = {last['c11']:.4g}, and the best V scale gives no positive determinant "
-                  "(a4 <= C4^2 after normalisation, or the U-block does not dominate)")
-    # the literal quartic (eq. proof-gamma-poly) with the constants frozen at the problem's gamma
-    ref = matrix_at(loop.gamma_ref)
-    C1 = ref["C1"]
-    g0 = loop.gamma_ref
-    C2 = ref["offdiag_U"] * g0**2  # the U cross term written as C2/gamma^2 (all of it)
-    C3 = 0.0
-    C4 = ref["C4"] * ref["V_scale"] if ref["V_scale"] > 0 else ref["C4"]
-    a4s = a4 * (ref["V_scale"] if ref["V_scale"] > 0 else 1.0)
-    literal = None
-    literal_reason = None
-    if a4s <= C4**2:
-        literal_reason = f"a4 = {a4s:.4g} <= C4^2 = {C4**2:.4g} (after the best rescaling of V)"
-    else:
-        for g in np.logspace(-3, 8, 2000) * g0:
-            if g > np.sqrt(C1) and a4s * g**4 - C1 * a4s * g**2 - (C2 + C3 * g + C4 * g**2) ** 2 > 0:
-                literal = float(g)
-                break
-    return {"gamma_min_theorem": gamma_min_theorem, "reason": reason,
+    def smallest(scaled: bool) -> tuple[float | None, str | None, bool]:
+        grid = loop.gamma_ref * np.logspace(-3, 8, 221)
+        flags = [matrix_at(float(g), scaled)["positive_definite"] for g in grid]
+        if all(flags):
+            return None, "positive definite at every gamma tried (l_kappa = 0: any gamma > 0)", True
+        if not any(flags):
+            last = matrix_at(float(grid[-1]), scaled)
+            return None, (f"eq. proof-uvdot's matrix is not positive definite for any gamma up to {grid[-1]:.3g} "
+                          f"(there 1 - C1/gamma^2 = {last['one_minus_C1_over_g2']:.4g}; with the best V scale the "
+                          "determinant stays <= 0)"), False
+        i = flags.index(True)
+        lo, hi = float(grid[max(i - 1, 0)]), float(grid[i])
+        for _ in range(50):
+            mid = float(np.sqrt(lo * hi))
+            if matrix_at(mid, scaled)["positive_definite"]:
+                hi = mid
+            else:
+                lo = mid
+        return hi, None, False
+
+    notes = []
+    if not nf.internal_sees_only_h:
+        notes.append("the internal dynamics see derivatives of h: l_phi = |dq/dphi| grows with gamma "
+                     "(q(eta, phi) = p(eta, T^-1 phi)), so the proof's 'constants independent of gamma' do not hold; "
+                     "l_phi is evaluated at each gamma")
+    if loop.kappa_power and K is not None:
+        notes.append(f"kappa follows gamma (kappa_gamma = (gamma/gamma_ref)^{loop.kappa_power} kappa): in the paper's "
+                     f"coordinates l_kappa grows as gamma^{loop.kappa_power} while ||P Gamma|| decays as gamma^-2, so "
+                     "C1/gamma^2 = 2 ||P Gamma|| l_kappa l_phi does not vanish; in the scaled coordinates "
+                     "w = D^-1 dphi the constants are gamma-independent and the proof goes through")
+    scaled_value, scaled_reason, every = smallest(True)
+    literal_value, literal_reason, _ = smallest(False)
+    if every:
+        scaled_value = fixed_gamma
+        scaled_reason = ("any gamma > 0: l_kappa = 0 (constant kappa), so eq. proof-uvdot's matrix is "
+                         "[[c a4, -c C4], [-c C4, 1]], positive definite for every c < a4/C4^2 and every gamma; "
+                         "reported as the smallest gamma checked")
+    at = matrix_at(scaled_value, True) if scaled_value else None
+    return {"gamma_min_theorem": scaled_value, "reason": scaled_reason,
             "alpha1": constants.get("alpha1"), "alpha2": constants.get("alpha2"), "alpha3": a3, "alpha4": a4,
             "l_eta": l_eta, "l_eta_method": l_eta_method, "l_kappa_ref": l_kappa_ref,
-            "at_problem_gamma": ref, "at_gamma_min_theorem": matrix_at(gamma_min_theorem) if gamma_min_theorem else None,
-            "literal_quartic": {"C1": C1, "C2": C2, "C3": C3, "C4": C4, "alpha4": a4s, "gamma": literal,
-                                "reason": literal_reason,
-                                "meaning": "eq. proof-gamma-poly with C1..C4 frozen at the problem's gamma, as the "
-                                           "proof claims they are gamma-independent"},
-            "normalisation": "U = dphi'P dphi with A_gamma'P + PA_gamma = -I (eq. lyap) fixes U's scale; V is "
-                             "rescaled by the c > 0 that maximises the determinant of eq. proof-uvdot's matrix (the "
-                             "test a4 > (a3 l_phi/2)^2 alone is not scale-invariant in V)",
+            "at_problem_gamma": matrix_at(loop.gamma_ref, True), "at_gamma_min_theorem": at,
+            "literal": {"gamma_min": literal_value, "reason": literal_reason,
+                        "at_problem_gamma": matrix_at(loop.gamma_ref, False)},
+            "normalisation": "U's scale is fixed by A'P + PA = -I (eq. lyap); V is replaced by c V with the c > 0 "
+                             "that maximises the determinant of eq. proof-uvdot's matrix (the test "
+                             "a4 > (a3 l_phi / 2)^2 alone is not scale-invariant in V)",
             "notes": notes}
 
 
-def _sampled_lipschitz(nf: NormalForm, certificate: Certificate, wrt: str) -> float:
+def _sampled_lipschitz(nf: NormalForm, certificate: Certificate) -> float:
     from certify.zero_dynamics import MU, zero_dynamics
 
     zd = zero_dynamics(nf)
@@ -825,7 +835,7 @@ def find_gamma_min(nf: NormalForm, certificate: Certificate, *, profile: Sequenc
     global_ = fixed and not loop.box
     cp = build_program(loop, x0=(x0 is not None and not fixed), global_=global_)
     decay = _zd_decay(certificate)
-    theorem = theorem_bound(nf, certificate, loop)
+    theorem = theorem_bound(nf, certificate, loop, fixed_gamma=loop.gamma_ref * FIXED_INPUT_FACTORS[0])
     steps: list[StepResult] = []
     started = time.perf_counter()
 

@@ -38,12 +38,29 @@ class RunOutcome:
 def run_problem(problem: Problem, *, validation: bool = True, progress=None) -> RunOutcome:
     nf = normal_form(problem)
     certificate = certify_problem(problem, nf=nf, progress=progress)
+    certificate = gamma_stage(certificate, nf, progress=progress)
     if validation:
         from certify.validation import validate
 
         certificate, summary = validate(certificate, nf, progress=progress)
         certificate = certificate.with_(validation=summary)
     return RunOutcome(problem, nf, certificate)
+
+
+def gamma_stage(certificate: Certificate, nf: NormalForm, *, progress=None, **options) -> Certificate:
+    """Fill ``Certificate.gamma`` with the smallest certified gamma_min (certify.gamma), when there is a kappa."""
+    from certify.errors import CertifyError
+    from certify.gamma import find_gamma_min, gamma_section
+
+    if certificate.verdict != "certified" or not certificate.kappa:
+        return certificate
+    try:
+        result = find_gamma_min(nf, certificate, progress=progress, **options)
+    except CertifyError as error:
+        return certificate.with_(gamma={"gamma_min": None, "gamma_min_theorem": None, "bracket": [None, None],
+                                        "steps": [], "region": None, "x0_in_region": None,
+                                        "reason": f"no composite certificate attempted: {error}"})
+    return certificate.with_(gamma=gamma_section(result))
 
 
 def x0_in_region(nf: NormalForm, certificate: Certificate) -> bool | None:

@@ -100,6 +100,14 @@ def _in_box(nf: NormalForm, x: np.ndarray) -> bool:
     return bool(np.all(np.isfinite(x)))
 
 
+def _certified_gamma(certificate: Certificate) -> float | None:
+    """gamma_min of the composite certificate when gamma matters (positive feedback), else None."""
+    section = certificate.gamma or {}
+    if section.get("gamma_matters") and section.get("gamma_min"):
+        return float(section["gamma_min"])
+    return None
+
+
 def validate(certificate: Certificate, nf: NormalForm, *, progress=None, t_final: float | None = None,
              dt: float | None = None) -> tuple[Certificate, dict[str, Any]]:
     """Run the declared filter from x0 and, when there is a kappa, Monte Carlo of mu = kappa(eta).
@@ -124,7 +132,10 @@ def validate(certificate: Certificate, nf: NormalForm, *, progress=None, t_final
     if not len(inside):
         summary["monte_carlo"] = {"skipped": "no initial state of the certified region lies in the domain"}
         return certificate, summary
-    batch = monte_carlo(problem, "minphase", kappa=kappa, inside_sampler=lambda _rng, count: inside[:count],
+    gamma = _certified_gamma(certificate)
+    if gamma is not None:
+        summary["gamma"] = {"value": gamma, "why": "the certified gamma_min (certify.gamma)"}
+    batch = monte_carlo(problem, "minphase", kappa=kappa, gamma=gamma, inside_sampler=lambda _rng, count: inside[:count],
                         outside_sampler=(lambda _rng, count: outside[:count]) if len(outside) else None,
                         runs=len(inside), outside_runs=len(outside) or None, t_final=t_final, dt=dt, seed=0)
     summary["monte_carlo"] = batch.to_json()
