@@ -1,0 +1,102 @@
+"""certify.gamma: composite Lyapunov certificate of the closed loop and the gamma_min bisection."""
+
+from __future__ import annotations
+
+import copy
+import json
+
+import numpy as np
+import pytest
+
+from certify.certificate import Certificate
+from certify.check import check_certificate
+from certify.gamma import (CERTIFIED, NOT_CERTIFIED, build_program, check_composite, closed_loop, find_gamma_min,
+                           solve_at)
+from certify.normal_form import normal_form
+from certify.pipeline import gamma_stage
+from certify.problem import load_problem
+from certify.synthesis import certify_problem
+
+
+@pytest.fixture(scope="module")
+def complex_pair():
+    problem = load_problem("problems/linear-complex-pair.toml")
+    nf = normal_form(problem)
+    return problem, nf, certify_problem(problem, nf=nf)
+
+
+@pytest.fixture(scope="module")
+def complex_pair_result(complex_pair):
+    _, nf, certificate = complex_pair
+    return find_gamma_min(nf, certificate, tol=0.05)
+
+
+def test_saturated_feedback_has_finite_nontrivial_gamma_min(complex_pair_result):
+    r = complex_pair_result
+    assert r.gamma_matters
+    lo, hi = r.bracket
+    assert r.gamma_min == hi and lo < hi <= lo * 1.05 + 1e-12
+    assert 5.0 < r.gamma_min < 20.0  # the problem's gamma = 5 is not certified, 10 is
+    assert r.x0_in_region is True
+    outcomes = {s.gamma: s.outcome for s in r.steps}
+    assert outcomes[5.0] == NOT_CERTIFIED and outcomes[r.gamma_min] == CERTIFIED
+    assert r.gamma_min_theorem is not None and r.gamma_min <= r.gamma_min_theorem
+    assert r.clf_cbf_qp["feasible_on_region"] and r.clf_cbf_qp["lambda"] > 0
+
+
+def test_below_the_bracket_is_infeasible_not_unknown(complex_pair):
+    """At gamma = 2 the unsaturated piece's closed loop matrix is not Hurwitz: no P exists (provable)."""
+    problem, nf, certificate = complex_pair
+    loop = closed_loop(nf, certificate)
+    piece = loop.pieces[0]
+    s = 2.0 / loop.gamma_ref
+    flow = loop.flow_at(piece, s)
+    M = np.array([[f.diff(v).evaluate(np.zeros(len(loop.variables))) for v in loop.variables] for f in flow])
+    assert np.max(np.linalg.eigvals(M).real) > 0
+    cp = build_program(loop, x0=True, global_=False)
+    step = solve_at(cp, 2.0, zd_decay=0.2, x0=np.array(problem.x0, dtype=float), check=False)
+    assert step.outcome == NOT_CERTIFIED
+    assert "PrimalInfeasible" in step.detail and "unknown" not in step.detail
+
+
+def test_certificate_at_gamma_min_rechecks_from_the_file(complex_pair, complex_pair_result, tmp_path):
+    _, nf, certificate = complex_pair
+    full = certificate.with_(gamma=complex_pair_result.to_json())
+    path = tmp_path / "certificate.json"
+    path.write_text(full.dumps())
+    data = json.loads(path.read_text())
+    report = check_certificate(data)
+    assert report.passed, report.failures()
+    assert any(name.startswith("composite:") for name, _, _ in report.checks)
+    # tampering with W breaks the composite re-check
+    bad = copy.deepcopy(data)
+    bad["gamma"]["composite"]["P"][0][0] *= 0.5
+    assert not all(ok for _, ok, _ in check_composite(bad["gamma"]["composite"]))
+    # so does a flow from another gamma (changes the identity)
+    bad = copy.deepcopy(data)
+    composite = bad["gamma"]["composite"]
+    composite["pieces"][0]["flow"][0]["coefficients"] = [2 * c for c in composite["pieces"][0]["flow"][0]["coefficients"]]
+    assert not all(ok for _, ok, _ in check_composite(composite))
+
+
+@pytest.mark.parametrize("name", ["linear-siso-minphase", "linear-mimo"])
+def test_fixed_input_gamma_does_not_matter(name):
+    problem = load_problem(f"problems/{name}.toml")
+    nf = normal_form(problem)
+    certificate = certify_problem(problem, nf=nf)
+    r = find_gamma_min(nf, certificate, check=False)
+    assert not r.gamma_matters
+    assert all(s.outcome == CERTIFIED for s in r.steps) and len(r.steps) >= 5
+    assert r.gamma_min == min(s.gamma for s in r.steps)
+    assert r.gamma_min_theorem == r.gamma_min
+    assert "gamma does not matter" in r.reason
+    assert r.region["kind"] == "global" and r.x0_in_region is True
+
+
+def test_pipeline_stage_fills_the_gamma_section(complex_pair):
+    _, nf, certificate = complex_pair
+    out = gamma_stage(certificate, nf, tol=0.2)
+    section = out.gamma
+    for key in ("gamma_min", "gamma_min_theorem", "bracket", "steps", "region", "x0_in_region", "composite"):
+        assert key in section
+    assert Certificate.from_json(out.to_json()).gamma["gamma_min"] == section["gamma_min"]
