@@ -1,0 +1,73 @@
+"""Cost of the gamma_min bisection: each re-solve of the compiled composite program vs the first solve.
+
+Run from the repo root: ``python -m benchmarks.bench_gamma``. Writes the ``gamma`` section of
+results/benchmarks.md. Per solve: wall time of ``prog.solve()`` (parameter update, solver,
+post-processing and the sound verification) and the solver's own time; the target is
+wall <= 1.5 x solver for every re-solve (structure reused, no rebuild).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from benchmarks._report import machine_line, write_section
+from certify.gamma import TAU2_GRID, _param_name, build_program, closed_loop, decay_rate
+from certify.normal_form import normal_form
+from certify.problem import load_problem
+from certify.synthesis import certify_problem
+
+
+def measure(name: str, gammas, global_: bool, x0: bool):
+    problem = load_problem(f"problems/{name}.toml")
+    nf = normal_form(problem)
+    certificate = certify_problem(problem, nf=nf)
+    loop = closed_loop(nf, certificate)
+    cp = build_program(loop, x0=x0, global_=global_)
+    x_0 = np.array(problem.x0, dtype=float)
+    rows = []
+    for gamma in gammas:
+        s = gamma / loop.gamma_ref
+        values = {_param_name(k): s**k for k in loop.powers if k} | {"lambda": decay_rate(loop, 0.2, gamma)}
+        if x0:
+            z0 = loop.z_of_x(x_0, gamma)
+            values |= {f"z0_{i}_{j}": float(z0[i] * z0[j]) for i in range(len(z0)) for j in range(i, len(z0))}
+        if cp.has_region:
+            values["tau2"] = TAU2_GRID[1]
+        cp.prog.set_parameters(**values)
+        started = time.perf_counter()
+        result = cp.prog.solve()
+        wall = time.perf_counter() - started
+        rows.append((gamma, result.status, wall, result.solve_time, result.build_time))
+    return rows
+
+
+def main() -> None:
+    lines = ["## gamma: bisection re-solves of the compiled composite program", "", machine_line(), ""]
+    worst = 0.0
+    for name, gammas, global_, x0 in [
+        ("linear-complex-pair", [5, 10, 7.07, 8.41, 9.17, 9.58, 9.37, 9.47, 20, 40], False, True),
+        ("polynomial-duffing", [0.25, 0.5, 1, 2, 4, 8, 16], False, False),
+    ]:
+        rows = measure(name, gammas, global_, x0)
+        first_wall, first_solver = rows[0][2], rows[0][3]
+        lines += [f"### {name}", "", "| step | gamma | status | wall (ms) | solver (ms) | wall / solver | build (ms) | "
+                  "wall / first wall |", "|---|---|---|---|---|---|---|---|"]
+        for i, (gamma, status, wall, solver, build) in enumerate(rows):
+            ratio = wall / solver if solver > 0 else float("inf")
+            if i:
+                worst = max(worst, ratio)
+            lines.append(f"| {i} | {gamma:g} | {status} | {wall * 1e3:.2f} | {solver * 1e3:.2f} | {ratio:.2f} | "
+                         f"{build * 1e3:.2f} | {wall / first_wall:.3f} |")
+        lines += ["", f"first solve (compile included): wall {first_wall * 1e3:.1f} ms, solver {first_solver * 1e3:.2f} ms", ""]
+    lines += [f"Worst re-solve wall / solver ratio: {worst:.2f} (target <= 1.5).", "",
+              "Wall includes parameter application, Clarabel, post-processing and the sound Gram verification "
+              "of certify.sos; the independent sampling + ipopt check of certify.gamma runs only after a feasible "
+              "solve and is not part of this ratio."]
+    write_section("gamma", "\n".join(lines))
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
