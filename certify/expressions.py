@@ -180,14 +180,30 @@ def _check_combined_powers(value: sympy.Expr, fail: Callable[[str], ProblemError
                 raise fail(f"exponent {factor.exp} exceeds the limit {MAX_EXPONENT}")
 
 
+_SUMS = (ast.Add, ast.Sub)
+_PRODUCTS = (ast.Mult, ast.Div)
+
+
+def _chain_link(parent: ast.AST, child: ast.AST) -> bool:
+    """True when ``child`` continues ``parent``'s left-nested chain a + b - c + ... (or a * b / c ...)."""
+    if not (isinstance(parent, ast.BinOp) and isinstance(child, ast.BinOp) and child is parent.left):
+        return False
+    return any(isinstance(parent.op, family) and isinstance(child.op, family) for family in (_SUMS, _PRODUCTS))
+
+
 def _tree_depth(tree: ast.AST) -> int:
-    """Depth of the syntax tree, computed without recursion."""
+    """Depth of the syntax tree, computed without recursion.
+
+    A flat chain such as x1 + x2 + ... + x200 counts as one level: the builder walks chains
+    iteratively, so a long written-out polynomial is not "deep".
+    """
     deepest = 0
     stack = [(tree, 1)]
     while stack:
         node, depth = stack.pop()
         deepest = max(deepest, depth)
-        stack.extend((child, depth + 1) for child in ast.iter_child_nodes(node))
+        stack.extend((child, depth if _chain_link(node, child) else depth + 1)
+                     for child in ast.iter_child_nodes(node))
     return deepest
 
 
@@ -275,6 +291,8 @@ class _Builder:
             return _number(node.value, where=self.where, key=self.key, text=self.text)
         if isinstance(node, ast.Name):
             return self.name(node.id)
+        if isinstance(node, ast.BinOp) and isinstance(node.op, _SUMS + _PRODUCTS):
+            return self._chain(node)
         if isinstance(node, ast.BinOp):
             left, right = self.build(node.left), self.build(node.right)
             if isinstance(node.op, ast.Pow):
@@ -296,6 +314,33 @@ class _Builder:
         if isinstance(node, ast.Call):
             return self.call(node)
         raise self.fail(self._describe(node) + " is not allowed")
+
+    def _chain(self, node: ast.BinOp) -> sympy.Expr:
+        """a + b - c ... or a * b / c ..., walked iteratively (a long sum is long, not deep)."""
+        spine = [node]
+        while _chain_link(spine[-1], spine[-1].left):
+            spine.append(spine[-1].left)
+        first = self.build(spine[-1].left)
+        if isinstance(node.op, _SUMS):
+            terms = [first]
+            for link in reversed(spine):
+                term = self.build(link.right)
+                terms.append(term if isinstance(link.op, ast.Add) else -term)
+            return sympy.Add(*terms)
+        value = first
+        for link in reversed(spine):
+            right = self.build(link.right)
+            if isinstance(link.op, ast.Div):
+                if right == 0:
+                    raise self.fail("division by zero")
+                value = value / right
+            else:
+                value = value * right
+            if value.is_number:
+                _check_constant(value, self.fail)
+            else:
+                _check_combined_powers(value, self.fail)
+        return value
 
     def name(self, identifier: str) -> sympy.Expr:
         if identifier in self.names:
