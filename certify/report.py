@@ -300,9 +300,18 @@ def _gamma_blocks(c: Certificate) -> list[Block]:
     if g.get("steps"):
         rows.append(("bisection steps", str(len(g["steps"]))))
     blocks.append(Block("table", rows=tuple(rows)))
-    if g.get("gamma_min") and g.get("gamma_min_theorem"):
+    if g.get("gamma_matters") is not None:
+        rows.append(("does gamma matter?", "yes" if g["gamma_matters"] else "no (the certificate holds for every gamma)"))
+    if isinstance(g.get("region"), dict):
+        rows.append(("region", f"{g['region'].get('kind')}: {g['region'].get('description', '')}"))
+    if g.get("x0_in_region") is not None:
+        rows.append(("x0 in the region", _fmt(g["x0_in_region"])))
+    blocks[-1] = Block("table", rows=tuple(rows))
+    if g.get("gamma_min") and g.get("gamma_min_theorem") and g["gamma_min_theorem"] > 1.001 * g["gamma_min"]:
         blocks.append(Block("p", f"The certified gamma_min is {g['gamma_min_theorem'] / g['gamma_min']:.3g} times "
                                  "smaller than the proof's bound."))
+    if g.get("reason"):
+        blocks.append(Block("p", _sentence(str(g["reason"]))))
     return blocks
 
 
