@@ -44,7 +44,8 @@ def check_certificate(data: dict[str, Any]) -> CheckReport:
     method = data.get("method")
     verdict = data.get("verdict")
     checker = {"lmi-fixed-input": _check_fixed_input, "lmi-saturated-feedback": _check_saturated,
-               "eigenvector-refutation": _check_refutation, "sos-fixed-input": _check_sos_fixed_input}.get(method)
+               "eigenvector-refutation": _check_refutation, "sos-fixed-input": _check_sos_fixed_input,
+               "sos-positive-feedback": _check_sos_fixed_input}.get(method)
     if checker is None:
         if verdict == "certified":
             report.add("method", False, f"a certified verdict with the unknown method {method!r}")
@@ -153,6 +154,20 @@ def _check_refutation(data, report: CheckReport) -> None:
     report.add("v != 0", float(np.linalg.norm(v)) > 0.5, "")
 
 
+def _quadratic_matrix(V: Polynomial, names) -> np.ndarray:
+    n = len(names)
+    P = np.zeros((n, n))
+    for exponent, c in zip(V.exponents, V.coefficients):
+        idx = [i for i in range(n) for _ in range(exponent[i])]
+        if len(idx) == 2:
+            P[idx[0], idx[1]] += c / (1 if idx[0] == idx[1] else 2)
+            if idx[0] != idx[1]:
+                P[idx[1], idx[0]] += c / 2
+        elif abs(c) > 0:
+            P[:] = np.nan  # not a quadratic form
+    return P
+
+
 def _gram_poly(block: dict, variables: tuple[str, ...]) -> Polynomial:
     basis = np.array(block["basis"], dtype=np.int64).reshape(-1, len(variables))
     Q = np.array(block["gram"], dtype=float)
@@ -170,7 +185,7 @@ def _check_sos_fixed_input(data, report: CheckReport) -> None:
     flow = [Polynomial.from_dict(f) for f in proof["flow"]]
     inequalities = [Polynomial.from_dict(g) for g in data["region"].get("constraints", [])]
     equalities = [Polynomial.from_dict(e) for e in data["region"].get("equalities", [])]
-    multipliers = {k: Polynomial.from_dict(v) for k, v in proof.get("multipliers", {}).items()}
+    multipliers = {k: Polynomial.from_dict(v) for k, v in proof.get("multipliers", {}).items() if isinstance(v, dict)}
     eps = float(proof["epsilon"])
     sos = proof["sos"]
     grams = {g["name"]: g for g in sos["grams"]}
@@ -182,14 +197,23 @@ def _check_sos_fixed_input(data, report: CheckReport) -> None:
         positive = positive - multipliers[f"l{k}"] * e
     V_dot = sum((V.diff(n) * f for n, f in zip(names, flow)), zero)
     decrease = -V_dot - eps * norm2
-    for i, g in enumerate(inequalities):
-        decrease = decrease - _gram_poly(grams[f"s{i}"], names) * g
-    for k, e in enumerate(equalities):
-        decrease = decrease - multipliers[f"m{k}"] * e
+    rho_multiplier = proof.get("multipliers", {}).get("rho_multiplier")
+    if rho_multiplier:  # region-of-attraction form: decrease on {V <= rho}, which lies inside the domain
+        decrease = decrease - _gram_poly(grams[rho_multiplier], names) * (float(data["region"]["rho"]) - V)
+    else:
+        for i, g in enumerate(inequalities):
+            decrease = decrease - _gram_poly(grams[f"s{i}"], names) * g
+        for k, e in enumerate(equalities):
+            decrease = decrease - multipliers[f"m{k}"] * e
     rebuilt = {"V_positive": positive, "V_decrease": decrease}
-    gap = (V - _gram_poly(grams["V"], names)).coefficients
-    report.add("V equals its Gram form m'Q_V m", float(np.abs(gap).max(initial=0.0)) <= 1e-8,
-               f"max coefficient gap {float(np.abs(gap).max(initial=0.0)):.3g}")
+    if "V" in grams:
+        gap = (V - _gram_poly(grams["V"], names)).coefficients
+        report.add("V equals its Gram form m'Q_V m", float(np.abs(gap).max(initial=0.0)) <= 1e-8,
+                   f"max coefficient gap {float(np.abs(gap).max(initial=0.0)):.3g}")
+    else:  # region-of-attraction form: V is a fixed quadratic form w'Pw
+        P = lmi.rational_matrix(_quadratic_matrix(V, names))
+        report.add("V = w'Pw is a quadratic form with P - eps I > 0 (exact LDL')", V.degree == 2 and
+                   lmi.exact_positive_definite(P - sympy.Rational(lmi.rational(eps)) * sympy.eye(len(names))), "")
     for identity in sos["identities"]:
         if identity["name"] in rebuilt:
             p = rebuilt[identity["name"]]

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import casadi
 import numpy as np
+import scipy.linalg
 import sympy
 
 from certify.errors import CertifyError
@@ -52,6 +53,7 @@ class LyapunovCertificate:
     verification: dict
     recast_notes: tuple[str, ...]
     region_text: str
+    local: bool = False
 
 
 def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], eta_e: np.ndarray,
@@ -87,27 +89,51 @@ def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], e
     inequalities += [poly((v - lo) * (hi - v)) for v, (lo, hi) in bounds.items() if v in z]
     equalities = [poly(e) for e in rc.equalities]
     flow = [poly(f) for f in flow_z]
+    flow, offset = _drop_equilibrium_residual(flow, names)
     D_poly = poly(common)
     for D in denominators:
         if not _positive_on(poly(D), inequalities, equalities, names):
             raise CertifyError(f"the denominator {sympy.sstr(D)} could not be proved positive on the region, so "
                                "the dynamics cannot be multiplied through by it")
 
+    local = False
     result = _search(names, flow, inequalities, equalities, degree, say, label)
+    if result is None and degree == 2 and not equalities:
+        result = _local_search(names, flow, D_poly, inequalities, say, label)
+        local = result is not None
     if result is None:
         return None
-    V, sos_data, multipliers = result
-    rho = _largest_sublevel(V, inequalities, equalities, names, say, label) if inequalities else float("inf")
+    if local:
+        V, sos_data, multipliers, rho = result
+    else:
+        V, sos_data, multipliers = result
+        rho = _largest_sublevel(V, inequalities, equalities, names, say, label) if inequalities else float("inf")
     check = _check_true_system(V, rc, eta, z, z_e, q, bounds, constraints, D_poly, rho, names)
     say(f"{label}: verification on the true dynamics: sampled max margin {check['max_sampled_margin']:.3g}, "
         f"falsification min {check['falsification_min']:.3g}")
     if not check["passed"]:
         say(f"{label}: REJECTED by independent verification: {check['failure']}")
         return None
-    region = "; ".join(rc.notes) if rc.notes else ""
+    notes = rc.notes + ((f"the flow's constant terms (max {offset:.1e}, the rounding error of the numerically "
+                         "computed equilibrium) were dropped: the certificate is for the equilibrium exactly at eta_e, "
+                         f"the true one lies within about {offset / EPSILON:.1e} of it",) if offset else ())
+    region = "; ".join(notes)
     return LyapunovCertificate(names, {n: sympy.sstr(rc.of[v]) for n, v in zip(names, z)}, z_e, V, tuple(flow),
                                D_poly, tuple(inequalities), tuple(equalities), rho, EPSILON, degree, sos_data,
-                               multipliers, check, rc.notes, region)
+                               multipliers, check, notes, region, local)
+
+
+def _drop_equilibrium_residual(flow, names, tolerance: float = 1e-10):
+    """Remove constant terms of F left by rounding of eta_e (they cannot be absorbed by any Gram entry)."""
+    offset = 0.0
+    cleaned = []
+    for f in flow:
+        constant = float(f.evaluate(np.zeros(len(names))))
+        if abs(constant) > tolerance * max(1.0, float(np.abs(f.coefficients).max(initial=0.0))):
+            raise CertifyError(f"the equilibrium is not accurate: the flow is {constant:.3g} at eta_e")
+        offset = max(offset, abs(constant))
+        cleaned.append(f - constant if constant else f)
+    return cleaned, offset
 
 
 def _search(names, flow, inequalities, equalities, degree, say, label):
@@ -149,6 +175,69 @@ def _search(names, flow, inequalities, equalities, degree, say, label):
 def _numeric_poly(value, names) -> Polynomial:
     """result.value gives a float for degree-0 polynomials: make it a Polynomial again."""
     return value if isinstance(value, Polynomial) else Polynomial.constant(float(value), names)
+
+
+def _local_search(names, flow, D: Polynomial, inequalities, say, label):
+    """Region-of-attraction certificate: V from the linearisation, largest rho with decrease on {V <= rho}.
+
+    V = w'Pw with A'P + PA = -I (A the Jacobian of F / D at 0); then for each rho the program
+    -(grad V . F) - eps|w|^2 - r (rho - V) is SOS with r SOS (vanishing at 0 is not needed:
+    rho - V > 0 there) — linear in r for fixed rho, so rho is bisected with a re-used program —
+    and rho is capped so that {V <= rho} stays inside the domain.
+    """
+    n = len(names)
+    d0 = float(D.evaluate(np.zeros(n)))
+    A = np.array([[float(f.diff(m).evaluate(np.zeros(n))) / d0 for m in names] for f in flow])
+    if np.max(np.linalg.eigvals(A).real) >= 0:
+        return None
+    P = scipy.linalg.solve_continuous_lyapunov(A.T, -np.eye(n))
+    P = P / float(np.linalg.eigvalsh(P).min())
+    w = Polynomial.variables_of(names)
+    zero = Polynomial.zero(names)
+    V = sum((float(P[i, j]) * w[i] * w[j] for i in range(n) for j in range(n)), zero)
+    cap = _largest_sublevel(V, inequalities, (), names, say, label) if inequalities else float("inf")
+    norm2 = sum((x * x for x in w), zero)
+    V_dot = sum((V.diff(m) * f for m, f in zip(names, flow)), zero)
+    prog = SOSProgram(names, margin=GRAM_MARGIN, name=f"{label}: region of attraction")
+    rho = prog.parameter("rho", 1.0)
+    top = max(f.degree for f in flow) + 1
+    top += top % 2
+    r, _ = prog.sos_poly(max(top - 2, 2) // 2 * 2, min_degree=2, name="r0")  # r(0) = 0: the condition vanishes at w = 0
+    prog.add_sos(-V_dot - EPSILON * norm2 - r * rho + r * V, name="V_decrease")
+
+    def attempt(value: float):
+        prog.set_parameters(rho=value)
+        result = prog.solve(time_limit=TIME_LIMIT)
+        say(f"{label}: region of attraction, rho = {value:.4g}: {result.status}")
+        return result if result.feasible else None
+
+    best, low, high = None, 0.0, min(cap, 1.0) if np.isfinite(cap) else 1.0
+    while (result := attempt(high)) is not None:
+        best, low = (high, result), high
+        if np.isfinite(cap) and high >= cap:
+            break
+        high = min(high * 2, cap) if np.isfinite(cap) else high * 2
+        if high > 1e6:
+            break
+    if best is None:
+        for _ in range(12):
+            high /= 4
+            if (result := attempt(high)) is not None:
+                best, low = (high, result), high
+                break
+        if best is None:
+            return None
+        high *= 4
+    for _ in range(12):
+        if high / max(low, 1e-12) < 1.05:
+            break
+        middle = np.sqrt(low * high)
+        if (result := attempt(middle)) is not None:
+            best, low = (middle, result), middle
+        else:
+            high = middle
+    value, result = best
+    return V, result.certificate_data(), {"rho_multiplier": "r0"}, float(value)
 
 
 def _positive_on(D: Polynomial, inequalities, equalities, names) -> bool:
@@ -211,6 +300,13 @@ def _check_true_system(V: Polynomial, rc: Recast, eta, z, z_e, q, bounds, constr
     count = 20000
     lows = np.array([float(bounds[x][0]) if x in bounds else -3.0 for x in eta])
     highs = np.array([float(bounds[x][1]) if x in bounds else 3.0 for x in eta])
+    if np.isfinite(rho) and not rc.angles:
+        # sample where the region is: a cube around eta_e that contains {V <= rho}
+        from certify.verification import _radius
+
+        eta_e = np.array(z_e[:len(eta)])
+        radius = _radius(V, rho, (), EPSILON)
+        lows, highs = np.maximum(lows, eta_e - radius), np.minimum(highs, eta_e + radius)
     points = rng.uniform(lows, highs, size=(count, len(eta)))
     z_fun = sympy.lambdify(list(eta), [rc.of[v] for v in z], modules="numpy")
     q_fun = sympy.lambdify(list(eta), list(q), modules="numpy")

@@ -70,22 +70,36 @@ def certify_nonlinear(nf: NormalForm, zd: ZeroDynamics, say) -> Certificate:
                            reason=f"the zero dynamics keep the states {', '.join(map(str, zd.leftover))} tied to mu by "
                                   "manifold equations; recasting them is not supported for this problem", **base)
     candidates = [e for e in equilibria if e.decay > 0]
-    if not candidates:
-        return Certificate(verdict="inconclusive", condition="fixed-input", method="linearisation",
-                           reason="no equilibrium of the zero dynamics with a constant mu >= 0 has a Hurwitz "
-                                  "linearisation on the domain, so no fixed-input certificate exists there; a "
-                                  "positive feedback kappa(eta) would be needed", **base)
-    best = max(candidates, key=lambda e: e.decay)
-    say(f"{problem.name}: fixed input mu_e = {best.mu_e:.4g}, eta_e = {np.round(best.eta_e, 6).tolist()}, "
-        f"linearised decay {best.decay:.4g}")
-    for degree in (2, 4):
-        found = _fixed_input_sos(nf, zd, best, degree, say)
+    attempts = []
+    if candidates:
+        best = max(candidates, key=lambda e: e.decay)
+        say(f"{problem.name}: fixed input mu_e = {best.mu_e:.4g}, eta_e = {np.round(best.eta_e, 6).tolist()}, "
+            f"linearised decay {best.decay:.4g}")
+        for degree in (2, 4):
+            found = _fixed_input_sos(nf, zd, best, degree, say)
+            if found is not None:
+                return found.with_(**{k: v for k, v in base.items() if k != "problem"})
+        attempts.append(f"fixed input: the equilibrium eta_e = {np.round(best.eta_e, 6).tolist()} under mu_e = "
+                        f"{best.mu_e:.4g} is locally exponentially stable, but no SOS V of degree 2 or 4 was certified")
+    else:
+        attempts.append("fixed input: no equilibrium with a constant mu >= 0 has a Hurwitz linearisation on the domain")
+    from certify.feedback import designed_feedback, user_feedback
+
+    anchor = max(equilibria, key=lambda e: e.decay) if equilibria else None
+    domain = _eta_domain(nf, zd, anchor) if anchor is not None else ({}, [], [])
+    if problem.kappa is not None:
+        found, why = user_feedback(nf, zd, domain, say)
         if found is not None:
             return found.with_(**{k: v for k, v in base.items() if k != "problem"})
-    return Certificate(verdict="inconclusive", condition="fixed-input", method="sos-fixed-input",
-                       reason=f"the equilibrium eta_e = {np.round(best.eta_e, 6).tolist()} under mu_e = {best.mu_e:.4g} is "
-                              "locally exponentially stable (linearisation), but no SOS Lyapunov function of degree "
-                              "2 or 4 was certified on the domain: try a smaller domain or a higher degree", **base)
+        attempts.append(f"the given [feedback] kappa: {why}")
+    found = designed_feedback(nf, zd, equilibria, domain, say)
+    if found is not None:
+        return found.with_(**{k: v for k, v in base.items() if k != "problem"})
+    attempts.append("a designed polynomial kappa (square of the linearised LQR feedback): no certificate")
+    condition = "positive-feedback" if len(attempts) > 1 else "fixed-input"
+    return Certificate(verdict="inconclusive", condition=condition, method="sos",
+                       reason="nothing certified with the settings tried: " + "; ".join(attempts) +
+                              ". Next: a smaller [domain], a higher degree, or a [feedback] kappa", **base)
 
 
 def _q_text(zd: ZeroDynamics) -> str:
@@ -301,10 +315,12 @@ def _fixed_input_sos(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium, degree: 
                 f" have the equilibrium eta_e = {np.round(eq.eta_e, 6).tolist()}, and the degree-{degree} polynomial V "
                 f"(in w = z - z_e, z = {', '.join(found.z_of_eta.values())}) decreases at rate >= {found.epsilon:g} "
                 f"|w|^2 on {region_text}{recast_text}: every state of the zero dynamics starting there converges to "
-                "eta_e (Def. 3, regional), and with a fixed mu the CBF-filtered system stays bounded for every gamma "
-                "(Theorem 1's proof needs no gamma condition)"),
+                "eta_e (Def. 3, regional); with mu fixed so that h_e = Gamma_1 mu_e stays the same (mu_e scaled as "
+                "gamma_1...gamma_r), the CBF-filtered system stays bounded for every gamma (Theorem 1's proof needs no "
+                "gamma condition)"),
         mu_e=eq.mu_e, eta_e=eq.eta_e.tolist(),
-        kappa={"kind": "constant", "expression": f"{eq.mu_e:.12g}", "mu_e": eq.mu_e},
+        kappa={"kind": "constant", "expression": f"{eq.mu_e:.12g}", "mu_e": eq.mu_e,
+               "gamma_scaling": _gamma_scaling(nf)},
         V={"kind": "polynomial", "variables": list(found.names), "z_of_eta": found.z_of_eta,
            "z_e": found.z_e.tolist(), "shift": {n: float(c) for n, c in zip(found.names, found.z_e)},
            "expression": sympy.sstr(found.V.to_sympy(w_symbols)), "polynomial": found.V.to_dict(), "degree": degree},
@@ -317,6 +333,12 @@ def _fixed_input_sos(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium, degree: 
                "statement": "V - eps|w|^2 - sum l_k e_k and -(grad V . F) - eps|w|^2 - sum s_i g_i - sum m_k e_k are "
                             "SOS (F = D w', D > 0 proved on the region)"},
         verification=found.verification | {"sos": (found.sos_data or {}).get("format")})
+
+
+def _gamma_scaling(nf: NormalForm):
+    from certify.synthesis import _gamma_scaling as scaling
+
+    return scaling(nf)
 
 
 def _alphas(found) -> dict:

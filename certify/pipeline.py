@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import sympy
 
 
 from certify.certificate import Certificate
@@ -80,8 +81,13 @@ def x0_in_region(nf: NormalForm, certificate: Certificate) -> bool | None:
         return bool((eta0 - center) @ P @ (eta0 - center) <= region["rho"])
     from certify.sos import Polynomial
 
+    from certify.expressions import parse_expression
+
     V = Polynomial.from_dict(certificate.V["polynomial"])
-    e = eta0 - np.array(list(certificate.V["shift"].values()), dtype=float)
+    # the polynomial variables are w = z(eta) - z_e, with z the (recast) coordinates, e.g. sin(eta1)
+    names = {str(s): sympy.Float(v) for s, v in zip(nf.eta_symbols, eta0)}
+    z0 = np.array([float(parse_expression(text, names, key="V.z_of_eta")) for text in certificate.V["z_of_eta"].values()])
+    e = z0 - np.array(certificate.V["z_e"], dtype=float)
     inside = all(Polynomial.from_dict(g).evaluate(e) >= 0 for g in region.get("constraints", []))
     rho = region.get("rho")
     return bool(inside and (rho is None or V.evaluate(e) <= rho))

@@ -142,6 +142,9 @@ def _bare(expr: sympy.Expr, x: sympy.Symbol) -> bool:
 
 def _refuse_other_functions(exprs: Sequence[sympy.Expr]) -> None:
     for e in exprs:
+        for f in e.atoms(sympy.Min, sympy.Max, sympy.Piecewise):
+            raise CertifyError(f"cannot recast {sympy.sstr(f)} exactly as a polynomial (a piecewise term): certify "
+                               "recasts sin/cos of a coordinate and rational terms only")
         for f in e.atoms(sympy.Function):
             if not isinstance(f, (sympy.sin, sympy.cos, sympy.tan)):
                 raise CertifyError(f"cannot recast {sympy.sstr(f)} exactly as a polynomial: certify recasts sin/cos "

@@ -133,3 +133,35 @@ def test_random_linear_verdicts_agree_with_the_eigenvalue_test(seed):
     else:
         assert c.verdict == "refuted"
         assert c.proof["eigenvalue"][0] >= 0
+
+
+def test_trig_problem_certified_through_recasting():
+    c = certify_problem(bundled("pendulum-internal"))
+    assert (c.verdict, c.method) == ("certified", "sos-fixed-input")
+    assert "arc constraint" in c.reason
+    assert c.verification["passed"] and c.verification["falsification_min"] >= 0
+
+
+def test_nonlinear_positive_feedback_designed_kappa():
+    c = certify_problem(bundled("nonlinear-spiral"))
+    assert (c.verdict, c.condition, c.method) == ("certified", "positive-feedback", "sos-positive-feedback")
+    assert c.kappa["kind"] == "polynomial" and "square" in c.kappa["nonnegative"]
+    assert c.region["rho"] > 0
+
+
+def test_user_kappa_is_refused_when_not_polynomial():
+    """The paper's cart-pole kappa uses max/min/asin: certify says why it cannot certify it as given."""
+    from certify.feedback import user_feedback
+    from certify.normal_form import normal_form
+    from certify.zero_dynamics import zero_dynamics
+
+    nf = normal_form(bundled("linear-complex-pair"))
+    problem = nf.problem
+    # a non-polynomial kappa on a problem whose zero dynamics are polynomial
+    import dataclasses
+
+    eta1 = problem.eta_symbols[0]
+    with_kappa = dataclasses.replace(problem, kappa=sympy.Max(0, 1 - eta1))
+    nf = normal_form(with_kappa)
+    certificate, why = user_feedback(nf, zero_dynamics(nf), ({}, [], []), lambda m: None)
+    assert certificate is None and "cannot" in why or "could not" in why

@@ -1,0 +1,166 @@
+"""Positive feedback kappa(eta) >= 0 for nonlinear zero dynamics (paper Def. 4), by SOS.
+
+Two sources of kappa:
+
+* the user's ``[feedback] kappa`` (with ``gamma`` set to the problem's gamma_min), certified as
+  given: it must be polynomial after recasting, provably >= 0 on the region (an SOS
+  certificate), and the closed loop eta' = q(eta, Gamma kappa(eta)) must admit a Lyapunov
+  certificate; otherwise it is refused with the reason;
+* a designed one, starting from the linearisation at an equilibrium with mu_e > 0: with the LQR
+  gain K of (dq/deta, dq/dmu), kappa(eta) = (2 mu_e - K (eta - eta_e))^2 / (4 mu_e), which equals
+  mu_e - K e to first order and is a square, so kappa >= 0 everywhere by construction.
+
+The Lyapunov search, recasting and the checks on the true dynamics are those of
+``certify.lyapunov``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+import sympy
+
+from certify.certificate import Certificate
+from certify.errors import CertifyError
+from certify.lyapunov import lyapunov_certificate
+from certify.normal_form import NormalForm
+from certify.problem import GAMMA
+from certify.zero_dynamics import MU, ZeroDynamics
+
+
+def designed_feedback(nf: NormalForm, zd: ZeroDynamics, equilibria, domain, say) -> Certificate | None:
+    """Try the linearisation-based square feedback at the equilibria with mu_e > 0 (best decay first)."""
+    bounds, constraints, described = domain
+    J = sympy.Matrix(zd.q).jacobian(zd.eta)
+    b = sympy.Matrix(zd.q).diff(MU)
+    tried = 0
+    for eq in sorted((e for e in equilibria if e.mu_e > 0), key=lambda e: -e.decay):
+        at = dict(zip(zd.eta, eq.eta_e)) | {MU: eq.mu_e}
+        A = np.array(J.subs(at), dtype=float)
+        B = np.array(b.subs(at), dtype=float).reshape(-1, 1)
+        tried += 1
+        for r_weight in (1e2, 1.0):  # a gentle gain first: the square term (K e)^2 / (4 mu_e) grows with K
+            try:
+                X = scipy.linalg.solve_continuous_are(A, B, np.eye(len(zd.eta)), r_weight * np.eye(1))
+            except (np.linalg.LinAlgError, ValueError):
+                continue
+            K = (B.T @ X).ravel() / r_weight
+            if np.max(np.linalg.eigvals(A - B @ K[None, :]).real) >= 0:
+                continue
+            deviation = sum(sympy.Float(k) * (s - sympy.Float(c)) for k, s, c in zip(K, zd.eta, eq.eta_e))
+            kappa = (2 * sympy.Float(eq.mu_e) - deviation) ** 2 / (4 * sympy.Float(eq.mu_e))
+            say(f"{nf.problem.name}: designed kappa at mu_e = {eq.mu_e:.4g} with K = {np.round(K, 4).tolist()}")
+            certificate = _certify_kappa(nf, zd, kappa, eq.eta_e, bounds, constraints, described, say,
+                                         kind="polynomial",
+                                         nonneg_reason="a square: kappa >= 0 everywhere by construction")
+            if certificate is not None:
+                return certificate.with_(kappa=certificate.kappa | {"mu_e": eq.mu_e, "K": K.tolist(),
+                                                                    "design": "square of the LQR-linearised feedback"})
+        if tried >= 3:
+            break
+    return None
+
+
+def user_feedback(nf: NormalForm, zd: ZeroDynamics, domain, say) -> tuple[Certificate | None, str]:
+    """Certify the user's kappa as given; returns (certificate or None, reason when refused)."""
+    bounds, constraints, described = domain
+    kappa = nf.problem.kappa.subs(GAMMA, sympy.nsimplify(min(nf.cascade.gamma)))
+    stray = kappa.free_symbols - set(zd.eta)
+    if stray:
+        return None, f"the [feedback] kappa uses {', '.join(sorted(map(str, stray)))}, which are not eta1..eta{len(zd.eta)}"
+    q_cl = [tidy_subs(q, kappa) for q in zd.q]
+    eta_e = _closed_loop_equilibrium(q_cl, zd.eta, bounds)
+    if eta_e is None:
+        return None, "the closed loop eta' = q(eta, Gamma kappa(eta)) has no equilibrium in the domain"
+    try:
+        if not _nonnegative(kappa, zd.eta, bounds, constraints):
+            return None, (f"kappa = {sympy.sstr(kappa)} could not be proved >= 0 on the region (SOS), so the barrier "
+                          "constraint mu = kappa(eta) >= 0 is not guaranteed")
+        certificate = _certify_kappa(nf, zd, kappa, eta_e, bounds, constraints, described, say, kind="user",
+                                     nonneg_reason="proved >= 0 on the region by an SOS certificate")
+    except CertifyError as error:
+        return None, f"the [feedback] kappa cannot be certified as given: {error}"
+    if certificate is None:
+        return None, "no Lyapunov certificate of degree 2 or 4 was found for the closed loop under the given kappa"
+    return certificate, ""
+
+
+def tidy_subs(q: sympy.Expr, kappa: sympy.Expr) -> sympy.Expr:
+    return q.subs(MU, kappa)
+
+
+def _closed_loop_equilibrium(q_cl, eta, bounds) -> np.ndarray | None:
+    import scipy.optimize
+
+    function = sympy.lambdify([list(eta)], q_cl, modules="numpy")
+    rng = np.random.default_rng(47)
+    starts = [np.zeros(len(eta))] + list(rng.uniform(-1, 1, size=(8, len(eta))))
+    for start in starts:
+        with np.errstate(all="ignore"):
+            solution = scipy.optimize.root(lambda e: np.array(function(list(e)), dtype=float), start)
+        if solution.success and np.max(np.abs(solution.fun)) < 1e-10:
+            inside = all(lo <= solution.x[list(eta).index(s)] <= hi for s, (lo, hi) in bounds.items())
+            if inside:
+                return solution.x
+    return None
+
+
+def _nonnegative(kappa: sympy.Expr, eta, bounds, constraints) -> bool:
+    """kappa >= 0 on the region: kappa - sum s_i g_i (- sum l e) SOS after recasting (certify.lyapunov)."""
+    from certify.lyapunov import _positive_on
+    from certify.recast import recast
+    from certify.sos import Polynomial
+
+    rc = recast([kappa, *constraints], eta, bounds)
+    w = list(rc.variables)
+    names = tuple(str(v) for v in w)
+    numerator, denominator = rc.rewrite(kappa)
+    if not denominator.is_number or float(denominator) <= 0:
+        return False
+
+    def poly(expr):
+        return Polynomial.from_sympy(sympy.expand(expr), w)
+
+    inequalities = [poly(rc.rewrite(g)[0]) for g in constraints] + [poly(g) for g in rc.inequalities]
+    inequalities += [poly((v - lo) * (hi - v)) for v, (lo, hi) in bounds.items() if v in w]
+    equalities = [poly(e) for e in rc.equalities]
+    return _positive_on(poly(numerator), inequalities, equalities, names)
+
+
+def _certify_kappa(nf, zd, kappa, eta_e, bounds, constraints, described, say, *, kind, nonneg_reason) -> Certificate | None:
+    from certify.synthesis import _gamma_scaling
+
+    q_cl = [q.subs(MU, kappa) for q in zd.q]
+    for degree in (2, 4):
+        found = lyapunov_certificate(q_cl, zd.eta, np.asarray(eta_e, dtype=float), bounds, constraints, degree, say,
+                                     nf.problem.name)
+        if found is None:
+            continue
+        rho = found.rho
+        w_symbols = [sympy.Symbol(n) for n in found.names]
+        region_text = ("the domain " + "; ".join(described) if described else "all of R^N") + (
+            f", within V <= {rho:.4g}" if np.isfinite(rho) else "")
+        mu_at = float(kappa.subs(dict(zip(zd.eta, [sympy.Float(v) for v in eta_e]))))
+        scaling = _gamma_scaling(nf)
+        return Certificate(
+            problem=nf.problem.name, verdict="certified", condition="positive-feedback", method="sos-positive-feedback",
+            reason=(f"the feedback kappa(eta) = {sympy.sstr(sympy.expand(kappa))} ({nonneg_reason}) makes the zero "
+                    f"dynamics converge to eta_e = {np.round(eta_e, 6).tolist()} (mu_e = kappa(eta_e) = {mu_at:.6g}): the "
+                    f"degree-{degree} V decreases at rate >= {found.epsilon:g} |w|^2 on {region_text} (Def. 4, regional);"
+                    " the full CBF-filtered system needs gamma large enough (Theorem 2; see gamma_min)"),
+            mu_e=mu_at, eta_e=list(map(float, eta_e)),
+            kappa={"kind": kind, "expression": sympy.sstr(sympy.expand(kappa)), "nonnegative": nonneg_reason,
+                   "eta_e": list(map(float, eta_e)), "gamma_scaling": scaling},
+            V={"kind": "polynomial", "variables": list(found.names), "z_of_eta": found.z_of_eta,
+               "z_e": found.z_e.tolist(), "shift": {n: float(c) for n, c in zip(found.names, found.z_e)},
+               "expression": sympy.sstr(found.V.to_sympy(w_symbols)), "polynomial": found.V.to_dict(),
+               "degree": degree},
+            constants={"alpha1": found.epsilon, "alpha4": found.epsilon},
+            region={"kind": "sublevel" if np.isfinite(rho) else "global", "rho": rho if np.isfinite(rho) else None,
+                    "description": region_text, "constraints": [g.to_dict() for g in found.inequalities],
+                    "equalities": [e.to_dict() for e in found.equalities]},
+            proof={"sos": found.sos_data, "flow": [f.to_dict() for f in found.flow],
+                   "denominator": found.denominator.to_dict(), "multipliers": found.multipliers,
+                   "epsilon": found.epsilon},
+            verification=found.verification)
+    return None
