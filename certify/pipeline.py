@@ -31,7 +31,8 @@ class RunOutcome:
         gamma = c.gamma or {}
         return {"problem": c.problem, "verdict": c.verdict, "condition": c.condition, "reason": c.reason,
                 "method": c.method, "gamma_min": gamma.get("gamma_min"),
-                "gamma_min_theorem": gamma.get("gamma_min_theorem"), "region": c.region,
+                "gamma_min_theorem": gamma.get("gamma_min_theorem"), "gamma_matters": gamma.get("gamma_matters"),
+                "region": c.region,
                 "x0_in_region": x0_in_region(self.normal_form, c), "certificate": certificate_path,
                 "validation": c.validation}
 

@@ -106,8 +106,11 @@ def _summary(results: list[dict[str, Any]], seconds: float) -> None:
         filter_text = "-" if not run else ("bounded" if run["bounded"] else "NOT bounded") + (
             ", converged" if run.get("converged") else "")
         gamma = r.get("gamma_min")
+        gamma_text = "-" if gamma is None else f"{gamma:.4g}"
+        if gamma is not None and r.get("gamma_matters") is False:
+            gamma_text = "any > 0"
         table.add_row(r["problem"], f"[{colour}]{r['verdict']}[/{colour}]", r.get("condition") or "-",
-                      "-" if gamma is None else f"{gamma:.4g}", (r.get("region") or {}).get("kind", "-"),
+                      gamma_text, (r.get("region") or {}).get("kind", "-"),
                       {True: "yes", False: "no", None: "-"}[r.get("x0_in_region")], filter_text)
     console = Console(highlight=False)
     if not console.is_terminal:
