@@ -20,9 +20,19 @@ from certify.errors import CertifyError
 from .basis import gram_pairs, monomials, newton_basis, sign_symmetry_classes
 from .polynomial import Polynomial, _as_variables
 
-__all__ = ["SOSProgram", "GramBlock", "GramHandle", "PutinarCertificate", "CONES"]
+__all__ = ["SOSProgram", "GramBlock", "GramHandle", "PutinarCertificate", "CONES", "MAX_GRAM_ENTRIES",
+           "ProgramTooLarge"]
 
 CONES = ("sos", "sdsos", "dsos")
+
+MAX_GRAM_ENTRIES = 200_000
+"""Default size guard: most upper-triangle entries, over all "sos"-cone Gram blocks, that ``solve``
+accepts (one dense 630 x 630 block; Clarabel needs minutes well before that). Override per program
+with ``SOSProgram(..., max_gram_entries=...)`` or by setting this module attribute."""
+
+
+class ProgramTooLarge(CertifyError):
+    """An SOS program above the size guard: refused before anything is compiled."""
 
 # Kinds of decision variables (entries of the decision vector z).
 KIND_SCALAR, KIND_NONNEG, KIND_FREE, KIND_GRAM_MULT, KIND_GRAM_ABS = range(5)
@@ -115,8 +125,10 @@ class SOSProgram:
     when an optimal solve is reported "feasible"; see :func:`certify.sos.verify.verify`.
     """
 
-    def __init__(self, variables: Sequence[str], *, margin: float = 0.0, name: str = "sos", verification: str = "sound"):
+    def __init__(self, variables: Sequence[str], *, margin: float = 0.0, name: str = "sos", verification: str = "sound",
+                 max_gram_entries: int | None = None):
         self.variables = _as_variables(variables)
+        self.max_gram_entries = max_gram_entries
         if verification not in ("sound", "numerical"):
             raise CertifyError(f"verification must be 'sound' or 'numerical', got {verification!r}")
         self.verification_level = verification
@@ -364,6 +376,22 @@ class SOSProgram:
     def blocks(self) -> tuple[GramBlock, ...]:
         return tuple(self._blocks)
 
+    @property
+    def gram_entries(self) -> int:
+        """Upper-triangle entries of all "sos"-cone Gram blocks (what the size guard counts)."""
+        return sum(b.nentries for b in self._blocks if b.cone == "sos")
+
+    def check_size(self) -> None:
+        """Raise ProgramTooLarge when the "sos"-cone Gram blocks exceed the size guard."""
+        limit = MAX_GRAM_ENTRIES if self.max_gram_entries is None else int(self.max_gram_entries)
+        entries = self.gram_entries
+        if entries > limit:
+            largest = max((b.size for b in self._blocks if b.cone == "sos"), default=0)
+            raise ProgramTooLarge(
+                f"SOS program {self.name!r} has {entries} Gram entries (largest block {largest} x {largest}), above "
+                f"the limit of {limit}: use cone='dsos' or cone='sdsos' (linear / second-order cones, much cheaper), "
+                "or a lower degree (or fewer variables); raise the limit with max_gram_entries= if you mean it")
+
     def solve(self, time_limit: float = 60.0, solver: str = "clarabel", verbose: bool = False, **solver_options):
         """Solve (compiling once; later calls with the same structure only re-apply parameters).
 
@@ -374,6 +402,7 @@ class SOSProgram:
         from .result import make_result
 
         t0 = time.perf_counter()
+        self.check_size()
         theta = self._theta()
         if self._compiled is None or self._compiled.version != self._version or self._compiled.solver != solver.lower():
             self._compiled = compile_program(self, solver.lower())
