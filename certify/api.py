@@ -132,6 +132,22 @@ def run_sweep(problem: Problem, grid: Mapping[str, Sequence[float]], **options: 
     return run_sweep(problem, grid, **options)
 
 
+def gamma_min(problem: Problem, certificate: Certificate | None = None, *, progress: Progress | None = None,
+              **options: Any):
+    """The smallest certified CBF rate for ``problem`` (a ``certify.gamma.GammaResult``).
+
+    ``certificate`` defaults to a fresh zero-dynamics certificate (without validation); ``options``
+    go to ``certify.gamma.find_gamma_min`` (``profile``, ``tol``, ...).
+    """
+    from certify.gamma import find_gamma_min
+    from certify.normal_form import normal_form
+    from certify.synthesis import certify_problem
+
+    nf = normal_form(problem)
+    certificate = certificate or certify_problem(problem, nf=nf, progress=progress)
+    return find_gamma_min(nf, certificate, progress=progress, **options)
+
+
 def has_gamma_stage() -> bool:
     """Whether ``certify.gamma`` (the gamma_min stage) is available."""
     import importlib.util
@@ -139,4 +155,5 @@ def has_gamma_stage() -> bool:
     return importlib.util.find_spec("certify.gamma") is not None
 
 
-__all__ = ["Simulation", "certify", "grid", "has_gamma_stage", "render_report", "run", "run_sweep", "simulate"]
+__all__ = ["Simulation", "certify", "gamma_min", "grid", "has_gamma_stage", "render_report", "run", "run_sweep",
+           "simulate"]

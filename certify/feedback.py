@@ -128,6 +128,7 @@ def _nonnegative(kappa: sympy.Expr, eta, bounds, constraints) -> bool:
 
 
 def _certify_kappa(nf, zd, kappa, eta_e, bounds, constraints, described, say, *, kind, nonneg_reason) -> Certificate | None:
+    from certify.nonlinear import lipschitz_phi
     from certify.synthesis import _gamma_scaling
 
     q_cl = [q.subs(MU, kappa) for q in zd.q]
@@ -155,7 +156,8 @@ def _certify_kappa(nf, zd, kappa, eta_e, bounds, constraints, described, say, *,
                "z_e": found.z_e.tolist(), "shift": {n: float(c) for n, c in zip(found.names, found.z_e)},
                "expression": sympy.sstr(found.V.to_sympy(w_symbols)), "polynomial": found.V.to_dict(),
                "degree": degree},
-            constants={"alpha1": found.epsilon, "alpha4": found.epsilon},
+            constants={"alpha1": found.epsilon, "alpha4": found.epsilon,
+                       "alpha_method": "alpha1, alpha4 certified (SOS margin eps)"} | lipschitz_phi(nf, eta_e, bounds, mu_at),
             region={"kind": "sublevel" if np.isfinite(rho) else "global", "rho": rho if np.isfinite(rho) else None,
                     "description": region_text, "constraints": [g.to_dict() for g in found.inequalities],
                     "equalities": [e.to_dict() for e in found.equalities]},

@@ -21,12 +21,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--json", action="store_true", help="print the run objects of problem-format.md")
     parser.add_argument("--no-validation", action="store_true", help="skip the closed-loop simulations")
     parser.add_argument("--quiet", action="store_true", help="no progress messages")
+    parser.add_argument("--debug", action="store_true", help="let internal errors raise with a traceback")
     return parser
 
 
 def run(args: argparse.Namespace) -> int:
     from certify.pipeline import run_problem
     from certify.problem import load_problem
+    from certify.report import write_report
 
     files = problem_files(args.target)
     problems = [load_problem(path) for path in files]  # all input errors before any output is written
@@ -47,7 +49,17 @@ def run(args: argparse.Namespace) -> int:
             results.append({"problem": problem.name, "verdict": "inconclusive", "error": str(error)})
             print(f"certify: {problem.name}: the job could not be completed: {error}", file=sys.stderr)
             continue
+        except Exception as error:  # a bug: report it on one line, go on with the other problems
+            if args.debug:
+                raise
+            failed += 1
+            _mark_stale(target)
+            results.append({"problem": problem.name, "verdict": "inconclusive", "error": repr(error)})
+            print(f"certify: {problem.name}: internal error ({type(error).__name__}: {error}); this is a bug in "
+                  "certify, please report it (rerun with --debug for the traceback)", file=sys.stderr)
+            continue
         write_atomic(target, outcome.certificate.dumps())
+        write_report(outcome, out)
         record = outcome.run_json(str(target))
         record["seconds"] = round(time.perf_counter() - begun, 2)
         results.append(record)
