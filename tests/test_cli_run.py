@@ -20,7 +20,8 @@ def test_run_writes_a_certificate_and_prints_the_contract(tmp_path, capsys):
     saved = json.loads((out / "linear-siso-minphase" / "certificate.json").read_text())
     assert saved["schema_version"] and saved["meta"]["problem_sha256"]
     assert data["validation"]["filter_from_x0"]["bounded"] is True
-    assert [p.name for p in (out / "linear-siso-minphase").iterdir()] == ["certificate.json"]  # no temp files left
+    written = sorted(p.name for p in (out / "linear-siso-minphase").iterdir())
+    assert written == ["certificate.json", "report.html", "report.md"]  # and no temporary files left behind
     assert main(["check", data["certificate"]]) == 0
 
 
