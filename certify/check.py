@@ -154,20 +154,6 @@ def _check_refutation(data, report: CheckReport) -> None:
     report.add("v != 0", float(np.linalg.norm(v)) > 0.5, "")
 
 
-def _quadratic_matrix(V: Polynomial, names) -> np.ndarray:
-    n = len(names)
-    P = np.zeros((n, n))
-    for exponent, c in zip(V.exponents, V.coefficients):
-        idx = [i for i in range(n) for _ in range(exponent[i])]
-        if len(idx) == 2:
-            P[idx[0], idx[1]] += c / (1 if idx[0] == idx[1] else 2)
-            if idx[0] != idx[1]:
-                P[idx[1], idx[0]] += c / 2
-        elif abs(c) > 0:
-            P[:] = np.nan  # not a quadratic form
-    return P
-
-
 def _gram_poly(block: dict, variables: tuple[str, ...]) -> Polynomial:
     basis = np.array(block["basis"], dtype=np.int64).reshape(-1, len(variables))
     Q = np.array(block["gram"], dtype=float)
@@ -211,7 +197,7 @@ def _check_sos_fixed_input(data, report: CheckReport) -> None:
         report.add("V equals its Gram form m'Q_V m", float(np.abs(gap).max(initial=0.0)) <= 1e-8,
                    f"max coefficient gap {float(np.abs(gap).max(initial=0.0)):.3g}")
     else:  # region-of-attraction form: V is a fixed quadratic form w'Pw
-        P = lmi.rational_matrix(_quadratic_matrix(V, names))
+        P = lmi.rational_matrix(lmi.quadratic_matrix(V, names, strict=True))
         report.add("V = w'Pw is a quadratic form with P - eps I > 0 (exact LDL')", V.degree == 2 and
                    lmi.exact_positive_definite(P - sympy.Rational(lmi.rational(eps)) * sympy.eye(len(names))), "")
     for identity in sos["identities"]:

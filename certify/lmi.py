@@ -213,13 +213,18 @@ def lyapunov_lmi(A: np.ndarray, names: tuple[str, ...], condition_cap: float | N
     return exact_lyapunov(P, A, np.zeros(n), safety=0.999 * result.value(alpha4))
 
 
-def quadratic_matrix(poly: Polynomial, names: tuple[str, ...]) -> np.ndarray:
-    """The symmetric P with poly = x'Px (poly a numeric quadratic form)."""
+def quadratic_matrix(poly: Polynomial, names: tuple[str, ...], strict: bool = False) -> np.ndarray:
+    """The symmetric P of the quadratic part of ``poly`` (poly = x'Px + other terms).
+
+    ``strict``: a polynomial with any other nonzero term is not a quadratic form: P is all NaN.
+    """
     n = len(names)
     P = np.zeros((n, n))
     for exponent, c in zip(poly.exponents, poly.coefficients):
         idx = [i for i in range(n) for _ in range(exponent[i])]
         if len(idx) != 2:
+            if strict and c != 0:
+                return np.full((n, n), np.nan)
             continue
         i, j = idx
         if i == j:

@@ -53,14 +53,10 @@ def _radius(V: Polynomial, rho: float, box: Sequence[Polynomial], epsilon: float
     """Half-width of a cube containing {V <= rho}: from V's quadratic part when it is definite."""
     if not np.isfinite(rho):
         return 10.0
+    from certify.lmi import quadratic_matrix
+
     n = V.nvars
-    P = np.zeros((n, n))
-    for exponent, c in zip(V.exponents, V.coefficients):
-        if exponent.sum() == 2:
-            idx = [i for i in range(n) for _ in range(exponent[i])]
-            P[idx[0], idx[1]] += c / (1 if idx[0] == idx[1] else 2)
-            if idx[0] != idx[1]:
-                P[idx[1], idx[0]] += c / 2
+    P = quadratic_matrix(V, V.variables)
     lam = float(np.linalg.eigvalsh(P).min()) if n else 0.0
     if V.degree == 2 and lam > 0:
         return float(np.sqrt(rho / lam)) * 1.01
