@@ -78,7 +78,9 @@ def to_casadi(expr: sympy.Expr, symbols: Mapping[sympy.Symbol, Any]) -> Any:
         cache[node] = value
         return value
 
-    return walk(sympy.sympify(expr))
+    if not isinstance(expr, sympy.Basic):  # plain numbers only: strings are never parsed here
+        expr = sympy.Float(float(expr))
+    return walk(expr)
 
 
 def _lower(node: sympy.Basic, walk, symbols: Mapping[sympy.Symbol, Any]) -> Any:
@@ -441,9 +443,19 @@ def reference_expressions(problem: Problem) -> tuple[tuple[sympy.Expr, ...], tup
     return tuple(sympy.Integer(0) for _ in problem.inputs), None
 
 
+def as_kappa_expression(kappa, problem: Problem) -> sympy.Expr:
+    """A kappa given through the API: a sympy expression, a number, or a string parsed safely (never sympify)."""
+    from certify.expressions import parse_expression
+
+    if isinstance(kappa, sympy.Basic):
+        return kappa
+    names = {str(s): s for s in problem.eta_symbols} | {"gamma": GAMMA} | dict(problem.parameters)
+    return parse_expression(kappa, names, where="<python>", key="kappa")
+
+
 def substituted_kappa(problem: Problem, system: CompiledSystem, kappa: sympy.Expr | None) -> sympy.Expr:
     """kappa(eta(x)) with gamma = gamma_min substituted (problem-format.md [feedback])."""
-    kappa = problem.kappa if kappa is None else sympy.sympify(kappa)
+    kappa = problem.kappa if kappa is None else as_kappa_expression(kappa, problem)
     if kappa is None:
         raise ProblemError("the minphase controller needs a feedback kappa(eta): add [feedback] kappa = \"...\" "
                            "(over eta1.. and gamma) or pass kappa=", where=problem.source, key="feedback.kappa")

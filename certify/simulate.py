@@ -30,8 +30,8 @@ import numpy as np
 import sympy
 
 from certify.errors import ProblemError
-from certify.filters import (SINGULAR_CLAMP, SINGULAR_TOL, SLACK_WEIGHT, CompiledSystem, Controller, build_controller,
-                             compile_system, validate_x0)
+from certify.filters import (SINGULAR_CLAMP, SINGULAR_TOL, SLACK_WEIGHT, CompiledSystem, Controller,
+                             as_kappa_expression, build_controller, compile_system, validate_x0)
 from certify.problem import GAMMA, Problem
 
 BLOWUP_BOUND = 1e6
@@ -449,7 +449,7 @@ def _equilibrium(problem: Problem, control: Controller, final: np.ndarray, kappa
         return tuple(float(v) for v in x_e), float(np.linalg.norm(final - x_e)), "x_e of the LQR reference"
     if control.eta_equilibrium is not None:
         system = control.system
-        kappa_expr = problem.kappa if kappa is None else sympy.sympify(kappa)
+        kappa_expr = problem.kappa if kappa is None else as_kappa_expression(kappa, problem)
         values = {s: v for s, v in zip(system.nf.eta_symbols, control.eta_equilibrium)}
         named = {s.name: s for s in kappa_expr.free_symbols}
         values = {named[s.name]: v for s, v in values.items() if s.name in named}

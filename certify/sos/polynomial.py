@@ -148,7 +148,9 @@ class Polynomial:
 
         syms = [v if isinstance(v, sympy.Symbol) else sympy.Symbol(str(v)) for v in variables]
         try:
-            poly = sympy.Poly(sympy.sympify(expr), *syms)
+            if not isinstance(expr, sympy.Basic):  # numbers only: strings are never parsed here
+                expr = sympy.Float(float(expr))
+            poly = sympy.Poly(expr, *syms)
         except sympy.PolynomialError as exc:
             raise CertifyError(f"expression {expr} is not a polynomial in {syms}: {exc}") from exc
         terms = poly.terms()
