@@ -131,7 +131,7 @@ def main() -> None:
             if row["total"] > BUDGET:
                 break
     lines = ["## SOS synthesis scale (`benchmarks/bench_scale.py`)", "", machine_line(),
-             "Lyapunov program for x_i' = -x_i - x_i^3 + (x_{i+1} - x_{i-1}) + x_i (x_{i+1}^2 - x_{i-1}^2): "
+             "Lyapunov program for x_i' = -x_i - x_i |x|^2 + (x_{i+1} - x_{i-1}) + x_i (x_{i+1}^2 - x_{i-1}^2): "
              "V of degree d (basis degree 1..d/2), V - eps|x|^2 and -V' - eps|x|^2 SOS (Newton basis, sign "
              "symmetry), Gram margin 1e-6, Clarabel. Each row a fresh process.", "",
              "| d | n | status | Gram entries | blocks (largest) | build s | solve s | total s | solver share "

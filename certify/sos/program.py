@@ -25,9 +25,10 @@ __all__ = ["SOSProgram", "GramBlock", "GramHandle", "PutinarCertificate", "CONES
 
 CONES = ("sos", "sdsos", "dsos")
 
-MAX_GRAM_ENTRIES = 200_000
+MAX_GRAM_ENTRIES = 12_000
 """Default size guard: most upper-triangle entries, over all "sos"-cone Gram blocks, that ``solve``
-accepts (one dense 630 x 630 block; Clarabel needs minutes well before that). Override per program
+accepts. Measured on 2 cores (benchmarks/bench_scale.py): 8,400 entries (quartic V, 7 states) solve
+in ~110 s and 3 GB; 15,510 (8 states) ran 6 minutes into the time limit at 10 GB. Override per program
 with ``SOSProgram(..., max_gram_entries=...)`` or by setting this module attribute."""
 
 
