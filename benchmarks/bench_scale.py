@@ -65,7 +65,17 @@ def run_one(n: int, degree: int) -> dict:
     prog = lyapunov_program(n, degree)
     build = time.perf_counter() - t0
     t1 = time.perf_counter()
-    result = prog.solve(time_limit=300.0)
+    from certify.sos.program import ProgramTooLarge
+
+    try:
+        result = prog.solve(time_limit=300.0)
+    except ProgramTooLarge:  # the default size guard: report the refusal as a row
+        blocks = [b.size for b in prog.blocks if b.cone == "sos"]
+        return {"n": n, "degree": degree, "status": "refused by the size guard", "solver_status": "-",
+                "gram_entries": prog.gram_entries, "blocks": len(blocks), "largest_block": max(blocks),
+                "build": build, "solve_wall": 0.0, "solver": 0.0, "total": build, "solver_share": 0.0,
+                "python_peak_mb": python_peak, "rss_peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                "refused": True}
     wall = time.perf_counter() - t1
     total = build + wall
     blocks = [b.size for b in prog.blocks if b.cone == "sos"]
@@ -99,7 +109,7 @@ def _child(n: int, degree: int) -> dict:
 
 def growth_exponent(rows: list[dict], low: int = 4) -> float | None:
     """Slope of log(total time) against log(n) over n >= low (fixed overheads dominate below)."""
-    points = [(r["n"], r["total"]) for r in rows if r["n"] >= low]
+    points = [(r["n"], r["total"]) for r in rows if r["n"] >= low and not r.get("refused")]
     if len(points) < 2:
         return None
     slope, _ = np.polyfit(np.log([p[0] for p in points]), np.log([p[1] for p in points]), 1)
@@ -128,7 +138,7 @@ def main() -> None:
             row = _child(n, degree)
             rows[degree].append(row)
             print(f"d={degree} n={n}: {row['total']:.2f} s ({row['status']}, {row['gram_entries']} entries)", flush=True)
-            if row["total"] > BUDGET:
+            if row["total"] > BUDGET or row.get("refused"):
                 break
     lines = ["## SOS synthesis scale (`benchmarks/bench_scale.py`)", "", machine_line(),
              "Lyapunov program for x_i' = -x_i - x_i |x|^2 + (x_{i+1} - x_{i-1}) + x_i (x_{i+1}^2 - x_{i-1}^2): "
