@@ -71,10 +71,17 @@ Progress = Callable[[str], None]
 TIME_LIMIT = 30.0
 GRAM_MARGIN = 1e-7
 TAU2_GRID = (0.3, 1.0, 0.1, 3.0, 0.03, 10.0, 0.01)
+OUTER_GRID = (2.0, 1.25, 5.0)
+"""polynomial kappa: outer ellipsoids B = {z'M z <= c} tried, M the linearisation's Lyapunov shape normalised to the
+target (x0 on its unit level, or the zero-dynamics target inside its unit level)."""
+ZD_TARGET_FRACTION = 0.25
+"""polynomial kappa, x0 not certifiable: the region must contain {w = 0, V(e) <= f rho_V} with this f."""
+X0_DOUBLINGS = 4
 FIXED_INPUT_FACTORS = (0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
 """gammas (times the problem's gamma_min) at which a fixed-input composite certificate is checked."""
 TIGHT_OPTIONS = {"max_iter": 400, "tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
 CERTIFIED, NOT_CERTIFIED, UNKNOWN = "certified", "not certified", "unknown"
+POLYNOMIAL_KINDS = ("polynomial", "user")
 S = sympy.Symbol("s_gamma", positive=True)
 
 
@@ -116,6 +123,12 @@ class ClosedLoop:
     notes: tuple[str, ...]
     z_of_x: Callable[[np.ndarray, float], np.ndarray]
     powers: tuple[int, ...]
+    domain: tuple = ()  # polynomial kappa: (x - lo, hi - x, text) per bound, Laurent in s (reported, not used)
+    kappa_ref: Polynomial | None = None  # polynomial kappa at gamma_ref, in e = eta - eta_e
+
+    @property
+    def polynomial(self) -> bool:
+        return self.kappa_kind in POLYNOMIAL_KINDS
 
     @property
     def fixed_input(self) -> bool:
@@ -177,13 +190,58 @@ def _policy_inputs(nf: NormalForm, mu: sympy.Expr) -> dict:
     return dict(zip(nf.inputs, u))
 
 
+def polynomial_kappa(nf: NormalForm, certificate: Certificate) -> sympy.Expr:
+    """The certificate's polynomial kappa(eta) at the problem's gamma (over eta1..), built from numbers.
+
+    The designed square (``design`` "square of ...") is rebuilt from mu_e, K, eta_e as
+    (2 mu_e - K (eta - eta_e))^2 / (4 mu_e), so kappa >= 0 holds exactly; a user kappa is the
+    problem's [feedback] kappa at gamma = gamma_min. Both are compared with the stored expression.
+    """
+    from certify.expressions import parse_expression
+    from certify.problem import GAMMA
+
+    kappa = certificate.kappa or {}
+    eta = list(nf.eta_symbols)
+    stored = parse_expression(kappa["expression"], {str(s): s for s in eta}, key="kappa.expression")
+    if kappa.get("kind") == "polynomial" and "square" in str(kappa.get("design", "")):
+        mu_e = sympy.Float(kappa["mu_e"])
+        deviation = sum((sympy.Float(k) * (s - sympy.Float(c)) for k, s, c in zip(kappa["K"], eta, kappa["eta_e"])),
+                        sympy.Integer(0))
+        built = (2 * mu_e - deviation) ** 2 / (4 * mu_e)
+    elif kappa.get("kind") == "user" and nf.problem.kappa is not None:
+        built = nf.problem.kappa.subs(GAMMA, sympy.nsimplify(min(nf.cascade.gamma)))
+    else:
+        built = stored
+    gap = sympy.Poly(sympy.expand(built - stored), *eta) if eta else None
+    scale = max([1.0] + [abs(float(c)) for c in sympy.Poly(sympy.expand(stored), *eta).coeffs()])
+    if gap is not None and any(abs(float(c)) > 1e-9 * scale for c in gap.coeffs()):
+        raise CertifyError("the certificate's kappa expression does not match the kappa rebuilt from its numbers")
+    return built
+
+
+def kappa_expression(certificate: Certificate, nf: NormalForm) -> sympy.Expr | None:
+    """kappa(eta) over eta1.. and gamma for simulations, including polynomial kinds (following gamma as
+    ``gamma_scaling`` says); other kinds as certify.validation.kappa_expression."""
+    from certify.problem import GAMMA
+    from certify.validation import kappa_expression as base_expression
+
+    kappa = certificate.kappa or {}
+    if kappa.get("kind") not in POLYNOMIAL_KINDS:
+        return base_expression(certificate, nf)
+    base = polynomial_kappa(nf, certificate)
+    scaling = kappa.get("gamma_scaling")
+    if scaling:
+        base = (GAMMA / sympy.Float(scaling["gamma_min"])) ** scaling["power"] * base
+    return base
+
+
 def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[float] | None = None) -> ClosedLoop:
     """Build the closed loop of the module docstring from the zero-dynamics certificate."""
     kappa = certificate.kappa or {}
     kind = kappa.get("kind")
-    if kind not in ("constant", "saturated-linear"):
-        raise CertifyError(f"no composite certificate for a kappa of kind {kind!r} (constant and saturated-linear "
-                           "are supported)")
+    if kind not in ("constant", "saturated-linear", *POLYNOMIAL_KINDS):
+        raise CertifyError(f"no composite certificate for a kappa of kind {kind!r} (constant, saturated-linear, "
+                           "polynomial and user are supported)")
     if nf.inversion.leftover:
         raise CertifyError("the closed loop keeps states that x -> (phi, eta) cannot express")
     r, N = nf.relative_degree, len(nf.eta)
@@ -192,6 +250,8 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
     eta_e = np.array(certificate.eta_e, dtype=float)
     mu_e = float(kappa.get("mu_e", certificate.mu_e or 0.0))
     K = np.array(kappa["K"], dtype=float) if kind == "saturated-linear" else None
+    polynomial_kind = kind in POLYNOMIAL_KINDS
+    kappa_eta = polynomial_kappa(nf, certificate) if polynomial_kind else None
     notes = []
     scaling = kappa.get("gamma_scaling")
     if scaling:
@@ -236,7 +296,24 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
     from certify.zero_dynamics import MU as nf_mu_symbol
 
     pieces = []
-    if kind == "constant":
+    if polynomial_kind:
+        kappa_e = sympy.expand(kappa_eta.subs(eta_sub))
+        try:
+            sympy.Poly(kappa_e, *e)
+        except sympy.PolynomialError as error:
+            raise CertifyError(f"kappa(eta) = {sympy.sstr(kappa_eta)} is not a polynomial: the composite SOS "
+                               "certificate needs a polynomial closed loop") from error
+        try:
+            flow = flows(kappa_e, False)
+        except (CertifyError, sympy.PolynomialError, ValueError, TypeError) as error:
+            raise CertifyError("the closed loop under the polynomial kappa is not polynomial in (dphi, eta) "
+                               f"(sin/cos or rational terms would need recasting, which the composite certificate "
+                               f"does not do): {error}") from error
+        pieces.append(Piece("polynomial kappa", flow, (), True, all(p.degree <= 1 for f in flow for p in f.values())))
+        notes.append("polynomial kappa: the closed loop is polynomial in z (no recasting), so the SOS identity holds "
+                     "for every z and the certificate is the region {W <= 1}, not a subset of the domain box; "
+                     "whether the region lies in the domain is sampled and reported")
+    elif kind == "constant":
         flow = flows(sympy.Float(mu_e), False)
         linear = all(p.degree <= 1 for f in flow for p in f.values())
         pieces.append(Piece("fixed input", flow, (), True, linear))
@@ -249,7 +326,16 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
         pieces.append(Piece("saturated (kappa = 0)", sat, (Ke,), False, True))
 
     box, box_text = [], []
-    if nf.linear is None and nf.problem.bounds:
+    domain = []
+    if polynomial_kind:
+        phi = cas.Gamma * (sigma * sympy.expand(kappa_eta.subs(eta_sub))) + D * sympy.Matrix(w)
+        xi_of_phi = dict(zip(nf.xi_symbols, cas.T.inv() * phi))
+        for state, (lo, hi) in nf.problem.bounds.items():
+            x_expr = nf.inversion.solved[state].subs(xi_of_phi).subs(eta_sub)
+            domain.append((_laurent(sympy.expand(x_expr - lo), symbols, names),
+                           _laurent(sympy.expand(hi - x_expr), symbols, names), f"{sympy.sstr(lo)} <= {state} <= "
+                           f"{sympy.sstr(hi)}"))
+    elif nf.linear is None and nf.problem.bounds:
         mu = sigma * sympy.Float(mu_e)
         phi = cas.Gamma * mu + D * sympy.Matrix(w)
         xi_of_phi = dict(zip(nf.xi_symbols, cas.T.inv() * phi))
@@ -263,6 +349,7 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
     elif nf.problem.bounds:
         notes.append("linear system: the composite certificate is global in x (the domain bounds are not needed)")
 
+    kappa_num = sympy.lambdify(list(nf.eta_symbols), kappa_eta, modules="numpy") if polynomial_kind else None
     xi_fn = sympy.lambdify(nf.states, list(nf.xi), modules="numpy")
     eta_fn = sympy.lambdify(nf.states, list(nf.eta), modules="numpy")
 
@@ -274,13 +361,17 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
         xi = np.array(xi_fn(*x), dtype=float).ravel()
         eta0 = np.array(eta_fn(*x), dtype=float).ravel()
         ee = eta0 - eta_e
-        kap = mu_e if K is None else max(0.0, mu_e - float(K @ ee))
+        if kappa_num is not None:
+            kap = float(kappa_num(*eta0))
+        else:
+            kap = mu_e if K is None else max(0.0, mu_e - float(K @ ee))
         dphi = T @ xi - Gamma * kap * s**power
         return np.concatenate([dphi / s ** np.arange(r), ee])
 
     powers = sorted({k for piece in pieces for f in piece.flow for k in f} | {k for g in box for k in g})
     return ClosedLoop(names, r, tuple(pieces), tuple(box), tuple(box_text), gamma_ref, ratios, eta_e, kind, power,
-                      mu_e, K, nf.internal_sees_only_h, tuple(notes), z_of_x, tuple(powers))
+                      mu_e, K, nf.internal_sees_only_h, tuple(notes), z_of_x, tuple(powers), tuple(domain),
+                      None if kappa_eta is None else _laurent(sympy.expand(kappa_eta.subs(eta_sub)), symbols, names)[0])
 
 
 # ----------------------------------------------------------------------------------------
@@ -298,6 +389,8 @@ class CompositeProgram:
     identities: list[dict]
     has_region: bool
     x0_constraint: bool
+    target_Y: np.ndarray | None = None
+    target: str = "x0"  # polynomial kappa: "x0" (W(z0) <= 1) or "zero-dynamics" ({w = 0, V <= f rho_V} in {W <= 1})
     first_solver_time: float | None = None
     solves: int = 0
     timings: list[dict] = field(default_factory=list)
@@ -307,7 +400,9 @@ def _param_name(k: int) -> str:
     return f"s^{k}" if k >= 0 else f"s^m{-k}"
 
 
-def build_program(loop: ClosedLoop, *, x0: bool, global_: bool) -> CompositeProgram:
+def build_program(loop: ClosedLoop, *, x0: bool, global_: bool, target: str | None = None) -> CompositeProgram:
+    if loop.polynomial:
+        return build_polynomial_program(loop, target or ("x0" if x0 else "zero-dynamics"))
     names = loop.variables
     n = len(names)
     prog = SOSProgram(names, margin=GRAM_MARGIN, name="composite W")
@@ -369,6 +464,65 @@ def build_program(loop: ClosedLoop, *, x0: bool, global_: bool) -> CompositeProg
     return CompositeProgram(loop, prog, W, W_handle, identities, has_region, x0)
 
 
+def _symmetric_parameters(prog: SOSProgram, prefix: str, indices: Sequence[int], names, z) -> Polynomial:
+    """sum_ij X_ij z_i z_j with X symmetric, every X_ij (i <= j) a program parameter named prefix_i_j."""
+    out = Polynomial.zero(names)
+    for a, i in enumerate(indices):
+        for j in indices[a:]:
+            out = out + prog.parameter(f"{prefix}_{i}_{j}", 0.0) * ((z[i] * z[j]) * (1.0 if i == j else 2.0))
+    return out
+
+
+def build_polynomial_program(loop: ClosedLoop, target: str) -> CompositeProgram:
+    """Polynomial kappa: W = z'Pz decreases on an outer ellipsoid B = {z'Mz <= 1} that contains {W <= 1}.
+
+    With B fixed (M a parameter), every condition is linear in the decisions (P, sigma):
+
+    * W - z'Mz SOS (P >= M, so {W <= 1} lies in B);
+    * -W' - lambda W - sigma(z) (1 - z'Mz) SOS, sigma SOS with sigma(0) = 0 (decrease on B, hence on
+      {W <= 1}, which is then forward invariant: W decays at rate lambda from every point of it);
+    * target "x0": W(z0) <= 1; target "zero-dynamics": W(0, e) <= e'Ye (Y = P_V / (f rho_V)), i.e. the
+      region contains the states on dphi = 0 with eta in the fraction f of the zero dynamics' region.
+
+    M is set per gamma (the linearisation's Lyapunov shape, scaled over a grid) by ``solve_at``.
+    """
+    names = loop.variables
+    n, r = len(names), loop.r
+    prog = SOSProgram(names, margin=GRAM_MARGIN, name=f"composite W (polynomial kappa, target {target})")
+    theta = {k: (1.0 if k == 0 else prog.parameter(_param_name(k), 1.0)) for k in loop.powers}
+    lam = prog.parameter("lambda", 0.01)
+    linear_basis = np.eye(n, dtype=np.int64)
+    W, W_handle = prog.sos_poly(linear_basis, name="W")
+    z = Polynomial.variables_of(names)
+    zero = Polynomial.zero(names)
+    zMz = _symmetric_parameters(prog, "M", range(n), names, z)
+    prog.add_sos(W - zMz, basis=linear_basis, name="W >= z'Mz")
+    (piece,) = loop.pieces
+    W_dot = zero
+    for i, f in enumerate(piece.flow):
+        grad = W.diff(names[i])
+        for k, p in f.items():
+            W_dot = W_dot + (theta[k] * (grad * p) if k else grad * p)
+    top = max(W_dot.degree, 2)
+    sigma_degree = max(2, top + (top % 2) - 2)
+    sigma, _ = prog.sos_poly(sigma_degree, min_degree=2, name="sigma")
+    prog.add_sos(-1.0 * W_dot - lam * W - sigma + sigma * zMz, name="piece0")
+    if target == "x0":
+        value = zero
+        for i in range(n):
+            for j in range(i, n):
+                coefficient = W.diff(names[i]).diff(names[j]) * (0.5 if i == j else 1.0)
+                value = value + prog.parameter(f"z0_{i}_{j}", 0.0) * coefficient
+        prog.add_nonneg(1.0 - value, name="x0 in {W <= 1}")
+    else:
+        W_e = W.subs({v: 0.0 for v in names[:r]})
+        eYe = _symmetric_parameters(prog, "Y", range(r, n), names, z)
+        prog.add_sos(eYe - W_e, basis=linear_basis[r:], name="target in {W <= 1}")
+    identities = [{"piece": piece.name, "taus": [], "multipliers": [], "tau2": False, "identity": "piece0",
+                   "outer_multiplier": "sigma"}]
+    return CompositeProgram(loop, prog, W, W_handle, identities, False, target == "x0", target=target)
+
+
 # ----------------------------------------------------------------------------------------
 # one gamma
 
@@ -393,6 +547,41 @@ def decay_rate(loop: ClosedLoop, zd_decay: float, gamma: float) -> float:
     return 0.05 * min(zd_decay, gamma * min(loop.ratios))
 
 
+def _linearisation(loop: ClosedLoop, s: float) -> np.ndarray:
+    n = len(loop.variables)
+    flow = loop.flow_at(loop.pieces[0], s)
+    return np.array([[float(f.diff(v).evaluate(np.zeros(n))) for v in loop.variables] for f in flow])
+
+
+def _polynomial_settings(cp: CompositeProgram, s: float, lam: float, z0) -> tuple[list[dict], str | None]:
+    """The outer ellipsoids B = {z'Mz <= 1} tried at one gamma, or the reason none can work."""
+    loop = cp.loop
+    n, r = len(loop.variables), loop.r
+    J = _linearisation(loop, s)
+    shifted = J + 0.5 * lam * np.eye(n)
+    worst = float(np.linalg.eigvals(shifted).real.max())
+    if worst >= 0:
+        return [], (f"the linearisation J at z = 0 has J + (lambda/2) I not Hurwitz (max real part {worst:.4g}): "
+                    "no quadratic W has W' <= -lambda W near the equilibrium (a necessary condition), not solved")
+    M0 = scipy.linalg.solve_continuous_lyapunov(shifted.T, -np.eye(n))
+    M0 = 0.5 * (M0 + M0.T)
+    if cp.target == "x0":
+        M0 = M0 / float(z0 @ M0 @ z0)
+    else:
+        Y = cp.target_Y
+        L = np.linalg.cholesky(np.linalg.inv(Y))
+        M0 = M0 / float(np.linalg.eigvalsh(L.T @ M0[r:, r:] @ L).max())
+    out = []
+    for c in OUTER_GRID:
+        M = M0 / c
+        setting = {f"M_{i}_{j}": float(M[i, j]) for i in range(n) for j in range(i, n)}
+        if cp.target != "x0":
+            Y = cp.target_Y
+            setting.update({f"Y_{i}_{j}": float(Y[i - r, j - r]) for i in range(r, n) for j in range(i, n)})
+        out.append(setting | {"_label": f"outer B = {{z'M_lin z <= {c:g}}}", "_M": M, "_c": c})
+    return out, None
+
+
 def solve_at(cp: CompositeProgram, gamma: float, *, zd_decay: float, x0: np.ndarray | None,
              tau2_grid: Sequence[float] = TAU2_GRID, check: bool = True) -> StepResult:
     """Try to certify one gamma; three outcomes (certified / not certified / unknown)."""
@@ -408,12 +597,22 @@ def solve_at(cp: CompositeProgram, gamma: float, *, zd_decay: float, x0: np.ndar
         values.update({f"z0_{i}_{j}": float(z0[i] * z0[j]) * (1.0 if i == j else 1.0)
                        for i in range(n) for j in range(i, n)})
     prog.set_parameters(**values)
-    grid = tau2_grid if cp.has_region else (None,)
+    if loop.polynomial:
+        grid, skip = _polynomial_settings(cp, s, lam, z0)
+        if skip:
+            return StepResult(gamma, NOT_CERTIFIED, skip, 0.0, 0.0, 0)
+    elif cp.has_region:
+        grid = [{"tau2": t, "_label": f"tau2 = {t}"} for t in tau2_grid]
+    else:
+        grid = [{"_label": None}]
     started = time.perf_counter()
     solver_time, solves, saw_unknown, details = 0.0, 0, False, []
-    for tau2 in grid:
-        if tau2 is not None:
-            prog.set_parameters(tau2=tau2)
+    for setting in grid:
+        parameters = {k: v for k, v in setting.items() if not k.startswith("_")}
+        if parameters:
+            prog.set_parameters(**parameters)
+        label = setting["_label"]
+        tau2 = setting.get("tau2")
         result = prog.solve(time_limit=TIME_LIMIT)
         solves += 1
         solver_time += result.solve_time
@@ -428,27 +627,27 @@ def solve_at(cp: CompositeProgram, gamma: float, *, zd_decay: float, x0: np.ndar
             solver_time += result.solve_time
             if result.status == "unknown":
                 saw_unknown = True
-                details.append(f"tau2 = {tau2}: unknown ({result.solver_status}: {result.message})")
+                details.append(f"{label}: unknown ({result.solver_status}: {result.message})")
                 continue
         if not result.feasible:
-            details.append(f"tau2 = {tau2}: {result.status} ({result.solver_status})")
+            details.append(f"{label}: {result.status} ({result.solver_status})")
             continue
-        data = _certificate_data(cp, result, gamma, lam, tau2, z0)
+        data = _certificate_data(cp, result, gamma, lam, tau2, z0, setting)
         if check:
             independent = independent_check(loop, data)
             data["independent_check"] = independent
             if not independent["passed"]:
                 saw_unknown = True
-                details.append(f"tau2 = {tau2}: the SOS certificate failed the independent check "
+                details.append(f"{label}: the SOS certificate failed the independent check "
                                f"({independent['failure']})")
                 continue
-        return StepResult(gamma, CERTIFIED, f"tau2 = {tau2}" if tau2 is not None else "feasible", solver_time,
+        return StepResult(gamma, CERTIFIED, label if label is not None else "feasible", solver_time,
                           time.perf_counter() - started, solves, data)
     outcome = UNKNOWN if saw_unknown else NOT_CERTIFIED
     return StepResult(gamma, outcome, "; ".join(details), solver_time, time.perf_counter() - started, solves)
 
 
-def _certificate_data(cp: CompositeProgram, result, gamma: float, lam: float, tau2, z0) -> dict:
+def _certificate_data(cp: CompositeProgram, result, gamma: float, lam: float, tau2, z0, setting=None) -> dict:
     loop = cp.loop
     s = gamma / loop.gamma_ref
     names = loop.variables
@@ -458,15 +657,42 @@ def _certificate_data(cp: CompositeProgram, result, gamma: float, lam: float, ta
         pieces.append({"name": piece.name, "flow": [f.to_dict() for f in loop.flow_at(piece, s)],
                        "halfspaces": [h.to_dict() for h in piece.halfspaces], "contains_origin": piece.contains_origin,
                        "identity": record["identity"], "taus": record["taus"], "multipliers": record["multipliers"],
-                       "tau2": record["tau2"]})
-    rho = 1.0 if cp.has_region else None
+                       "tau2": record["tau2"], "outer_multiplier": record.get("outer_multiplier")})
+    rho = 1.0 if cp.has_region or loop.polynomial else None
     box = [g.to_dict() for g in loop.box_at(s)]
     if loop.box:
         rho = _largest_sublevel_in_box(P, loop.box_at(s), names)
-    return {"gamma": gamma, "s": s, "lambda": lam, "tau2": tau2, "variables": list(names), "P": P.tolist(),
+    data = {"gamma": gamma, "s": s, "lambda": lam, "tau2": tau2, "variables": list(names), "P": P.tolist(),
             "rho": rho, "pieces": pieces, "box": box, "z0": None if z0 is None else z0.tolist(),
             "sos": result.certificate_data(),
             "sos_verification": result.verification.to_json() if result.verification else None}
+    if loop.polynomial:
+        data["outer"] = {"M": setting["_M"].tolist(), "scale": setting["_c"], "identity": "W >= z'Mz",
+                         "meaning": "B = {z'Mz <= 1}: W - z'Mz SOS puts {W <= 1} inside B; the decrease identity holds "
+                                    "with the multiplier sigma (1 - z'Mz), so W' <= -lambda W on B"}
+        data["target"] = {"kind": cp.target, "Y": None if cp.target_Y is None else cp.target_Y.tolist(),
+                          "identity": None if cp.target == "x0" else "target in {W <= 1}"}
+        data["kappa_ref"] = loop.kappa_ref.to_dict()
+        data["kappa_power"] = loop.kappa_power
+        data["domain"] = _domain_report(loop, P, s)
+    return data
+
+
+def _domain_report(loop: ClosedLoop, P: np.ndarray, s: float, samples: int = 4000) -> dict:
+    """Sampled: the fraction of {W <= 1} inside the problem's domain bounds, and min kappa there."""
+    n = len(loop.variables)
+    rng = np.random.default_rng(5)
+    L = np.linalg.cholesky(P)
+    d = rng.normal(size=(samples, n))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    points = np.linalg.solve(L.T, (d * rng.uniform(0, 1, size=(samples, 1)) ** (1 / n)).T).T
+    inside = np.ones(samples, dtype=bool)
+    for lo, hi, _ in loop.domain:
+        inside &= (_laurent_value(lo, s, loop.variables).evaluate(points) >= 0)
+        inside &= (_laurent_value(hi, s, loop.variables).evaluate(points) >= 0)
+    kappa_min = float(loop.kappa_ref.evaluate(points).min()) * s**loop.kappa_power
+    return {"bounds": [text for _, _, text in loop.domain], "fraction_inside_sampled": float(inside.mean()),
+            "kappa_min_sampled": kappa_min, "samples": samples}
 
 
 def _largest_sublevel_in_box(P: np.ndarray, box: list[Polynomial], names) -> float:
@@ -523,6 +749,18 @@ def rebuild_identities(data: dict) -> tuple[Polynomial, dict[str, Polynomial]]:
     box = [Polynomial.from_dict(g) for g in data.get("box", [])]
     lam = float(data["lambda"])
     out = {}
+    outer = data.get("outer")
+    zMz = None
+    if outer:
+        M = np.array(outer["M"], dtype=float)
+        zMz = sum((float(M[i, j]) * z[i] * z[j] for i in range(n) for j in range(n)), zero)
+        out[outer["identity"]] = W - zMz
+    target = data.get("target") or {}
+    if target.get("identity"):
+        Y = np.array(target["Y"], dtype=float)
+        r = n - len(Y)
+        eYe = sum((float(Y[i, j]) * z[r + i] * z[r + j] for i in range(len(Y)) for j in range(len(Y))), zero)
+        out[target["identity"]] = eYe - W.subs({v: 0.0 for v in names[:r]})
     for piece in data["pieces"]:
         flow = [Polynomial.from_dict(f) for f in piece["flow"]]
         W_dot = sum((W.diff(names[i]) * f for i, f in enumerate(flow)), zero)
@@ -533,6 +771,8 @@ def rebuild_identities(data: dict) -> tuple[Polynomial, dict[str, Polynomial]]:
             p = p - _gram_poly(grams[name], names) * g
         if piece["tau2"]:
             p = p - float(data["tau2"]) * (1.0 - W)
+        if piece.get("outer_multiplier"):
+            p = p - _gram_poly(grams[piece["outer_multiplier"]], names) * (1.0 - zMz)
         out[piece["identity"]] = p
     return W, out
 
@@ -568,10 +808,43 @@ def check_composite(data: dict) -> list[tuple[str, bool, str]]:
         z0 = np.array(data["z0"], dtype=float)
         value = float(W.evaluate(z0))
         checks.append(("composite: x0 in {W <= 1}", value <= 1 + 1e-9, f"W(z0) = {value:.6g}"))
+    if data.get("outer"):
+        rebuilt = {identity["name"] for identity in sos["identities"]} & set(claims)
+        needed = {data["outer"]["identity"], *[p["identity"] for p in data["pieces"]]}
+        if (data.get("target") or {}).get("identity"):
+            needed.add(data["target"]["identity"])
+        checks.append(("composite: outer-set, decrease and target identities all rebuilt from the stored numbers",
+                       needed <= rebuilt, f"missing {sorted(needed - rebuilt)}" if needed - rebuilt else ""))
+    if data.get("kappa_ref") is not None:
+        checks.append(_check_kappa_nonnegative(data))
     independent = independent_check_data(data, samples=4000, falsify=False)
     checks.append(("composite: sampled W' + lambda W <= 0 on the region", independent["passed"],
                    f"{independent['samples']} samples, max {independent['max_sampled']:.3g}"))
     return checks
+
+
+def _check_kappa_nonnegative(data: dict) -> tuple[str, bool, str]:
+    """kappa >= 0 on the region: exactly for the designed square (rebuilt from mu_e, K), else sampled."""
+    names = tuple(data["variables"])
+    kappa = Polynomial.from_dict(data["kappa_ref"])
+    square = data.get("kappa_square")
+    if square:
+        n, N = len(names), len(square["K"])
+        z = Polynomial.variables_of(names)
+        mu_e = float(square["mu_e"])
+        affine = 2.0 * mu_e - sum((float(k) * z[n - N + j] for j, k in enumerate(square["K"])),
+                                  Polynomial.zero(names))
+        gap = float(np.abs((kappa - affine * affine / (4.0 * mu_e)).coefficients).max(initial=0.0))
+        ok = gap <= 1e-9 * max(1.0, float(np.abs(kappa.coefficients).max())) and mu_e > 0
+        return ("composite: kappa = (2 mu_e - K e)^2 / (4 mu_e) >= 0 everywhere", ok, f"max coefficient gap {gap:.3g}")
+    P = np.array(data["P"], dtype=float)
+    rng = np.random.default_rng(9)
+    d = rng.normal(size=(20000, len(names)))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    points = np.linalg.solve(np.linalg.cholesky(P).T, (d * rng.uniform(0, 1, (20000, 1)) ** (1 / len(names))).T).T
+    low = float(kappa.evaluate(points).min())
+    return ("composite: kappa >= 0 on {W <= 1} (sampled, 20000 points; the zero-dynamics certificate proves it on the "
+            "domain)", low >= 0, f"min sampled kappa {low:.3g}")
 
 
 def independent_check(loop: ClosedLoop, data: dict) -> dict:
@@ -617,13 +890,18 @@ def independent_check_data(data: dict, samples: int = 20000, falsify: bool = Tru
                 failure = f"{piece['name']}: W' + lambda W = {values.max():.3g} > 0 at a sampled point"
         if falsify:
             radius = float(np.sqrt(rho / np.linalg.eigvalsh(P).min())) * 1.01
+            # around the equilibrium the claim vanishes to second order: with a tiny excluded ball every ipopt run
+            # ends inside it (infeasible, no value); pieces through the origin exclude 5% of the radius instead
+            # (the neighbourhood of 0 is the linearisation's, covered by the samples and the SOS identity)
+            ball = (0.05 if piece.get("contains_origin") and piece.get("outer_multiplier") else 1e-4) * radius
             value, where = verification.falsify(-1.0 * claim, names, [*halfspaces, *box], W, rho, radius,
-                                                exclude_ball=1e-4 * radius)
+                                                exclude_ball=ball)
             worst_falsified = min(worst_falsified, value)
             if value < -1e-7:
                 failure = f"{piece['name']}: ipopt found W' + lambda W = {-value:.3g} > 0 at {np.round(where, 6).tolist()}"
     return {"passed": failure is None, "failure": failure, "samples": int(len(points)), "max_sampled": worst,
-            "falsification_min": worst_falsified if falsify else None,
+            "falsification_min": (worst_falsified if np.isfinite(worst_falsified) else None) if falsify else None,
+            "falsification_converged": bool(np.isfinite(worst_falsified)) if falsify else None,
             "method": f"{len(points)} samples of the region" + (", ipopt multi-start per piece" if falsify else "")}
 
 
@@ -648,20 +926,29 @@ def theorem_bound(nf: NormalForm, certificate: Certificate, loop: ClosedLoop,
     V's scale is free (U's is fixed by eq. lyap): V is replaced by c V with the c > 0 that
     maximises the determinant, so the test is scale-invariant.
     """
-    constants = certificate.constants or {}
+    constants = dict(certificate.constants or {})
+    polynomial_notes = []
+    if loop.polynomial and constants.get("alpha3") is None:
+        try:
+            constants.update(_polynomial_constants(nf, certificate, loop))
+            polynomial_notes.append(constants["method"])
+        except CertifyError as error:
+            return {"gamma_min_theorem": None, "reason": f"no Theorem 2 constants for this kappa: {error}"}
     a4, a3 = constants.get("alpha4"), constants.get("alpha3")
     if a4 is None or a3 is None:
         return {"gamma_min_theorem": None, "reason": "the zero-dynamics certificate has no alpha constants"}
     a4, a3 = float(a4), float(a3)
     K = loop.K
     l_kappa_ref = 0.0 if K is None else float(np.linalg.norm(K))
+    if loop.polynomial:
+        l_kappa_ref = float(constants["l_kappa"])
     r = loop.r
     if nf.linear is not None:
         l_eta = float(np.linalg.norm(np.array(nf.linear.A_eta, dtype=float), 2))
         l_eta_method = "exact: spectral norm of A_eta"
     else:
         l_eta = constants.get("l_eta")
-        l_eta_method = "from the zero-dynamics certificate"
+        l_eta_method = constants.get("l_eta_method", "from the zero-dynamics certificate")
         if l_eta is None:
             l_eta = _sampled_lipschitz(nf, certificate)
             l_eta_method = "sampled: max ||dq/deta|| at mu_e over eta_e + [-2, 2]^N (not a bound)"
@@ -728,12 +1015,12 @@ def theorem_bound(nf: NormalForm, certificate: Certificate, loop: ClosedLoop,
                 lo = mid
         return hi, None, False
 
-    notes = []
+    notes = list(polynomial_notes)
     if not nf.internal_sees_only_h:
         notes.append("the internal dynamics see derivatives of h: l_phi = |dq/dphi| grows with gamma "
                      "(q(eta, phi) = p(eta, T^-1 phi)), so the proof's 'constants independent of gamma' do not hold; "
                      "l_phi is evaluated at each gamma")
-    if loop.kappa_power and K is not None:
+    if loop.kappa_power and (K is not None or loop.polynomial):
         notes.append(f"kappa follows gamma (kappa_gamma = (gamma/gamma_ref)^{loop.kappa_power} kappa): in the paper's "
                      f"coordinates l_kappa grows as gamma^{loop.kappa_power} while ||P Gamma|| decays as gamma^-2, so "
                      "C1/gamma^2 = 2 ||P Gamma|| l_kappa l_phi does not vanish; in the scaled coordinates "
@@ -756,6 +1043,37 @@ def theorem_bound(nf: NormalForm, certificate: Certificate, loop: ClosedLoop,
                              "that maximises the determinant of eq. proof-uvdot's matrix (the test "
                              "a4 > (a3 l_phi / 2)^2 alone is not scale-invariant in V)",
             "notes": notes}
+
+
+def _polynomial_constants(nf: NormalForm, certificate: Certificate, loop: ClosedLoop) -> dict:
+    """Theorem 2's constants for a polynomial kappa and a quadratic V = e'P_V e on {V <= rho_V}.
+
+    alpha2 = lambda_max(P_V), alpha3 = 2 lambda_max(P_V) (exact for a quadratic V); alpha1, alpha4 as
+    certified (eps |e|^2); l_kappa = max |grad kappa_ref|, l_phi = max |dq/dphi|, l_eta = max |dq/deta| over
+    {V <= rho_V} (phi on the manifold Gamma kappa), sampled (20000 points: estimates, not bounds)."""
+    P_V, rho_V = _zero_dynamics_V(loop, certificate)
+    lmax = float(np.linalg.eigvalsh(P_V).max())
+    r, names = loop.r, loop.variables
+    N = len(names) - r
+    rng = np.random.default_rng(11)
+    d = rng.normal(size=(20000, N))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    e = np.linalg.solve(np.linalg.cholesky(P_V).T, (d * np.sqrt(rho_V) * rng.uniform(0, 1, (20000, 1)) ** (1 / N)).T).T
+    points = np.hstack([np.zeros((len(e), r)), e])
+    grad = np.column_stack([loop.kappa_ref.diff(v).evaluate(points) for v in names[r:]])
+    flow = loop.flow_at(loop.pieces[0], 1.0)[r:]  # q(eta, Gamma kappa + D w) at s = 1: dq/dw_1 = dq/dh
+    J_phi = np.stack([np.column_stack([f.diff(v).evaluate(points) for v in names[:r]]) for f in flow], axis=1)
+    J_eta = np.stack([np.column_stack([(f.diff(v)).evaluate(points) for v in names[r:]]) for f in flow], axis=1)
+    # dq/de above is the total derivative on the manifold (h = Gamma_1 kappa(e) + w_1): remove the kappa path
+    Gamma1 = float(cascade([sympy.nsimplify(c * loop.gamma_ref) for c in loop.ratios]).Gamma[0])
+    J_eta = J_eta - Gamma1 * J_phi[:, :, :1] * grad[:, None, :]
+    return {"alpha2": lmax, "alpha3": 2 * lmax, "l_kappa": float(np.linalg.norm(grad, axis=1).max()),
+            "l_phi": float(np.linalg.norm(J_phi, ord=2, axis=(1, 2)).max()),
+            "l_eta": float(np.linalg.norm(J_eta, ord=2, axis=(1, 2)).max()),
+            "l_eta_method": "sampled: max ||dq/deta|| over {V <= rho_V} on the manifold (not a bound)",
+            "method": ("Theorem 2 constants for the polynomial kappa: alpha2, alpha3 exact for the quadratic V; "
+                       "alpha1 = alpha4 = eps as certified; l_kappa, l_phi, l_eta sampled over {V <= rho_V} "
+                       "(estimates, not bounds)")}
 
 
 def _sampled_lipschitz(nf: NormalForm, certificate: Certificate) -> float:
@@ -807,7 +1125,43 @@ class GammaResult:
                 "notes": list(self.notes), "timing": self.timing}
 
 
-def _zd_decay(certificate: Certificate) -> float:
+def _kappa_text(loop: ClosedLoop) -> str:
+    if loop.polynomial:
+        return f"polynomial kappa ({loop.kappa_kind}) of degree {loop.kappa_ref.degree}"
+    return "kappa = max(0, mu_e - K(eta - eta_e))"
+
+
+def _zero_dynamics_V(loop: ClosedLoop, certificate: Certificate) -> tuple[np.ndarray, float]:
+    """The zero-dynamics certificate's quadratic V(e) = e'P_V e (z_of_eta the identity) and rho_V."""
+    V = certificate.V or {}
+    poly = Polynomial.from_dict(V["polynomial"])
+    if poly.degree != 2 or any(str(text) != f"eta{i + 1}" for i, text in enumerate(V.get("z_of_eta", {}).values())):
+        raise CertifyError("the zero-dynamics target needs a quadratic V in eta - eta_e (V of degree 2 without "
+                           "recasting)")
+    N = len(poly.variables)
+    P = np.zeros((N, N))
+    for exponent, c in zip(poly.exponents, poly.coefficients):
+        idx = [i for i in range(N) for _ in range(exponent[i])]
+        if len(idx) == 2:
+            P[idx[0], idx[1]] += c / (1 if idx[0] == idx[1] else 2)
+            if idx[0] != idx[1]:
+                P[idx[1], idx[0]] += c / 2
+    rho = (certificate.region or {}).get("rho")
+    return P, float(rho) if rho is not None else 1.0
+
+
+def _zero_dynamics_program(loop: ClosedLoop, certificate: Certificate) -> CompositeProgram:
+    P_V, rho_V = _zero_dynamics_V(loop, certificate)
+    cp = build_polynomial_program(loop, "zero-dynamics")
+    cp.target_Y = P_V / (ZD_TARGET_FRACTION * rho_V)
+    return cp
+
+
+def _zd_decay(certificate: Certificate, loop: ClosedLoop | None = None) -> float:
+    if loop is not None and loop.polynomial:  # the zero dynamics' linearisation (w = 0), gamma-independent here
+        r = loop.r
+        J = _linearisation(loop, 1.0)[r:, r:]
+        return float(max(-np.linalg.eigvals(J).real.max(), 1e-3))
     zd = certificate.zero_dynamics or {}
     if zd.get("kind") == "linear":
         A = np.array(zd["A"], dtype=float)
@@ -822,7 +1176,7 @@ def _zd_decay(certificate: Certificate) -> float:
 
 def find_gamma_min(nf: NormalForm, certificate: Certificate, *, profile: Sequence[float] | None = None,
                    tol: float = 0.02, progress: Progress | None = None, max_doublings: int = 12,
-                   check: bool = True) -> GammaResult:
+                   check: bool = True, x0_doublings: int = X0_DOUBLINGS) -> GammaResult:
     """The smallest gamma_min with a certified composite W (bisection; module docstring)."""
     say = progress or (lambda message: None)
     name = nf.problem.name
@@ -834,7 +1188,7 @@ def find_gamma_min(nf: NormalForm, certificate: Certificate, *, profile: Sequenc
     fixed = loop.fixed_input
     global_ = fixed and not loop.box
     cp = build_program(loop, x0=(x0 is not None and not fixed), global_=global_)
-    decay = _zd_decay(certificate)
+    decay = _zd_decay(certificate, loop)
     theorem = theorem_bound(nf, certificate, loop, fixed_gamma=loop.gamma_ref * FIXED_INPUT_FACTORS[0])
     steps: list[StepResult] = []
     started = time.perf_counter()
@@ -865,32 +1219,85 @@ def find_gamma_min(nf: NormalForm, certificate: Certificate, *, profile: Sequenc
         chosen = best
         gamma_min = best.gamma if best else None
     else:
+        target_note = None
+        if loop.polynomial:
+            cp_zd = None
+            if x0 is not None:
+                g = loop.gamma_ref
+                probe = []
+                for _ in range(x0_doublings + 1):
+                    r = step(g)
+                    probe.append(r)
+                    if r.outcome == CERTIFIED:
+                        break
+                    g *= 2
+                if probe[-1].outcome != CERTIFIED:
+                    target_note = (f"x0 is outside every certified region tried: no W with x0 in {{W <= 1}} at gamma = "
+                                   + ", ".join(f"{r.gamma:.4g}" for r in probe) + "; the region is instead required to "
+                                   f"contain the zero-dynamics target {{dphi = 0, V(eta - eta_e) <= {ZD_TARGET_FRACTION:g} "
+                                   "rho_V}} (V, rho_V of the zero-dynamics certificate)")
+                    cp_zd = _zero_dynamics_program(loop, certificate)
+            else:
+                cp_zd = _zero_dynamics_program(loop, certificate)
+                target_note = (f"no x0: the region is required to contain {{dphi = 0, V(eta - eta_e) <= "
+                               f"{ZD_TARGET_FRACTION:g} rho_V}}")
+            if cp_zd is not None:
+                cp, x0_used = cp_zd, None
+            else:
+                x0_used = x0
+            if target_note:
+                notes.append(target_note)
+        else:
+            x0_used = x0
+        def step_t(gamma: float) -> StepResult:
+            result = solve_at(cp, gamma, zd_decay=decay, x0=x0_used, check=check)
+            steps.append(result)
+            say(f"{name}: gamma = {gamma:.5g} ({cp.target if loop.polynomial else 'region'}): {result.outcome} "
+                f"({result.solves} solve(s), solver {result.solver_time * 1e3:.1f} ms)")
+            return result
+
         chosen, lo, hi = None, None, None
         g = loop.gamma_ref
-        first = step(g)
-        if first.outcome == CERTIFIED:
+        if loop.polynomial and cp.target == "x0":
+            g = max(s.gamma for s in steps)  # the first gamma with x0 certified (doublings above)
+            below = [s.gamma for s in steps if s.outcome != CERTIFIED]
+            first = steps[-1]
             chosen, hi = first, g
-            for _ in range(max_doublings):
-                g = g / 2
-                r = step(g)
-                if r.outcome == CERTIFIED:
-                    chosen, hi = r, g
-                else:
-                    lo = g
-                    break
+            lo = max(below) if below else None
+            if lo is None:
+                for _ in range(max_doublings):
+                    g = g / 2
+                    r = step_t(g)
+                    if r.outcome == CERTIFIED:
+                        chosen, hi = r, g
+                    else:
+                        lo = g
+                        break
         else:
-            lo = g
-            for _ in range(max_doublings):
-                g = g * 2
-                r = step(g)
-                if r.outcome == CERTIFIED:
-                    chosen, hi = r, g
-                    break
+            first = step_t(g)
+            if first.outcome == CERTIFIED:
+                chosen, hi = first, g
+                for _ in range(max_doublings):
+                    g = g / 2
+                    r = step_t(g)
+                    if r.outcome == CERTIFIED:
+                        chosen, hi = r, g
+                    else:
+                        lo = g
+                        break
+            else:
                 lo = g
+                for _ in range(max_doublings):
+                    g = g * 2
+                    r = step_t(g)
+                    if r.outcome == CERTIFIED:
+                        chosen, hi = r, g
+                        break
+                    lo = g
         if chosen is not None and lo is not None:
             while hi / lo - 1 > tol:
                 mid = float(np.sqrt(lo * hi))
-                r = step(mid)
+                r = step_t(mid)
                 if r.outcome == CERTIFIED:
                     chosen, hi = r, mid
                 else:
@@ -902,11 +1309,17 @@ def find_gamma_min(nf: NormalForm, certificate: Certificate, *, profile: Sequenc
             reason = (f"no composite certificate up to gamma = {g:.4g} (started at the problem's gamma "
                       f"{loop.gamma_ref:g}, doubling {max_doublings} times)")
         else:
-            reason = (f"positive feedback (kappa = max(0, mu_e - K(eta - eta_e)), following gamma): the composite "
-                      f"W = z'Pz (z = (D^-1 dphi, eta - eta_e)) decreases at rate lambda on both pieces for gamma >= "
-                      f"{hi:.5g}; at gamma = {lo:.5g} the program is {'infeasible' if lo else ''} "
+            low_step = next((s for s in reversed(steps) if abs(s.gamma - lo) < 1e-12), None) if lo else None
+            reason = (f"positive feedback ({_kappa_text(loop)}, following gamma): the composite "
+                      f"W = z'Pz (z = (D^-1 dphi, eta - eta_e)) decreases at rate lambda on "
+                      f"{'the closed loop' if loop.polynomial else 'both pieces'} at gamma = "
+                      f"{hi:.5g}; at gamma = {lo:.5g} it is {low_step.outcome if low_step else 'not certified'} "
                       f"(bracket [{lo:.5g}, {hi:.5g}], relative tolerance {tol:g})") if lo else (
                       f"certified down to gamma = {hi:.5g} (no failing gamma found while halving)")
+        if loop.polynomial and chosen is not None:
+            reason += ("; W' <= -lambda W is certified on an outer ellipsoid B containing {W <= 1}, which is therefore "
+                       "forward invariant, and the region contains " + ("x0" if cp.target == "x0" else
+                       f"the zero-dynamics target (x0 is outside, see notes)"))
         if unknown:
             reason += f"; {len(unknown)} step(s) came back unknown and were counted as not certified"
     region, x0_in = {"kind": "none", "description": "no composite certificate"}, None
@@ -930,6 +1343,7 @@ def find_gamma_min(nf: NormalForm, certificate: Certificate, *, profile: Sequenc
         data = data | {"eta_e": loop.eta_e.tolist(), "ratios": list(loop.ratios), "gamma_ref": loop.gamma_ref,
                        "kappa_power": loop.kappa_power, "kappa_kind": loop.kappa_kind, "mu_e": loop.mu_e,
                        "K": None if loop.K is None else loop.K.tolist(),
+                       "kappa_square": _kappa_square(certificate) if loop.polynomial else None,
                        "coordinates": "z = (w, e): w = D^-1 (phi - Gamma kappa_gamma(eta)), D = diag(1, s, .., s^(r-1)), "
                                       "s = gamma / gamma_ref, e = eta - eta_e"}
     clf = {"feasible_on_region": data is not None,
@@ -947,6 +1361,13 @@ def find_gamma_min(nf: NormalForm, certificate: Certificate, *, profile: Sequenc
     timing = {"solves": cp.solves, "first_solver_time": cp.first_solver_time, "total_wall": time.perf_counter() - started}
     return GammaResult(gamma_min, theorem["gamma_min_theorem"], not fixed, bracket, tuple(steps), region, x0_in, data,
                        theorem, clf, reason, loop.ratios, tol, tuple(notes), timing | {"solver_times": solver_times})
+
+
+def _kappa_square(certificate: Certificate) -> dict | None:
+    kappa = certificate.kappa or {}
+    if kappa.get("kind") == "polynomial" and "square" in str(kappa.get("design", "")):
+        return {"mu_e": float(kappa["mu_e"]), "K": [float(k) for k in kappa["K"]]}
+    return None
 
 
 def gamma_section(result: GammaResult) -> dict:

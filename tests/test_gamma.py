@@ -100,3 +100,75 @@ def test_pipeline_stage_fills_the_gamma_section(complex_pair):
     for key in ("gamma_min", "gamma_min_theorem", "bracket", "steps", "region", "x0_in_region", "composite"):
         assert key in section
     assert Certificate.from_json(out.to_json()).gamma["gamma_min"] == section["gamma_min"]
+
+
+# ----------------------------------------------------------------------------------------
+# polynomial kappa (nonlinear-spiral: the square of an LQR-linearised feedback)
+
+
+@pytest.fixture(scope="module")
+def spiral():
+    problem = load_problem("problems/nonlinear-spiral.toml")
+    nf = normal_form(problem)
+    certificate = certify_problem(problem, nf=nf)
+    assert certificate.kappa["kind"] == "polynomial"
+    return problem, nf, certificate
+
+
+@pytest.fixture(scope="module")
+def spiral_result(spiral):
+    _, nf, certificate = spiral
+    return find_gamma_min(nf, certificate, tol=0.45, x0_doublings=0)
+
+
+def test_polynomial_kappa_has_finite_nontrivial_gamma_min(spiral_result):
+    r = spiral_result
+    assert r.gamma_matters and r.gamma_min is not None
+    lo, hi = r.bracket
+    assert r.gamma_min == hi and lo < hi <= lo * 1.45 + 1e-12
+    # the linearised closed loop (with the lambda shift) is not Hurwitz at 2.5: a provable lower end
+    low = next(s for s in r.steps if s.gamma == lo)
+    assert low.outcome == NOT_CERTIFIED and "not Hurwitz" in low.detail
+    assert 2.5 < r.gamma_min <= 5.0
+    data = r.certificate
+    assert data["target"]["kind"] == "zero-dynamics" and r.x0_in_region is False
+    assert any("x0 is outside" in n for n in r.notes)
+    assert data["independent_check"]["passed"]
+    assert data["domain"]["fraction_inside_sampled"] > 0.99 and data["domain"]["kappa_min_sampled"] >= 0
+    assert r.gamma_min_theorem is not None and r.gamma_min <= r.gamma_min_theorem
+
+
+def test_polynomial_composite_rechecks_from_the_file(spiral, spiral_result, tmp_path):
+    _, nf, certificate = spiral
+    path = tmp_path / "certificate.json"
+    path.write_text(certificate.with_(gamma=spiral_result.to_json()).dumps())
+    data = json.loads(path.read_text())
+    report = check_certificate(data)
+    assert report.passed, report.failures()
+    names = [name for name, _, _ in report.checks]
+    assert any("kappa = (2 mu_e - K e)^2" in n for n in names)
+    composite = data["gamma"]["composite"]
+    for tamper in ("M", "flow", "kappa"):
+        bad = copy.deepcopy(composite)
+        if tamper == "M":
+            bad["outer"]["M"] = [[2 * v for v in row] for row in bad["outer"]["M"]]  # a larger claimed region
+            bad["outer"]["M"] = [[v / 4 for v in row] for row in bad["outer"]["M"]]
+        elif tamper == "flow":
+            bad["pieces"][0]["flow"][2]["coefficients"] = [3 * c for c in bad["pieces"][0]["flow"][2]["coefficients"]]
+        else:
+            bad["kappa_ref"]["coefficients"] = [c * 1.01 for c in bad["kappa_ref"]["coefficients"]]
+        assert not all(ok for _, ok, _ in check_composite(bad)), tamper
+
+
+def test_polynomial_kappa_expression_follows_gamma(spiral):
+    import sympy
+
+    from certify.gamma import kappa_expression
+    from certify.problem import GAMMA
+
+    _, nf, certificate = spiral
+    k = kappa_expression(certificate, nf)
+    at = dict(zip(nf.eta_symbols, certificate.eta_e))
+    assert float(k.subs(at).subs(GAMMA, 5.0)) == pytest.approx(certificate.mu_e, rel=1e-9)
+    assert float(k.subs(at).subs(GAMMA, 10.0)) == pytest.approx(4 * certificate.mu_e, rel=1e-9)
+    assert isinstance(k, sympy.Expr)
