@@ -1235,7 +1235,7 @@ def find_gamma_min(nf: NormalForm, certificate: Certificate, *, profile: Sequenc
                     target_note = (f"x0 is outside every certified region tried: no W with x0 in {{W <= 1}} at gamma = "
                                    + ", ".join(f"{r.gamma:.4g}" for r in probe) + "; the region is instead required to "
                                    f"contain the zero-dynamics target {{dphi = 0, V(eta - eta_e) <= {ZD_TARGET_FRACTION:g} "
-                                   "rho_V}} (V, rho_V of the zero-dynamics certificate)")
+                                   "rho_V} (V, rho_V of the zero-dynamics certificate)")
                     cp_zd = _zero_dynamics_program(loop, certificate)
             else:
                 cp_zd = _zero_dynamics_program(loop, certificate)
