@@ -1176,8 +1176,13 @@ def _zd_decay(certificate: Certificate, loop: ClosedLoop | None = None) -> float
 
 def find_gamma_min(nf: NormalForm, certificate: Certificate, *, profile: Sequence[float] | None = None,
                    tol: float = 0.02, progress: Progress | None = None, max_doublings: int = 12,
-                   check: bool = True, x0_doublings: int = X0_DOUBLINGS) -> GammaResult:
-    """The smallest gamma_min with a certified composite W (bisection; module docstring)."""
+                   check: bool = True, x0_doublings: int = X0_DOUBLINGS,
+                   time_budget: float | None = None) -> GammaResult:
+    """The smallest gamma_min with a certified composite W (bisection; module docstring).
+
+    ``time_budget`` (seconds): stop refining the bracket once it is spent; the result is still a
+    certified gamma (the bracket's upper end), with the tolerance reached so far stated.
+    """
     say = progress or (lambda message: None)
     name = nf.problem.name
     if certificate.verdict != "certified":
@@ -1296,6 +1301,9 @@ def find_gamma_min(nf: NormalForm, certificate: Certificate, *, profile: Sequenc
                     lo = g
         if chosen is not None and lo is not None:
             while hi / lo - 1 > tol:
+                if time_budget is not None and time.perf_counter() - started > time_budget:
+                    say(f"{name}: time budget of {time_budget:g} s spent: bracket [{lo:.5g}, {hi:.5g}] kept")
+                    break
                 mid = float(np.sqrt(lo * hi))
                 r = step_t(mid)
                 if r.outcome == CERTIFIED:

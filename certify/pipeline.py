@@ -37,10 +37,15 @@ class RunOutcome:
                 "validation": c.validation}
 
 
-def run_problem(problem: Problem, *, validation: bool = True, progress=None) -> RunOutcome:
+GAMMA_TIME_BUDGET = 12.0
+"""Seconds ``certify run`` spends refining each gamma_min bracket (``certify gamma`` has no budget)."""
+
+
+def run_problem(problem: Problem, *, validation: bool = True, progress=None,
+                gamma_time_budget: float | None = GAMMA_TIME_BUDGET) -> RunOutcome:
     nf = normal_form(problem)
     certificate = certify_problem(problem, nf=nf, progress=progress)
-    certificate = gamma_stage(certificate, nf, progress=progress)
+    certificate = gamma_stage(certificate, nf, progress=progress, time_budget=gamma_time_budget)
     if validation:
         from certify.validation import validate
 

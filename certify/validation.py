@@ -44,6 +44,11 @@ def kappa_expression(certificate: Certificate, nf: NormalForm) -> sympy.Expr | N
         deviation = sum(sympy.Float(k) * (s - sympy.Float(e))
                         for k, s, e in zip(kappa["K"], nf.eta_symbols, kappa["eta_e"]))
         base = sympy.Max(0, sympy.Float(kappa["mu_e"]) - deviation)
+    elif kappa["kind"] in ("polynomial", "user") and kappa.get("expression"):
+        from certify.expressions import parse_expression
+
+        names = {str(s): s for s in nf.eta_symbols}
+        base = parse_expression(kappa["expression"], names, key="kappa.expression")
     else:
         return None
     scaling = kappa.get("gamma_scaling")
