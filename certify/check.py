@@ -154,6 +154,35 @@ def _check_refutation(data, report: CheckReport) -> None:
     report.add("v != 0", float(np.linalg.norm(v)) > 0.5, "")
 
 
+def _check_sublevel(data, V: Polynomial, inequalities, equalities, names, report: CheckReport) -> None:
+    """{V <= rho} lies inside the domain: rebuild V - rho_box + t_i g_i - sum l_ik e_k from the file and verify."""
+    rho = data["region"].get("rho")
+    if rho is None:
+        report.add("region is global", not inequalities, "no domain constraints" if not inequalities else
+                   "a global region with domain constraints is not allowed")
+        return
+    proof = data["proof"].get("sublevel")
+    if not proof:
+        report.add("{V <= rho} inside the domain", False, "the certificate has no sublevel-set proof")
+        return
+    rho_box = float(proof["rho"])
+    report.add("rho <= the proved sublevel bound", float(rho) <= rho_box * (1 + 1e-12), f"rho = {rho:.6g}, proved "
+               f"{{V <= {rho_box:.6g}}} inside the domain")
+    sos = proof["sos"]
+    grams = {g["name"]: g for g in sos["grams"]}
+    multipliers = {k: Polynomial.from_dict(v) for k, v in proof.get("multipliers", {}).items()}
+    for i, g in enumerate(inequalities):
+        expr = V - rho_box + _gram_poly(grams[f"t{i}"], names) * g
+        for k, e in enumerate(equalities):
+            expr = expr - multipliers[f"l{i}_{k}"] * e
+        for identity in sos["identities"]:
+            if identity["name"] == f"sublevel{i}":
+                identity["p"] = {"exponents": expr.exponents.tolist(), "coefficients": [float(c) for c in expr.coefficients]}
+    outcome = verify(sos)
+    report.add("{V <= rho} inside the domain (SOS identities rebuilt from V, sound test)", outcome.passed,
+               "; ".join(outcome.failures) if outcome.failures else "")
+
+
 def _gram_poly(block: dict, variables: tuple[str, ...]) -> Polynomial:
     basis = np.array(block["basis"], dtype=np.int64).reshape(-1, len(variables))
     Q = np.array(block["gram"], dtype=float)
@@ -207,6 +236,7 @@ def _check_sos_fixed_input(data, report: CheckReport) -> None:
     outcome = verify(sos)
     report.add("SOS identities rebuilt from V hold with PSD Gram matrices (sound test)", outcome.passed,
                "; ".join(outcome.failures) if outcome.failures else outcome.criterion)
+    _check_sublevel(data, V, inequalities, equalities, names, report)
     multiplier_grams = [g for name, g in grams.items() if name.startswith("s") and name[1:].isdigit()]
     report.add("inequality multipliers are SOS", all(np.linalg.eigvalsh(np.array(g["gram"]))[0] >= 0
                                                      for g in multiplier_grams if g["gram"]), "")

@@ -381,7 +381,7 @@ class _Builder:
             ast.Attribute: "attribute access", ast.Subscript: "subscripting", ast.Lambda: "lambda",
             ast.ListComp: "a comprehension", ast.SetComp: "a comprehension", ast.DictComp: "a comprehension",
             ast.GeneratorExp: "a generator", ast.JoinedStr: "an f-string", ast.NamedExpr: "assignment (:=)",
-            ast.Compare: "comparison", ast.BoolOp: "boolean operators", ast.IfExp: "conditional expressions",
+            ast.Compare: "comparison", ast.BoolOp: "boolean operators", ast.IfExp: "a conditional expression",
             ast.Tuple: "a tuple", ast.List: "a list", ast.Dict: "a dict", ast.Set: "a set",
             ast.Await: "await", ast.Yield: "yield", ast.Starred: "starred expressions",
         }

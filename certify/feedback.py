@@ -163,6 +163,6 @@ def _certify_kappa(nf, zd, kappa, eta_e, bounds, constraints, described, say, *,
                     "equalities": [e.to_dict() for e in found.equalities]},
             proof={"sos": found.sos_data, "flow": [f.to_dict() for f in found.flow],
                    "denominator": found.denominator.to_dict(), "multipliers": found.multipliers,
-                   "epsilon": found.epsilon},
+                   "epsilon": found.epsilon, "sublevel": found.sublevel},
             verification=found.verification)
     return None

@@ -54,6 +54,7 @@ class LyapunovCertificate:
     recast_notes: tuple[str, ...]
     region_text: str
     local: bool = False
+    sublevel: dict | None = None
 
 
 def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], eta_e: np.ndarray,
@@ -104,10 +105,11 @@ def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], e
     if result is None:
         return None
     if local:
-        V, sos_data, multipliers, rho = result
+        V, sos_data, multipliers, rho, sublevel = result
     else:
         V, sos_data, multipliers = result
-        rho = _largest_sublevel(V, inequalities, equalities, names, say, label) if inequalities else float("inf")
+        rho, sublevel = _largest_sublevel(V, inequalities, equalities, names, say, label) if inequalities \
+            else (float("inf"), None)
     check = _check_true_system(V, rc, eta, z, z_e, q, bounds, constraints, D_poly, rho, names)
     say(f"{label}: verification on the true dynamics: sampled max margin {check['max_sampled_margin']:.3g}, "
         f"falsification min {check['falsification_min']:.3g}")
@@ -120,7 +122,7 @@ def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], e
     region = "; ".join(notes)
     return LyapunovCertificate(names, {n: sympy.sstr(rc.of[v]) for n, v in zip(names, z)}, z_e, V, tuple(flow),
                                D_poly, tuple(inequalities), tuple(equalities), rho, EPSILON, degree, sos_data,
-                               multipliers, check, notes, region, local)
+                               multipliers, check, notes, region, local, sublevel)
 
 
 def _drop_equilibrium_residual(flow, names, tolerance: float = 1e-10):
@@ -195,7 +197,7 @@ def _local_search(names, flow, D: Polynomial, inequalities, say, label):
     w = Polynomial.variables_of(names)
     zero = Polynomial.zero(names)
     V = sum((float(P[i, j]) * w[i] * w[j] for i in range(n) for j in range(n)), zero)
-    cap = _largest_sublevel(V, inequalities, (), names, say, label) if inequalities else float("inf")
+    cap, sublevel = _largest_sublevel(V, inequalities, (), names, say, label) if inequalities else (float("inf"), None)
     norm2 = sum((x * x for x in w), zero)
     V_dot = sum((V.diff(m) * f for m, f in zip(names, flow)), zero)
     prog = SOSProgram(names, margin=GRAM_MARGIN, name=f"{label}: region of attraction")
@@ -237,7 +239,7 @@ def _local_search(names, flow, D: Polynomial, inequalities, say, label):
         else:
             high = middle
     value, result = best
-    return V, result.certificate_data(), {"rho_multiplier": "r0"}, float(value)
+    return V, result.certificate_data(), {"rho_multiplier": "r0"}, float(value), sublevel
 
 
 def _positive_on(D: Polynomial, inequalities, equalities, names) -> bool:
@@ -259,21 +261,33 @@ def _positive_on(D: Polynomial, inequalities, equalities, names) -> bool:
     return prog.solve(time_limit=TIME_LIMIT).feasible
 
 
-def _largest_sublevel(V, inequalities, equalities, names, say, label) -> float:
-    """Largest rho with {V <= rho} on the variety inside {g_i >= 0}: V - rho + s_i g_i + l e SOS per face."""
+def _largest_sublevel(V, inequalities, equalities, names, say, label) -> tuple[float, dict | None]:
+    """Largest rho with {V <= rho} on the variety inside {g_i >= 0}, and its proof.
+
+    For each face: V - rho + t_i g_i - sum_k l_ik e_k is SOS with t_i SOS (where g_i < 0, V >= rho).
+    Returns (rho, proof) with proof = {"rho": rho, "sos": certificate data, "multipliers": {l_ik}}.
+    """
     prog = SOSProgram(names, margin=GRAM_MARGIN, name="largest sublevel set")
     rho = prog.parameter("rho", 1.0)
-    for g in inequalities:
+    free = {}
+    for i, g in enumerate(inequalities):
         expr = V - rho
-        s, _ = prog.sos_poly(max(0, V.degree - g.degree) // 2 * 2)
-        expr = expr + s * g
-        for e in equalities:
-            expr = expr - prog.free_poly(max(V.degree - e.degree, 0)) * e
-        prog.add_sos(expr)
+        t, _ = prog.sos_poly(max(0, V.degree - g.degree) // 2 * 2, name=f"t{i}")
+        expr = expr + t * g
+        for k, e in enumerate(equalities):
+            l_ik = prog.free_poly(max(V.degree - e.degree, 0), name=f"l{i}_{k}")
+            free[f"l{i}_{k}"] = l_ik
+            expr = expr - l_ik * e
+        prog.add_sos(expr, name=f"sublevel{i}")
+    best: dict = {}
 
     def ok(value: float) -> bool:
         prog.set_parameters(rho=value)
-        return prog.solve(time_limit=TIME_LIMIT).feasible
+        result = prog.solve(time_limit=TIME_LIMIT)
+        if result.feasible:
+            best[value] = {"rho": value, "sos": result.certificate_data(),
+                           "multipliers": {k: _numeric_poly(result.value(p), names).to_dict() for k, p in free.items()}}
+        return result.feasible
 
     low, high = 0.0, 1.0
     while ok(high) and high < 1e8:
@@ -287,7 +301,7 @@ def _largest_sublevel(V, inequalities, equalities, names, say, label) -> float:
         else:
             high = middle
     say(f"{label}: largest certified sublevel set V <= {low:.4g}")
-    return low
+    return low, best.get(low)
 
 
 # ----------------------------------------------------------------------------------------

@@ -27,6 +27,7 @@ from certify.errors import CertifyError
 from certify.normal_form import NormalForm
 
 from certify.symbolic import _SimplifyTimeout, _time_limit, numeric, tidy
+from certify.problem import GAMMA as GAMMA_SYMBOL
 from certify.zero_dynamics import MU, ZeroDynamics
 
 
@@ -78,7 +79,7 @@ def certify_nonlinear(nf: NormalForm, zd: ZeroDynamics, say) -> Certificate:
         for degree in (2, 4):
             found = _fixed_input_sos(nf, zd, best, degree, say)
             if found is not None:
-                return found.with_(**{k: v for k, v in base.items() if k != "problem"})
+                return _guard_singular(nf, found.with_(**{k: v for k, v in base.items() if k != "problem"}), say)
         attempts.append(f"fixed input: the equilibrium eta_e = {np.round(best.eta_e, 6).tolist()} under mu_e = "
                         f"{best.mu_e:.4g} is locally exponentially stable, but no SOS V of degree 2 or 4 was certified")
     else:
@@ -90,16 +91,84 @@ def certify_nonlinear(nf: NormalForm, zd: ZeroDynamics, say) -> Certificate:
     if problem.kappa is not None:
         found, why = user_feedback(nf, zd, domain, say)
         if found is not None:
-            return found.with_(**{k: v for k, v in base.items() if k != "problem"})
+            return _guard_singular(nf, found.with_(**{k: v for k, v in base.items() if k != "problem"}), say)
         attempts.append(f"the given [feedback] kappa: {why}")
     found = designed_feedback(nf, zd, equilibria, domain, say)
     if found is not None:
-        return found.with_(**{k: v for k, v in base.items() if k != "problem"})
+        return _guard_singular(nf, found.with_(**{k: v for k, v in base.items() if k != "problem"}), say)
     attempts.append("a designed polynomial kappa (square of the linearised LQR feedback): no certificate")
     condition = "positive-feedback" if len(attempts) > 1 else "fixed-input"
     return Certificate(verdict="inconclusive", condition=condition, method="sos",
                        reason="nothing certified with the settings tried: " + "; ".join(attempts) +
                               ". Next: a smaller [domain], a higher degree, or a [feedback] kappa", **base)
+
+
+def _guard_singular(nf: NormalForm, certificate: Certificate, say) -> Certificate:
+    """A certificate whose region meets the singular set (L_g L_f^(r-1) h = 0) is not a certificate."""
+    meets = _region_meets_singular_set(nf, certificate)
+    if meets is None:
+        return certificate
+    say(f"{nf.problem.name}: certificate withdrawn: {meets}")
+    return certificate.with_(verdict="inconclusive", method=certificate.method + "+singular-set",
+                             reason=f"a certificate was found but its region meets the singular set, so it is not "
+                                    f"claimed: {meets} (the relative degree is lost there and the filter has no "
+                                    f"authority over h). Found: {certificate.reason}")
+
+
+def _region_meets_singular_set(nf: NormalForm, certificate: Certificate) -> str | None:
+    """Sample the certified region (on the zero-dynamics manifold) and look for L_g L_f^(r-1) h = 0.
+
+    Exact at eta_e; in the region, a sampled |L_g L_f^(r-1) h| below 1e-9 of its maximum or, for one
+    input, a sign change (a zero in between, by continuity) counts as meeting it.
+    """
+    from certify.expressions import parse_expression
+    from certify.sos import Polynomial
+    from certify.validation import kappa_expression
+
+    if all(entry.is_number and entry != 0 for entry in nf.LgLf):
+        return None
+    kappa = kappa_expression(certificate, nf)
+    if kappa is None:
+        return None
+    kappa = kappa.subs(GAMMA_SYMBOL, sympy.Float(min(nf.cascade.gamma))) if kappa.has(GAMMA_SYMBOL) else kappa
+    xi_on = nf.cascade.T.inv() * nf.cascade.Gamma * kappa
+    state_of = [nf.inversion.solved[s].subs(dict(zip(nf.xi_symbols, xi_on))) for s in nf.states]
+    lglf = [entry.subs(dict(zip(nf.states, state_of))) for entry in nf.LgLf]
+    function = sympy.lambdify(list(nf.eta_symbols), lglf, modules="numpy")
+    eta_e = np.array(certificate.eta_e, dtype=float)
+    at_equilibrium = np.array(function(*eta_e), dtype=float)
+    if np.all(np.abs(at_equilibrium) < 1e-12):
+        return f"L_g L_f^(r-1) h = 0 at the equilibrium eta_e = {np.round(eta_e, 6).tolist()}"
+    V = Polynomial.from_dict(certificate.V["polynomial"])
+    names = {str(s): s for s in nf.eta_symbols}
+    z_of = [parse_expression(text, names, key="V.z_of_eta") for text in certificate.V["z_of_eta"].values()]
+    z_fun = sympy.lambdify(list(nf.eta_symbols), z_of, modules="numpy")
+    z_e = np.array(certificate.V["z_e"], dtype=float)
+    rng = np.random.default_rng(59)
+    lows = np.array([nf.problem.bounds.get(s, (c - 5, c + 5))[0] if s in nf.states else c - 5
+                     for s, c in zip(nf.eta, eta_e)], dtype=float)
+    highs = np.array([nf.problem.bounds.get(s, (c - 5, c + 5))[1] if s in nf.states else c + 5
+                      for s, c in zip(nf.eta, eta_e)], dtype=float)
+    points = rng.uniform(lows, highs, size=(20000, len(eta_e)))
+    with np.errstate(all="ignore"):
+        w = np.column_stack([np.broadcast_to(np.asarray(v, dtype=float), (len(points),))
+                             for v in z_fun(*points.T)]) - z_e
+        inside = np.ones(len(points), dtype=bool)
+        for g in certificate.region.get("constraints", []):
+            inside &= Polynomial.from_dict(g).evaluate(w) >= 0
+        if certificate.region.get("rho") is not None:
+            inside &= V.evaluate(w) <= certificate.region["rho"]
+        kept = points[inside]
+        values = np.column_stack([np.broadcast_to(np.asarray(v, dtype=float), (len(kept),))
+                                  for v in function(*kept.T)]) if len(kept) else np.zeros((0, 1))
+    if not len(values):
+        return None
+    norms = np.linalg.norm(values, axis=1)
+    if norms.min() <= 1e-9 * max(norms.max(), 1e-300):
+        return f"L_g L_f^(r-1) h vanishes in the certified region (sampled min |.| = {norms.min():.3g})"
+    if values.shape[1] == 1 and values[:, 0].min() < 0 < values[:, 0].max():
+        return "L_g L_f^(r-1) h changes sign in the certified region, so it vanishes there"
+    return None
 
 
 def _q_text(zd: ZeroDynamics) -> str:
@@ -329,7 +398,7 @@ def _fixed_input_sos(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium, degree: 
                 "description": region_text, "constraints": [g.to_dict() for g in found.inequalities],
                 "equalities": [e.to_dict() for e in found.equalities]},
         proof={"sos": found.sos_data, "flow": [f.to_dict() for f in found.flow], "denominator": found.denominator.to_dict(),
-               "multipliers": found.multipliers, "epsilon": found.epsilon,
+               "multipliers": found.multipliers, "epsilon": found.epsilon, "sublevel": found.sublevel,
                "statement": "V - eps|w|^2 - sum l_k e_k and -(grad V . F) - eps|w|^2 - sum s_i g_i - sum m_k e_k are "
                             "SOS (F = D w', D > 0 proved on the region)"},
         verification=found.verification | {"sos": (found.sos_data or {}).get("format")})

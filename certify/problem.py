@@ -244,8 +244,8 @@ class _Reader:
         return value
 
     def positive_number(self, value: Any, key: str) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-            raise self.fail(key, f"must be a positive number, got {value!r}")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0 or value == float("inf"):
+            raise self.fail(key, f"must be a positive finite number, got {value!r}")
         return float(value)
 
     def check_keys(self, data: Mapping[str, Any]) -> None:
@@ -528,7 +528,8 @@ def _reference(read: _Reader, data, expr, states, inputs, parameters, names):
     if "u" in table:
         items = read.string_list(table["u"], "reference.u")
         if len(items) != m:
-            raise read.fail("reference.u", f"has {len(items)} entries but there are {m} inputs")
+            raise read.fail("reference.u", f"has {len(items)} entries but there {'is' if m == 1 else 'are'} {m} "
+                                           f"input{'' if m == 1 else 's'}")
         return tuple(expr(item, f"reference.u[{i}]", allowed) for i, item in enumerate(items)), None
     if "lqr" in table:
         lqr = table["lqr"]

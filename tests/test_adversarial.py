@@ -168,17 +168,11 @@ SINGULAR = dict(states=["x1", "x2", "x3"], inputs=["u"], g=[["0"], ["x3"], ["0"]
                 internal={"eta": ["x3"]}, domain={"bounds": {"x3": [-2, 2]}})
 
 
-@pytest.mark.xfail(strict=True, reason="BUG (certify/nonlinear.py): L_g L_f h = x3 vanishes at the zero dynamics' "
-                   "equilibrium x3 = 0 (and on the whole line x3 = 0 of the region), yet the problem is certified "
-                   "(sos-fixed-input, region V <= 3.97 around x3 = 0); _structural_block only runs when the zero "
-                   "dynamics have leftover states")
 def test_equilibrium_on_the_singular_set_is_not_certified():
     certificate = certify_problem(make_problem(name="singular", f=["x2", "0", "-x3"], **SINGULAR))
     assert certificate.verdict != "certified", certificate.reason
 
 
-@pytest.mark.xfail(strict=True, reason="BUG (certify/nonlinear.py): the certified sublevel set around x3 = 0.5 "
-                   "(V <= 2.23, x3 in about [-1, 2]) contains the singular line x3 = 0")
 def test_region_crossing_the_singular_set_is_not_certified():
     certificate = certify_problem(make_problem(name="singular", f=["x2", "0", "0.5 - x3"], **SINGULAR))
     assert certificate.verdict != "certified", certificate.reason
@@ -258,9 +252,6 @@ def test_refutation_with_a_wrong_eigenvector_fails(saved):
     assert not check_certificate(data).passed
 
 
-@pytest.mark.xfail(strict=True, reason="BUG (certify/check.py): _check_sos_fixed_input never checks that the claimed "
-                   "sublevel set {V <= rho} lies inside the domain box, so a certificate whose rho is raised from "
-                   "3.81 to 1e6 (a region the box-restricted decrease proof does not make invariant) still passes")
 def test_sos_certificate_with_an_inflated_region_fails(saved):
     data = copy.deepcopy(saved["polynomial-duffing"])
     data["region"]["rho"] = 1e6
