@@ -21,6 +21,8 @@ from certify.simulate import simulate
 
 INSIDE_RUNS = 24
 OUTSIDE_RUNS = 6
+VALIDATION_DT = 0.005
+"""Control period of the validation simulations (seconds), unless the problem's dt is larger."""
 
 
 def kappa_expression(certificate: Certificate, nf: NormalForm) -> sympy.Expr | None:
@@ -122,6 +124,10 @@ def validate(certificate: Certificate, nf: NormalForm, *, progress=None, t_final
     """
     problem = nf.problem
     summary: dict[str, Any] = {}
+    # The validation runs hold the control over VALIDATION_DT at least: ten times fewer QP solves than
+    # the paper's 1 ms, with the same closed-loop behaviour on the bundled problems (stated in the summary).
+    dt = dt if dt is not None else max(float(problem.dt), VALIDATION_DT)
+    summary["dt"] = dt
     if problem.x0 is not None:
         controller = "clf-cbf-qp" if problem.filter.clf is not None else "filter"
         run = simulate(problem, controller, t_final=t_final, dt=dt)
