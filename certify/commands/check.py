@@ -28,6 +28,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         for name, ok, detail in report.checks:
             print(f"{'ok  ' if ok else 'FAIL'}  {name}" + (f"  ({detail})" if detail else ""))
-        print(f"{args.certificate}: {data.get('verdict')} ({data.get('method')}): "
-              + ("the certificate holds" if report.passed else "NO LONGER HOLDS: " + "; ".join(report.failures())))
+        numeric = not (len(report.checks) == 1 and report.checks[0][0] == "verdict")
+        outcome = ("the certificate holds" if numeric else "no numeric claim to re-check (the reason above is the "
+                   "whole content)") if report.passed else "NO LONGER HOLDS: " + "; ".join(report.failures())
+        print(f"{args.certificate}: {data.get('verdict')} ({data.get('method')}): {outcome}")
     return 0 if report.passed else 1
