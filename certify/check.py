@@ -46,6 +46,8 @@ def check_certificate(data: dict[str, Any]) -> CheckReport:
     checker = {"lmi-fixed-input": _check_fixed_input, "lmi-saturated-feedback": _check_saturated,
                "eigenvector-refutation": _check_refutation, "sos-fixed-input": _check_sos_fixed_input,
                "sos-positive-feedback": _check_sos_fixed_input}.get(method)
+    if method == "structure" and verdict == "refuted":
+        checker = _check_no_equilibrium
     if checker is None:
         if verdict == "certified":
             report.add("method", False, f"a certified verdict with the unknown method {method!r}")
@@ -72,6 +74,19 @@ def _check_gamma_section(data, report: CheckReport) -> None:
             report.add(name, ok, detail)
     except (KeyError, TypeError, ValueError, IndexError, StopIteration, np.linalg.LinAlgError) as error:
         report.add("composite: structure", False, f"the gamma section is malformed ({type(error).__name__}: {error})")
+
+
+def _check_no_equilibrium(data, report: CheckReport) -> None:
+    """A structural refutation: the stored equations q = 0 (with the manifold) have no solution."""
+    from certify.expressions import parse_expression
+
+    zd = data["zero_dynamics"]
+    names = {n: sympy.Symbol(n, real=True) for n in [*zd["eta"], *zd.get("leftover_states", []), "mu"]}
+    equations = [parse_expression(e, names, key="proof.equations") for e in data["proof"]["equations"]]
+    numerators = [sympy.numer(sympy.together(e)) for e in equations]
+    solutions = sympy.solve(numerators, list(names.values()), dict=True)
+    report.add("the zero dynamics have no equilibrium (sympy.solve of the stored equations)", solutions == [],
+               f"{len(solutions)} solution(s)" if solutions else "no solution")
 
 
 def _exact(matrix_rows) -> sympy.Matrix:

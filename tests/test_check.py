@@ -80,3 +80,10 @@ def test_cli_check_exit_codes(saved, tmp_path, capsys):
     out = capsys.readouterr().out
     assert "NO LONGER HOLDS" in out and "V equals its Gram form" in out
     assert main(["check", str(tmp_path / "missing.json")]) == 2
+
+
+def test_structural_refutation_is_rechecked():
+    data = json.loads(json.dumps(certify_problem(bundled("unicycle-wall")).to_json()))
+    assert check_certificate(copy.deepcopy(data)).passed
+    data["proof"]["equations"] = ["sin(theta)"]  # a zero dynamics that does have equilibria
+    assert not check_certificate(data).passed
