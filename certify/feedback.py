@@ -68,7 +68,7 @@ def user_feedback(nf: NormalForm, zd: ZeroDynamics, domain, say) -> tuple[Certif
     stray = kappa.free_symbols - set(zd.eta)
     if stray:
         return None, f"the [feedback] kappa uses {', '.join(sorted(map(str, stray)))}, which are not eta1..eta{len(zd.eta)}"
-    q_cl = [tidy_subs(q, kappa) for q in zd.q]
+    q_cl = [q.subs(MU, kappa) for q in zd.q]
     eta_e = _closed_loop_equilibrium(q_cl, zd.eta, bounds)
     if eta_e is None:
         return None, "the closed loop eta' = q(eta, Gamma kappa(eta)) has no equilibrium in the domain"
@@ -83,10 +83,6 @@ def user_feedback(nf: NormalForm, zd: ZeroDynamics, domain, say) -> tuple[Certif
     if certificate is None:
         return None, "no Lyapunov certificate of degree 2 or 4 was found for the closed loop under the given kappa"
     return certificate, ""
-
-
-def tidy_subs(q: sympy.Expr, kappa: sympy.Expr) -> sympy.Expr:
-    return q.subs(MU, kappa)
 
 
 def _closed_loop_equilibrium(q_cl, eta, bounds) -> np.ndarray | None:
@@ -129,7 +125,7 @@ def _nonnegative(kappa: sympy.Expr, eta, bounds, constraints) -> bool:
 
 def _certify_kappa(nf, zd, kappa, eta_e, bounds, constraints, described, say, *, kind, nonneg_reason) -> Certificate | None:
     from certify.nonlinear import lipschitz_phi
-    from certify.synthesis import _gamma_scaling
+    from certify.synthesis import gamma_scaling
 
     q_cl = [q.subs(MU, kappa) for q in zd.q]
     for degree in (2, 4):
@@ -142,7 +138,7 @@ def _certify_kappa(nf, zd, kappa, eta_e, bounds, constraints, described, say, *,
         region_text = ("the domain " + "; ".join(described) if described else "all of R^N") + (
             f", within V <= {rho:.4g}" if np.isfinite(rho) else "")
         mu_at = float(kappa.subs(dict(zip(zd.eta, [sympy.Float(v) for v in eta_e]))))
-        scaling = _gamma_scaling(nf)
+        scaling = gamma_scaling(nf)
         return Certificate(
             problem=nf.problem.name, verdict="certified", condition="positive-feedback", method="sos-positive-feedback",
             reason=(f"the feedback kappa(eta) = {sympy.sstr(sympy.expand(kappa))} ({nonneg_reason}) makes the zero "

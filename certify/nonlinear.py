@@ -28,6 +28,7 @@ from certify.normal_form import NormalForm
 
 from certify.symbolic import _SimplifyTimeout, _time_limit, numeric, tidy
 from certify.problem import GAMMA as GAMMA_SYMBOL
+from certify.synthesis import gamma_scaling
 from certify.zero_dynamics import MU, ZeroDynamics
 
 
@@ -389,7 +390,7 @@ def _fixed_input_sos(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium, degree: 
                 "gamma condition)"),
         mu_e=eq.mu_e, eta_e=eq.eta_e.tolist(),
         kappa={"kind": "constant", "expression": f"{eq.mu_e:.12g}", "mu_e": eq.mu_e,
-               "gamma_scaling": _gamma_scaling(nf)},
+               "gamma_scaling": gamma_scaling(nf)},
         V={"kind": "polynomial", "variables": list(found.names), "z_of_eta": found.z_of_eta,
            "z_e": found.z_e.tolist(), "shift": {n: float(c) for n, c in zip(found.names, found.z_e)},
            "expression": sympy.sstr(found.V.to_sympy(w_symbols)), "polynomial": found.V.to_dict(), "degree": degree},
@@ -429,12 +430,6 @@ def lipschitz_phi(nf: NormalForm, eta_e, bounds, mu_e: float, samples: int = 400
             "l_phi_method": f"sampled maximum of the spectral norm of dq/dphi over {samples} points of the eta domain "
                             f"x [0, 2 Gamma max(mu_e, 1)] (an estimate, not a bound)",
             "l_phi_depends_on_gamma": not nf.internal_sees_only_h}
-
-
-def _gamma_scaling(nf: NormalForm):
-    from certify.synthesis import _gamma_scaling as scaling
-
-    return scaling(nf)
 
 
 def _alphas(found) -> dict:

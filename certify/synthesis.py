@@ -136,12 +136,12 @@ def _linear_verdict(nf: NormalForm, lz: LinearZeroDynamics, say: Progress, condi
                            method="lmi-fixed-input", reason=reason, mu_e=mu_e, eta_e=eta_e.tolist(),
                            x_e=None if x_e is None else x_e.tolist(),
                            kappa={"kind": "constant", "expression": f"{mu_e:.12g}", "mu_e": mu_e,
-                                  "holds_for_every_mu_e": True, "gamma_scaling": _gamma_scaling(nf)},
+                                  "holds_for_every_mu_e": True, "gamma_scaling": gamma_scaling(nf)},
                            V=V.to_json(), constants=constants,
                            region={"kind": "global", "description": "all of R^N (V is a global Lyapunov function "
                                                                    "of the zero dynamics for every mu_e >= 0)"},
                            proof={"lyapunov": "A'P + PA + alpha4 I < 0 and P > 0, checked in exact rational arithmetic"},
-                           verification=_linear_verification(A, V, d_offset=None), **base)
+                           verification=_linear_verification(A, V), **base)
     refutation = lmi.refute(A, b, d)
     if refutation is not None:
         say(f"{problem.name}: refuted: {refutation.statement}")
@@ -174,7 +174,7 @@ def _linear_verdict(nf: NormalForm, lz: LinearZeroDynamics, say: Progress, condi
                f"bounded set of initial states is covered by a large enough mu_e (semi-global)" if sat.homogeneous else "")
     deviation = sum(sympy.Float(k, 6) * (s - sympy.Float(e, 6)) for k, s, e in zip(sat.K, nf.eta_symbols, sat.eta_e))
     kappa_text = f"max(0, {mu_e:.6g} - ({sympy.sstr(sympy.expand(deviation))}))"
-    gamma_scale = _gamma_scaling(nf)
+    gamma_scale = gamma_scaling(nf)
     if gamma_scale:
         kappa_text = f"(gamma/{gamma_scale['gamma_min']:g})**{gamma_scale['power']}*{kappa_text}"
     reason = (f"A_eta has eigenvalues {_eigs(spectrum)}: not Hurwitz, so no constant mu works, but no real eigenvalue is "
@@ -189,7 +189,7 @@ def _linear_verdict(nf: NormalForm, lz: LinearZeroDynamics, say: Progress, condi
                        method="lmi-saturated-feedback", reason=reason, mu_e=mu_e, eta_e=sat.eta_e.tolist(),
                        x_e=None if x_e is None else x_e.tolist(),
                        kappa={"kind": "saturated-linear", "expression": kappa_text, "mu_e": mu_e, "K": sat.K.tolist(),
-                              "eta_e": sat.eta_e.tolist(), "gamma_scaling": _gamma_scaling(nf)},
+                              "eta_e": sat.eta_e.tolist(), "gamma_scaling": gamma_scaling(nf)},
                        V=sat.lyapunov.to_json() | {"center": sat.eta_e.tolist()}, constants=constants,
                        region={"kind": "sublevel", "rho": sat.rho, "center": sat.eta_e.tolist(),
                                "inner_radius": radius, "homogeneous": sat.homogeneous,
@@ -200,7 +200,7 @@ def _linear_verdict(nf: NormalForm, lz: LinearZeroDynamics, say: Progress, condi
                        verification=_saturated_verification(A, b, sat), **base)
 
 
-def _gamma_scaling(nf: NormalForm) -> dict | None:
+def gamma_scaling(nf: NormalForm) -> dict | None:
     """kappa_gamma = (gamma / gamma_min)^r kappa keeps h_d = Gamma_1 kappa fixed (validation.kappa_expression)."""
     if not nf.internal_sees_only_h:
         return None
@@ -330,7 +330,7 @@ def _designed_policy(nf: NormalForm, on_manifold) -> LinearZeroDynamics | None:
 # independent verification of linear certificates (beyond the exact LMI checks)
 
 
-def _linear_verification(A: np.ndarray, V: lmi.QuadraticLyapunov, d_offset) -> dict:
+def _linear_verification(A: np.ndarray, V: lmi.QuadraticLyapunov) -> dict:
     """Dense sampling of V' <= -alpha4 |e|^2 for e = eta - eta_e on the unit sphere (homogeneous)."""
     rng = np.random.default_rng(0)
     e = rng.normal(size=(20000, A.shape[0]))
