@@ -86,7 +86,7 @@ def test_pipeline_relies_on_verification_when_the_solver_lies(monkeypatch):
         outcome = real(comp, theta, **kwargs)
         outcome.cvx_status = "optimal"
         if outcome.z is None:
-            outcome.z = np.zeros(comp.z.shape[0])
+            outcome.z = np.zeros(comp.form.nz)
         return outcome
 
     monkeypatch.setattr(lowering, "run_solver", lying)

@@ -146,19 +146,22 @@ class Polynomial:
         """Numeric polynomial from a sympy expression polynomial in ``variables`` (Symbols or names)."""
         import sympy
 
+        from sympy.polys.polyutils import dict_from_expr
+
         syms = [v if isinstance(v, sympy.Symbol) else sympy.Symbol(str(v)) for v in variables]
         try:
             if not isinstance(expr, sympy.Basic):  # numbers only: strings are never parsed here
                 expr = sympy.Float(float(expr))
-            poly = sympy.Poly(expr, *syms)
+            # dict_from_expr: the monomial -> coefficient map without constructing a coefficient domain
+            # (sympy.Poly would build a RealField, i.e. a fresh mpmath context, for every float input).
+            terms, _ = dict_from_expr(expr, gens=tuple(syms))
         except sympy.PolynomialError as exc:
             raise CertifyError(f"expression {expr} is not a polynomial in {syms}: {exc}") from exc
-        terms = poly.terms()
-        exps = [list(m) for m, _ in terms]
+        exps = [list(m) for m in terms]
         try:
-            coefs = [float(c) for _, c in terms]
+            coefs = [float(c) for c in terms.values()]
         except TypeError as exc:
-            free = sorted(str(s) for s in poly.free_symbols_in_domain) if hasattr(poly, "free_symbols_in_domain") else []
+            free = sorted({str(s) for c in terms.values() for s in getattr(c, "free_symbols", ())})
             raise CertifyError(
                 f"expression {expr} has non-numeric coefficients (symbols {free or 'other than the variables'}); "
                 "substitute numbers or use program parameters"
@@ -507,6 +510,9 @@ def _canonicalize(entry_exps, params, dvars, values):
     if values.size == 0:
         z = np.zeros(0, dtype=np.int64)
         return np.zeros((0, n), dtype=np.int64), z, z, z, np.zeros(0)
+    fast = _canonicalize_by_key(entry_exps, params, dvars, values)
+    if fast is not None:
+        return fast
     uniq, rows = unique_rows(entry_exps)
     order = np.lexsort((dvars, params, rows))
     rows, params, dvars, values = rows[order], params[order], dvars[order], values[order]
@@ -523,3 +529,39 @@ def _canonicalize(entry_exps, params, dvars, values):
         remap[used] = np.arange(used.size)
         uniq, rows = uniq[used], remap[rows]
     return uniq, rows, params, dvars, vals
+
+
+def _canonicalize_by_key(entry_exps, params, dvars, values):
+    """:func:`_canonicalize` with one int64 key per (monomial, param, var) and one sort (None on overflow).
+
+    Same result as the general path: monomials in increasing key order, entries sorted by
+    (row, param, var), duplicates summed, zeros dropped.
+    """
+    mk = monomial_keys(entry_exps)
+    if mk is None:
+        return None
+    np_, nv = int(params.max()) + 1, int(dvars.max()) + 1
+    top = int(mk.max()) + 1
+    if np.log2(float(top)) + np.log2(float(np_)) + np.log2(float(nv)) >= 62:
+        return None
+    key = (mk * np_ + params) * nv + dvars
+    order = np.argsort(key, kind="stable")
+    key = key[order]
+    new = np.empty(key.size, dtype=bool)
+    new[0] = True
+    np.not_equal(key[1:], key[:-1], out=new[1:])
+    starts = np.flatnonzero(new)
+    vals = np.add.reduceat(values[order], starts)
+    nz = vals != 0.0
+    starts, vals = starts[nz], vals[nz]
+    if vals.size == 0:
+        z = np.zeros(0, dtype=np.int64)
+        return np.zeros((0, entry_exps.shape[1]), dtype=np.int64), z, z, z, np.zeros(0)
+    src = order[starts]
+    ks = key[starts]
+    mono = ks // (np_ * nv)
+    first = np.empty(mono.size, dtype=bool)
+    first[0] = True
+    np.not_equal(mono[1:], mono[:-1], out=first[1:])
+    rows = np.cumsum(first) - 1
+    return entry_exps[src[first]], rows, params[src], dvars[src], vals

@@ -1,7 +1,7 @@
 """SOS programs: decision polynomials, Gram cones, S-procedure sets, objective, solve.
 
-The maths lives here (which identities and cones make up the program); the cvxpy lowering is in
-:mod:`certify.sos.lowering`, the outcome and a-posteriori verification in
+The maths lives here (which identities and cones make up the program); the conic standard form is
+assembled in :mod:`certify.sos.conic` and handed to a solver in :mod:`certify.sos.lowering`, the outcome and a-posteriori verification in
 :mod:`certify.sos.result` and :mod:`certify.sos.verify`.
 """
 
@@ -393,20 +393,28 @@ class SOSProgram:
                 f"the limit of {limit}: use cone='dsos' or cone='sdsos' (linear / second-order cones, much cheaper), "
                 "or a lower degree (or fewer variables); raise the limit with max_gram_entries= if you mean it")
 
-    def solve(self, time_limit: float = 60.0, solver: str = "clarabel", verbose: bool = False, **solver_options):
-        """Solve (compiling once; later calls with the same structure only re-apply parameters).
+    def solve(self, time_limit: float = 60.0, solver: str = "clarabel", verbose: bool = False, *,
+              backend: str | None = None, **solver_options):
+        """Solve (assembling once; later calls with the same structure only re-apply parameters).
 
         ``time_limit`` (seconds) is passed to the solver; hitting it gives status "unknown".
+        ``solver`` is "clarabel" (default) or "scs"; ``backend`` is "clarabel" (Clarabel called
+        directly, the default) or "cvxpy" (through a cvxpy problem; the only one for SCS).
         Returns an :class:`~certify.sos.result.SOSResult`.
         """
-        from .lowering import compile_program, run_solver
+        from .lowering import compile_program, default_backend, run_solver
         from .result import make_result
 
         t0 = time.perf_counter()
         self.check_size()
         theta = self._theta()
-        if self._compiled is None or self._compiled.version != self._version or self._compiled.solver != solver.lower():
-            self._compiled = compile_program(self, solver.lower())
+        solver = solver.lower()
+        if solver not in ("clarabel", "scs"):
+            raise CertifyError(f"unknown solver {solver!r}; use 'clarabel' or 'scs'")
+        backend = backend or default_backend(solver)
+        comp = self._compiled
+        if comp is None or comp.version != self._version or comp.solver != solver or comp.backend != backend:
+            self._compiled = compile_program(self, solver, backend)
         outcome = run_solver(self._compiled, theta, time_limit=time_limit, verbose=verbose, options=solver_options)
         result = make_result(self, outcome, theta, time.perf_counter() - t0)
         self.last_result = result

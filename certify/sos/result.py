@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.linalg as sla
 import scipy.sparse.linalg as spla
 
 from certify.errors import CertifyError
@@ -184,12 +185,8 @@ def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray, drop_tol: float =
     kinds = prog.kinds
     if z.size > kinds.size:
         z = z[: kinds.size]
-    a = comp.eq_mats[0][0].copy()
-    b = comp.eq_mats[0][1].copy()
-    for k, (ak, bk) in enumerate(comp.eq_mats[1:]):
-        a = a + theta[k] * ak
-        b = b + theta[k] * bk
-    a = sp.csc_matrix(a[:, : kinds.size])
+    a, b = comp.form.identity_system(theta)
+    a = a[:, : kinds.size]
     if a.shape[0] == 0:
         return z
     # 1. all Gram and free entries may move (multipliers 100x less).
@@ -234,39 +231,60 @@ def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray, drop_tol: float =
     return _project(a, b, z, weights)
 
 
+_DENSE_PROJECTION = 4_000_000  # rows x movable columns up to which the projection is done densely
+
+
 def _project(a: sp.csc_matrix, b: np.ndarray, z: np.ndarray, weights: np.ndarray, passes: int = 3) -> np.ndarray:
     """Weighted least-norm correction dz (dz_j = w_j y_j) with a (z + dz) + b = 0.
 
-    Normal equations G = A_J A_J' (sparse, R x R; diagonal for a pure Gram identity) on the rows
-    that have movable entries, a 1e-14 relative ridge for redundant rows, sparse LU, and a few
-    refinement passes. Keeps the best iterate (max residual), so it never makes z worse.
+    Normal equations G = A_J A_J' (R x R; diagonal for a pure Gram identity) on the rows that
+    have movable entries, a 1e-14 relative ridge for redundant rows, and a few refinement passes.
+    Small systems use dense Cholesky/LU (microseconds), large ones sparse LU. Keeps the best
+    iterate (max residual), so it never makes z worse.
     """
     cols = np.flatnonzero(weights)
     best = z
     best_res = float(np.abs(a @ z + b).max(initial=0.0))
     if cols.size == 0 or best_res == 0.0:
         return z
-    aj = sp.csr_matrix(a[:, cols] @ sp.diags(weights[cols]))
-    gram = sp.csc_matrix(aj @ aj.T)
-    diag = gram.diagonal()
-    rows = np.flatnonzero(diag > 0)
-    if rows.size == 0:
-        return z
-    g = gram[rows][:, rows]
-    ridge = 1e-14 * float(diag.max())
-    try:
-        lu = spla.splu(sp.csc_matrix(g + ridge * sp.identity(rows.size)))
-        solve = lu.solve
-    except RuntimeError:
+    w = weights[cols]
+    if a.shape[0] * cols.size <= _DENSE_PROJECTION:
+        aj = a[:, cols].toarray() * w
+        diag = np.einsum("ij,ij->i", aj, aj)
+        rows = np.flatnonzero(diag > 0)
+        if rows.size == 0:
+            return z
+        ajr = aj[rows]
+        g = ajr @ ajr.T
+        g[np.diag_indices_from(g)] += 1e-14 * float(diag.max())
+        try:
+            factor = sla.lu_factor(g, check_finite=False)
+        except (ValueError, np.linalg.LinAlgError):
+            return z
+
         def solve(rhs):
-            return spla.lsqr(g, rhs, atol=1e-16, btol=1e-16, iter_lim=10 * rows.size)[0]
-    ajr = aj[rows]
+            return sla.lu_solve(factor, rhs, check_finite=False)
+    else:
+        aj = sp.csr_matrix(a[:, cols] @ sp.diags(w))
+        gram = sp.csc_matrix(aj @ aj.T)
+        diag = gram.diagonal()
+        rows = np.flatnonzero(diag > 0)
+        if rows.size == 0:
+            return z
+        g = gram[rows][:, rows]
+        ridge = 1e-14 * float(diag.max())
+        ajr = aj[rows]
+        try:
+            solve = spla.splu(sp.csc_matrix(g + ridge * sp.identity(rows.size))).solve
+        except RuntimeError:
+            def solve(rhs):
+                return spla.lsqr(g, rhs, atol=1e-16, btol=1e-16, iter_lim=10 * rows.size)[0]
     cur = z.copy()
     for _ in range(passes):
         r = a @ cur + b
         y = ajr.T @ solve(-r[rows])
         cur = cur.copy()
-        cur[cols] += weights[cols] * y
+        cur[cols] += w * y
         res = float(np.abs(a @ cur + b).max(initial=0.0))
         if res < best_res:
             best, best_res = cur.copy(), res

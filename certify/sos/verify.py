@@ -168,49 +168,30 @@ def verify(data: dict[str, Any], *, level: str = "sound", equal_tol: float = 1e-
             continue
         if ident["kind"] != "sos":
             raise CertifyError(f"identity {name}: unknown kind {ident['kind']!r}")
-        pieces = [_poly(ident["p"], variables)]
-        abs_pieces = [_abs(pieces[0])]
+        terms = _IdentityTerms(len(variables))
+        terms.add(*_arrays(ident["p"], len(variables)))
         for term in ident.get("ineq_terms", []):
-            g = _poly(term["g"], variables)
+            ge, gc = _arrays(term["g"], len(variables))
             for bname in term["grams"]:
                 basis, q, _ = _gram(grams, bname, name)
-                pieces.append(-(gram_polynomial(basis, q, variables) * g))
-                abs_pieces.append(gram_polynomial(basis, np.abs(q), variables) * _abs(g))
+                terms.add_product(ge, gc, *_gram_terms(basis, q), sign=-1.0)
         for term in ident.get("eq_terms", []):
-            e, lj = _poly(term["e"], variables), _poly(term["l"], variables)
-            pieces.append(-(lj * e))
-            abs_pieces.append(_abs(lj) * _abs(e))
+            terms.add_product(*_arrays(term["e"], len(variables)), *_arrays(term["l"], len(variables)), sign=-1.0)
         blocks = []
         for bname in ident["grams"]:
             basis, q, _ = _gram(grams, bname, name)
             absorbing.add(bname)
             blocks.append((bname, basis, q))
-            pieces.append(-gram_polynomial(basis, q, variables))
-            abs_pieces.append(gram_polynomial(basis, np.abs(q), variables))
-        nsum = sum(pc.nterms for pc in pieces)
-        r = Polynomial.sum(pieces, variables)
-        a = Polynomial.sum(abs_pieces, variables)
-        residuals[name] = r.max_abs_coefficient()
-        scales[name] = a.max_abs_coefficient()
-        # rho on the monomials of a (a superset of r's support).
-        rho = 2.0 * (nsum + 2) * U * a.coefficients
-        if r.nterms:
-            ka, kr = _keys(a.exponents, r.exponents)
-            pos = {k: t for t, k in enumerate(ka)}
-            r_on_a = np.zeros(a.nterms)
-            missing = []
-            for t, k in enumerate(kr):
-                if k in pos:
-                    r_on_a[pos[k]] = r.coefficients[t]
-                else:
-                    missing.append(t)
-            if missing:  # r nonzero where a is zero cannot happen in exact arithmetic
-                failures.append(f"identity {name}: residual outside the support of its terms")
-            exact = np.abs(r_on_a)
-        else:
-            exact = np.zeros(a.nterms)
-        rho_total = exact + rho
-        _absorb(name, a.exponents, rho_total, exact, rho, blocks, min_eig, slack, required, failures)
+            pe, pv = _gram_terms(basis, q)
+            terms.add(pe, -pv)
+        mono_exps, r, a, nsum = terms.totals()
+        residuals[name] = float(np.abs(r).max(initial=0.0))
+        scales[name] = float(a.max(initial=0.0))
+        # Rounding bound of the float64 evaluation of every coefficient: nsum is the number of raw
+        # summands (products of at most three stored numbers) over the whole identity.
+        rho = 2.0 * (nsum + 2) * U * a
+        exact = np.abs(r)
+        _absorb(name, mono_exps, exact + rho, exact, rho, blocks, min_eig, slack, required, failures)
 
     for name, (basis, q, g) in grams.items():
         if name in absorbing:
@@ -254,46 +235,108 @@ def _gram(grams, bname, ident):
     return grams[bname]
 
 
-def _keys(*exps_list):
-    base = int(max(int(e.max(initial=0)) for e in exps_list)) + 1
-    out = []
-    for e in exps_list:
-        k = monomial_keys(e, base)
-        out.append([tuple(row) for row in e.tolist()] if k is None else k.tolist())
-    return out
+def _arrays(d: dict[str, Any], n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(exponents (M, n), coefficients (M,)) of a stored polynomial."""
+    return np.array(d["exponents"], dtype=np.int64).reshape(-1, n), np.array(d["coefficients"], dtype=float).reshape(-1)
+
+
+def _gram_terms(basis: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Raw terms of m' Q m: exponents m_i + m_j and values (2 - [i == j]) Q_ij over i <= j."""
+    i, j, exps = gram_pairs(basis)
+    return exps, np.where(i == j, 1.0, 2.0) * q[i, j]
+
+
+class _IdentityTerms:
+    """Raw terms (exponent, value) of one identity, summed per monomial in ONE pass at the end.
+
+    Products of two stored polynomials are expanded term by term (outer sums of exponents, outer
+    products of values), never canonicalised piece by piece, so the summand count used by the
+    rounding bound is the true one.
+    """
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.exps: list[np.ndarray] = []
+        self.vals: list[np.ndarray] = []
+
+    def add(self, exps: np.ndarray, vals: np.ndarray) -> None:
+        self.exps.append(exps)
+        self.vals.append(vals)
+
+    def add_product(self, e1, c1, e2, c2, sign: float) -> None:
+        self.exps.append((e1[:, None, :] + e2[None, :, :]).reshape(-1, self.n))
+        self.vals.append(sign * np.outer(c1, c2).reshape(-1))
+
+    def totals(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+        """(monomials (M, n), residual r (M,), absolute sum a (M,), number of raw summands)."""
+        exps = np.concatenate(self.exps) if self.exps else np.zeros((0, self.n), dtype=np.int64)
+        vals = np.concatenate(self.vals) if self.vals else np.zeros(0)
+        if not np.all(np.isfinite(vals)):
+            vals = np.nan_to_num(vals, nan=np.inf)
+        keys = monomial_keys(exps)
+        if keys is None:
+            uniq, first, inv = np.unique(exps, axis=0, return_index=True, return_inverse=True)
+        else:
+            _, first, inv = np.unique(keys, return_index=True, return_inverse=True)
+        inv = inv.reshape(-1)
+        m = first.size
+        r = np.bincount(inv, weights=vals, minlength=m)
+        a = np.bincount(inv, weights=np.abs(vals), minlength=m)
+        return exps[first], r, a, int(vals.size)
+
+
+def _slot_keys(mono_exps: np.ndarray, blocks) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
+    """Common integer keys (or row tuples) for the monomials and every block's Gram entries."""
+    pair_exps = [gram_pairs(b)[2] for _, b, _ in blocks]
+    base = int(max([int(mono_exps.max(initial=0))] + [int(e.max(initial=0)) for e in pair_exps])) + 1
+    mk = monomial_keys(mono_exps, base)
+    if mk is not None:
+        pk = [monomial_keys(e, base) for e in pair_exps]
+        if all(k is not None for k in pk):
+            return mk, [(k, gram_pairs(b)[0] == gram_pairs(b)[1]) for k, (_, b, _) in zip(pk, blocks)]
+    # Too many variables / degrees for an int64 key: rank the rows jointly instead.
+    allrows = np.concatenate([mono_exps] + pair_exps)
+    _, inv = np.unique(allrows, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    out, pos = [], mono_exps.shape[0]
+    for e, (_, b, _) in zip(pair_exps, blocks):
+        i, j, _ = gram_pairs(b)
+        out.append((inv[pos:pos + e.shape[0]], i == j))
+        pos += e.shape[0]
+    return inv[: mono_exps.shape[0]], out
 
 
 def _absorb(name, mono_exps, rho_total, exact, rho, blocks, min_eig, slack, required, failures) -> None:
-    """Assign residual monomials to Gram entries and check lambda_min - slack > ||E||_F per block."""
+    """Assign residual monomials to Gram entries and check lambda_min - slack > ||E||_F per block.
+
+    Each monomial goes to the first diagonal entry producing it (blocks and entries in order), or
+    if none, to the first off-diagonal pair (carrying rho/2 on each of its two entries).
+    """
     if not blocks:
         bad = exact > rho
         if np.any(bad):
             failures.append(f"identity {name}: residual {exact.max():.3e} and no Gram matrix to absorb it")
         return
-    pair_exps = [gram_pairs(b)[2] for _, b, _ in blocks]
-    keys = _keys(mono_exps, *pair_exps) if pair_exps else [[]]
-    slot: dict[Any, tuple[int, bool]] = {}
-    for bi, (bname, basis, _) in enumerate(blocks):
-        i, j, _ = gram_pairs(basis)
-        diag = (i == j).tolist()
-        for k, d in zip(keys[bi + 1], diag):
-            old = slot.get(k)
-            if old is None or (d and not old[1]):
-                slot[k] = (bi, d)
-    e2 = np.zeros(len(blocks))
-    unabsorbed = 0.0
-    for t, k in enumerate(keys[0]):
-        if rho_total[t] == 0.0:
-            continue
-        s = slot.get(k)
-        if s is None:
-            if exact[t] > rho[t]:
-                unabsorbed = max(unabsorbed, float(exact[t]))
-            continue
-        bi, d = s
-        e2[bi] += rho_total[t] ** 2 if d else 0.5 * rho_total[t] ** 2
-    if unabsorbed > 0:
-        failures.append(f"identity {name}: residual {unabsorbed:.3e} on a monomial no Gram entry can absorb")
+    mk, block_keys = _slot_keys(mono_exps, blocks)
+    keys = np.concatenate([k for k, _ in block_keys])
+    diag = np.concatenate([d for _, d in block_keys])
+    owner = np.concatenate([np.full(k.size, bi) for bi, (k, _) in enumerate(block_keys)])
+    seq = np.arange(keys.size)
+    order = np.lexsort((seq, ~diag, keys))  # by key, diagonal first, then first in order
+    keys, diag, owner = keys[order], diag[order], owner[order]
+    first = np.ones(keys.size, dtype=bool)
+    first[1:] = keys[1:] != keys[:-1]
+    slot_keys, slot_diag, slot_owner = keys[first], diag[first], owner[first]
+    active = rho_total > 0.0
+    pos = np.searchsorted(slot_keys, mk)
+    pos_c = np.minimum(pos, max(slot_keys.size - 1, 0))
+    has = (pos < slot_keys.size) & (slot_keys[pos_c] == mk) if slot_keys.size else np.zeros(mk.size, dtype=bool)
+    lost = active & ~has & (exact > rho)
+    if np.any(lost):
+        failures.append(f"identity {name}: residual {float(exact[lost].max()):.3e} on a monomial no Gram entry can absorb")
+    take = active & has
+    weight = np.where(slot_diag[pos_c[take]], 1.0, 0.5) * rho_total[take] ** 2
+    e2 = np.bincount(slot_owner[pos_c[take]], weights=weight, minlength=len(blocks))
     for bi, (bname, basis, _) in enumerate(blocks):
         need = float(np.sqrt(e2[bi])) + slack[bname]
         required[bname] = need
