@@ -105,3 +105,23 @@ def test_dict_round_trip_and_decision_substitution():
     x, y, z = Polynomial.variables_of(V)
     shifted = c.subs({"x": x + 1})  # decision coefficients survive a data substitution
     assert shifted.has_decision and shifted.degree == 2
+
+
+def test_single_sort_canonicalisation_equals_the_general_path():
+    from certify.sos import polynomial as poly_module
+
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        m = int(rng.integers(1, 60))
+        exps = rng.integers(0, 4, size=(m, 3))
+        params = rng.integers(0, 3, size=m)
+        dvars = rng.integers(0, 5, size=m)
+        values = rng.choice([0.0, 1.0, -1.0, 0.5], size=m)
+        fast = poly_module._canonicalize_by_key(exps[values != 0], params[values != 0], dvars[values != 0], values[values != 0]) \
+            if np.any(values) else None
+        general = poly_module._canonicalize(exps, params, dvars, values)
+        if fast is None:
+            assert general[4].size == 0 or not np.any(values)
+            continue
+        for a, b in zip(fast, general):
+            assert np.array_equal(a, b)

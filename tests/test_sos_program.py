@@ -205,3 +205,68 @@ def test_region_of_attraction_bisection_with_parameter_in_set():
         status[val] = prog.solve(time_limit=20).status
     assert status[1.0] == "feasible" and status[2.0] == "feasible"
     assert status[4.0] == "infeasible"
+
+
+def _every_cone_program(cone: str, margin: float) -> SOSProgram:
+    """Scalars (free, nonneg), add_le, a parameter, a 3x3+ Gram, 2x2 / 1x1 Gram blocks, objective."""
+    prog = SOSProgram(V2, margin=margin)
+    g = prog.scalar("g")
+    t = prog.scalar("t", nonneg=True)
+    th = prog.parameter("th", 0.7)
+    prog.add_le(t, 2.0)
+    prog.add_sos(x**4 + x**2 * y**2 + y**4 - 3 * x**2 * y + th * (x**2 + y**2) + 1 - g - 0.1 * t, cone=cone)
+    s, _ = prog.sos_poly(1, cone=cone)
+    prog.add_sos(x**2 + y**2 + 2 - s, cone=cone)
+    prog.maximize(g + 0.01 * t)
+    return prog
+
+
+@pytest.mark.parametrize("cone", ["sos", "sdsos", "dsos"])
+def test_direct_clarabel_and_cvxpy_back_ends_agree(cone):
+    # The same conic form reaches Clarabel directly or through cvxpy: same status and optimum, and
+    # a parameter change re-solves both without re-assembly.
+    out = {}
+    for backend in ("clarabel", "cvxpy"):
+        prog = _every_cone_program(cone, 1e-6)
+        first = prog.solve(time_limit=20, backend=backend)
+        compiled = prog._compiled
+        prog.set_parameters(th=0.2)
+        second = prog.solve(time_limit=20, backend=backend)
+        assert prog._compiled is compiled and compiled.backend == backend
+        out[backend] = (first, second)
+    for a, b in zip(out["clarabel"], out["cvxpy"]):
+        assert a.status == b.status == "feasible", (a.message, b.message)
+        assert a.objective == pytest.approx(b.objective, rel=1e-7, abs=1e-9)
+    # DSOS is the most conservative cone: its optimum is the smallest.
+    assert out["clarabel"][0].objective <= 1.0 + 1e-6
+
+
+def test_back_end_choice_is_checked():
+    prog = _every_cone_program("sos", 0.0)
+    with pytest.raises(CertifyError, match="no back end"):
+        prog.solve(solver="scs", backend="clarabel")
+    with pytest.raises(CertifyError, match="no setting"):
+        prog.solve(not_a_clarabel_setting=1)
+
+
+def test_conic_form_rows_match_the_program():
+    # Zero rows = identity coefficients; one PSD cone per Gram block of size >= 3 with N(N+1)/2 rows.
+    from certify.sos.conic import conic_form
+
+    prog = SOSProgram(V2)
+    prog.add_sos((x**2 + y**2 + 1) ** 2, symmetry=False)
+    form = conic_form(prog)
+    (kind, size, sl), *rest = form.cone_slices()
+    assert kind == "zero" and size == form.n_identity_rows == prog._identities[0].expr.nterms
+    psd = [c for c in rest if c[0] == "psd"]
+    assert [c[1] for c in psd] == [b.size for b in prog.blocks if b.size >= 3]
+    assert sum(c[2].stop - c[2].start for c in form.cone_slices()) == form.nrows
+    # At the solution, A z + s = b with s in the cones (the PSD slice is svec of the Gram matrix).
+    r = prog.solve(time_limit=20)
+    z = np.concatenate([r._z, np.zeros(form.nx - form.nz)])
+    s = form.rhs(np.zeros(0)) - form.matrix(np.zeros(0)) @ z
+    assert np.abs(s[sl]).max() < 1e-9
+    q = prog.blocks[0].matrix(r._z)
+    i, j = np.triu_indices(q.shape[0])
+    svec_sorted = sorted(np.where(i == j, 1.0, np.sqrt(2.0)) * q[i, j])
+    assert np.allclose(sorted(s[psd[0][2]]), svec_sorted)

@@ -8,6 +8,7 @@ can be taken block diagonal over the parity classes of the basis (Löfberg 2009,
 
 from __future__ import annotations
 
+import functools
 import itertools
 
 import numpy as np
@@ -126,7 +127,7 @@ def _prune_diagonal(basis: np.ndarray, support: np.ndarray) -> np.ndarray:
     while True:
         keys = monomial_keys(basis, base)
         sq = 2 * keys
-        i, j = np.triu_indices(basis.shape[0], k=1)
+        i, j = triu(basis.shape[0], 1)
         cross = {}
         for k in (keys[i] + keys[j]).tolist():
             cross[k] = cross.get(k, 0) + 1
@@ -185,12 +186,35 @@ def _gf2_nullspace(a: np.ndarray, n: int) -> np.ndarray:
     return np.array(out, dtype=np.int64).reshape(-1, n)
 
 
+@functools.lru_cache(maxsize=512)
+def triu(n: int, k: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """``np.triu_indices(n, k)``, cached and read-only (Gram code asks for the same few sizes)."""
+    i, j = np.triu_indices(n, k)
+    i.setflags(write=False)
+    j.setflags(write=False)
+    return i, j
+
+
+_PAIRS: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
 def gram_pairs(basis: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Upper-triangle pairs (i, j), i <= j, of an (N, n) basis and their product exponents.
 
     Returns (i, j, exps) with shapes (N(N+1)/2,), (N(N+1)/2,), (N(N+1)/2, n), in the row-major
-    upper-triangle order used for Gram decision variables.
+    upper-triangle order used for Gram decision variables. Results are cached by the basis's
+    bytes (read-only arrays), since post-processing and verification ask for the same bases at
+    every re-solve.
     """
-    nb = basis.shape[0]
-    i, j = np.triu_indices(nb)
-    return i, j, basis[i] + basis[j]
+    basis = np.ascontiguousarray(basis, dtype=np.int64)
+    key = (basis.shape, basis.tobytes())
+    hit = _PAIRS.get(key)
+    if hit is not None:
+        return hit
+    i, j = triu(basis.shape[0])
+    exps = basis[i] + basis[j]
+    exps.setflags(write=False)
+    if len(_PAIRS) >= 1024:
+        _PAIRS.clear()
+    _PAIRS[key] = (i, j, exps)
+    return i, j, exps

@@ -28,6 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from .basis import triu
+
 __all__ = ["ConicForm", "conic_form"]
 
 SQRT2 = float(np.sqrt(2.0))
@@ -147,7 +149,7 @@ class _Rows:
 def _upper_index(n: int) -> np.ndarray:
     """(n, n) int array: position of Q_ij's variable in the row-major upper triangle (i <= j)."""
     out = np.zeros((n, n), dtype=np.int64)
-    i, j = np.triu_indices(n)
+    i, j = triu(n)
     out[i, j] = np.arange(i.size)
     out[j, i] = out[i, j]
     return out
@@ -195,7 +197,7 @@ def conic_form(prog) -> ConicForm:
         n, m = block.size, block.margin
         idx = _upper_index(n) + block.offset
         a_ids, c_ids = sdsos_cols[block.index]
-        i, j = np.triu_indices(n, k=1)
+        i, j = triu(n, 1)
         r0 = rows.start()
         diag = np.arange(n)
         rows.linear(r0 + diag, idx[diag, diag], np.ones(n))
@@ -226,7 +228,7 @@ def conic_form(prog) -> ConicForm:
         n, m = block.size, block.margin
         idx = _upper_index(n) + block.offset
         t = dsos_cols[block.index]
-        i, j = np.triu_indices(n, k=1)
+        i, j = triu(n, 1)
         k = i.size
         r0 = rows.start()
         r1, r2, r3 = r0 + np.arange(k), r0 + k + np.arange(k), r0 + 2 * k + np.arange(n)
@@ -255,7 +257,7 @@ def conic_form(prog) -> ConicForm:
         elif block.index in sdsos_cols:
             idx = _upper_index(n) + block.offset
             a_ids, c_ids = sdsos_cols[block.index]
-            i, j = np.triu_indices(n, k=1)
+            i, j = triu(n, 1)
             for p in range(i.size):
                 r0 = rows.start()
                 rows.linear([r0, r0, r0 + 1, r0 + 2, r0 + 2], [a_ids[p], c_ids[p], idx[i[p], j[p]], a_ids[p], c_ids[p]],

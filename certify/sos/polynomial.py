@@ -39,7 +39,7 @@ def monomial_keys(exps: np.ndarray, base: int | None = None) -> np.ndarray | Non
     if n == 0:
         return np.zeros(m, dtype=np.int64)
     if base is None:
-        base = int(exps.max(initial=0)) + 1
+        base = int(exps.max()) + 1 if m else 1
     if n * np.log2(max(base, 2)) >= 62:
         return None
     weights = base ** np.arange(n, dtype=np.int64)
@@ -89,7 +89,7 @@ class Polynomial:
             exponents, rows, params, dvars, values = _canonicalize(exponents[rows], params, dvars, values)
         self.exponents = exponents
         self._r, self._p, self._v, self._c = rows, params, dvars, values
-        self._owner = owner if (np.any(params) or np.any(dvars)) else None
+        self._owner = owner if (params.any() or dvars.any()) else None
         for a in (self.exponents, self._r, self._p, self._v, self._c):
             a.setflags(write=False)
 
@@ -136,7 +136,7 @@ class Polynomial:
         coefs = np.asarray(coefficients, dtype=float).reshape(-1)
         if exps.shape[0] != coefs.shape[0]:
             raise CertifyError(f"{exps.shape[0]} exponent rows but {coefs.shape[0]} coefficients")
-        if np.any(exps < 0):
+        if (exps < 0).any():
             raise CertifyError("exponents must be nonnegative integers")
         z = np.zeros(len(coefs), dtype=np.int64)
         return cls._from_entries(variables, exps, z, z, coefs)
@@ -193,11 +193,11 @@ class Polynomial:
     @property
     def has_decision(self) -> bool:
         """True when some coefficient depends on a decision variable."""
-        return bool(np.any(self._v))
+        return bool(self._v.any())
 
     @property
     def has_parameters(self) -> bool:
-        return bool(np.any(self._p))
+        return bool(self._p.any())
 
     @property
     def is_numeric(self) -> bool:
@@ -434,7 +434,7 @@ class Polynomial:
         mons = np.ones((pts.shape[0], self.nterms))
         for i in range(self.nvars):
             col = self.exponents[:, i]
-            if np.any(col):
+            if col.any():
                 mons *= pts[:, i : i + 1] ** col[None, :]
         out = mons @ self.coefficients
         return float(out[0]) if single else out
@@ -444,12 +444,12 @@ class Polynomial:
     def numeric(self, decision_values: np.ndarray | None = None, parameter_values: np.ndarray | None = None) -> Polynomial:
         """Numeric polynomial after fixing decision values z (shape (D,)) and parameters theta (shape (K,))."""
         v = self._c.copy()
-        if np.any(self._v):
+        if self._v.any():
             if decision_values is None:
                 raise CertifyError("polynomial has decision-variable coefficients; pass decision values")
             z = np.concatenate([[1.0], np.asarray(decision_values, dtype=float)])
             v = v * z[self._v]
-        if np.any(self._p):
+        if self._p.any():
             if parameter_values is None:
                 raise CertifyError("polynomial has parameter coefficients; pass parameter values")
             th = np.concatenate([[1.0], np.asarray(parameter_values, dtype=float)])
@@ -505,7 +505,7 @@ def _canonicalize(entry_exps, params, dvars, values):
     dvars = np.asarray(dvars, dtype=np.int64).reshape(-1)
     values = np.asarray(values, dtype=float).reshape(-1)
     keep = values != 0.0
-    if not np.all(keep):
+    if not keep.all():
         entry_exps, params, dvars, values = entry_exps[keep], params[keep], dvars[keep], values[keep]
     if values.size == 0:
         z = np.zeros(0, dtype=np.int64)

@@ -17,7 +17,7 @@ import numpy as np
 
 from certify.errors import CertifyError
 
-from .basis import gram_pairs, monomials, newton_basis, sign_symmetry_classes
+from .basis import gram_pairs, monomials, newton_basis, sign_symmetry_classes, triu
 from .polynomial import Polynomial, _as_variables
 
 __all__ = ["SOSProgram", "GramBlock", "GramHandle", "PutinarCertificate", "CONES", "MAX_GRAM_ENTRIES",
@@ -70,7 +70,7 @@ class GramBlock:
         """Symmetric Gram matrix (N, N) from the decision vector z (shape (D,))."""
         n = self.size
         q = np.zeros((n, n))
-        i, j = np.triu_indices(n)
+        i, j = triu(n)
         q[i, j] = z[self.offset : self.offset + self.nentries]
         q[j, i] = q[i, j]
         return q

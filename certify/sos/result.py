@@ -15,12 +15,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 import scipy.linalg as sla
+import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from certify.errors import CertifyError
 
+from .basis import triu
 from .polynomial import Polynomial
 from .verify import CERTIFICATE_FORMAT, VerificationReport, verify
 
@@ -88,7 +89,7 @@ class SOSResult:
         """Plain JSON-ready certificate (bases, Gram matrices, multipliers, identities); see :func:`verify`."""
         if self._certificate is None:
             raise CertifyError(f"no certificate: status {self.status} ({self.solver_status}): {self.message}")
-        return json.loads(json.dumps(self._certificate))
+        return json.loads(json.dumps(self._certificate, default=_plain))
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -186,7 +187,10 @@ def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray, drop_tol: float =
     if z.size > kinds.size:
         z = z[: kinds.size]
     a, b = comp.form.identity_system(theta)
-    a = a[:, : kinds.size]
+    if a.shape[1] != kinds.size:
+        a = a[:, : kinds.size]
+    if a.shape[0] * a.shape[1] <= _DENSE_PROJECTION:
+        a = a.toarray()  # small system: every projection below is dense
     if a.shape[0] == 0:
         return z
     # 1. all Gram and free entries may move (multipliers 100x less).
@@ -200,7 +204,7 @@ def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray, drop_tol: float =
         if block.size == 0:
             continue
         q = block.matrix(z)
-        i, j = np.triu_indices(block.size)
+        i, j = triu(block.size)
         # 2. Structural Newton bases can exceed the numeric support: a basis monomial whose Gram
         # diagonal is (numerically) zero has a zero row in every PSD Gram; make it exactly zero.
         d = np.diag(q)
@@ -234,12 +238,12 @@ def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray, drop_tol: float =
 _DENSE_PROJECTION = 4_000_000  # rows x movable columns up to which the projection is done densely
 
 
-def _project(a: sp.csc_matrix, b: np.ndarray, z: np.ndarray, weights: np.ndarray, passes: int = 3) -> np.ndarray:
+def _project(a: np.ndarray | sp.csc_matrix, b: np.ndarray, z: np.ndarray, weights: np.ndarray, passes: int = 3) -> np.ndarray:
     """Weighted least-norm correction dz (dz_j = w_j y_j) with a (z + dz) + b = 0.
 
     Normal equations G = A_J A_J' (R x R; diagonal for a pure Gram identity) on the rows that
     have movable entries, a 1e-14 relative ridge for redundant rows, and a few refinement passes.
-    Small systems use dense Cholesky/LU (microseconds), large ones sparse LU. Keeps the best
+    ``a`` dense (small systems: dense LU, microseconds) or sparse (sparse LU). Keeps the best
     iterate (max residual), so it never makes z worse.
     """
     cols = np.flatnonzero(weights)
@@ -248,8 +252,8 @@ def _project(a: sp.csc_matrix, b: np.ndarray, z: np.ndarray, weights: np.ndarray
     if cols.size == 0 or best_res == 0.0:
         return z
     w = weights[cols]
-    if a.shape[0] * cols.size <= _DENSE_PROJECTION:
-        aj = a[:, cols].toarray() * w
+    if isinstance(a, np.ndarray):
+        aj = a[:, cols] * w
         diag = np.einsum("ij,ij->i", aj, aj)
         rows = np.flatnonzero(diag > 0)
         if rows.size == 0:
@@ -293,12 +297,23 @@ def _project(a: sp.csc_matrix, b: np.ndarray, z: np.ndarray, weights: np.ndarray
     return best
 
 
+def _plain(value):
+    """json.dumps fallback: numpy arrays become (nested) lists of Python numbers."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
+
+
 def certificate(prog, z: np.ndarray, theta: np.ndarray) -> dict[str, Any]:
-    """Plain-number certificate of the program at decision values z (D,) and parameters theta (K,)."""
+    """Plain-number certificate of the program at decision values z (D,) and parameters theta (K,).
+
+    Numbers are kept as float64 / int64 arrays here (verify reads them as they are);
+    ``SOSResult.certificate_data()`` turns them into JSON lists.
+    """
 
     def pd(p: Polynomial) -> dict[str, Any]:
         num = p.numeric(z, theta)
-        return {"exponents": num.exponents.tolist(), "coefficients": [float(c) for c in num.coefficients]}
+        return {"exponents": num.exponents, "coefficients": num.coefficients}
 
     keep = getattr(prog, "_kept_basis", {})
     grams = []
@@ -307,7 +322,7 @@ def certificate(prog, z: np.ndarray, theta: np.ndarray) -> dict[str, Any]:
         k = keep.get(b.index)
         if k is not None:  # zero rows removed by post-processing
             basis, q = basis[k], q[np.ix_(k, k)]
-        grams.append({"name": b.name, "cone": b.cone, "role": b.role, "margin": b.margin, "basis": basis.tolist(), "gram": q.tolist()})
+        grams.append({"name": b.name, "cone": b.cone, "role": b.role, "margin": b.margin, "basis": basis, "gram": q})
     identities = []
     for ident in prog._identities:
         if ident.kind == "equal":

@@ -246,43 +246,85 @@ def _gram_terms(basis: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return exps, np.where(i == j, 1.0, 2.0) * q[i, j]
 
 
+_MEMO_LIMIT = 256
+_TOTALS_MEMO: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray, int]] = {}
+_SLOT_MEMO: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _memo_put(memo: dict, key: bytes, value):
+    if len(memo) >= _MEMO_LIMIT:
+        memo.clear()
+    memo[key] = value
+    return value
+
+
+def _exps_key(arrays) -> bytes:
+    """Structural key of a list of exponent arrays (shapes and entries)."""
+    parts = []
+    for a in arrays:
+        a = np.ascontiguousarray(a, dtype=np.int64)
+        parts.append(np.array(a.shape, dtype=np.int64).tobytes())
+        parts.append(a.tobytes())
+    return b"|".join(parts)
+
+
 class _IdentityTerms:
     """Raw terms (exponent, value) of one identity, summed per monomial in ONE pass at the end.
 
     Products of two stored polynomials are expanded term by term (outer sums of exponents, outer
     products of values), never canonicalised piece by piece, so the summand count used by the
-    rounding bound is the true one.
+    rounding bound is the true one. Which raw term lands on which monomial depends only on the
+    exponents, so that map is memoised by their bytes (re-solves of one structure re-verify
+    new numbers on the same exponents).
     """
 
     def __init__(self, n: int) -> None:
         self.n = n
-        self.exps: list[np.ndarray] = []
+        self.structure: list[np.ndarray] = []  # exponent arrays: one per plain piece, two per product
+        self.kinds: list[str] = []
         self.vals: list[np.ndarray] = []
 
     def add(self, exps: np.ndarray, vals: np.ndarray) -> None:
-        self.exps.append(exps)
+        self.structure.append(exps)
+        self.kinds.append("a")
         self.vals.append(vals)
 
     def add_product(self, e1, c1, e2, c2, sign: float) -> None:
-        self.exps.append((e1[:, None, :] + e2[None, :, :]).reshape(-1, self.n))
+        self.structure += [e1, e2]
+        self.kinds.append("p")
         self.vals.append(sign * np.outer(c1, c2).reshape(-1))
+
+    def _expanded(self) -> np.ndarray:
+        out, k = [], 0
+        for kind in self.kinds:
+            if kind == "a":
+                out.append(self.structure[k])
+                k += 1
+            else:
+                e1, e2 = self.structure[k], self.structure[k + 1]
+                out.append((e1[:, None, :] + e2[None, :, :]).reshape(-1, self.n))
+                k += 2
+        return np.concatenate(out) if out else np.zeros((0, self.n), dtype=np.int64)
 
     def totals(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
         """(monomials (M, n), residual r (M,), absolute sum a (M,), number of raw summands)."""
-        exps = np.concatenate(self.exps) if self.exps else np.zeros((0, self.n), dtype=np.int64)
+        key = "".join(self.kinds).encode() + b"#" + _exps_key(self.structure)
+        hit = _TOTALS_MEMO.get(key)
+        if hit is None:
+            exps = self._expanded()
+            mk = monomial_keys(exps)
+            if mk is None:
+                _, first, inv = np.unique(exps, axis=0, return_index=True, return_inverse=True)
+            else:
+                _, first, inv = np.unique(mk, return_index=True, return_inverse=True)
+            hit = _memo_put(_TOTALS_MEMO, key, (exps[first], inv.reshape(-1), first, int(exps.shape[0])))
+        mono, inv, first, count = hit
         vals = np.concatenate(self.vals) if self.vals else np.zeros(0)
         if not np.all(np.isfinite(vals)):
             vals = np.nan_to_num(vals, nan=np.inf)
-        keys = monomial_keys(exps)
-        if keys is None:
-            uniq, first, inv = np.unique(exps, axis=0, return_index=True, return_inverse=True)
-        else:
-            _, first, inv = np.unique(keys, return_index=True, return_inverse=True)
-        inv = inv.reshape(-1)
-        m = first.size
-        r = np.bincount(inv, weights=vals, minlength=m)
-        a = np.bincount(inv, weights=np.abs(vals), minlength=m)
-        return exps[first], r, a, int(vals.size)
+        r = np.bincount(inv, weights=vals, minlength=first.size)
+        a = np.bincount(inv, weights=np.abs(vals), minlength=first.size)
+        return mono, r, a, count
 
 
 def _slot_keys(mono_exps: np.ndarray, blocks) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
@@ -306,6 +348,29 @@ def _slot_keys(mono_exps: np.ndarray, blocks) -> tuple[np.ndarray, list[tuple[np
     return inv[: mono_exps.shape[0]], out
 
 
+def _slot_table(mono_exps: np.ndarray, bases: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per monomial: (has a Gram entry, that entry is diagonal, its block index); memoised by the exponents."""
+    key = _exps_key([mono_exps] + bases)
+    hit = _SLOT_MEMO.get(key)
+    if hit is not None:
+        return hit
+    mk, block_keys = _slot_keys(mono_exps, [(None, b, None) for b in bases])
+    keys = np.concatenate([k for k, _ in block_keys])
+    diag = np.concatenate([d for _, d in block_keys])
+    owner = np.concatenate([np.full(k.size, bi) for bi, (k, _) in enumerate(block_keys)])
+    order = np.lexsort((np.arange(keys.size), ~diag, keys))  # by key, diagonal first, then first in order
+    keys, diag, owner = keys[order], diag[order], owner[order]
+    first = np.ones(keys.size, dtype=bool)
+    first[1:] = keys[1:] != keys[:-1]
+    slot_keys, slot_diag, slot_owner = keys[first], diag[first], owner[first]
+    if slot_keys.size == 0:
+        none = np.zeros(mk.size, dtype=bool)
+        return _memo_put(_SLOT_MEMO, key, (none, none, np.zeros(mk.size, dtype=np.int64)))
+    pos = np.minimum(np.searchsorted(slot_keys, mk), slot_keys.size - 1)
+    has = slot_keys[pos] == mk
+    return _memo_put(_SLOT_MEMO, key, (has, slot_diag[pos] & has, np.where(has, slot_owner[pos], 0)))
+
+
 def _absorb(name, mono_exps, rho_total, exact, rho, blocks, min_eig, slack, required, failures) -> None:
     """Assign residual monomials to Gram entries and check lambda_min - slack > ||E||_F per block.
 
@@ -317,26 +382,14 @@ def _absorb(name, mono_exps, rho_total, exact, rho, blocks, min_eig, slack, requ
         if np.any(bad):
             failures.append(f"identity {name}: residual {exact.max():.3e} and no Gram matrix to absorb it")
         return
-    mk, block_keys = _slot_keys(mono_exps, blocks)
-    keys = np.concatenate([k for k, _ in block_keys])
-    diag = np.concatenate([d for _, d in block_keys])
-    owner = np.concatenate([np.full(k.size, bi) for bi, (k, _) in enumerate(block_keys)])
-    seq = np.arange(keys.size)
-    order = np.lexsort((seq, ~diag, keys))  # by key, diagonal first, then first in order
-    keys, diag, owner = keys[order], diag[order], owner[order]
-    first = np.ones(keys.size, dtype=bool)
-    first[1:] = keys[1:] != keys[:-1]
-    slot_keys, slot_diag, slot_owner = keys[first], diag[first], owner[first]
+    has, diag, owner = _slot_table(mono_exps, [b for _, b, _ in blocks])
     active = rho_total > 0.0
-    pos = np.searchsorted(slot_keys, mk)
-    pos_c = np.minimum(pos, max(slot_keys.size - 1, 0))
-    has = (pos < slot_keys.size) & (slot_keys[pos_c] == mk) if slot_keys.size else np.zeros(mk.size, dtype=bool)
     lost = active & ~has & (exact > rho)
     if np.any(lost):
         failures.append(f"identity {name}: residual {float(exact[lost].max()):.3e} on a monomial no Gram entry can absorb")
     take = active & has
-    weight = np.where(slot_diag[pos_c[take]], 1.0, 0.5) * rho_total[take] ** 2
-    e2 = np.bincount(slot_owner[pos_c[take]], weights=weight, minlength=len(blocks))
+    weight = np.where(diag[take], 1.0, 0.5) * rho_total[take] ** 2
+    e2 = np.bincount(owner[take], weights=weight, minlength=len(blocks))
     for bi, (bname, basis, _) in enumerate(blocks):
         need = float(np.sqrt(e2[bi])) + slack[bname]
         required[bname] = need
