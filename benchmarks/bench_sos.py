@@ -66,14 +66,14 @@ def case_large_even():
             "xs": xs, "p": sp.expand(base + pert), "kind": "bound"}
 
 
-def best_of(fn, case, repeats):
+def best_of(fn, case, repeats, **kwargs):
     """Run ``fn(case)`` ``repeats`` times and keep the fastest (warm caches for every engine alike)."""
-    runs = [fn(case) for _ in range(repeats)]
+    runs = [fn(case, **kwargs) for _ in range(repeats)]
     return min(runs, key=lambda r: r["total"])
 
 
 # --------------------------------------------------------------------------- certify.sos
-def run_certify(case):
+def run_certify(case, backend="clarabel"):
     t0 = time.perf_counter()
     names = tuple(str(s) for s in case["xs"])
     prog = SOSProgram(names, verification="numerical")
@@ -102,7 +102,7 @@ def run_certify(case):
         prog.add_sos((v - obj) * l2 - s * vdot)
         prog.maximize(obj)
     t_model = time.perf_counter() - t0
-    r = prog.solve(time_limit=300)
+    r = prog.solve(time_limit=300, backend=backend)
     total = time.perf_counter() - t0
     return {
         "build": t_model + r.build_time,
@@ -224,6 +224,28 @@ def resolve_ratio(case, values):
     return ratios
 
 
+SMALL_REPEATS = 9
+
+
+def dense_with_cvxopt(prog):
+    """Solve prog's conic form (the cvxpy back end's problem) with CVXOPT instead of Clarabel."""
+    from certify.sos.lowering import compile_program
+
+    comp = compile_program(prog, "clarabel", "cvxpy")
+    for par, val in zip(comp.params, prog._theta()):
+        par.value = float(val)
+    t0 = time.perf_counter()
+    try:
+        comp.problem.solve(solver=cp.CVXOPT)
+    except cp.error.SolverError as exc:  # CVXOPT sometimes stops on a singular KKT system here
+        return {"time": time.perf_counter() - t0, "status": f"failed ({exc})".split(".")[0], "objective": None}
+    from certify.sos.result import _objective_value
+
+    x = comp.x.value
+    objective = None if x is None else _objective_value(prog, x[: comp.form.nz], prog._theta())
+    return {"time": time.perf_counter() - t0, "status": comp.problem.status, "objective": objective}
+
+
 def rel(a, b):
     if a is None or b is None:
         return None
@@ -238,40 +260,57 @@ def main(argv=None):
     for fn in (run_certify, run_sumofsquares, run_naive):  # warm-up: imports, BLAS threads, caches
         fn(case_motzkin())
     for case in cases:
-        reps = 1 if case["name"].startswith("large") else 5
+        large = case["name"].startswith("large")
+        reps = 1 if large else SMALL_REPEATS
         ours = best_of(run_certify, case, reps)
+        via_cvxpy = best_of(run_certify, case, reps, backend="cvxpy")
         sos = best_of(run_sumofsquares, case, reps)
         naive = best_of(run_naive, case, reps)
-        rows.append((case, ours, sos, naive))
+        rows.append((case, ours, sos, naive, via_cvxpy))
         print(case["name"], {k: ours[k] for k in ("build", "solve", "total", "objective", "status")},
               {k: sos[k] for k in ("build", "solve", "total", "objective")}, {k: naive[k] for k in ("build", "solve", "total", "objective")}, flush=True)
 
     lines = ["## certify.sos (SOS engine)", "", machine_line(), "",
-             "Times in seconds (build = model + lowering + cvxpy compile; solve = solver's own time; total = wall incl. "
-             "post-processing and verification). SumOfSquares.py 1.3 runs on picos with CVXOPT (no Clarabel in picos); "
-             "certify.sos and the naive formulation use Clarabel. Objective agreement: |obj - obj_certify| / max(1, |obj_certify|). "
-             "Every engine is warmed up once; small programs: best of 5 runs per engine; large programs: one run. Other jobs may share the 2 cores, so small-program times are noisy (a few ms). certify.sos runs with verification='numerical' "
+             "Times in seconds. certify: build = model (polynomials, bases, Gram blocks) + conic-form assembly, solve = "
+             "Clarabel's own time (called directly, the default back end), total = wall incl. post-processing and "
+             "verification; 'certify via cvxpy' is the same program through the cvxpy back end (cvxpy compile "
+             "included). SumOfSquares.py 1.3 runs on picos with CVXOPT (no Clarabel in picos); the naive formulation "
+             "(sympy-expanded coefficient matching, one cvxpy constraint per monomial) uses Clarabel. Objective agreement: "
+             "|obj - obj_certify| / max(1, |obj_certify|). Every engine is warmed up once; small programs: best of "
+             f"{SMALL_REPEATS} runs per engine; large programs: one run. Other jobs may share the 2 cores, so small-program "
+             "times are noisy (a few ms). certify.sos runs with verification='numerical' "
              "here (objectives at the optimum are on the boundary of the SOS cone; the 'sound' column below says whether the "
              "strict floating-point test also passed).",
              "",
-             "| program | Gram entries (certify, after reduction) | certify build | certify solve | certify total | SoS.py total | naive total | SoS.py / certify | naive / certify | build / solve (certify) | obj. agreement SoS.py | obj. agreement naive |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for case, o, s, n in rows:
+             "| program | Gram entries (certify, after reduction) | certify build | certify solve | certify total | certify via cvxpy total | SoS.py total | naive total | SoS.py / certify | naive / certify | build / solve (certify) | obj. agreement SoS.py | obj. agreement naive |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for case, o, s, n, v in rows:
         ag_s, ag_n = rel(s["objective"], o["objective"]), rel(n["objective"], o["objective"])
         fmt = lambda v: "n/a (feasibility)" if v is None else (f"{v:.1e}" + (" ok" if v <= 1e-6 else " >1e-6"))
         lines.append(
-            f"| {case['name']} | {o['gram_entries']} | {o['build']:.3f} | {o['solve']:.3f} | {o['total']:.3f} | {s['total']:.3f} | "
-            f"{n['total']:.3f} | {s['total'] / o['total']:.1f}x | {n['total'] / o['total']:.1f}x | {o['build'] / max(o['solve'], 1e-9):.2f} | "
-            f"{fmt(ag_s)} | {fmt(ag_n)} |"
+            f"| {case['name']} | {o['gram_entries']} | {o['build']:.4f} | {o['solve']:.4f} | {o['total']:.4f} | {v['total']:.4f} | "
+            f"{s['total']:.3f} | {n['total']:.3f} | {s['total'] / o['total']:.1f}x | {n['total'] / o['total']:.1f}x | "
+            f"{o['build'] / max(o['solve'], 1e-9):.2f} | {fmt(ag_s)} | {fmt(ag_n)} |"
         )
     lines.append("")
     lines.append("Statuses (certify / SoS.py / naive): " + "; ".join(
-        f"{c['name']}: {o['status']} (sound: {o['sound']}) / {s['status']} / {n['status']}" for c, o, s, n in rows))
+        f"{c['name']}: {o['status']} (sound: {o['sound']}) / {s['status']} / {n['status']}" for c, o, s, n, _ in rows))
     big = rows[-1][0]
     if not quick:
+        case, o = rows[-1][0], rows[-1][1]
+        cvxopt = dense_with_cvxopt(o["prog"])
+        lines += ["", f"Dense program ({case['name']}): Clarabel's own time is {100 * o['solve'] / o['total']:.0f}% of "
+                  f"certify's total, so the engine cannot make up the gap: Clarabel factors a KKT matrix with a dense "
+                  f"block of the PSD cone's size (84*85/2 = 3570 rows) at every iteration. The same conic program sent "
+                  f"through cvxpy to CVXOPT (the solver SumOfSquares.py uses, Schur-complement based): "
+                  f"{cvxopt['time']:.1f} s, status {cvxopt['status']}"
+                  + (f", objective agreement {rel(cvxopt['objective'], o['objective']):.1e}" if cvxopt["objective"] is not None else "")
+                  + "; "
+                  "no faster SDP solver is installable here (MOSEK is commercial; Clarabel 0.11 offers only the qdldl "
+                  "and faer factorizations, both measured: no gain)."]
         rr = resolve_ratio(big, [-10.0, -20.0, -30.0, -40.0])
-        lines += ["", "Parameter re-solve (large program, gamma as a cvxpy Parameter, no rebuild): "
-                  + ", ".join(f"wall {w:.3f} s / solver {s:.3f} s = {w / s:.2f}x (re-compile {c * 1e3:.1f} ms)" for w, s, c in rr)]
+        lines += ["", "Parameter re-solve (large program, gamma a program parameter, no rebuild): "
+                  + ", ".join(f"wall {w:.3f} s / solver {s:.3f} s = {w / s:.2f}x (parameter application {c * 1e3:.1f} ms)" for w, s, c in rr)]
     text = "\n".join(lines)
     write_section("sos", text)
     print(text)
