@@ -23,6 +23,11 @@ the special case the proof uses), with W' <= -lambda W:
 
 * one piece for a constant kappa (fixed input, Def. 3): global LMI for linear systems, SOS with
   Putinar multipliers for the domain's bounds (expressed in z) for polynomial ones;
+* one piece for a constant kappa on a RECAST closed loop (sin/cos of an eta coordinate, rational terms;
+  ``_recast_closed_loop``, ``build_recast_program``): W = y'Py in the exact recast variables y (an angle
+  e_j as (sin e_j, cos e_j - 1)), W' + lambda W <= 0 multiplied through by the common denominator D, which
+  the same program proves positive, with S-procedure multipliers for the domain (arc constraints, bounds)
+  and free multipliers for the circle equalities;
 * two pieces for the saturated kappa = max(0, mu_e - K(eta - eta_e)): the unsaturated piece is
   linear through the origin (an LMI, global on that piece); the saturated half-space
   {K e >= mu_e} is certified on the region {W <= 1} by an S-procedure
@@ -104,6 +109,28 @@ class Piece:
 
 
 @dataclass(frozen=True)
+class RecastData:
+    """A closed loop recast exactly to polynomials (certify.recast), in y = the recast variables.
+
+    ``coordinates`` are the original closed-loop coordinates (w, e); each angle e_j in ``angles``
+    becomes (sin e_j, cos e_j - 1) (shifted so that the equilibrium is y = 0 and the circle
+    equality sin^2 + (cos - 1)^2 + 2 (cos - 1) = 0 has no constant term), every other coordinate
+    stays. The flow of each piece is F / denominator (F Laurent in s, the denominator s-free and
+    proved positive on the region by the program). ``equalities`` (== 0) and the loop's ``box``
+    (>= 0, with the arc constraints) hold at every true state of the domain.
+    """
+
+    coordinates: tuple[str, ...]
+    angles: tuple[tuple[str, str, str], ...]  # (coordinate, sin variable, cos - 1 variable)
+    coordinate_bounds: dict  # {coordinate: (lo, hi)} (angles: the domain bounds in e)
+    equalities: tuple[Polynomial, ...]
+    denominator: Polynomial
+    true_flow: Callable | None  # (coords (N, n_c), s) -> d coords/dt (N, n_c), the TRUE closed loop (numpy)
+    true_sympy: tuple | None  # (coordinate symbols, expressions with S) for ipopt on the true closed loop
+    notes: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
 class ClosedLoop:
     """The CBF-constrained closed loop under mu = kappa(eta), in z = (w, e) (see module docstring)."""
 
@@ -125,6 +152,11 @@ class ClosedLoop:
     powers: tuple[int, ...]
     domain: tuple = ()  # polynomial kappa: (x - lo, hi - x, text) per bound, Laurent in s (reported, not used)
     kappa_ref: Polynomial | None = None  # polynomial kappa at gamma_ref, in e = eta - eta_e
+    recast: RecastData | None = None  # a recast (trig / rational) closed loop: z are the recast variables
+
+    @property
+    def is_recast(self) -> bool:
+        return self.recast is not None
 
     @property
     def polynomial(self) -> bool:
@@ -276,22 +308,31 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
     eta_sub = dict(zip(nf.eta_symbols, eta))
     sigma = S**power
 
-    def flows(kappa_ref: sympy.Expr, saturated: bool) -> tuple[Laurent, ...]:
+    def raw_flows(kappa_ref: sympy.Expr, expand: bool = True) -> list[sympy.Expr]:
         mu = sigma * kappa_ref
         phi = cas.Gamma * mu + D * sympy.Matrix(w)
         xi_of_phi = dict(zip(nf.xi_symbols, cas.T.inv() * phi))
+        tidy = sympy.expand if expand else (lambda x: x)
         if nf.multi_input:
             inputs = _policy_inputs(nf, nf_mu_symbol)
             q_x = [expr.subs(inputs) for expr in nf.internal_x]
             q_x = [expr.subs(nf_mu_symbol, mu) for expr in q_x]
-            q = [sympy.expand(expr.subs(nf.inversion.solved).subs(xi_of_phi).subs(eta_sub)) for expr in q_x]
+            q = [tidy(expr.subs(nf.inversion.solved).subs(xi_of_phi).subs(eta_sub)) for expr in q_x]
         else:
-            q = [sympy.expand(expr.subs(xi_of_phi).subs(eta_sub)) for expr in nf.internal_xi]
+            q = [tidy(expr.subs(xi_of_phi).subs(eta_sub)) for expr in nf.internal_xi]
         dkappa = [sympy.diff(sigma * kappa_ref, ej) for ej in e]
         kappa_dot = sum((dk * qj for dk, qj in zip(dkappa, q)), sympy.Integer(0))
         A_ref = cascade([sympy.nsimplify(c) * sympy.nsimplify(gamma_ref) for c in ratios]).A_gamma
         w_dot = S * (A_ref * sympy.Matrix(w)) - (D.inv() * cas.Gamma) * kappa_dot
-        return tuple(_laurent(x, symbols, names) for x in [*list(w_dot), *q])
+        return [*list(w_dot), *q]
+
+    def flows(kappa_ref: sympy.Expr, saturated: bool) -> tuple[Laurent, ...]:
+        return tuple(_laurent(x, symbols, names) for x in raw_flows(kappa_ref))
+
+    def state_in_z(state, mu: sympy.Expr) -> sympy.Expr:
+        phi = cas.Gamma * mu + D * sympy.Matrix(w)
+        xi_of_phi = dict(zip(nf.xi_symbols, cas.T.inv() * phi))
+        return nf.inversion.solved[state].subs(xi_of_phi).subs(eta_sub)
 
     from certify.zero_dynamics import MU as nf_mu_symbol
 
@@ -307,12 +348,17 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
             flow = flows(kappa_e, False)
         except (CertifyError, sympy.PolynomialError, ValueError, TypeError) as error:
             raise CertifyError("the closed loop under the polynomial kappa is not polynomial in (dphi, eta) "
-                               f"(sin/cos or rational terms would need recasting, which the composite certificate "
-                               f"does not do): {error}") from error
+                               f"(sin/cos or rational terms need recasting, which the composite certificate does "
+                               f"for a fixed-input (constant) kappa only): {error}") from error
         pieces.append(Piece("polynomial kappa", flow, (), True, all(p.degree <= 1 for f in flow for p in f.values())))
         notes.append("polynomial kappa: the closed loop is polynomial in z (no recasting), so the SOS identity holds "
                      "for every z and the certificate is the region {W <= 1}, not a subset of the domain box; "
                      "whether the region lies in the domain is sampled and reported")
+    elif kind == "constant" and _needs_recast(nf):
+        return _recast_closed_loop(nf, names, w, e, raw_flows(sympy.Float(mu_e), expand=False),
+                                   {state: state_in_z(state, sigma * sympy.Float(mu_e)) for state in nf.problem.bounds},
+                                   ratios=ratios, gamma_ref=gamma_ref, eta_e=eta_e, mu_e=mu_e, power=power,
+                                   notes=notes)
     elif kind == "constant":
         flow = flows(sympy.Float(mu_e), False)
         linear = all(p.degree <= 1 for f in flow for p in f.values())
@@ -375,6 +421,507 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
 
 
 # ----------------------------------------------------------------------------------------
+# recast closed loops (trig of a coordinate, rational terms): fixed-input kappa
+
+
+RECAST_FLOW_RESIDUAL = 1e-9
+"""largest constant term of the recast flow at the equilibrium accepted as rounding of eta_e (dropped, noted)."""
+
+
+def _needs_recast(nf: NormalForm) -> bool:
+    """Whether the internal dynamics are not polynomial in (xi, eta) (sin/cos, rational terms)."""
+    exprs = nf.internal_x if nf.multi_input else nf.internal_xi
+    symbols = [*nf.xi_symbols, *nf.eta_symbols] if not nf.multi_input else list(nf.states)
+    for expr in exprs:
+        expr = sympy.sympify(expr) if not isinstance(expr, sympy.Basic) else expr
+        if expr.atoms(sympy.sin, sympy.cos, sympy.tan) or not expr.is_polynomial(*symbols):
+            return True
+    return False
+
+
+def _split_powers(expr: sympy.Expr) -> dict[int, sympy.Expr]:
+    groups: dict[int, list] = {}
+    for term in sympy.Add.make_args(sympy.expand(expr)):
+        coefficient, power = term.as_coeff_exponent(S)
+        if S in coefficient.free_symbols:
+            raise CertifyError(f"gamma enters the recast closed loop non-polynomially ({sympy.sstr(term)})")
+        groups.setdefault(int(power), []).append(coefficient)
+    return {k: sympy.Add(*v) for k, v in groups.items()}
+
+
+def _recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict, *, ratios, gamma_ref, eta_e, mu_e,
+                        power, notes) -> ClosedLoop:
+    """The fixed-input closed loop recast exactly (certify.recast), in y (RecastData's docstring).
+
+    w' = s A_ref w is linear; eta' = q(eta, Gamma mu_e + D w) carries the sin/cos and rational
+    terms. Each component (with s kept as a symbol) is written N / D; the distinct denominators,
+    normalised to 1 at the equilibrium, are multiplied into one common denominator, which the
+    composite program proves positive on the region before multiplying W' + lambda W <= 0 by it.
+    """
+    import dataclasses
+
+    from certify.recast import recast
+
+    r = len(w)
+    coords = [*w, *e]
+    coord_names = tuple(str(c) for c in coords)
+    bounds_e: dict = {}
+    angle_states = {}
+    for state, (lo, hi) in nf.problem.bounds.items():
+        solved = nf.inversion.solved[state]
+        if solved in nf.eta_symbols:
+            j = list(nf.eta_symbols).index(solved)
+            bounds_e[e[j]] = (float(lo) - float(eta_e[j]), float(hi) - float(eta_e[j]))
+            angle_states[state] = e[j]
+    box_exprs = []
+    for state, x_expr in box_states.items():
+        lo, hi = nf.problem.bounds[state]
+        box_exprs.append((state, (x_expr - lo) * (hi - x_expr), f"{sympy.sstr(lo)} <= {state} <= {sympy.sstr(hi)}"))
+    try:
+        first = recast(list(raw), coords, bounds_e)  # which angles there are, and whether they also appear bare
+        box_exprs = [(state, g, text) for state, g, text in box_exprs
+                     if not (state in angle_states and angle_states[state] in first.angles
+                             and angle_states[state] not in first.bare)]  # those are the arc constraints
+        rc = recast(list(raw) + [g for _, g, _ in box_exprs], coords, bounds_e)
+    except CertifyError as error:
+        raise CertifyError(f"the fixed-input closed loop cannot be recast exactly: {error}") from error
+    angle_of = {x: pair for x, pair in rc.angles.items()}
+    # y variables: w, then per eta coordinate either (sin, cos - 1[, bare angle]) or the coordinate itself
+    y_syms, y_names, shift = [], [], {}
+    angles = []
+    for v in rc.variables:
+        name = str(v)
+        if any(v == c for _, c in angle_of.values()):
+            name = f"{name}m1"  # cos - 1
+            u = sympy.Symbol(name, real=True)
+            shift[v] = u + 1
+            y_syms.append(u)
+        else:
+            y_syms.append(v)
+        y_names.append(name)
+    for x, (sv, cv) in angle_of.items():
+        angles.append((str(x), str(sv), f"{cv}m1"))
+    y_names = tuple(y_names)
+    sym_of = dict(zip(rc.variables, y_syms))
+
+    def to_y(expr: sympy.Expr) -> sympy.Expr:
+        return sympy.expand(expr.xreplace(shift).xreplace({v: sym_of[v] for v in rc.variables if v not in shift}))
+
+    rcS = dataclasses.replace(rc, variables=rc.variables + (S,))
+    derivatives = rc.time_derivatives(dict(zip(coords, raw)))
+    parts = []
+    for v in rc.variables:
+        num, den = rcS.rewrite(derivatives[v])
+        den_poly = sympy.Poly(den, S)
+        if den_poly.degree() > 0:
+            if len(den_poly.terms()) != 1:
+                raise CertifyError(f"gamma enters a denominator of the closed loop ({sympy.sstr(den)})")
+            (k,), coefficient = den_poly.terms()[0]
+            num, den = num * S ** (-k), coefficient
+        num, den = to_y(num), to_y(den)
+        at0 = float(den.subs({y: 0 for y in y_syms})) if not den.is_number else float(den)
+        if at0 == 0:
+            raise CertifyError(f"a denominator of the recast closed loop vanishes at the equilibrium ({sympy.sstr(den)})")
+        parts.append((sympy.expand(num / at0), sympy.expand(den / at0)))
+    denominators: list[sympy.Expr] = []
+    for _, den in parts:
+        if den.is_number:
+            continue
+        p = Polynomial.from_sympy(den, y_syms)
+        if not any(p.nterms == q.nterms and float(np.abs((p - q).coefficients).max(initial=0.0)) <= 1e-12
+                   for q in (Polynomial.from_sympy(d, y_syms) for d in denominators)):
+            denominators.append(den)
+    common = sympy.Mul(*denominators) if denominators else sympy.Integer(1)
+    flow, offset = [], 0.0
+    for num, den in parts:
+        if den.is_number:
+            F = num * common / den
+        else:
+            match = next(d for d in denominators if float(np.abs((Polynomial.from_sympy(d, y_syms) -
+                                                                  Polynomial.from_sympy(den, y_syms)).coefficients)
+                                                          .max(initial=0.0)) <= 1e-12)
+            F = num * sympy.Mul(*[d for d in denominators if d is not match])
+        laurent = _laurent(sympy.expand(F), y_syms, y_names)
+        cleaned = {}
+        for k, poly in laurent.items():
+            constant = float(poly.evaluate(np.zeros(len(y_names))))
+            scale = max(1.0, float(np.abs(poly.coefficients).max(initial=0.0)))
+            if abs(constant) > RECAST_FLOW_RESIDUAL * scale:
+                raise CertifyError(f"the recast closed loop does not vanish at the equilibrium ({constant:.3g}): "
+                                   "eta_e is not accurate")
+            offset = max(offset, abs(constant))
+            cleaned[k] = poly - constant if constant else poly
+        flow.append(cleaned)
+    denominator = Polynomial.from_sympy(sympy.expand(common), y_syms)
+    equalities = tuple(Polynomial.from_sympy(to_y(g), y_syms) for g in rc.equalities)
+    for g in equalities:
+        if abs(float(g.evaluate(np.zeros(len(y_names))))) > 0:
+            raise CertifyError("internal: a recast equality has a constant term in y")
+    box, texts = [], []
+    for g in rc.inequalities:  # arc constraints (and Taylor enclosures of bare angles): s-free
+        box.append({0: Polynomial.from_sympy(to_y(g), y_syms)})
+    texts += [n for n in rc.notes]
+    for state, g, text in box_exprs:
+        num, den = rcS.rewrite(g)
+        if not den.is_number:
+            raise CertifyError(f"the domain bound {text} is not polynomial in the recast variables")
+        box.append(_laurent(to_y(num / den), y_syms, y_names))
+        texts.append(text)
+    # the TRUE closed loop in the original coordinates (no recasting): for the independent check
+    true_fn = sympy.lambdify([*coords, S], list(raw), modules="numpy")
+
+    def true_flow(points: np.ndarray, s: float) -> np.ndarray:
+        with np.errstate(all="ignore"):
+            out = true_fn(*points.T, s)
+        return np.column_stack([np.broadcast_to(np.asarray(v, dtype=float), (len(points),)) for v in out])
+
+    recast_notes = tuple(rc.notes) + (
+        (f"the recast flow's constant terms (max {offset:.1e}, the rounding of the numerically computed eta_e) were "
+         "dropped: the certificate is for the equilibrium exactly at eta_e",) if offset else ()) + (
+        f"exact recasting (certify.recast): y = ({', '.join(y_names)}), flow = F / D with D = "
+        f"{sympy.sstr(sympy.expand(common))} proved positive on the region (no Taylor truncation"
+        + (", except recast.py's sound enclosures of bare angles" if rc.bare else "") + ")",)
+    data = RecastData(coord_names, tuple(angles), {str(k): v for k, v in bounds_e.items()}, equalities, denominator,
+                      true_flow, (tuple(coords), tuple(raw)), recast_notes)
+    xi_fn = sympy.lambdify(nf.states, list(nf.xi), modules="numpy")
+    eta_fn = sympy.lambdify(nf.states, list(nf.eta), modules="numpy")
+
+    def z_of_x(x: np.ndarray, gamma: float) -> np.ndarray:
+        s = gamma / gamma_ref
+        c = cascade([sympy.nsimplify(ci * gamma) for ci in ratios])
+        T = np.array(c.T, dtype=float)
+        Gamma = np.array(c.Gamma, dtype=float).ravel()
+        xi = np.array(xi_fn(*x), dtype=float).ravel()
+        ee = np.array(eta_fn(*x), dtype=float).ravel() - eta_e
+        dphi = T @ xi - Gamma * mu_e * s**power
+        return recast_y(data, y_names, np.concatenate([dphi / s ** np.arange(r), ee])[None, :])[0]
+
+    pieces = (Piece("fixed input (recast)", tuple(flow), (), True, False),)
+    powers = sorted({k for f in flow for k in f} | {k for g in box for k in g})
+    notes = list(notes) + list(recast_notes) + ["fixed input, recast closed loop: W = y'Py in the recast variables y (sin/cos of the "
+                           "angles on the circle), W' <= -lambda W multiplied by the positive denominator and "
+                           "certified on the domain (arc constraints, bounds) and the circle by the S-procedure"]
+    return ClosedLoop(y_names, r, pieces, tuple(box), tuple(texts), gamma_ref, ratios, eta_e, "constant", power, mu_e,
+                      None, nf.internal_sees_only_h, tuple(notes), z_of_x, tuple(powers), (), None, data)
+
+
+def recast_y(recast: RecastData | dict, y_names: Sequence[str], coords: np.ndarray) -> np.ndarray:
+    """y (N, n_y) of original closed-loop coordinates (N, n_c): sin, cos - 1 of the angles, the rest as they are."""
+    if isinstance(recast, dict):
+        coordinates, angles = recast["coordinates"], [tuple(a) for a in recast["angles"]]
+    else:
+        coordinates, angles = recast.coordinates, recast.angles
+    column = {name: coords[:, i] for i, name in enumerate(coordinates)}
+    for x, sv, cv in angles:
+        column[sv] = np.sin(column[x])
+        column[cv] = np.cos(column[x]) - 1.0
+    return np.column_stack([column[name] for name in y_names])
+
+
+def recast_y_dot(recast: RecastData | dict, y_names: Sequence[str], coords: np.ndarray,
+                 coords_dot: np.ndarray) -> np.ndarray:
+    """d/dt y from the coordinates and their derivatives (chain rule through sin and cos)."""
+    if isinstance(recast, dict):
+        coordinates, angles = recast["coordinates"], [tuple(a) for a in recast["angles"]]
+    else:
+        coordinates, angles = recast.coordinates, recast.angles
+    column = {name: coords_dot[:, i] for i, name in enumerate(coordinates)}
+    value = {name: coords[:, i] for i, name in enumerate(coordinates)}
+    for x, sv, cv in angles:
+        column[sv] = np.cos(value[x]) * column[x]
+        column[cv] = -np.sin(value[x]) * column[x]
+    return np.column_stack([column[name] for name in y_names])
+
+
+def build_recast_program(loop: ClosedLoop) -> CompositeProgram:
+    """Fixed-input recast closed loop: W = y'Py with, in one program (gamma through parameters),
+
+    * -(grad W . F) - lambda D W - sum_j sigma_j g_j - sum_k l_k e_k SOS, sigma_j SOS quadratic forms
+      (vanishing at y = 0), l_k free polynomials without constant term, g_j >= 0 the domain in y (bounds,
+      arc constraints), e_k = 0 the circle equalities: W' + lambda W <= 0 wherever D > 0, g >= 0, e = 0;
+    * D - sum_j tau_j g_j - sum_k m_k e_k SOS with a Gram margin and the constant monomial in the basis,
+      tau_j >= 0 constants, m_k free constants: D > 0 on the region (so multiplying through was sound);
+    * the region is the largest {W <= rho} inside {g >= 0} (``_largest_sublevel_in_box``; ellipsoid in
+      y, hence on the circle too).
+
+    ``SOSProgram.add_nonneg_on`` is not used for the decrease claim: its multipliers always contain the
+    constant monomial, which a claim vanishing at the equilibrium cannot carry.
+    """
+    names = loop.variables
+    n = len(names)
+    rd = loop.recast
+    prog = SOSProgram(names, margin=GRAM_MARGIN, name="composite W (recast, fixed input)")
+    theta = {k: (1.0 if k == 0 else prog.parameter(_param_name(k), 1.0)) for k in loop.powers}
+    lam = prog.parameter("lambda", 0.01)
+    linear_basis = np.eye(n, dtype=np.int64)
+    W, W_handle = prog.sos_poly(linear_basis, name="W")
+    zero = Polynomial.zero(names)
+    Dn = rd.denominator
+    (piece,) = loop.pieces
+    W_dot = zero
+    for i, f in enumerate(piece.flow):
+        grad = W.diff(names[i])
+        for k, p in f.items():
+            W_dot = W_dot + (theta[k] * (grad * p) if k else grad * p)
+    claim = -1.0 * W_dot - lam * (Dn * W)
+    top = max([p.degree + 1 for f in piece.flow for p in f.values()] + [Dn.degree + 2, 2])
+    top += top % 2
+    multipliers, eq_multipliers = [], []
+    for j, g in enumerate(loop.box):
+        gdeg = max(p.degree for p in g.values())
+        sigma, _ = prog.sos_poly(max(2, (top - gdeg) // 2 * 2), min_degree=2, name=f"sigma_0_{j}")
+        for k, gk in g.items():
+            claim = claim - (theta[k] * (sigma * gk) if k else sigma * gk)
+        multipliers.append(f"sigma_0_{j}")
+    free = {}
+    for k, eq in enumerate(rd.equalities):
+        l_k = prog.free_poly(max(top - eq.degree, 1), min_degree=1, name=f"l_0_{k}")
+        free[f"l_0_{k}"] = l_k
+        claim = claim - l_k * eq
+        eq_multipliers.append(f"l_0_{k}")
+    prog.add_sos(claim, name="piece0")
+    # D > 0 on the region
+    positive = Dn
+    taus, d_free = [], {}
+    for j, g in enumerate(loop.box):
+        tau, _ = prog.sos_poly(0, name=f"tau_D_{j}")
+        for k, gk in g.items():
+            positive = positive - (theta[k] * (tau * gk) if k else tau * gk)
+        taus.append(f"tau_D_{j}")
+    for k, eq in enumerate(rd.equalities):
+        m_k = prog.free_poly(0, name=f"m_D_{k}")
+        d_free[f"m_D_{k}"] = m_k
+        positive = positive - m_k * eq
+    prog.add_sos(positive, name="denominator > 0")  # Newton basis: it contains 1 (D(0) = 1 > 0)
+    identities = [{"piece": piece.name, "taus": [], "multipliers": multipliers, "tau2": False, "identity": "piece0",
+                   "equality_multipliers": eq_multipliers, "free": free,
+                   "denominator": {"identity": "denominator > 0", "multipliers": taus, "free": d_free}}]
+    return CompositeProgram(loop, prog, W, W_handle, identities, False, False)
+
+
+def _recast_certificate_data(cp: CompositeProgram, result) -> dict:
+    loop, rd = cp.loop, cp.loop.recast
+    names = loop.variables
+    (record,) = cp.identities
+
+    def value(p):
+        v = result.value(p)
+        return (v if isinstance(v, Polynomial) else Polynomial.constant(float(v), names)).to_dict()
+
+    return {"coordinates": list(rd.coordinates), "angles": [list(a) for a in rd.angles],
+            "coordinate_bounds": {k: list(v) for k, v in rd.coordinate_bounds.items()},
+            "equalities": [e.to_dict() for e in rd.equalities], "denominator": rd.denominator.to_dict(),
+            "equality_multipliers": {k: value(p) for k, p in record["free"].items()},
+            "denominator_identity": record["denominator"]["identity"],
+            "denominator_multipliers": record["denominator"]["multipliers"],
+            "denominator_equality_multipliers": {k: value(p) for k, p in record["denominator"]["free"].items()},
+            "notes": list(rd.notes),
+            "meaning": "W = y'Py, y the recast variables of the coordinates (w, e) (sin e_j, cos e_j - 1 for the "
+                       "angles); piece flow = F / denominator on the circle (equalities == 0); the decrease identity "
+                       "is -(grad W . F) - lambda D W - sum sigma_j g_j - sum l_k e_k = SOS, and D - sum tau_j g_j - "
+                       "sum m_k e_k = SOS (Gram margin) proves D > 0 on the region"}
+
+
+def _rebuild_recast(data: dict, W: Polynomial, out: dict) -> None:
+    """Recast composite: the decrease identity with lambda D W and the circle multipliers, and D > 0."""
+    names = tuple(data["variables"])
+    rc = data["recast"]
+    grams = {g["name"]: g for g in data["sos"]["grams"]}
+    zero = Polynomial.zero(names)
+    box = [Polynomial.from_dict(g) for g in data.get("box", [])]
+    D = Polynomial.from_dict(rc["denominator"])
+    equalities = _circle_equalities(rc, names)  # rebuilt from the angles, not read
+    lam = float(data["lambda"])
+    for piece in data["pieces"]:
+        flow = [Polynomial.from_dict(f) for f in piece["flow"]]
+        p = -1.0 * sum((W.diff(names[i]) * f for i, f in enumerate(flow)), zero) - lam * (D * W)
+        if len(piece["multipliers"]) != len(box):
+            raise ValueError("one S-procedure multiplier per domain inequality is required")
+        for name, g in zip(piece["multipliers"], box):
+            p = p - _gram_poly(grams[name], names) * g
+        multipliers = rc["equality_multipliers"]
+        if len(piece.get("equality_multipliers", [])) != len(equalities):
+            raise ValueError("one multiplier per recast equality is required")
+        for name, eq in zip(piece["equality_multipliers"], equalities):
+            p = p - Polynomial.from_dict(multipliers[name]) * eq
+        out[piece["identity"]] = p
+    positive = D
+    if len(rc["denominator_multipliers"]) != len(box):
+        raise ValueError("one multiplier per domain inequality is required for D > 0")
+    for name, g in zip(rc["denominator_multipliers"], box):
+        positive = positive - _gram_poly(grams[name], names) * g
+    d_free = rc["denominator_equality_multipliers"]
+    if len(d_free) != len(equalities):
+        raise ValueError("one multiplier per recast equality is required for D > 0")
+    for (name, m), eq in zip(d_free.items(), equalities):
+        positive = positive - Polynomial.from_dict(m) * eq
+    out[rc["denominator_identity"]] = positive
+
+
+def _circle_equalities(rc: dict, names: tuple[str, ...]) -> list[Polynomial]:
+    """sin^2 + (cos - 1)^2 + 2 (cos - 1) = 0 for every recast angle (exact, no constant term)."""
+    y = dict(zip(names, Polynomial.variables_of(names)))
+    return [y[sv] * y[sv] + y[cv] * y[cv] + 2.0 * y[cv] for _, sv, cv in rc["angles"]]
+
+
+def _largest_recast_sublevel(P: np.ndarray, box: list[Polynomial], names) -> float:
+    """Largest rho with {y'Py <= rho} inside every g >= 0: affine g exactly, products via _largest_sublevel_in_box."""
+    best = np.inf
+    P_inv = np.linalg.inv(P)
+    quadratic = []
+    for g in box:
+        if g.degree <= 1:
+            n = len(names)
+            a = np.array([float(g.diff(v).evaluate(np.zeros(n))) for v in names])
+            b = float(g.evaluate(np.zeros(n)))
+            if b <= 0:
+                return 0.0
+            reach = float(a @ P_inv @ a)
+            if reach > 0:
+                best = min(best, b * b / reach * (1 - 1e-6))
+        elif g.degree == 2:
+            quadratic.append(g)
+        # degree > 2: recast.py's Taylor ties of a bare angle; they hold at every true state whose angle is
+        # within its bounds, and those bounds are themselves in the box (a quadratic product), so the
+        # region inside the other inequalities satisfies them too
+    if quadratic:
+        best = min(best, _largest_sublevel_in_box(P, quadratic, names))
+    return float(best)
+
+
+def _recast_samples(data: dict, P: np.ndarray, rho: float, box: list[Polynomial], samples: int,
+                    seed: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """Points of the region in the ORIGINAL coordinates (w, e): (coords, y), W(y) <= rho and the box."""
+    rc = data["recast"]
+    names = tuple(data["variables"])
+    coordinates = rc["coordinates"]
+    n = len(names)
+    rng = np.random.default_rng(seed)
+    L = np.linalg.cholesky(P)
+    d = rng.normal(size=(samples, n))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    Y = np.linalg.solve(L.T, (d * rng.uniform(0, 1, size=(samples, 1)) ** (1 / n) * np.sqrt(rho)).T).T
+    col = {v: Y[:, i] for i, v in enumerate(names)}
+    coords = np.zeros((samples, len(coordinates)))
+    angle = {x: (sv, cv) for x, sv, cv in rc["angles"]}
+    bounds = rc.get("coordinate_bounds", {})
+    for i, x in enumerate(coordinates):
+        if x in angle:  # the nearest point of the circle, and uniform angles on the domain arc
+            sv, cv = angle[x]
+            theta = np.arctan2(col[sv], 1.0 + col[cv])
+            lo, hi = bounds.get(x, (-np.pi, np.pi))
+            uniform = rng.uniform(lo, hi, size=samples)
+            coords[:, i] = np.where(np.arange(samples) % 2 == 0, theta, uniform)
+        else:
+            coords[:, i] = col[x]
+    y = recast_y(rc, names, coords)
+    W = np.einsum("ij,jk,ik->i", y, P, y)
+    inside = W <= rho
+    for g in box:
+        inside &= g.evaluate(y) >= 0
+    return coords[inside], y[inside]
+
+
+def _recast_check(data: dict, samples: int, falsify: bool, true_flow=None, true_sympy=None) -> dict:
+    """Sampling (and ipopt) of W' + lambda W <= 0 on the region in the original coordinates.
+
+    With ``true_flow`` (certification time): the TRUE closed loop (sin/cos, rational terms, no
+    recasting), independent of the recast algebra. Without it (``certify check``, numbers only): the
+    stored rational flow F / D evaluated at the true (sin e, cos e - 1) of each sampled state, which
+    is the true closed loop on the circle.
+    """
+    names = tuple(data["variables"])
+    rc = data["recast"]
+    n = len(names)
+    P = np.array(data["P"], dtype=float)
+    z = Polynomial.variables_of(names)
+    zero = Polynomial.zero(names)
+    W = sum((float(P[i, j]) * z[i] * z[j] for i in range(n) for j in range(n)), zero)
+    lam, s = float(data["lambda"]), float(data["s"])
+    rho = float(data["rho"]) if data["rho"] is not None else 1.0
+    box = [Polynomial.from_dict(g) for g in data.get("box", [])]
+    D = Polynomial.from_dict(rc["denominator"])
+    coords, y = _recast_samples(data, P, rho, box, samples)
+    (piece,) = data["pieces"]
+    flow = [Polynomial.from_dict(f) for f in piece["flow"]]
+    grads = [W.diff(v) for v in names]
+    failure, worst = None, -np.inf
+    if len(coords):
+        if true_flow is not None:
+            y_dot = recast_y_dot(rc, names, coords, true_flow(coords, s))
+        else:
+            Dv = D.evaluate(y)
+            if np.any(Dv <= 0):
+                failure = f"the denominator is {Dv.min():.3g} <= 0 at a sampled state"
+            y_dot = np.column_stack([f.evaluate(y) for f in flow]) / Dv[:, None]
+        values = np.sum(np.column_stack([g.evaluate(y) for g in grads]) * y_dot, axis=1) + lam * W.evaluate(y)
+        finite = np.isfinite(values)
+        if not finite.all():
+            failure = "non-finite flow at a sampled state"
+        values = values[finite]
+        worst = float(values.max(initial=-np.inf))
+        scale = np.maximum(1.0, W.evaluate(y[finite]))
+        if np.any(values > 1e-9 * scale):
+            failure = f"W' + lambda W = {values.max():.3g} > 0 at a sampled state"
+    falsified = None
+    if falsify and true_sympy is not None:
+        falsified, where = _recast_falsify(data, W, lam, rho, s, box, true_sympy)
+        if falsified < -1e-7:
+            failure = f"ipopt found W' + lambda W = {-falsified:.3g} > 0 on the true closed loop at {where}"
+    source = "the true closed loop (sin/cos, rational terms, no recasting)" if true_flow is not None else \
+        "the stored flow F / D at the true sin/cos of each state"
+    return {"passed": failure is None, "failure": failure, "samples": int(len(coords)), "max_sampled": worst,
+            "falsification_min": falsified, "falsification_converged": None if falsified is None else bool(
+                np.isfinite(falsified)),
+            "method": f"{len(coords)} samples of the region in the original coordinates (w, e) under {source}"
+                      + (", ipopt multi-start on the true closed loop" if falsified is not None else "")}
+
+
+def _recast_falsify(data, W, lam, rho, s, box, true_sympy) -> tuple[float, list | None]:
+    import casadi
+
+    from certify.filters import to_casadi as sympy_to_casadi
+    from certify.verification import to_casadi
+
+    names = tuple(data["variables"])
+    rc = data["recast"]
+    coords_sym, exprs = true_sympy
+    m = len(coords_sym)
+    x = casadi.SX.sym("x", m)
+    mapping = {c: x[i] for i, c in enumerate(coords_sym)}
+    mapping[S] = casadi.SX(s)
+    f_sx = [sympy_to_casadi(expr, mapping) for expr in exprs]
+    col = {str(c): x[i] for i, c in enumerate(coords_sym)}
+    dcol = {str(c): f_sx[i] for i, c in enumerate(coords_sym)}
+    for xa, sv, cv in rc["angles"]:
+        col[sv], col[cv] = casadi.sin(col[xa]), casadi.cos(col[xa]) - 1.0
+        dcol[sv], dcol[cv] = casadi.cos(col[xa]) * dcol[xa], -casadi.sin(col[xa]) * dcol[xa]
+    y = casadi.vertcat(*[col[v] for v in names])
+    y_dot = casadi.vertcat(*[dcol[v] for v in names])
+    grad = casadi.vertcat(*[to_casadi(W.diff(v), y) for v in names])
+    W_sx = to_casadi(W, y)
+    objective = -(casadi.dot(grad, y_dot) + lam * W_sx)
+    P = np.array(data["P"], dtype=float)
+    radius = float(np.sqrt(rho / np.linalg.eigvalsh(P).min())) * 1.01
+    ball = 1e-4 * radius
+    constraints = [rho - W_sx, casadi.sumsqr(y) - ball**2] + [to_casadi(g, y) for g in box]
+    bounds = rc.get("coordinate_bounds", {})
+    lbx = [bounds[str(c)][0] if str(c) in bounds else -radius for c in coords_sym]
+    ubx = [bounds[str(c)][1] if str(c) in bounds else radius for c in coords_sym]
+    solver = casadi.nlpsol("falsify_recast", "ipopt", {"x": x, "f": objective, "g": casadi.vertcat(*constraints)},
+                           {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 200})
+    starts, _ = _recast_samples(data, P, rho, box, 400, seed=29)
+    best, where = np.inf, None
+    for start in starts[:10]:
+        out = solver(x0=start, lbx=lbx, ubx=ubx, lbg=0, ubg=np.inf)
+        if solver.stats().get("return_status") in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+            value = float(out["f"])
+            if value < best:
+                best, where = value, np.round(np.array(out["x"]).ravel(), 6).tolist()
+    return best, where
+
+
+# ----------------------------------------------------------------------------------------
 # one compiled program for every gamma
 
 
@@ -401,6 +948,8 @@ def _param_name(k: int) -> str:
 
 
 def build_program(loop: ClosedLoop, *, x0: bool, global_: bool, target: str | None = None) -> CompositeProgram:
+    if loop.is_recast:
+        return build_recast_program(loop)
     if loop.polynomial:
         return build_polynomial_program(loop, target or ("x0" if x0 else "zero-dynamics"))
     names = loop.variables
@@ -660,12 +1209,20 @@ def _certificate_data(cp: CompositeProgram, result, gamma: float, lam: float, ta
                        "tau2": record["tau2"], "outer_multiplier": record.get("outer_multiplier")})
     rho = 1.0 if cp.has_region or loop.polynomial else None
     box = [g.to_dict() for g in loop.box_at(s)]
-    if loop.box:
+    if loop.is_recast:
+        rho = _largest_recast_sublevel(P, loop.box_at(s), names)
+        rho = rho if np.isfinite(rho) else None  # no domain inequality bounds W: the identities are global
+        for entry in pieces:
+            entry["equality_multipliers"] = cp.identities[0]["equality_multipliers"]
+            entry["denominator"] = True
+    elif loop.box:
         rho = _largest_sublevel_in_box(P, loop.box_at(s), names)
     data = {"gamma": gamma, "s": s, "lambda": lam, "tau2": tau2, "variables": list(names), "P": P.tolist(),
             "rho": rho, "pieces": pieces, "box": box, "z0": None if z0 is None else z0.tolist(),
             "sos": result.certificate_data(),
             "sos_verification": result.verification.to_json() if result.verification else None}
+    if loop.is_recast:
+        data["recast"] = _recast_certificate_data(cp, result)
     if loop.polynomial:
         data["outer"] = {"M": setting["_M"].tolist(), "scale": setting["_c"], "identity": "W >= z'Mz",
                          "meaning": "B = {z'Mz <= 1}: W - z'Mz SOS puts {W <= 1} inside B; the decrease identity holds "
@@ -761,6 +1318,9 @@ def rebuild_identities(data: dict) -> tuple[Polynomial, dict[str, Polynomial]]:
         r = n - len(Y)
         eYe = sum((float(Y[i, j]) * z[r + i] * z[r + j] for i in range(len(Y)) for j in range(len(Y))), zero)
         out[target["identity"]] = eYe - W.subs({v: 0.0 for v in names[:r]})
+    if data.get("recast"):
+        _rebuild_recast(data, W, out)
+        return W, out
     for piece in data["pieces"]:
         flow = [Polynomial.from_dict(f) for f in piece["flow"]]
         W_dot = sum((W.diff(names[i]) * f for i, f in enumerate(flow)), zero)
@@ -815,6 +1375,26 @@ def check_composite(data: dict) -> list[tuple[str, bool, str]]:
             needed.add(data["target"]["identity"])
         checks.append(("composite: outer-set, decrease and target identities all rebuilt from the stored numbers",
                        needed <= rebuilt, f"missing {sorted(needed - rebuilt)}" if needed - rebuilt else ""))
+    if data.get("recast"):
+        rebuilt = {identity["name"] for identity in sos["identities"]} & set(claims)
+        needed = {data["recast"]["denominator_identity"], *[p["identity"] for p in data["pieces"]]}
+        checks.append(("composite (recast): decrease and denominator > 0 identities all rebuilt from the stored "
+                       "numbers (W, F, D, domain inequalities, circle equalities, multipliers)", needed <= rebuilt,
+                       f"missing {sorted(needed - rebuilt)}" if needed - rebuilt else ""))
+        stored = [Polynomial.from_dict(e) for e in data["recast"]["equalities"]]
+        rebuilt_eq = _circle_equalities(data["recast"], names)
+        same = len(stored) == len(rebuilt_eq) and all(
+            float(np.abs((a - b).coefficients).max(initial=0.0)) == 0.0 for a, b in zip(stored, rebuilt_eq))
+        checks.append(("composite (recast): the equalities are exactly the circles sin^2 + cos^2 = 1 of the recast "
+                       "angles (rebuilt from the angle list; the identities use the rebuilt ones)", same,
+                       ", ".join(f"{x}: ({sv}, {cv})" for x, sv, cv in data["recast"]["angles"])))
+        box = [Polynomial.from_dict(g) for g in data.get("box", [])]
+        bound = _largest_recast_sublevel(np.array(data["P"], dtype=float), box, names)
+        rho = data.get("rho")
+        checks.append(("composite (recast): the region {W <= rho} lies in the domain inequalities (exact for a "
+                       "quadratic W)", (rho is None and not np.isfinite(bound)) or (rho is not None and
+                                                                                   0 < rho <= bound * (1 + 1e-9)),
+                       f"rho = {rho}, largest = {bound:.6g}"))
     if data.get("kappa_ref") is not None:
         checks.append(_check_kappa_nonnegative(data))
     independent = independent_check_data(data, samples=4000, falsify=False)
@@ -848,12 +1428,19 @@ def _check_kappa_nonnegative(data: dict) -> tuple[str, bool, str]:
 
 
 def independent_check(loop: ClosedLoop, data: dict) -> dict:
+    if loop.is_recast:
+        return _recast_check(data, 20000, True, loop.recast.true_flow, loop.recast.true_sympy)
     return independent_check_data(data)
 
 
 def independent_check_data(data: dict, samples: int = 20000, falsify: bool = True) -> dict:
     """Sample {W <= rho} (and the box) for W' + lambda W <= 0 under the piece that is active, and
-    search each piece with ipopt (certify.verification.falsify) for a violation."""
+    search each piece with ipopt (certify.verification.falsify) for a violation.
+
+    A recast certificate is sampled in the original coordinates (``_recast_check``; from the numbers
+    alone, so with the stored flow F / D at the true sin/cos of each state, no ipopt)."""
+    if data.get("recast"):
+        return _recast_check(data, samples, False)
     names = tuple(data["variables"])
     n = len(names)
     P = np.array(data["P"], dtype=float)
@@ -1338,9 +1925,12 @@ def find_gamma_min(nf: NormalForm, certificate: Certificate, *, profile: Sequenc
         if rho is None:
             region = {"kind": "global", "description": "all of x (W is a global Lyapunov function of the closed loop)"}
         else:
+            zy = (f"y(x), W = y'Py, y = ({', '.join(loop.variables)}) the exact recast (sin, cos - 1 of the angles) "
+                  "of z = (D^-1 (phi - Gamma kappa(eta)), eta - eta_e)") if loop.is_recast else \
+                "z(x), W = z'Pz, z = (D^-1 (phi - Gamma kappa(eta)), eta - eta_e)"
             region = {"kind": "sublevel", "rho": rho,
-                      "description": f"{{x : W(z(x)) <= {rho:.6g}}}, W = z'Pz, z = (D^-1 (phi - Gamma kappa(eta)), "
-                                     f"eta - eta_e) at gamma = {data['gamma']:.5g}" +
+                      "description": f"{{x : W({zy.split(',')[0]}) <= {rho:.6g}}}, {zy.split(', ', 1)[1]} at gamma = "
+                                     f"{data['gamma']:.5g}" +
                                      (" within the domain " + "; ".join(loop.box_text) if loop.box_text else "")}
         if x0 is not None:
             z0 = loop.z_of_x(x0, data["gamma"])
