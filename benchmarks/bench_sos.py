@@ -238,7 +238,8 @@ def dense_with_cvxopt(prog):
     try:
         comp.problem.solve(solver=cp.CVXOPT)
     except cp.error.SolverError as exc:  # CVXOPT sometimes stops on a singular KKT system here
-        return {"time": time.perf_counter() - t0, "status": f"failed ({exc})".split(".")[0], "objective": None}
+        reason = str(exc).split(".")[0]
+        return {"time": time.perf_counter() - t0, "status": f"failed ({reason})", "objective": None}
     from certify.sos.result import _objective_value
 
     x = comp.x.value
