@@ -198,6 +198,7 @@ def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray, drop_tol: float =
     weights[(kinds == KIND_FREE) | (kinds == KIND_GRAM_ABS)] = 1.0
     weights[kinds == KIND_GRAM_MULT] = 1e-2
     z = _project(a, b, z, weights)
+    projected = z.copy()
     weights[kinds == KIND_GRAM_MULT] = 0.0
     keep: dict[int, np.ndarray] = {}
     for block in prog._blocks:
@@ -231,6 +232,8 @@ def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray, drop_tol: float =
         z[tiny] = 0.0
         weights[tiny] = 0.0
     prog._kept_basis = keep
+    if np.array_equal(z, projected):  # steps 2-4 changed nothing: z is already projected
+        return z
     # 5. Final projection moving only absorbing-Gram and free entries.
     return _project(a, b, z, weights)
 
