@@ -267,6 +267,29 @@ def kappa_expression(certificate: Certificate, nf: NormalForm) -> sympy.Expr | N
     return base
 
 
+def _z_of_x_map(nf: NormalForm, ratios, gamma_ref: float, eta_e: np.ndarray, power: int, kappa_of):
+    """x -> z = (D^-1 (T xi - Gamma kappa_ref(eta) (gamma/gamma_ref)^power), eta - eta_e) at a given gamma.
+
+    ``kappa_of(eta, eta - eta_e)`` is kappa at gamma_ref (a float).
+    """
+    r = nf.relative_degree
+    xi_fn = sympy.lambdify(nf.states, list(nf.xi), modules="numpy")
+    eta_fn = sympy.lambdify(nf.states, list(nf.eta), modules="numpy")
+
+    def z_of_x(x: np.ndarray, gamma: float) -> np.ndarray:
+        s = gamma / gamma_ref
+        c = cascade([sympy.nsimplify(ci * gamma) for ci in ratios])
+        T = np.array(c.T, dtype=float)
+        Gamma = np.array(c.Gamma, dtype=float).ravel()
+        xi = np.array(xi_fn(*x), dtype=float).ravel()
+        eta0 = np.array(eta_fn(*x), dtype=float).ravel()
+        ee = eta0 - eta_e
+        dphi = T @ xi - Gamma * kappa_of(eta0, ee) * s**power
+        return np.concatenate([dphi / s ** np.arange(r), ee])
+
+    return z_of_x
+
+
 def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[float] | None = None) -> ClosedLoop:
     """Build the closed loop of the module docstring from the zero-dynamics certificate."""
     kappa = certificate.kappa or {}
@@ -396,23 +419,13 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
         notes.append("linear system: the composite certificate is global in x (the domain bounds are not needed)")
 
     kappa_num = sympy.lambdify(list(nf.eta_symbols), kappa_eta, modules="numpy") if polynomial_kind else None
-    xi_fn = sympy.lambdify(nf.states, list(nf.xi), modules="numpy")
-    eta_fn = sympy.lambdify(nf.states, list(nf.eta), modules="numpy")
 
-    def z_of_x(x: np.ndarray, gamma: float) -> np.ndarray:
-        s = gamma / gamma_ref
-        c = cascade([sympy.nsimplify(ci * gamma) for ci in ratios])
-        T = np.array(c.T, dtype=float)
-        Gamma = np.array(c.Gamma, dtype=float).ravel()
-        xi = np.array(xi_fn(*x), dtype=float).ravel()
-        eta0 = np.array(eta_fn(*x), dtype=float).ravel()
-        ee = eta0 - eta_e
+    def kappa_of(eta0: np.ndarray, ee: np.ndarray) -> float:
         if kappa_num is not None:
-            kap = float(kappa_num(*eta0))
-        else:
-            kap = mu_e if K is None else max(0.0, mu_e - float(K @ ee))
-        dphi = T @ xi - Gamma * kap * s**power
-        return np.concatenate([dphi / s ** np.arange(r), ee])
+            return float(kappa_num(*eta0))
+        return mu_e if K is None else max(0.0, mu_e - float(K @ ee))
+
+    z_of_x = _z_of_x_map(nf, ratios, gamma_ref, eta_e, power, kappa_of)
 
     powers = sorted({k for piece in pieces for f in piece.flow for k in f} | {k for g in box for k in g})
     return ClosedLoop(names, r, tuple(pieces), tuple(box), tuple(box_text), gamma_ref, ratios, eta_e, kind, power,
@@ -583,18 +596,10 @@ def _recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict
         + (", except recast.py's sound enclosures of bare angles" if rc.bare else "") + ")",)
     data = RecastData(coord_names, tuple(angles), {str(k): v for k, v in bounds_e.items()}, equalities, denominator,
                       true_flow, (tuple(coords), tuple(raw)), recast_notes)
-    xi_fn = sympy.lambdify(nf.states, list(nf.xi), modules="numpy")
-    eta_fn = sympy.lambdify(nf.states, list(nf.eta), modules="numpy")
+    z_plain = _z_of_x_map(nf, ratios, gamma_ref, eta_e, power, lambda eta0, ee: mu_e)
 
     def z_of_x(x: np.ndarray, gamma: float) -> np.ndarray:
-        s = gamma / gamma_ref
-        c = cascade([sympy.nsimplify(ci * gamma) for ci in ratios])
-        T = np.array(c.T, dtype=float)
-        Gamma = np.array(c.Gamma, dtype=float).ravel()
-        xi = np.array(xi_fn(*x), dtype=float).ravel()
-        ee = np.array(eta_fn(*x), dtype=float).ravel() - eta_e
-        dphi = T @ xi - Gamma * mu_e * s**power
-        return recast_y(data, y_names, np.concatenate([dphi / s ** np.arange(r), ee])[None, :])[0]
+        return recast_y(data, y_names, z_plain(x, gamma)[None, :])[0]
 
     pieces = (Piece("fixed input (recast)", tuple(flow), (), True, False),)
     powers = sorted({k for f in flow for k in f} | {k for g in box for k in g})
