@@ -100,17 +100,6 @@ def _poly(d: dict[str, Any], variables) -> Polynomial:
     return Polynomial.from_terms(np.array(d["exponents"], dtype=np.int64).reshape(-1, len(variables)), d["coefficients"], variables)
 
 
-def _abs(p: Polynomial) -> Polynomial:
-    return Polynomial.from_terms(p.exponents, np.abs(p.coefficients), p.variables)
-
-
-def gram_polynomial(basis: np.ndarray, q: np.ndarray, variables) -> Polynomial:
-    """m' Q m for basis (N, n) and symmetric Q (N, N), assembled in bulk (no symbolic expansion)."""
-    i, j, exps = gram_pairs(basis)
-    vals = np.where(i == j, 1.0, 2.0) * q[i, j]
-    return Polynomial.from_terms(exps, vals, variables)
-
-
 def verify(data: dict[str, Any], *, level: str = "sound", equal_tol: float = 1e-8, ineq_tol: float = 1e-9,
            numerical_tol: float = 1e-7) -> VerificationReport:
     """Re-check a certificate dict (from ``SOSResult.certificate_data()``) without any solver.
