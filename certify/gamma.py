@@ -1853,6 +1853,18 @@ def find_gamma_min(nf: NormalForm, certificate: Certificate, *, profile: Sequenc
                 f"({result.solves} solve(s), solver {result.solver_time * 1e3:.1f} ms)")
             return result
 
+        def halve_down(g, chosen, hi):
+            """Halve gamma from a certified g until a step fails: (certified step, its gamma, failed gamma or None)."""
+            lo = None
+            for _ in range(max_doublings):
+                g = g / 2
+                r = step_t(g)
+                if r.outcome != CERTIFIED:
+                    lo = g
+                    break
+                chosen, hi = r, g
+            return chosen, hi, lo
+
         chosen, lo, hi = None, None, None
         g = loop.gamma_ref
         if loop.polynomial and cp.target == "x0":
@@ -1862,26 +1874,11 @@ def find_gamma_min(nf: NormalForm, certificate: Certificate, *, profile: Sequenc
             chosen, hi = first, g
             lo = max(below) if below else None
             if lo is None:
-                for _ in range(max_doublings):
-                    g = g / 2
-                    r = step_t(g)
-                    if r.outcome == CERTIFIED:
-                        chosen, hi = r, g
-                    else:
-                        lo = g
-                        break
+                chosen, hi, lo = halve_down(g, chosen, hi)
         else:
             first = step_t(g)
             if first.outcome == CERTIFIED:
-                chosen, hi = first, g
-                for _ in range(max_doublings):
-                    g = g / 2
-                    r = step_t(g)
-                    if r.outcome == CERTIFIED:
-                        chosen, hi = r, g
-                    else:
-                        lo = g
-                        break
+                chosen, hi, lo = halve_down(g, first, g)
             else:
                 lo = g
                 for _ in range(max_doublings):
