@@ -15,10 +15,13 @@ import time
 import numpy as np
 
 from benchmarks._report import machine_line, write_section
-from certify.gamma import TAU2_GRID, _param_name, build_program, closed_loop, decay_rate
-from certify.normal_form import normal_form
-from certify.problem import load_problem
-from certify.synthesis import certify_problem
+from certify.gamma.closed_loop import closed_loop
+from certify.gamma.composite import build_program, decay_rate
+from certify.gamma.loop import param_name
+from certify.gamma.settings import TAU2_GRID
+from certify.analysis.normal_form import normal_form
+from certify.model.problem import load_problem
+from certify.synthesis.verdict import certify_problem
 
 
 def measure(name: str, gammas, global_: bool, x0: bool):
@@ -31,7 +34,7 @@ def measure(name: str, gammas, global_: bool, x0: bool):
     rows = []
     for gamma in gammas:
         s = gamma / loop.gamma_ref
-        values = {_param_name(k): s**k for k in loop.powers if k} | {"lambda": decay_rate(loop, 0.2, gamma)}
+        values = {param_name(k): s**k for k in loop.powers if k} | {"lambda": decay_rate(loop, 0.2, gamma)}
         if x0:
             z0 = loop.z_of_x(x_0, gamma)
             values |= {f"z0_{i}_{j}": float(z0[i] * z0[j]) for i in range(len(z0)) for j in range(i, len(z0))}
@@ -81,7 +84,7 @@ def main() -> None:
               "Re-solve = applying the new parameters to the assembled conic data (A(theta) = A_0 + sum theta_k A_k on "
               "a fixed sparsity pattern) + the Clarabel call; every step is the best of "
               f"{REPEATS} identical solves (the 2 cores are shared). The independent sampling + ipopt check of "
-              "certify.gamma runs only after a feasible solve and is not part of these figures."]
+              "certify.gamma.search runs only after a feasible solve and is not part of these figures."]
     write_section("gamma", "\n".join(lines))
     print("\n".join(lines))
 

@@ -2,7 +2,7 @@
 
 For each dimension n and degree d: the stable polynomial system
     x_i' = -x_i - x_i |x|^2 + (x_{i+1} - x_{i-1}) + x_i (x_{i+1}^2 - x_{i-1}^2)   (indices cyclic)
-and the program of certify.nonlinear's fixed-input step: V = m'Q m (monomials of degree 1..d/2),
+and the program of certify.synthesis.nonlinear's fixed-input step: V = m'Q m (monomials of degree 1..d/2),
 V - eps|x|^2 SOS, -V' - eps|x|^2 SOS, trace normalisation. Each configuration runs in a fresh
 process (so the peak RSS is its own). Reports Gram entries, build / solve / total time, the
 solver's share, peak memory, the log-log growth exponent of the total time in n, and the size
@@ -52,7 +52,7 @@ def lyapunov_program(n: int, degree: int):
     V_dot = sum((V.diff(v) * f for v, f in zip(names, flow)), zero)
     prog.add_sos(-V_dot - EPSILON * norm2, name="V_decrease")
     # Normalise the trace of V's quadratic part: the Laplacian AT 0. (Equating the whole Laplacian
-    # polynomial to a constant, as certify/nonlinear.py does, forces V's quartic part to be harmonic,
+    # polynomial to a constant, as certify/synthesis/nonlinear.py does, forces V's quartic part to be harmonic,
     # which a positive definite quartic cannot be: the degree-4 program is then always infeasible.)
     trace = sum((V.diff(v).diff(v) for v in names), zero).subs({v: 0.0 for v in names})
     prog.add_equal(trace, Polynomial.constant(2.0 * n, names))

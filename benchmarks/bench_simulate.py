@@ -13,9 +13,9 @@ import time
 import numpy as np
 
 from benchmarks._report import machine_line, write_section
-from certify.filters import build_controller
-from certify.problem import load_problem
-from certify.simulate import compare, simulate
+from certify.validation.filters import build_controller
+from certify.model.problem import load_problem
+from certify.validation.simulate import compare, simulate
 
 CASADI_HORIZON = 20.0   # 20 000 steps
 SCIPY_HORIZON = 2.0     # 2 000 steps (scipy is slow; steps/s is per step)

@@ -12,11 +12,12 @@ The public Python API (see docs/python-api.md)::
 """
 
 from certify.errors import AnalysisError, CertifyError, ProblemError, SolverError
-from certify.normal_form import NormalForm, normal_form
-from certify.problem import Problem, load_problem, make_problem
-from certify.zero_dynamics import ZeroDynamics, zero_dynamics
+from certify.analysis.normal_form import NormalForm, normal_form
+from certify.model.problem import Problem, load_problem, make_problem
+from certify.analysis.zero_dynamics import ZeroDynamics, zero_dynamics
 
-__version__ = "0.1.0"
+from certify.version import __version__  # noqa: E402,F401
+import certify.report  # noqa: E402,F401  (attaches the notebook presentation of NormalForm and Certificate)
 
 analyze = normal_form
 """Alias: ``cf.analyze(problem)`` derives the normal form."""

@@ -7,10 +7,10 @@
     sim = cf.simulate(p, "filter", t_final=5.0)
     cf.render_report(p, cert)              # the report of `certify report`, rendered inline
     sw = cf.run_sweep(p, {"a": cf.grid(-2, 2, 9)})
-    g = cf.gamma_min(p, cert)              # when the gamma stage (certify/gamma.py) is installed
+    g = cf.gamma_min(p, cert)              # when the gamma stage (certify/gamma/search.py) is installed
 
-(``cf.simulate`` is the function below, not the ``certify.simulate`` module: import
-``from certify.simulate import ...`` for the module's other names.)
+(``cf.simulate`` is the function below, not the ``certify.validation.simulate`` module: import
+``from certify.validation.simulate import ...`` for the module's other names.)
 
 Every function here is a thin wrapper over the pipeline modules; none prints. Long work takes a
 ``progress`` callback (``progress(message: str)``).
@@ -23,22 +23,22 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from certify.simulate import SimulationResult
-from certify.simulate import simulate as _simulate
+from certify.validation.simulate import SimulationResult
+from certify.validation.simulate import simulate as _simulate
 
 if TYPE_CHECKING:  # the pipeline imports cvxpy: loaded on first use, not by `import certify`
-    from certify.certificate import Certificate
-    from certify.pipeline import RunOutcome
-    from certify.problem import Problem
-    from certify.report import Report
-    from certify.sweep import SweepResult
+    from certify.model.certificate import Certificate
+    from certify.pipeline.run import RunOutcome
+    from certify.model.problem import Problem
+    from certify.report.document import Report
+    from certify.pipeline.sweep import SweepResult
 
 Progress = Callable[[str], None]
 
 
 def run(problem: Problem, *, validation: bool = True, progress: Progress | None = None) -> RunOutcome:
     """The whole pipeline (normal form, certificate, validation): what ``certify run`` does for one problem."""
-    from certify.pipeline import run_problem
+    from certify.pipeline.run import run_problem
 
     return run_problem(problem, validation=validation, progress=progress)
 
@@ -48,7 +48,7 @@ def certify(problem: Problem, *, validation: bool = True, progress: Progress | N
 
     ``validation=False`` skips the closed-loop simulations (seconds faster; ``Certificate.validation`` is None).
     """
-    from certify.pipeline import run_problem
+    from certify.pipeline.run import run_problem
 
     return run_problem(problem, validation=validation, progress=progress).certificate
 
@@ -81,7 +81,7 @@ class Simulation(SimulationResult):
         """
         import tempfile
 
-        from certify.plots import plot_comparison
+        from certify.report.figures import plot_comparison
 
         runs = [self, *others]
         names = list(labels) if labels is not None else [f"{r.controller}, gamma = {min(r.gamma):g}" for r in runs]
@@ -91,7 +91,7 @@ class Simulation(SimulationResult):
 
 
 def simulate(problem: Problem, controller: str = "filter", **options: Any) -> Simulation:
-    """Closed-loop simulation (``certify.simulate.simulate``; same options: gamma, x0, t_final, dt, kappa,
+    """Closed-loop simulation (``certify.validation.simulate.simulate``; same options: gamma, x0, t_final, dt, kappa,
     method, progress, ...). Returns a ``Simulation`` (a ``SimulationResult`` with Jupyter display and ``plot``)."""
     result = _simulate(problem, controller, **options)
     return Simulation(**{f.name: getattr(result, f.name) for f in fields(result) if f.init})
@@ -104,9 +104,9 @@ def render_report(problem: Problem | RunOutcome, certificate: Certificate | None
     Give a ``RunOutcome`` (from ``cf.run``), or a problem and its certificate (then the normal form is
     recomputed). Figures: the PNG files in ``figures_dir`` (default: none).
     """
-    from certify.normal_form import normal_form
-    from certify.pipeline import RunOutcome
-    from certify.report import build_report, figures_in
+    from certify.analysis.normal_form import normal_form
+    from certify.pipeline.run import RunOutcome
+    from certify.report.document import build_report, figures_in
 
     if isinstance(problem, RunOutcome):
         outcome = problem
@@ -126,22 +126,22 @@ def grid(start: float, stop: float, count: int) -> list[float]:
 
 
 def run_sweep(problem: Problem, grid: Mapping[str, Sequence[float]], **options: Any) -> SweepResult:
-    """Parameter sweep (``certify.sweep.run_sweep``): the verdict (and gamma_min) over a grid; returns a SweepResult."""
-    from certify.sweep import run_sweep
+    """Parameter sweep (``certify.pipeline.sweep.run_sweep``): the verdict (and gamma_min) over a grid; returns a SweepResult."""
+    from certify.pipeline.sweep import run_sweep
 
     return run_sweep(problem, grid, **options)
 
 
 def gamma_min(problem: Problem, certificate: Certificate | None = None, *, progress: Progress | None = None,
               **options: Any):
-    """The smallest certified CBF rate for ``problem`` (a ``certify.gamma.GammaResult``).
+    """The smallest certified CBF rate for ``problem`` (a ``certify.gamma.search.GammaResult``).
 
     ``certificate`` defaults to a fresh zero-dynamics certificate (without validation); ``options``
-    go to ``certify.gamma.find_gamma_min`` (``profile``, ``tol``, ...).
+    go to ``certify.gamma.search.find_gamma_min`` (``profile``, ``tol``, ...).
     """
-    from certify.gamma import find_gamma_min
-    from certify.normal_form import normal_form
-    from certify.synthesis import certify_problem
+    from certify.gamma.search import find_gamma_min
+    from certify.analysis.normal_form import normal_form
+    from certify.synthesis.verdict import certify_problem
 
     nf = normal_form(problem)
     certificate = certificate or certify_problem(problem, nf=nf, progress=progress)
@@ -149,10 +149,10 @@ def gamma_min(problem: Problem, certificate: Certificate | None = None, *, progr
 
 
 def has_gamma_stage() -> bool:
-    """Whether ``certify.gamma`` (the gamma_min stage) is available."""
+    """Whether ``certify.gamma.search`` (the gamma_min stage) is available."""
     import importlib.util
 
-    return importlib.util.find_spec("certify.gamma") is not None
+    return importlib.util.find_spec("certify.gamma.search") is not None
 
 
 __all__ = ["Simulation", "certify", "gamma_min", "grid", "has_gamma_stage", "render_report", "run", "run_sweep",

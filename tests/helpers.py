@@ -7,7 +7,7 @@ from pathlib import Path
 
 import sympy
 
-from certify.problem import Problem, load_problem, problem_from_data
+from certify.model.problem import Problem, load_problem, problem_from_data
 
 PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
 

@@ -18,11 +18,11 @@ import json
 import numpy as np
 import pytest
 
-from certify import lmi
-from certify.check import check_certificate
-from certify.problem import make_problem
+from certify.synthesis import lmi
+from certify.certificate.check import check_certificate
+from certify.model.problem import make_problem
 from certify.sos import Polynomial, SOSProgram, verify
-from certify.synthesis import certify_problem
+from certify.synthesis.verdict import certify_problem
 
 from helpers import bundled
 

@@ -5,9 +5,9 @@ import json
 
 import pytest
 
-from certify.check import check_certificate
+from certify.certificate.check import check_certificate
 from certify.cli import main
-from certify.synthesis import certify_problem
+from certify.synthesis.verdict import certify_problem
 
 from helpers import bundled
 

@@ -6,7 +6,7 @@ import pytest
 import sympy
 
 from certify.errors import ProblemError
-from certify.expressions import parse_expression
+from certify.model.expressions import parse_expression
 
 x, y = sympy.symbols("x y", real=True)
 NAMES = {"x": x, "y": y, "b": sympy.Integer(4)}
@@ -76,7 +76,7 @@ def test_parser_never_evaluates_python(monkeypatch):
     """A canary: if any code path called eval/exec/sympify on the text, the canary would fire."""
     import builtins
 
-    import certify.expressions as expressions
+    import certify.model.expressions as expressions
 
     fired = []
     monkeypatch.setattr(builtins, "eval", lambda *a, **k: fired.append(a))

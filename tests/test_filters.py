@@ -8,8 +8,10 @@ import pytest
 import sympy
 
 from certify.errors import ProblemError
-from certify.filters import build_controller, compile_system, gamma_profile, lqr_gain, to_casadi
-from certify.problem import load_problem
+from certify.analysis.casadi_lowering import to_casadi
+from certify.analysis.reference import lqr_gain
+from certify.validation.filters import build_controller, compile_system, gamma_profile
+from certify.model.problem import load_problem
 
 PROBLEMS = "problems"
 

@@ -1,4 +1,4 @@
-"""certify.gamma: composite Lyapunov certificate of the closed loop and the gamma_min bisection."""
+"""certify.gamma.search: composite Lyapunov certificate of the closed loop and the gamma_min bisection."""
 
 from __future__ import annotations
 
@@ -8,14 +8,17 @@ import json
 import numpy as np
 import pytest
 
-from certify.certificate import Certificate
-from certify.check import check_certificate
-from certify.gamma import (CERTIFIED, NOT_CERTIFIED, build_program, check_composite, closed_loop, find_gamma_min,
-                           solve_at)
-from certify.normal_form import normal_form
-from certify.pipeline import gamma_stage
-from certify.problem import load_problem
-from certify.synthesis import certify_problem
+from certify.model.certificate import Certificate
+from certify.certificate.check import check_certificate
+from certify.gamma.checks import check_composite
+from certify.gamma.closed_loop import closed_loop
+from certify.gamma.composite import build_program, solve_at
+from certify.gamma.search import find_gamma_min
+from certify.gamma.settings import CERTIFIED, NOT_CERTIFIED
+from certify.analysis.normal_form import normal_form
+from certify.pipeline.run import gamma_stage
+from certify.model.problem import load_problem
+from certify.synthesis.verdict import certify_problem
 
 
 @pytest.fixture(scope="module")
@@ -163,8 +166,8 @@ def test_polynomial_composite_rechecks_from_the_file(spiral, spiral_result, tmp_
 def test_polynomial_kappa_expression_follows_gamma(spiral):
     import sympy
 
-    from certify.gamma import kappa_expression
-    from certify.problem import GAMMA
+    from certify.gamma.closed_loop import kappa_expression
+    from certify.model.problem import GAMMA
 
     _, nf, certificate = spiral
     k = kappa_expression(certificate, nf)

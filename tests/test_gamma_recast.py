@@ -1,4 +1,4 @@
-"""certify.gamma on a recast closed loop: pendulum-internal (sin, cos and 1 / (2 - cos theta)), fixed input."""
+"""certify.gamma.search on a recast closed loop: pendulum-internal (sin, cos and 1 / (2 - cos theta)), fixed input."""
 
 from __future__ import annotations
 
@@ -8,13 +8,16 @@ import json
 import numpy as np
 import pytest
 
-from certify.check import check_certificate
-from certify.gamma import (CERTIFIED, check_composite, closed_loop, find_gamma_min, independent_check, recast_y,
-                           recast_y_dot)
-from certify.normal_form import normal_form
-from certify.problem import load_problem
+from certify.certificate.check import check_certificate
+from certify.gamma.checks import check_composite, independent_check
+from certify.gamma.closed_loop import closed_loop
+from certify.gamma.recast_loop import recast_y, recast_y_dot
+from certify.gamma.search import find_gamma_min
+from certify.gamma.settings import CERTIFIED
+from certify.analysis.normal_form import normal_form
+from certify.model.problem import load_problem
 from certify.sos import Polynomial
-from certify.synthesis import certify_problem
+from certify.synthesis.verdict import certify_problem
 
 
 @pytest.fixture(scope="module")

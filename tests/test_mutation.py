@@ -10,13 +10,13 @@ import json
 import numpy as np
 import pytest
 
-import certify.lmi as lmi
+import certify.synthesis.lmi as lmi
 import importlib
 
 sos_verify = importlib.import_module("certify.sos.verify")  # the package attribute is the function
-from certify.check import check_certificate
+from certify.certificate.check import check_certificate
 from certify.sos import verify
-from certify.synthesis import certify_problem
+from certify.synthesis.verdict import certify_problem
 
 from helpers import bundled
 

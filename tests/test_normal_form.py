@@ -3,8 +3,8 @@
 import sympy
 import pytest
 
-from certify.normal_form import cascade, gamma_from_k, k_from_gamma, normal_form
-from certify.zero_dynamics import MU, zero_dynamics
+from certify.analysis.normal_form import cascade, gamma_from_k, k_from_gamma, normal_form
+from certify.analysis.zero_dynamics import MU, zero_dynamics
 
 from helpers import bundled, same, symbols, variant
 
@@ -135,9 +135,9 @@ def test_internal_dynamics_match_the_vector_field_numerically():
     """q(eta(x), phi(x)) = d/dt eta(x) along f + g u at random points, for every bundled problem."""
     import numpy as np
 
-    from certify.symbolic import numeric
+    from certify.analysis.symbolic import numeric
     from helpers import PROBLEMS
-    from certify.problem import load_problem
+    from certify.model.problem import load_problem
 
     rng = np.random.default_rng(0)
     for path in sorted(PROBLEMS.glob("*.toml")):

@@ -26,9 +26,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from certify.errors import ProblemError
-from certify.expressions import parse_expression
-from certify.problem import make_problem
-from certify.symbolic import numeric
+from certify.model.expressions import parse_expression
+from certify.model.problem import make_problem
+from certify.analysis.symbolic import numeric
 
 pytestmark = pytest.mark.filterwarnings("ignore::SyntaxWarning")  # ast.parse warns on "1if", "9j" ...
 

@@ -2,9 +2,9 @@
 
 import pytest
 
-from certify.plots import Signal, paper_figures, plot_comparison
-from certify.problem import load_problem
-from certify.simulate import simulate
+from certify.report.figures import Signal, paper_figures, plot_comparison
+from certify.model.problem import load_problem
+from certify.validation.simulate import simulate
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +30,7 @@ def test_paper_figure_for_a_bundled_problem(siso, tmp_path):
 
 
 def test_paper_figures_unknown_problem(tmp_path):
-    from certify.problem import make_problem
+    from certify.model.problem import make_problem
 
     problem = make_problem(name="other", states=["x1", "x2"], inputs=["u"], f=["x2", "0"], g=[["0"], ["1"]],
                            h="x1", k=[1])

@@ -4,7 +4,7 @@ import pytest
 import sympy
 
 from certify.errors import ProblemError
-from certify.problem import load_problem, make_problem
+from certify.model.problem import load_problem, make_problem
 
 from helpers import PROBLEMS, bundled
 

@@ -7,7 +7,7 @@ import pytest
 import sympy
 
 from certify.errors import CertifyError
-from certify.recast import recast
+from certify.synthesis.recast import recast
 
 theta, omega, x = sympy.symbols("theta omega x", real=True)
 

@@ -11,8 +11,8 @@ import pytest
 
 import certify as cf
 from certify.cli import main
-from certify.pipeline import run_problem
-from certify.report import build_report, headline, write_report
+from certify.pipeline.run import run_problem
+from certify.report.document import build_report, headline, write_report
 
 
 @pytest.fixture(scope="module")

@@ -20,9 +20,9 @@ import pytest
 import sympy
 
 from certify.cli import main
-from certify.problem import make_problem
+from certify.model.problem import make_problem
 from certify.sos import Polynomial, SOSProgram
-from certify.synthesis import certify_problem
+from certify.synthesis.verdict import certify_problem
 
 from helpers import bundled
 

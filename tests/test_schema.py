@@ -9,13 +9,13 @@ from importlib import resources
 import jsonschema
 import pytest
 
-from certify.certificate import SCHEMA_VERSION, Certificate
+from certify.model.certificate import SCHEMA_VERSION, Certificate
 from test_results import bundled_run
 
 
 @pytest.fixture(scope="module")
 def validator() -> jsonschema.Draft202012Validator:
-    schema = json.loads(resources.files("certify").joinpath("schema/certificate.schema.json").read_text())
+    schema = json.loads(resources.files("certify.certificate").joinpath("schema/certificate.schema.json").read_text())
     jsonschema.Draft202012Validator.check_schema(schema)
     return jsonschema.Draft202012Validator(schema)
 
@@ -27,7 +27,7 @@ def _errors(validator, data) -> list[str]:
 def test_schema_describes_every_certificate_field(validator):
     properties = set(validator.schema["properties"])
     fields = {f.name for f in dataclasses.fields(Certificate)} | {"schema_version"}
-    assert properties == fields, (f"certify/schema/certificate.schema.json and Certificate disagree: only in the "
+    assert properties == fields, (f"certify/certificate/schema/certificate.schema.json and Certificate disagree: only in the "
                                   f"dataclass {sorted(fields - properties)}, only in the schema "
                                   f"{sorted(properties - fields)}; update the schema (and SCHEMA_VERSION)")
     assert validator.schema["properties"]["schema_version"]["pattern"].startswith("^" + SCHEMA_VERSION.split(".")[0])

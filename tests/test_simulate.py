@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from certify.cli import main
-from certify.montecarlo import box_sampler, monte_carlo
-from certify.problem import load_problem
-from certify.simulate import compare, simulate
+from certify.validation.montecarlo import box_sampler, monte_carlo
+from certify.model.problem import load_problem
+from certify.validation.simulate import compare, simulate
 
 THETA_MAX = math.pi / 3
 

@@ -10,7 +10,7 @@ import pytest
 import certify as cf
 from certify.cli import main
 from certify.errors import ProblemError
-from certify.sweep import parse_grid, run_sweep, variant
+from certify.pipeline.sweep import parse_grid, run_sweep, variant
 
 SISO = "problems/linear-siso-minphase.toml"
 GRID = {"a": cf.grid(-2, 2, 9)}

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 import sympy
 
-from certify.problem import make_problem
-from certify.synthesis import certify_problem
+from certify.model.problem import make_problem
+from certify.synthesis.verdict import certify_problem
 
 from helpers import bundled
 
@@ -46,9 +46,9 @@ def test_complex_pair_is_certified_under_positive_feedback(verdicts):
 
 def test_complex_pair_full_system_bounded_for_large_gamma(verdicts):
     """Every constant mu diverges; the certified saturated kappa keeps the full CBF system bounded."""
-    from certify.normal_form import normal_form
-    from certify.simulate import simulate
-    from certify.validation import kappa_expression
+    from certify.analysis.normal_form import normal_form
+    from certify.validation.simulate import simulate
+    from certify.validation.validate import kappa_expression
 
     problem = bundled("linear-complex-pair")
     c = verdicts["linear-complex-pair"]
@@ -151,9 +151,9 @@ def test_nonlinear_positive_feedback_designed_kappa():
 
 def test_user_kappa_is_refused_when_not_polynomial():
     """The paper's cart-pole kappa uses max/min/asin: certify says why it cannot certify it as given."""
-    from certify.feedback import user_feedback
-    from certify.normal_form import normal_form
-    from certify.zero_dynamics import zero_dynamics
+    from certify.synthesis.feedback import user_feedback
+    from certify.analysis.normal_form import normal_form
+    from certify.analysis.zero_dynamics import zero_dynamics
 
     nf = normal_form(bundled("linear-complex-pair"))
     problem = nf.problem

@@ -16,8 +16,8 @@ import numpy as np
 import sympy
 
 from certify.errors import ProblemError
-from certify.problem import Problem
-from certify.symbolic import Box, is_identically_zero, lie_derivative, numeric, tidy, zero_set
+from certify.model.problem import Problem
+from certify.analysis.symbolic import Box, is_identically_zero, lie_derivative, numeric, tidy, zero_set
 
 
 def _nonzero_on_box(coefficient: sympy.Expr, states: Sequence[sympy.Symbol], box: Box) -> str | None:

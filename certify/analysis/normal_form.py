@@ -16,8 +16,8 @@ import numpy as np
 import sympy
 
 from certify.errors import AnalysisError, ProblemError
-from certify.problem import Problem
-from certify.symbolic import Box, is_identically_zero, lie_derivative, numeric, tidy, zero_set
+from certify.model.problem import Problem
+from certify.analysis.symbolic import Box, is_identically_zero, lie_derivative, numeric, tidy, zero_set
 
 # ----------------------------------------------------------------------------------------
 # gamma, k and the cascade matrices
@@ -194,7 +194,7 @@ class NormalForm:
         return tuple(tidy(q.subs(xi_of_phi)) for q in self.internal_xi)
 
     def to_json(self) -> dict[str, Any]:
-        from certify.zero_dynamics import zero_dynamics
+        from certify.analysis.zero_dynamics import zero_dynamics
 
         zd = zero_dynamics(self)
         c = self.cascade
@@ -233,20 +233,6 @@ class NormalForm:
                 "E_eta": _rows(self.linear.E_eta), "d_eta": [float(v) for v in self.linear.d_eta],
             })
         return result
-
-    def latex(self) -> str:
-        """phi, eta, mu, the internal and the zero dynamics as one LaTeX ``aligned`` block (no $ delimiters)."""
-        from certify.report import normal_form_math
-
-        return normal_form_math(self).latex
-
-    def _repr_latex_(self) -> str:
-        return f"$$\n{self.latex()}\n$$"
-
-    def _repr_markdown_(self) -> str:
-        from certify.report import normal_form_markdown
-
-        return normal_form_markdown(self)
 
 
 def _rows(matrix: sympy.Matrix) -> list[list[float]]:
@@ -319,8 +305,7 @@ def singular_set(problem: Problem, LgLf: sympy.Matrix, box: Box) -> SingularSet:
 
 def normal_form(problem: Problem) -> NormalForm:
     """Derive the CBF normal form and cascading constraint form of ``problem`` (Sections II-III)."""
-    from certify import internal as internal_coordinates
-
+    from certify.analysis import internal_coordinates
     box = Box.from_problem(problem.states, problem.bounds)
     r, derivatives, LgLf = relative_degree(problem, box)
     warnings: list[str] = []

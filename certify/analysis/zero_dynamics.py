@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import sympy
 
-from certify.normal_form import NormalForm
-from certify.symbolic import tidy
+from certify.analysis.symbolic import tidy
+
+if TYPE_CHECKING:  # the type only: normal_form builds on this module at run time
+    from certify.analysis.normal_form import NormalForm
 
 MU = sympy.Symbol("mu", real=True)
 """The CBF virtual input, a nonnegative scalar in the zero dynamics."""

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import sympy
 
-from certify import lmi
+from certify.synthesis import lmi
 from certify.sos import Polynomial, verify
 
 
@@ -63,11 +63,11 @@ def check_certificate(data: dict[str, Any]) -> CheckReport:
 
 
 def _check_gamma_section(data, report: CheckReport) -> None:
-    """The composite certificate of gamma_min (certify.gamma), re-checked from its stored numbers."""
+    """The composite certificate of gamma_min (certify.gamma.search), re-checked from its stored numbers."""
     composite = (data.get("gamma") or {}).get("composite")
     if not composite:
         return
-    from certify.gamma import check_composite
+    from certify.gamma.checks import check_composite
 
     try:
         for name, ok, detail in check_composite(composite):
@@ -78,7 +78,7 @@ def _check_gamma_section(data, report: CheckReport) -> None:
 
 def _check_no_equilibrium(data, report: CheckReport) -> None:
     """A structural refutation: the stored equations q = 0 (with the manifold) have no solution."""
-    from certify.expressions import parse_expression
+    from certify.model.expressions import parse_expression
 
     zd = data["zero_dynamics"]
     names = {n: sympy.Symbol(n, real=True) for n in [*zd["eta"], *zd.get("leftover_states", []), "mu"]}
@@ -187,7 +187,7 @@ def _check_sublevel(data, V: Polynomial, inequalities, equalities, names, report
     grams = {g["name"]: g for g in sos["grams"]}
     multipliers = {k: Polynomial.from_dict(v) for k, v in proof.get("multipliers", {}).items()}
     for i, g in enumerate(inequalities):
-        expr = V - rho_box + _gram_poly(grams[f"t{i}"], names) * g
+        expr = V - rho_box + gram_polynomial(grams[f"t{i}"], names) * g
         for k, e in enumerate(equalities):
             expr = expr - multipliers[f"l{i}_{k}"] * e
         for identity in sos["identities"]:
@@ -198,7 +198,7 @@ def _check_sublevel(data, V: Polynomial, inequalities, equalities, names, report
                "; ".join(outcome.failures) if outcome.failures else "")
 
 
-def _gram_poly(block: dict, variables: tuple[str, ...]) -> Polynomial:
+def gram_polynomial(block: dict, variables: tuple[str, ...]) -> Polynomial:
     basis = np.array(block["basis"], dtype=np.int64).reshape(-1, len(variables))
     Q = np.array(block["gram"], dtype=float)
     monomials = [Polynomial.from_terms(row[None, :], [1.0], variables) for row in basis]
@@ -229,15 +229,15 @@ def _check_sos_fixed_input(data, report: CheckReport) -> None:
     decrease = -V_dot - eps * norm2
     rho_multiplier = proof.get("multipliers", {}).get("rho_multiplier")
     if rho_multiplier:  # region-of-attraction form: decrease on {V <= rho}, which lies inside the domain
-        decrease = decrease - _gram_poly(grams[rho_multiplier], names) * (float(data["region"]["rho"]) - V)
+        decrease = decrease - gram_polynomial(grams[rho_multiplier], names) * (float(data["region"]["rho"]) - V)
     else:
         for i, g in enumerate(inequalities):
-            decrease = decrease - _gram_poly(grams[f"s{i}"], names) * g
+            decrease = decrease - gram_polynomial(grams[f"s{i}"], names) * g
         for k, e in enumerate(equalities):
             decrease = decrease - multipliers[f"m{k}"] * e
     rebuilt = {"V_positive": positive, "V_decrease": decrease}
     if "V" in grams:
-        gap = (V - _gram_poly(grams["V"], names)).coefficients
+        gap = (V - gram_polynomial(grams["V"], names)).coefficients
         report.add("V equals its Gram form m'Q_V m", float(np.abs(gap).max(initial=0.0)) <= 1e-8,
                    f"max coefficient gap {float(np.abs(gap).max(initial=0.0)):.3g}")
     else:  # region-of-attraction form: V is a fixed quadratic form w'Pw

@@ -7,10 +7,10 @@ import sys
 
 import sympy
 
-from certify.commands import print_json, problem_files
-from certify.normal_form import NormalForm, normal_form
-from certify.problem import load_problem
-from certify.zero_dynamics import zero_dynamics
+from certify.cli.common import print_json, problem_files
+from certify.analysis.normal_form import NormalForm, normal_form
+from certify.model.problem import load_problem
+from certify.analysis.zero_dynamics import zero_dynamics
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:

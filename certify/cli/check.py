@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from certify.commands import print_json
+from certify.cli.common import print_json
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -18,8 +18,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from certify.certificate import load_certificate
-    from certify.check import check_certificate
+    from certify.certificate.io import load_certificate
+    from certify.certificate.check import check_certificate
 
     data = load_certificate(args.certificate)
     report = check_certificate(data)

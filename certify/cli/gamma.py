@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from certify.commands import print_json
+from certify.cli.common import print_json
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -24,10 +24,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     from certify.errors import ProblemError
-    from certify.gamma import find_gamma_min
-    from certify.normal_form import normal_form
-    from certify.problem import load_problem
-    from certify.synthesis import certify_problem
+    from certify.gamma.search import find_gamma_min
+    from certify.analysis.normal_form import normal_form
+    from certify.model.problem import load_problem
+    from certify.synthesis.verdict import certify_problem
 
     if not (0 < args.tol < 1):
         raise ProblemError(f"--tol must be in (0, 1), got {args.tol}")
@@ -40,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
     problem = load_problem(args.problem)
     progress = None
     if not (args.quiet or args.json):
-        from certify.commands.run import _progress_printer
+        from certify.cli.run import _progress_printer
 
         progress = _progress_printer()
     nf = normal_form(problem)

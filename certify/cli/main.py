@@ -1,6 +1,6 @@
 """Command-line interface: a thin shell over the Python API.
 
-Each subcommand lives in ``certify/commands/<name>.py`` with ``add_parser(subparsers)`` and
+Each subcommand lives in ``certify/cli/<name>.py`` with ``add_parser(subparsers)`` and
 ``run(args) -> int``. This module only builds the parser, dispatches, and turns errors into
 one-line messages with the exit codes of problem-format.md: 0 the job was done (whatever the
 verdict), 1 the job could not be completed, 2 bad input or usage.
@@ -12,7 +12,7 @@ import argparse
 import importlib
 import sys
 
-from certify import __version__
+from certify.version import __version__
 from certify.errors import AnalysisError, CertifyError, ProblemError, SolverError
 
 COMMANDS = ("analyze", "run", "check", "gamma", "simulate", "report", "sweep")
@@ -32,9 +32,9 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMANDS:
         try:
-            module = importlib.import_module(f"certify.commands.{name}")
+            module = importlib.import_module(f"certify.cli.{name}")
         except ModuleNotFoundError as error:
-            if error.name == f"certify.commands.{name}":
+            if error.name == f"certify.cli.{name}":
                 continue
             raise
         sub = module.add_parser(subparsers)

@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from certify.commands import print_json, problem_files
+from certify.cli.common import print_json, problem_files
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -26,11 +26,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from certify.certificate import Certificate
-    from certify.normal_form import normal_form
-    from certify.pipeline import RunOutcome, run_problem
-    from certify.problem import load_problem
-    from certify.report import write_atomic, write_report
+    from certify.model.certificate import Certificate
+    from certify.analysis.normal_form import normal_form
+    from certify.pipeline.run import RunOutcome, run_problem
+    from certify.model.problem import load_problem
+    from certify.report.document import write_atomic, write_report
 
     problems = [load_problem(path) for path in problem_files(args.target)]
     out = Path(args.out)

@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from certify.commands import print_json, problem_files, write_atomic
+from certify.cli.common import print_json, problem_files, write_atomic
 from certify.errors import CertifyError, ProblemError
 
 
@@ -26,9 +26,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from certify.pipeline import run_problem
-    from certify.problem import load_problem
-    from certify.report import write_report
+    from certify.pipeline.run import run_problem
+    from certify.model.problem import load_problem
+    from certify.report.document import write_report
 
     files = problem_files(args.target)
     problems = [load_problem(path) for path in files]  # all input errors before any output is written

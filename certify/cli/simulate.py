@@ -7,9 +7,9 @@ import math
 import sys
 from pathlib import Path
 
-from certify.commands import print_json
+from certify.cli.common import print_json
 from certify.errors import ProblemError
-from certify.filters import CONTROLLERS
+from certify.validation.filters import CONTROLLERS
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -53,8 +53,8 @@ def _parameters(items: list[str]) -> dict[str, float]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from certify.problem import load_problem
-    from certify.simulate import simulate
+    from certify.model.problem import load_problem
+    from certify.validation.simulate import simulate
 
     for flag, value in (("--gamma", args.gamma), ("--t-final", args.t_final), ("--dt", args.dt)):
         if value is not None and not (math.isfinite(value) and value > 0):
@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
         progress(None, None)
     figure = None
     if args.plot:
-        from certify.plots import plot_comparison
+        from certify.report.figures import plot_comparison
 
         figure = plot_comparison([result], [f"{result.controller}, gamma = {min(result.gamma):g}"],
                                  Path(args.out) / problem.name / f"simulate-{result.controller}.png",

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from certify.commands import print_json
+from certify.cli.common import print_json
 from certify.errors import ProblemError
 
 
@@ -32,8 +32,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from certify.problem import load_problem
-    from certify.sweep import check_grid, parse_grid, run_sweep
+    from certify.model.problem import load_problem
+    from certify.pipeline.sweep import check_grid, parse_grid, run_sweep
 
     grid: dict[str, list[float]] = {}
     for item in args.param:

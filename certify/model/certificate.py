@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import platform
 from dataclasses import asdict, dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 SCHEMA_VERSION = "1.0"
@@ -75,37 +74,6 @@ class Certificate:
     def dumps(self) -> str:
         return json.dumps(self.to_json(), indent=2, allow_nan=False) + "\n"
 
-    def summary_markdown(self) -> str:
-        """The verdict in words and the main numbers (what Jupyter shows for a Certificate)."""
-        from certify.report import headline
-
-        def fmt(value: Any) -> str:
-            if isinstance(value, float):
-                return f"{value:.4g}"
-            if isinstance(value, list):
-                return "[" + ", ".join(fmt(v) for v in value) + "]"
-            return str(value).replace("|", "\\|")
-
-        rows = [("verdict", f"**{self.verdict}**" + (f" ({self.condition})" if self.condition else "")),
-                ("method", self.method)]
-        if self.kappa:
-            rows.append(("kappa(eta)", f"`{self.kappa.get('expression')}`"))
-        if self.V and "P" in self.V:
-            rows.append(("V", f"quadratic, P = {fmt(self.V['P'])}, center = {fmt(self.V.get('center'))}"))
-        elif self.V and "expression" in self.V:
-            rows.append(("V", f"`{self.V['expression']}`"))
-        rows += [(k, fmt(self.constants[k])) for k in ("alpha1", "alpha2", "alpha3", "alpha4", "l_phi")
-                 if k in self.constants]
-        rows.append(("region", f"{self.region.get('kind')}: {self.region.get('description', '')}"))
-        gamma = self.gamma or {}
-        rows.append(("gamma_min", "not computed" if not gamma else
-                     f"{fmt(gamma.get('gamma_min'))} (Theorem 2's bound: {fmt(gamma.get('gamma_min_theorem'))})"))
-        table = "\n".join(f"| {k} | {v} |" for k, v in rows)
-        return (f"**Certificate for {self.problem}**\n\n{headline(self)}\n\n| | |\n|---|---|\n{table}\n")
-
-    def _repr_markdown_(self) -> str:
-        return self.summary_markdown()
-
 
 def _plain(value: Any) -> Any:
     import numpy as np
@@ -129,19 +97,3 @@ def software_versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             versions[package] = "not installed"
     return versions
-
-
-def load_certificate(path: str | Path) -> dict[str, Any]:
-    """Read a certificate file as plain data (``certify check`` works on this dict only)."""
-    from certify.errors import ProblemError
-
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ProblemError("file not found", where=str(path)) from None
-    except json.JSONDecodeError as error:
-        raise ProblemError(f"not a JSON certificate: {error}", where=str(path)) from None
-    if not isinstance(data, dict) or "verdict" not in data or "schema_version" not in data:
-        raise ProblemError("not a certify certificate (no verdict / schema_version)", where=str(path))
-    return data

@@ -3,7 +3,7 @@
 A ``Problem`` is built from a TOML file (``load_problem``) or from Python
 (``make_problem``, strings or sympy expressions). Both go through ``problem_from_data``, which
 checks every key of ../shared/problem-format.md and raises ``ProblemError`` naming the file,
-the key path and the fix. Expression strings are parsed by ``certify.expressions`` only.
+the key path and the fix. Expression strings are parsed by ``certify.model.expressions`` only.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from typing import Any
 import sympy
 
 from certify.errors import ProblemError
-from certify.expressions import check_sympy_expression, parse_expression, validate_name
+from certify.model.expressions import check_sympy_expression, parse_expression, validate_name
 
 NAME_RE = r"[a-z0-9-]+"
 

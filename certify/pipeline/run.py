@@ -13,10 +13,10 @@ import numpy as np
 import sympy
 
 
-from certify.certificate import Certificate
-from certify.normal_form import NormalForm, normal_form
-from certify.problem import Problem
-from certify.synthesis import certify_problem
+from certify.model.certificate import Certificate
+from certify.analysis.normal_form import NormalForm, normal_form
+from certify.model.problem import Problem
+from certify.synthesis.verdict import certify_problem
 
 
 @dataclass(frozen=True)
@@ -47,7 +47,7 @@ def run_problem(problem: Problem, *, validation: bool = True, progress=None,
     certificate = certify_problem(problem, nf=nf, progress=progress)
     certificate = gamma_stage(certificate, nf, progress=progress, time_budget=gamma_time_budget)
     if validation:
-        from certify.validation import validate
+        from certify.validation.validate import validate
 
         certificate, summary = validate(certificate, nf, progress=progress)
         certificate = certificate.with_(validation=summary)
@@ -55,9 +55,9 @@ def run_problem(problem: Problem, *, validation: bool = True, progress=None,
 
 
 def gamma_stage(certificate: Certificate, nf: NormalForm, *, progress=None, **options) -> Certificate:
-    """Fill ``Certificate.gamma`` with the smallest certified gamma_min (certify.gamma), when there is a kappa."""
+    """Fill ``Certificate.gamma`` with the smallest certified gamma_min (certify.gamma.search), when there is a kappa."""
     from certify.errors import CertifyError
-    from certify.gamma import find_gamma_min, gamma_section
+    from certify.gamma.search import find_gamma_min, gamma_section
 
     if certificate.verdict != "certified" or not certificate.kappa:
         return certificate
@@ -87,7 +87,7 @@ def x0_in_region(nf: NormalForm, certificate: Certificate) -> bool | None:
         return bool((eta0 - center) @ P @ (eta0 - center) <= region["rho"])
     from certify.sos import Polynomial
 
-    from certify.expressions import parse_expression
+    from certify.model.expressions import parse_expression
 
     V = Polynomial.from_dict(certificate.V["polynomial"])
     # the polynomial variables are w = z(eta) - z_e, with z the (recast) coordinates, e.g. sin(eta1)

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from certify.errors import CertifyError, ProblemError
-from certify.problem import Problem, problem_from_data
+from certify.model.problem import Problem, problem_from_data
 
 GAMMA_NAME = "gamma"
 """The grid name that scales the [cbf] gamma profile instead of a [parameters] value."""
@@ -162,7 +162,7 @@ def parse_grid(text: str) -> tuple[str, list[float]]:
 
 def gamma_profile(problem: Problem) -> list[float]:
     """The problem's gamma_1..gamma_r as numbers ([cbf] gamma, or the roots of [cbf] k)."""
-    from certify.normal_form import gamma_from_k
+    from certify.analysis.normal_form import gamma_from_k
 
     if problem.gamma is not None:
         return [float(g) for g in problem.gamma]
@@ -201,7 +201,7 @@ def variant(problem: Problem, values: Mapping[str, float]) -> Problem:
 
 def evaluate_point(problem: Problem, values: dict[str, float], validate: bool = False) -> SweepPoint:
     """Run the pipeline at one grid point (what each worker does). Never raises for a failed point."""
-    from certify.pipeline import run_problem
+    from certify.pipeline.run import run_problem
 
     started = time.perf_counter()
     try:
@@ -255,7 +255,7 @@ class _Journal:
         if self.path is None:
             return
         if not self.path.exists() or self.path.stat().st_size == 0:
-            from certify.report import write_atomic
+            from certify.report.document import write_atomic
 
             write_atomic(self.path, _csv_text([self.header]))
         else:
@@ -275,7 +275,7 @@ class _Journal:
     def rewrite(self, points: Iterable[SweepPoint]) -> None:
         if self.path is None:
             return
-        from certify.report import write_atomic
+        from certify.report.document import write_atomic
 
         write_atomic(self.path, _csv_text([self.header] + [p.row(self.names) for p in points]))
 
@@ -413,7 +413,7 @@ def plot_sweep(result: SweepResult, path: str | Path) -> Path:
     import matplotlib.pyplot as plt
     from matplotlib.patches import Patch
 
-    from certify.plots import RC
+    from certify.report.figures import RC
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

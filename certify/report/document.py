@@ -19,9 +19,9 @@ from typing import Any
 
 import sympy
 
-from certify.certificate import Certificate
-from certify.normal_form import NormalForm
-from certify.problem import Problem
+from certify.model.certificate import Certificate
+from certify.analysis.normal_form import NormalForm
+from certify.model.problem import Problem
 
 # ----------------------------------------------------------------------------------------
 # blocks: the common form of both renderings
@@ -196,7 +196,7 @@ def _problem_blocks(problem: Problem) -> list[Block]:
 
 
 def _normal_form_blocks(nf: NormalForm) -> list[Block]:
-    from certify.zero_dynamics import zero_dynamics
+    from certify.analysis.zero_dynamics import zero_dynamics
 
     zd = zero_dynamics(nf)
     c = nf.cascade
@@ -228,7 +228,7 @@ def _normal_form_blocks(nf: NormalForm) -> list[Block]:
 
 def normal_form_math(nf: NormalForm) -> Math:
     """One aligned block: mu, phi, eta, the internal dynamics and the zero dynamics."""
-    from certify.zero_dynamics import zero_dynamics
+    from certify.analysis.zero_dynamics import zero_dynamics
 
     zd = zero_dynamics(nf)
     lines = [_eq("h", nf.problem.h), _eq("mu", nf.mu)]

@@ -19,7 +19,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from certify.simulate import SimulationResult  # noqa: E402
+from certify.validation.simulate import SimulationResult  # noqa: E402
 
 STYLES = (
     {"color": "black", "linestyle": "--", "linewidth": 1.6},
@@ -155,7 +155,7 @@ DEG = 180.0 / math.pi
 
 
 def _linear_siso(problem, run, out: Path, a_text: str) -> list[Path]:
-    from certify.filters import reference_expressions
+    from certify.analysis.reference import reference_expressions
 
     _, x_e = reference_expressions(problem)
     results = [run("reference"), run("filter")]
@@ -234,7 +234,7 @@ def paper_figures(problem, out_dir: str | Path = "results", *, t_final: float | 
     Runs that blow up are stopped at |x|_inf = 1e3 so the panels keep a readable scale.
     Raises KeyError for a problem without a paper figure.
     """
-    from certify.simulate import simulate
+    from certify.validation.simulate import simulate
 
     if problem.name not in PAPER_FIGURES:
         raise KeyError(f"no paper figure for problem '{problem.name}' (have: {', '.join(PAPER_FIGURES)})")

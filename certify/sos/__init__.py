@@ -1,5 +1,8 @@
 """certify.sos: a fast, self-checking sum-of-squares engine (knows nothing about CBFs).
 
+Takes polynomials and SOS / DSOS / SDSOS constraints (Putinar multipliers, parameters); gives solved,
+soundly verified results and plain certificate data that ``verify`` re-checks without a solver.
+
 Polynomials (:class:`Polynomial`, immutable): exponents (M, n) + a sparse COO coefficient
 tensor whose entries are affine in decision variables z (D,) with data affine in parameters
 theta (K,). ``+ - *``, ``**``, ``diff``, ``gradient``/``jacobian``, ``subs``, ``evaluate``

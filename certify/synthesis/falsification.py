@@ -53,7 +53,7 @@ def _radius(V: Polynomial, rho: float, box: Sequence[Polynomial], epsilon: float
     """Half-width of a cube containing {V <= rho}: from V's quadratic part when it is definite."""
     if not np.isfinite(rho):
         return 10.0
-    from certify.lmi import quadratic_matrix
+    from certify.synthesis.lmi import quadratic_matrix
 
     n = V.nvars
     P = quadratic_matrix(V, V.variables)

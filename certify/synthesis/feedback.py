@@ -11,7 +11,7 @@ Two sources of kappa:
   mu_e - K e to first order and is a square, so kappa >= 0 everywhere by construction.
 
 The Lyapunov search, recasting and the checks on the true dynamics are those of
-``certify.lyapunov``.
+``certify.synthesis.lyapunov``.
 """
 
 from __future__ import annotations
@@ -20,12 +20,14 @@ import numpy as np
 import scipy.linalg
 import sympy
 
-from certify.certificate import Certificate
+from certify.model.certificate import Certificate
 from certify.errors import CertifyError
-from certify.lyapunov import lyapunov_certificate
-from certify.normal_form import NormalForm
-from certify.problem import GAMMA
-from certify.zero_dynamics import MU, ZeroDynamics
+from certify.synthesis.kappa import gamma_scaling
+from certify.synthesis.lipschitz import lipschitz_phi
+from certify.synthesis.lyapunov import lyapunov_certificate
+from certify.analysis.normal_form import NormalForm
+from certify.model.problem import GAMMA
+from certify.analysis.zero_dynamics import MU, ZeroDynamics
 
 
 def designed_feedback(nf: NormalForm, zd: ZeroDynamics, equilibria, domain, say) -> Certificate | None:
@@ -102,9 +104,9 @@ def _closed_loop_equilibrium(q_cl, eta, bounds) -> np.ndarray | None:
 
 
 def _nonnegative(kappa: sympy.Expr, eta, bounds, constraints) -> bool:
-    """kappa >= 0 on the region: kappa - sum s_i g_i (- sum l e) SOS after recasting (certify.lyapunov)."""
-    from certify.lyapunov import _positive_on
-    from certify.recast import recast
+    """kappa >= 0 on the region: kappa - sum s_i g_i (- sum l e) SOS after recasting (certify.synthesis.lyapunov)."""
+    from certify.synthesis.lyapunov import _positive_on
+    from certify.synthesis.recast import recast
     from certify.sos import Polynomial
 
     rc = recast([kappa, *constraints], eta, bounds)
@@ -124,8 +126,6 @@ def _nonnegative(kappa: sympy.Expr, eta, bounds, constraints) -> bool:
 
 
 def _certify_kappa(nf, zd, kappa, eta_e, bounds, constraints, described, say, *, kind, nonneg_reason) -> Certificate | None:
-    from certify.nonlinear import lipschitz_phi
-    from certify.synthesis import gamma_scaling
 
     q_cl = [q.subs(MU, kappa) for q in zd.q]
     for degree in (2, 4):

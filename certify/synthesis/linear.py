@@ -1,17 +1,10 @@
-"""Certification of the CBF minimum-phase conditions (paper Defs. 3, 4, 6; Theorems 1, 2).
+"""Linear zero dynamics eta' = A eta + b mu + d: exact LMI verdicts (paper Prop. 1 and its correction).
 
-``certify_problem(problem)`` returns a ``Certificate`` with one of three verdicts:
-
-* ``certified``: a kappa >= 0 and a V meeting the alpha conditions (eq. min-phase-lyap) were
-  found AND re-verified independently (exact rational checks for LMIs, the SOS engine's sound
-  Gram test, dense sampling and a falsification search);
-* ``refuted``: a proof that the condition cannot hold (an eigenvector, a zero dynamics without
-  equilibrium), stated in the reason;
-* ``inconclusive``: nothing found with the settings tried (the reason says what and what next).
-
-Linear systems go through ``certify.lmi`` (exact); polynomial and trigonometric ones through
-``certify.nonlinear`` (SOS). Several inputs: the closed-loop condition (Def. 6) under the
-declared filter, plus the tool's own design of the input directions that do not enter mu.
+Fixed input (Def. 3): A Hurwitz gives a global quadratic V (exact rational LDL' checks).
+Positive feedback (Def. 4): an unstable complex pair is stabilised by the saturated feedback
+kappa = max(0, mu_e - K (eta - eta_e)) with a piecewise-quadratic V; a real eigenvalue >= 0 with
+v'b >= 0 refutes. Several inputs (Def. 6): the closed-loop zero dynamics under the declared
+filter's policy, plus the tool's own design of the input directions that do not enter mu.
 """
 
 from __future__ import annotations
@@ -22,12 +15,12 @@ from dataclasses import dataclass
 import numpy as np
 import sympy
 
-from certify import lmi
-from certify.certificate import Certificate, software_versions
-from certify.normal_form import NormalForm, normal_form
-from certify.problem import Problem
-from certify.symbolic import tidy
-from certify.zero_dynamics import MU, ZeroDynamics, zero_dynamics
+from certify.synthesis import lmi
+from certify.synthesis.kappa import gamma_scaling
+from certify.model.certificate import Certificate
+from certify.analysis.normal_form import NormalForm
+from certify.analysis.symbolic import tidy
+from certify.analysis.zero_dynamics import MU, ZeroDynamics
 
 Progress = Callable[[str], None]
 
@@ -47,33 +40,6 @@ class LinearZeroDynamics:
                 "d": self.d.tolist(), "policy": self.policy}
 
 
-def certify_problem(problem: Problem, *, progress: Progress | None = None, nf: NormalForm | None = None) -> Certificate:
-    """Run certification for one problem (analysis included) and return the certificate."""
-    say = progress or (lambda message: None)
-    nf = nf or normal_form(problem)
-    zd = zero_dynamics(nf)
-    say(f"{problem.name}: relative degree {nf.relative_degree}, {len(nf.eta)} internal state(s), "
-        f"{'linear' if nf.linear is not None else 'nonlinear'}")
-    if nf.linear is not None and zd.A_eta is not None:
-        certificate = _certify_linear(nf, zd, say)
-    else:
-        from certify.nonlinear import certify_nonlinear
-
-        certificate = certify_nonlinear(nf, zd, say)
-    meta = {"problem_sha256": problem.sha256, "problem_text": problem.source_text, "source": problem.source,
-            "software": software_versions(), "eta": [sympy.sstr(e) for e in nf.eta], "eta_style": nf.eta_style,
-            "normal_form": _normal_form_summary(nf, zd)}
-    return certificate.with_(meta=meta)
-
-
-def _normal_form_summary(nf: NormalForm, zd: ZeroDynamics) -> dict:
-    return {"relative_degree": nf.relative_degree, "gamma": [float(g) for g in nf.cascade.gamma],
-            "k": [float(k) for k in nf.cascade.k], "Gamma": [float(g) for g in nf.cascade.Gamma],
-            "xi": [sympy.sstr(e) for e in nf.xi], "phi": [sympy.sstr(e) for e in nf.phi], "mu": sympy.sstr(nf.mu),
-            "zero_dynamics": [sympy.sstr(q) for q in zd.q], "singular_set": list(nf.singular_set.equations),
-            "warnings": list(nf.warnings)}
-
-
 # ----------------------------------------------------------------------------------------
 # linear systems
 
@@ -83,7 +49,7 @@ def _arrays(zd: ZeroDynamics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             np.array(zd.d_eta, dtype=float).ravel())
 
 
-def _certify_linear(nf: NormalForm, zd: ZeroDynamics, say: Progress) -> Certificate:
+def certify_linear(nf: NormalForm, zd: ZeroDynamics, say: Progress) -> Certificate:
     names = tuple(str(s) for s in zd.eta)
     if not nf.multi_input:
         A, b, d = _arrays(zd)
@@ -200,15 +166,6 @@ def _linear_verdict(nf: NormalForm, lz: LinearZeroDynamics, say: Progress, condi
                        verification=_saturated_verification(A, b, sat), **base)
 
 
-def gamma_scaling(nf: NormalForm) -> dict | None:
-    """kappa_gamma = (gamma / gamma_min)^r kappa keeps h_d = Gamma_1 kappa fixed (validation.kappa_expression)."""
-    if not nf.internal_sees_only_h:
-        return None
-    return {"gamma_min": float(min(nf.cascade.gamma)), "power": nf.relative_degree,
-            "meaning": "kappa is certified at the problem's gamma; for gamma_i scaled by s = gamma/gamma_min use "
-                       "s^r kappa (the zero dynamics see mu only through Gamma_1 mu = h)"}
-
-
 def _constants(V: lmi.QuadraticLyapunov, l_phi: float) -> dict:
     """alpha1..4, l_phi and Theorem 2's test a4 > (a3 l_phi / 2)^2 (with its scaling caveat)."""
     a3 = V.alpha3
@@ -250,7 +207,7 @@ def closed_loop_policies(nf: NormalForm, zd: ZeroDynamics) -> list[LinearZeroDyn
     equalities) gives u = u_ref + M'(M M')^-1 (c - M u_ref). The tool's design replaces u_ref's
     free part by w = -K eta, with K an LQR gain for the directions that do not enter mu.
     """
-    from certify.filters import reference_expressions
+    from certify.analysis.reference import reference_expressions
 
     problem = nf.problem
     u_ref, _ = reference_expressions(problem)

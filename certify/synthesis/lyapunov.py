@@ -2,7 +2,7 @@
 
 Given eta' = q(eta) (the zero dynamics under a fixed mu_e, or under a polynomial feedback), an
 equilibrium eta_e and the domain, ``lyapunov_certificate`` recasts q exactly
-(certify.recast: sin/cos on the circle, rational terms over denominators proved positive),
+(certify.synthesis.recast: sin/cos on the circle, rational terms over denominators proved positive),
 shifts to w = z - z_e (z the recast variables) and searches
 
     V(w) - eps |w|^2 - sum_k l_k e_k                        is SOS   (V positive on the variety)
@@ -25,7 +25,7 @@ import scipy.linalg
 import sympy
 
 from certify.errors import CertifyError
-from certify.recast import Recast, recast
+from certify.synthesis.recast import Recast, recast
 from certify.sos import Polynomial, SOSProgram, monomials
 
 TIME_LIMIT = 60.0
@@ -316,7 +316,7 @@ def _check_true_system(V: Polynomial, rc: Recast, eta, z, z_e, q, bounds, constr
     highs = np.array([float(bounds[x][1]) if x in bounds else 3.0 for x in eta])
     if np.isfinite(rho) and not rc.angles:
         # sample where the region is: a cube around eta_e that contains {V <= rho}
-        from certify.verification import _radius
+        from certify.synthesis.falsification import _radius
 
         eta_e = np.array(z_e[:len(eta)])
         radius = _radius(V, rho, (), EPSILON)
@@ -360,14 +360,14 @@ def _check_true_system(V: Polynomial, rc: Recast, eta, z, z_e, q, bounds, constr
 
 def _falsify_true(V, rc, eta, z, z_e, q, lows, highs, constraints, D, rho, names) -> float:
     x = casadi.SX.sym("eta", len(eta))
-    from certify.filters import to_casadi as sympy_to_casadi
+    from certify.analysis.casadi_lowering import to_casadi as sympy_to_casadi
 
     mapping = dict(zip(eta, [x[i] for i in range(len(eta))]))
     z_sx = casadi.vertcat(*[sympy_to_casadi(rc.of[v], mapping) for v in z])
     dz = rc.time_derivatives(dict(zip(eta, q)))
     dz_sx = casadi.vertcat(*[sympy_to_casadi(dz[v], mapping) for v in z])
     w_sx = z_sx - casadi.DM(z_e)
-    from certify.verification import to_casadi
+    from certify.synthesis.falsification import to_casadi
 
     V_sx = to_casadi(V, w_sx)
     grad = casadi.vertcat(*[to_casadi(V.diff(n), w_sx) for n in names])

@@ -10,7 +10,7 @@ Order of work (each step can end the search with a verdict):
    {V <= rho} inside the domain (bisection with a re-used compiled program);
 3. positive feedback (Def. 4) with the user's ``[feedback] kappa`` when it is polynomial.
 
-Every candidate passes the SOS engine's sound Gram test and then ``certify.verification``
+Every candidate passes the SOS engine's sound Gram test and then ``certify.synthesis.falsification``
 (dense sampling and an ipopt falsification search) before it is called ``certified``.
 """
 
@@ -22,14 +22,16 @@ import numpy as np
 import sympy
 
 
-from certify.certificate import Certificate
+from certify.model.certificate import Certificate
 from certify.errors import CertifyError
-from certify.normal_form import NormalForm
+from certify.analysis.normal_form import NormalForm
 
-from certify.symbolic import _SimplifyTimeout, _time_limit, numeric, tidy
-from certify.problem import GAMMA as GAMMA_SYMBOL
-from certify.synthesis import gamma_scaling
-from certify.zero_dynamics import MU, ZeroDynamics
+from certify.analysis.symbolic import _SimplifyTimeout, _time_limit, numeric, tidy
+from certify.model.problem import GAMMA as GAMMA_SYMBOL
+from certify.synthesis.kappa import gamma_scaling, kappa_expression
+from certify.synthesis.lipschitz import lipschitz_phi
+from certify.synthesis.feedback import designed_feedback, user_feedback
+from certify.analysis.zero_dynamics import MU, ZeroDynamics
 
 
 
@@ -85,8 +87,6 @@ def certify_nonlinear(nf: NormalForm, zd: ZeroDynamics, say) -> Certificate:
                         f"{best.mu_e:.4g} is locally exponentially stable, but no SOS V of degree 2 or 4 was certified")
     else:
         attempts.append("fixed input: no equilibrium with a constant mu >= 0 has a Hurwitz linearisation on the domain")
-    from certify.feedback import designed_feedback, user_feedback
-
     anchor = max(equilibria, key=lambda e: e.decay) if equilibria else None
     domain = _eta_domain(nf, zd, anchor) if anchor is not None else ({}, [], [])
     if problem.kappa is not None:
@@ -122,9 +122,8 @@ def _region_meets_singular_set(nf: NormalForm, certificate: Certificate) -> str 
     Exact at eta_e; in the region, a sampled |L_g L_f^(r-1) h| below 1e-9 of its maximum or, for one
     input, a sign change (a zero in between, by continuity) counts as meeting it.
     """
-    from certify.expressions import parse_expression
+    from certify.model.expressions import parse_expression
     from certify.sos import Polynomial
-    from certify.validation import kappa_expression
 
     if all(entry.is_number and entry != 0 for entry in nf.LgLf):
         return None
@@ -330,7 +329,7 @@ def _admissible(nf: NormalForm, solution: dict) -> bool:
 
 
 def _number(text: str) -> sympy.Expr:
-    from certify.expressions import parse_expression
+    from certify.model.expressions import parse_expression
 
     return parse_expression(text, {}, key="singular set")
 
@@ -363,7 +362,7 @@ def _eta_domain(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium):
 
 
 def _fixed_input_sos(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium, degree: int, say) -> Certificate | None:
-    from certify.lyapunov import lyapunov_certificate
+    from certify.synthesis.lyapunov import lyapunov_certificate
 
     q = [qi.subs(MU, sympy.Float(eq.mu_e)) for qi in zd.q]
     bounds, constraints, described = _eta_domain(nf, zd, eq)
@@ -405,36 +404,9 @@ def _fixed_input_sos(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium, degree: 
         verification=found.verification | {"sos": (found.sos_data or {}).get("format")})
 
 
-def lipschitz_phi(nf: NormalForm, eta_e, bounds, mu_e: float, samples: int = 4000) -> dict:
-    """l_phi: max ||dq/dphi|| over the eta domain and 0 <= phi <= 2 Gamma max(mu_e, 1), by sampling + ipopt.
-
-    Returned with the method and the sampled maximum; it is an estimate of a Lipschitz constant
-    (no proof), which is all Theorem 2's test uses. Needs q in closed form in (eta, phi).
-    """
-    if nf.inversion.leftover:
-        return {"l_phi": None, "l_phi_method": "not computed: q depends on states tied to phi by manifold equations"}
-    jacobian = sympy.Matrix(nf.internal).jacobian(nf.phi_symbols)
-    variables = list(nf.eta_symbols) + list(nf.phi_symbols)
-    function = sympy.lambdify(variables, jacobian, modules="numpy")
-    rng = np.random.default_rng(53)
-    eta_e = np.asarray(eta_e, dtype=float)
-    lows = np.array([bounds.get(s, (c - 3.0, c + 3.0))[0] for s, c in zip(nf.eta_symbols, eta_e)], dtype=float)
-    highs = np.array([bounds.get(s, (c - 3.0, c + 3.0))[1] for s, c in zip(nf.eta_symbols, eta_e)], dtype=float)
-    phi_high = 2.0 * np.array([float(g) for g in nf.cascade.Gamma]) * max(mu_e, 1.0)
-    points = np.column_stack([rng.uniform(lows, highs, size=(samples, len(lows))),
-                              rng.uniform(0, phi_high, size=(samples, len(phi_high)))])
-    with np.errstate(all="ignore"):
-        norms = [np.linalg.norm(np.array(function(*p), dtype=float), 2) for p in points]
-    finite = [v for v in norms if np.isfinite(v)]
-    return {"l_phi": float(max(finite)) if finite else None,
-            "l_phi_method": f"sampled maximum of the spectral norm of dq/dphi over {samples} points of the eta domain "
-                            f"x [0, 2 Gamma max(mu_e, 1)] (an estimate, not a bound)",
-            "l_phi_depends_on_gamma": not nf.internal_sees_only_h}
-
-
 def _alphas(found) -> dict:
     """alpha1..4 on the region: alpha1, alpha4 certified via eps; alpha2, alpha3 sampled (stated)."""
-    from certify.verification import sample_region
+    from certify.synthesis.falsification import sample_region
 
     names = found.names
     points = sample_region(names, found.inequalities, found.V, found.rho,

@@ -35,9 +35,11 @@ import scipy.linalg
 import scipy.sparse
 import sympy
 
+from certify.analysis.casadi_lowering import to_casadi
+from certify.analysis.reference import lqr_gain, reference_expressions
 from certify.errors import ProblemError, SolverError
-from certify.normal_form import NormalForm, cascade, cbf_virtual_input, normal_form
-from certify.problem import GAMMA, Problem
+from certify.analysis.normal_form import NormalForm, cascade, cbf_virtual_input, normal_form
+from certify.model.problem import GAMMA, Problem
 
 CONTROLLERS = ("reference", "filter", "plain", "baseline", "minphase", "clf-cbf-qp")
 SINGULAR_TOL = 1e-3
@@ -49,120 +51,6 @@ Kept tiny on purpose: near the cart-pole's theta = 0 the min-phase law is 0/0 wi
 limit, and clamping at a visible tolerance (1e-3 was tried) weakens the law until the pole falls."""
 SLACK_WEIGHT = 1e3
 """Weight of the CLF slack delta^2 in the relaxed CLF-CBF-QP (cost |u - u_ref|^2 + w delta^2)."""
-
-# ----------------------------------------------------------------------------------------
-# sympy -> casadi
-
-
-_UNARY: dict[type, Callable[[Any], Any]] = {
-    sympy.sin: casadi.sin, sympy.cos: casadi.cos, sympy.tan: casadi.tan,
-    sympy.asin: casadi.asin, sympy.acos: casadi.acos, sympy.atan: casadi.atan,
-    sympy.sinh: casadi.sinh, sympy.cosh: casadi.cosh, sympy.tanh: casadi.tanh,
-    sympy.exp: casadi.exp, sympy.log: casadi.log, sympy.Abs: casadi.fabs, sympy.sign: casadi.sign,
-}
-
-
-def to_casadi(expr: sympy.Expr, symbols: Mapping[sympy.Symbol, Any]) -> Any:
-    """Lower a sympy expression to casadi by walking its tree (no strings, no eval).
-
-    ``symbols`` maps every free symbol to a casadi SX/MX scalar. Supported: numbers, pi, E,
-    Add, Mul, Pow, the functions of the problem format, Min/Max (fmin/fmax) and Piecewise
-    (if_else). Anything else raises ProblemError naming the node.
-    """
-    cache: dict[sympy.Basic, Any] = {}
-
-    def walk(node: sympy.Basic) -> Any:
-        if node in cache:
-            return cache[node]
-        value = _lower(node, walk, symbols)
-        cache[node] = value
-        return value
-
-    if not isinstance(expr, sympy.Basic):  # plain numbers only: strings are never parsed here
-        expr = sympy.Float(float(expr))
-    return walk(expr)
-
-
-def _lower(node: sympy.Basic, walk, symbols: Mapping[sympy.Symbol, Any]) -> Any:
-    if node.is_Symbol:
-        if node not in symbols:
-            raise ProblemError(f"cannot compile '{node}': it is not a state, input or internal coordinate")
-        return symbols[node]
-    if node.is_Number or node in (sympy.pi, sympy.E):
-        if node.is_real is False or not node.is_finite:
-            raise ProblemError(f"cannot compile the non-finite or complex number {node}")
-        return float(node)
-    if node.is_NumberSymbol:
-        return float(node)
-    if isinstance(node, sympy.Add):
-        terms = [walk(a) for a in node.args]
-        total = terms[0]
-        for term in terms[1:]:
-            total = total + term
-        return total
-    if isinstance(node, sympy.Mul):
-        factors = [walk(a) for a in node.args]
-        product = factors[0]
-        for factor in factors[1:]:
-            product = product * factor
-        return product
-    if isinstance(node, sympy.Pow):
-        base, exponent = node.args
-        if exponent == sympy.Rational(1, 2):
-            return casadi.sqrt(walk(base))
-        if exponent == -1:
-            return 1.0 / walk(base)
-        if exponent.is_Integer and exponent > 0:
-            return casadi.constpow(walk(base), int(exponent))
-        return casadi.power(walk(base), walk(exponent))
-    if type(node) in _UNARY:
-        return _UNARY[type(node)](walk(node.args[0]))
-    if isinstance(node, sympy.atan2):
-        return casadi.atan2(walk(node.args[0]), walk(node.args[1]))
-    if isinstance(node, (sympy.Min, sympy.Max)):
-        combine = casadi.fmin if isinstance(node, sympy.Min) else casadi.fmax
-        values = [walk(a) for a in node.args]
-        result = values[0]
-        for value in values[1:]:
-            result = combine(result, value)
-        return result
-    if isinstance(node, sympy.Piecewise):
-        result = None
-        for expr, condition in reversed(node.args):
-            branch = walk(expr)
-            if condition is sympy.true:
-                result = branch
-            else:
-                if result is None:
-                    result = float("nan")
-                result = casadi.if_else(_condition(condition, walk), branch, result)
-        return result
-    raise ProblemError(f"cannot compile {type(node).__name__} ('{node}') to casadi: "
-                       "supported are + - * / **, sin cos tan asin acos atan atan2 sinh cosh tanh exp log "
-                       "sqrt abs sign min max")
-
-
-def _condition(condition: sympy.Basic, walk) -> Any:
-    if isinstance(condition, sympy.And):
-        parts = [_condition(c, walk) for c in condition.args]
-        result = parts[0]
-        for part in parts[1:]:
-            result = casadi.logic_and(result, part)
-        return result
-    if isinstance(condition, sympy.Or):
-        parts = [_condition(c, walk) for c in condition.args]
-        result = parts[0]
-        for part in parts[1:]:
-            result = casadi.logic_or(result, part)
-        return result
-    left, right = walk(condition.args[0]), walk(condition.args[1])
-    relations = {sympy.StrictLessThan: lambda a, b: a < b, sympy.LessThan: lambda a, b: a <= b,
-                 sympy.StrictGreaterThan: lambda a, b: a > b, sympy.GreaterThan: lambda a, b: a >= b}
-    for kind, compare in relations.items():
-        if isinstance(condition, kind):
-            return compare(left, right)
-    raise ProblemError(f"cannot compile the condition '{condition}' to casadi")
-
 
 # ----------------------------------------------------------------------------------------
 # the compiled system: dynamics, h, eta, mu for one gamma profile
@@ -411,41 +299,9 @@ def _solve_filter_qp(data: QPData, rate: float, relaxed: bool, weight: float) ->
     return QPOutcome(z[:m] if z.size else np.full(m, np.nan), "failed")
 
 
-def lqr_gain(problem: Problem) -> np.ndarray:
-    """K of u = -K (x - x_e) from the continuous Riccati equation (scipy solve_continuous_are)."""
-    spec = problem.reference_lqr
-    if spec is None:
-        raise ProblemError("no [reference] lqr table", where=problem.source, key="reference.lqr")
-    if not problem.is_linear:
-        raise ProblemError("an LQR reference needs linear dynamics (f affine in x, g constant)",
-                           where=problem.source, key="reference.lqr")
-    A = np.array(sympy.Matrix(problem.f).jacobian(problem.states), dtype=float)
-    B = np.array(problem.g, dtype=float)
-    Q, R = np.array(spec.Q, dtype=float), np.array(spec.R, dtype=float)
-    try:
-        P = scipy.linalg.solve_continuous_are(A, B, Q, R)
-    except (np.linalg.LinAlgError, ValueError) as error:
-        raise ProblemError(f"the LQR Riccati equation has no stabilising solution ({error}): check that (A, B) "
-                           "is stabilisable and Q, R", where=problem.source, key="reference.lqr") from None
-    return np.linalg.solve(R, B.T @ P)
-
-
-def reference_expressions(problem: Problem) -> tuple[tuple[sympy.Expr, ...], tuple[float, ...] | None]:
-    """pi_ref(x) as sympy expressions of x, and the equilibrium x_e it targets (LQR) if known."""
-    if problem.reference_lqr is not None:
-        K = lqr_gain(problem)
-        x_e = np.array([float(v) for v in problem.reference_lqr.x_e])
-        exprs = tuple(sympy.Add(*[sympy.Float(-K[j, i]) * (s - sympy.Float(x_e[i]))
-                                  for i, s in enumerate(problem.states)]) for j in range(problem.m))
-        return exprs, tuple(x_e)
-    if problem.reference_u is not None:
-        return tuple(problem.reference_u), None
-    return tuple(sympy.Integer(0) for _ in problem.inputs), None
-
-
 def as_kappa_expression(kappa, problem: Problem) -> sympy.Expr:
     """A kappa given through the API: a sympy expression, a number, or a string parsed safely (never sympify)."""
-    from certify.expressions import parse_expression
+    from certify.model.expressions import parse_expression
 
     if isinstance(kappa, sympy.Basic):
         return kappa

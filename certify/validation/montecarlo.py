@@ -26,9 +26,9 @@ import casadi
 import numpy as np
 
 from certify.errors import ProblemError
-from certify.filters import Controller, build_controller
-from certify.problem import Problem
-from certify.simulate import BLOWUP_BOUND, SAFETY_TOL, rk4_step, simulate
+from certify.validation.filters import Controller, build_controller
+from certify.model.problem import Problem
+from certify.validation.simulate import BLOWUP_BOUND, SAFETY_TOL, rk4_step, simulate
 
 Sampler = Callable[[np.random.Generator, int], np.ndarray]
 WINDOWS = (0.5, 0.25, 0.15, 0.10)

@@ -30,9 +30,9 @@ import numpy as np
 import sympy
 
 from certify.errors import ProblemError
-from certify.filters import (SINGULAR_CLAMP, SINGULAR_TOL, SLACK_WEIGHT, CompiledSystem, Controller,
+from certify.validation.filters import (SINGULAR_CLAMP, SINGULAR_TOL, SLACK_WEIGHT, CompiledSystem, Controller,
                              as_kappa_expression, build_controller, compile_system, validate_x0)
-from certify.problem import GAMMA, Problem
+from certify.model.problem import GAMMA, Problem
 
 BLOWUP_BOUND = 1e6
 """|x|_inf past which a run counts as blown up and stops."""

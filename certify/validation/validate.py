@@ -14,49 +14,16 @@ from typing import Any
 import numpy as np
 import sympy
 
-from certify.certificate import Certificate
-from certify.montecarlo import monte_carlo
-from certify.normal_form import NormalForm
-from certify.simulate import simulate
+from certify.model.certificate import Certificate
+from certify.synthesis.kappa import kappa_expression
+from certify.validation.montecarlo import monte_carlo
+from certify.analysis.normal_form import NormalForm
+from certify.validation.simulate import simulate
 
 INSIDE_RUNS = 24
 OUTSIDE_RUNS = 6
 VALIDATION_DT = 0.005
 """Control period of the validation simulations (seconds), unless the problem's dt is larger."""
-
-
-def kappa_expression(certificate: Certificate, nf: NormalForm) -> sympy.Expr | None:
-    """kappa(eta) as a sympy expression over eta1.. and gamma (built from numbers, never parsed).
-
-    When the internal dynamics see phi only through h, the zero dynamics see mu only through
-    Gamma_1 mu = h: the certified feedback is really a target h_d(eta) = Gamma_1 kappa(eta), and
-    for another gamma (all gamma_i scaled by s = gamma / gamma_min) it becomes
-    kappa_gamma = s^r kappa, since 1 / Gamma_1 = gamma_1 ... gamma_r. That is how the paper's
-    cart-pole kappa = gamma^2 (cos theta_d - cos theta_max) behaves, and what makes "gamma large
-    enough" meaningful. ``kappa["gamma_scaling"]`` records the factor used.
-    """
-    from certify.problem import GAMMA
-
-    kappa = certificate.kappa
-    if kappa is None:
-        return None
-    if kappa["kind"] == "constant":
-        base = sympy.Float(kappa["mu_e"])
-    elif kappa["kind"] == "saturated-linear":
-        deviation = sum(sympy.Float(k) * (s - sympy.Float(e))
-                        for k, s, e in zip(kappa["K"], nf.eta_symbols, kappa["eta_e"]))
-        base = sympy.Max(0, sympy.Float(kappa["mu_e"]) - deviation)
-    elif kappa["kind"] in ("polynomial", "user") and kappa.get("expression"):
-        from certify.expressions import parse_expression
-
-        names = {str(s): s for s in nf.eta_symbols}
-        base = parse_expression(kappa["expression"], names, key="kappa.expression")
-    else:
-        return None
-    scaling = kappa.get("gamma_scaling")
-    if scaling:
-        base = (GAMMA / sympy.Float(scaling["gamma_min"])) ** scaling["power"] * base
-    return base
 
 
 def _sampler(certificate: Certificate, nf: NormalForm, inside: bool):
@@ -145,7 +112,7 @@ def validate(certificate: Certificate, nf: NormalForm, *, progress=None, t_final
         return certificate, summary
     gamma = _certified_gamma(certificate)
     if gamma is not None:
-        summary["gamma"] = {"value": gamma, "why": "the certified gamma_min (certify.gamma)"}
+        summary["gamma"] = {"value": gamma, "why": "the certified gamma_min (certify.gamma.search)"}
     batch = monte_carlo(problem, "minphase", kappa=kappa, gamma=gamma, inside_sampler=lambda _rng, count: inside[:count],
                         outside_sampler=(lambda _rng, count: outside[:count]) if len(outside) else None,
                         runs=len(inside), outside_runs=len(outside) or None, t_final=t_final, dt=dt, seed=0)

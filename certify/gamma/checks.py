@@ -1,0 +1,203 @@
+"""Re-checks of a composite certificate from its stored numbers (``check_composite``) and the independent
+check on the true closed loop (dense sampling + ipopt falsification) that a certified gamma must pass.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from certify.gamma.loop import ClosedLoop, gram_polynomial
+from certify.gamma.recast_program import circle_equalities, largest_recast_sublevel, rebuild_recast, recast_check
+from certify.sos import Polynomial, verify
+from certify.synthesis import falsification
+
+
+def rebuild_identities(data: dict) -> tuple[Polynomial, dict[str, Polynomial]]:
+    """W and each piece's claimed SOS polynomial, recomputed from the stored numbers."""
+    names = tuple(data["variables"])
+    n = len(names)
+    z = Polynomial.variables_of(names)
+    zero = Polynomial.zero(names)
+    P = np.array(data["P"], dtype=float)
+    W = sum((float(P[i, j]) * z[i] * z[j] for i in range(n) for j in range(n)), zero)
+    grams = {g["name"]: g for g in data["sos"]["grams"]}
+    scalars = data["sos"].get("scalars", {})
+    box = [Polynomial.from_dict(g) for g in data.get("box", [])]
+    lam = float(data["lambda"])
+    out = {}
+    outer = data.get("outer")
+    zMz = None
+    if outer:
+        M = np.array(outer["M"], dtype=float)
+        zMz = sum((float(M[i, j]) * z[i] * z[j] for i in range(n) for j in range(n)), zero)
+        out[outer["identity"]] = W - zMz
+    target = data.get("target") or {}
+    if target.get("identity"):
+        Y = np.array(target["Y"], dtype=float)
+        r = n - len(Y)
+        eYe = sum((float(Y[i, j]) * z[r + i] * z[r + j] for i in range(len(Y)) for j in range(len(Y))), zero)
+        out[target["identity"]] = eYe - W.subs({v: 0.0 for v in names[:r]})
+    if data.get("recast"):
+        rebuild_recast(data, W, out)
+        return W, out
+    for piece in data["pieces"]:
+        flow = [Polynomial.from_dict(f) for f in piece["flow"]]
+        W_dot = sum((W.diff(names[i]) * f for i, f in enumerate(flow)), zero)
+        p = -1.0 * W_dot - lam * W
+        for name, hs in zip(piece["taus"], piece["halfspaces"]):
+            p = p - float(scalars[name]) * Polynomial.from_dict(hs)
+        for name, g in zip(piece["multipliers"], box):
+            p = p - gram_polynomial(grams[name], names) * g
+        if piece["tau2"]:
+            p = p - float(data["tau2"]) * (1.0 - W)
+        if piece.get("outer_multiplier"):
+            p = p - gram_polynomial(grams[piece["outer_multiplier"]], names) * (1.0 - zMz)
+        out[piece["identity"]] = p
+    return W, out
+
+
+def check_composite(data: dict) -> list[tuple[str, bool, str]]:
+    """Re-verify a stored composite certificate from its numbers alone (no solver)."""
+    checks = []
+    names = tuple(data["variables"])
+    W, claims = rebuild_identities(data)
+    W_gram = gram_polynomial(next(g for g in data["sos"]["grams"] if g["name"] == "W"), names)
+    gap = float(np.abs((W - W_gram).coefficients).max(initial=0.0))
+    checks.append(("composite: W equals its Gram form", gap <= 1e-8 * max(1.0, np.abs(data["P"]).max()),
+                   f"max gap {gap:.3g}"))
+    sos = data["sos"]
+    for identity in sos["identities"]:
+        if identity["name"] in claims:
+            p = claims[identity["name"]]
+            identity["p"] = {"exponents": p.exponents.tolist(), "coefficients": [float(c) for c in p.coefficients]}
+    outcome = verify(sos)
+    checks.append(("composite: W' <= -lambda W identities rebuilt from W and the flow, PSD Gram matrices (sound)",
+                   outcome.passed, "; ".join(outcome.failures) if outcome.failures else outcome.criterion))
+    eig = float(np.linalg.eigvalsh(np.array(data["P"], dtype=float)).min())
+    checks.append(("composite: W > 0", eig > 0, f"lambda_min(P) = {eig:.3g}"))
+    if data.get("z0") is not None:
+        z0 = np.array(data["z0"], dtype=float)
+        value = float(W.evaluate(z0))
+        checks.append(("composite: x0 in {W <= 1}", value <= 1 + 1e-9, f"W(z0) = {value:.6g}"))
+    if data.get("outer"):
+        rebuilt = {identity["name"] for identity in sos["identities"]} & set(claims)
+        needed = {data["outer"]["identity"], *[p["identity"] for p in data["pieces"]]}
+        if (data.get("target") or {}).get("identity"):
+            needed.add(data["target"]["identity"])
+        checks.append(("composite: outer-set, decrease and target identities all rebuilt from the stored numbers",
+                       needed <= rebuilt, f"missing {sorted(needed - rebuilt)}" if needed - rebuilt else ""))
+    if data.get("recast"):
+        rebuilt = {identity["name"] for identity in sos["identities"]} & set(claims)
+        needed = {data["recast"]["denominator_identity"], *[p["identity"] for p in data["pieces"]]}
+        checks.append(("composite (recast): decrease and denominator > 0 identities all rebuilt from the stored "
+                       "numbers (W, F, D, domain inequalities, circle equalities, multipliers)", needed <= rebuilt,
+                       f"missing {sorted(needed - rebuilt)}" if needed - rebuilt else ""))
+        stored = [Polynomial.from_dict(e) for e in data["recast"]["equalities"]]
+        rebuilt_eq = circle_equalities(data["recast"], names)
+        same = len(stored) == len(rebuilt_eq) and all(
+            float(np.abs((a - b).coefficients).max(initial=0.0)) == 0.0 for a, b in zip(stored, rebuilt_eq))
+        checks.append(("composite (recast): the equalities are exactly the circles sin^2 + cos^2 = 1 of the recast "
+                       "angles (rebuilt from the angle list; the identities use the rebuilt ones)", same,
+                       ", ".join(f"{x}: ({sv}, {cv})" for x, sv, cv in data["recast"]["angles"])))
+        box = [Polynomial.from_dict(g) for g in data.get("box", [])]
+        bound = largest_recast_sublevel(np.array(data["P"], dtype=float), box, names)
+        rho = data.get("rho")
+        checks.append(("composite (recast): the region {W <= rho} lies in the domain inequalities (exact for a "
+                       "quadratic W)", (rho is None and not np.isfinite(bound)) or (rho is not None and
+                                                                                   0 < rho <= bound * (1 + 1e-9)),
+                       f"rho = {rho}, largest = {bound:.6g}"))
+    if data.get("kappa_ref") is not None:
+        checks.append(_check_kappa_nonnegative(data))
+    independent = independent_check_data(data, samples=4000, falsify=False)
+    checks.append(("composite: sampled W' + lambda W <= 0 on the region", independent["passed"],
+                   f"{independent['samples']} samples, max {independent['max_sampled']:.3g}"))
+    return checks
+
+
+def _check_kappa_nonnegative(data: dict) -> tuple[str, bool, str]:
+    """kappa >= 0 on the region: exactly for the designed square (rebuilt from mu_e, K), else sampled."""
+    names = tuple(data["variables"])
+    kappa = Polynomial.from_dict(data["kappa_ref"])
+    square = data.get("kappa_square")
+    if square:
+        n, N = len(names), len(square["K"])
+        z = Polynomial.variables_of(names)
+        mu_e = float(square["mu_e"])
+        affine = 2.0 * mu_e - sum((float(k) * z[n - N + j] for j, k in enumerate(square["K"])),
+                                  Polynomial.zero(names))
+        gap = float(np.abs((kappa - affine * affine / (4.0 * mu_e)).coefficients).max(initial=0.0))
+        ok = gap <= 1e-9 * max(1.0, float(np.abs(kappa.coefficients).max())) and mu_e > 0
+        return ("composite: kappa = (2 mu_e - K e)^2 / (4 mu_e) >= 0 everywhere", ok, f"max coefficient gap {gap:.3g}")
+    P = np.array(data["P"], dtype=float)
+    rng = np.random.default_rng(9)
+    d = rng.normal(size=(20000, len(names)))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    points = np.linalg.solve(np.linalg.cholesky(P).T, (d * rng.uniform(0, 1, (20000, 1)) ** (1 / len(names))).T).T
+    low = float(kappa.evaluate(points).min())
+    return ("composite: kappa >= 0 on {W <= 1} (sampled, 20000 points; the zero-dynamics certificate proves it on the "
+            "domain)", low >= 0, f"min sampled kappa {low:.3g}")
+
+
+def independent_check(loop: ClosedLoop, data: dict) -> dict:
+    if loop.is_recast:
+        return recast_check(data, 20000, True, loop.recast.true_flow, loop.recast.true_sympy)
+    return independent_check_data(data)
+
+
+def independent_check_data(data: dict, samples: int = 20000, falsify: bool = True) -> dict:
+    """Sample {W <= rho} (and the box) for W' + lambda W <= 0 under the piece that is active, and
+    search each piece with ipopt (certify.synthesis.falsification.falsify) for a violation.
+
+    A recast certificate is sampled in the original coordinates (``recast_check``; from the numbers
+    alone, so with the stored flow F / D at the true sin/cos of each state, no ipopt)."""
+    if data.get("recast"):
+        return recast_check(data, samples, False)
+    names = tuple(data["variables"])
+    n = len(names)
+    P = np.array(data["P"], dtype=float)
+    z = Polynomial.variables_of(names)
+    zero = Polynomial.zero(names)
+    W = sum((float(P[i, j]) * z[i] * z[j] for i in range(n) for j in range(n)), zero)
+    lam = float(data["lambda"])
+    rho = data["rho"] if data["rho"] is not None else 1.0
+    box = [Polynomial.from_dict(g) for g in data.get("box", [])]
+    rng = np.random.default_rng(3)
+    L = np.linalg.cholesky(P)
+    directions = rng.normal(size=(samples, n))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    radii = rng.uniform(0, 1, size=(samples, 1)) ** (1 / n)
+    points = np.linalg.solve(L.T, (directions * radii * np.sqrt(rho)).T).T
+    inside = np.ones(samples, dtype=bool)
+    for g in box:
+        inside &= g.evaluate(points) >= 0
+    points = points[inside]
+    worst, failure, worst_falsified = -np.inf, None, np.inf
+    for piece in data["pieces"]:
+        flow = [Polynomial.from_dict(f) for f in piece["flow"]]
+        W_dot = sum((W.diff(names[i]) * f for i, f in enumerate(flow)), zero)
+        claim = W_dot + lam * W
+        halfspaces = [Polynomial.from_dict(h) for h in piece["halfspaces"]]
+        mask = np.ones(len(points), dtype=bool)
+        for h in halfspaces:
+            mask &= h.evaluate(points) >= 0
+        if mask.any():
+            values = claim.evaluate(points[mask])
+            scale = W.evaluate(points[mask])
+            worst = max(worst, float(np.max(values)))
+            if np.any(values > 1e-9 * np.maximum(1.0, scale)):
+                failure = f"{piece['name']}: W' + lambda W = {values.max():.3g} > 0 at a sampled point"
+        if falsify:
+            radius = float(np.sqrt(rho / np.linalg.eigvalsh(P).min())) * 1.01
+            # around the equilibrium the claim vanishes to second order: with a tiny excluded ball every ipopt run
+            # ends inside it (infeasible, no value); pieces through the origin exclude 5% of the radius instead
+            # (the neighbourhood of 0 is the linearisation's, covered by the samples and the SOS identity)
+            ball = (0.05 if piece.get("contains_origin") and piece.get("outer_multiplier") else 1e-4) * radius
+            value, where = falsification.falsify(-1.0 * claim, names, [*halfspaces, *box], W, rho, radius,
+                                                exclude_ball=ball)
+            worst_falsified = min(worst_falsified, value)
+            if value < -1e-7:
+                failure = f"{piece['name']}: ipopt found W' + lambda W = {-value:.3g} > 0 at {np.round(where, 6).tolist()}"
+    return {"passed": failure is None, "failure": failure, "samples": int(len(points)), "max_sampled": worst,
+            "falsification_min": (worst_falsified if np.isfinite(worst_falsified) else None) if falsify else None,
+            "falsification_converged": bool(np.isfinite(worst_falsified)) if falsify else None,
+            "method": f"{len(points)} samples of the region" + (", ipopt multi-start per piece" if falsify else "")}

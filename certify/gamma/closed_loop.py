@@ -1,0 +1,234 @@
+"""The full closed loop under mu = kappa(eta) in scaled coordinates z = (w, e) (paper eq. error-dynamics).
+
+``closed_loop(nf, certificate)`` builds it for every kappa kind; recast (trig / rational) dynamics go
+through ``certify.gamma.recast_loop``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+import numpy as np
+import sympy
+
+from certify.analysis.normal_form import NormalForm, cascade
+from certify.errors import CertifyError
+from certify.gamma.loop import ClosedLoop, Laurent, Piece, S, laurent, z_of_x_map
+from certify.gamma.recast_loop import needs_recast, recast_closed_loop
+from certify.gamma.settings import POLYNOMIAL_KINDS
+from certify.model.certificate import Certificate
+from certify.sos import Polynomial
+
+
+def _ratios(nf: NormalForm, profile: Sequence[float] | None) -> tuple[float, ...]:
+    r = nf.relative_degree
+    if profile is None:
+        base = [float(g) for g in nf.cascade.gamma]
+    else:
+        base = [float(c) for c in profile]
+        if len(base) != r or any(not (c > 0) for c in base):
+            raise CertifyError(f"a gamma profile needs {r} positive ratios, got {list(profile)}")
+    return tuple(c / min(base) for c in base)
+
+
+def _policy_inputs(nf: NormalForm, mu: sympy.Expr) -> dict:
+    """Several inputs: u of the declared min-norm filter with mu(x, u) = mu (and the [filter] equalities)."""
+    from certify.analysis.reference import reference_expressions
+
+    problem = nf.problem
+    u_ref, _ = reference_expressions(problem)
+    rows = [list(nf.LgLf)]
+    targets = [mu - (nf.mu - sum(nf.LgLf[j] * u for j, u in enumerate(nf.inputs)))]
+    for equality in problem.filter.equalities:
+        rows.append([sympy.diff(equality, u) for u in nf.inputs])
+        targets.append(-equality.subs({u: 0 for u in nf.inputs}))
+    M, c, u_ref = sympy.Matrix(rows), sympy.Matrix(targets), sympy.Matrix(list(u_ref))
+    u = u_ref + M.T * (M * M.T).inv() * (c - M * u_ref)
+    return dict(zip(nf.inputs, u))
+
+
+def polynomial_kappa(nf: NormalForm, certificate: Certificate) -> sympy.Expr:
+    """The certificate's polynomial kappa(eta) at the problem's gamma (over eta1..), built from numbers.
+
+    The designed square (``design`` "square of ...") is rebuilt from mu_e, K, eta_e as
+    (2 mu_e - K (eta - eta_e))^2 / (4 mu_e), so kappa >= 0 holds exactly; a user kappa is the
+    problem's [feedback] kappa at gamma = gamma_min. Both are compared with the stored expression.
+    """
+    from certify.model.expressions import parse_expression
+    from certify.model.problem import GAMMA
+
+    kappa = certificate.kappa or {}
+    eta = list(nf.eta_symbols)
+    stored = parse_expression(kappa["expression"], {str(s): s for s in eta}, key="kappa.expression")
+    if kappa.get("kind") == "polynomial" and "square" in str(kappa.get("design", "")):
+        mu_e = sympy.Float(kappa["mu_e"])
+        deviation = sum((sympy.Float(k) * (s - sympy.Float(c)) for k, s, c in zip(kappa["K"], eta, kappa["eta_e"])),
+                        sympy.Integer(0))
+        built = (2 * mu_e - deviation) ** 2 / (4 * mu_e)
+    elif kappa.get("kind") == "user" and nf.problem.kappa is not None:
+        built = nf.problem.kappa.subs(GAMMA, sympy.nsimplify(min(nf.cascade.gamma)))
+    else:
+        built = stored
+    gap = sympy.Poly(sympy.expand(built - stored), *eta) if eta else None
+    scale = max([1.0] + [abs(float(c)) for c in sympy.Poly(sympy.expand(stored), *eta).coeffs()])
+    if gap is not None and any(abs(float(c)) > 1e-9 * scale for c in gap.coeffs()):
+        raise CertifyError("the certificate's kappa expression does not match the kappa rebuilt from its numbers")
+    return built
+
+
+def kappa_expression(certificate: Certificate, nf: NormalForm) -> sympy.Expr | None:
+    """kappa(eta) over eta1.. and gamma for simulations, including polynomial kinds (following gamma as
+    ``gamma_scaling`` says); other kinds as certify.validation.validate.kappa_expression."""
+    from certify.model.problem import GAMMA
+    from certify.synthesis.kappa import kappa_expression as base_expression
+
+    kappa = certificate.kappa or {}
+    if kappa.get("kind") not in POLYNOMIAL_KINDS:
+        return base_expression(certificate, nf)
+    base = polynomial_kappa(nf, certificate)
+    scaling = kappa.get("gamma_scaling")
+    if scaling:
+        base = (GAMMA / sympy.Float(scaling["gamma_min"])) ** scaling["power"] * base
+    return base
+
+
+def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[float] | None = None) -> ClosedLoop:
+    """Build the closed loop of the module docstring from the zero-dynamics certificate."""
+    kappa = certificate.kappa or {}
+    kind = kappa.get("kind")
+    if kind not in ("constant", "saturated-linear", *POLYNOMIAL_KINDS):
+        raise CertifyError(f"no composite certificate for a kappa of kind {kind!r} (constant, saturated-linear, "
+                           "polynomial and user are supported)")
+    if nf.inversion.leftover:
+        raise CertifyError("the closed loop keeps states that x -> (phi, eta) cannot express")
+    r, N = nf.relative_degree, len(nf.eta)
+    ratios = _ratios(nf, profile)
+    gamma_ref = float(min(nf.cascade.gamma))
+    eta_e = np.array(certificate.eta_e, dtype=float)
+    mu_e = float(kappa.get("mu_e", certificate.mu_e or 0.0))
+    K = np.array(kappa["K"], dtype=float) if kind == "saturated-linear" else None
+    polynomial_kind = kind in POLYNOMIAL_KINDS
+    kappa_eta = polynomial_kappa(nf, certificate) if polynomial_kind else None
+    notes = []
+    scaling = kappa.get("gamma_scaling")
+    if scaling:
+        power = int(scaling["power"])
+        if abs(float(scaling["gamma_min"]) - gamma_ref) > 1e-12:
+            raise CertifyError("kappa's gamma_scaling refers to another gamma_min")
+    elif kind == "constant" and nf.internal_sees_only_h:
+        power = r
+        notes.append("the constant kappa = mu_e carries no gamma_scaling; it is taken to follow gamma as "
+                     "mu_e (gamma/gamma_ref)^r, which keeps h_e = Gamma_1 mu_e and the zero dynamics fixed (a fixed "
+                     "mu_e would move h_e = mu_e / (gamma_1...gamma_r) and with it the equilibrium)")
+    else:
+        power = 0
+    names = tuple([f"w{i + 1}" for i in range(r)] + [f"e{j + 1}" for j in range(N)])
+    w = [sympy.Symbol(n, real=True) for n in names[:r]]
+    e = [sympy.Symbol(n, real=True) for n in names[r:]]
+    symbols = w + e
+    gammas = [sympy.nsimplify(c) * sympy.nsimplify(gamma_ref) * S for c in ratios]
+    cas = cascade(gammas)
+    D = sympy.diag(*[S**i for i in range(r)])
+    eta = [sympy.Float(v) + ej for v, ej in zip(eta_e, e)]
+    eta_sub = dict(zip(nf.eta_symbols, eta))
+    sigma = S**power
+
+    def raw_flows(kappa_ref: sympy.Expr, expand: bool = True) -> list[sympy.Expr]:
+        mu = sigma * kappa_ref
+        phi = cas.Gamma * mu + D * sympy.Matrix(w)
+        xi_of_phi = dict(zip(nf.xi_symbols, cas.T.inv() * phi))
+        tidy = sympy.expand if expand else (lambda x: x)
+        if nf.multi_input:
+            inputs = _policy_inputs(nf, nf_mu_symbol)
+            q_x = [expr.subs(inputs) for expr in nf.internal_x]
+            q_x = [expr.subs(nf_mu_symbol, mu) for expr in q_x]
+            q = [tidy(expr.subs(nf.inversion.solved).subs(xi_of_phi).subs(eta_sub)) for expr in q_x]
+        else:
+            q = [tidy(expr.subs(xi_of_phi).subs(eta_sub)) for expr in nf.internal_xi]
+        dkappa = [sympy.diff(sigma * kappa_ref, ej) for ej in e]
+        kappa_dot = sum((dk * qj for dk, qj in zip(dkappa, q)), sympy.Integer(0))
+        A_ref = cascade([sympy.nsimplify(c) * sympy.nsimplify(gamma_ref) for c in ratios]).A_gamma
+        w_dot = S * (A_ref * sympy.Matrix(w)) - (D.inv() * cas.Gamma) * kappa_dot
+        return [*list(w_dot), *q]
+
+    def flows(kappa_ref: sympy.Expr, saturated: bool) -> tuple[Laurent, ...]:
+        return tuple(laurent(x, symbols, names) for x in raw_flows(kappa_ref))
+
+    def state_in_z(state, mu: sympy.Expr) -> sympy.Expr:
+        phi = cas.Gamma * mu + D * sympy.Matrix(w)
+        xi_of_phi = dict(zip(nf.xi_symbols, cas.T.inv() * phi))
+        return nf.inversion.solved[state].subs(xi_of_phi).subs(eta_sub)
+
+    from certify.analysis.zero_dynamics import MU as nf_mu_symbol
+
+    pieces = []
+    if polynomial_kind:
+        kappa_e = sympy.expand(kappa_eta.subs(eta_sub))
+        try:
+            sympy.Poly(kappa_e, *e)
+        except sympy.PolynomialError as error:
+            raise CertifyError(f"kappa(eta) = {sympy.sstr(kappa_eta)} is not a polynomial: the composite SOS "
+                               "certificate needs a polynomial closed loop") from error
+        try:
+            flow = flows(kappa_e, False)
+        except (CertifyError, sympy.PolynomialError, ValueError, TypeError) as error:
+            raise CertifyError("the closed loop under the polynomial kappa is not polynomial in (dphi, eta) "
+                               f"(sin/cos or rational terms need recasting, which the composite certificate does "
+                               f"for a fixed-input (constant) kappa only): {error}") from error
+        pieces.append(Piece("polynomial kappa", flow, (), True, all(p.degree <= 1 for f in flow for p in f.values())))
+        notes.append("polynomial kappa: the closed loop is polynomial in z (no recasting), so the SOS identity holds "
+                     "for every z and the certificate is the region {W <= 1}, not a subset of the domain box; "
+                     "whether the region lies in the domain is sampled and reported")
+    elif kind == "constant" and needs_recast(nf):
+        return recast_closed_loop(nf, names, w, e, raw_flows(sympy.Float(mu_e), expand=False),
+                                   {state: state_in_z(state, sigma * sympy.Float(mu_e)) for state in nf.problem.bounds},
+                                   ratios=ratios, gamma_ref=gamma_ref, eta_e=eta_e, mu_e=mu_e, power=power,
+                                   notes=notes)
+    elif kind == "constant":
+        flow = flows(sympy.Float(mu_e), False)
+        linear = all(p.degree <= 1 for f in flow for p in f.values())
+        pieces.append(Piece("fixed input", flow, (), True, linear))
+    else:
+        deviation = sum((sympy.Float(k) * ej for k, ej in zip(K, e)), sympy.Integer(0))
+        unsat = flows(sympy.Float(mu_e) - deviation, False)
+        sat = flows(sympy.Integer(0), True)
+        Ke = Polynomial.from_sympy(deviation - sympy.Float(mu_e), symbols)
+        pieces.append(Piece("unsaturated (kappa > 0)", unsat, (-1.0 * Ke,), True, True))
+        pieces.append(Piece("saturated (kappa = 0)", sat, (Ke,), False, True))
+
+    box, box_text = [], []
+    domain = []
+    if polynomial_kind:
+        phi = cas.Gamma * (sigma * sympy.expand(kappa_eta.subs(eta_sub))) + D * sympy.Matrix(w)
+        xi_of_phi = dict(zip(nf.xi_symbols, cas.T.inv() * phi))
+        for state, (lo, hi) in nf.problem.bounds.items():
+            x_expr = nf.inversion.solved[state].subs(xi_of_phi).subs(eta_sub)
+            domain.append((laurent(sympy.expand(x_expr - lo), symbols, names),
+                           laurent(sympy.expand(hi - x_expr), symbols, names), f"{sympy.sstr(lo)} <= {state} <= "
+                           f"{sympy.sstr(hi)}"))
+    elif nf.linear is None and nf.problem.bounds:
+        mu = sigma * sympy.Float(mu_e)
+        phi = cas.Gamma * mu + D * sympy.Matrix(w)
+        xi_of_phi = dict(zip(nf.xi_symbols, cas.T.inv() * phi))
+        for state, (lo, hi) in nf.problem.bounds.items():
+            x_expr = nf.inversion.solved[state].subs(xi_of_phi).subs(eta_sub)
+            g = sympy.expand((x_expr - lo) * (hi - x_expr))
+            box.append(laurent(g, symbols, names))
+            box_text.append(f"{sympy.sstr(lo)} <= {state} <= {sympy.sstr(hi)}")
+        if nf.problem.constraints:
+            notes.append("the domain's extra constraints are not used by the composite certificate (bounds only)")
+    elif nf.problem.bounds:
+        notes.append("linear system: the composite certificate is global in x (the domain bounds are not needed)")
+
+    kappa_num = sympy.lambdify(list(nf.eta_symbols), kappa_eta, modules="numpy") if polynomial_kind else None
+
+    def kappa_of(eta0: np.ndarray, ee: np.ndarray) -> float:
+        if kappa_num is not None:
+            return float(kappa_num(*eta0))
+        return mu_e if K is None else max(0.0, mu_e - float(K @ ee))
+
+    z_of_x = z_of_x_map(nf, ratios, gamma_ref, eta_e, power, kappa_of)
+
+    powers = sorted({k for piece in pieces for f in piece.flow for k in f} | {k for g in box for k in g})
+    return ClosedLoop(names, r, tuple(pieces), tuple(box), tuple(box_text), gamma_ref, ratios, eta_e, kind, power,
+                      mu_e, K, nf.internal_sees_only_h, tuple(notes), z_of_x, tuple(powers), tuple(domain),
+                      None if kappa_eta is None else laurent(sympy.expand(kappa_eta.subs(eta_sub)), symbols, names)[0])

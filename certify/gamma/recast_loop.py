@@ -1,0 +1,217 @@
+"""The closed loop of trig / rational dynamics, recast exactly into polynomial variables y (angles as
+(sin e, cos e - 1)) with the common denominator kept apart and proved positive by the program.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+import numpy as np
+import sympy
+
+from certify.analysis.normal_form import NormalForm
+from certify.errors import CertifyError
+from certify.gamma.loop import ClosedLoop, Piece, RecastData, S, laurent, z_of_x_map
+from certify.sos import Polynomial
+
+
+RECAST_FLOW_RESIDUAL = 1e-9
+
+
+"""largest constant term of the recast flow at the equilibrium accepted as rounding of eta_e (dropped, noted)."""
+
+
+def needs_recast(nf: NormalForm) -> bool:
+    """Whether the internal dynamics are not polynomial in (xi, eta) (sin/cos, rational terms)."""
+    exprs = nf.internal_x if nf.multi_input else nf.internal_xi
+    symbols = [*nf.xi_symbols, *nf.eta_symbols] if not nf.multi_input else list(nf.states)
+    for expr in exprs:
+        expr = sympy.sympify(expr) if not isinstance(expr, sympy.Basic) else expr
+        if expr.atoms(sympy.sin, sympy.cos, sympy.tan) or not expr.is_polynomial(*symbols):
+            return True
+    return False
+
+
+def _split_powers(expr: sympy.Expr) -> dict[int, sympy.Expr]:
+    groups: dict[int, list] = {}
+    for term in sympy.Add.make_args(sympy.expand(expr)):
+        coefficient, power = term.as_coeff_exponent(S)
+        if S in coefficient.free_symbols:
+            raise CertifyError(f"gamma enters the recast closed loop non-polynomially ({sympy.sstr(term)})")
+        groups.setdefault(int(power), []).append(coefficient)
+    return {k: sympy.Add(*v) for k, v in groups.items()}
+
+
+def recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict, *, ratios, gamma_ref, eta_e, mu_e,
+                        power, notes) -> ClosedLoop:
+    """The fixed-input closed loop recast exactly (certify.synthesis.recast), in y (RecastData's docstring).
+
+    w' = s A_ref w is linear; eta' = q(eta, Gamma mu_e + D w) carries the sin/cos and rational
+    terms. Each component (with s kept as a symbol) is written N / D; the distinct denominators,
+    normalised to 1 at the equilibrium, are multiplied into one common denominator, which the
+    composite program proves positive on the region before multiplying W' + lambda W <= 0 by it.
+    """
+    import dataclasses
+
+    from certify.synthesis.recast import recast
+
+    r = len(w)
+    coords = [*w, *e]
+    coord_names = tuple(str(c) for c in coords)
+    bounds_e: dict = {}
+    angle_states = {}
+    for state, (lo, hi) in nf.problem.bounds.items():
+        solved = nf.inversion.solved[state]
+        if solved in nf.eta_symbols:
+            j = list(nf.eta_symbols).index(solved)
+            bounds_e[e[j]] = (float(lo) - float(eta_e[j]), float(hi) - float(eta_e[j]))
+            angle_states[state] = e[j]
+    box_exprs = []
+    for state, x_expr in box_states.items():
+        lo, hi = nf.problem.bounds[state]
+        box_exprs.append((state, (x_expr - lo) * (hi - x_expr), f"{sympy.sstr(lo)} <= {state} <= {sympy.sstr(hi)}"))
+    try:
+        first = recast(list(raw), coords, bounds_e)  # which angles there are, and whether they also appear bare
+        box_exprs = [(state, g, text) for state, g, text in box_exprs
+                     if not (state in angle_states and angle_states[state] in first.angles
+                             and angle_states[state] not in first.bare)]  # those are the arc constraints
+        rc = recast(list(raw) + [g for _, g, _ in box_exprs], coords, bounds_e)
+    except CertifyError as error:
+        raise CertifyError(f"the fixed-input closed loop cannot be recast exactly: {error}") from error
+    angle_of = {x: pair for x, pair in rc.angles.items()}
+    # y variables: w, then per eta coordinate either (sin, cos - 1[, bare angle]) or the coordinate itself
+    y_syms, y_names, shift = [], [], {}
+    angles = []
+    for v in rc.variables:
+        name = str(v)
+        if any(v == c for _, c in angle_of.values()):
+            name = f"{name}m1"  # cos - 1
+            u = sympy.Symbol(name, real=True)
+            shift[v] = u + 1
+            y_syms.append(u)
+        else:
+            y_syms.append(v)
+        y_names.append(name)
+    for x, (sv, cv) in angle_of.items():
+        angles.append((str(x), str(sv), f"{cv}m1"))
+    y_names = tuple(y_names)
+    sym_of = dict(zip(rc.variables, y_syms))
+
+    def to_y(expr: sympy.Expr) -> sympy.Expr:
+        return sympy.expand(expr.xreplace(shift).xreplace({v: sym_of[v] for v in rc.variables if v not in shift}))
+
+    rcS = dataclasses.replace(rc, variables=rc.variables + (S,))
+    derivatives = rc.time_derivatives(dict(zip(coords, raw)))
+    parts = []
+    for v in rc.variables:
+        num, den = rcS.rewrite(derivatives[v])
+        den_poly = sympy.Poly(den, S)
+        if den_poly.degree() > 0:
+            if len(den_poly.terms()) != 1:
+                raise CertifyError(f"gamma enters a denominator of the closed loop ({sympy.sstr(den)})")
+            (k,), coefficient = den_poly.terms()[0]
+            num, den = num * S ** (-k), coefficient
+        num, den = to_y(num), to_y(den)
+        at0 = float(den.subs({y: 0 for y in y_syms})) if not den.is_number else float(den)
+        if at0 == 0:
+            raise CertifyError(f"a denominator of the recast closed loop vanishes at the equilibrium ({sympy.sstr(den)})")
+        parts.append((sympy.expand(num / at0), sympy.expand(den / at0)))
+    denominators: list[sympy.Expr] = []
+    for _, den in parts:
+        if den.is_number:
+            continue
+        p = Polynomial.from_sympy(den, y_syms)
+        if not any(p.nterms == q.nterms and float(np.abs((p - q).coefficients).max(initial=0.0)) <= 1e-12
+                   for q in (Polynomial.from_sympy(d, y_syms) for d in denominators)):
+            denominators.append(den)
+    common = sympy.Mul(*denominators) if denominators else sympy.Integer(1)
+    flow, offset = [], 0.0
+    for num, den in parts:
+        if den.is_number:
+            F = num * common / den
+        else:
+            match = next(d for d in denominators if float(np.abs((Polynomial.from_sympy(d, y_syms) -
+                                                                  Polynomial.from_sympy(den, y_syms)).coefficients)
+                                                          .max(initial=0.0)) <= 1e-12)
+            F = num * sympy.Mul(*[d for d in denominators if d is not match])
+        by_power = laurent(sympy.expand(F), y_syms, y_names)
+        cleaned = {}
+        for k, poly in by_power.items():
+            constant = float(poly.evaluate(np.zeros(len(y_names))))
+            scale = max(1.0, float(np.abs(poly.coefficients).max(initial=0.0)))
+            if abs(constant) > RECAST_FLOW_RESIDUAL * scale:
+                raise CertifyError(f"the recast closed loop does not vanish at the equilibrium ({constant:.3g}): "
+                                   "eta_e is not accurate")
+            offset = max(offset, abs(constant))
+            cleaned[k] = poly - constant if constant else poly
+        flow.append(cleaned)
+    denominator = Polynomial.from_sympy(sympy.expand(common), y_syms)
+    equalities = tuple(Polynomial.from_sympy(to_y(g), y_syms) for g in rc.equalities)
+    for g in equalities:
+        if abs(float(g.evaluate(np.zeros(len(y_names))))) > 0:
+            raise CertifyError("internal: a recast equality has a constant term in y")
+    box, texts = [], []
+    for g in rc.inequalities:  # arc constraints (and Taylor enclosures of bare angles): s-free
+        box.append({0: Polynomial.from_sympy(to_y(g), y_syms)})
+    texts += [n for n in rc.notes]
+    for state, g, text in box_exprs:
+        num, den = rcS.rewrite(g)
+        if not den.is_number:
+            raise CertifyError(f"the domain bound {text} is not polynomial in the recast variables")
+        box.append(laurent(to_y(num / den), y_syms, y_names))
+        texts.append(text)
+    # the TRUE closed loop in the original coordinates (no recasting): for the independent check
+    true_fn = sympy.lambdify([*coords, S], list(raw), modules="numpy")
+
+    def true_flow(points: np.ndarray, s: float) -> np.ndarray:
+        with np.errstate(all="ignore"):
+            out = true_fn(*points.T, s)
+        return np.column_stack([np.broadcast_to(np.asarray(v, dtype=float), (len(points),)) for v in out])
+
+    recast_notes = tuple(rc.notes) + (
+        (f"the recast flow's constant terms (max {offset:.1e}, the rounding of the numerically computed eta_e) were "
+         "dropped: the certificate is for the equilibrium exactly at eta_e",) if offset else ()) + (
+        f"exact recasting (certify.synthesis.recast): y = ({', '.join(y_names)}), flow = F / D with D = "
+        f"{sympy.sstr(sympy.expand(common))} proved positive on the region (no Taylor truncation"
+        + (", except recast.py's sound enclosures of bare angles" if rc.bare else "") + ")",)
+    data = RecastData(coord_names, tuple(angles), {str(k): v for k, v in bounds_e.items()}, equalities, denominator,
+                      true_flow, (tuple(coords), tuple(raw)), recast_notes)
+    z_plain = z_of_x_map(nf, ratios, gamma_ref, eta_e, power, lambda eta0, ee: mu_e)
+
+    def z_of_x(x: np.ndarray, gamma: float) -> np.ndarray:
+        return recast_y(data, y_names, z_plain(x, gamma)[None, :])[0]
+
+    pieces = (Piece("fixed input (recast)", tuple(flow), (), True, False),)
+    powers = sorted({k for f in flow for k in f} | {k for g in box for k in g})
+    notes = list(notes) + list(recast_notes) + ["fixed input, recast closed loop: W = y'Py in the recast variables y (sin/cos of the "
+                           "angles on the circle), W' <= -lambda W multiplied by the positive denominator and "
+                           "certified on the domain (arc constraints, bounds) and the circle by the S-procedure"]
+    return ClosedLoop(y_names, r, pieces, tuple(box), tuple(texts), gamma_ref, ratios, eta_e, "constant", power, mu_e,
+                      None, nf.internal_sees_only_h, tuple(notes), z_of_x, tuple(powers), (), None, data)
+
+
+def recast_y(recast: RecastData | dict, y_names: Sequence[str], coords: np.ndarray) -> np.ndarray:
+    """y (N, n_y) of original closed-loop coordinates (N, n_c): sin, cos - 1 of the angles, the rest as they are."""
+    if isinstance(recast, dict):
+        coordinates, angles = recast["coordinates"], [tuple(a) for a in recast["angles"]]
+    else:
+        coordinates, angles = recast.coordinates, recast.angles
+    column = {name: coords[:, i] for i, name in enumerate(coordinates)}
+    for x, sv, cv in angles:
+        column[sv] = np.sin(column[x])
+        column[cv] = np.cos(column[x]) - 1.0
+    return np.column_stack([column[name] for name in y_names])
+
+
+def recast_y_dot(recast: RecastData | dict, y_names: Sequence[str], coords: np.ndarray,
+                 coords_dot: np.ndarray) -> np.ndarray:
+    """d/dt y from the coordinates and their derivatives (chain rule through sin and cos)."""
+    if isinstance(recast, dict):
+        coordinates, angles = recast["coordinates"], [tuple(a) for a in recast["angles"]]
+    else:
+        coordinates, angles = recast.coordinates, recast.angles
+    column = {name: coords_dot[:, i] for i, name in enumerate(coordinates)}
+    value = {name: coords[:, i] for i, name in enumerate(coordinates)}
+    for x, sv, cv in angles:
+        column[sv] = np.cos(value[x]) * column[x]
+        column[cv] = -np.sin(value[x]) * column[x]
+    return np.column_stack([column[name] for name in y_names])

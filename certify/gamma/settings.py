@@ -1,0 +1,50 @@
+"""Tunables of the gamma stage: time limits, Gram margin, S-procedure grids, the gammas checked, step outcomes."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+
+
+
+Progress = Callable[[str], None]
+
+
+TIME_LIMIT = 30.0
+
+
+GRAM_MARGIN = 1e-7
+
+
+TAU2_GRID = (0.3, 1.0, 0.1, 3.0, 0.03, 10.0, 0.01)
+
+
+OUTER_GRID = (2.0, 1.25, 5.0)
+
+
+"""polynomial kappa: outer ellipsoids B = {z'M z <= c} tried, M the linearisation's Lyapunov shape normalised to the
+target (x0 on its unit level, or the zero-dynamics target inside its unit level)."""
+
+
+ZD_TARGET_FRACTION = 0.25
+
+
+"""polynomial kappa, x0 not certifiable: the region must contain {w = 0, V(e) <= f rho_V} with this f."""
+
+
+X0_DOUBLINGS = 4
+
+
+FIXED_INPUT_FACTORS = (0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
+
+
+"""gammas (times the problem's gamma_min) at which a fixed-input composite certificate is checked."""
+
+
+TIGHT_OPTIONS = {"max_iter": 400, "tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
+
+
+CERTIFIED, NOT_CERTIFIED, UNKNOWN = "certified", "not certified", "unknown"
+
+
+POLYNOMIAL_KINDS = ("polynomial", "user")
