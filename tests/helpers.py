@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import io
+import json
+import tempfile
 import tomllib
 from pathlib import Path
 
@@ -9,7 +14,10 @@ import sympy
 
 from certify.model.problem import Problem, load_problem, problem_from_data
 
-PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
+TESTS = Path(__file__).resolve().parent
+ROOT = TESTS.parent
+PROBLEMS = ROOT / "problems"
+BAD_PROBLEMS = TESTS / "bad_problems"
 
 
 def bundled(name: str, **parameters: float) -> Problem:
@@ -33,3 +41,29 @@ def same(a: sympy.Expr, b: sympy.Expr) -> bool:
 
 def symbols(problem: Problem) -> dict[str, sympy.Symbol]:
     return {str(s): s for s in problem.states + problem.inputs}
+
+
+@functools.lru_cache(maxsize=1)
+def bundled_run() -> tuple[Path, tuple[dict, ...], tuple[str, ...]]:
+    """`certify run FILE --no-validation --json` for each bundled problem, in this process, once per session.
+
+    Returns the output folder, the run objects, and one message per problem whose run failed (so one
+    crashing problem does not hide the others).
+    """
+    from certify.cli import main
+
+    out = Path(tempfile.mkdtemp(prefix="certify-results-"))
+    records, failures = [], []
+    for path in sorted(PROBLEMS.glob("*.toml")):
+        buffer = io.StringIO()
+        try:
+            with contextlib.redirect_stdout(buffer), contextlib.redirect_stderr(io.StringIO()):
+                code = main(["run", str(path), "--out", str(out), "--no-validation", "--json"])
+        except Exception as error:  # noqa: BLE001 - reported below, per problem
+            failures.append(f"{path.name}: certify run crashed: {type(error).__name__}: {error}")
+            continue
+        if code != 0:
+            failures.append(f"{path.name}: certify run exited with {code}")
+            continue
+        records.append(json.loads(buffer.getvalue()))
+    return out, tuple(records), tuple(failures)

@@ -14,8 +14,6 @@ import sympy
 
 from certify.errors import ProblemError
 
-
-
 _UNARY: dict[type, Callable[[Any], Any]] = {
     sympy.sin: casadi.sin, sympy.cos: casadi.cos, sympy.tan: casadi.tan,
     sympy.asin: casadi.asin, sympy.acos: casadi.acos, sympy.atan: casadi.atan,

@@ -90,6 +90,9 @@ def invert(states: Sequence[sympy.Symbol], xi: Sequence[sympy.Expr], eta: Sequen
     then xi_i = xi_i(x). A state is solved from an equation linear in it whose coefficient is
     proved nonzero on the domain, or from a nonlinear equation with exactly one solution branch
     on the domain. Returns (solved, leftover states, manifold equations, injective, notes).
+
+    Long because it is one elimination loop over the equations (eta's first, then xi's) with both
+    solving rules and their domain proofs inline.
     """
     seen_by_output = set().union(*(e.free_symbols for e in xi)) & set(states)
     pending = [(z, e) for z, e in zip(eta_symbols, eta)] + [(z, e) for z, e in zip(xi_symbols, xi)]

@@ -304,7 +304,10 @@ def singular_set(problem: Problem, LgLf: sympy.Matrix, box: Box) -> SingularSet:
 
 
 def normal_form(problem: Problem) -> NormalForm:
-    """Derive the CBF normal form and cascading constraint form of ``problem`` (Sections II-III)."""
+    """Derive the CBF normal form and cascading constraint form of ``problem`` (Sections II-III).
+
+    Long because it runs the paper's stages in order (relative degree, cascade, mu, internal coordinates, internal dynamics, singular set), each a call, with the checks between them.
+    """
     from certify.analysis import internal_coordinates
     box = Box.from_problem(problem.states, problem.bounds)
     r, derivatives, LgLf = relative_degree(problem, box)

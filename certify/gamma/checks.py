@@ -7,7 +7,12 @@ from __future__ import annotations
 import numpy as np
 
 from certify.gamma.loop import ClosedLoop, gram_polynomial
-from certify.gamma.recast_program import circle_equalities, largest_recast_sublevel, rebuild_recast, recast_check
+from certify.gamma.recast_program import (
+    circle_equalities,
+    largest_recast_sublevel,
+    rebuild_recast,
+    recast_check,
+)
 from certify.sos import Polynomial, verify
 from certify.synthesis import falsification
 

@@ -7,6 +7,7 @@ through ``certify.gamma.recast_loop``.
 from __future__ import annotations
 
 from collections.abc import Sequence
+
 import numpy as np
 import sympy
 
@@ -92,7 +93,10 @@ def kappa_expression(certificate: Certificate, nf: NormalForm) -> sympy.Expr | N
 
 
 def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[float] | None = None) -> ClosedLoop:
-    """Build the closed loop of the module docstring from the zero-dynamics certificate."""
+    """Build the closed loop of the module docstring from the zero-dynamics certificate.
+
+    Long because it is one derivation (eq. error-dynamics) whose steps share the scaled symbols w, e, D(s), Gamma(s) and the closures over them; split, every helper would take the same eight arguments.
+    """
     kappa = certificate.kappa or {}
     kind = kappa.get("kind")
     if kind not in ("constant", "saturated-linear", *POLYNOMIAL_KINDS):

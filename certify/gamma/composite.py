@@ -7,13 +7,33 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+
 import numpy as np
 import scipy.linalg
 
 from certify.gamma.checks import independent_check
-from certify.gamma.loop import ClosedLoop, CompositeProgram, largest_sublevel_in_box, laurent_value, param_name
-from certify.gamma.recast_program import largest_recast_sublevel, recast_certificate_data, build_recast_program
-from certify.gamma.settings import CERTIFIED, GRAM_MARGIN, NOT_CERTIFIED, OUTER_GRID, TAU2_GRID, TIGHT_OPTIONS, TIME_LIMIT, UNKNOWN
+from certify.gamma.loop import (
+    ClosedLoop,
+    CompositeProgram,
+    largest_sublevel_in_box,
+    laurent_value,
+    param_name,
+)
+from certify.gamma.recast_program import (
+    build_recast_program,
+    largest_recast_sublevel,
+    recast_certificate_data,
+)
+from certify.gamma.settings import (
+    CERTIFIED,
+    GRAM_MARGIN,
+    NOT_CERTIFIED,
+    OUTER_GRID,
+    TAU2_GRID,
+    TIGHT_OPTIONS,
+    TIME_LIMIT,
+    UNKNOWN,
+)
 from certify.sos import Polynomial, SOSProgram
 
 

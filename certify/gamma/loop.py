@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
+
 import numpy as np
 import sympy
 
@@ -16,7 +17,6 @@ from certify.analysis.normal_form import NormalForm, cascade
 from certify.errors import CertifyError
 from certify.gamma.settings import POLYNOMIAL_KINDS
 from certify.sos import Polynomial, SOSProgram
-
 
 S = sympy.Symbol("s_gamma", positive=True)
 

@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+
 import numpy as np
 import sympy
 
@@ -12,7 +13,6 @@ from certify.analysis.normal_form import NormalForm
 from certify.errors import CertifyError
 from certify.gamma.loop import ClosedLoop, Piece, RecastData, S, laurent, z_of_x_map
 from certify.sos import Polynomial
-
 
 RECAST_FLOW_RESIDUAL = 1e-9
 
@@ -49,6 +49,8 @@ def recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict,
     terms. Each component (with s kept as a symbol) is written N / D; the distinct denominators,
     normalised to 1 at the equilibrium, are multiplied into one common denominator, which the
     composite program proves positive on the region before multiplying W' + lambda W <= 0 by it.
+
+    Long because the recasting, the denominator bookkeeping and the arc/bound constraints share the recast variables and the substitution maps built at its start; split, each part would take them all.
     """
     import dataclasses
 

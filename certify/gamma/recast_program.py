@@ -6,7 +6,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from certify.gamma.loop import ClosedLoop, CompositeProgram, S, gram_polynomial, largest_sublevel_in_box, param_name
+from certify.gamma.loop import (
+    ClosedLoop,
+    CompositeProgram,
+    S,
+    gram_polynomial,
+    largest_sublevel_in_box,
+    param_name,
+)
 from certify.gamma.recast_loop import recast_y, recast_y_dot
 from certify.gamma.settings import GRAM_MARGIN
 from certify.sos import Polynomial, SOSProgram

@@ -4,9 +4,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-
-
-
 Progress = Callable[[str], None]
 
 

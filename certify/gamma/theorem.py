@@ -29,6 +29,8 @@ def theorem_bound(nf: NormalForm, certificate: Certificate, loop: ClosedLoop,
 
     V's scale is free (U's is fixed by eq. lyap): V is replaced by c V with the c > 0 that
     maximises the determinant, so the test is scale-invariant.
+
+    Long because it follows the proof of Theorem 2 (Appendix B) constant by constant, C1..C4, in the proof's order, so each line can be read against the paper.
     """
     constants = dict(certificate.constants or {})
     polynomial_notes = []

@@ -270,7 +270,10 @@ def problem_from_data(
     source_text: str = "",
     overrides: Mapping[str, float] | None = None,
 ) -> Problem:
-    """Validate raw problem data (a parsed TOML document) into a Problem."""
+    """Validate raw problem data (a parsed TOML document) into a Problem.
+
+    Long because it validates the file's tables one after another in the order of problem-format.md, each with its own key path in the messages.
+    """
     read = _Reader(source)
     read.check_keys(data)
 

@@ -406,7 +406,10 @@ def _label(name: str) -> str:
 
 def plot_sweep(result: SweepResult, path: str | Path) -> Path:
     """Phase diagram PNG: 1-D a verdict strip (and gamma_min below when known); 2-D a verdict map and a
-    gamma_min heat map."""
+    gamma_min heat map.
+
+    Long because it draws one figure (phase diagram, colour legend, axes, annotations) whose parts share the axes and the grid.
+    """
     import matplotlib
 
     matplotlib.use("Agg")

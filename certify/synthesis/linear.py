@@ -76,6 +76,12 @@ def _reference_equilibrium_mu(nf: NormalForm) -> tuple[float, str]:
 
 
 def _linear_verdict(nf: NormalForm, lz: LinearZeroDynamics, say: Progress, condition: str) -> Certificate:
+    """The verdict for eta' = A eta + b mu + d (paper Prop. 1, corrected by positive stabilisability).
+
+    Long because it is the linear decision tree in one place: A Hurwitz (fixed input, a global
+    LMI), a real eigenvalue >= 0 whose eigenvector refutes, else the saturated feedback; each
+    branch builds and returns its certificate.
+    """
     A, b, d, names = lz.A, lz.b, lz.d, lz.eta
     problem = nf.problem
     spectrum = np.linalg.eigvals(A)

@@ -1,50 +1,24 @@
 """The bundled problems' verdicts match the committed table results/verdicts.json.
 
 Regenerate the table after an intended verdict change with
-``python tests/test_results.py --write`` (runs ``certify run problems/ --no-validation``).
-The pipeline run here is shared with tests/test_schema.py (``bundled_run``).
+``python tests/system/test_results.py --write`` (runs ``certify run problems/ --no-validation``).
+The pipeline run here is shared with tests/certificate/test_schema.py (``bundled_run``).
 """
 
 from __future__ import annotations
 
-import contextlib
-import functools
-import io
 import json
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # helpers, when run as a script
+from helpers import bundled_run  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
 TABLE = ROOT / "results" / "verdicts.json"
-REGENERATE = "python tests/test_results.py --write"
-
-
-@functools.lru_cache(maxsize=1)
-def bundled_run() -> tuple[Path, tuple[dict, ...], tuple[str, ...]]:
-    """`certify run FILE --no-validation --json` for each bundled problem, in this process, once per session.
-
-    Returns the output folder, the run objects, and one message per problem whose run failed (so one
-    crashing problem does not hide the others).
-    """
-    from certify.cli import main
-
-    out = Path(tempfile.mkdtemp(prefix="certify-results-"))
-    records, failures = [], []
-    for path in sorted((ROOT / "problems").glob("*.toml")):
-        buffer = io.StringIO()
-        try:
-            with contextlib.redirect_stdout(buffer), contextlib.redirect_stderr(io.StringIO()):
-                code = main(["run", str(path), "--out", str(out), "--no-validation", "--json"])
-        except Exception as error:  # noqa: BLE001 - reported below, per problem
-            failures.append(f"{path.name}: certify run crashed: {type(error).__name__}: {error}")
-            continue
-        if code != 0:
-            failures.append(f"{path.name}: certify run exited with {code}")
-            continue
-        records.append(json.loads(buffer.getvalue()))
-    return out, tuple(records), tuple(failures)
+REGENERATE = "python tests/system/test_results.py --write"
 
 
 def current_table() -> dict[str, dict[str, str | None]]:

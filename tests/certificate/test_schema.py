@@ -10,7 +10,7 @@ import jsonschema
 import pytest
 
 from certify.model.certificate import SCHEMA_VERSION, Certificate
-from test_results import bundled_run
+from helpers import bundled_run
 
 
 @pytest.fixture(scope="module")

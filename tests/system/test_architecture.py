@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-PACKAGE = Path(__file__).resolve().parents[1] / "certify"
+PACKAGE = Path(__file__).resolve().parents[2] / "certify"
 
 STAGES = ("version", "errors", "sos", "model", "analysis", "synthesis", "gamma", "validation", "certificate",
           "report", "pipeline", "api", "cli", "__init__", "__main__")

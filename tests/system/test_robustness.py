@@ -24,7 +24,7 @@ from certify.model.problem import make_problem
 from certify.sos import Polynomial, SOSProgram
 from certify.synthesis.verdict import certify_problem
 
-from helpers import bundled
+from helpers import BAD_PROBLEMS, bundled
 
 SCALES = ["1e-3", "1e-1", "1", "10", "1e3"]
 
@@ -129,7 +129,7 @@ def test_size_guard_module_default_is_configurable(monkeypatch):
 # ---------------------------------------------------------------------------------------------
 # bad input through `certify run`: nothing created or changed in the out folder
 
-BAD = sorted((Path(__file__).parent / "bad_problems").glob("*.toml"))
+BAD = sorted(BAD_PROBLEMS.glob("*.toml"))
 
 
 def _expected(path: Path) -> str:
@@ -163,7 +163,7 @@ def test_run_process_on_a_bad_file_writes_nothing(tmp_path):
     import subprocess
     import sys
 
-    path = Path(__file__).parent / "bad_problems" / "megabyte-expression.toml"
+    path = BAD_PROBLEMS / "megabyte-expression.toml"
     done = subprocess.run([sys.executable, "-m", "certify", "run", str(path), "--out", str(tmp_path / "out")],
                           capture_output=True, text=True, cwd=tmp_path, timeout=120)
     assert done.returncode == 2 and "Traceback" not in done.stderr

@@ -5,10 +5,11 @@ import sys
 from pathlib import Path
 
 import pytest
+from helpers import BAD_PROBLEMS, ROOT
 
 from certify.cli import main
 
-BAD = sorted((Path(__file__).parent / "bad_problems").glob("*.toml"))
+BAD = sorted(BAD_PROBLEMS.glob("*.toml"))
 
 
 def expected_message(path: Path) -> str:
@@ -35,7 +36,7 @@ def test_bad_problem_gives_exact_one_line_error(path, capsys):
 
 @pytest.mark.parametrize("name", ["import", "huge-exponent", "no-relative-degree", "toml-syntax"])
 def test_cli_process_exits_2_without_traceback(name, tmp_path):
-    path = Path(__file__).parent / "bad_problems" / f"{name}.toml"
+    path = BAD_PROBLEMS / f"{name}.toml"
     done = subprocess.run([sys.executable, "-m", "certify", "analyze", str(path)], capture_output=True,
                           text=True, cwd=tmp_path, timeout=120)
     assert done.returncode == 2
@@ -45,6 +46,6 @@ def test_cli_process_exits_2_without_traceback(name, tmp_path):
 
 
 def test_docs_table_lists_every_case():
-    table = (Path(__file__).parent.parent / "docs" / "bad-input.md").read_text()
+    table = (ROOT / "docs" / "bad-input.md").read_text()
     missing = [p.name for p in BAD if f"`{p.name}`" not in table]
     assert missing == []
