@@ -1,257 +1,148 @@
-"""``certify check``: re-verify a saved certificate from the file alone (no solver).
+"""``certify check``: re-prove every claim of a saved certificate from the file alone (no solver).
 
-Every claim is rebuilt from the numbers in the certificate — the zero-dynamics data, V, kappa,
-the multipliers and Gram matrices — and checked: exact rational LDL' tests for quadratic
-certificates, the SOS engine's sound Gram test (with the identities recomputed from V, so a
-changed coefficient of V or of a Gram matrix breaks them) for polynomial ones, the eigenvector
-equations for refutations, and dense sampling of the claimed inequalities.
+In order:
+
+1. **What the proofs support**: the verdict and condition must be what the method's proof can
+   support (``certify.model.claims.CLAIMS_BY_METHOD``: a refutation proof supports only
+   ``refuted``), and the stored ``claims`` must be exactly those derived again from the proofs.
+2. **Provenance**: the system is re-derived from ``meta.problem_text`` (sha256, name, normal form,
+   zero dynamics, equilibrium, x_e), so a relabelled or edited certificate fails.
+3. **The proof** of the method: exact rational LDL' tests, the SOS engine's sound Gram test with
+   the identities rebuilt from V, the eigenvector equations; the composite certificate of gamma.
+4. **The numbers the claims use**: kappa rebuilt from its data, the proof's flow recomputed from the
+   system, v'b and v'd, gamma_min and the full-state region equal to the composite's, x0's
+   membership recomputed.
+5. **Coverage**: every field of the file was read by a check above or is declared informational in
+   the schema; anything else is an "unchecked claim" and fails.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import sympy
 
-from certify.synthesis import lmi
-from certify.sos import Polynomial, verify
+from certify.certificate import numbers, proofs, provenance
+from certify.certificate.check_report import CheckReport
+from certify.certificate.coverage import track, unchecked
+from certify.errors import CertifyError
+from certify.model.certificate import SCHEMA_VERSION
+from certify.model.claims import CLAIMS_BY_METHOD, derive_claims
 
+PROOF_CHECKERS = {
+    "lmi-fixed-input": proofs.check_fixed_input, "lmi-saturated-feedback": proofs.check_saturated,
+    "eigenvector-refutation": proofs.check_refutation, "sos-fixed-input": proofs.check_sos,
+    "sos-positive-feedback": proofs.check_sos, "structure": proofs.check_no_equilibrium,
+}
+MALFORMED = (KeyError, TypeError, ValueError, IndexError, StopIteration, AttributeError, np.linalg.LinAlgError,
+             CertifyError)
 
-@dataclass
-class CheckReport:
-    """The outcome of re-checking a certificate: every check with its result and detail."""
-
-    checks: list[tuple[str, bool, str]] = field(default_factory=list)
-
-    def add(self, name: str, passed: bool, detail: str = "") -> None:
-        self.checks.append((name, bool(passed), detail))
-
-    @property
-    def passed(self) -> bool:
-        return bool(self.checks) and all(ok for _, ok, _ in self.checks)
-
-    def failures(self) -> list[str]:
-        return [f"{name}: {detail}" for name, ok, detail in self.checks if not ok]
-
-    def to_json(self) -> dict[str, Any]:
-        return {"passed": self.passed, "checks": [{"check": n, "passed": ok, "detail": d} for n, ok, d in self.checks]}
+__all__ = ["CheckReport", "check_certificate"]
 
 
 def check_certificate(data: dict[str, Any]) -> CheckReport:
+    """Re-prove the certificate ``data`` (the JSON object of a certificate file); see the module docstring."""
     report = CheckReport()
-    method = data.get("method")
-    verdict = data.get("verdict")
-    checker = {"lmi-fixed-input": _check_fixed_input, "lmi-saturated-feedback": _check_saturated,
-               "eigenvector-refutation": _check_refutation, "sos-fixed-input": _check_sos_fixed_input,
-               "sos-positive-feedback": _check_sos_fixed_input}.get(method)
-    if method == "structure" and verdict == "refuted":
-        checker = _check_no_equilibrium
-    if checker is None:
-        if verdict == "certified":
-            report.add("method", False, f"a certified verdict with the unknown method {method!r}")
-        else:
-            report.add("verdict", True, f"{verdict} ({method}): nothing numeric to re-check; reason: {data.get('reason')}")
-        return report
+    tracked, seen = track(data)
     try:
-        checker(data, report)
-    except (KeyError, TypeError, ValueError, IndexError, np.linalg.LinAlgError) as error:
+        _check(tracked, data, report)
+    except MALFORMED as error:
         report.add("structure", False, f"the certificate is malformed ({type(error).__name__}: {error})")
-    _check_gamma_section(data, report)
+    for leaf in unchecked(data, seen):
+        report.add(f"unchecked claim: {leaf}", False, "no check re-proves this field and the schema does not "
+                   "declare it informational")
     return report
 
 
-def _check_gamma_section(data, report: CheckReport) -> None:
-    """The composite certificate of gamma_min (certify.gamma.search), re-checked from its stored numbers."""
-    composite = (data.get("gamma") or {}).get("composite")
-    if not composite:
-        return
-    from certify.gamma.checks import check_composite
-
-    try:
-        for name, ok, detail in check_composite(composite):
-            report.add(name, ok, detail)
-    except (KeyError, TypeError, ValueError, IndexError, StopIteration, np.linalg.LinAlgError) as error:
-        report.add("composite: structure", False, f"the gamma section is malformed ({type(error).__name__}: {error})")
-
-
-def _check_no_equilibrium(data, report: CheckReport) -> None:
-    """A structural refutation: the stored equations q = 0 (with the manifold) have no solution."""
-    from certify.model.expressions import parse_expression
-
-    zd = data["zero_dynamics"]
-    names = {n: sympy.Symbol(n, real=True) for n in [*zd["eta"], *zd.get("leftover_states", []), "mu"]}
-    equations = [parse_expression(e, names, key="proof.equations") for e in data["proof"]["equations"]]
-    numerators = [sympy.numer(sympy.together(e)) for e in equations]
-    solutions = sympy.solve(numerators, list(names.values()), dict=True)
-    report.add("the zero dynamics have no equilibrium (sympy.solve of the stored equations)", solutions == [],
-               f"{len(solutions)} solution(s)" if solutions else "no solution")
-
-
-def _exact(matrix_rows) -> sympy.Matrix:
-    return sympy.Matrix([[sympy.Rational(v) for v in row] for row in matrix_rows])
-
-
-def _linear(data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    zd = data["zero_dynamics"]
-    return np.array(zd["A"], dtype=float), np.array(zd["b"], dtype=float), np.array(zd["d"], dtype=float)
-
-
-def _check_quadratic(V: dict, A: np.ndarray, alpha4: float, report: CheckReport, label: str) -> sympy.Matrix:
-    P_exact = _exact(V["P_exact"])
-    P_float = np.array(V["P"], dtype=float)
-    mismatch = float(np.abs(np.array(P_exact, dtype=float) - P_float).max())
-    report.add(f"{label}: P matches its exact form", mismatch <= 1e-9 * max(1.0, np.abs(P_float).max()),
-               f"max |P - P_exact| = {mismatch:.3g}")
-    report.add(f"{label}: P > 0 (exact LDL')", lmi.exact_positive_definite(P_exact), "")
-    A_exact = lmi.rational_matrix(A)
-    L = -(A_exact.T * P_exact + P_exact * A_exact) - sympy.Rational(lmi.rational(alpha4)) * sympy.eye(A.shape[0])
-    report.add(f"{label}: A'P + PA + alpha4 I < 0 (exact LDL')", alpha4 > 0 and lmi.exact_positive_definite(L),
-               f"alpha4 = {alpha4:.6g}")
-    return P_exact
-
-
-def _check_fixed_input(data, report: CheckReport) -> None:
-    A, b, d = _linear(data)
-    _check_quadratic(data["V"], A, float(data["V"]["alpha4"]), report, "Lyapunov")
-    eta_e = np.array(data["eta_e"], dtype=float)
-    residual = float(np.abs(A @ eta_e + b * float(data["mu_e"]) + d).max())
-    report.add("equilibrium: A eta_e + b mu_e + d = 0", residual <= 1e-8 * max(1.0, np.abs(eta_e).max()),
-               f"residual {residual:.3g}")
-    report.add("mu_e >= 0", float(data["mu_e"]) >= 0, f"mu_e = {data['mu_e']}")
-
-
-def _check_saturated(data, report: CheckReport) -> None:
-    A, b, d = _linear(data)
-    kappa = data["kappa"]
-    K, mu_e, eta_e = np.array(kappa["K"]), float(kappa["mu_e"]), np.array(kappa["eta_e"])
-    constants = data["constants"]
-    P_exact = _check_quadratic(data["V"], A - np.outer(b, K), float(constants["alpha4_unsaturated"]), report,
-                               "unsaturated piece")
-    residual = float(np.abs(A @ eta_e + b * mu_e + d).max())
-    report.add("equilibrium: A eta_e + b mu_e + d = 0", residual <= 1e-8 * max(1.0, np.abs(eta_e).max()),
-               f"residual {residual:.3g}")
-    piece = data["proof"]["saturated_piece"]
-    rho = float(data["region"]["rho"])
-    eps, tau1, tau2 = float(piece["epsilon"]), float(piece["tau1"]), float(piece["tau2"])
-    P = np.array(P_exact, dtype=float)
-    touch = mu_e**2 / float(K @ np.linalg.solve(P, K))
-    if rho < touch:
-        report.add("saturated piece outside the region", True, f"rho = {rho:.6g} < mu_e^2 / (K P^-1 K') = {touch:.6g}")
-        return
-    # -V' - eps|e|^2 - tau1 (K e - mu_e) - tau2 (rho - e'Pe) as a quadratic form in (1, e)
-    n = A.shape[0]
-    M = np.zeros((n + 1, n + 1))
-    M[1:, 1:] = -(A.T @ P + P @ A) - eps * np.eye(n) + tau2 * P
-    linear = 2 * mu_e * (P @ b) - tau1 * K
-    M[0, 1:] = M[1:, 0] = linear / 2
-    M[0, 0] = tau1 * mu_e - tau2 * rho
-    gram = np.array(piece["gram"], dtype=float)
-    mismatch = float(np.abs(gram - M).max())
-    report.add("saturated piece: Gram matches the recomputed identity", mismatch <= 1e-6 * max(1.0, np.abs(M).max()),
-               f"max |G - M| = {mismatch:.3g}")
-    report.add("saturated piece: multipliers tau1, tau2 >= 0", tau1 >= 0 and tau2 >= 0, f"tau = ({tau1:.3g}, {tau2:.3g})")
-    report.add("saturated piece: M > 0 (exact LDL')", lmi.exact_positive_definite(lmi.rational_matrix(M)),
-               f"lambda_min = {np.linalg.eigvalsh(M).min():.3g}")
-
-
-def _check_refutation(data, report: CheckReport) -> None:
-    A, b, d = _linear(data)
-    proof = data["proof"]
-    lam = complex(*proof["eigenvalue"])
-    v = np.array(proof["left_eigenvector"], dtype=float)
-    residual = float(np.abs(v @ A - lam.real * v).max())
-    report.add("v'A = lambda v'", abs(lam.imag) < 1e-12 and residual <= 1e-8 * max(1.0, np.abs(A).max()),
-               f"residual {residual:.3g}, lambda = {lam}")
-    report.add("lambda >= 0", lam.real >= -1e-12, f"lambda = {lam.real:.6g}")
-    report.add("v'b >= 0", float(v @ b) >= -1e-12, f"v'b = {float(v @ b):.6g}")
-    report.add("v != 0", float(np.linalg.norm(v)) > 0.5, "")
-
-
-def _check_sublevel(data, V: Polynomial, inequalities, equalities, names, report: CheckReport) -> None:
-    """{V <= rho} lies inside the domain: rebuild V - rho_box + t_i g_i - sum l_ik e_k from the file and verify."""
-    rho = data["region"].get("rho")
-    if rho is None:
-        report.add("region is global", not inequalities, "no domain constraints" if not inequalities else
-                   "a global region with domain constraints is not allowed")
-        return
-    proof = data["proof"].get("sublevel")
-    if not proof:
-        report.add("{V <= rho} inside the domain", False, "the certificate has no sublevel-set proof")
-        return
-    rho_box = float(proof["rho"])
-    report.add("rho <= the proved sublevel bound", float(rho) <= rho_box * (1 + 1e-12), f"rho = {rho:.6g}, proved "
-               f"{{V <= {rho_box:.6g}}} inside the domain")
-    sos = proof["sos"]
-    grams = {g["name"]: g for g in sos["grams"]}
-    multipliers = {k: Polynomial.from_dict(v) for k, v in proof.get("multipliers", {}).items()}
-    for i, g in enumerate(inequalities):
-        expr = V - rho_box + gram_polynomial(grams[f"t{i}"], names) * g
-        for k, e in enumerate(equalities):
-            expr = expr - multipliers[f"l{i}_{k}"] * e
-        for identity in sos["identities"]:
-            if identity["name"] == f"sublevel{i}":
-                identity["p"] = {"exponents": expr.exponents.tolist(), "coefficients": [float(c) for c in expr.coefficients]}
-    outcome = verify(sos)
-    report.add("{V <= rho} inside the domain (SOS identities rebuilt from V, sound test)", outcome.passed,
-               "; ".join(outcome.failures) if outcome.failures else "")
-
-
-def gram_polynomial(block: dict, variables: tuple[str, ...]) -> Polynomial:
-    basis = np.array(block["basis"], dtype=np.int64).reshape(-1, len(variables))
-    Q = np.array(block["gram"], dtype=float)
-    monomials = [Polynomial.from_terms(row[None, :], [1.0], variables) for row in basis]
-    zero = Polynomial.zero(variables)
-    return sum((float(Q[i, j]) * monomials[i] * monomials[j] for i in range(len(monomials))
-                for j in range(len(monomials))), zero)
-
-
-def _check_sos_fixed_input(data, report: CheckReport) -> None:
-    """Rebuild both SOS identities from V, the flow and the region in the file, then run the sound test."""
-    V = Polynomial.from_dict(data["V"]["polynomial"])
-    names = V.variables
-    proof = data["proof"]
-    flow = [Polynomial.from_dict(f) for f in proof["flow"]]
-    inequalities = [Polynomial.from_dict(g) for g in data["region"].get("constraints", [])]
-    equalities = [Polynomial.from_dict(e) for e in data["region"].get("equalities", [])]
-    multipliers = {k: Polynomial.from_dict(v) for k, v in proof.get("multipliers", {}).items() if isinstance(v, dict)}
-    eps = float(proof["epsilon"])
-    sos = proof["sos"]
-    grams = {g["name"]: g for g in sos["grams"]}
-    zero = Polynomial.zero(names)
-    w = Polynomial.variables_of(names)
-    norm2 = sum((x * x for x in w), zero)
-    positive = V - eps * norm2
-    for k, e in enumerate(equalities):
-        positive = positive - multipliers[f"l{k}"] * e
-    V_dot = sum((V.diff(n) * f for n, f in zip(names, flow)), zero)
-    decrease = -V_dot - eps * norm2
-    rho_multiplier = proof.get("multipliers", {}).get("rho_multiplier")
-    if rho_multiplier:  # region-of-attraction form: decrease on {V <= rho}, which lies inside the domain
-        decrease = decrease - gram_polynomial(grams[rho_multiplier], names) * (float(data["region"]["rho"]) - V)
+def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> None:
+    verdict, method, condition = data["verdict"], data.get("method"), data.get("condition")
+    _check_support(verdict, method, condition, report)
+    expected = derive_claims(plain)
+    stored = plain.get("claims")
+    data.consume("claims")
+    report.add("claims: exactly what the proofs support (derived again)", stored == expected,
+               f"{len(expected)} claim(s)" if stored == expected else "the stored claims differ from those the proofs "
+               "support")
+    version = str(data["schema_version"])
+    report.add("schema_version: a format this check reads", version.split(".")[0] == SCHEMA_VERSION.split(".")[0],
+               f"file {version}, check {SCHEMA_VERSION}")
+    derived = provenance.derive(data, report)
+    if derived is not None:
+        provenance.check_normal_form(data, derived, report)
+        provenance.check_zero_dynamics(data, derived, report)
+    if verdict != "certified":
+        stated = [key for key in ("kappa", "V", "eta_e", "mu_e", "x_e", "gamma") if data.get(key)]
+        stated += [key for key in ("constants", "region") if data.get(key) and key != "region" or
+                   key == "region" and (data.get("region") or {}).get("kind") != "none"]
+        if verdict == "inconclusive" and data.get("proof"):
+            stated.append("proof")
+        report.add(f"{verdict}: no kappa, V, equilibrium, region or gamma claimed", not stated,
+                   f"stated: {', '.join(stated)}" if stated else f"reason: {data.get('reason')}")
     else:
-        for i, g in enumerate(inequalities):
-            decrease = decrease - gram_polynomial(grams[f"s{i}"], names) * g
-        for k, e in enumerate(equalities):
-            decrease = decrease - multipliers[f"m{k}"] * e
-    rebuilt = {"V_positive": positive, "V_decrease": decrease}
-    if "V" in grams:
-        gap = (V - gram_polynomial(grams["V"], names)).coefficients
-        report.add("V equals its Gram form m'Q_V m", float(np.abs(gap).max(initial=0.0)) <= 1e-8,
-                   f"max coefficient gap {float(np.abs(gap).max(initial=0.0)):.3g}")
-    else:  # region-of-attraction form: V is a fixed quadratic form w'Pw
-        P = lmi.rational_matrix(lmi.quadratic_matrix(V, names, strict=True))
-        report.add("V = w'Pw is a quadratic form with P - eps I > 0 (exact LDL')", V.degree == 2 and
-                   lmi.exact_positive_definite(P - sympy.Rational(lmi.rational(eps)) * sympy.eye(len(names))), "")
-    for identity in sos["identities"]:
-        if identity["name"] in rebuilt:
-            p = rebuilt[identity["name"]]
-            identity["p"] = {"exponents": p.exponents.tolist(), "coefficients": [float(c) for c in p.coefficients]}
-    outcome = verify(sos)
-    report.add("SOS identities rebuilt from V hold with PSD Gram matrices (sound test)", outcome.passed,
-               "; ".join(outcome.failures) if outcome.failures else outcome.criterion)
-    _check_sublevel(data, V, inequalities, equalities, names, report)
-    multiplier_grams = [g for name, g in grams.items() if name.startswith("s") and name[1:].isdigit()]
-    report.add("inequality multipliers are SOS", all(np.linalg.eigvalsh(np.array(g["gram"]))[0] >= 0
-                                                     for g in multiplier_grams if g["gram"]), "")
+        _check_region_kind(data, report)
+        _check_V_form(data, report)
+        if derived is not None:
+            provenance.check_equilibrium(data, derived, report)
+    if verdict == "inconclusive":
+        return
+    checker = PROOF_CHECKERS.get(method)
+    if checker is not None and CLAIMS_BY_METHOD[method][0] == verdict:
+        checker(data, report)
+    if method == "eigenvector-refutation":
+        numbers.check_refutation_numbers(data, report)
+    if derived is not None and verdict == "certified":
+        numbers.check_kappa(data, derived, report)
+        numbers.check_flow(data, derived, report)
+    proofs.check_gamma_section(data, report)
+    numbers.check_gamma_numbers(data, derived, report)
+
+
+def _check_support(verdict: str, method: str | None, condition: str | None, report: CheckReport) -> None:
+    """The verdict and condition are what the method's proof can support."""
+    if verdict == "inconclusive":
+        report.add("verdict: inconclusive claims nothing", True, f"method {method}")
+        return
+    supported = CLAIMS_BY_METHOD.get(method)
+    if supported is None:
+        report.add("verdict: supported by a known proof", False, f"{verdict} with the unknown method {method!r}")
+        return
+    report.add(f"verdict: {verdict} is what a {method} proof supports", supported[0] == verdict,
+               f"a {method} proof supports only {supported[0]}")
+    report.add(f"condition: {condition} is one a {method} proof is about", condition in supported[1],
+               f"allowed: {', '.join(supported[1])}")
+
+
+REGION_KINDS = {"lmi-fixed-input": ("global",), "lmi-saturated-feedback": ("sublevel",),
+                "sos-fixed-input": ("global", "sublevel"), "sos-positive-feedback": ("global", "sublevel")}
+
+
+def _check_region_kind(data: dict[str, Any], report: CheckReport) -> None:
+    """The region's kind is one the method's proof gives, and a sublevel region states rho (and its centre)."""
+    region, method = data.get("region") or {}, data.get("method")
+    kind = region.get("kind")
+    ok = kind in REGION_KINDS.get(method, ()) and ((kind == "global") == (region.get("rho") is None))
+    if ok and "center" in region:
+        ok = data.get("eta_e") is not None and np.allclose(region["center"], data["eta_e"], rtol=1e-12, atol=1e-12)
+    report.add(f"region: {kind} is what a {method} proof gives (rho stated iff sublevel; centred at eta_e)", ok,
+               f"rho = {region.get('rho')}")
+
+
+def _check_V_form(data: dict[str, Any], report: CheckReport) -> None:
+    """V's kind, degree, centre and shift are those of the proof that uses it."""
+    V, method = data.get("V") or {}, data.get("method")
+    if method in ("lmi-fixed-input", "lmi-saturated-feedback"):
+        center = np.array(V.get("center") or [], dtype=float)
+        eta_e = np.array(data.get("eta_e") or [], dtype=float)
+        allowed = [eta_e] if method == "lmi-saturated-feedback" else [eta_e, np.zeros_like(eta_e)]
+        ok = V.get("kind") == "quadratic" and center.shape == eta_e.shape and any(
+            np.allclose(center, c, rtol=1e-12, atol=1e-12) for c in allowed)
+        report.add("V: a quadratic form centred where its proof needs it", ok, f"center {center.tolist()}")
+        return
+    from certify.sos import Polynomial
+
+    polynomial = Polynomial.from_dict(V["polynomial"])
+    shift = V.get("shift") or {}
+    ok = (V.get("kind") == "polynomial" and int(V.get("degree", -1)) == polynomial.degree
+          and list(V.get("variables") or polynomial.variables) == list(polynomial.variables)
+          and list(shift) == list(V["z_of_eta"]) and np.allclose(list(shift.values()), V["z_e"], rtol=1e-12, atol=1e-12))
+    report.add("V: a polynomial of the stated degree in w = z(eta) - z_e (shift = z_e)", ok, f"degree {polynomial.degree}")

@@ -101,7 +101,17 @@ def _verdict_line(record: dict[str, Any]) -> None:
     colour = _COLOURS.get(record["verdict"], "white")
     condition = f" ({record['condition']})" if record.get("condition") else ""
     console.print(f"[bold {colour}]{record['verdict']:>12}[/bold {colour}]{condition}  {record['problem']}: "
-                  + escape(record["reason"]))
+                  + escape(record.get("headline") or record["reason"]))
+
+
+def _full_state_text(full: dict[str, Any] | None) -> str:
+    """The full-state claim in a table cell: its gammas and its region's kind."""
+    if not full:
+        return "-"
+    if full["gamma"]["kind"] == "every":
+        return "every gamma > 0, global"
+    gammas = ", ".join(f"{g:.4g}" for g in full["gamma"]["values"])
+    return f"gamma = {gammas}, {(full.get('region') or {}).get('kind', '-')}"
 
 
 def _summary(results: list[dict[str, Any]], seconds: float) -> None:
@@ -109,7 +119,8 @@ def _summary(results: list[dict[str, Any]], seconds: float) -> None:
     from rich.table import Table
 
     table = Table(title=f"certify run: {len(results)} problem(s) in {seconds:.1f} s")
-    for column in ("problem", "verdict", "condition", "gamma_min", "region", "x0 in region", "filter from x0"):
+    for column in ("problem", "verdict", "condition", "zero-dynamics region", "full state bounded", "x0 in region",
+                   "filter from x0"):
         table.add_column(column)
     for r in results:
         colour = _COLOURS.get(r["verdict"], "white")
@@ -117,12 +128,9 @@ def _summary(results: list[dict[str, Any]], seconds: float) -> None:
         run = validation.get("filter_from_x0")
         filter_text = "-" if not run else ("bounded" if run["bounded"] else "NOT bounded") + (
             ", converged" if run.get("converged") else "")
-        gamma = r.get("gamma_min")
-        gamma_text = "-" if gamma is None else f"{gamma:.4g}"
-        if gamma is not None and r.get("gamma_matters") is False:
-            gamma_text = "any > 0"
         table.add_row(r["problem"], f"[{colour}]{r['verdict']}[/{colour}]", r.get("condition") or "-",
-                      gamma_text, (r.get("region") or {}).get("kind", "-"),
+                      (r.get("region") or {}).get("kind", "-") if r["verdict"] == "certified" else "-",
+                      _full_state_text(r.get("full_state")),
                       {True: "yes", False: "no", None: "-"}[r.get("x0_in_region")], filter_text)
     console = Console(highlight=False)
     if not console.is_terminal:

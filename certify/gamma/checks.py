@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from certify.gamma.loop import ClosedLoop, gram_polynomial
+from certify.gamma.loop import IDENTITY_TOLERANCE, replace_identity, ClosedLoop, gram_polynomial
 from certify.gamma.recast_program import (
     circle_equalities,
     largest_recast_sublevel,
@@ -71,13 +71,19 @@ def check_composite(data: dict) -> list[tuple[str, bool, str]]:
     checks.append(("composite: W equals its Gram form", gap <= 1e-8 * max(1.0, np.abs(data["P"]).max()),
                    f"max gap {gap:.3g}"))
     sos = data["sos"]
-    for identity in sos["identities"]:
-        if identity["name"] in claims:
-            p = claims[identity["name"]]
-            identity["p"] = {"exponents": p.exponents.tolist(), "coefficients": [float(c) for c in p.coefficients]}
+    gaps = [replace_identity(identity, claims[identity["name"]]) for identity in sos["identities"]
+            if identity["name"] in claims]
+    checks.append(("composite: the stored identities are the rebuilt ones", max(gaps, default=0.0) <=
+                   IDENTITY_TOLERANCE, f"max relative gap {max(gaps, default=0.0):.3g}"))
     outcome = verify(sos)
     checks.append(("composite: W' <= -lambda W identities rebuilt from W and the flow, PSD Gram matrices (sound)",
                    outcome.passed, "; ".join(outcome.failures) if outcome.failures else outcome.criterion))
+    scalars = data["sos"].get("scalars", {})
+    taus = [float(scalars[name]) for piece in data["pieces"] for name in piece.get("taus") or []]
+    checks.append(("composite: the S-procedure multipliers of the half-spaces are >= 0 (the values the identities use)",
+                   all(tau >= 0 for tau in taus), f"taus = {taus}"))
+    if any(piece.get("tau2") for piece in data["pieces"]):
+        checks.append(("composite: tau2 >= 0", float(data["tau2"]) >= 0, f"tau2 = {data['tau2']}"))
     eig = float(np.linalg.eigvalsh(np.array(data["P"], dtype=float)).min())
     checks.append(("composite: W > 0", eig > 0, f"lambda_min(P) = {eig:.3g}"))
     if data.get("z0") is not None:

@@ -210,3 +210,26 @@ def gram_polynomial(block: dict, names: tuple[str, ...]) -> Polynomial:
     monomials = [Polynomial.from_terms(row[None, :], [1.0], names) for row in basis]
     return sum((float(Q[i, j]) * monomials[i] * monomials[j] for i in range(len(monomials))
                 for j in range(len(monomials))), Polynomial.zero(names))
+
+
+IDENTITY_TOLERANCE = 1e-6
+
+
+def replace_identity(identity: dict, rebuilt: Polynomial) -> float:
+    """Put the rebuilt polynomial into a stored SOS identity; return its relative gap to the stored one.
+
+    The check proves the rebuilt identity; the gap says whether the file's own copy was the same
+    polynomial (a gap above ``IDENTITY_TOLERANCE`` means the stored identity was edited).
+    """
+    stored = identity.get("p") or {}
+    variables = rebuilt.variables
+    try:
+        old = Polynomial.from_terms(np.array(stored["exponents"], dtype=np.int64).reshape(-1, len(variables)),
+                                    np.array(stored["coefficients"], dtype=float), variables)
+        gap = float(np.abs((old - rebuilt).coefficients).max(initial=0.0))
+        scale = max(1.0, float(np.abs(rebuilt.coefficients).max(initial=0.0)))
+        relative = gap / scale
+    except (KeyError, TypeError, ValueError):
+        relative = float("inf")
+    identity["p"] = {"exponents": rebuilt.exponents.tolist(), "coefficients": [float(c) for c in rebuilt.coefficients]}
+    return relative

@@ -14,7 +14,9 @@ import platform
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
-SCHEMA_VERSION = "1.0"
+from certify.model.claims import derive_claims
+
+SCHEMA_VERSION = "2.0"
 VERDICTS = ("certified", "refuted", "inconclusive")
 CONDITIONS = ("fixed-input", "positive-feedback", "closed-loop")
 
@@ -62,9 +64,16 @@ class Certificate:
         return replace(self, **changes)
 
     def to_json(self) -> dict[str, Any]:
-        data = asdict(self)
+        """The certificate file's content: the fields, the schema version and the claims the proofs support."""
+        data = json.loads(json.dumps(asdict(self), allow_nan=False, default=_plain))
         data["schema_version"] = SCHEMA_VERSION
-        return json.loads(json.dumps(data, allow_nan=False, default=_plain))
+        data["claims"] = derive_claims(data)
+        return data
+
+    @property
+    def claims(self) -> list[dict[str, Any]]:
+        """What this certificate claims, derived from its proofs (certify.model.claims)."""
+        return self.to_json()["claims"]
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> Certificate:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import difflib
 import hashlib
+import json
 import re
 import tomllib
 from collections.abc import Mapping, Sequence
@@ -95,6 +96,8 @@ class Problem:
     source: str = "<python>"
     source_text: str = field(default="", compare=False, repr=False)
     data: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
+    overrides: Mapping[str, float] = field(default_factory=dict, compare=False, repr=False)
+    """[parameters] values given over the text's (``load_problem(path, parameters)``, sweeps)."""
 
     @property
     def n(self) -> int:
@@ -209,7 +212,38 @@ def make_problem(
     if k is not None:
         data["cbf"]["k"] = list(k)
     data.update({key: dict(value) for key, value in sections.items()})
-    return problem_from_data(data, source="<python>", source_text=repr(data))
+    return problem_from_data(data, source="<python>", source_text=_json_text(data))
+
+
+def _json_text(data: Mapping[str, Any]) -> str:
+    """The Python data as JSON text (sympy expressions written as strings), re-readable by ``certify check``."""
+
+    def plain(value: Any) -> Any:
+        if isinstance(value, sympy.Basic):
+            return sympy.sstr(value)
+        if isinstance(value, Mapping):
+            return {str(k): plain(v) for k, v in value.items()}
+        if isinstance(value, (list, tuple)):
+            return [plain(v) for v in value]
+        return value
+
+    return json.dumps(plain(data), sort_keys=True, default=lambda v: float(v) if hasattr(v, '__float__') else str(v))
+
+
+def problem_from_text(text: str, *, source: str, overrides: Mapping[str, float] | None = None) -> Problem:
+    """A Problem from the text a certificate stores: a TOML file's text, or the JSON text of ``make_problem``."""
+    stripped = text.lstrip()
+    if stripped.startswith("{"):
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as error:
+            raise ProblemError(f"the problem text is not JSON: {error}", where=source) from None
+    else:
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as error:
+            raise ProblemError(f"TOML syntax error: {error}", where=source) from None
+    return problem_from_data(data, source=source, source_text=text, overrides=overrides)
 
 
 class _Reader:
@@ -352,6 +386,7 @@ def problem_from_data(
         internal=internal, internal_style=style, bounds=bounds, constraints=constraints, kappa=kappa,
         filter=filt, reference_u=reference_u, reference_lqr=lqr, x0=x0, t_final=t_final, dt=dt,
         source=source, source_text=source_text, data=dict(data),
+        overrides={key: float(value) for key, value in (overrides or {}).items()},
     )
 
 

@@ -9,11 +9,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-import sympy
 
 
 from certify.model.certificate import Certificate
+from certify.model.claims import full_state_claim
+from certify.report.document import headline
 from certify.analysis.normal_form import NormalForm, normal_form
 from certify.model.problem import Problem
 from certify.synthesis.verdict import certify_problem
@@ -29,10 +29,15 @@ class RunOutcome:
         """The ``run --json`` object of problem-format.md."""
         c = self.certificate
         gamma = c.gamma or {}
+        claims = c.claims
+        full = full_state_claim(claims)
         return {"problem": c.problem, "verdict": c.verdict, "condition": c.condition, "reason": c.reason,
+                "headline": headline(c, self.normal_form), "claims": claims,
                 "method": c.method, "gamma_min": gamma.get("gamma_min"),
                 "gamma_min_theorem": gamma.get("gamma_min_theorem"), "gamma_matters": gamma.get("gamma_matters"),
-                "region": c.region,
+                "region": c.region, "full_state": None if full is None else {
+                    "gamma": full["gamma"], "region": gamma.get("region") if full["gamma"]["kind"] == "at" else
+                    {"kind": "global", "description": "all of x"}},
                 "x0_in_region": x0_in_region(self.normal_form, c), "certificate": certificate_path,
                 "validation": c.validation}
 
@@ -71,31 +76,14 @@ def gamma_stage(certificate: Certificate, nf: NormalForm, *, progress=None, **op
 
 
 def x0_in_region(nf: NormalForm, certificate: Certificate) -> bool | None:
-    """Whether the problem's x0 maps into the certified region of the zero dynamics (eta only)."""
-    region = certificate.region
-    if nf.problem.x0 is None or certificate.verdict != "certified":
+    """Whether the problem's x0 lies in the certified FULL-STATE region (None: no x0 or no full-state claim).
+
+    The region is the full-state claim's: all of x for a global linear cascade, else the composite
+    certificate's {W <= rho} at its gamma (computed by the gamma stage, re-computed by ``certify check``).
+    """
+    claim = full_state_claim(certificate.claims)
+    if nf.problem.x0 is None or claim is None:
         return None
-    if region.get("kind") == "global":
+    if claim["region"].get("kind") == "global" and claim["gamma"]["kind"] == "every":
         return True
-    if region.get("kind") != "sublevel" or certificate.V is None:
-        return None
-    at_x0 = dict(zip(nf.states, nf.problem.x0))
-    eta0 = np.array([float(e.subs(at_x0)) for e in nf.eta])
-    center = np.array(certificate.V.get("center") or certificate.eta_e, dtype=float)
-    if certificate.V["kind"] == "quadratic":
-        P = np.array(certificate.V["P"], dtype=float)
-        return bool((eta0 - center) @ P @ (eta0 - center) <= region["rho"])
-    from certify.sos import Polynomial
-
-    from certify.model.expressions import parse_expression
-
-    V = Polynomial.from_dict(certificate.V["polynomial"])
-    # the polynomial variables are w = z(eta) - z_e, with z the (recast) coordinates, e.g. sin(eta1)
-    names = {str(s): sympy.Float(v) for s, v in zip(nf.eta_symbols, eta0)}
-    z0 = np.array([float(parse_expression(text, names, key="V.z_of_eta")) for text in certificate.V["z_of_eta"].values()])
-    e = z0 - np.array(certificate.V["z_e"], dtype=float)
-    inside = all(Polynomial.from_dict(g).evaluate(e) >= 0 for g in region.get("constraints", []))
-    rho = region.get("rho")
-    return bool(inside and (rho is None or V.evaluate(e) <= rho))
-
-
+    return (certificate.gamma or {}).get("x0_in_region")

@@ -20,6 +20,7 @@ from typing import Any
 import sympy
 
 from certify.model.certificate import Certificate
+from certify.model.claims import derive_claims, full_state_claim
 from certify.analysis.normal_form import NormalForm
 from certify.model.problem import Problem
 
@@ -112,63 +113,39 @@ def _combination(nf: NormalForm, weights: Sequence[float]) -> str:
 
 
 def headline(certificate: Certificate | dict[str, Any], nf: NormalForm | None = None) -> str:
-    """One or two sentences a control engineer understands, built from verdict, condition, proof, validation."""
+    """What the certificate claims, in a control engineer's words: rendered from its claims only.
+
+    Every sentence about the system is a claim's statement (certify.model.claims), which some proof in
+    the certificate supports and ``certify check`` re-proves; simulations are added as evidence.
+    """
     c = certificate.to_json() if isinstance(certificate, Certificate) else certificate
-    verdict, condition, method = c["verdict"], c.get("condition"), c.get("method", "")
-    region = c.get("region") or {}
-    where = "from every initial state" if region.get("kind") == "global" else (
-        "from every initial state in the certified region" if region.get("kind") == "sublevel" else "")
-    run = (c.get("validation") or {}).get("filter_from_x0")
-    if verdict == "certified":
-        if condition == "positive-feedback":
-            text = ("Minimum phase (positive-feedback stabilizable, paper Def. 4): no constant barrier margin works, "
-                    f"but the nonnegative feedback mu = kappa(eta) = {c['kappa']['expression']} keeps the internal "
-                    f"state bounded {where}; the CBF-filtered system stays bounded for gamma large enough "
-                    "(Theorem 2).")
-        elif condition == "closed-loop":
-            policy = (c.get("zero_dynamics") or {}).get("policy", "the declared filter")
-            text = (f"Minimum phase in closed loop (paper Def. 6) under the policy '{policy}': the filter keeps "
-                    f"h >= 0 and the internal state converges {where}.")
+    claims = c.get("claims")
+    if claims is None:
+        claims = derive_claims(c)
+    if not claims:
+        if c["verdict"] == "inconclusive":
+            text = ("Inconclusive: certify found neither a certificate nor a refutation with the methods it tried. "
+                    + _sentence(c["reason"]))
         else:
-            mu_e = c.get("mu_e")
-            text = ("Minimum phase (fixed virtual input, paper Def. 3): the filter keeps h >= 0 and the internal "
-                    "state settles" + (f" (to eta_e = {_fmt(c.get('eta_e'))} with mu_e = {_fmt(mu_e)})"
-                                       if mu_e is not None else "")
-                    + f" {where}, so the whole state stays bounded (Theorem 1).")
-    elif verdict == "refuted":
-        proof = c.get("proof") or {}
-        vector = proof.get("left_eigenvector")
-        if method.startswith("eigenvector-refutation") and vector is not None:
-            eig = proof.get("eigenvalue")
-            eig_text = _fmt(eig[0] if isinstance(eig, list) and len(eig) == 2 and not eig[1] else eig)
-            drifting = _drifting_states(nf, vector) if nf is not None else []
-            eta_text = (c.get("meta") or {}).get("eta") or []
-            if nf is not None:
-                grows = _combination(nf, vector)
-            elif len(vector) == len(eta_text) and sum(abs(w) > 1e-12 for w in vector) == 1:
-                grows = next(e for w, e in zip(vector, eta_text) if abs(w) > 1e-12)
-            else:
-                grows = f"v'eta with v = {_fmt(vector)}"
-            who = ", ".join(drifting) or grows
-            text = (f"Not minimum phase: the filter can keep h >= 0, but {who} drifts. Refuted: every mu >= 0 lets "
-                    f"{who} grow ({grows} obeys d/dt >= {eig_text} * itself along the zero dynamics; the internal "
-                    f"matrix A_eta has the eigenvalue {eig_text} >= 0), whatever filter is used.")
-        elif "simulation" in method:
-            text = "Refuted by simulation: a run from inside the claimed region diverged. " + _sentence(c["reason"])
-        else:
-            drifting = _drifting_states(nf) if nf is not None else []
-            who = (", ".join(drifting) + " drift" + ("s" if len(drifting) == 1 else "")) if drifting else \
-                "the internal state drifts"
-            text = f"Not minimum phase: the filter can keep h >= 0, but {who}. Refuted: " + _sentence(c["reason"])
+            text = (f"No claim: the certificate says {c['verdict']}, but its proofs support no claim "
+                    "(certify check fails on it).")
     else:
-        text = ("Inconclusive: certify found neither a certificate nor a refutation with the methods it tried. "
-                + _sentence(c["reason"]))
+        text = " ".join(claim["statement"] for claim in claims)
+        if c["verdict"] == "refuted" and nf is not None and c.get("method") == "eigenvector-refutation":
+            vector = (c.get("proof") or {}).get("left_eigenvector")
+            drifting = _drifting_states(nf, vector) if vector is not None else []
+            if drifting:
+                text += f" The states that drift: {', '.join(drifting)}."
+        if c["verdict"] == "certified" and full_state_claim(claims) is None:
+            text += (" No full-state claim: no composite certificate of the whole closed loop was found, and a "
+                     "regional zero-dynamics certificate does not bound the full state by itself.")
+    run = (c.get("validation") or {}).get("filter_from_x0")
     if run is not None:
         safe = "kept h >= 0" if run.get("safe", run.get("min_h", 0) >= -1e-6) else "VIOLATED h >= 0"
         bounded = "the whole state stayed bounded" if run.get("bounded") else \
             f"the state did NOT stay bounded ({run.get('bounded_reason', '')})"
-        text += f" In simulation from x0 the {run.get('controller', 'filter')} {safe} (min h = {_fmt(run.get('min_h'))}) " \
-                f"and {bounded}."
+        text += (f" Evidence (simulation, not proof): from x0 the {run.get('controller', 'filter')} {safe} "
+                 f"(min h = {_fmt(run.get('min_h'))}) and {bounded}.")
     return text
 
 
@@ -274,11 +251,16 @@ def _numbers_blocks(c: Certificate) -> list[Block]:
     checks = [f"{k} = {_fmt(v)}" for k, v in ver.items() if not isinstance(v, (dict, list))]
     if checks:
         rows.append(("re-verification", "; ".join(checks)))
-    blocks = [Block("h2", "The certificate"), Block("p", c.reason), Block("table", rows=(("quantity", "value"),) + tuple(rows))]
+    claims = [claim["statement"] for claim in c.claims]
+    blocks = [Block("h2", "The certificate"),
+              Block("p", "What the proofs in this certificate support (each re-proved by `certify check`):"),
+              Block("list", items=tuple(claims) if claims else ("no claim",)),
+              Block("p", "How synthesis reached the verdict: " + c.reason),
+              Block("table", rows=(("quantity", "value"),) + tuple(rows))]
     if c.notes:
         blocks.append(Block("list", items=tuple(c.notes)))
     if c.alternatives:
-        blocks.append(Block("p", "Other policies for the free inputs:"))
+        blocks.append(Block("p", "Other policies for the free inputs (search log, not re-checked by certify check):"))
         blocks.append(Block("list", items=tuple(f"{a['policy']}: {a['verdict']} -- {a['reason']}" for a in c.alternatives)))
     return blocks
 
@@ -287,25 +269,29 @@ def _gamma_blocks(c: Certificate) -> list[Block]:
     blocks = [Block("h2", "CBF rate gamma_min")]
     g = c.gamma
     if not g:
-        why = (" A fixed-input certificate needs no gamma condition: it holds for every gamma."
-               if c.verdict == "certified" and c.condition == "fixed-input" else "")
         blocks.append(Block("p", "Not computed: the gamma_min stage did not run for this certificate (Theorem 2 only "
                                  "says 'gamma large enough'; certify's gamma stage finds the smallest gamma it can "
-                                 "certify)." + why))
+                                 "certify). Without it there is no full-state claim beyond what the claims above state."))
         return blocks
     rows = [("quantity", "value"), ("smallest certified gamma_min", _fmt(g.get("gamma_min"))),
-            ("bound from Theorem 2's constants", _fmt(g.get("gamma_min_theorem")))]
+            ("bound from Theorem 2's constants (sampled constants: an estimate)", _fmt(g.get("gamma_min_theorem")))]
     if g.get("bracket") is not None:
         rows.append(("bisection bracket", _fmt(g.get("bracket"))))
     if g.get("steps"):
         rows.append(("bisection steps", str(len(g["steps"]))))
     blocks.append(Block("table", rows=tuple(rows)))
-    if g.get("gamma_matters") is not None:
-        rows.append(("does gamma matter?", "yes" if g["gamma_matters"] else "no (the certificate holds for every gamma)"))
-    if isinstance(g.get("region"), dict):
-        rows.append(("region", f"{g['region'].get('kind')}: {g['region'].get('description', '')}"))
+    claim = full_state_claim(c.claims)
+    if claim is None:
+        rows.append(("full-state claim", "none (no composite certificate of the closed loop)"))
+    elif claim["gamma"]["kind"] == "every":
+        rows.append(("full-state claim", "every gamma > 0 (global linear cascade, Theorem 1)"))
+    else:
+        rows.append(("full-state claim", "at gamma = " + ", ".join(f"{v:.5g}" for v in claim["gamma"]["values"])
+                     + " only (the stored composite certificate)"))
+    if claim is not None and isinstance(g.get("region"), dict):
+        rows.append(("full-state region", f"{g['region'].get('kind')}: {g['region'].get('description', '')}"))
     if g.get("x0_in_region") is not None:
-        rows.append(("x0 in the region", _fmt(g["x0_in_region"])))
+        rows.append(("x0 in the full-state region", _fmt(g["x0_in_region"])))
     blocks[-1] = Block("table", rows=tuple(rows))
     if g.get("gamma_min") and g.get("gamma_min_theorem") and g["gamma_min_theorem"] > 1.001 * g["gamma_min"]:
         blocks.append(Block("p", f"The certified gamma_min is {g['gamma_min_theorem'] / g['gamma_min']:.3g} times "

@@ -144,8 +144,9 @@ def _linear_verdict(nf: NormalForm, lz: LinearZeroDynamics, say: Progress, condi
     x_e = _state_at(nf, sat.eta_e, mu_e)
     scaling = (f"; the zero dynamics are homogeneous (d = 0), so with mu_e scaled by s the region scales by s: every "
                f"bounded set of initial states is covered by a large enough mu_e (semi-global)" if sat.homogeneous else "")
-    deviation = sum(sympy.Float(k, 6) * (s - sympy.Float(e, 6)) for k, s, e in zip(sat.K, nf.eta_symbols, sat.eta_e))
-    kappa_text = f"max(0, {mu_e:.6g} - ({sympy.sstr(sympy.expand(deviation))}))"
+    # full precision: the printed kappa is the certified one (certify check compares them)
+    deviation = sum(sympy.Float(k, 17) * (s - sympy.Float(e, 17)) for k, s, e in zip(sat.K, nf.eta_symbols, sat.eta_e))
+    kappa_text = f"max(0, {float(mu_e)!r} - ({sympy.sstr(sympy.expand(deviation))}))"
     gamma_scale = gamma_scaling(nf)
     if gamma_scale:
         kappa_text = f"(gamma/{gamma_scale['gamma_min']:g})**{gamma_scale['power']}*{kappa_text}"

@@ -37,7 +37,8 @@ def certify_problem(problem: Problem, *, progress: Progress | None = None, nf: N
         certificate = certify_linear(nf, zd, say)
     else:
         certificate = certify_nonlinear(nf, zd, say)
-    meta = {"problem_sha256": problem.sha256, "problem_text": problem.source_text, "source": problem.source,
+    meta = {"problem_sha256": problem.sha256, "problem_text": problem.source_text,
+            "parameter_overrides": dict(problem.overrides), "source": problem.source,
             "software": software_versions(), "eta": [sympy.sstr(e) for e in nf.eta], "eta_style": nf.eta_style,
             "normal_form": _normal_form_summary(nf, zd)}
     return certificate.with_(meta=meta)

@@ -26,7 +26,7 @@ def _errors(validator, data) -> list[str]:
 
 def test_schema_describes_every_certificate_field(validator):
     properties = set(validator.schema["properties"])
-    fields = {f.name for f in dataclasses.fields(Certificate)} | {"schema_version"}
+    fields = {f.name for f in dataclasses.fields(Certificate)} | {"schema_version", "claims"}
     assert properties == fields, (f"certify/certificate/schema/certificate.schema.json and Certificate disagree: only in the "
                                   f"dataclass {sorted(fields - properties)}, only in the schema "
                                   f"{sorted(properties - fields)}; update the schema (and SCHEMA_VERSION)")

@@ -27,15 +27,16 @@ def minphase():
 
 def test_refuted_headline_names_the_drifting_state(nonminphase):
     text = headline(nonminphase.certificate, nonminphase.normal_form)
-    assert text.startswith("Not minimum phase")
-    assert "every mu >= 0 lets x3 grow" in text
-    assert "h >= 0" in text
+    assert text.startswith("Not minimum phase (global sense)")
+    assert "The states that drift: x3" in text
+    assert "whatever the filter does" in text
 
 
 def test_certified_headline_says_bounded_for_every_gamma(minphase):
     text = headline(minphase.certificate, minphase.normal_form)
-    assert text.startswith("Minimum phase (fixed virtual input")
-    assert "mu_e = 7.5" in text and "bounded" in text
+    assert text.startswith("The CBF zero dynamics converge") and "Def. 3, fixed virtual input" in text
+    assert "mu = mu_e = 7.5" in text
+    assert "The whole state of the CBF-constrained system stays bounded" in text and "for every gamma > 0" in text
 
 
 def test_validation_sentence_when_the_state_blows_up(nonminphase):
@@ -68,7 +69,7 @@ def test_gamma_section_when_the_gamma_stage_ran(minphase):
                                                     "gamma_matters": True, "reason": "bisection"})
     report = build_report(minphase.problem, minphase.normal_form, certificate)
     assert "| smallest certified gamma_min | 2 |" in report.markdown
-    assert "| bound from Theorem 2's constants | 50 |" in report.markdown
+    assert "| bound from Theorem 2's constants (sampled constants: an estimate) | 50 |" in report.markdown
     assert "25 times smaller" in report.markdown
 
 

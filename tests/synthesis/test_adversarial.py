@@ -295,7 +295,7 @@ def test_forced_inaccurate_solver_never_certifies(force_status, raw_status):
             # below the saturation level and the unsaturated piece is proved in exact arithmetic
             report = check_certificate(json.loads(json.dumps(certificate.to_json())))
             assert name == "linear-complex-pair" and report.passed, (name, raw_status, certificate.reason)
-            assert any(check == "saturated piece outside the region" and ok for check, ok, _ in report.checks)
+            assert any(check.startswith("saturated piece outside the region") and ok for check, ok, _ in report.checks)
             assert certificate.proof["saturated_piece"]["tau1"] == 0.0
     assert seen and all(0 < limit <= 600 for limit in seen)  # every solve had a finite time limit
 

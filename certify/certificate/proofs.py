@@ -1,0 +1,210 @@
+"""The proof checkers, one per method: each rebuilds its claim's inequalities from the stored numbers.
+
+Exact rational LDL' tests for quadratic certificates, the SOS engine's sound Gram test (with the
+identities recomputed from V, so a changed coefficient of V or of a Gram matrix breaks them) for
+polynomial ones, the eigenvector equations for refutations, and the composite certificate of gamma.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import sympy
+
+from certify.certificate.check_report import CheckReport
+from certify.gamma.loop import IDENTITY_TOLERANCE, gram_polynomial, replace_identity
+from certify.sos import Polynomial, verify
+from certify.synthesis import lmi
+
+
+def check_gamma_section(data, report: CheckReport) -> None:
+    """The composite certificate of gamma_min (certify.gamma.search), re-checked from its stored numbers."""
+    composite = (data.get("gamma") or {}).get("composite")
+    if not composite:
+        return
+    from certify.gamma.checks import check_composite
+
+    try:
+        for name, ok, detail in check_composite(composite):
+            report.add(name, ok, detail)
+    except (KeyError, TypeError, ValueError, IndexError, StopIteration, np.linalg.LinAlgError) as error:
+        report.add("composite: structure", False, f"the gamma section is malformed ({type(error).__name__}: {error})")
+
+
+def check_no_equilibrium(data, report: CheckReport) -> None:
+    """A structural refutation: the stored equations q = 0 (with the manifold) have no solution."""
+    from certify.model.expressions import parse_expression
+
+    zd = data["zero_dynamics"]
+    names = {n: sympy.Symbol(n, real=True) for n in [*zd["eta"], *zd.get("leftover_states", []), "mu"]}
+    equations = [parse_expression(e, names, key="proof.equations") for e in data["proof"]["equations"]]
+    numerators = [sympy.numer(sympy.together(e)) for e in equations]
+    solutions = sympy.solve(numerators, list(names.values()), dict=True)
+    report.add("the zero dynamics have no equilibrium (sympy.solve of the stored equations)", solutions == [],
+               f"{len(solutions)} solution(s)" if solutions else "no solution")
+
+
+def _exact(matrix_rows) -> sympy.Matrix:
+    return sympy.Matrix([[sympy.Rational(v) for v in row] for row in matrix_rows])
+
+
+def _linear(data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    zd = data["zero_dynamics"]
+    return np.array(zd["A"], dtype=float), np.array(zd["b"], dtype=float), np.array(zd["d"], dtype=float)
+
+
+def _check_quadratic(V: dict, A: np.ndarray, alpha4: float, report: CheckReport, label: str) -> sympy.Matrix:
+    P_exact = _exact(V["P_exact"])
+    P_float = np.array(V["P"], dtype=float)
+    mismatch = float(np.abs(np.array(P_exact, dtype=float) - P_float).max())
+    report.add(f"{label}: P matches its exact form", mismatch <= 1e-9 * max(1.0, np.abs(P_float).max()),
+               f"max |P - P_exact| = {mismatch:.3g}")
+    report.add(f"{label}: P > 0 (exact LDL')", lmi.exact_positive_definite(P_exact), "")
+    A_exact = lmi.rational_matrix(A)
+    L = -(A_exact.T * P_exact + P_exact * A_exact) - sympy.Rational(lmi.rational(alpha4)) * sympy.eye(A.shape[0])
+    report.add(f"{label}: A'P + PA + alpha4 I < 0 (exact LDL')", alpha4 > 0 and lmi.exact_positive_definite(L),
+               f"alpha4 = {alpha4:.6g}")
+    return P_exact
+
+
+def check_fixed_input(data, report: CheckReport) -> None:
+    A, b, d = _linear(data)
+    _check_quadratic(data["V"], A, float(data["V"]["alpha4"]), report, "Lyapunov")
+    eta_e = np.array(data["eta_e"], dtype=float)
+    residual = float(np.abs(A @ eta_e + b * float(data["mu_e"]) + d).max())
+    report.add("equilibrium: A eta_e + b mu_e + d = 0", residual <= 1e-8 * max(1.0, np.abs(eta_e).max()),
+               f"residual {residual:.3g}")
+    report.add("mu_e >= 0", float(data["mu_e"]) >= 0, f"mu_e = {data['mu_e']}")
+
+
+def check_saturated(data, report: CheckReport) -> None:
+    A, b, d = _linear(data)
+    kappa = data["kappa"]
+    K, mu_e, eta_e = np.array(kappa["K"]), float(kappa["mu_e"]), np.array(kappa["eta_e"])
+    constants = data["constants"]
+    alpha4 = float(data["V"]["alpha4"])
+    report.add("V.alpha4 is the unsaturated piece's decay", alpha4 == float(constants["alpha4_unsaturated"]), "")
+    P_exact = _check_quadratic(data["V"], A - np.outer(b, K), alpha4, report, "unsaturated piece")
+    residual = float(np.abs(A @ eta_e + b * mu_e + d).max())
+    report.add("equilibrium: A eta_e + b mu_e + d = 0", residual <= 1e-8 * max(1.0, np.abs(eta_e).max()),
+               f"residual {residual:.3g}")
+    piece = data["proof"]["saturated_piece"]
+    rho = float(data["region"]["rho"])
+    eps, tau1, tau2 = float(piece["epsilon"]), float(piece["tau1"]), float(piece["tau2"])
+    P = np.array(P_exact, dtype=float)
+    touch = mu_e**2 / float(K @ np.linalg.solve(P, K))
+    if rho < touch:
+        report.add("saturated piece outside the region (its multipliers and Gram matrix are not needed)", True,
+                   f"rho = {rho:.6g} < mu_e^2 / (K P^-1 K') = {touch:.6g}")
+        for key in ("gram", "tau1", "tau2", "epsilon"):
+            if hasattr(piece, "consume"):
+                piece.consume(key)
+        return
+    # -V' - eps|e|^2 - tau1 (K e - mu_e) - tau2 (rho - e'Pe) as a quadratic form in (1, e)
+    n = A.shape[0]
+    M = np.zeros((n + 1, n + 1))
+    M[1:, 1:] = -(A.T @ P + P @ A) - eps * np.eye(n) + tau2 * P
+    linear = 2 * mu_e * (P @ b) - tau1 * K
+    M[0, 1:] = M[1:, 0] = linear / 2
+    M[0, 0] = tau1 * mu_e - tau2 * rho
+    gram = np.array(piece["gram"], dtype=float)
+    mismatch = float(np.abs(gram - M).max())
+    report.add("saturated piece: Gram matches the recomputed identity", mismatch <= 1e-6 * max(1.0, np.abs(M).max()),
+               f"max |G - M| = {mismatch:.3g}")
+    report.add("saturated piece: multipliers tau1, tau2 >= 0", tau1 >= 0 and tau2 >= 0, f"tau = ({tau1:.3g}, {tau2:.3g})")
+    report.add("saturated piece: M > 0 (exact LDL')", lmi.exact_positive_definite(lmi.rational_matrix(M)),
+               f"lambda_min = {np.linalg.eigvalsh(M).min():.3g}")
+
+
+def check_refutation(data, report: CheckReport) -> None:
+    A, b, d = _linear(data)
+    proof = data["proof"]
+    lam = complex(*proof["eigenvalue"])
+    v = np.array(proof["left_eigenvector"], dtype=float)
+    residual = float(np.abs(v @ A - lam.real * v).max())
+    report.add("v'A = lambda v'", abs(lam.imag) < 1e-12 and residual <= 1e-8 * max(1.0, np.abs(A).max()),
+               f"residual {residual:.3g}, lambda = {lam}")
+    report.add("lambda >= 0", lam.real >= -1e-12, f"lambda = {lam.real:.6g}")
+    report.add("v'b >= 0", float(v @ b) >= -1e-12, f"v'b = {float(v @ b):.6g}")
+    report.add("v != 0", float(np.linalg.norm(v)) > 0.5, "")
+
+
+def _check_sublevel(data, V: Polynomial, inequalities, equalities, names, report: CheckReport) -> None:
+    """{V <= rho} lies inside the domain: rebuild V - rho_box + t_i g_i - sum l_ik e_k from the file and verify."""
+    rho = data["region"].get("rho")
+    if rho is None:
+        report.add("region is global", not inequalities, "no domain constraints" if not inequalities else
+                   "a global region with domain constraints is not allowed")
+        return
+    proof = data["proof"].get("sublevel")
+    if not proof:
+        report.add("{V <= rho} inside the domain", False, "the certificate has no sublevel-set proof")
+        return
+    rho_box = float(proof["rho"])
+    report.add("rho <= the proved sublevel bound", float(rho) <= rho_box * (1 + 1e-12), f"rho = {rho:.6g}, proved "
+               f"{{V <= {rho_box:.6g}}} inside the domain")
+    sos = proof["sos"]
+    grams = {g["name"]: g for g in sos["grams"]}
+    multipliers = {k: Polynomial.from_dict(v) for k, v in proof.get("multipliers", {}).items()}
+    gaps: list[float] = []
+    for i, g in enumerate(inequalities):
+        expr = V - rho_box + gram_polynomial(grams[f"t{i}"], names) * g
+        for k, e in enumerate(equalities):
+            expr = expr - multipliers[f"l{i}_{k}"] * e
+        for identity in sos["identities"]:
+            if identity["name"] == f"sublevel{i}":
+                gaps.append(replace_identity(identity, expr))
+    report.add("{V <= rho} inside the domain: the stored identities are the rebuilt ones",
+               max(gaps, default=0.0) <= IDENTITY_TOLERANCE, f"max relative gap {max(gaps, default=0.0):.3g}")
+    outcome = verify(sos)
+    report.add("{V <= rho} inside the domain (SOS identities rebuilt from V, sound test)", outcome.passed,
+               "; ".join(outcome.failures) if outcome.failures else "")
+
+
+def check_sos(data, report: CheckReport) -> None:
+    """Rebuild both SOS identities from V, the flow and the region in the file, then run the sound test."""
+    V = Polynomial.from_dict(data["V"]["polynomial"])
+    names = V.variables
+    proof = data["proof"]
+    flow = [Polynomial.from_dict(f) for f in proof["flow"]]
+    inequalities = [Polynomial.from_dict(g) for g in data["region"].get("constraints", [])]
+    equalities = [Polynomial.from_dict(e) for e in data["region"].get("equalities", [])]
+    multipliers = {k: Polynomial.from_dict(v) for k, v in proof.get("multipliers", {}).items() if isinstance(v, dict)}
+    eps = float(proof["epsilon"])
+    sos = proof["sos"]
+    grams = {g["name"]: g for g in sos["grams"]}
+    zero = Polynomial.zero(names)
+    w = Polynomial.variables_of(names)
+    norm2 = sum((x * x for x in w), zero)
+    positive = V - eps * norm2
+    for k, e in enumerate(equalities):
+        positive = positive - multipliers[f"l{k}"] * e
+    V_dot = sum((V.diff(n) * f for n, f in zip(names, flow)), zero)
+    decrease = -V_dot - eps * norm2
+    rho_multiplier = proof.get("multipliers", {}).get("rho_multiplier")
+    if rho_multiplier:  # region-of-attraction form: decrease on {V <= rho}, which lies inside the domain
+        decrease = decrease - gram_polynomial(grams[rho_multiplier], names) * (float(data["region"]["rho"]) - V)
+    else:
+        for i, g in enumerate(inequalities):
+            decrease = decrease - gram_polynomial(grams[f"s{i}"], names) * g
+        for k, e in enumerate(equalities):
+            decrease = decrease - multipliers[f"m{k}"] * e
+    rebuilt = {"V_positive": positive, "V_decrease": decrease}
+    if "V" in grams:
+        gap = (V - gram_polynomial(grams["V"], names)).coefficients
+        report.add("V equals its Gram form m'Q_V m", float(np.abs(gap).max(initial=0.0)) <= 1e-8,
+                   f"max coefficient gap {float(np.abs(gap).max(initial=0.0)):.3g}")
+    else:  # region-of-attraction form: V is a fixed quadratic form w'Pw
+        P = lmi.rational_matrix(lmi.quadratic_matrix(V, names, strict=True))
+        report.add("V = w'Pw is a quadratic form with P - eps I > 0 (exact LDL')", V.degree == 2 and
+                   lmi.exact_positive_definite(P - sympy.Rational(lmi.rational(eps)) * sympy.eye(len(names))), "")
+    gaps = [replace_identity(identity, rebuilt[identity["name"]]) for identity in sos["identities"]
+            if identity["name"] in rebuilt]
+    report.add("the stored SOS identities are the ones rebuilt from V", max(gaps, default=0.0) <= IDENTITY_TOLERANCE,
+               f"max relative gap {max(gaps, default=0.0):.3g}")
+    outcome = verify(sos)
+    report.add("SOS identities rebuilt from V hold with PSD Gram matrices (sound test)", outcome.passed,
+               "; ".join(outcome.failures) if outcome.failures else outcome.criterion)
+    _check_sublevel(data, V, inequalities, equalities, names, report)
+    multiplier_grams = [g for name, g in grams.items() if name.startswith("s") and name[1:].isdigit()]
+    report.add("inequality multipliers are SOS", all(np.linalg.eigvalsh(np.array(g["gram"]))[0] >= 0
+                                                     for g in multiplier_grams if g["gram"]), "")
