@@ -41,3 +41,11 @@ def write_atomic(path: Path, text: str) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def internal_error_line(command: str, error: BaseException, subject: str | None = None) -> str:
+    """The one line printed for an unexpected exception (newlines in its message folded)."""
+    message = " ".join(str(error).split())
+    where = f"{command} on {subject}" if subject else command
+    return (f"certify: internal error in {where} ({type(error).__name__}" + (f": {message}" if message else "")
+            + "): rerun with --debug for the traceback")

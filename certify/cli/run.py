@@ -5,10 +5,11 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import traceback
 from pathlib import Path
 from typing import Any
 
-from certify.cli.common import print_json, problem_files, write_atomic
+from certify.cli.common import internal_error_line, print_json, problem_files, write_atomic
 from certify.errors import CertifyError, ProblemError
 
 
@@ -21,7 +22,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--json", action="store_true", help="print the run objects of problem-format.md")
     parser.add_argument("--no-validation", action="store_true", help="skip the closed-loop simulations")
     parser.add_argument("--quiet", action="store_true", help="no progress messages")
-    parser.add_argument("--debug", action="store_true", help="let internal errors raise with a traceback")
     return parser
 
 
@@ -50,13 +50,12 @@ def run(args: argparse.Namespace) -> int:
             print(f"certify: {problem.name}: the job could not be completed: {error}", file=sys.stderr)
             continue
         except Exception as error:  # a bug: report it on one line, go on with the other problems
-            if args.debug:
-                raise
+            if getattr(args, "debug", False):
+                traceback.print_exc(file=sys.stderr)
             failed += 1
             _mark_stale(target)
             results.append({"problem": problem.name, "verdict": "inconclusive", "error": repr(error)})
-            print(f"certify: {problem.name}: internal error ({type(error).__name__}: {error}); this is a bug in "
-                  "certify, please report it (rerun with --debug for the traceback)", file=sys.stderr)
+            print(internal_error_line("run", error, problem.name), file=sys.stderr)
             continue
         write_atomic(target, outcome.certificate.dumps())
         write_report(outcome, out)

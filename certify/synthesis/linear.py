@@ -118,17 +118,29 @@ def _linear_verdict(nf: NormalForm, lz: LinearZeroDynamics, say: Progress, condi
     if refutation is not None:
         say(f"{problem.name}: refuted: {refutation.statement}")
         return Certificate(verdict="refuted", condition=condition, method="eigenvector-refutation",
-                           reason=f"not minimum phase{where}: {refutation.statement} (Heemels et al. 1998, Thm. 3.1; "
-                                  "this refutes the global condition: locally, around an equilibrium with mu_e > 0 on "
-                                  "the other side, the state can still converge)",
+                           reason=f"not minimum phase{where}: {refutation.statement}; {refutation.scope}",
                            proof={"eigenvalue": [refutation.eigenvalue.real, refutation.eigenvalue.imag],
                                   "left_eigenvector": list(refutation.left_eigenvector), "v_b": refutation.v_b,
-                                  "v_d": refutation.v_d, "statement": refutation.statement}, **base)
-    say(f"{problem.name}: A_eta not Hurwitz ({_eigs(spectrum)}) but positively stabilisable: saturated feedback")
-    mu_e = 1.0
-    sat = lmi.best_saturated_feedback(A, b, d, names, mu_e, progress=say)
-    if sat is not None and sat.homogeneous and problem.x0 is not None:
+                                  "v_d": refutation.v_d, "statement": refutation.statement,
+                                  "scope": refutation.scope}, **base)
+    say(f"{problem.name}: A_eta not Hurwitz ({_eigs(spectrum)}) and not refuted: saturated feedback")
+    forced = lmi.forced_input(A, b, d)
+    eta0 = None
+    if problem.x0 is not None:
         eta0 = np.array([float(e.subs(dict(zip(nf.states, problem.x0)))) for e in nf.eta])
+    if forced is not None:
+        mu_e, v = forced
+        eta_e = lmi.equilibrium(A, b, d, mu_e, near=eta0)
+        opening = (f"A_eta has eigenvalues {_eigs(spectrum)}; the eigenvalue 0 has the left eigenvector v = {_vec(v)} "
+                   f"with v'b = {float(v @ b):.6g} > 0 and v'd = {float(v @ d):.6g} < 0: d/dt(v'eta) = (v'b) mu + v'd, so "
+                   f"equilibria exist only for mu_e = -v'd/v'b = {mu_e:.6g} and no constant mu makes one asymptotically "
+                   "stable (A_eta is not Hurwitz), but feedback around mu_e can. ")
+    else:
+        mu_e, eta_e = 1.0, None
+        opening = (f"A_eta has eigenvalues {_eigs(spectrum)}: not Hurwitz, so no constant mu works, but no real "
+                   "eigenvalue is >= 0, so mu >= 0 can stabilise it (the paper's Prop. 1 is too strict here). ")
+    sat = lmi.best_saturated_feedback(A, b, d, names, mu_e, progress=say, eta_e=eta_e)
+    if sat is not None and sat.homogeneous and eta0 is not None:
         scale = lmi.covering_scale(sat, eta0)
         if 1.0 < scale < np.inf:
             say(f"{problem.name}: mu_e scaled to {scale:.4g} so that the region contains x0's eta")
@@ -137,8 +149,8 @@ def _linear_verdict(nf: NormalForm, lz: LinearZeroDynamics, say: Progress, condi
                 sat, mu_e = scaled, scale
     if sat is None:
         return Certificate(verdict="inconclusive", condition="positive-feedback", method="lmi-saturated-feedback",
-                           reason="A_eta is not Hurwitz and has no real eigenvalue >= 0, so a nonnegative feedback "
-                                  "exists (Heemels et al. 1998), but no saturated linear feedback could be certified",
+                           reason=opening + "No saturated linear feedback could be certified, so nothing is "
+                                  "claimed",
                            **base)
     radius = float(np.sqrt(sat.rho / sat.lyapunov.alpha2))
     x_e = _state_at(nf, sat.eta_e, mu_e)
@@ -149,9 +161,7 @@ def _linear_verdict(nf: NormalForm, lz: LinearZeroDynamics, say: Progress, condi
     gamma_scale = gamma_scaling(nf)
     if gamma_scale:
         kappa_text = f"(gamma/{gamma_scale['gamma_min']:g})**{gamma_scale['power']}*{kappa_text}"
-    reason = (f"A_eta has eigenvalues {_eigs(spectrum)}: not Hurwitz, so no constant mu works, but no real eigenvalue is "
-              f">= 0, so mu >= 0 can stabilise it (the paper's Prop. 1 is too strict here). The saturated feedback "
-              f"kappa = max(0, mu_e - K (eta - eta_e)) with mu_e = {mu_e:g}, K = {_vec(sat.K)} makes the zero dynamics "
+    reason = (opening + f"The saturated feedback kappa = max(0, mu_e - K (eta - eta_e)) with mu_e = {mu_e:g}, K = {_vec(sat.K)} makes the zero dynamics "
               f"converge to eta_e = {_vec(sat.eta_e)} from every state in {{V <= {sat.rho:.4g}}} (a ball of radius "
               f"{radius:.4g} around eta_e fits inside){scaling}")
     constants = _constants(sat.lyapunov, l_phi) | {"alpha4": min(sat.lyapunov.alpha4, sat.epsilon),
@@ -198,7 +208,7 @@ def _eigs(values: np.ndarray) -> str:
 
 
 def _vec(v) -> str:
-    return "[" + ", ".join(f"{float(x):.6g}" for x in v) + "]"
+    return "[" + ", ".join(f"{float(x) + 0.0:.6g}" for x in v) + "]"  # + 0.0 turns -0.0 into 0.0
 
 
 # ----------------------------------------------------------------------------------------

@@ -44,13 +44,18 @@ the cone, which floating point cannot certify; the margin keeps them strictly in
 
 @dataclass(frozen=True)
 class Refutation:
-    """Why no mu >= 0 can make the zero dynamics exponentially stable (a proof, not a failure)."""
+    """Why no mu >= 0 can make the zero dynamics converge (a proof, not a failure).
+
+    ``statement`` is what the eigenvector shows; ``scope`` says in which sense the condition is
+    refuted (global only, or local as well) and what the proof does not exclude.
+    """
 
     eigenvalue: complex
     left_eigenvector: tuple[float, ...]
     v_b: float
     v_d: float
     statement: str
+    scope: str = ""
 
 
 @dataclass(frozen=True)
@@ -130,58 +135,169 @@ def exact_positive_definite(M: sympy.Matrix) -> bool:
 
 
 def refute(A: np.ndarray, b: np.ndarray, d: np.ndarray, tol: float = 1e-9) -> Refutation | None:
-    """A proof that eta' = A eta + b mu + d has no exponentially stable equilibrium for mu >= 0.
+    """A proof that eta' = A eta + b mu + d cannot be made to converge by any mu >= 0, or None.
 
-    Real eigenvalue lambda >= 0 with left eigenvector v (v'A = lambda v'), oriented v'b >= 0:
-    d/dt(v'eta) = lambda v'eta + (v'b) mu + v'd >= lambda v'eta + v'd. For lambda > 0, v'eta grows
-    without bound from {v'eta > -v'd/lambda}; for lambda = 0 it can never decrease unless
-    v'b > 0 and v'd < 0 (then an equilibrium with mu_e = -v'd/v'b > 0 exists and only a
-    regional certificate is possible, so that case is not refuted). An unstable mode that b
-    cannot reach (PBH: v* b = 0 with Re lambda >= 0) is a proof as well.
+    Real eigenvalue lambda > 0 with left eigenvector v (v'A = lambda v'), oriented v'b >= 0:
+    d/dt(v'eta) = lambda v'eta + (v'b) mu + v'd >= lambda v'eta + v'd, so v'eta grows without
+    bound from {v'eta > -v'd/lambda} (global refutation; if v'b = 0 the equality holds for every
+    mu and every equilibrium is unstable: local refutation too). Eigenvalue 0: see
+    ``_refute_zero``. An unstable mode that b cannot reach (PBH: v* b = 0 with Re lambda >= 0) is
+    a proof as well.
     """
     eigenvalues, left = scipy.linalg.eig(A, left=True, right=False)
     order = np.argsort(-eigenvalues.real)
+    singular = _left_null_space(A, tol).shape[1] > 0
+    if singular and (found := _refute_zero(A, b, d, tol)) is not None:
+        return found
+    # a defective eigenvalue 0 comes out of eig as a cluster of size ~ sqrt(machine eps)
+    zero_cluster = 1e-6 * max(1.0, float(np.linalg.norm(A, 2))) if singular else tol
     for index in order:
         lam = eigenvalues[index]
         v = left[:, index].conj()
+        if abs(lam) <= zero_cluster:
+            continue
         if abs(lam.imag) <= tol and lam.real >= -tol:
             v = np.real(v / v[np.argmax(np.abs(v))])
             v = v / np.linalg.norm(v)
             if v @ b < 0:
                 v = -v
             vb, vd, lam_r = float(v @ b), float(v @ d), float(lam.real)
-            if lam_r > tol:
-                threshold = -vd / lam_r + 0.0  # + 0.0 turns -0.0 into 0.0
-                statement = (f"A_eta has the real eigenvalue {lam_r:.6g} >= 0 with left eigenvector v = "
-                             f"{_vec(v)}, oriented so that v'b = {vb:.6g} >= 0; along the zero dynamics "
-                             f"d/dt(v'eta) >= {lam_r:.6g} v'eta + ({vd:.6g}) for every mu >= 0, so v'eta grows "
-                             f"without bound from every state with v'eta > {threshold:.6g}, whatever the filter does")
-                return Refutation(complex(lam), tuple(v), vb, vd, statement)
-            if vb <= tol or vd >= -tol:
-                statement = (f"A_eta has the eigenvalue 0 with left eigenvector v = {_vec(v)} (v'b = {vb:.6g}, "
-                             f"v'd = {vd:.6g}): d/dt(v'eta) >= {vd:.6g} for every mu >= 0, so v'eta can never "
-                             "decrease and no equilibrium is exponentially stable")
-                return Refutation(complex(lam), tuple(v), vb, vd, statement)
+            threshold = -vd / lam_r + 0.0  # + 0.0 turns -0.0 into 0.0
+            if vb <= tol * max(1.0, float(np.linalg.norm(b))):
+                statement = (f"A_eta has the real eigenvalue {lam_r:.6g} > 0 with left eigenvector v = {_vec(v)} and "
+                             f"v'b = 0: along the zero dynamics d/dt(v'eta) = {lam_r:.6g} v'eta + ({vd:.6g}) whatever "
+                             f"mu is, so |v'eta - ({threshold:.6g})| grows exponentially from every state off the "
+                             f"hyperplane v'eta = {threshold:.6g}")
+                scope = ("every equilibrium is unstable whatever the filter does, so the condition fails locally as "
+                         "well as globally")
+                return Refutation(complex(lam), tuple(v), vb, vd, statement, scope)
+            statement = (f"A_eta has the real eigenvalue {lam_r:.6g} > 0 with left eigenvector v = "
+                         f"{_vec(v)}, oriented so that v'b = {vb:.6g} > 0; along the zero dynamics "
+                         f"d/dt(v'eta) >= {lam_r:.6g} v'eta + ({vd:.6g}) for every mu >= 0, so v'eta grows "
+                         f"without bound from every state with v'eta > {threshold:.6g}, whatever the filter does")
+            scope = ("this refutes the global condition (no kappa >= 0 makes every state converge; Heemels et al. "
+                     "1998, Thm. 3.1); it does not exclude local convergence near an equilibrium with mu_e > 0, where "
+                     f"v'eta_e < {threshold:.6g}")
+            return Refutation(complex(lam), tuple(v), vb, vd, statement, scope)
         elif lam.real >= -tol:
             w = left[:, index].conj()
             if abs(np.vdot(w, b)) <= tol * max(1.0, np.linalg.norm(b)):
-                statement = (f"A_eta has the unstable mode {lam.real:.6g} {lam.imag:+.6g}i that mu cannot reach "
-                             "(v* b = 0 for its left eigenvector): it grows whatever mu does")
-                return Refutation(complex(lam), tuple(np.abs(w)), 0.0, float(np.real(np.vdot(w, d))), statement)
+                if lam.real > tol:
+                    statement = (f"A_eta has the unstable mode {lam.real:.6g} {lam.imag:+.6g}i that mu cannot reach "
+                                 "(w* b = 0 for its left eigenvector w): its component grows exponentially from every "
+                                 "state where it is not at rest, whatever mu does")
+                    scope = "every equilibrium is unstable, so the condition fails locally as well as globally"
+                else:
+                    statement = (f"A_eta has the mode {lam.real:.6g} {lam.imag:+.6g}i on the imaginary axis that mu "
+                                 "cannot reach (w* b = 0 for its left eigenvector w): its component oscillates with "
+                                 "constant amplitude whatever mu does")
+                    scope = ("no equilibrium is asymptotically stable (hence none exponentially), locally or "
+                             "globally; boundedness is not refuted")
+                return Refutation(complex(lam), tuple(np.abs(w)), 0.0, float(np.real(np.vdot(w, d))), statement,
+                                  scope)
     return None
 
 
+def _refute_zero(A: np.ndarray, b: np.ndarray, d: np.ndarray, tol: float) -> Refutation | None:
+    """The eigenvalue 0: a left null vector v of A (v'A = 0) gives d/dt(v'eta) = (v'b) mu + v'd.
+
+    With N a basis of the left null space, the ``w'N'`` with ``w ⟂ N'b`` (they exist when the
+    null space has dimension >= 2 or N'b = 0) give v'b = 0 and d/dt(v'eta) = v'd exactly: a
+    drift (v'd != 0, unbounded from every state) or an invariant (v'd = 0, no equilibrium is
+    asymptotically stable). Dimension 1 with v'b > 0: v'd > 0 drifts up; v'd = 0 leaves v'eta
+    non-decreasing (no equilibrium attracts a neighbourhood); v'd < 0 is not refuted (mu_e =
+    -v'd/v'b > 0 balances it, see ``forced_input``).
+    """
+    N = _left_null_space(A, tol)
+    if N.shape[1] == 0:
+        return None
+    c, e = N.T @ b, N.T @ d
+    if N.shape[1] >= 2 or np.linalg.norm(c) <= tol * max(1.0, float(np.linalg.norm(b))):
+        W = np.eye(N.shape[1]) if np.linalg.norm(c) <= tol * max(1.0, float(np.linalg.norm(b))) \
+            else scipy.linalg.null_space(c.reshape(1, -1))
+        e_w = W @ (W.T @ e)
+        w = e_w / np.linalg.norm(e_w) if np.linalg.norm(e_w) > tol * max(1.0, float(np.linalg.norm(d))) else W[:, 0]
+        v = N @ w
+        v = v / np.linalg.norm(v)
+        vd = float(v @ d) if abs(float(v @ d)) > tol * max(1.0, float(np.linalg.norm(d))) else 0.0
+        if vd != 0.0:
+            statement = (f"A_eta has the eigenvalue 0 with left eigenvector v = {_vec(v)}, v'b = 0 and v'd = {vd:.6g}: "
+                         f"d/dt(v'eta) = {vd:.6g} whatever mu is, so v'eta(t) = v'eta(0) + ({vd:.6g}) t grows without "
+                         "bound from every initial state (the zero dynamics have no equilibrium)")
+            scope = "every solution is unbounded, so the condition fails locally as well as globally"
+        else:
+            statement = (f"A_eta has the eigenvalue 0 with left eigenvector v = {_vec(v)}, v'b = 0 and v'd = 0: "
+                         "d/dt(v'eta) = 0 whatever mu is, so v'eta keeps its initial value and no state with another "
+                         "value of v'eta than an equilibrium's can converge to it")
+            scope = ("no equilibrium is asymptotically stable (hence none exponentially), locally or globally; "
+                     "boundedness is not refuted by this argument")
+        return Refutation(0j, tuple(v), 0.0, vd, statement, scope)
+    v = N[:, 0] / np.linalg.norm(N[:, 0])
+    if v @ b < 0:
+        v = -v
+    vb, vd = float(v @ b), float(v @ d)
+    if vd < -tol * max(1.0, float(np.linalg.norm(d))):
+        return None
+    if vd > tol * max(1.0, float(np.linalg.norm(d))):
+        statement = (f"A_eta has the eigenvalue 0 with left eigenvector v = {_vec(v)}, v'b = {vb:.6g} > 0 and v'd = "
+                     f"{vd:.6g} > 0: d/dt(v'eta) = {vb:.6g} mu + {vd:.6g} >= {vd:.6g} for every mu >= 0, so v'eta grows "
+                     "at least linearly from every initial state (the zero dynamics have no equilibrium with mu >= 0)")
+        scope = "every solution is unbounded, so the condition fails locally as well as globally"
+        return Refutation(0j, tuple(v), vb, vd, statement, scope)
+    statement = (f"A_eta has the eigenvalue 0 with left eigenvector v = {_vec(v)}, v'b = {vb:.6g} > 0 and v'd = 0: "
+                 f"d/dt(v'eta) = {vb:.6g} mu >= 0 for every mu >= 0, so v'eta never decreases; an equilibrium needs "
+                 "mu_e = 0, and the states near it with a larger v'eta can never return to it")
+    scope = "no equilibrium is asymptotically stable (hence none exponentially), locally or globally"
+    return Refutation(0j, tuple(v), vb, 0.0, statement, scope)
+
+
+def forced_input(A: np.ndarray, b: np.ndarray, d: np.ndarray, tol: float = 1e-9) -> tuple[float, np.ndarray] | None:
+    """For singular A (not refuted): the one mu_e > 0 with an equilibrium, mu_e = -v'd / v'b, and v.
+
+    None when A is not singular (then every mu_e gives an equilibrium).
+    """
+    N = _left_null_space(A, tol)
+    if N.shape[1] != 1:
+        return None
+    v = N[:, 0] / np.linalg.norm(N[:, 0])
+    if v @ b < 0:
+        v = -v
+    if not (v @ b > 0 and v @ d < 0):
+        return None
+    return float(-(v @ d) / (v @ b)), v
+
+
+def _left_null_space(A: np.ndarray, tol: float) -> np.ndarray:
+    """An orthonormal basis (columns) of {v : v'A = 0}, from the SVD (singular values <= tol |A|)."""
+    U, s, _ = np.linalg.svd(A)
+    return U[:, s <= tol * max(1.0, float(np.linalg.norm(A, 2)))]
+
+
 def _vec(v: np.ndarray) -> str:
-    return "[" + ", ".join(f"{x:.6g}" for x in v) + "]"
+    return "[" + ", ".join(f"{x + 0.0:.6g}" for x in v) + "]"  # + 0.0 turns -0.0 into 0.0
 
 
 # ----------------------------------------------------------------------------------------
 # fixed input (Def. 3)
 
 
-def equilibrium(A: np.ndarray, b: np.ndarray, d: np.ndarray, mu_e: float) -> np.ndarray:
-    """eta_e = -A^-1 (b mu_e + d) (zero dynamics at rest under mu = mu_e)."""
-    return -np.linalg.solve(A, b * mu_e + d)
+def equilibrium(A: np.ndarray, b: np.ndarray, d: np.ndarray, mu_e: float,
+                near: np.ndarray | None = None) -> np.ndarray:
+    """A solution eta_e of A eta_e + b mu_e + d = 0 (zero dynamics at rest under mu = mu_e).
+
+    Nonsingular A: -A^-1 (b mu_e + d). Singular A: the equilibria form an affine set; the point of
+    it closest to ``near`` (default: the least-norm one). Raises ValueError when there is none.
+    """
+    rhs = -(b * mu_e + d)
+    if np.linalg.matrix_rank(A) == A.shape[0]:
+        return np.linalg.solve(A, rhs)
+    particular = np.linalg.lstsq(A, rhs, rcond=None)[0]
+    if np.abs(A @ particular - rhs).max() > 1e-9 * max(1.0, float(np.abs(rhs).max())):
+        raise ValueError(f"no equilibrium of the zero dynamics for mu_e = {mu_e:g}")
+    if near is not None:
+        R = scipy.linalg.null_space(A)
+        particular = particular + R @ (R.T @ (np.asarray(near, dtype=float) - particular))
+    return particular
 
 
 def lyapunov_lmi(A: np.ndarray, names: tuple[str, ...], condition_cap: float | None = None) -> QuadraticLyapunov | None:
@@ -274,7 +390,7 @@ def stabilising_gain(A: np.ndarray, b: np.ndarray, r_weight: float = 1.0) -> tup
 
 
 def best_saturated_feedback(A: np.ndarray, b: np.ndarray, d: np.ndarray, names: tuple[str, ...], mu_e: float,
-                            progress=None) -> SaturatedFeedback | None:
+                            progress=None, eta_e: np.ndarray | None = None) -> SaturatedFeedback | None:
     """The saturated feedback with the largest certified region over LQR weights R in 1e-2..1e4.
 
     Regions are compared by the radius of the largest ball around eta_e inside {V <= rho}.
@@ -282,7 +398,8 @@ def best_saturated_feedback(A: np.ndarray, b: np.ndarray, d: np.ndarray, names: 
     """
     best, best_radius = None, -1.0
     for r_weight in np.logspace(-2, 4, 7):
-        candidate = saturated_feedback(A, b, d, names, mu_e, r_weight=float(r_weight), progress=progress)
+        candidate = saturated_feedback(A, b, d, names, mu_e, r_weight=float(r_weight), progress=progress,
+                                       eta_e=eta_e)
         if candidate is None:
             continue
         radius = np.sqrt(candidate.rho / candidate.lyapunov.alpha2)
@@ -294,7 +411,8 @@ def best_saturated_feedback(A: np.ndarray, b: np.ndarray, d: np.ndarray, names: 
 
 
 def saturated_feedback(A: np.ndarray, b: np.ndarray, d: np.ndarray, names: tuple[str, ...], mu_e: float,
-                       r_weight: float = 1.0, epsilon_ratio: float = 0.1, progress=None) -> SaturatedFeedback | None:
+                       r_weight: float = 1.0, epsilon_ratio: float = 0.1, progress=None,
+                       eta_e: np.ndarray | None = None) -> SaturatedFeedback | None:
     """kappa = max(0, mu_e - K(eta - eta_e)) and the largest certified rho (see the module docstring).
 
     Saturated piece {K e >= mu_e}: eta' = A e - b mu_e (e = eta - eta_e), and the S-procedure asks
@@ -315,7 +433,7 @@ def saturated_feedback(A: np.ndarray, b: np.ndarray, d: np.ndarray, names: tuple
         return None
     epsilon = epsilon_ratio * lyapunov.alpha4
     P = lyapunov.P
-    eta_e = equilibrium(A, b, d, mu_e)
+    eta_e = equilibrium(A, b, d, mu_e) if eta_e is None else np.asarray(eta_e, dtype=float)
     e = Polynomial.variables_of(names)
     zero = Polynomial.zero(names)
     V = sum((float(P[i, j]) * e[i] * e[j] for i in range(n) for j in range(n)), zero)
