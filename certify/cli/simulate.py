@@ -19,10 +19,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                     "min h, max |eta|, boundedness, convergence and events (singular control, blow-up, "
                     "safety violation, QP infeasibility).")
     parser.add_argument("file", help="problem file (.toml)")
-    parser.add_argument("--controller", default="filter", choices=CONTROLLERS,
+    parser.add_argument("--controller", default=None, choices=CONTROLLERS,
                         help="reference: pi_ref; filter: the designed filter ([filter] equalities/CLF if any); "
                              "plain: min-norm CBF filter ignoring [filter]; baseline: mu = 0; minphase: "
-                             "mu = kappa(eta); clf-cbf-qp: CLF-CBF-QP with [filter] clf (default: filter)")
+                             "mu = kappa(eta); clf-cbf-qp: CLF-CBF-QP with [filter] clf (default: filter; "
+                             "minphase with --certificate)")
+    parser.add_argument("--certificate", default=None, metavar="CERT.json",
+                        help="run the certified kappa of this certificate (written by certify run for FILE) under the "
+                             "minphase controller, at the certified gamma_min unless --gamma is given")
     parser.add_argument("--gamma", type=float, default=None,
                         help="CBF rate gamma_min; the [cbf] profile is scaled so min gamma_i = G")
     parser.add_argument("--x0", type=float, nargs="+", default=None, metavar="X",
@@ -63,11 +67,25 @@ def run(args: argparse.Namespace) -> int:
     if args.x0 is not None and len(args.x0) != problem.n:
         raise ProblemError(f"--x0 has {len(args.x0)} numbers but the problem has {problem.n} states "
                            f"({', '.join(map(str, problem.states))})", where=problem.source)
+    controller, gamma, kappa = args.controller or "filter", args.gamma, None
+    if args.certificate is not None:
+        if args.controller not in (None, "minphase"):
+            raise ProblemError(f"--certificate runs the certified kappa under the minphase controller; it cannot be "
+                               f"combined with --controller {args.controller}")
+        if args.param:
+            raise ProblemError("--param changes the problem, so a certificate written for the file does not apply; "
+                               "drop --param or certify the changed problem first")
+        controller = "minphase"
+        kappa, gamma = _certified_kappa(problem, args.certificate, args.gamma)
+    elif controller == "minphase" and problem.kappa is not None:
+        warning = _kappa_warning(problem, gamma)
+        if warning:
+            print(warning, file=sys.stderr)
     progress = None
     if not args.json and sys.stderr.isatty():
         progress = _progress_bar()
-    result = simulate(problem, args.controller, gamma=args.gamma, x0=args.x0, t_final=args.t_final, dt=args.dt,
-                      method=args.method, progress=progress)
+    result = simulate(problem, controller, gamma=gamma, x0=args.x0, t_final=args.t_final, dt=args.dt,
+                      method=args.method, progress=progress, kappa=kappa)
     if progress is not None:
         progress(None, None)
     figure = None
@@ -85,6 +103,52 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print_summary(result, figure)
     return 0
+
+
+def _certified_kappa(problem, path: str, gamma: float | None):
+    """kappa(eta) (over eta1.. and gamma) and the gamma to run: from a certificate written for this problem."""
+    from certify.analysis.normal_form import normal_form
+    from certify.certificate.io import load_certificate
+    from certify.model.certificate import Certificate
+    from certify.synthesis.kappa import kappa_expression
+
+    data = load_certificate(path)
+    written_for = (data.get("meta") or {}).get("problem_sha256")
+    if written_for != problem.sha256:
+        raise ProblemError(f"the certificate is for another problem (meta.problem_sha256 = {str(written_for)[:12]}.., "
+                           f"{problem.source} has {problem.sha256[:12]}..): run 'certify run {problem.source}' and use "
+                           "its certificate", where=path)
+    if not data.get("kappa"):
+        raise ProblemError(f"the certificate has no kappa (verdict {data.get('verdict')}), so there is no certified "
+                           "feedback to run", where=path, key="kappa")
+    try:
+        kappa = kappa_expression(Certificate.from_json(data), normal_form(problem))
+    except (KeyError, TypeError, ValueError) as error:
+        raise ProblemError(f"the kappa section is malformed ({type(error).__name__}: {error})", where=path,
+                           key="kappa") from None
+    if kappa is None:
+        raise ProblemError(f"kappa of kind {data['kappa'].get('kind')!r} cannot be rebuilt as an expression",
+                           where=path, key="kappa")
+    if gamma is None:
+        gamma = (data.get("gamma") or {}).get("gamma_min")
+    return kappa, gamma
+
+
+def _kappa_warning(problem, gamma: float | None) -> str | None:
+    """One line when the [feedback] kappa is not >= 0 on the domain (the synthesis stage would refuse it)."""
+    import sympy
+
+    from certify.analysis.normal_form import normal_form
+    from certify.model.problem import GAMMA
+    from certify.synthesis.kappa import negative_on_domain, negative_text
+
+    nf = normal_form(problem)
+    at = float(gamma) if gamma is not None else float(min(nf.cascade.gamma))
+    witness = negative_on_domain(nf, problem.kappa.subs(GAMMA, sympy.nsimplify(at)))
+    if witness is None:
+        return None
+    return (f"warning: the [feedback] kappa is not >= 0 on the domain ({negative_text(witness)}, gamma = {at:g}): "
+            "the filter's barrier constraint can be violated")
 
 
 def _progress_bar():

@@ -22,7 +22,7 @@ import sympy
 
 from certify.model.certificate import Certificate
 from certify.errors import CertifyError
-from certify.synthesis.kappa import gamma_scaling
+from certify.synthesis.kappa import gamma_scaling, negative_on_domain, negative_text
 from certify.synthesis.lipschitz import lipschitz_phi
 from certify.synthesis.lyapunov import lyapunov_certificate
 from certify.analysis.normal_form import NormalForm
@@ -70,6 +70,10 @@ def user_feedback(nf: NormalForm, zd: ZeroDynamics, domain, say) -> tuple[Certif
     stray = kappa.free_symbols - set(zd.eta)
     if stray:
         return None, f"the [feedback] kappa uses {', '.join(sorted(map(str, stray)))}, which are not eta1..eta{len(zd.eta)}"
+    witness = negative_on_domain(nf, kappa)
+    if witness is not None:
+        return None, (f"kappa = {sympy.sstr(kappa)} is not >= 0 on the domain ({negative_text(witness)}), so the "
+                      "filter's barrier constraint can be violated under mu = kappa(eta)")
     q_cl = [q.subs(MU, kappa) for q in zd.q]
     eta_e = _closed_loop_equilibrium(q_cl, zd.eta, bounds)
     if eta_e is None:
@@ -88,19 +92,34 @@ def user_feedback(nf: NormalForm, zd: ZeroDynamics, domain, say) -> tuple[Certif
 
 
 def _closed_loop_equilibrium(q_cl, eta, bounds) -> np.ndarray | None:
+    """An equilibrium of eta' = q_cl(eta) in the domain bounds, a locally exponentially stable one if any.
+
+    Roots from several starts; among those inside the bounds, the one with the most negative
+    largest real part of the Jacobian's eigenvalues (an unstable root cannot be certified).
+    """
     import scipy.optimize
 
     function = sympy.lambdify([list(eta)], q_cl, modules="numpy")
+    jacobian = sympy.lambdify([list(eta)], sympy.Matrix(q_cl).jacobian(list(eta)), modules="numpy")
     rng = np.random.default_rng(47)
     starts = [np.zeros(len(eta))] + list(rng.uniform(-1, 1, size=(8, len(eta))))
+    found = []
     for start in starts:
         with np.errstate(all="ignore"):
             solution = scipy.optimize.root(lambda e: np.array(function(list(e)), dtype=float), start)
         if solution.success and np.max(np.abs(solution.fun)) < 1e-10:
             inside = all(lo <= solution.x[list(eta).index(s)] <= hi for s, (lo, hi) in bounds.items())
-            if inside:
-                return solution.x
-    return None
+            if inside and not any(np.allclose(solution.x, other, atol=1e-8) for other in found):
+                found.append(solution.x)
+    if not found:
+        return None
+
+    def growth(point: np.ndarray) -> float:
+        with np.errstate(all="ignore"):
+            J = np.array(jacobian(list(point)), dtype=float)
+        return float(np.max(np.linalg.eigvals(J).real)) if np.all(np.isfinite(J)) else np.inf
+
+    return min(found, key=growth)
 
 
 def _nonnegative(kappa: sympy.Expr, eta, bounds, constraints) -> bool:

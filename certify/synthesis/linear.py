@@ -16,7 +16,7 @@ import numpy as np
 import sympy
 
 from certify.synthesis import lmi
-from certify.synthesis.kappa import gamma_scaling
+from certify.synthesis.kappa import gamma_scaling, with_kappa_origin
 from certify.model.certificate import Certificate
 from certify.analysis.normal_form import NormalForm
 from certify.analysis.symbolic import tidy
@@ -50,6 +50,11 @@ def _arrays(zd: ZeroDynamics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def certify_linear(nf: NormalForm, zd: ZeroDynamics, say: Progress) -> Certificate:
+    """The verdict for linear zero dynamics, with the kappa's origin recorded (``with_kappa_origin``)."""
+    return with_kappa_origin(_certify_linear(nf, zd, say), nf)
+
+
+def _certify_linear(nf: NormalForm, zd: ZeroDynamics, say: Progress) -> Certificate:
     names = tuple(str(s) for s in zd.eta)
     if not nf.multi_input:
         A, b, d = _arrays(zd)

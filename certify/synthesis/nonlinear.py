@@ -28,7 +28,7 @@ from certify.analysis.normal_form import NormalForm
 
 from certify.analysis.symbolic import _SimplifyTimeout, _time_limit, numeric, tidy
 from certify.model.problem import GAMMA as GAMMA_SYMBOL
-from certify.synthesis.kappa import gamma_scaling, kappa_expression
+from certify.synthesis.kappa import gamma_scaling, kappa_expression, with_kappa_origin
 from certify.synthesis.lipschitz import lipschitz_phi
 from certify.synthesis.feedback import designed_feedback, user_feedback
 from certify.analysis.zero_dynamics import MU, ZeroDynamics
@@ -44,6 +44,14 @@ class Equilibrium:
 
 
 def certify_nonlinear(nf: NormalForm, zd: ZeroDynamics, say) -> Certificate:
+    """The verdict for nonlinear zero dynamics, with the kappa's origin recorded (``with_kappa_origin``)."""
+    refusal: list[str] = []
+    certificate = _search(nf, zd, say, refusal)
+    return with_kappa_origin(certificate, nf, refused=refusal[0] if refusal else None)
+
+
+def _search(nf: NormalForm, zd: ZeroDynamics, say, refusal: list[str]) -> Certificate:
+    """The order of work of the module docstring; a refused [feedback] kappa's reason goes to ``refusal``."""
     problem = nf.problem
     base = {"problem": problem.name,
             "zero_dynamics": {"kind": "nonlinear", "eta": [str(s) for s in zd.eta],
@@ -94,6 +102,7 @@ def certify_nonlinear(nf: NormalForm, zd: ZeroDynamics, say) -> Certificate:
         if found is not None:
             return _guard_singular(nf, found.with_(**{k: v for k, v in base.items() if k != "problem"}), say)
         attempts.append(f"the given [feedback] kappa: {why}")
+        refusal.append(why)
     found = designed_feedback(nf, zd, equilibria, domain, say)
     if found is not None:
         return _guard_singular(nf, found.with_(**{k: v for k, v in base.items() if k != "problem"}), say)
