@@ -63,6 +63,8 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
     report.add("claims: exactly what the proofs support (derived again)", stored == expected,
                f"{len(expected)} claim(s)" if stored == expected else "the stored claims differ from those the proofs "
                "support")
+    if verdict != "inconclusive" and not expected:
+        report.add(f"{verdict}: the proofs support a claim", False, "the proofs in this file support no claim")
     version = str(data["schema_version"])
     report.add("schema_version: a format this check reads", version.split(".")[0] == SCHEMA_VERSION.split(".")[0],
                f"file {version}, check {SCHEMA_VERSION}")

@@ -39,6 +39,10 @@ def kappa_of(data: dict[str, Any], derived: Derived) -> sympy.Expr | None:
     if kind == "saturated-linear":
         deviation = sum(sympy.Float(k) * (s - sympy.Float(e)) for k, s, e in zip(kappa["K"], eta, kappa["eta_e"]))
         return sympy.Max(0, sympy.Float(kappa["mu_e"]) - deviation)
+    if kind == "polynomial" and "K" in kappa:  # the designed square (2 mu_e - K (eta - eta_e))^2 / (4 mu_e) >= 0
+        mu_e = sympy.Float(kappa["mu_e"])
+        deviation = sum(sympy.Float(k) * (s - sympy.Float(e)) for k, s, e in zip(kappa["K"], eta, kappa["eta_e"]))
+        return (2 * mu_e - deviation) ** 2 / (4 * mu_e)
     return parse_expression(kappa["expression"], _eta_names(derived), key="kappa.expression")
 
 
@@ -67,12 +71,22 @@ def check_kappa(data: dict[str, Any], derived: Derived, report: CheckReport) -> 
             gap, size = max(gap, abs(float(printed.subs(at)) - want)), max(size, abs(want))
     report.add(f"kappa: the expression is the {kappa['kind']} kappa of its data" + (" (at gamma_min and 2 gamma_min)" if follows_gamma else " (at gamma_min)"),
                gap <= 1e-9 * size, f"max gap {gap:.3g}")
-    if "mu_e" in kappa:
+    if kappa["kind"] == "polynomial" and "K" in kappa:
+        report.add("kappa: the designed square has mu_e > 0 (so kappa >= 0 everywhere)", float(kappa["mu_e"]) > 0,
+                   f"mu_e = {kappa['mu_e']}")
+    if "mu_e" in kappa and kappa["kind"] != "polynomial":
         report.add("kappa: mu_e is the certificate's mu_e", data.get("mu_e") is not None and
                    abs(float(kappa["mu_e"]) - float(data["mu_e"])) <= 1e-12 * max(1.0, abs(float(data["mu_e"]))), "")
     if "eta_e" in kappa:
         report.add("kappa: eta_e is the certificate's eta_e", data.get("eta_e") is not None and
                    np.allclose(kappa["eta_e"], data["eta_e"], rtol=1e-12, atol=1e-12), "")
+    if "origin" in kappa or derived.problem.kappa is not None:
+        user_given = derived.problem.kappa is not None
+        noted = [key for key in ("user_kappa_refused", "user_kappa_not_tried") if key in kappa]
+        ok = kappa.get("origin") == ("user" if kappa["kind"] == "user" else "designed") and (
+            len(noted) == (1 if user_given and kappa["kind"] != "user" else 0))
+        report.add("kappa: its origin (the problem's [feedback] kappa, or designed), and a word when the given one "
+                   "was not used", ok, f"origin {kappa.get('origin')}, kind {kappa['kind']}, noted: {noted}")
     if "holds_for_every_mu_e" in kappa:
         report.add("kappa: 'every mu_e >= 0 works' only where the proof is A_eta Hurwitz (independent of mu_e)",
                    kappa["holds_for_every_mu_e"] is (data.get("method") == "lmi-fixed-input"), "")

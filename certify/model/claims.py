@@ -46,12 +46,15 @@ def _fmt(value: Any) -> str:
     return str(value)
 
 
-def _region_text(region: dict | None, what: str) -> str:
+def _region_text(region: dict | None, what: str, set_text: str) -> str:
+    """The region in words, from its numbers only (never from a stored description)."""
     region = region or {}
     if region.get("kind") == "global":
         return f"from every {what}"
     if region.get("kind") == "sublevel":
-        return f"from every {what} in the certified region {region.get('description', '')}".rstrip()
+        rho = region.get("rho")
+        bounded = " (inside the polynomial constraints the proof states)" if region.get("constraints") else ""
+        return f"from every {what} in {set_text.format(rho=_fmt(float(rho)) if rho is not None else '?')}{bounded}"
     return f"from no stated {what} (no region)"
 
 
@@ -72,7 +75,7 @@ def _zero_dynamics_claim(data: dict) -> dict:
             " (at the problem's gamma)" if "gamma" in str(kappa.get("expression")) else "")
         definition = "Def. 4, positive feedback" if condition != "closed-loop" else "Def. 6, closed loop"
     statement = (f"The CBF zero dynamics{_policy(data)} converge to eta_e = {_fmt(eta_e)} under {law} "
-                 f"{_region_text(region, 'internal state')} ({definition}).")
+                 f"{_region_text(region, 'internal state', '{{V(eta) <= {rho}}} (V of this certificate)')} ({definition}).")
     return {"kind": "zero-dynamics", "condition": condition, "statement": statement,
             "region": {k: region.get(k) for k in ("kind", "rho") if k in region},
             "proof": ["zero_dynamics", "V", "kappa", "proof", "region"], "check": [data.get("method")]}
@@ -101,7 +104,8 @@ def _full_state_claims(data: dict) -> list[dict]:
     law = _law_at(data.get("kappa") or {}, composite, at)
     statement = (f"The whole state of the CBF-constrained system stays bounded under the min-phase law {law}"
                  f"{_policy(data)} at gamma = {at:.5g} (gamma_i = c_i gamma, c = {_fmt(composite.get('ratios'))}), "
-                 f"{_region_text(region, 'initial state')} (composite certificate W of the full closed loop, "
+                 f"{_region_text(region, 'initial state', '{{x : W(z(x)) <= {rho}}} (W of the composite certificate)')} "
+                 "(the composite certificate of the full closed loop, "
                  "Theorem 2's proof; other gammas are not covered by this claim).")
     return [{"kind": "full-state", "condition": data.get("condition"), "statement": statement,
              "region": {k: region.get(k) for k in ("kind", "rho") if k in region},
@@ -123,29 +127,64 @@ def _law_at(kappa: dict, composite: dict, gamma: float) -> str:
     return f"mu = kappa(eta) = {expression}"
 
 
-def _refutation_claim(data: dict) -> dict:
+REFUTATION_TOLERANCE = 1e-9
+
+SENSES = {
+    "global": "no kappa >= 0 makes every internal state converge (the global condition fails; convergence near an "
+              "equilibrium with mu_e > 0 is not excluded)",
+    "local": "every equilibrium is unstable whatever the filter does: the condition fails locally as well as globally",
+    "unbounded": "every solution of the zero dynamics is unbounded, whatever the filter does",
+    "asymptotic": "no equilibrium is asymptotically stable (hence none exponentially), locally or globally; "
+                  "boundedness is not refuted by this argument",
+}
+
+
+def refutation_sense(lam: complex, vb: float, vd: float) -> str | None:
+    """The sense in which a left eigenvector v (v'A = lam v') with v'b >= 0 refutes, from lam, v'b, v'd.
+
+    Real lam > 0: v'b > 0 refutes the global condition (v'eta grows from large values), v'b = 0 makes
+    every equilibrium unstable. lam = 0: d/dt v'eta = v'b mu + v'd, so v'b = 0 with v'd != 0, or v'b > 0
+    with v'd > 0, drifts without bound; v'd = 0 leaves no asymptotically stable equilibrium; v'b > 0
+    with v'd < 0 refutes nothing (mu_e = -v'd / v'b balances it): None. A mode off the real axis that mu
+    cannot reach (v'b = 0): unstable equilibria for Re lam > 0, no asymptotic stability on the axis.
+    """
+    tol = REFUTATION_TOLERANCE
+    reachable = vb > tol
+    if abs(lam.imag) > tol:
+        if reachable:
+            return None
+        return "local" if lam.real > tol else "asymptotic"
+    if lam.real > tol:
+        return "global" if reachable else "local"
+    if lam.real < -tol:
+        return None
+    if not reachable:
+        return "unbounded" if abs(vd) > tol else "asymptotic"
+    if vd > tol:
+        return "unbounded"
+    return "asymptotic" if vd >= -tol else None
+
+
+def _refutation_claim(data: dict) -> dict | None:
     method, proof = data.get("method"), data.get("proof") or {}
     if method == "eigenvector-refutation":
-        eig = proof.get("eigenvalue") or [None, 0.0]
-        lam = eig[0] if isinstance(eig, list) else eig
-        v = proof.get("left_eigenvector")
-        vb = proof.get("v_b")
-        if lam is not None and lam > 0:
-            sense = "global"
-            consequence = (f"v'eta grows without bound (d/dt v'eta >= {_fmt(lam)} v'eta + v'd for every mu >= 0) from "
-                           "every internal state with v'eta large enough, whatever the filter does")
-        else:
-            sense = "exponential"
-            consequence = ("v'eta cannot decay exponentially under any mu >= 0 (d/dt v'eta >= v'd along the zero "
-                           "dynamics), so no filter makes the internal state converge exponentially")
-        statement = (f"Not minimum phase ({sense} sense): A_eta has the real eigenvalue {_fmt(lam)} >= 0 with left "
-                     f"eigenvector v = {_fmt(v)} and v'b = {_fmt(vb)} >= 0, so {consequence}.")
+        eig = proof.get("eigenvalue") or [0.0, 0.0]
+        lam = complex(*eig) if isinstance(eig, list) else complex(eig)
+        vb, vd = float(proof.get("v_b") or 0.0), float(proof.get("v_d") or 0.0)
+        sense = refutation_sense(lam, vb, vd)
+        if sense is None:
+            return None
+        statement = (f"Not minimum phase ({sense} sense): A_eta has the eigenvalue {_fmt(lam.real)}"
+                     + (f" {lam.imag:+.4g}i" if abs(lam.imag) > REFUTATION_TOLERANCE else "")
+                     + f" with left eigenvector v = {_fmt(proof.get('left_eigenvector'))}, v'b = {_fmt(vb)} and "
+                     f"v'd = {_fmt(vd)}; along the zero dynamics d/dt v'eta = {_fmt(lam.real)} v'eta + v'b mu + v'd, "
+                     f"so {SENSES[sense]}, whatever the filter does.")
         return {"kind": "not-minimum-phase", "condition": data.get("condition"), "statement": statement,
                 "sense": sense, "proof": ["zero_dynamics", "proof"], "check": ["eigenvector-refutation"]}
     statement = ("Not minimum phase: the CBF zero dynamics have no equilibrium for any mu >= 0, so the internal "
                  "state cannot converge under any filter that keeps the barrier constraint.")
     return {"kind": "not-minimum-phase", "condition": data.get("condition"), "statement": statement,
-            "sense": "global", "proof": ["zero_dynamics", "proof"], "check": ["structure"]}
+            "sense": "unbounded-or-no-equilibrium", "proof": ["zero_dynamics", "proof"], "check": ["structure"]}
 
 
 def derive_claims(data: dict) -> list[dict]:
@@ -159,7 +198,8 @@ def derive_claims(data: dict) -> list[dict]:
     if supported is None or supported[0] != verdict or data.get("condition") not in supported[1]:
         return []
     if verdict == "refuted":
-        return [_refutation_claim(data)]
+        claim = _refutation_claim(data)
+        return [claim] if claim is not None else []
     return [_zero_dynamics_claim(data), *_full_state_claims(data)]
 
 
