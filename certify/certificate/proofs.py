@@ -116,12 +116,24 @@ def check_saturated(data, report: CheckReport) -> None:
 
 
 def check_refutation(data, report: CheckReport) -> None:
+    """v'A = lambda v' with v'b >= 0 (real lambda >= 0), or a complex mode w'A = lambda w', w'b = 0, Re lambda >= 0."""
     A, b, d = _linear(data)
     proof = data["proof"]
     lam = complex(*proof["eigenvalue"])
     v = np.array(proof["left_eigenvector"], dtype=float)
+    scale = max(1.0, float(np.abs(A).max()))
+    if "left_eigenvector_imag" in proof:
+        w = v + 1j * np.array(proof["left_eigenvector_imag"], dtype=float)
+        residual = float(np.abs(w @ A - lam * w).max())
+        report.add("w'A = lambda w' (a complex left eigenvector)", abs(lam.imag) > 1e-12 and residual <= 1e-8 * scale,
+                   f"residual {residual:.3g}, lambda = {lam}")
+        report.add("w'b = 0: mu cannot reach the mode", abs(complex(w @ b)) <= 1e-9 * max(1.0, float(np.linalg.norm(b))),
+                   f"|w'b| = {abs(complex(w @ b)):.3g}")
+        report.add("Re lambda >= 0", lam.real >= -1e-12, f"lambda = {lam}")
+        report.add("w != 0", float(np.linalg.norm(w)) > 0.5, "")
+        return
     residual = float(np.abs(v @ A - lam.real * v).max())
-    report.add("v'A = lambda v'", abs(lam.imag) < 1e-12 and residual <= 1e-8 * max(1.0, np.abs(A).max()),
+    report.add("v'A = lambda v'", abs(lam.imag) < 1e-12 and residual <= 1e-8 * scale,
                f"residual {residual:.3g}, lambda = {lam}")
     report.add("lambda >= 0", lam.real >= -1e-12, f"lambda = {lam.real:.6g}")
     report.add("v'b >= 0", float(v @ b) >= -1e-12, f"v'b = {float(v @ b):.6g}")

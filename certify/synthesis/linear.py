@@ -127,7 +127,9 @@ def _linear_verdict(nf: NormalForm, lz: LinearZeroDynamics, say: Progress, condi
                            proof={"eigenvalue": [refutation.eigenvalue.real, refutation.eigenvalue.imag],
                                   "left_eigenvector": list(refutation.left_eigenvector), "v_b": refutation.v_b,
                                   "v_d": refutation.v_d, "statement": refutation.statement,
-                                  "scope": refutation.scope}, **base)
+                                  "scope": refutation.scope} | ({"left_eigenvector_imag": list(
+                                      refutation.left_eigenvector_imag)} if refutation.left_eigenvector_imag else {}),
+                           **base)
     say(f"{problem.name}: A_eta not Hurwitz ({_eigs(spectrum)}) and not refuted: saturated feedback")
     forced = lmi.forced_input(A, b, d)
     eta0 = None

@@ -56,6 +56,8 @@ class Refutation:
     v_d: float
     statement: str
     scope: str = ""
+    left_eigenvector_imag: tuple[float, ...] = ()
+    """Imaginary part of a complex left eigenvector w (w'A = lambda w', w'b = 0), empty for a real one."""
 
 
 @dataclass(frozen=True)
@@ -193,8 +195,9 @@ def refute(A: np.ndarray, b: np.ndarray, d: np.ndarray, tol: float = 1e-9) -> Re
                                  "constant amplitude whatever mu does")
                     scope = ("no equilibrium is asymptotically stable (hence none exponentially), locally or "
                              "globally; boundedness is not refuted")
-                return Refutation(complex(lam), tuple(np.abs(w)), 0.0, float(np.real(np.vdot(w, d))), statement,
-                                  scope)
+                w = w / np.linalg.norm(w)
+                return Refutation(complex(lam), tuple(np.real(w)), 0.0, float(np.real(w) @ d), statement, scope,
+                                  tuple(np.imag(w)))
     return None
 
 
