@@ -206,16 +206,21 @@ def _loop(text: str, overrides: str, certificate_json: str, ratios: tuple[float,
     return closed_loop(derived.nf, certificate, list(ratios))
 
 
-def composite_contains(data: dict[str, Any], derived: Derived, x: np.ndarray) -> bool | None:
-    """Whether the state x lies in the composite's full-state region {W(z(x)) <= rho} (and its domain)."""
-    composite = data["gamma"]["composite"]
+def rebuilt_loop(data: dict[str, Any]):
+    """The composite's closed loop rebuilt from the certificate's problem text and zero-dynamics data (cached)."""
     meta = data.get("meta") or {}
     key = {k: data.get(k) for k in ("verdict", "condition", "method", "kappa", "eta_e", "mu_e", "V", "problem")} | {
         "reason": ""}
     overrides = json.dumps(sorted([str(k), float(v)] for k, v in (meta.get("parameter_overrides") or {}).items()))
+    return _loop(meta["problem_text"], overrides, json.dumps(key, sort_keys=True),
+                 tuple(float(r) for r in data["gamma"]["composite"]["ratios"]))
+
+
+def composite_contains(data: dict[str, Any], derived: Derived, x: np.ndarray) -> bool | None:
+    """Whether the state x lies in the composite's full-state region {W(z(x)) <= rho} (and its domain)."""
+    composite = data["gamma"]["composite"]
     try:
-        loop = _loop(meta["problem_text"], overrides, json.dumps(key, sort_keys=True),
-                     tuple(float(r) for r in composite["ratios"]))
+        loop = rebuilt_loop(data)
     except (CertifyError, KeyError, TypeError, ValueError):
         return None
     z = loop.z_of_x(x, float(composite["gamma"]))
@@ -249,13 +254,8 @@ def check_composite_system(data: dict[str, Any], derived: Derived, report: Check
     ``certify.gamma.closed_loop`` run on the re-derived system.
     """
     composite = data["gamma"]["composite"]
-    meta = data.get("meta") or {}
-    key = {k: data.get(k) for k in ("verdict", "condition", "method", "kappa", "eta_e", "mu_e", "V", "problem")} | {
-        "reason": ""}
-    overrides = json.dumps(sorted([str(k), float(v)] for k, v in (meta.get("parameter_overrides") or {}).items()))
     try:
-        loop = _loop(meta["problem_text"], overrides, json.dumps(key, sort_keys=True),
-                     tuple(float(r) for r in composite["ratios"]))
+        loop = rebuilt_loop(data)
     except (CertifyError, KeyError, TypeError, ValueError) as error:
         report.add("composite: the closed loop rebuilt from the problem text", False, f"{type(error).__name__}: {error}")
         return
