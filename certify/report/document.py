@@ -316,17 +316,20 @@ def _gamma_blocks(c: Certificate) -> list[Block]:
 
 
 def _validation_blocks(c: Certificate) -> list[Block]:
+    """The validation section: the filter run from x0, the Monte Carlo batch (safety failures included), alarms."""
     blocks = [Block("h2", "Closed-loop validation")]
     v = c.validation
     if not v:
         blocks.append(Block("p", "Not run (validation off). `certify run FILE` simulates the declared filter from "
                                  "[simulation] x0 and runs Monte Carlo inside the certified region."))
         return blocks
+    blocks.append(Block("p", "Simulations are evidence, not proofs: no verdict is ever turned to refuted by them."))
     run = v.get("filter_from_x0")
     if run:
         blocks.append(Block("table", rows=(
             ("filter from x0", "value"), ("controller", f"{run.get('controller')} ({run.get('description', '')})"),
             ("x0", _fmt(run.get("x0"))), ("horizon", f"{_fmt(run.get('t_final'))} s, dt = {_fmt(run.get('dt'))} s"),
+            ("step", run.get("dt_rule") or "-"),
             ("min h", _fmt(run.get("min_h"))), ("max |eta|", _fmt(run.get("max_abs_eta"))),
             ("final state", _fmt(run.get("final_state"))), ("bounded", f"{_fmt(run.get('bounded'))} "
                                                                       f"({run.get('bounded_reason', '')})"),
@@ -334,6 +337,24 @@ def _validation_blocks(c: Certificate) -> list[Block]:
     mc = v.get("monte_carlo")
     if mc:
         blocks.append(Block("p", "Monte Carlo of mu = kappa(eta): " + str(mc.get("message") or mc.get("skipped", ""))))
+    if mc and mc.get("inside"):
+        rows = [("Monte Carlo", "inside the region", "just outside")]
+        sides = (mc["inside"], mc.get("outside") or {})
+        for label, key, pct in (("runs", "runs", False), ("bounded", "fraction_bounded", True),
+                                ("converged", "fraction_converged", True), ("safe (h >= -1e-6)", "fraction_safe", True),
+                                ("min h", "min_h", False), ("blow-ups", "blow_ups", False)):
+            rows.append((label, *(f"{100 * side[key]:.0f} %" if pct and side.get(key) is not None
+                                  else _fmt(side.get(key)) for side in sides)))
+        rows.append(("gamma simulated", _fmt(mc.get("gamma")), ""))
+        rows.append(("step", f"dt = {_fmt(mc.get('dt'))} s over {_fmt(mc.get('t_final'))} s: {mc.get('dt_rule', '-')}", ""))
+        rows.append(("initial states", f"{mc.get('initial_states', '-')}; max V inside = {_fmt(mc.get('inside_V_max'))}"
+                     f", rho = {_fmt(mc.get('rho'))}", f"V in {_fmt(mc.get('outside_V_range'))}"))
+        blocks.append(Block("table", rows=tuple(rows)))
+        unsafe = [name for name, side in zip(("inside", "outside"), sides) if side.get("fraction_safe") not in (None, 1.0)]
+        if unsafe:
+            blocks.append(Block("p", "Safety failures: h < -1e-6 was reached in Monte Carlo runs "
+                                + " and ".join(f"{name} (min h = {_fmt(side.get('min_h'))})" for name, side in
+                                               zip(("inside", "outside"), sides) if name in unsafe) + "."))
     for key in ("alarm", "note"):
         if v.get(key):
             blocks.append(Block("p", f"{key.capitalize()}: {v[key]}"))

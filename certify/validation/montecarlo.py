@@ -1,9 +1,10 @@
 """Monte Carlo validation of a certificate: many closed-loop runs from sampled initial states.
 
 The certification code gives samplers ``rng, count -> (count, n) array`` built from its
-certified region (inside) and, optionally, from outside it. Every inside run must stay
-bounded; a divergent inside run is a counterexample and is flagged loudly
-(``MonteCarloResult.divergent_inside`` and ``message``); the caller turns it into `refuted`.
+certified region (inside) and, optionally, from outside it. Every inside run should stay
+bounded; a divergent inside run is flagged loudly (``MonteCarloResult.divergent_inside`` and
+``message``). A simulation is evidence, not a proof: the caller decides what a divergence means
+(certify.validation.validate: "internal inconsistency", verdict inconclusive, never refuted).
 
 Closed-form controllers run as one casadi graph: an augmented RK4 step that also tracks
 min h, per-state min/max and max |eta| is ``mapaccum``-ed over each time window and
@@ -12,7 +13,8 @@ min h, per-state min/max and max |eta| is ``mapaccum``-ed over each time window 
 
 The per-run judgement matches ``simulate()``: blow-up (non-finite or |x|_inf > bound), leaving
 the [domain] box, drift (max |x_i| over [0.75, 1] t_final exceeds that over [0.5, 0.75] by more
-than max(0.05, 5 %); ``simulate`` additionally asks the growth to be monotone), safety (h >= -tol);
+than max(0.05, 5 %); ``simulate`` additionally asks the growth to be monotone), a growing
+envelope (``simulate.growing_envelope`` on the max |x_i| of the eight windows), safety (h >= -tol);
 converged: every state within 1e-3 (1 + |x_final|) over the last 10 % of the horizon (range test).
 """
 
@@ -28,11 +30,12 @@ import numpy as np
 from certify.errors import ProblemError
 from certify.validation.filters import Controller, build_controller
 from certify.model.problem import Problem
-from certify.validation.simulate import BLOWUP_BOUND, SAFETY_TOL, rk4_step, simulate
+from certify.validation.simulate import (BLOWUP_BOUND, SAFETY_TOL, envelope_reason, growing_envelope, rk4_step,
+                                         simulate)
 
 Sampler = Callable[[np.random.Generator, int], np.ndarray]
-WINDOWS = (0.5, 0.25, 0.15, 0.10)
-"""Fractions of the horizon run as separate mapaccum windows (drift and convergence tests)."""
+WINDOWS = (0.125,) * 6 + (0.15, 0.10)
+"""Fractions of the horizon run as separate mapaccum windows (drift, envelope and convergence tests)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,7 +72,7 @@ class RunBatch:
 
 @dataclass(frozen=True, eq=False)
 class MonteCarloResult:
-    """Outcome of a Monte Carlo validation. ``refuted`` is True iff some inside run diverged."""
+    """Outcome of a Monte Carlo validation. ``diverged`` is True iff some inside run was not bounded."""
 
     problem: str
     controller: str
@@ -82,7 +85,7 @@ class MonteCarloResult:
     message: str
 
     @property
-    def refuted(self) -> bool:
+    def diverged(self) -> bool:
         return bool(self.divergent_inside)
 
     @property
@@ -102,7 +105,7 @@ class MonteCarloResult:
             "dt": self.dt,
             "inside": self.inside.to_json(),
             "outside": self.outside.to_json() if self.outside is not None else None,
-            "refuted": self.refuted,
+            "diverged": self.diverged,
             "divergent_inside": [{"x0": list(x0), "reason": reason} for x0, reason in self.divergent_inside],
             "message": self.message,
         }
@@ -157,14 +160,17 @@ def monte_carlo(
     inside, outside = batches
     divergent = tuple((tuple(float(v) for v in inside.x0[i]), inside.reasons[i])
                       for i in np.flatnonzero(~inside.bounded))
+    safety = (f"{100 * inside.fraction(inside.safe):.0f} % safe, min h = {float(np.nanmin(inside.min_h)):.3g}"
+              if inside.count else "no runs")
     if divergent:
-        message = (f"REFUTED: {len(divergent)} of {inside.count} runs from inside the region diverged "
-                   f"(first x0 = {[round(v, 6) for v in divergent[0][0]]}: {divergent[0][1]})")
+        message = (f"DIVERGED: {len(divergent)} of {inside.count} runs from inside the region were not bounded "
+                   f"(first x0 = {[round(v, 6) for v in divergent[0][0]]}: {divergent[0][1]}; {safety})")
     else:
         message = (f"all {inside.count} runs from inside the region stayed bounded "
-                   f"({100 * inside.fraction(inside.converged):.0f} % converged)")
+                   f"({100 * inside.fraction(inside.converged):.0f} % converged; {safety})")
     if outside is not None:
-        message += f"; outside: {100 * outside.fraction(outside.bounded):.0f} % of {outside.count} bounded"
+        message += (f"; outside: {100 * outside.fraction(outside.bounded):.0f} % of {outside.count} bounded, "
+                    f"{100 * outside.fraction(outside.safe):.0f} % safe")
     return MonteCarloResult(problem.name, control.name, control.gamma, horizon, period, inside, outside,
                             divergent, message)
 
@@ -216,15 +222,25 @@ def _batch_compiled(problem: Problem, control: Controller, x0: np.ndarray, horiz
     blew = ~np.all(np.isfinite(final), axis=1) | ~np.isfinite(peak) | (peak > bound)
     lows = np.min(np.stack([w[0] for w in windows]), axis=0)
     highs = np.max(np.stack([w[1] for w in windows]), axis=0)
-    third = np.maximum(np.abs(windows[1][0]), np.abs(windows[1][1]))
-    fourth = np.maximum(np.maximum(np.abs(windows[2][0]), np.abs(windows[2][1])),
-                        np.maximum(np.abs(windows[3][0]), np.abs(windows[3][1])))
-    last_range = windows[3][1] - windows[3][0]
+    # per-window max |x_i|: (windows, count, n)
+    maxima = np.stack([np.maximum(np.abs(w[0]), np.abs(w[1])) for w in windows])
+    ends = np.cumsum(WINDOWS) * horizon
+    centres = ends - np.asarray(WINDOWS) * horizon / 2
+    third = np.max(maxima[4:6], axis=0)
+    fourth = np.max(maxima[6:8], axis=0)
+    last_range = windows[-1][1] - windows[-1][0]
     bounded = np.ones(count, dtype=bool)
     converged = np.zeros(count, dtype=bool)
     reasons = []
     for i in range(count):
         reason = _judge(problem, blew[i], lows[i], highs[i], third[i], fourth[i])
+        if reason is None:
+            scale = 1.0 + float(np.max(np.abs(x0[i])))
+            for j, state in enumerate(problem.states):
+                growth = growing_envelope(centres, maxima[:, i, j], scale)
+                if growth is not None:
+                    reason = envelope_reason(str(state), growth, horizon, oscillating=False)
+                    break
         bounded[i] = reason is None
         reasons.append(reason or "bounded")
         if bounded[i]:

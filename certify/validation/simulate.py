@@ -405,12 +405,56 @@ def _summarise(problem, control: Controller, method, x0, xs, us, dt, horizon, st
     )
 
 
+ENVELOPE_WINDOWS = 8
+"""Equal time windows of a run whose maxima of |x_i| the envelope test compares."""
+ENVELOPE_FACTOR = 1.5
+"""A growing envelope: the last window's max |x_i| exceeds the one at half time by this factor."""
+
+
+def window_maxima(xs: np.ndarray, windows: int = ENVELOPE_WINDOWS) -> np.ndarray:
+    """max |x_i| over each of ``windows`` equal consecutive parts of the run: (windows, n)."""
+    parts = np.array_split(np.abs(xs), windows, axis=0)
+    return np.array([part.max(axis=0) if len(part) else np.full(xs.shape[1], np.nan) for part in parts])
+
+
+def growing_envelope(times: np.ndarray, maxima: np.ndarray, scale: float) -> tuple[float, float, float] | None:
+    """A growing envelope of one state from its window maxima, or None.
+
+    ``times`` are the window centres, ``maxima`` the max |x_i| per window. Over the windows of
+    the second half of the run, the least-squares slope of log(max) against time must be
+    positive, the last window must hold the largest max of that half, exceed the first one by
+    ENVELOPE_FACTOR and by 1e-3 ``scale`` in absolute terms (a converged state's round-off
+    never counts). Returns (factor, t_from, rate per unit time) when it grows.
+    """
+    half = times >= times[-1] / 2 if len(times) > 1 else np.ones(len(times), dtype=bool)
+    t, m = times[half], maxima[half]
+    if len(t) < 3 or not np.all(np.isfinite(m)):
+        return None
+    first, last = float(m[0]), float(m[-1])
+    if last < m.max() * (1 - 1e-9) or last < ENVELOPE_FACTOR * first or last - first < 1e-3 * scale:
+        return None
+    rate = float(np.polyfit(t, np.log(np.maximum(m, 1e-300)), 1)[0])
+    if rate <= 0:
+        return None
+    return last / max(first, 1e-300), float(t[0]), rate
+
+
+def envelope_reason(state: str, growth: tuple[float, float, float], t_end: float, oscillating: bool) -> str:
+    factor, t_from, rate = growth
+    kind = "growing oscillation" if oscillating else "growing envelope"
+    return (f"{kind} of {state} (envelope x{factor:.3g} from t = {t_from:.3g} to {t_end:.3g}, "
+            f"growth rate {rate:.3g} per time unit)")
+
+
 def _boundedness(problem: Problem, xs: np.ndarray, t: np.ndarray, blew_up: bool) -> tuple[bool, str]:
-    """Judge boundedness from a finite run: no blow-up, inside the [domain] box, and not drifting.
+    """Judge boundedness from a finite run: no blow-up, inside the [domain] box, no drift, no growing envelope.
 
     Drift: over the last half of the run the state's excursion from its final value keeps
     growing, i.e. the max |x_i| over the last quarter exceeds that over the third quarter by more
     than 5 % of its range and 0.05 absolute (a state still moving away at the end of the horizon).
+    Growing envelope (``growing_envelope``): the max |x_i| over ENVELOPE_WINDOWS equal windows grows
+    over the second half (an oscillation whose amplitude grows is not monotone, so the drift
+    test alone misses it).
     """
     if blew_up:
         return False, "blow-up"
@@ -427,7 +471,17 @@ def _boundedness(problem: Problem, xs: np.ndarray, t: np.ndarray, blew_up: bool)
             before, after = np.max(np.abs(third[:, i])), np.max(np.abs(fourth[:, i]))
             if after > before + max(0.05, 0.05 * before) and _monotone_tail(fourth[:, i]):
                 return False, f"{state} still drifting at the end (|{state}| {before:.3g} -> {after:.3g})"
-    return True, "stays in the domain, no drift at the end"
+    if count >= 4 * ENVELOPE_WINDOWS:
+        maxima = window_maxima(xs)
+        centres = np.array([part.mean() for part in np.array_split(t, ENVELOPE_WINDOWS)])
+        scale = 1.0 + float(np.max(np.abs(xs[0])))
+        for i, state in enumerate(problem.states):
+            growth = growing_envelope(centres, maxima[:, i], scale)
+            if growth is not None:
+                tail = xs[count // 2:, i]
+                turns = int(np.sum(np.diff(np.sign(np.diff(tail))) != 0))
+                return False, envelope_reason(str(state), growth, float(t[-1]), turns >= 4)
+    return True, "stays in the domain, no drift or growing envelope at the end"
 
 
 def _monotone_tail(values: np.ndarray) -> bool:

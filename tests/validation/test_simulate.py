@@ -115,11 +115,11 @@ def test_json_has_the_contract_keys(problems):
 def test_monte_carlo_flags_divergence_inside(problems):
     bad = monte_carlo(problems["linear-siso-nonminphase"], "filter", runs=8, t_final=8.0,
                       inside_sampler=box_sampler([0.5, -0.5, 0.5], [1.0, 0.0, 2.0]))
-    assert bad.refuted and len(bad.divergent_inside) == 8 and "REFUTED" in bad.message
+    assert bad.diverged and len(bad.divergent_inside) == 8 and "DIVERGED" in bad.message
     good = monte_carlo(problems["linear-siso-minphase"], "filter", runs=8, t_final=15.0,
                        inside_sampler=box_sampler([0.5, -0.5, 0.5], [1.0, 0.0, 20.0]),
                        outside_sampler=box_sampler([0.5, -0.5, 0.5], [1.0, 0.0, 2.0]), outside_runs=3)
-    assert not good.refuted and good.fraction_bounded == 1.0 and good.fraction_converged == 1.0
+    assert not good.diverged and good.fraction_bounded == 1.0 and good.fraction_converged == 1.0
     assert good.outside.count == 3
     json.dumps(good.to_json(), allow_nan=False)
 
@@ -137,7 +137,7 @@ def test_monte_carlo_matches_single_runs(problems):
 def test_monte_carlo_qp_path(problems):
     result = monte_carlo(problems["linear-mimo"], "filter", runs=2, t_final=4.0, dt=0.01,
                          inside_sampler=box_sampler([1.0, -1.0, -1.0], [2.0, 0.0, 1.0]))
-    assert not result.refuted
+    assert not result.diverged
 
 
 def test_cli_simulate(capsys, tmp_path):
