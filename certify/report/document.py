@@ -347,14 +347,19 @@ def _validation_blocks(c: Certificate) -> list[Block]:
                                   else _fmt(side.get(key)) for side in sides)))
         rows.append(("gamma simulated", _fmt(mc.get("gamma")), ""))
         rows.append(("step", f"dt = {_fmt(mc.get('dt'))} s over {_fmt(mc.get('t_final'))} s: {mc.get('dt_rule', '-')}", ""))
+        bound = f"rho = {_fmt(mc['rho'])}" if mc.get("rho") is not None else "a global region"
         rows.append(("initial states", f"{mc.get('initial_states', '-')}; max V inside = {_fmt(mc.get('inside_V_max'))}"
-                     f", rho = {_fmt(mc.get('rho'))}", f"V in {_fmt(mc.get('outside_V_range'))}"))
+                     f", {bound}", f"V in {_fmt(mc.get('outside_V_range'))}" if mc.get("outside_V_range") else "-"))
         blocks.append(Block("table", rows=tuple(rows)))
         unsafe = [name for name, side in zip(("inside", "outside"), sides) if side.get("fraction_safe") not in (None, 1.0)]
         if unsafe:
             blocks.append(Block("p", "Safety failures: h < -1e-6 was reached in Monte Carlo runs "
                                 + " and ".join(f"{name} (min h = {_fmt(side.get('min_h'))})" for name, side in
-                                               zip(("inside", "outside"), sides) if name in unsafe) + "."))
+                                               zip(("inside", "outside"), sides) if name in unsafe) + "."
+                                + (f" {mc['inside_starting_on_h_0']} of the inside runs start on the boundary h = 0 "
+                                   "(phi = Gamma kappa(eta) is 0 where kappa = 0); from there the held input of a "
+                                   "sampled control can take h below 0, by an amount that shrinks with dt."
+                                   if mc.get("inside_starting_on_h_0") else "")))
     for key in ("alarm", "note"):
         if v.get(key):
             blocks.append(Block("p", f"{key.capitalize()}: {v[key]}"))

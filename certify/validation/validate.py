@@ -309,7 +309,9 @@ def validate(certificate: Certificate, nf: NormalForm, *, progress=None, t_final
                         outside_sampler=(lambda _rng, count: outside[:count]) if len(outside) else None,
                         runs=len(inside), outside_runs=len(outside) or None, t_final=horizon, dt=step, seed=0)
     rho = (certificate.region or {}).get("rho")
-    summary["monte_carlo"] = batch.to_json() | {
+    h_fun = sympy.lambdify(list(nf.states), problem.h, modules="numpy")
+    on_boundary = int(sum(abs(float(h_fun(*x))) <= 1e-9 for x in inside))
+    summary["monte_carlo"] = batch.to_json() | {"inside_starting_on_h_0": on_boundary,
         "dt_rule": why, "initial_states": "eta in the certified region (checked with the stored V), phi = Gamma kappa(eta)",
         "inside_V_max": float(np.nanmax(inside_V)) if np.isfinite(inside_V).any() else None, "rho": rho,
         "outside_V_range": [float(outside_V.min()), float(outside_V.max())] if len(outside_V) else None}

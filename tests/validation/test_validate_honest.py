@@ -39,11 +39,15 @@ def complex_pair():
     return outcome.certificate, outcome.normal_form
 
 
+Z_BY_HAND = {"eta1": lambda e: e[:, 0], "eta2": lambda e: e[:, 1], "sin(eta1)": lambda e: np.sin(e[:, 0]),
+             "cos(eta1)": lambda e: np.cos(e[:, 0])}
+
+
 def _V_polynomial(certificate, eta: np.ndarray) -> np.ndarray:
-    """V(w), w = eta - z_e, from the stored exponents and coefficients (z = eta for this file)."""
+    """V(w), w = z(eta) - z_e, from the stored exponents and coefficients (z written by hand above)."""
     V = certificate.V
-    assert V["z_of_eta"] == {"w1": "eta1", "w2": "eta2"}
-    w = eta - np.array(V["z_e"])
+    z = np.column_stack([Z_BY_HAND[text](eta) for text in V["z_of_eta"].values()])
+    w = z - np.array(V["z_e"])
     exponents, coefficients = np.array(V["polynomial"]["exponents"]), np.array(V["polynomial"]["coefficients"])
     return np.array([sum(c * np.prod(p ** e) for e, c in zip(exponents, coefficients)) for p in w])
 
@@ -73,6 +77,20 @@ def test_polynomial_V_samples_lie_in_the_region(small_basin):
     outside, _, V_out = sample(np.random.default_rng(2), 6, False)
     assert len(outside) == 6
     assert np.all(_V_polynomial(certificate, outside[:, 1:]) > rho) and np.all(V_out <= 3 * rho + 1e-12)
+
+
+def test_recast_polynomial_V_samples_lie_in_the_region():
+    """The pendulum's V is a polynomial in w = (sin eta1, cos eta1, eta2) - z_e (recast coordinates)."""
+    outcome = run_problem(load_problem("problems/pendulum-internal.toml"), validation=False)
+    certificate, nf = outcome.certificate, outcome.normal_form
+    assert list(certificate.V["z_of_eta"].values()) == ["sin(eta1)", "cos(eta1)", "eta2"]
+    assert [str(e) for e in nf.eta] == ["theta", "omega"]
+    sample, _ = region_sampler(certificate, nf)
+    x, _, _ = sample(np.random.default_rng(4), 24, True)
+    assert len(x) == 24 and np.all(_V_polynomial(certificate, x[:, 2:]) <= certificate.region["rho"])
+    assert np.all((0 <= x[:, 0]) & (x[:, 0] <= 1) & (np.abs(x[:, 2]) <= 1.5) & (np.abs(x[:, 3]) <= 2))   # [domain]
+    outside, _, _ = sample(np.random.default_rng(5), 6, False)
+    assert len(outside) and np.all(_V_polynomial(certificate, outside[:, 2:]) > certificate.region["rho"])
 
 
 def test_quadratic_V_samples_lie_in_the_region(complex_pair):
