@@ -14,7 +14,7 @@ min h, per-state min/max and max |eta| is ``mapaccum``-ed over each time window 
 The per-run judgement matches ``simulate()``: blow-up (non-finite or |x|_inf > bound), leaving
 the [domain] box, drift (max |x_i| over [0.75, 1] t_final exceeds that over [0.5, 0.75] by more
 than max(0.05, 5 %); ``simulate`` additionally asks the growth to be monotone), a growing
-envelope (``simulate.growing_envelope`` on the max |x_i| of the eight windows), safety (h >= -tol);
+envelope (``simulate.growing_envelope`` on the min and max of x_i over the eight windows), safety (h >= -tol);
 converged: every state within 1e-3 (1 + |x_final|) over the last 10 % of the horizon (range test).
 """
 
@@ -222,8 +222,9 @@ def _batch_compiled(problem: Problem, control: Controller, x0: np.ndarray, horiz
     blew = ~np.all(np.isfinite(final), axis=1) | ~np.isfinite(peak) | (peak > bound)
     lows = np.min(np.stack([w[0] for w in windows]), axis=0)
     highs = np.max(np.stack([w[1] for w in windows]), axis=0)
-    # per-window max |x_i|: (windows, count, n)
-    maxima = np.stack([np.maximum(np.abs(w[0]), np.abs(w[1])) for w in windows])
+    # per-window min and max of x_i, and max |x_i|: (windows, count, n)
+    window_lows, window_highs = np.stack([w[0] for w in windows]), np.stack([w[1] for w in windows])
+    maxima = np.maximum(np.abs(window_lows), np.abs(window_highs))
     ends = np.cumsum(WINDOWS) * horizon
     centres = ends - np.asarray(WINDOWS) * horizon / 2
     third = np.max(maxima[4:6], axis=0)
@@ -237,7 +238,7 @@ def _batch_compiled(problem: Problem, control: Controller, x0: np.ndarray, horiz
         if reason is None:
             scale = 1.0 + float(np.max(np.abs(x0[i])))
             for j, state in enumerate(problem.states):
-                growth = growing_envelope(centres, maxima[:, i, j], scale)
+                growth = growing_envelope(centres, window_lows[:, i, j], window_highs[:, i, j], scale)
                 if growth is not None:
                     reason = envelope_reason(str(state), growth, horizon, oscillating=False)
                     break

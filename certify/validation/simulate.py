@@ -411,25 +411,33 @@ ENVELOPE_FACTOR = 1.5
 """A growing envelope: the last window's max |x_i| exceeds the one at half time by this factor."""
 
 
-def window_maxima(xs: np.ndarray, windows: int = ENVELOPE_WINDOWS) -> np.ndarray:
-    """max |x_i| over each of ``windows`` equal consecutive parts of the run: (windows, n)."""
-    parts = np.array_split(np.abs(xs), windows, axis=0)
-    return np.array([part.max(axis=0) if len(part) else np.full(xs.shape[1], np.nan) for part in parts])
+def window_extremes(xs: np.ndarray, windows: int = ENVELOPE_WINDOWS) -> tuple[np.ndarray, np.ndarray]:
+    """min and max of each x_i over ``windows`` equal consecutive parts of the run: two (windows, n) arrays."""
+    parts = np.array_split(xs, windows, axis=0)
+    empty = np.full(xs.shape[1], np.nan)
+    return (np.array([part.min(axis=0) if len(part) else empty for part in parts]),
+            np.array([part.max(axis=0) if len(part) else empty for part in parts]))
 
 
-def growing_envelope(times: np.ndarray, maxima: np.ndarray, scale: float) -> tuple[float, float, float] | None:
-    """A growing envelope of one state from its window maxima, or None.
+def growing_envelope(times: np.ndarray, lows: np.ndarray, highs: np.ndarray,
+                     scale: float) -> tuple[float, float, float] | None:
+    """A growing envelope of one state from its per-window min and max, or None.
 
-    ``times`` are the window centres, ``maxima`` the max |x_i| per window. Over the windows of
-    the second half of the run, the least-squares slope of log(max) against time must be
-    positive, the last window must hold the largest max of that half, exceed the first one by
-    ENVELOPE_FACTOR and by 1e-3 ``scale`` in absolute terms (a converged state's round-off
-    never counts). Returns (factor, t_from, rate per unit time) when it grows.
+    ``times`` are the window centres. Over the windows of the second half of the run, the
+    envelope is the largest deviation from the centre c of that half's range, per window:
+    max(high_k - c, c - low_k). (A state that settles monotonically on a nonzero value has its
+    first and last deviations equal, so it is not a growing envelope: drift is judged
+    separately.) The least-squares slope of log(envelope) against time must be positive. The
+    last window must hold the largest envelope of the half. It must exceed the first one by
+    ENVELOPE_FACTOR, and by 1e-3 ``scale`` in absolute terms, so a converged state's round-off
+    never counts. Returns (factor, t_from, rate per unit time) when it grows.
     """
     half = times >= times[-1] / 2 if len(times) > 1 else np.ones(len(times), dtype=bool)
-    t, m = times[half], maxima[half]
-    if len(t) < 3 or not np.all(np.isfinite(m)):
+    t, lo, hi = times[half], lows[half], highs[half]
+    if len(t) < 3 or not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
         return None
+    centre = (lo.min() + hi.max()) / 2
+    m = np.maximum(hi - centre, centre - lo)
     first, last = float(m[0]), float(m[-1])
     if last < m.max() * (1 - 1e-9) or last < ENVELOPE_FACTOR * first or last - first < 1e-3 * scale:
         return None
@@ -472,11 +480,11 @@ def _boundedness(problem: Problem, xs: np.ndarray, t: np.ndarray, blew_up: bool)
             if after > before + max(0.05, 0.05 * before) and _monotone_tail(fourth[:, i]):
                 return False, f"{state} still drifting at the end (|{state}| {before:.3g} -> {after:.3g})"
     if count >= 4 * ENVELOPE_WINDOWS:
-        maxima = window_maxima(xs)
+        lows, highs = window_extremes(xs)
         centres = np.array([part.mean() for part in np.array_split(t, ENVELOPE_WINDOWS)])
         scale = 1.0 + float(np.max(np.abs(xs[0])))
         for i, state in enumerate(problem.states):
-            growth = growing_envelope(centres, maxima[:, i], scale)
+            growth = growing_envelope(centres, lows[:, i], highs[:, i], scale)
             if growth is not None:
                 tail = xs[count // 2:, i]
                 turns = int(np.sum(np.diff(np.sign(np.diff(tail))) != 0))

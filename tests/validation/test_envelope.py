@@ -11,7 +11,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from certify.model.problem import load_problem
-from certify.validation.simulate import growing_envelope, simulate, window_maxima
+from certify.validation.montecarlo import monte_carlo
+from certify.validation.simulate import growing_envelope, simulate, window_extremes
 
 HERE = Path(__file__).parent / "problems"
 T = np.linspace(0.0, 30.0, 30001)
@@ -19,7 +20,8 @@ T = np.linspace(0.0, 30.0, 30001)
 
 def _grows(x: np.ndarray) -> bool:
     centres = np.array([part.mean() for part in np.array_split(T, 8)])
-    return growing_envelope(centres, window_maxima(x[:, None])[:, 0], scale=1.0) is not None
+    lows, highs = window_extremes(x[:, None])
+    return growing_envelope(centres, lows[:, 0], highs[:, 0], scale=1.0) is not None
 
 
 @pytest.mark.parametrize("name, trajectory, grows", [
@@ -28,8 +30,10 @@ def _grows(x: np.ndarray) -> bool:
     ("decaying sinusoid", np.exp(-0.2 * T) * np.sin(T), False),
     ("bounded limit cycle", 2.0 + np.sin(T), False),
     ("limit cycle with a slow period", np.sin(0.7 * T + 1.0), False),
-    ("slow linear drift", 0.05 * T, True),
+    ("growing oscillation around an offset", 5.0 + 0.1 * np.exp(0.2 * T) * np.sin(2 * T), True),
+    ("slow linear drift (the drift test's case, not an envelope)", 0.05 * T, False),
     ("slow saturating approach", 1 - np.exp(-T / 10), False),
+    ("very slow approach to a nonzero value", 10 * (1 - np.exp(-T / 50)), False),
     ("converged round-off noise", 1e-12 * np.random.default_rng(0).normal(size=T.size) * (1 + T), False),
 ])
 def test_window_envelope_on_hand_made_trajectories(name, trajectory, grows):
@@ -65,3 +69,18 @@ def test_focus_problems_against_scipy(name, sigma, bounded):
         assert not run.blew_up                         # it is the envelope test that says so, not a blow-up
     # the same trajectory as scipy's, up to the sampled (held) control: O(dt) = 1e-3 relative
     assert np.all(np.abs(run.x[::1000] - truth[::1000]) <= 1e-2 * (1 + np.abs(truth[::1000])))
+
+
+@pytest.mark.parametrize("name, sigma, bounded", [("focus-growing", 0.2, False), ("focus-centre", 0.0, True)])
+def test_monte_carlo_applies_the_envelope_test(name, sigma, bounded):
+    problem = load_problem(HERE / f"{name}.toml")
+    starts = np.array([[1.0, 0.3, 0.0], [0.5, -0.2, 0.4], [2.0, 0.1, -0.1]])
+    for start in starts:                              # the truth, by scipy: growth over the second half, or none
+        eta = np.linalg.norm(_truth(sigma, start)[:, 1:], axis=1)
+        assert (eta[T > 25].max() > 10 * eta[(T > 14) & (T < 16)].max()) is not bounded
+    batch = monte_carlo(problem, "filter", inside_sampler=lambda _rng, count: starts[:count], runs=len(starts))
+    assert bool(batch.inside.bounded.all()) is bounded and not batch.inside.blew_up.any()
+    if not bounded:
+        # the batch's drift test (no monotonicity asked) or its envelope test, whichever fires first
+        assert all(("drifting" in reason or "growing envelope" in reason) and " e" in reason
+                   for reason in batch.inside.reasons)
