@@ -423,21 +423,19 @@ def growing_envelope(times: np.ndarray, lows: np.ndarray, highs: np.ndarray,
                      scale: float) -> tuple[float, float, float] | None:
     """A growing envelope of one state from its per-window min and max, or None.
 
-    ``times`` are the window centres. Over the windows of the second half of the run, the
-    envelope is the largest deviation from the centre c of that half's range, per window:
-    max(high_k - c, c - low_k). (A state that settles monotonically on a nonzero value has its
-    first and last deviations equal, so it is not a growing envelope: drift is judged
-    separately.) The least-squares slope of log(envelope) against time must be positive. The
-    last window must hold the largest envelope of the half. It must exceed the first one by
-    ENVELOPE_FACTOR, and by 1e-3 ``scale`` in absolute terms, so a converged state's round-off
-    never counts. Returns (factor, t_from, rate per unit time) when it grows.
+    ``times`` are the window centres. The envelope of a window is its range, high_k - low_k:
+    twice the amplitude of an oscillation around any offset, and shrinking for a state that
+    settles (drift, a range that stays the same, is judged separately). Over the windows of the
+    second half of the run, the least-squares slope of log(range) against time must be
+    positive. The last window must hold the largest range of the half. It must exceed the
+    first one by ENVELOPE_FACTOR, and by 1e-3 ``scale`` in absolute terms, so a converged
+    state's round-off never counts. Returns (factor, t_from, rate per unit time) when it grows.
     """
     half = times >= times[-1] / 2 if len(times) > 1 else np.ones(len(times), dtype=bool)
     t, lo, hi = times[half], lows[half], highs[half]
     if len(t) < 3 or not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
         return None
-    centre = (lo.min() + hi.max()) / 2
-    m = np.maximum(hi - centre, centre - lo)
+    m = hi - lo
     first, last = float(m[0]), float(m[-1])
     if last < m.max() * (1 - 1e-9) or last < ENVELOPE_FACTOR * first or last - first < 1e-3 * scale:
         return None
