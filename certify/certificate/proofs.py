@@ -148,6 +148,10 @@ def _check_sublevel(data, V: Polynomial, inequalities, equalities, names, report
                    "a global region with domain constraints is not allowed")
         return
     proof = data["proof"].get("sublevel")
+    if not inequalities and not proof:
+        report.add("{V <= rho}: no domain inequality to stay inside (the decrease proof needs none)", True,
+                   f"rho = {rho:.6g}")
+        return
     if not proof:
         report.add("{V <= rho} inside the domain", False, "the certificate has no sublevel-set proof")
         return

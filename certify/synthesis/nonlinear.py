@@ -393,9 +393,9 @@ def _fixed_input_sos(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium, degree: 
                 f" have the equilibrium eta_e = {np.round(eq.eta_e, 6).tolist()}, and the degree-{degree} polynomial V "
                 f"(in w = z - z_e, z = {', '.join(found.z_of_eta.values())}) decreases at rate >= {found.epsilon:g} "
                 f"|w|^2 on {region_text}{recast_text}: every state of the zero dynamics starting there converges to "
-                "eta_e (Def. 3, regional); with mu fixed so that h_e = Gamma_1 mu_e stays the same (mu_e scaled as "
-                "gamma_1...gamma_r), the CBF-filtered system stays bounded for every gamma (Theorem 1's proof needs no "
-                "gamma condition)"),
+                "eta_e (Def. 3, regional). This is a claim about the zero dynamics only: Theorem 1's cascade argument "
+                "is global and does not carry over to a regional V, so whether the full state stays bounded is "
+                "decided by the composite certificate of the gamma stage"),
         mu_e=eq.mu_e, eta_e=eq.eta_e.tolist(),
         kappa={"kind": "constant", "expression": f"{eq.mu_e:.12g}", "mu_e": eq.mu_e,
                "gamma_scaling": gamma_scaling(nf)},

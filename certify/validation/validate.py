@@ -8,7 +8,7 @@ polynomial, recast coordinates included) on the zero-dynamics manifold phi = Gam
 and a few just outside it.
 
 Validation is evidence, never a proof: a run that diverges from inside a region the
-certificate claims for every gamma (the fixed-input condition) makes the verdict
+fixed-input certificate claims (the zero dynamics converge under the constant mu_e) makes the verdict
 ``inconclusive`` with "internal inconsistency" and the state; it never makes ``refuted``
 (that needs a refutation proof). The step is the problem's dt, made finer when the gamma
 simulated needs it (``step_rule``).
@@ -272,7 +272,7 @@ def validate(certificate: Certificate, nf: NormalForm, *, progress=None, t_final
     """Run the declared filter from x0 and, when there is a kappa, Monte Carlo of mu = kappa(eta).
 
     Returns the certificate (turned to ``inconclusive`` with "internal inconsistency" if a run
-    diverged from inside a region claimed for every gamma) and the validation summary. ``dt``
+    diverged from inside the region of a fixed-input zero-dynamics claim) and the validation summary. ``dt``
     replaces the problem's dt; either is made finer when the gamma simulated needs it.
     """
     problem = nf.problem
@@ -334,10 +334,11 @@ def validate(certificate: Certificate, nf: NormalForm, *, progress=None, t_final
 
 def _inconsistent(certificate, summary, batch, where, index, inside, inside_eta, inside_V, step):
     reason = batch.inside.reasons[index]
-    message = (f"internal inconsistency: the certificate claims boundedness from its region for every gamma, but "
-               f"mu = kappa(eta) ({len(batch.divergent_inside)} of {batch.inside.count} runs) diverged ({reason}) "
-               f"{where}, simulated with dt = {step:.3g}; this is a bug in certify or a false certificate, please "
-               "report it")
+    message = (f"internal inconsistency: the certificate claims that the zero dynamics converge under the constant "
+               f"mu_e from its region, but mu = kappa(eta) ({len(batch.divergent_inside)} of {batch.inside.count} runs "
+               f"started on the zero-dynamics manifold, where that law leaves exactly the zero dynamics) diverged "
+               f"({reason}) {where}, simulated with dt = {step:.3g}; this is a bug in certify or a false certificate, "
+               "please report it")
     summary["alarm"] = message
     summary["inconsistency"] = {"x0": [float(v) for v in inside[index]], "eta": [float(v) for v in inside_eta[index]],
                                 "V": float(inside_V[index]) if np.isfinite(inside_V[index]) else None,
