@@ -371,7 +371,7 @@ CASES = [
     Case("c3-unstable-real", 1, (1,), lambda e, h: A([0.5 * e[0] + h]), lambda x: -x[0],
          frozenset({"refuted"}), t_grows_for_every_h(0, A([0.1]), 0.5), validation=False),
     Case("c3-no-equilibrium", 1, (1,), lambda e, h: A([1.0 + h]), lambda x: -x[0], NMP,
-         t_no_equilibrium, validation=False),
+         t_no_equilibrium, validation=False, xfail={"wording": TODAY_WORDING}),
     Case("c3-no-equilibrium-nl", 1, (1,), lambda e, h: A([1 + e[1] ** 2 + h, -e[1]]),
          lambda x: -x[0], NMP, t_no_equilibrium, validation=False),
     Case("c3-saturated-complex", 1, (1,), lambda e, h: A([0.2 * e[0] + 2 * e[1], -2 * e[0] + 0.2 * e[1] + h]),
@@ -606,7 +606,7 @@ def test_validation_honest(runs, name):
         assert (mc.get("inside") or {}).get("blow_ups", 0) == 0, "blow-ups at dt gamma > 1 (artefact)"
 
 
-WORDING = ("c4-jordan-zero", "c4-vb-zero", "c4-zero-uncontrolled")
+WORDING = ("c3-no-equilibrium", "c4-jordan-zero", "c4-vb-zero", "c4-zero-uncontrolled")
 
 
 @pytest.mark.parametrize("name", [p for p in params("wording") if p.values[0] in WORDING])
