@@ -206,12 +206,17 @@ def t_grows_for_every_h(index, eta0, rate, t_final=5.0):
 
 def t_no_equilibrium(case):
     """eta1' >= 1 on a grid of eta and h >= 0: no equilibrium for any mu >= 0."""
-    d = 2 if case.name.endswith("-nl") else 1
+    d = n_eta(case)
     grid = np.linspace(-3, 3, 13)
     pts = np.array(np.meshgrid(*[grid] * d)).reshape(d, -1).T
     for p in pts:
         for h in (0.0, 0.5, 3.0):
             assert case.F(p, h)[0] >= 1.0
+
+
+def n_eta(case):
+    """Number of internal states: the file's states minus the output chain."""
+    return len(tomllib.loads((HERE / f"{case.name}.toml").read_text())["system"]["states"]) - case.rd
 
 
 def t_saturated_complex(case):
@@ -232,20 +237,25 @@ def t_sos_fixed_global(case):
 
 
 def t_user_kappa_positive(case):
-    """No constant h makes eta1 converge; the user kappa (>= 0 everywhere) does."""
-    for h in (0.0, 1.0, 2.0):
-        a, b = zd(case, [0.1, 0.0], lambda _e, h=h: h, 10.0)[0], zd(
-            case, [-0.1, 0.0], lambda _e, h=h: h, 10.0)[0]
-        assert abs(a.y[0, -1] - b.y[0, -1]) >= 0.2 - 1e-9  # the distance never shrinks
+    """No constant h makes eta1 converge: eta1' = (h - 1)(1 + eta2^2) has |eta1'| >= |h - 1| > 0
+    (no equilibrium) for h != 1 and eta1' = 0 (every point fixed) for h = 1; the user kappa
+    (> 0 everywhere) makes the zero dynamics converge."""
+    d = n_eta(case)
+    grid = np.linspace(-2, 2, 9)
+    pts = np.array(np.meshgrid(*[grid] * d)).reshape(d, -1).T
+    for h in (0.0, 0.5, 2.0):
+        assert min(abs(case.F(p, h)[0]) for p in pts) >= abs(h - 1) - 1e-12
+    sol, _ = zd(case, np.eye(d)[0] * 0.1, lambda _e: 1.0, 10.0)
+    assert abs(sol.y[0, -1] - 0.1) < 1e-12
     grid = np.linspace(-5, 5, 101)
     assert np.min(case.user_kappa(np.array([grid]), 1.0)) > 0
-    assert_feedback_converges(case, [0.0, 0.0], lambda e: case.user_kappa(e, 1.0), 0.45)
+    assert_feedback_converges(case, np.zeros(d), lambda e: case.user_kappa(e, 1.0), 0.45)
 
 
 def t_aeta_zero(case):
     """Constant h: eta1 moves at the constant speed h/4 - 1 (no convergence); the saturated
     feedback with offset h = max(0, 4 - 2 eta1) converges (then eta2 follows)."""
-    d = len(case.box) - 1
+    d = n_eta(case)
     for h in (0.0, 4.0, 6.0):
         a = zd(case, np.full(d, 0.1), lambda _e, h=h: h, 5.0)[0]
         assert abs(a.y[0, -1] - (0.1 + 5.0 * (h / 4 - 1))) < 1e-6
@@ -380,10 +390,15 @@ CASES = [
     Case("c3-sos-fixed-global", 1, (1,), lambda e, h: A([-e[0] - e[0] ** 3 + h]),
          lambda x: -(x[0] - 1), MP, t_sos_fixed_global, validation=False,
          box={0: (-2, 2), "h": (0, 2)}),
-    Case("c3-user-kappa-positive", 1, (1,), lambda e, h: A([(h - 1) * (1 + e[1] ** 2), -e[1]]),
+    Case("c3-user-kappa-positive", 1, (1,), lambda e, h: A([(h - 1) * (1 + e[0] ** 2)]),
+         lambda x: -(x[0] - 1), MP, t_user_kappa_positive, validation=False,
+         box={0: (-0.5, 0.5), "h": (0, 3)}, user_kappa=lambda e, g: g * (1 - e[0] + e[0] ** 2)),
+    Case("c3-user-kappa-positive-2d", 1, (1,), lambda e, h: A([(h - 1) * (1 + e[1] ** 2), -e[1]]),
          lambda x: -(x[0] - 1), MP, t_user_kappa_positive, validation=False,
          box={0: (-0.5, 0.5), 1: (-1, 1), "h": (0, 3)},
          user_kappa=lambda e, g: g * (1 - e[0] + e[0] ** 2)),
+    Case("c3-no-equilibrium-structure", 1, (1,), lambda e, h: A([1.0, -e[1] + e[1] ** 3 + h]),
+         lambda x: -x[0], NMP, t_no_equilibrium, validation=False),
     Case("c4-aeta-zero-affine", 1, (1,), lambda e, h: A([h / 4 - 1]), lambda x: -(x[0] - 4), MP,
          t_aeta_zero, validation=False, box={0: (-2, 2), "h": (0, 8)},
          xfail={"verdict": TODAY_CRASH}),
@@ -456,7 +471,7 @@ def runs(tmp_path_factory):
 def test_files_match_cases():
     """Every adversarial file has a case here and vice versa; each file's header states its truth."""
     files = {p.stem for p in HERE.glob("*.toml")}
-    assert files == set(BY_NAME) and len(files) >= 24
+    assert files == set(BY_NAME) and len(files) >= 28
     for p in HERE.glob("*.toml"):
         assert "Truth" in p.read_text(), p.name
 
@@ -573,7 +588,8 @@ def test_equilibrium_numbers(runs, name):
     if res["verdict"] != "certified":
         return
     cert = res["cert"]
-    if name in ("c3-saturated-complex", "c3-user-kappa-positive", "c4-aeta-zero-affine",
+    if name in ("c3-saturated-complex", "c3-user-kappa-positive", "c3-user-kappa-positive-2d",
+                "c4-aeta-zero-affine",
                 "c4-aeta-zero-2d", "c5-unstable-focus-plain"):
         assert res["condition"] != "fixed-input"
     if res["condition"] == "fixed-input" and cert.get("eta_e") is not None:
@@ -628,3 +644,60 @@ def test_refused_user_kappa(runs, name):
         assert (res["cert"].get("kappa") or {}).get("kind") != "user"
     reason = res.get("reason", "").lower()
     assert "kappa" in reason and ("user" in reason or "[feedback]" in reason)
+
+
+def composite_z(case, comp, gam, law, x):
+    """z = (D^-1 (phi - Gamma kappa(eta)), eta - eta_e) of a full state x (docs/gamma.md), with
+    phi_1 = h, phi_2 = h' + gamma_1 h (phi_2' = -gamma_2 phi_2 + mu), D = diag(1, s)."""
+    r, s = case.rd, float(comp["s"])
+    eta = np.asarray(x[r:], float)
+    Gamma = np.array([1 / gam[0]]) if r == 1 else np.array([1 / (gam[0] * gam[1]), 1 / gam[1]])
+    phi = np.array([x[0]]) if r == 1 else np.array([x[0], x[1] + gam[0] * x[0]])
+    D = np.array([1.0]) if r == 1 else np.array([1.0, s])
+    w = (phi - Gamma * law(eta)) / D
+    return np.concatenate([w, eta - np.asarray(comp["eta_e"], float)]), Gamma, D
+
+
+def composite_states(case, comp, gam, law, n=8, seed=5):
+    """Full states on and inside {W <= rho}: z = sqrt(rho) L^-T u (P = L L'), u in the unit ball,
+    mapped back to x; those outside the file's box (h, eta) are dropped."""
+    # a global W (rho null) is checked on its sublevel set W <= 1
+    P, rho, r = np.asarray(comp["P"], float), float(comp["rho"] or 1.0), case.rd
+    L = np.linalg.cholesky(P)
+    out = []
+    for u in ball(np.zeros(len(P)), 1.0, 3 * n, seed=seed):
+        z = np.sqrt(rho) * np.linalg.solve(L.T, u)
+        eta = np.asarray(comp["eta_e"], float) + z[r:]
+        _, Gamma, D = composite_z(case, comp, gam, law, np.concatenate([np.zeros(r), eta]))
+        phi = D * z[:r] + Gamma * law(eta)
+        x = np.concatenate([[phi[0]], [] if r == 1 else [phi[1] - gam[0] * phi[0]], eta])
+        lo, hi = case.box.get("h", (0, np.inf))
+        inside = lo <= x[0] <= hi and all(case.box.get(i, (-np.inf, np.inf))[0] <= v <= case.box.get(i, (-np.inf, np.inf))[1]
+                                          for i, v in enumerate(eta))
+        if inside:
+            out.append(x)
+    return out[:n]
+
+
+@pytest.mark.parametrize("name", params("composite"))
+def test_composite_region(runs, name):
+    """Where the gamma stage certifies a composite W on {W <= rho} at gamma_c (or globally), own
+    integration of mu = kappa(eta) from states of that region keeps W nonincreasing (the claim is
+    W' <= -lambda W) and bounded. Recast composites (variables not w1..) are not evaluated here."""
+    case, res = BY_NAME[name], runs[name]
+    comp = ((res.get("cert") or {}).get("gamma") or {}).get("composite") if res["verdict"] == "certified" else None
+    if not comp or comp.get("variables", [""])[0] != "w1":
+        return
+    gam = tuple(float(comp["gamma"]) * np.array(case.gamma) / min(case.gamma))
+    law = kappa_law(case, res["cert"], gam)
+    if law is None:
+        return
+    P = np.asarray(comp["P"], float)
+    bad = []
+    for x0 in composite_states(case, comp, gam, law):
+        sol, blew = integrate(closed_loop(case, gam, "mu", law), x0, min(40.0, 10.0 / min(gam)),
+                              method="Radau" if max(gam) > 50 else "LSODA")
+        W = [float(z @ P @ z) for z in (composite_z(case, comp, gam, law, y)[0] for y in sol.y.T)]
+        if blew or max(W) > W[0] * (1 + 1e-3) + 1e-9:
+            bad.append((list(np.round(x0, 4)), W[0], max(W), blew))
+    assert not bad, f"W increases / blows up from states of the certified region: {bad[:3]}"
