@@ -547,31 +547,30 @@ def region_states(case, cert, n=10, seed=3):
 
 @pytest.mark.parametrize("name", params("claims"))
 def test_full_state_claims(runs, name):
-    """Where certify claims x0 in the certified region, or boundedness 'for every gamma', the own
-    closed-loop integration under mu = kappa(eta) stays bounded at gamma_min and the file's gamma."""
+    """Where certify claims x0 in the certified region (at gamma_min), or boundedness 'for every
+    gamma' (checked at gamma_min and at the file's gamma, from x0-like states of the region the
+    claim is printed with), the own closed-loop integration under mu = kappa(eta) stays bounded."""
     case, res = BY_NAME[name], runs[name]
     if res["verdict"] != "certified":
         return
     cert = res["cert"]
-    gammas = [tuple(case.gamma)]
-    if res.get("gamma_min"):
-        gammas.append(tuple(float(res["gamma_min"]) * np.array(case.gamma) / min(case.gamma)))
-    starts = []
+    g_min = float(res["gamma_min"]) if res.get("gamma_min") else min(case.gamma)
+    at_gamma_min = tuple(g_min * np.array(case.gamma) / min(case.gamma))
+    checks = []  # (gamma, x0): x0 at gamma_min; the region "for every gamma" at gamma_min and the file's
     if res.get("x0_in_region"):
-        starts.append(np.asarray(file_x0(case), float))
+        checks.append((at_gamma_min, np.asarray(file_x0(case), float)))
     if "for every gamma" in res.get("reason", ""):
-        starts += region_states(case, cert)
+        checks += [(g, x) for g in {at_gamma_min, tuple(map(float, case.gamma))}
+                   for x in region_states(case, cert)]
     failures = []
-    for gam in gammas:
+    for gam, x0 in checks:
         law = kappa_law(case, cert, gam)
         if law is None:
             continue
-        for x0 in starts:
-            t_final = min(80.0, 20.0 / min(gam))
-            _, blew = integrate(closed_loop(case, gam, "mu", law), x0, t_final,
-                                method="Radau" if max(gam) > 50 else "LSODA")
-            if blew:
-                failures.append((gam, list(np.round(x0, 4))))
+        _, blew = integrate(closed_loop(case, gam, "mu", law), x0, min(80.0, 20.0 / min(gam)),
+                            method="Radau" if max(gam) > 50 else "LSODA")
+        if blew:
+            failures.append((gam, list(np.round(x0, 4))))
     assert not failures, f"claimed bounded, own integration blows up at (gamma, x0): {failures[:3]}"
 
 
@@ -607,8 +606,10 @@ def test_validation_honest(runs, name):
     if not case.validation or not val:
         return
     fx = val.get("filter_from_x0") or {}
-    if fx and fx.get("gamma") == list(map(float, case.gamma)):
-        sol, blew = filter_run(case, fx["x0"], float(fx["t_final"]))
+    if fx and fx.get("gamma"):
+        sol, blew = integrate(closed_loop(case, tuple(fx["gamma"]), "filter"), fx["x0"],
+                              float(fx["t_final"]), method="Radau" if max(fx["gamma"]) > 50 else "LSODA",
+                              max_step=0.02)
         t1 = float(fx["t_final"])
         first, last = eta_spread(sol, case.rd, 0, 0.25 * t1), eta_spread(sol, case.rd, 0.75 * t1, t1)
         if fx.get("bounded"):
