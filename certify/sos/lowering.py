@@ -1,19 +1,22 @@
-"""Solver back ends of an SOSProgram: Clarabel called directly (default), or cvxpy.
+"""Solver back ends of an SOSProgram: Clarabel called directly, cvxpy, and the dispatch to CVXOPT / SCS.
 
-Both read the program's :class:`~certify.sos.conic.ConicForm`, assembled once per structure.
+All read the program's :class:`~certify.sos.conic.ConicForm`, assembled once per structure; what a
+back end prepares from it (Clarabel's cone list, the cvxpy problem, SCS's row order, CVXOPT's cone
+map) is cached on the compiled program, so switching solvers never re-assembles.
 
 * ``backend="clarabel"`` (default for ``solver="clarabel"``): the conic data go straight to
   ``clarabel.DefaultSolver``. A re-solve after a parameter change forms
   ``A(theta) = A_0 + sum_k theta_k A_k`` on the shared sparsity pattern (one small matrix product)
   and calls the solver; there is no modelling layer in between.
-* ``backend="cvxpy"`` (always for ``solver="scs"``): one cvxpy problem with few vectorised
-  constraints (one equality, one inequality, one vectorised second-order cone, one PSD constraint
-  per Gram block of size >= 3). Parameters theta_k are cvxpy Parameters entering as
-  theta_k * (b_k - A_k x), which is DPP, so cvxpy caches the compiled problem and re-solves only
-  re-apply parameter values. ``solver=CLARABEL`` or ``SCS`` is passed explicitly.
+* ``backend="cvxpy"`` (Clarabel or SCS): one cvxpy problem with few vectorised constraints (one
+  equality, one inequality, one vectorised second-order cone, one PSD constraint per Gram block of
+  size >= 3). Parameters theta_k are cvxpy Parameters entering as theta_k * (b_k - A_k x), which is
+  DPP, so cvxpy caches the compiled problem and re-solves only re-apply parameter values.
+* ``backend="cvxopt"`` / ``"scs"``: :mod:`certify.sos.backends` (moment form / Gram form).
 
-Solver names appear only here. Every outcome carries a cvxpy-style status string, which
-:func:`certify.sos.result.make_result` maps to feasible / infeasible / unknown.
+Which solver runs is decided in :mod:`certify.sos.portfolio`. Every outcome carries a
+cvxpy-style status string, which :func:`certify.sos.result.make_result` maps to feasible /
+infeasible / unknown.
 """
 
 from __future__ import annotations
@@ -30,12 +33,17 @@ import scipy.sparse as sp
 
 from certify.errors import CertifyError
 
+from .backends import captured_output
 from .conic import SQRT2, ConicForm, _svec_order, conic_form
 
-__all__ = ["compile_program", "run_solver", "SolverOutcome", "BACKENDS"]
+__all__ = ["compile_program", "run_solver", "SolverOutcome", "BACKENDS", "SOLVERS", "IPM_SOLVERS"]
 
 _CVXPY_SOLVERS = {"clarabel": cp.CLARABEL, "scs": cp.SCS}
-BACKENDS = {"clarabel": ("clarabel", "cvxpy"), "scs": ("cvxpy",)}
+SOLVERS = ("clarabel", "cvxopt", "scs")
+BACKENDS = {"clarabel": ("clarabel", "cvxpy"), "cvxopt": ("cvxopt",), "scs": ("scs", "cvxpy")}
+"""Per solver, its back ends (the first is the default): the solver called directly on the conic
+(or moment) form, or through a cvxpy problem."""
+IPM_SOLVERS = ("clarabel", "cvxopt")  # interior point: their infeasibility certificates are trusted
 
 # Clarabel's statuses in cvxpy's vocabulary (as cvxpy's own Clarabel interface maps them).
 _CLARABEL_STATUS = {
@@ -54,16 +62,18 @@ _CLARABEL_STATUS = {
 
 @dataclass
 class _Compiled:
+    """The conic form of one program structure and what each back end prepared from it (lazily)."""
+
     version: int
-    solver: str
-    backend: str
     form: ConicForm
     assemble_time: float
-    problem: cp.Problem | None = None  # cvxpy back end
+    solver: str = ""  # of the last call
+    backend: str = ""
+    cache: dict[str, Any] = field(default_factory=dict)  # per back end: cones, cvxpy problem, permutations
+    param_names: list[str] = field(default_factory=list)
+    problem: cp.Problem | None = None  # the cvxpy back end's objects, once prepared
     x: cp.Variable | None = None
     params: list[cp.Parameter] = field(default_factory=list)
-    cones: list[Any] = field(default_factory=list)  # Clarabel back end
-    p_zero: sp.csc_matrix | None = None
     compiled: bool = False
     solves: int = 0
 
@@ -94,31 +104,64 @@ def default_backend(solver: str) -> str:
     return BACKENDS[solver][0]
 
 
-def compile_program(prog, solver: str, backend: str | None = None) -> _Compiled:
-    """Assemble the conic form of ``prog`` and prepare the chosen back end (nothing solved yet)."""
+def check_solver(solver: str, backend: str | None) -> str:
+    """The back end for ``solver`` (its default when None); CertifyError for unknown names."""
     if solver not in BACKENDS:
-        raise CertifyError(f"unknown solver {solver!r}; use one of {sorted(BACKENDS)}")
+        raise CertifyError(f"unknown solver {solver!r}; use 'auto' or one of {sorted(BACKENDS)}")
     backend = backend or default_backend(solver)
     if backend not in BACKENDS[solver]:
         raise CertifyError(f"solver {solver!r} has no back end {backend!r}; use one of {list(BACKENDS[solver])}")
+    return backend
+
+
+def compile_program(prog, solver: str = "clarabel", backend: str | None = None) -> _Compiled:
+    """Assemble the conic form of ``prog`` and prepare the chosen back end (nothing solved yet)."""
+    backend = check_solver(solver, backend)
     form = conic_form(prog)
-    comp = _Compiled(prog._version, solver, backend, form, form.assemble_time)
+    comp = _Compiled(prog._version, form, form.assemble_time, param_names=list(prog._param_names))
     t0 = time.perf_counter()
-    if backend == "clarabel":
-        comp.cones = [_clarabel_cone(kind, size) for kind, size in form.cones]
-        comp.p_zero = sp.csc_matrix((form.nx, form.nx))
-    else:
-        comp.problem, comp.x, comp.params = _cvxpy_problem(form, prog._param_names)
+    _prepare(comp, solver, backend)
     comp.assemble_time += time.perf_counter() - t0
     return comp
 
 
-def run_solver(comp: _Compiled, theta: np.ndarray, *, time_limit: float, verbose: bool, options: dict) -> SolverOutcome:
-    """Apply the parameters theta and call the solver once."""
+def select(comp: _Compiled, solver: str, backend: str | None) -> None:
+    """Make ``solver`` (with ``backend``, default its first) the one :func:`run_solver` calls."""
+    _prepare(comp, solver, check_solver(solver, backend))
+
+
+def _prepare(comp: _Compiled, solver: str, backend: str) -> None:
+    comp.solver, comp.backend = solver, backend
+    if backend == "clarabel" and "clarabel_cones" not in comp.cache:
+        comp.cache["clarabel_cones"] = [_clarabel_cone(kind, size) for kind, size in comp.form.cones]
+        comp.cache["p_zero"] = sp.csc_matrix((comp.form.nx, comp.form.nx))
+    elif backend == "cvxpy" and "cvxpy" not in comp.cache:
+        comp.cache["cvxpy"] = _cvxpy_problem(comp.form, comp.param_names)
+    if backend == "cvxpy":
+        comp.problem, comp.x, comp.params = comp.cache["cvxpy"]
+
+
+def run_solver(comp: _Compiled, theta: np.ndarray, *, time_limit: float, verbose: bool, options: dict,
+               solver: str | None = None, backend: str | None = None) -> SolverOutcome:
+    """Apply the parameters theta and call ``solver`` (default: the selected one, see :func:`select`) once."""
+    from .backends import run_cvxopt, run_scs
+
+    solver = solver or comp.solver
+    backend = check_solver(solver, backend or (comp.backend if solver == comp.solver else None))
+    t0 = time.perf_counter()
+    _prepare(comp, solver, backend)
+    prep = time.perf_counter() - t0
     comp.solves += 1
-    if comp.backend == "clarabel":
-        return _run_clarabel(comp, theta, time_limit, verbose, options)
-    return _run_cvxpy(comp, theta, time_limit, verbose, options)
+    if backend == "clarabel":
+        out = _run_clarabel(comp, theta, time_limit, verbose, options)
+    elif backend == "cvxopt":
+        out = run_cvxopt(comp, theta, time_limit, verbose, options)
+    elif backend == "scs":
+        out = run_scs(comp, theta, time_limit, verbose, options)
+    else:
+        out = _run_cvxpy(comp, theta, time_limit, verbose, options)
+    out.compile_time += prep
+    return out
 
 
 # --------------------------------------------------------------------------- Clarabel, direct
@@ -147,14 +190,17 @@ def _run_clarabel(comp: _Compiled, theta, time_limit, verbose, options) -> Solve
     settings = _clarabel_settings(time_limit, verbose, options)
     compile_time = time.perf_counter() - t_wall
     comp.compiled = True
+    log: list[str] = []
     t1 = time.perf_counter()
     try:
-        solution = clarabel.DefaultSolver(comp.p_zero, q, a, b, comp.cones, settings).solve()
+        with captured_output(log):
+            solution = clarabel.DefaultSolver(comp.cache["p_zero"], q, a, b, comp.cache["clarabel_cones"], settings).solve()
     except BaseException as exc:  # Rust panics surface as BaseException subclasses: never feasible
         if isinstance(exc, (KeyboardInterrupt, SystemExit)):
             raise
         return SolverOutcome("solver_error", f"exception: {exc}", None, None, time.perf_counter() - t1, compile_time,
-                             comp.assemble_time, time.perf_counter() - t_wall, time_limit, None, error=str(exc))
+                             comp.assemble_time, time.perf_counter() - t_wall, time_limit, None, error=str(exc),
+                             extra={"log": "\n".join(log)})
     call_time = time.perf_counter() - t1
     raw = str(solution.status)
     status = _CLARABEL_STATUS.get(raw, "solver_error")
@@ -163,7 +209,7 @@ def _run_clarabel(comp: _Compiled, theta, time_limit, verbose, options) -> Solve
     return SolverOutcome(
         status, raw, x[: form.nz].copy() if solved else None, float(q @ x + c0) if solved else None,
         float(solution.solve_time), compile_time, comp.assemble_time, time.perf_counter() - t_wall, time_limit,
-        int(solution.iterations), extra={"solver_call_time": call_time})
+        int(solution.iterations), extra={"solver_call_time": call_time, "log": "\n".join(log)})
 
 
 # --------------------------------------------------------------------------- cvxpy
@@ -226,8 +272,9 @@ def _cvxpy_problem(form: ConicForm, param_names) -> tuple[cp.Problem, cp.Variabl
 
 def _run_cvxpy(comp: _Compiled, theta, time_limit, verbose, options) -> SolverOutcome:
     t_wall = time.perf_counter()
-    for par, val in zip(comp.params, theta):
+    for par, val in zip(comp.cache["cvxpy"][2], theta):
         par.value = float(val)
+    problem, xvar, params = comp.cache["cvxpy"]
     solver = _CVXPY_SOLVERS[comp.solver]
     opts = dict(options)
     if comp.solver == "clarabel":
@@ -238,12 +285,14 @@ def _run_cvxpy(comp: _Compiled, theta, time_limit, verbose, options) -> SolverOu
         opts.setdefault("eps_rel", 1e-9)
         opts.setdefault("max_iters", 200000)
     t0 = time.perf_counter()
-    data, chain, inv = comp.problem.get_problem_data(solver, solver_opts=opts, verbose=verbose)
+    data, chain, inv = problem.get_problem_data(solver, solver_opts=opts, verbose=verbose)
     compile_time = time.perf_counter() - t0
     comp.compiled = True
+    log: list[str] = []
     t1 = time.perf_counter()
     try:
-        raw = chain.solver.solve_via_data(data, False, verbose, opts)
+        with captured_output(log):
+            raw = chain.solver.solve_via_data(data, False, verbose, opts)
     except Exception as exc:  # solver crashed: never feasible
         return SolverOutcome("solver_error", f"exception: {exc}", None, None, time.perf_counter() - t1, compile_time,
                              comp.assemble_time, time.perf_counter() - t_wall, time_limit, None, error=str(exc))
@@ -251,18 +300,18 @@ def _run_cvxpy(comp: _Compiled, theta, time_limit, verbose, options) -> SolverOu
     try:
         with warnings.catch_warnings():  # inaccuracy is reported through the status, not a warning
             warnings.simplefilter("ignore")
-            comp.problem.unpack_results(raw, chain, inv)
+            problem.unpack_results(raw, chain, inv)
     except Exception as exc:
         return SolverOutcome("solver_error", f"{_raw_status(raw)} ({exc})", None, None, call_time, compile_time,
                              comp.assemble_time, time.perf_counter() - t_wall, time_limit, None, error=str(exc))
-    stats = comp.problem.solver_stats
+    stats = problem.solver_stats
     solver_time = stats.solve_time if stats is not None and stats.solve_time is not None else call_time
-    xval = comp.x.value
+    xval = xvar.value
     return SolverOutcome(
-        comp.problem.status, _raw_status(raw), None if xval is None else np.asarray(xval, dtype=float)[: comp.form.nz].copy(),
-        comp.problem.value, float(solver_time), compile_time, comp.assemble_time,
+        problem.status, _raw_status(raw), None if xval is None else np.asarray(xval, dtype=float)[: comp.form.nz].copy(),
+        problem.value, float(solver_time), compile_time, comp.assemble_time,
         time.perf_counter() - t_wall, time_limit, getattr(stats, "num_iters", None),
-        extra={"solver_call_time": call_time},
+        extra={"solver_call_time": call_time, "log": "\n".join(log)},
     )
 
 

@@ -25,11 +25,12 @@ __all__ = ["SOSProgram", "GramBlock", "GramHandle", "PutinarCertificate", "CONES
 
 CONES = ("sos", "sdsos", "dsos")
 
-MAX_GRAM_ENTRIES = 12_000
-"""Default size guard: most upper-triangle entries, over all "sos"-cone Gram blocks, that ``solve``
-accepts. Measured on 2 cores (benchmarks/bench_scale.py): 8,400 entries (quartic V, 7 states) solve
-in ~110 s and 3 GB; 15,510 (8 states) ran 6 minutes into the time limit at 10 GB. Override per program
-with ``SOSProgram(..., max_gram_entries=...)`` or by setting this module attribute."""
+MAX_GRAM_ENTRIES = 100_000
+"""Default size guard, whatever the solver: most upper-triangle entries, over all "sos"-cone Gram
+blocks, that ``solve`` accepts. Below it the guard follows the chosen solver's measured cost
+(:func:`certify.sos.portfolio.size_problem`: Clarabel's and CVXOPT's memory; SCS needs little).
+Override per program with ``SOSProgram(..., max_gram_entries=...)`` (then only that entry count
+is checked) or by setting this module attribute."""
 
 
 class ProgramTooLarge(CertifyError):
@@ -382,41 +383,59 @@ class SOSProgram:
         """Upper-triangle entries of all "sos"-cone Gram blocks (what the size guard counts)."""
         return sum(b.nentries for b in self._blocks if b.cone == "sos")
 
-    def check_size(self) -> None:
-        """Raise ProgramTooLarge when the "sos"-cone Gram blocks exceed the size guard."""
-        limit = MAX_GRAM_ENTRIES if self.max_gram_entries is None else int(self.max_gram_entries)
-        entries = self.gram_entries
-        if entries > limit:
-            largest = max((b.size for b in self._blocks if b.cone == "sos"), default=0)
-            raise ProgramTooLarge(
-                f"SOS program {self.name!r} has {entries} Gram entries (largest block {largest} x {largest}), above "
-                f"the limit of {limit}: use cone='dsos' or cone='sdsos' (linear / second-order cones, much cheaper), "
-                "or a lower degree (or fewer variables); raise the limit with max_gram_entries= if you mean it")
+    def check_size(self, choice=None) -> None:
+        """Raise ProgramTooLarge when the program exceeds the size guard (for ``choice``'s solver, if given)."""
+        from .portfolio import size_problem
 
-    def solve(self, time_limit: float = 60.0, solver: str = "clarabel", verbose: bool = False, *,
+        entries = self.gram_entries
+        largest = max((b.size for b in self._blocks if b.cone == "sos"), default=0)
+        explicit = self.max_gram_entries is not None
+        limit = int(self.max_gram_entries) if explicit else MAX_GRAM_ENTRIES
+        if entries > limit:
+            why = f"{entries} Gram entries (largest block {largest} x {largest}), above the limit of {limit}"
+        elif choice is not None and not explicit:
+            why = size_problem(choice)
+            if why is None:
+                return
+        else:
+            return
+        alternatives = ("solver='scs' (first-order, verified; least memory) or solver='cvxopt' (moment form)"
+                        if choice is None or choice.solver == "clarabel" else
+                        "solver='scs' (first-order, verified; least memory)" if choice.solver == "cvxopt" else
+                        "solver='cvxopt' (moment form)")
+        raise ProgramTooLarge(
+            f"SOS program {self.name!r} is too large: {why}. Try {alternatives}; use cone='dsos' or cone='sdsos' "
+            "(linear / second-order cones, much cheaper), or a lower degree (or fewer variables); raise the limit "
+            "with max_gram_entries= if you mean it")
+
+    def solve(self, time_limit: float = 60.0, solver: str = "auto", verbose: bool = False, *,
               backend: str | None = None, **solver_options):
         """Solve (assembling once; later calls with the same structure only re-apply parameters).
 
-        ``time_limit`` (seconds) is passed to the solver; hitting it gives status "unknown".
-        ``solver`` is "clarabel" (default) or "scs"; ``backend`` is "clarabel" (Clarabel called
-        directly, the default) or "cvxpy" (through a cvxpy problem; the only one for SCS).
+        ``time_limit`` (seconds) bounds the solve; hitting it gives status "unknown".
+        ``solver``: "auto" (default: chosen by the program's shape, see
+        :mod:`certify.sos.portfolio`; the explanation is ``result.solver_choice``), or "clarabel",
+        "cvxopt" (moment form) or "scs" (first-order, verified, interior-point fallback).
+        ``backend``: "clarabel" / "cvxopt" / "scs" (the solver called directly, the default) or
+        "cvxpy" (through a cvxpy problem; Clarabel and SCS). ``solver_options`` are the solver's
+        own settings, checked by name for Clarabel (with "auto" they select Clarabel).
         Returns an :class:`~certify.sos.result.SOSResult`.
         """
-        from .lowering import compile_program, default_backend, run_solver
-        from .result import make_result
+        from .lowering import compile_program
+        from .portfolio import choose_solver, solve_with_portfolio
 
         t0 = time.perf_counter()
-        self.check_size()
         theta = self._theta()
         solver = solver.lower()
-        if solver not in ("clarabel", "scs"):
-            raise CertifyError(f"unknown solver {solver!r}; use 'clarabel' or 'scs'")
-        backend = backend or default_backend(solver)
+        self.check_size()  # the entry limit, before anything is assembled
         comp = self._compiled
-        if comp is None or comp.version != self._version or comp.solver != solver or comp.backend != backend:
-            self._compiled = compile_program(self, solver, backend)
-        outcome = run_solver(self._compiled, theta, time_limit=time_limit, verbose=verbose, options=solver_options)
-        result = make_result(self, outcome, theta, time.perf_counter() - t0)
+        if comp is None or comp.version != self._version:
+            comp = self._compiled = compile_program(self, "clarabel", "clarabel")
+            comp.solver = comp.backend = ""
+        choice = choose_solver(comp.form, solver, backend, solver_options)
+        self.check_size(choice)
+        result = solve_with_portfolio(self, comp, choice, theta, time_limit=time_limit, verbose=verbose,
+                                      options=solver_options, t0=t0)
         self.last_result = result
         return result
 

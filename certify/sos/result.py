@@ -10,6 +10,7 @@ is "feasible" only if that check passes.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass, field
 from typing import Any
@@ -37,6 +38,8 @@ class SOSResult:
     status: "feasible" (solver optimal AND verification passed), "infeasible" (solver proved the
     program, with its bases and margins, infeasible), or "unknown" (anything else; never feasible).
     solve_time: the solver's own time (s); build_time: assembly + cvxpy compilation of this call (s).
+    solver_choice: which solver ran and why (:class:`certify.sos.portfolio.SolverChoice`);
+    solver_log: the solver's captured console output (never printed).
     """
 
     status: str
@@ -48,6 +51,8 @@ class SOSResult:
     verification: VerificationReport | None
     margin: float
     timings: dict[str, float] = field(default_factory=dict)
+    solver_choice: Any = None
+    solver_log: str = field(default="", repr=False)
     _z: np.ndarray | None = field(default=None, repr=False)
     _theta: np.ndarray | None = field(default=None, repr=False)
     _certificate: dict[str, Any] | None = field(default=None, repr=False)
@@ -91,6 +96,10 @@ class SOSResult:
             raise CertifyError(f"no certificate: status {self.status} ({self.solver_status}): {self.message}")
         return json.loads(json.dumps(self._certificate, default=_plain))
 
+    def with_message(self, message: str, **timings: float) -> "SOSResult":
+        """A copy with another message (and extra timing entries)."""
+        return dataclasses.replace(self, message=message, timings={**self.timings, **timings})
+
     def to_json(self) -> dict[str, Any]:
         return {
             "status": self.status,
@@ -102,6 +111,7 @@ class SOSResult:
             "margin": self.margin,
             "timings": dict(self.timings),
             "verification": None if self.verification is None else self.verification.to_json(),
+            "solver_choice": None if self.solver_choice is None else self.solver_choice.to_json(),
         }
 
 
@@ -111,7 +121,7 @@ def _objective_value(prog, z, theta) -> float | None:
     return float(prog._objective.numeric(z, theta).coefficients.sum())
 
 
-def make_result(prog, outcome, theta: np.ndarray, wall: float) -> SOSResult:
+def make_result(prog, outcome, theta: np.ndarray, wall: float, choice=None) -> SOSResult:
     """Interpret a SolverOutcome: map statuses, post-process, verify."""
     import time
 
@@ -127,7 +137,9 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float) -> SOSResult:
     }
     margin = max([prog.margin] + [b.margin for b in prog._blocks])
     st, raw = outcome.cvx_status, outcome.solver_status
-    common = dict(solver_status=raw, solve_time=outcome.solver_time, build_time=build, margin=margin, _program=prog, _theta=theta)
+    log = outcome.extra.get("log", "")
+    common = dict(solver_status=raw, solve_time=outcome.solver_time, build_time=build, margin=margin, _program=prog,
+                  _theta=theta, solver_choice=choice, solver_log=log)
 
     def finish(status, message, objective=None, verification=None, z=None, cert=None):
         timings["postprocess"] = time.perf_counter() - t0
@@ -171,6 +183,8 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float) -> SOSResult:
     msg = messages.get(st, f"solver status {st}")
     if outcome.error:
         msg += f": {outcome.error}"
+    if log and st == "solver_error":
+        msg += " [solver output: " + " | ".join(log.strip().splitlines()[-3:]) + "]"
     return finish(UNKNOWN, msg)
 
 
@@ -179,7 +193,7 @@ def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray, drop_tol: float =
 
     Sets ``prog._kept_basis`` (block index -> boolean mask of kept basis rows).
     """
-    from .program import KIND_FREE, KIND_GRAM_ABS, KIND_GRAM_MULT
+    from .program import KIND_FREE, KIND_GRAM_ABS, KIND_GRAM_MULT, KIND_NONNEG
 
     z = z.copy()
     prog._kept_basis = {}
@@ -231,10 +245,14 @@ def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray, drop_tol: float =
         tiny = free & (np.abs(z) < 1e-12 * scale)
         z[tiny] = 0.0
         weights[tiny] = 0.0
+    # 5. Nonnegative scalars a first-order solver left slightly negative (-1e-10) become exactly 0.
+    below = (kinds == KIND_NONNEG) & (z < 0)
+    z[below] = 0.0
+    weights[below] = 0.0
     prog._kept_basis = keep
     if np.array_equal(z, projected):  # steps 2-4 changed nothing: z is already projected
         return z
-    # 5. Final projection moving only absorbing-Gram and free entries.
+    # 6. Final projection moving only absorbing-Gram and free entries.
     return _project(a, b, z, weights)
 
 

@@ -1,0 +1,189 @@
+"""Which solver for which program shape, and the first-order safety net.
+
+``SOSProgram.solve(solver="auto")`` looks at the conic form's shape (largest PSD block, number
+of identity equations, number of PSD blocks, moment-form size) and picks
+
+* **clarabel** (direct interior point on the Gram form) for programs whose PSD blocks are all
+  small: its KKT system carries each block's svec(n) = n(n+1)/2 rows densely, which is cheap
+  below ``CLARABEL_MAX_BLOCK`` and dominates above it;
+* **cvxopt** (interior point on the moment form: an m x m Schur complement, m ~ the number of
+  identity equations) when a block is larger and CVXOPT's estimated time (``CVXOPT_COST`` model)
+  is at most ``CVXOPT_MAX_SECONDS``; it is also the safety net's decider for large blocks;
+* **scs** (first-order, Gram form) beyond that, with the safety net below.
+
+The thresholds are measured on this machine (benchmarks/bench_sos.py, the ``crossover`` table;
+docs/sos.md quotes the figures). ``solver=`` names a solver and overrides the choice.
+
+Safety net for a first-order solve: its solution is only a candidate. It is reported "feasible"
+only when post-processing and the sound check (:func:`certify.sos.verify.verify`) accept it,
+exactly as for the interior-point solvers. Otherwise (verification failed, inaccurate, an
+infeasibility claim, or its time box hit: SCS may iterate for minutes on an infeasible program) the program is re-solved by an interior-point method with the time left,
+and that solve decides; infeasibility is only ever reported from an interior-point certificate.
+SCS's time box is ``max(SCS_MIN_BOX, CVXOPT's estimated time)``, at most half the time limit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from .conic import ConicForm
+from . import lowering
+from .lowering import IPM_SOLVERS, check_solver
+
+__all__ = ["SolverChoice", "choose_solver", "solve_with_portfolio", "size_problem", "CLARABEL_MAX_BLOCK",
+           "CVXOPT_COST", "MAX_BYTES"]
+
+CLARABEL_MAX_BLOCK = 30
+"""Largest PSD block (rows) for which "auto" keeps Clarabel. Measured (2 cores, dense bound programs):
+Clarabel / CVXOPT / SCS solver time at block 21: 19-34 / 27 / 9 ms; 28: 58-109 / 54 / 15 ms;
+35: 240-320 / 120 / 32 ms; 84: 12.8 s / 1.0 s / 0.10 s; 126: (56 s) / 6.9 s / 0.16 s."""
+
+CVXOPT_COST = 2.5e-9
+"""Seconds per unit of m^3 + m * sum(n_b^3) (m: moment-form size, n_b: PSD block sizes): CVXOPT's
+measured time is 1.2e-9 to 2.7e-9 times that on the dense and Lyapunov benchmark programs."""
+
+CVXOPT_BYTES = 8.0
+"""CVXOPT's memory is estimated as CVXOPT_BYTES * (m^2 + 2 m sum(n_b^2)) (the Schur complement and
+the scaled moment columns): 0.54 GB for the 7-state quartic Lyapunov program, measured RSS 485 MB."""
+
+CLARABEL_BYTES_PER_ROW2 = 56.0
+"""Clarabel's memory per sum of svec(n_b)^2 over PSD blocks (its dense KKT blocks): measured 3 GB at
+7,140 + 2 x 630 rows (quartic Lyapunov, 7 states) and 10 GB at 13,530 + 2 x 990 rows (8 states)."""
+
+CVXOPT_MAX_SECONDS = 1.0
+"""Above this estimated CVXOPT time "auto" goes first-order. Below it an interior-point method is
+worth its time: it returns a central (strictly interior) solution, where SCS returns some point
+of the optimal face, which changes downstream results (e.g. the region a certificate describes)."""
+
+MAX_BYTES = 6 * 2**30
+"""Estimated solver memory the size guard allows (the machine has 24 GB, shared)."""
+
+SCS_MIN_BOX = 2.0
+"""Seconds SCS may always run before the interior-point method takes over; beyond that its box is
+CVXOPT's estimated time (so a program SCS cannot solve costs at most about twice the IPM alone)."""
+
+
+@dataclass(frozen=True)
+class SolverChoice:
+    """The solver used and why, with the shape figures the choice read."""
+
+    solver: str
+    backend: str
+    reason: str
+    requested: str  # "auto" or the solver asked for
+    largest_block: int  # rows of the largest PSD block (0: none)
+    psd_blocks: int
+    psd_rows: int  # sum of svec(n) = n(n+1)/2 over PSD blocks: Clarabel's dense KKT rows
+    equations: int  # zero-cone rows (coefficient identities)
+    moment_size: int  # unknowns of the moment form: the Schur complement's order for CVXOPT
+    columns: int  # Gram-form decision entries
+    cvxopt_seconds: float  # estimated CVXOPT solve time (CVXOPT_COST model)
+    cvxopt_bytes: float  # estimated CVXOPT memory
+    clarabel_bytes: float  # estimated Clarabel memory
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+
+def shape_of(form: ConicForm) -> dict:
+    """The shape figures of ``form`` that the choice reads (see :class:`SolverChoice`)."""
+    psd = [n for kind, n in form.cones if kind == "psd"]
+    zero = sum(n for kind, n in form.cones if kind == "zero")
+    # Moment-form size without building it: zero rows + cone rows that are not a pivot's own row
+    # (:mod:`certify.sos.moment`), read off the union sparsity pattern.
+    cone = sp.csc_matrix((np.ones(form.indices.size), form.indices, form.indptr), shape=(form.nrows, form.nx))[zero:]
+    col_nnz = np.diff(cone.indptr)
+    row_nnz = np.bincount(cone.indices, minlength=cone.shape[0])
+    single = np.flatnonzero(col_nnz == 1)
+    pivots = int(np.count_nonzero(row_nnz[cone.indices[cone.indptr[single]]] == 1))
+    m = zero + (form.nrows - zero - pivots)
+    rows = sum(n * (n + 1) // 2 for n in psd)
+    return {"largest_block": max(psd, default=0), "psd_blocks": len(psd), "psd_rows": rows, "equations": zero,
+            "moment_size": m, "columns": form.nx,
+            "cvxopt_seconds": CVXOPT_COST * (m**3 + m * sum(n**3 for n in psd)),
+            "cvxopt_bytes": CVXOPT_BYTES * (m**2 + 2 * m * sum(n**2 for n in psd)),
+            "clarabel_bytes": CLARABEL_BYTES_PER_ROW2 * sum((n * (n + 1) // 2) ** 2 for n in psd)}
+
+
+def choose_solver(form: ConicForm, requested: str = "auto", backend: str | None = None,
+                  options: dict | None = None) -> SolverChoice:
+    """The solver for ``form``: ``requested`` when it names one, else by shape (module docstring)."""
+    shape = shape_of(form)
+    if requested != "auto":
+        be = check_solver(requested, backend)
+        return SolverChoice(requested, be, "requested", requested, **shape)
+    if backend is not None:  # "auto" with a back end: only Clarabel has a choice of back ends
+        return SolverChoice("clarabel", check_solver("clarabel", backend), f"backend {backend!r} requested", "auto",
+                            **shape)
+    n = shape["largest_block"]
+    if options:
+        return SolverChoice("clarabel", "clarabel", "solver options given (Clarabel settings)", "auto", **shape)
+    if n <= CLARABEL_MAX_BLOCK:
+        why = f"largest PSD block {n} <= {CLARABEL_MAX_BLOCK}: Clarabel's KKT system stays small"
+        return SolverChoice("clarabel", "clarabel", why, "auto", **shape)
+    if shape["cvxopt_seconds"] <= CVXOPT_MAX_SECONDS and shape["cvxopt_bytes"] <= MAX_BYTES:
+        why = (f"largest PSD block {n} > {CLARABEL_MAX_BLOCK} and CVXOPT on the moment form (m = "
+               f"{shape['moment_size']}) estimated {shape['cvxopt_seconds']:.2g} s <= {CVXOPT_MAX_SECONDS:g} s: an "
+               "interior-point method whose m x m Schur complement is cheaper than Clarabel's "
+               f"{shape['psd_rows']} dense KKT rows")
+        return SolverChoice("cvxopt", "cvxopt", why, "auto", **shape)
+    why = (f"largest PSD block {n} > {CLARABEL_MAX_BLOCK} and CVXOPT estimated {shape['cvxopt_seconds']:.2g} s > "
+           f"{CVXOPT_MAX_SECONDS:g} s (moment form m = {shape['moment_size']}): first-order SCS (measured 10-200x "
+           "faster there), verified, with an interior-point fallback")
+    return SolverChoice("scs", "scs", why, "auto", **shape)
+
+
+def fallback_ipm(choice: SolverChoice) -> str | None:
+    """The interior-point method that polishes / decides after a first-order solve (None: none fits)."""
+    if choice.largest_block <= CLARABEL_MAX_BLOCK and choice.clarabel_bytes <= MAX_BYTES:
+        return "clarabel"
+    if choice.cvxopt_bytes <= MAX_BYTES:
+        return "cvxopt"
+    return "clarabel" if choice.clarabel_bytes <= MAX_BYTES else None
+
+
+def size_problem(choice: SolverChoice) -> str | None:
+    """Why ``choice``'s solver cannot take this program (estimated memory above MAX_BYTES), or None."""
+    need = {"clarabel": choice.clarabel_bytes, "cvxopt": choice.cvxopt_bytes}.get(choice.solver)
+    if need is None or need <= MAX_BYTES:
+        return None
+    return (f"{choice.solver} would need about {need / 2**30:.1f} GB (largest PSD block {choice.largest_block}, "
+            f"{choice.psd_rows} PSD rows, moment size {choice.moment_size}), above {MAX_BYTES / 2**30:.0f} GB")
+
+
+def scs_time_box(choice: SolverChoice, time_limit: float) -> float:
+    """SCS's time limit inside the portfolio (see SCS_MIN_BOX); at most half the time limit."""
+    return min(0.5 * time_limit, max(SCS_MIN_BOX, choice.cvxopt_seconds))
+
+
+def solve_with_portfolio(prog, comp, choice: SolverChoice, theta: np.ndarray, *, time_limit: float, verbose: bool,
+                         options: dict, t0: float):
+    """Run the chosen solver; after a first-order solve that is not verified feasible, let an IPM decide."""
+    from .result import FEASIBLE, make_result
+
+    first_order = choice.solver not in IPM_SOLVERS
+    limit = scs_time_box(choice, time_limit) if first_order else time_limit
+    lowering.select(comp, choice.solver, choice.backend)
+    out = lowering.run_solver(comp, theta, time_limit=limit, verbose=verbose, options=options)
+    result = make_result(prog, out, theta, time.perf_counter() - t0, choice)
+    if not first_order or result.status == FEASIBLE:
+        return result
+    left = time_limit - (time.perf_counter() - t0)
+    ipm = fallback_ipm(choice)
+    note = f"{choice.solver}: {result.status} ({result.solver_status}: {result.message})"
+    if ipm is None:
+        return result.with_message(f"{note}; no interior-point method fits this program's size for the fallback",
+                                   **{"first_order": out.solver_time})
+    if left <= 0:
+        return result.with_message(f"{note}; no time left for an interior-point solve")
+    lowering.select(comp, ipm, None)
+    out2 = lowering.run_solver(comp, theta, time_limit=left, verbose=verbose, options={})
+    polished = dataclasses.replace(choice, solver=ipm, backend=comp.backend,
+                                   reason=choice.reason + f"; {note}; re-solved with {ipm}")
+    second = make_result(prog, out2, theta, time.perf_counter() - t0, polished)
+    return second.with_message(f"{second.message} ({ipm}, after {note})", first_order=out.solver_time)
