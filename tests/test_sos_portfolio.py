@@ -194,3 +194,32 @@ def test_solver_output_is_captured_not_printed(capfd):
     r2 = every_cone_program("sos").solve(time_limit=20, solver="scs", verbose=True)
     out, err = capfd.readouterr()
     assert out == "" and err == "" and "SCS" in r2.solver_log
+
+
+def roa_program_with_forced_top_degree():
+    """Van der Pol ROA, (V - rho)|x|^2 - s Vdot SOS with s of degree 4 whose quartic part is forced to 0."""
+    f = [-y, x + (x**2 - 1) * y]
+    v = 1.5 * x**2 - x * y + y**2
+    vdot = Polynomial.sum([v.diff(i) * fi for i, fi in enumerate(f)], V2)
+    prog = SOSProgram(V2, verification="numerical")
+    rho = prog.scalar("rho")
+    s, _ = prog.sos_poly(4, name="s")
+    for a in range(5):  # the coefficient of x^a y^(4-a), as a 4th derivative at 0
+        d = s
+        for var, times in (("x", a), ("y", 4 - a)):
+            for _ in range(times):
+                d = d.diff(var)
+        prog.add_equal(d.subs({"x": 0.0, "y": 0.0}), Polynomial.zero(V2), name=f"s_top_{a}")
+    prog.add_sos((v - rho) * (x**2 + y**2) - s * vdot, name="roa")
+    prog.maximize(rho)
+    return prog
+
+
+@pytest.mark.parametrize("solver", ["clarabel", "cvxopt"])
+def test_post_processing_does_not_spoil_a_good_solution(solver):
+    # Regression: Clarabel's raw solution had residual ~1e-10 and lambda_min ~-1e-8, and dropping the
+    # numerically-zero Gram rows made them 1.3e-4 / -2.9e-4 (status unknown even at the numerical level).
+    r = roa_program_with_forced_top_degree().solve(time_limit=20, solver=solver)
+    assert r.status == "feasible", r.message
+    assert r.verification.max_residual < 1e-9 and r.verification.min_eigenvalue > -1e-7
+    assert r.objective == pytest.approx(2.30448, rel=1e-4)

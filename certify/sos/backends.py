@@ -142,18 +142,28 @@ def run_cvxopt(comp, theta, time_limit, verbose, options) -> object:
     comp.compiled = True
     log: list[str] = []
     t1 = time.perf_counter()
-    sol, error = None, None
+    sol, error, reduced = None, None, None
     old = dict(solvers.options)
     try:
         solvers.options.clear()
         solvers.options.update(opts)
-        for kkt in ("chol", "ldl"):  # chol needs A_u of full row rank; ldl does not
+        for attempt in ("chol", "reduced"):
             try:
                 with captured_output(log):
-                    sol = solvers.conelp(*args, kktsolver=kkt)
+                    sol = solvers.conelp(*args, kktsolver="chol")
                 break
             except (ValueError, ArithmeticError) as exc:
-                error = f"{kkt}: {exc}"
+                error = f"{attempt}: {exc}"
+                if attempt == "reduced" or "Rank" not in str(exc):
+                    break
+                # Redundant identities (linearly dependent rows of the Gram form) make [G; A] column
+                # rank deficient: fix the dependent moment unknowns at 0 (drops those rows) and retry.
+                keep = _independent_columns(sp.vstack([g, mf.A]).tocsc())
+                if keep is None:
+                    break
+                dims_args = (_cvx_dense(mf.c[keep]), _cvx_sparse(g[:, keep]), args[2], dims,
+                             _cvx_sparse(mf.A[:, keep]), args[5])
+                args, reduced = dims_args, keep
     finally:
         solvers.options.clear()
         solvers.options.update(old)
@@ -169,6 +179,8 @@ def run_cvxopt(comp, theta, time_limit, verbose, options) -> object:
         # a candidate like any optimum; the sound check decides
         status = "optimal"
         raw = "unknown (stopped within 1e-7 of optimality)"
+    if reduced is not None:
+        raw += f" (moment form reduced by {mf.m - reduced.size} dependent unknowns)"
     x = None
     if status in ("optimal", "optimal_inaccurate") and sol["z"] is not None:
         w = cmap.T @ np.asarray(sol["z"]).ravel()
@@ -178,6 +190,21 @@ def run_cvxopt(comp, theta, time_limit, verbose, options) -> object:
         status, raw = "user_limit", f"{raw} after the time limit"
     return _outcome(status, raw, x, q, c0, call_time, compile_time, comp, t_wall, time_limit, int(sol["iterations"]),
                     solver_call_time=call_time, log=text, moment_size=mf.m)
+
+
+_MAX_REDUCE = 4000  # moment sizes up to which the dense rank-revealing QR of the retry is affordable
+
+
+def _independent_columns(m: sp.csc_matrix) -> np.ndarray | None:
+    """Indices of a maximal set of linearly independent columns (pivoted QR), or None if too large."""
+    import scipy.linalg as sla
+
+    if m.shape[1] > _MAX_REDUCE:
+        return None
+    r, piv = sla.qr(m.toarray(), mode="r", pivoting=True)
+    d = np.abs(np.diag(r))
+    rank = int(np.count_nonzero(d > 1e-10 * max(float(d.max(initial=0.0)), 1.0)))
+    return np.sort(piv[:rank])
 
 
 def _within(sol, tol: float) -> bool:

@@ -163,7 +163,9 @@ def scs_time_box(choice: SolverChoice, time_limit: float) -> float:
 
 def solve_with_portfolio(prog, comp, choice: SolverChoice, theta: np.ndarray, *, time_limit: float, verbose: bool,
                          options: dict, t0: float):
-    """Run the chosen solver; after a first-order solve that is not verified feasible, let an IPM decide."""
+    """Run the chosen solver; after a first-order solve that is not verified feasible (or, under "auto", a
+    numerical failure of CVXOPT) let an interior-point method decide. timings["first_solver"]: the first
+    solver's time when a second one ran."""
     from .result import FEASIBLE, make_result
 
     first_order = choice.solver not in IPM_SOLVERS
@@ -171,14 +173,21 @@ def solve_with_portfolio(prog, comp, choice: SolverChoice, theta: np.ndarray, *,
     lowering.select(comp, choice.solver, choice.backend)
     out = lowering.run_solver(comp, theta, time_limit=limit, verbose=verbose, options=options)
     result = make_result(prog, out, theta, time.perf_counter() - t0, choice)
-    if not first_order or result.status == FEASIBLE:
+    if result.status == FEASIBLE:
         return result
+    if not first_order:
+        # "auto" only: CVXOPT failing numerically (not a limit, not a verdict) hands over to Clarabel
+        if not (choice.requested == "auto" and choice.solver == "cvxopt" and out.cvx_status == "solver_error"
+                and choice.clarabel_bytes <= MAX_BYTES):
+            return result
+        ipm = "clarabel"
+    else:
+        ipm = fallback_ipm(choice)
     left = time_limit - (time.perf_counter() - t0)
-    ipm = fallback_ipm(choice)
     note = f"{choice.solver}: {result.status} ({result.solver_status}: {result.message})"
     if ipm is None:
         return result.with_message(f"{note}; no interior-point method fits this program's size for the fallback",
-                                   **{"first_order": out.solver_time})
+                                   first_solver=out.solver_time)
     if left <= 0:
         return result.with_message(f"{note}; no time left for an interior-point solve")
     lowering.select(comp, ipm, None)
@@ -186,4 +195,4 @@ def solve_with_portfolio(prog, comp, choice: SolverChoice, theta: np.ndarray, *,
     polished = dataclasses.replace(choice, solver=ipm, backend=comp.backend,
                                    reason=choice.reason + f"; {note}; re-solved with {ipm}")
     second = make_result(prog, out2, theta, time.perf_counter() - t0, polished)
-    return second.with_message(f"{second.message} ({ipm}, after {note})", first_order=out.solver_time)
+    return second.with_message(f"{second.message} ({ipm}, after {note})", first_solver=out.solver_time)

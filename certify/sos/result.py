@@ -147,14 +147,7 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float, choice=None) -> S
         return SOSResult(status, message=message, objective=objective, verification=verification, timings=timings, _z=z, _certificate=cert, **common)
 
     if st == "optimal" and outcome.z is not None:
-        # Soundness comes from verify(); post-processing is heuristic, so try a stricter and a
-        # more aggressive zero-row threshold and keep the first certificate that passes.
-        for drop_tol in (1e-10, 1e-7):
-            z = _postprocess(prog, comp, outcome.z, theta, drop_tol)
-            cert = certificate(prog, z, theta)
-            report = verify(cert, level=prog.verification_level)
-            if report.passed:
-                break
+        z, cert, report = _best_candidate(prog, comp, outcome.z, theta)
         obj = _objective_value(prog, z, theta)
         if report.passed:
             return finish(FEASIBLE, f"solved and verified ({report.level})", obj, report, z, cert)
@@ -188,6 +181,66 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float, choice=None) -> S
     return finish(UNKNOWN, msg)
 
 
+def _best_candidate(prog, comp, z_raw: np.ndarray, theta: np.ndarray):
+    """(z, certificate, report) of the first candidate that passes verification, else the least bad.
+
+    Soundness comes from verify(); post-processing is heuristic and can make a good solution worse
+    (a ROA program's raw residual 3e-9 / lambda_min -9e-9 once became 1.1e-4 / -3e-4), so the
+    candidates, in order, are: full post-processing with a strict and a more aggressive zero-row
+    threshold, the projection onto the identities alone, and the solver's raw numbers.
+    """
+    best = None
+    for kind in (1e-10, 1e-7, "projected", "raw"):
+        if kind == "raw":
+            z, keep = z_raw[: prog.kinds.size].copy(), {}
+        elif kind == "projected":
+            z, keep = _project_identities(prog, comp, z_raw, theta), {}
+        else:
+            z = _postprocess(prog, comp, z_raw, theta, kind)
+            keep = prog._kept_basis
+        prog._kept_basis = keep
+        cert = certificate(prog, z, theta)
+        report = verify(cert, level=prog.verification_level)
+        if report.passed:
+            return z, cert, report
+        bad = _badness(report)
+        if best is None or bad < best[0]:
+            best = (bad, z, keep, cert, report)
+    _, z, keep, cert, report = best
+    prog._kept_basis = keep
+    return z, cert, report
+
+
+def _badness(report) -> float:
+    """How far a failed certificate is from passing: the worst identity residual or negative eigenvalue."""
+    eig = min(report.gram_min_eigenvalues.values(), default=0.0)
+    return max(report.max_residual, -eig, 0.0)
+
+
+def _identity_system(prog, comp, theta):
+    a, b = comp.form.identity_system(theta)
+    if a.shape[1] != prog.kinds.size:
+        a = a[:, : prog.kinds.size]
+    if a.shape[0] * a.shape[1] <= _DENSE_PROJECTION:
+        a = a.toarray()  # small system: every projection below is dense
+    return a, b
+
+
+def _project_identities(prog, comp, z: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """z projected onto the identities, moving Gram and free entries (multipliers 100x less); nothing else."""
+    from .program import KIND_FREE, KIND_GRAM_ABS, KIND_GRAM_MULT
+
+    kinds = prog.kinds
+    z = z[: kinds.size].copy()
+    a, b = _identity_system(prog, comp, theta)
+    if a.shape[0] == 0:
+        return z
+    weights = np.zeros(kinds.size)
+    weights[(kinds == KIND_FREE) | (kinds == KIND_GRAM_ABS)] = 1.0
+    weights[kinds == KIND_GRAM_MULT] = 1e-2
+    return _project(a, b, z, weights)
+
+
 def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray, drop_tol: float = 1e-10) -> np.ndarray:
     """Project onto the identities, drop zero Gram rows, clip multipliers, re-project.
 
@@ -200,11 +253,7 @@ def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray, drop_tol: float =
     kinds = prog.kinds
     if z.size > kinds.size:
         z = z[: kinds.size]
-    a, b = comp.form.identity_system(theta)
-    if a.shape[1] != kinds.size:
-        a = a[:, : kinds.size]
-    if a.shape[0] * a.shape[1] <= _DENSE_PROJECTION:
-        a = a.toarray()  # small system: every projection below is dense
+    a, b = _identity_system(prog, comp, theta)
     if a.shape[0] == 0:
         return z
     # 1. all Gram and free entries may move (multipliers 100x less).
@@ -225,10 +274,17 @@ def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray, drop_tol: float =
         d = np.diag(q)
         drop = d <= drop_tol * max(1.0, float(np.abs(d).max()))
         if np.any(drop) and not np.all(drop):
+            before = q.copy()
             q[drop, :] = 0.0
             q[:, drop] = 0.0
             weights[block.offset + np.flatnonzero(drop[i] | drop[j])] = 0.0
             keep[block.index] = ~drop
+            if block.role == "multiplier":
+                # A row with a ~0 diagonal can still carry off-diagonal entries up to
+                # sqrt(Q_jj * |lambda_min|) (1e-4 for a Gram PSD up to 1e-8); zeroing them moves the
+                # multiplier polynomial by that much, and a multiplier is fixed from here on, so the
+                # identity could not absorb it. Put what they produced back on the kept entries.
+                q = _keep_polynomial(block.basis, before, q, ~drop)
         # 3. Multipliers are fixed from now on: lift lambda_min to a tiny floor on the kept rows.
         if block.role == "multiplier":
             k = ~drop if (np.any(drop) and not np.all(drop)) else np.ones(block.size, dtype=bool)
@@ -257,6 +313,24 @@ def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray, drop_tol: float =
 
 
 _DENSE_PROJECTION = 4_000_000  # rows x movable columns up to which the projection is done densely
+
+
+def _keep_polynomial(basis: np.ndarray, before: np.ndarray, q: np.ndarray, kept: np.ndarray) -> np.ndarray:
+    """q with its kept x kept entries corrected (least norm) so that m'qm matches m'(before)m where it can."""
+    from .basis import gram_pairs
+
+    i, j, exps = gram_pairs(basis)
+    factor = np.where(i == j, 1.0, 2.0)
+    _, mono = np.unique(exps, axis=0, return_inverse=True)
+    mono = mono.ravel()
+    p = sp.csr_matrix((factor, (mono, np.arange(i.size))), shape=(int(mono.max()) + 1, i.size))
+    target = p @ before[i, j]
+    movable = (kept[i] & kept[j]).astype(float)
+    entries = _project(p, -target, q[i, j].copy(), movable)
+    out = np.zeros_like(q)
+    out[i, j] = entries
+    out[j, i] = entries
+    return out
 
 
 def _project(a: np.ndarray | sp.csc_matrix, b: np.ndarray, z: np.ndarray, weights: np.ndarray, passes: int = 3) -> np.ndarray:
