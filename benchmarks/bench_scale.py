@@ -71,7 +71,7 @@ def run_one(n: int, degree: int) -> dict:
         result = prog.solve(time_limit=300.0)
     except ProgramTooLarge:  # the default size guard: report the refusal as a row
         blocks = [b.size for b in prog.blocks if b.cone == "sos"]
-        return {"n": n, "degree": degree, "status": "refused by the size guard", "solver_status": "-",
+        return {"n": n, "degree": degree, "status": "refused by the size guard", "solver_status": "-", "solver_used": "-",
                 "gram_entries": prog.gram_entries, "blocks": len(blocks), "largest_block": max(blocks),
                 "build": build, "solve_wall": 0.0, "solver": 0.0, "total": build, "solver_share": 0.0,
                 "python_peak_mb": python_peak, "rss_peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
@@ -80,6 +80,7 @@ def run_one(n: int, degree: int) -> dict:
     total = build + wall
     blocks = [b.size for b in prog.blocks if b.cone == "sos"]
     return {"n": n, "degree": degree, "status": result.status, "solver_status": result.solver_status,
+            "solver_used": result.solver_choice.solver,
             "gram_entries": prog.gram_entries, "blocks": len(blocks), "largest_block": max(blocks),
             "build": build, "solve_wall": wall, "solver": result.timings.get("solver", result.solve_time),
             "total": total, "solver_share": result.timings.get("solver", 0.0) / total,
@@ -143,12 +144,13 @@ def main() -> None:
     lines = ["## SOS synthesis scale (`benchmarks/bench_scale.py`)", "", machine_line(),
              "Lyapunov program for x_i' = -x_i - x_i |x|^2 + (x_{i+1} - x_{i-1}) + x_i (x_{i+1}^2 - x_{i-1}^2): "
              "V of degree d (basis degree 1..d/2), V - eps|x|^2 and -V' - eps|x|^2 SOS (Newton basis, sign "
-             "symmetry), Gram margin 1e-6, Clarabel. Each row a fresh process.", "",
-             "| d | n | status | Gram entries | blocks (largest) | build s | solve s | total s | solver share "
-             "| Python peak MB (build + compile) | RSS peak MB (process) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "symmetry), Gram margin 1e-6, `solver=\"auto\"` (the solver it ran in the solver column). Each row a fresh "
+             "process.", "",
+             "| d | n | status | solver | Gram entries | blocks (largest) | build s | solve s | total s | solver share "
+             "| Python peak MB (build + compile) | RSS peak MB (process) |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for degree in (2, 4):
         for r in rows[degree]:
-            lines.append(f"| {degree} | {r['n']} | {r['status']} | {r['gram_entries']} | {r['blocks']} ({r['largest_block']}) "
+            lines.append(f"| {degree} | {r['n']} | {r['status']} | {r.get('solver_used', '-')} | {r['gram_entries']} | {r['blocks']} ({r['largest_block']}) "
                          f"| {r['build']:.3f} | {r['solve_wall']:.3f} | {r['total']:.3f} | {100 * r['solver_share']:.0f}% "
                          f"| {'-' if r['python_peak_mb'] is None else format(r['python_peak_mb'], '.1f')} | {r['rss_peak_mb']:.0f} |")
     lines.append("")
@@ -159,11 +161,12 @@ def main() -> None:
               if len(entries) >= 2 else None)
         lines.append(f"- d = {degree}: total time grows like n^{k:.2f} (log-log fit over n >= 4); Gram entries like "
                      f"n^{ke:.2f}." if k is not None else f"- d = {degree}: too few points for a fit.")
-    quartic6 = next((r for r in rows[4] if r["n"] == 6), None)
+    for n_target in (6, 8, 10):
+        quartic = next((r for r in rows[4] if r["n"] == n_target), None)
+        if quartic:
+            lines.append(f"- Target quartic V, {n_target} states, under 60 s: {quartic['total']:.2f} s, {quartic['status']} "
+                         f"({'met' if quartic['total'] < 60 and quartic['status'] == 'feasible' else 'MISSED'}).")
     quad10 = next((r for r in rows[2] if r["n"] == 10), None)
-    if quartic6:
-        lines.append(f"- Target quartic V, 6 states, under 60 s: {quartic6['total']:.2f} s "
-                     f"({'met' if quartic6['total'] < 60 and quartic6['status'] == 'feasible' else 'MISSED'}).")
     if quad10:
         lines.append(f"- Target quadratic V, 10 states, under 10 s: {quad10['total']:.2f} s "
                      f"({'met' if quad10['total'] < 10 and quad10['status'] == 'feasible' else 'MISSED'}).")

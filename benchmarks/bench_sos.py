@@ -1,11 +1,16 @@
-"""Benchmark of certify.sos against SumOfSquares.py (picos) and a naive sympy + cvxpy formulation.
+"""Benchmark of certify.sos (every solver of its portfolio) against SumOfSquares.py (picos) and a naive
+sympy + cvxpy formulation.
 
 Run from the repository root:  python -m benchmarks.bench_sos  [--quick]
 
 Same programs for every engine. Times in seconds: build = from symbolic data to a solver-ready
 problem (for cvxpy engines including cvxpy compilation), solve = solver's own time, total =
-wall time of build + solve (+ certify.sos post-processing and verification). SumOfSquares.py
-runs on picos with CVXOPT (picos has no Clarabel interface); the other two use Clarabel.
+wall time of build + solve (+ certify.sos post-processing and verification). certify runs once
+per solver (``solver="clarabel"``, ``"cvxopt"``, ``"scs"``) and with the automatic choice
+(``"auto"``, the default). SumOfSquares.py runs on picos with CVXOPT (picos has no Clarabel
+interface); the naive formulation uses Clarabel. A second table times the three solvers on
+dense single-block programs of growing size: the measurements behind the automatic choice's
+thresholds (certify/sos/portfolio.py).
 """
 
 from __future__ import annotations
@@ -66,6 +71,24 @@ def case_large_even():
             "xs": xs, "p": sp.expand(base + pert), "kind": "bound"}
 
 
+def case_large126():
+    xs = sp.symbols("x1:6")
+    rng = np.random.default_rng(2)
+    base = (1 + sum(s**2 for s in xs)) ** 4
+    mons = monomials(5, 7)
+    coefs = rng.normal(scale=0.3, size=mons.shape[0])
+    pert = sum(float(c) * sp.Mul(*[s**int(e) for s, e in zip(xs, row)]) for c, row in zip(coefs, mons))
+    return {"name": "large: degree-8 bound, 5 vars (126x126 Gram, 15876 entries)", "xs": xs, "p": sp.expand(base + pert),
+            "kind": "bound", "naive": False}
+
+
+def case_roa_top():
+    case = case_roa()
+    case.update(name="region of attraction, degree-4 multiplier with its quartic part forced to 0 (post-processing regression)",
+                kind="roa_top")
+    return case
+
+
 def best_of(fn, case, repeats, **kwargs):
     """Run ``fn(case)`` ``repeats`` times and keep the fastest (warm caches for every engine alike)."""
     runs = [fn(case, **kwargs) for _ in range(repeats)]
@@ -73,7 +96,7 @@ def best_of(fn, case, repeats, **kwargs):
 
 
 # --------------------------------------------------------------------------- certify.sos
-def run_certify(case, backend="clarabel"):
+def run_certify(case, solver="auto"):
     t0 = time.perf_counter()
     names = tuple(str(s) for s in case["xs"])
     prog = SOSProgram(names, verification="numerical")
@@ -92,19 +115,28 @@ def run_certify(case, backend="clarabel"):
         mult = Polynomial.from_sympy(case["mult"], case["xs"]) if kind == "bound_mult" else 1.0
         prog.add_sos((p - obj) * mult)
         prog.maximize(obj)
-    elif kind == "roa":
+    elif kind in ("roa", "roa_top"):
         f = [Polynomial.from_sympy(fi, case["xs"]) for fi in case["f"]]
         v = Polynomial.from_sympy(case["V"], case["xs"])
         vdot = Polynomial.sum([v.diff(i) * fi for i, fi in enumerate(f)], names)
         obj = prog.scalar("gamma")
-        s, _ = prog.sos_poly(2)
+        s, _ = prog.sos_poly(2 if kind == "roa" else 4)
+        if kind == "roa_top":  # the coefficient of x^a y^(4-a) of s, as a 4th derivative at 0, is 0
+            for a in range(5):
+                d = s
+                for var, times in ((names[0], a), (names[1], 4 - a)):
+                    for _ in range(times):
+                        d = d.diff(var)
+                prog.add_equal(d.subs({n: 0.0 for n in names}), Polynomial.zero(names))
         l2 = sum((xi**2 for xi in X), Polynomial.constant(0, names))
         prog.add_sos((v - obj) * l2 - s * vdot)
         prog.maximize(obj)
     t_model = time.perf_counter() - t0
-    r = prog.solve(time_limit=300, backend=backend)
+    r = prog.solve(time_limit=300, solver=solver)
     total = time.perf_counter() - t0
     return {
+        "solver": r.solver_choice.solver if r.solver_choice else solver,
+        "largest": max((b.size for b in prog.blocks), default=0),
         "build": t_model + r.build_time,
         "solve": r.solve_time,
         "total": total,
@@ -132,6 +164,7 @@ def sympy_model(case, poly_var):
         return [sp.expand(case["p"] - g)], g, []
     if kind == "bound_mult":
         return [sp.expand((case["p"] - g) * case["mult"])], g, []
+    # roa_top: s of degree 4 with its quartic part 0 is exactly an SOS of degree 2 (Q's quadratic rows vanish)
     v = case["V"]
     vdot = sp.expand(sum(sp.diff(v, s) * fi for s, fi in zip(xs, case["f"])))
     s = poly_var("s", xs, 2, 0)
@@ -208,7 +241,7 @@ def run_naive(case):
 
 
 def resolve_ratio(case, values):
-    """Re-solve cost of a parameterised program: total wall per re-solve / solver time."""
+    """Re-solve cost of a parameterised program: total wall per re-solve / solver time (automatic choice)."""
     names = tuple(str(s) for s in case["xs"])
     p = Polynomial.from_sympy(case["p"], case["xs"])
     prog = SOSProgram(names, verification="numerical")
@@ -220,31 +253,45 @@ def resolve_ratio(case, values):
         prog.set_parameters(gamma=v)
         t = time.perf_counter()
         r = prog.solve(time_limit=300)
-        ratios.append(((time.perf_counter() - t), r.solve_time, r.timings["compile"]))
+        ratios.append(((time.perf_counter() - t), r.solve_time, r.timings["compile"], r.solver_choice.solver, r.status))
     return ratios
 
 
 SMALL_REPEATS = 9
+SOLVERS = ("clarabel", "cvxopt", "scs", "auto")
 
 
-def dense_with_cvxopt(prog):
-    """Solve prog's conic form (the cvxpy back end's problem) with CVXOPT instead of Clarabel."""
-    from certify.sos.lowering import compile_program
+def dense_bound(nvars: int, half_degree: int, seed: int = 0) -> SOSProgram:
+    """max gamma s.t. (1 + |x|^2)^d + (random terms of degree < 2d) - gamma SOS: one dense Gram block."""
+    names = tuple(f"x{i}" for i in range(nvars))
+    xs = Polynomial.variables_of(names)
+    base = Polynomial.constant(1.0, names) + sum((v * v for v in xs), Polynomial.zero(names))
+    mons = monomials(nvars, 2 * half_degree - 1)
+    pert = Polynomial.from_terms(mons, np.random.default_rng(seed).normal(scale=0.3, size=mons.shape[0]), names)
+    prog = SOSProgram(names, verification="numerical")
+    g = prog.scalar("g")
+    prog.add_sos(base**half_degree + pert - g)
+    prog.maximize(g)
+    return prog
 
-    comp = compile_program(prog, "clarabel", "cvxpy")
-    for par, val in zip(comp.params, prog._theta()):
-        par.value = float(val)
-    t0 = time.perf_counter()
-    try:
-        comp.problem.solve(solver=cp.CVXOPT)
-    except cp.error.SolverError as exc:  # CVXOPT sometimes stops on a singular KKT system here
-        reason = str(exc).split(".")[0]
-        return {"time": time.perf_counter() - t0, "status": f"failed ({reason})", "objective": None}
-    from certify.sos.result import _objective_value
 
-    x = comp.x.value
-    objective = None if x is None else _objective_value(prog, x[: comp.form.nz], prog._theta())
-    return {"time": time.perf_counter() - t0, "status": comp.problem.status, "objective": objective}
+CROSSOVER = [(2, 5), (2, 6), (2, 7), (2, 8), (2, 10), (4, 4)]
+
+
+def crossover_rows():
+    """Solver time of Clarabel / CVXOPT / SCS on dense single-block programs, and CVXOPT's estimate."""
+    rows = []
+    for nv, d in CROSSOVER:
+        row = {"nv": nv, "d": d}
+        for solver in ("clarabel", "cvxopt", "scs"):
+            prog = dense_bound(nv, d)
+            r = prog.solve(time_limit=300, solver=solver)
+            row[solver] = (r.solve_time, r.status, r.objective)
+            row["choice"] = r.solver_choice
+        row["auto"] = dense_bound(nv, d).solve(time_limit=300).solver_choice.solver
+        rows.append(row)
+        print("crossover", nv, d, {k: v for k, v in row.items() if k != "choice"}, flush=True)
+    return rows
 
 
 def rel(a, b):
@@ -256,62 +303,78 @@ def rel(a, b):
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     quick = "--quick" in argv
-    cases = [case_lyapunov(), case_motzkin(), case_roa()] + ([] if quick else [case_large_even(), case_large()])
-    rows = []
+    cases = [case_lyapunov(), case_motzkin(), case_roa(), case_roa_top()] + (
+        [] if quick else [case_large_even(), case_large(), case_large126()])
     for fn in (run_certify, run_sumofsquares, run_naive):  # warm-up: imports, BLAS threads, caches
         fn(case_motzkin())
+    for solver in SOLVERS[:-1]:
+        run_certify(case_motzkin(), solver=solver)
+    rows = []
     for case in cases:
         large = case["name"].startswith("large")
         reps = 1 if large else SMALL_REPEATS
-        ours = best_of(run_certify, case, reps)
-        via_cvxpy = best_of(run_certify, case, reps, backend="cvxpy")
+        ours = {solver: best_of(run_certify, case, reps, solver=solver) for solver in SOLVERS}
         sos = best_of(run_sumofsquares, case, reps)
-        naive = best_of(run_naive, case, reps)
-        rows.append((case, ours, sos, naive, via_cvxpy))
-        print(case["name"], {k: ours[k] for k in ("build", "solve", "total", "objective", "status")},
-              {k: sos[k] for k in ("build", "solve", "total", "objective")}, {k: naive[k] for k in ("build", "solve", "total", "objective")}, flush=True)
+        naive = best_of(run_naive, case, reps) if case.get("naive", True) else None
+        rows.append((case, ours, sos, naive))
+        print(case["name"], {k: (v["total"], v["status"], v["objective"]) for k, v in ours.items()},
+              (sos["total"], sos["objective"]), None if naive is None else (naive["total"], naive["objective"]), flush=True)
+    cross = [] if quick else crossover_rows()
 
     lines = ["## certify.sos (SOS engine)", "", machine_line(), "",
-             "Times in seconds. certify: build = model (polynomials, bases, Gram blocks) + conic-form assembly, solve = "
-             "Clarabel's own time (called directly, the default back end), total = wall incl. post-processing and "
-             "verification; 'certify via cvxpy' is the same program through the cvxpy back end (cvxpy compile "
-             "included). SumOfSquares.py 1.3 runs on picos with CVXOPT (no Clarabel in picos); the naive formulation "
-             "(sympy-expanded coefficient matching, one cvxpy constraint per monomial) uses Clarabel. Objective agreement: "
-             "|obj - obj_certify| / max(1, |obj_certify|). Every engine is warmed up once; small programs: best of "
-             f"{SMALL_REPEATS} runs per engine; large programs: one run. Other jobs may share the 2 cores, so small-program "
-             "times are noisy (a few ms). certify.sos runs with verification='numerical' "
-             "here (objectives at the optimum are on the boundary of the SOS cone; the 'sound' column below says whether the "
-             "strict floating-point test also passed).",
+             "Times in seconds, every solver of certify's portfolio side by side, SumOfSquares.py and the naive "
+             "formulation measured in the same run. certify: build = model (polynomials, bases, Gram blocks) + "
+             "conic-form assembly, solve = the solver's own time, total = wall incl. post-processing and "
+             "verification (and, for SCS, the interior-point fallback when its solution did not verify). 'auto' is "
+             "the default `solver=\"auto\"`; the solver it ran is in brackets. SumOfSquares.py 1.3 runs on picos "
+             "with CVXOPT (no Clarabel in picos); the naive formulation (sympy-expanded coefficient matching, one "
+             "cvxpy constraint per monomial) uses Clarabel. Objective agreement: |obj - obj_SoS.py| / max(1, "
+             "|obj_SoS.py|). Every engine is warmed up once; small programs: best of "
+             f"{SMALL_REPEATS} runs per engine; large programs: one run. Other jobs may share the 2 cores, so "
+             "small-program times are noisy (a few ms). certify.sos runs with verification='numerical' here "
+             "(objectives at the optimum are on the boundary of the SOS cone); the status column also says whether "
+             "the strict floating-point (sound) test passed.",
              "",
-             "| program | Gram entries (certify, after reduction) | certify build | certify solve | certify total | certify via cvxpy total | SoS.py total | naive total | SoS.py / certify | naive / certify | build / solve (certify) | obj. agreement SoS.py | obj. agreement naive |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for case, o, s, n, v in rows:
-        ag_s, ag_n = rel(s["objective"], o["objective"]), rel(n["objective"], o["objective"])
-        fmt = lambda v: "n/a (feasibility)" if v is None else (f"{v:.1e}" + (" ok" if v <= 1e-6 else " >1e-6"))
-        lines.append(
-            f"| {case['name']} | {o['gram_entries']} | {o['build']:.4f} | {o['solve']:.4f} | {o['total']:.4f} | {v['total']:.4f} | "
-            f"{s['total']:.3f} | {n['total']:.3f} | {s['total'] / o['total']:.1f}x | {n['total'] / o['total']:.1f}x | "
-            f"{o['build'] / max(o['solve'], 1e-9):.2f} | {fmt(ag_s)} | {fmt(ag_n)} |"
-        )
+             "| program | certify solver | status (sound test) | build | solve | total | SoS.py total | naive total "
+             "| SoS.py / certify | obj. agreement with SoS.py |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    fmt = lambda v: "n/a (feasibility)" if v is None else (f"{v:.1e}" + (" ok" if v <= 1e-6 else " >1e-6"))
+    for case, ours, s, n in rows:
+        for solver in SOLVERS:
+            o = ours[solver]
+            label = f"auto ({o['solver']})" if solver == "auto" else solver + ("" if o["solver"] == solver else f" -> {o['solver']}")
+            lines.append(
+                f"| {case['name']} | {label} | {o['status']} ({'sound' if o['sound'] else 'not sound'}) | {o['build']:.4f} "
+                f"| {o['solve']:.4f} | {o['total']:.4f} | {s['total']:.3f} | {'-' if n is None else format(n['total'], '.3f')} "
+                f"| {s['total'] / o['total']:.1f}x | {fmt(rel(o['objective'], s['objective']))} |")
     lines.append("")
-    lines.append("Statuses (certify / SoS.py / naive): " + "; ".join(
-        f"{c['name']}: {o['status']} (sound: {o['sound']}) / {s['status']} / {n['status']}" for c, o, s, n, _ in rows))
-    big = rows[-1][0]
+    lines.append("SumOfSquares.py / naive statuses: " + "; ".join(
+        f"{c['name']}: {s['status']} / {'-' if n is None else n['status']}" for c, _, s, n in rows))
     if not quick:
-        case, o = rows[-1][0], rows[-1][1]
-        cvxopt = dense_with_cvxopt(o["prog"])
-        lines += ["", f"Dense program ({case['name']}): Clarabel's own time is {100 * o['solve'] / o['total']:.0f}% of "
-                  f"certify's total, so the engine cannot make up the gap: Clarabel factors a KKT matrix with a dense "
-                  f"block of the PSD cone's size (84*85/2 = 3570 rows) at every iteration. The same conic program sent "
-                  f"through cvxpy to CVXOPT (the solver SumOfSquares.py uses, Schur-complement based): "
-                  f"{cvxopt['time']:.1f} s, status {cvxopt['status']}"
-                  + (f", objective agreement {rel(cvxopt['objective'], o['objective']):.1e}" if cvxopt["objective"] is not None else "")
-                  + "; "
-                  "no faster SDP solver is installable here (MOSEK is commercial; Clarabel 0.11 offers only the qdldl "
-                  "and faer factorizations, both measured: no gain)."]
-        rr = resolve_ratio(big, [-10.0, -20.0, -30.0, -40.0])
-        lines += ["", "Parameter re-solve (large program, gamma a program parameter, no rebuild): "
-                  + ", ".join(f"wall {w:.3f} s / solver {s:.3f} s = {w / s:.2f}x (parameter application {c * 1e3:.1f} ms)" for w, s, c in rr)]
+        lines += ["", "Targets (issue 17), automatic choice: "]
+        for case, ours, s, _ in rows:
+            a = ours["auto"]
+            lines.append(f"- {case['name']}: SoS.py / certify = {s['total'] / a['total']:.1f}x "
+                         f"({'met' if s['total'] / a['total'] >= 10 else 'MISSED'} >= 10x), total {a['total']:.2f} s, "
+                         f"build / solve = {a['build'] / max(a['solve'], 1e-9):.2f}")
+        big = next((r for r in rows if r[0]["name"].startswith("large: degree-8")), None)
+        if big:
+            lines.append(f"- 126x126 program under 2 s: {big[1]['auto']['total']:.2f} s "
+                         f"({'met' if big[1]['auto']['total'] < 2 else 'MISSED'})")
+        lines += ["", "### Solver crossover (dense single-block bound programs; the automatic choice's thresholds)", "",
+                  "| variables, degree | largest block | equations m | Clarabel solve | CVXOPT solve | CVXOPT estimate "
+                  "| SCS solve | auto picks | objectives agree (max rel.) |", "|---|---|---|---|---|---|---|---|---|"]
+        for r in cross:
+            c = r["choice"]
+            objs = [r[k][2] for k in ("clarabel", "cvxopt", "scs") if r[k][2] is not None]
+            spread = (max(objs) - min(objs)) / max(1.0, abs(objs[0])) if objs else float("nan")
+            lines.append(f"| {r['nv']}, {2 * r['d']} | {c.largest_block} | {c.moment_size} | {r['clarabel'][0]:.3f} "
+                         f"| {r['cvxopt'][0]:.3f} | {c.cvxopt_seconds:.3f} | {r['scs'][0]:.3f} | {r['auto']} | {spread:.1e} |")
+        case = next(c for c, *_ in rows if c["name"].startswith("large: degree-12"))
+        rr = resolve_ratio(case, [-10.0, -20.0, -30.0, -40.0])
+        lines += ["", "Parameter re-solve (dense 84x84 program, gamma a program parameter, no rebuild, automatic choice): "
+                  + ", ".join(f"{sv}: wall {w:.3f} s / solver {s:.3f} s = {w / s:.2f}x (parameter application "
+                              f"{c * 1e3:.1f} ms, {st})" for w, s, c, sv, st in rr)]
     text = "\n".join(lines)
     write_section("sos", text)
     print(text)

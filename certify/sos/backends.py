@@ -179,6 +179,8 @@ def run_cvxopt(comp, theta, time_limit, verbose, options) -> object:
         # a candidate like any optimum; the sound check decides
         status = "optimal"
         raw = "unknown (stopped within 1e-7 of optimality)"
+    if raw == "unknown" and status != "optimal" and int(sol["iterations"]) >= opts["maxiters"]:
+        status, raw = "user_limit", f"unknown: iteration limit {opts['maxiters']} (set from the time limit)"
     if reduced is not None:
         raw += f" (moment form reduced by {mf.m - reduced.size} dependent unknowns)"
     x = None

@@ -27,7 +27,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import clarabel
-import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
@@ -38,7 +37,7 @@ from .conic import SQRT2, ConicForm, _svec_order, conic_form
 
 __all__ = ["compile_program", "run_solver", "SolverOutcome", "BACKENDS", "SOLVERS", "IPM_SOLVERS"]
 
-_CVXPY_SOLVERS = {"clarabel": cp.CLARABEL, "scs": cp.SCS}
+_CVXPY_SOLVERS = {"clarabel": "CLARABEL", "scs": "SCS"}  # cvxpy is imported only when its back end runs (~0.9 s)
 SOLVERS = ("clarabel", "cvxopt", "scs")
 BACKENDS = {"clarabel": ("clarabel", "cvxpy"), "cvxopt": ("cvxopt",), "scs": ("scs", "cvxpy")}
 """Per solver, its back ends (the first is the default): the solver called directly on the conic
@@ -71,9 +70,9 @@ class _Compiled:
     backend: str = ""
     cache: dict[str, Any] = field(default_factory=dict)  # per back end: cones, cvxpy problem, permutations
     param_names: list[str] = field(default_factory=list)
-    problem: cp.Problem | None = None  # the cvxpy back end's objects, once prepared
-    x: cp.Variable | None = None
-    params: list[cp.Parameter] = field(default_factory=list)
+    problem: Any = None  # the cvxpy back end's objects, once prepared
+    x: Any = None  # cp.Variable
+    params: list[Any] = field(default_factory=list)  # cp.Parameter
     compiled: bool = False
     solves: int = 0
 
@@ -213,7 +212,10 @@ def _run_clarabel(comp: _Compiled, theta, time_limit, verbose, options) -> Solve
 
 
 # --------------------------------------------------------------------------- cvxpy
-def _cvxpy_problem(form: ConicForm, param_names) -> tuple[cp.Problem, cp.Variable, list[cp.Parameter]]:
+def _cvxpy_problem(form: ConicForm, param_names):
+    """(cp.Problem, cp.Variable x, [cp.Parameter]) of the conic form."""
+    import cvxpy as cp
+
     x = cp.Variable(form.nx, name="x")
     params = [cp.Parameter(name=n) for n in param_names]
     terms = [form.parameter_term(k) for k in range(form.nparams + 1)]

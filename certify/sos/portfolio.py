@@ -156,6 +156,19 @@ def size_problem(choice: SolverChoice) -> str | None:
             f"{choice.psd_rows} PSD rows, moment size {choice.moment_size}), above {MAX_BYTES / 2**30:.0f} GB")
 
 
+CVXOPT_ITERATIONS = 12
+"""Typical CVXOPT iteration count on the benchmark programs (9-13): its per-iteration time estimate is
+cvxopt_seconds / CVXOPT_ITERATIONS, and the time left buys that many iterations (CVXOPT has no time limit)."""
+
+
+def _solver_options(choice: SolverChoice, solver: str, left: float, options: dict) -> dict:
+    """``options``, plus for CVXOPT an iteration cap that keeps it near the time left."""
+    if solver != "cvxopt" or "maxiters" in options:
+        return options
+    per_iteration = max(choice.cvxopt_seconds / CVXOPT_ITERATIONS, 1e-4)
+    return {**options, "maxiters": int(min(100, max(4, left / per_iteration)))}
+
+
 def scs_time_box(choice: SolverChoice, time_limit: float) -> float:
     """SCS's time limit inside the portfolio (see SCS_MIN_BOX); at most half the time limit."""
     return min(0.5 * time_limit, max(SCS_MIN_BOX, choice.cvxopt_seconds))
@@ -171,7 +184,8 @@ def solve_with_portfolio(prog, comp, choice: SolverChoice, theta: np.ndarray, *,
     first_order = choice.solver not in IPM_SOLVERS
     limit = scs_time_box(choice, time_limit) if first_order else time_limit
     lowering.select(comp, choice.solver, choice.backend)
-    out = lowering.run_solver(comp, theta, time_limit=limit, verbose=verbose, options=options)
+    out = lowering.run_solver(comp, theta, time_limit=limit, verbose=verbose,
+                              options=_solver_options(choice, choice.solver, limit, options))
     result = make_result(prog, out, theta, time.perf_counter() - t0, choice)
     if result.status == FEASIBLE:
         return result
@@ -190,8 +204,12 @@ def solve_with_portfolio(prog, comp, choice: SolverChoice, theta: np.ndarray, *,
                                    first_solver=out.solver_time)
     if left <= 0:
         return result.with_message(f"{note}; no time left for an interior-point solve")
+    if ipm == "cvxopt" and choice.cvxopt_seconds > 2 * left:
+        return result.with_message(f"{note}; CVXOPT's estimated {choice.cvxopt_seconds:.3g} s exceed the "
+                                   f"{left:.3g} s left (time limit of {time_limit:g} s)", first_solver=out.solver_time)
     lowering.select(comp, ipm, None)
-    out2 = lowering.run_solver(comp, theta, time_limit=left, verbose=verbose, options={})
+    out2 = lowering.run_solver(comp, theta, time_limit=left, verbose=verbose,
+                               options=_solver_options(choice, ipm, left, {}))
     polished = dataclasses.replace(choice, solver=ipm, backend=comp.backend,
                                    reason=choice.reason + f"; {note}; re-solved with {ipm}")
     second = make_result(prog, out2, theta, time.perf_counter() - t0, polished)

@@ -325,7 +325,11 @@ def _keep_polynomial(basis: np.ndarray, before: np.ndarray, q: np.ndarray, kept:
     mono = mono.ravel()
     p = sp.csr_matrix((factor, (mono, np.arange(i.size))), shape=(int(mono.max()) + 1, i.size))
     target = p @ before[i, j]
+    if np.abs(p @ q[i, j] - target).max(initial=0.0) == 0.0:  # zeroing removed nothing that mattered
+        return q
     movable = (kept[i] & kept[j]).astype(float)
+    if p.shape[0] * p.shape[1] <= _DENSE_PROJECTION:
+        p = p.toarray()
     entries = _project(p, -target, q[i, j].copy(), movable)
     out = np.zeros_like(q)
     out[i, j] = entries
@@ -374,7 +378,10 @@ def _project(a: np.ndarray | sp.csc_matrix, b: np.ndarray, z: np.ndarray, weight
         ridge = 1e-14 * float(diag.max())
         ajr = aj[rows]
         try:
-            solve = spla.splu(sp.csc_matrix(g + ridge * sp.identity(rows.size))).solve
+            # G is symmetric positive (semi)definite: a symmetric ordering keeps the factor sparse
+            # (measured: 0.04 s against COLAMD's 0.8 s at 3,481 rows, 0.1 s against 13 s at 8,988)
+            solve = spla.splu(sp.csc_matrix(g + ridge * sp.identity(rows.size)), permc_spec="MMD_AT_PLUS_A",
+                              options={"SymmetricMode": True}).solve
         except RuntimeError:
             def solve(rhs):
                 return spla.lsqr(g, rhs, atol=1e-16, btol=1e-16, iter_lim=10 * rows.size)[0]
