@@ -84,6 +84,7 @@ class GramHandle:
     name: str
     blocks: tuple[GramBlock, ...]
     poly: Polynomial
+    dense_sizes: tuple[int, ...] = ()  # block sizes before term sparsity split them (empty: not split)
 
     def matrices(self, result) -> list[np.ndarray]:
         """Numeric Gram matrices (each (N_b, N_b)) in a solved result."""
@@ -272,31 +273,44 @@ class SOSProgram:
         return GramHandle(name, tuple(blocks), poly)
 
     # ------------------------------------------------------------------ constraints
-    def add_sos(self, p, cone: str = "sos", *, basis=None, margin: float | None = None, name: str | None = None, symmetry: bool = True) -> GramHandle:
+    def add_sos(self, p, cone: str = "sos", *, basis=None, margin: float | None = None, name: str | None = None,
+                symmetry: bool = True, sparsity: str = "none") -> GramHandle:
         """Constrain p to be SOS (in ``cone``): p - m'Qm == 0 coefficientwise, Q - margin*I in the cone.
 
         The basis defaults to the Newton-polytope basis of p's structural support, split into
-        sign-symmetry classes (one Gram block each) when ``symmetry``.
+        sign-symmetry classes (one Gram block each) when ``symmetry``. ``sparsity="term"`` splits
+        each class further into the cliques of a chordal extension of its term sparsity graph
+        (:mod:`certify.sos.sparsity`; a restriction: may lose feasibility); "none" stays dense.
+        ``handle.dense_sizes`` / ``[b.size for b in handle.blocks]``: block sizes before / after.
         """
         p = self.poly(p)
         name = self._unique_name(name, "sos_constraint")
-        handle = self._absorbing_gram(p, cone, basis, margin, name, symmetry)
+        handle = self._absorbing_gram(p, cone, basis, margin, name, symmetry, sparsity)
         self._identities.append(_Identity(name, "sos", p - handle.poly, p=p, absorbing=handle))
         self._version += 1
         return handle
 
-    def _absorbing_gram(self, q: Polynomial, cone, basis, margin, name, symmetry) -> GramHandle:
+    def _absorbing_gram(self, q: Polynomial, cone, basis, margin, name, symmetry, sparsity="none") -> GramHandle:
         support = q.exponents
         if basis is None:
             basis = newton_basis(support)
         else:
             basis = self._basis_arg(basis, 0)
         classes = sign_symmetry_classes(support, basis) if symmetry and basis.shape[0] > 1 else [np.arange(basis.shape[0])]
-        return self._gram_handle([basis[c] for c in classes], cone, "absorbing", name, margin)
+        if sparsity not in ("none", "term"):
+            raise CertifyError(f"sparsity must be 'none' or 'term', got {sparsity!r}")
+        if sparsity == "none":
+            return self._gram_handle([basis[c] for c in classes], cone, "absorbing", name, margin)
+        from .sparsity import term_sparsity_cliques
+
+        pieces = [basis[c][k] for c in classes for k in term_sparsity_cliques(support, basis[c])]
+        handle = self._gram_handle(pieces, cone, "absorbing", name, margin)
+        return GramHandle(handle.name, handle.blocks, handle.poly, tuple(int(c.size) for c in classes if c.size))
 
     def add_nonneg_on(self, p, ineqs: Sequence[Any] = (), eqs: Sequence[Any] = (), multiplier_degree=None, *,
                       eq_multiplier_degree=None, cone: str = "sos", multiplier_cone: str | None = None,
-                      margin: float | None = None, name: str | None = None, symmetry: bool = True) -> PutinarCertificate:
+                      margin: float | None = None, name: str | None = None, symmetry: bool = True,
+                      sparsity: str = "none") -> PutinarCertificate:
         """Certify p >= 0 on {g_i >= 0, e_j = 0} (Putinar / S-procedure).
 
         Adds p - sum_i s_i g_i - sum_j l_j e_j = sigma_0 with sigma_0, s_i SOS and l_j free.
@@ -326,7 +340,7 @@ class SOSProgram:
             lpolys.append(lj)
             lterms.append((e, lj))
             q = q - lj * e
-        sigma0 = self._absorbing_gram(q, cone, None, margin, f"{name}.sigma0", symmetry)
+        sigma0 = self._absorbing_gram(q, cone, None, margin, f"{name}.sigma0", symmetry, sparsity)
         self._identities.append(_Identity(name, "sos", q - sigma0.poly, p=p, ineq_terms=terms, eq_terms=lterms, absorbing=sigma0))
         self._version += 1
         return PutinarCertificate(sigma0, tuple(mults), tuple(lpolys))
