@@ -112,7 +112,14 @@ def newton_basis(support: np.ndarray, *, diagonal_pruning: bool = True) -> np.nd
     cand = cand[box]
     if cand.shape[0] == 0:
         return cand
-    cand = cand[_in_hull(support, 2 * cand)]
+    # 2*alpha equal to a support point is trivially in the hull: only the rest needs the hull test
+    # (one LP each in high dimension: 219 LPs, 6 s, for a 9-variable Lyapunov condition)
+    rows = {tuple(r) for r in support.tolist()}
+    inside = np.fromiter((tuple(r) in rows for r in (2 * cand).tolist()), dtype=bool, count=cand.shape[0])
+    if not np.all(inside):
+        rest = np.flatnonzero(~inside)
+        inside[rest] = _in_hull(support, 2 * cand[rest])
+    cand = cand[inside]
     if diagonal_pruning and cand.shape[0]:
         cand = _prune_diagonal(cand, support)
     return cand
