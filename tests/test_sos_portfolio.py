@@ -223,3 +223,28 @@ def test_post_processing_does_not_spoil_a_good_solution(solver):
     assert r.status == "feasible", r.message
     assert r.verification.max_residual < 1e-9 and r.verification.min_eigenvalue > -1e-7
     assert r.objective == pytest.approx(2.30448, rel=1e-4)
+
+
+def test_size_guard_follows_the_chosen_solver():
+    # One 210 x 210 Gram block (degree 8 in 6 variables): Clarabel would need ~27 GB, CVXOPT ~2 GB,
+    # SCS little. Explicit Clarabel is refused with the other solvers suggested; "auto" is not refused.
+    from certify.sos.lowering import compile_program
+    from certify.sos.portfolio import MAX_BYTES, choose_solver
+    from certify.sos.program import ProgramTooLarge
+
+    prog = dense_bound_program(6, 4)
+    with pytest.raises(ProgramTooLarge) as error:
+        prog.solve(solver="clarabel")
+    message = str(error.value)
+    assert "clarabel would need about" in message and "solver='scs'" in message and "solver='cvxopt'" in message
+    assert "dsos" in message and "lower degree" in message
+    form = compile_program(prog).form
+    for solver, refused in (("clarabel", True), ("cvxopt", False), ("scs", False), ("auto", False)):
+        choice = choose_solver(form, solver)
+        assert (choice.clarabel_bytes if choice.solver == "clarabel" else 0) > MAX_BYTES or not refused
+        if refused:
+            with pytest.raises(ProgramTooLarge):
+                prog.check_size(choice)
+        else:
+            prog.check_size(choice)
+    assert choose_solver(form).solver == "scs"

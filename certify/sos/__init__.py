@@ -14,14 +14,16 @@ Programs::
     prog.add_nonneg_on(q, ineqs=[1 - x**2], eqs=[], multiplier_degree=2)   # Putinar
     s, hs = prog.sos_poly(4, cone="sdsos"); c = prog.free_poly(3)
     th = prog.parameter("theta", 1.0)             # multiplies data, re-solve without rebuild
-    prog.maximize(g); r = prog.solve(time_limit=60)
+    prog.maximize(g); r = prog.solve(time_limit=60)  # solver="auto": chosen by shape, r.solver_choice says why
     r.status in {"feasible", "infeasible", "unknown"}; r.value(g); r.verification
     verify(r.certificate_data())                  # solver-free re-check
     prog.set_parameters(theta=2.0); prog.solve()  # re-uses the compiled cvxpy problem
 
 Lowering: ONE sparse equality (A_0 + sum_k theta_k A_k) z + b(theta) == 0 for every
 coefficient identity, one stacked inequality, one PSD constraint per Gram block of size >= 3,
-one vectorised SOC for all 2x2 SOS blocks and SDSOS pairs; Clarabel (default) or SCS.
+one vectorised SOC for all 2x2 SOS blocks and SDSOS pairs. Solvers (:mod:`certify.sos.portfolio`):
+Clarabel for small blocks, CVXOPT on the moment form, SCS (first-order, verified, interior-point
+fallback) for large ones; ``solver=`` overrides.
 
 Verification (see :mod:`certify.sos.verify`): residual r of each identity is absorbed into its
 Gram matrix as E with ||E||_F <= N max|r|; accepted iff lambda_min(Q) - 10 N u ||Q||_F > ||E||_F
@@ -31,11 +33,12 @@ Full documentation: docs/sos.md.
 
 from .basis import monomials, newton_basis, sign_symmetry_classes
 from .polynomial import Polynomial
+from .portfolio import SolverChoice
 from .program import CONES, GramBlock, GramHandle, PutinarCertificate, SOSProgram
 from .result import SOSResult
 from .verify import VerificationReport, verify
 
 __all__ = [
-    "CONES", "GramBlock", "GramHandle", "Polynomial", "PutinarCertificate", "SOSProgram", "SOSResult",
+    "CONES", "GramBlock", "GramHandle", "Polynomial", "PutinarCertificate", "SOSProgram", "SOSResult", "SolverChoice",
     "VerificationReport", "monomials", "newton_basis", "sign_symmetry_classes", "verify",
 ]
