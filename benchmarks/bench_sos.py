@@ -79,7 +79,7 @@ def case_large126():
     coefs = rng.normal(scale=0.3, size=mons.shape[0])
     pert = sum(float(c) * sp.Mul(*[s**int(e) for s, e in zip(xs, row)]) for c, row in zip(coefs, mons))
     return {"name": "large: degree-8 bound, 5 vars (126x126 Gram, 15876 entries)", "xs": xs, "p": sp.expand(base + pert),
-            "kind": "bound", "naive": False}
+            "kind": "bound", "naive": False, "sos_timeout": 240.0}
 
 
 def case_roa_top():
@@ -196,6 +196,29 @@ def run_sumofsquares(case):
             "status": str(sol.claimedStatus)}
 
 
+def _sumofsquares_child(case, queue):
+    out = run_sumofsquares(case)
+    queue.put({k: out[k] for k in ("build", "solve", "total", "objective", "status")})
+
+
+def run_sumofsquares_bounded(case, timeout: float):
+    """run_sumofsquares in a child process, stopped after ``timeout`` s (then total = timeout, a lower bound)."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork")
+    queue = ctx.Queue()
+    child = ctx.Process(target=_sumofsquares_child, args=(case, queue))
+    t0 = time.perf_counter()
+    child.start()
+    child.join(timeout)
+    if child.is_alive():
+        child.terminate()
+        child.join()
+        return {"build": float("nan"), "solve": float("nan"), "total": time.perf_counter() - t0, "objective": None,
+                "status": f"stopped after {timeout:.0f} s (not finished)", "timed_out": True}
+    return queue.get()
+
+
 # --------------------------------------------------------------------------- naive cvxpy
 def run_naive(case):
     """Full half-degree basis, m'Qm expanded by sympy, one cvxpy equality per monomial."""
@@ -294,6 +317,21 @@ def crossover_rows():
     return rows
 
 
+def clarabel_factorizations(case):
+    """Clarabel's solver time with each of its direct_solve_method settings on one program."""
+    out = {}
+    for method in ("faer", "qdldl"):
+        names = tuple(str(v) for v in case["xs"])
+        prog = SOSProgram(names, verification="numerical")
+        g = prog.scalar("gamma")
+        prog.add_sos(Polynomial.from_sympy(case["p"], case["xs"]) - g)
+        prog.maximize(g)
+        r = prog.solve(time_limit=300, solver="clarabel", direct_solve_method=method)
+        out[method] = (r.solve_time, r.status, r.objective)
+        print("factorization", method, out[method], flush=True)
+    return out
+
+
 def rel(a, b):
     if a is None or b is None:
         return None
@@ -314,7 +352,8 @@ def main(argv=None):
         large = case["name"].startswith("large")
         reps = 1 if large else SMALL_REPEATS
         ours = {solver: best_of(run_certify, case, reps, solver=solver) for solver in SOLVERS}
-        sos = best_of(run_sumofsquares, case, reps)
+        sos = (run_sumofsquares_bounded(case, case["sos_timeout"]) if "sos_timeout" in case
+               else best_of(run_sumofsquares, case, reps))
         naive = best_of(run_naive, case, reps) if case.get("naive", True) else None
         rows.append((case, ours, sos, naive))
         print(case["name"], {k: (v["total"], v["status"], v["objective"]) for k, v in ours.items()},
@@ -346,7 +385,8 @@ def main(argv=None):
             lines.append(
                 f"| {case['name']} | {label} | {o['status']} ({'sound' if o['sound'] else 'not sound'}) | {o['build']:.4f} "
                 f"| {o['solve']:.4f} | {o['total']:.4f} | {s['total']:.3f} | {'-' if n is None else format(n['total'], '.3f')} "
-                f"| {s['total'] / o['total']:.1f}x | {fmt(rel(o['objective'], s['objective']))} |")
+                f"| {'>' if s.get('timed_out') else ''}{s['total'] / o['total']:.1f}x "
+                f"| {fmt(rel(o['objective'], s['objective'])) if not s.get('timed_out') else 'n/a (SoS.py stopped)'} |")
     lines.append("")
     lines.append("SumOfSquares.py / naive statuses: " + "; ".join(
         f"{c['name']}: {s['status']} / {'-' if n is None else n['status']}" for c, _, s, n in rows))
@@ -354,7 +394,7 @@ def main(argv=None):
         lines += ["", "Targets (issue 17), automatic choice: "]
         for case, ours, s, _ in rows:
             a = ours["auto"]
-            lines.append(f"- {case['name']}: SoS.py / certify = {s['total'] / a['total']:.1f}x "
+            lines.append(f"- {case['name']}: SoS.py / certify = {'>' if s.get('timed_out') else ''}{s['total'] / a['total']:.1f}x "
                          f"({'met' if s['total'] / a['total'] >= 10 else 'MISSED'} >= 10x), total {a['total']:.2f} s, "
                          f"build / solve = {a['build'] / max(a['solve'], 1e-9):.2f}")
         big = next((r for r in rows if r[0]["name"].startswith("large: degree-8")), None)
@@ -371,6 +411,9 @@ def main(argv=None):
             lines.append(f"| {r['nv']}, {2 * r['d']} | {c.largest_block} | {c.moment_size} | {r['clarabel'][0]:.3f} "
                          f"| {r['cvxopt'][0]:.3f} | {c.cvxopt_seconds:.3f} | {r['scs'][0]:.3f} | {r['auto']} | {spread:.1e} |")
         case = next(c for c, *_ in rows if c["name"].startswith("large: degree-12"))
+        fac = clarabel_factorizations(case)
+        lines += ["", "Clarabel's factorizations on the dense 84x84 program (`direct_solve_method`): "
+                  + ", ".join(f"{m}: {t:.1f} s ({st})" for m, (t, st, _) in fac.items())]
         rr = resolve_ratio(case, [-10.0, -20.0, -30.0, -40.0])
         lines += ["", "Parameter re-solve (dense 84x84 program, gamma a program parameter, no rebuild, automatic choice): "
                   + ", ".join(f"{sv}: wall {w:.3f} s / solver {s:.3f} s = {w / s:.2f}x (parameter application "
