@@ -10,6 +10,7 @@ is "feasible" only if that check passes.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass, field
 from typing import Any
@@ -37,6 +38,8 @@ class SOSResult:
     status: "feasible" (solver optimal AND verification passed), "infeasible" (solver proved the
     program, with its bases and margins, infeasible), or "unknown" (anything else; never feasible).
     solve_time: the solver's own time (s); build_time: assembly + cvxpy compilation of this call (s).
+    solver_choice: which solver ran and why (:class:`certify.sos.portfolio.SolverChoice`);
+    solver_log: the solver's captured console output (never printed).
     """
 
     status: str
@@ -48,6 +51,8 @@ class SOSResult:
     verification: VerificationReport | None
     margin: float
     timings: dict[str, float] = field(default_factory=dict)
+    solver_choice: Any = None
+    solver_log: str = field(default="", repr=False)
     _z: np.ndarray | None = field(default=None, repr=False)
     _theta: np.ndarray | None = field(default=None, repr=False)
     _certificate: dict[str, Any] | None = field(default=None, repr=False)
@@ -91,6 +96,10 @@ class SOSResult:
             raise CertifyError(f"no certificate: status {self.status} ({self.solver_status}): {self.message}")
         return json.loads(json.dumps(self._certificate, default=_plain))
 
+    def with_message(self, message: str, **timings: float) -> "SOSResult":
+        """A copy with another message (and extra timing entries)."""
+        return dataclasses.replace(self, message=message, timings={**self.timings, **timings})
+
     def to_json(self) -> dict[str, Any]:
         return {
             "status": self.status,
@@ -102,6 +111,7 @@ class SOSResult:
             "margin": self.margin,
             "timings": dict(self.timings),
             "verification": None if self.verification is None else self.verification.to_json(),
+            "solver_choice": None if self.solver_choice is None else self.solver_choice.to_json(),
         }
 
 
@@ -111,7 +121,7 @@ def _objective_value(prog, z, theta) -> float | None:
     return float(prog._objective.numeric(z, theta).coefficients.sum())
 
 
-def make_result(prog, outcome, theta: np.ndarray, wall: float) -> SOSResult:
+def make_result(prog, outcome, theta: np.ndarray, wall: float, choice=None) -> SOSResult:
     """Interpret a SolverOutcome: map statuses, post-process, verify."""
     import time
 
@@ -127,7 +137,9 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float) -> SOSResult:
     }
     margin = max([prog.margin] + [b.margin for b in prog._blocks])
     st, raw = outcome.cvx_status, outcome.solver_status
-    common = dict(solver_status=raw, solve_time=outcome.solver_time, build_time=build, margin=margin, _program=prog, _theta=theta)
+    log = outcome.extra.get("log", "")
+    common = dict(solver_status=raw, solve_time=outcome.solver_time, build_time=build, margin=margin, _program=prog,
+                  _theta=theta, solver_choice=choice, solver_log=log)
 
     def finish(status, message, objective=None, verification=None, z=None, cert=None):
         timings["postprocess"] = time.perf_counter() - t0
@@ -135,14 +147,7 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float) -> SOSResult:
         return SOSResult(status, message=message, objective=objective, verification=verification, timings=timings, _z=z, _certificate=cert, **common)
 
     if st == "optimal" and outcome.z is not None:
-        # Soundness comes from verify(); post-processing is heuristic, so try a stricter and a
-        # more aggressive zero-row threshold and keep the first certificate that passes.
-        for drop_tol in (1e-10, 1e-7):
-            z = _postprocess(prog, comp, outcome.z, theta, drop_tol)
-            cert = certificate(prog, z, theta)
-            report = verify(cert, level=prog.verification_level)
-            if report.passed:
-                break
+        z, cert, report = _best_candidate(prog, comp, outcome.z, theta)
         obj = _objective_value(prog, z, theta)
         if report.passed:
             return finish(FEASIBLE, f"solved and verified ({report.level})", obj, report, z, cert)
@@ -171,7 +176,69 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float) -> SOSResult:
     msg = messages.get(st, f"solver status {st}")
     if outcome.error:
         msg += f": {outcome.error}"
+    if log and st == "solver_error":
+        msg += " [solver output: " + " | ".join(log.strip().splitlines()[-3:]) + "]"
     return finish(UNKNOWN, msg)
+
+
+def _best_candidate(prog, comp, z_raw: np.ndarray, theta: np.ndarray):
+    """(z, certificate, report) of the first candidate that passes verification, else the least bad.
+
+    Soundness comes from verify(); post-processing is heuristic and can make a good solution worse
+    (a ROA program's raw residual 3e-9 / lambda_min -9e-9 once became 1.1e-4 / -3e-4), so the
+    candidates, in order, are: full post-processing with a strict and a more aggressive zero-row
+    threshold, the projection onto the identities alone, and the solver's raw numbers.
+    """
+    best = None
+    for kind in (1e-10, 1e-7, "projected", "raw"):
+        if kind == "raw":
+            z, keep = z_raw[: prog.kinds.size].copy(), {}
+        elif kind == "projected":
+            z, keep = _project_identities(prog, comp, z_raw, theta), {}
+        else:
+            z = _postprocess(prog, comp, z_raw, theta, kind)
+            keep = prog._kept_basis
+        prog._kept_basis = keep
+        cert = certificate(prog, z, theta)
+        report = verify(cert, level=prog.verification_level)
+        if report.passed:
+            return z, cert, report
+        bad = _badness(report)
+        if best is None or bad < best[0]:
+            best = (bad, z, keep, cert, report)
+    _, z, keep, cert, report = best
+    prog._kept_basis = keep
+    return z, cert, report
+
+
+def _badness(report) -> float:
+    """How far a failed certificate is from passing: the worst identity residual or negative eigenvalue."""
+    eig = min(report.gram_min_eigenvalues.values(), default=0.0)
+    return max(report.max_residual, -eig, 0.0)
+
+
+def _identity_system(prog, comp, theta):
+    a, b = comp.form.identity_system(theta)
+    if a.shape[1] != prog.kinds.size:
+        a = a[:, : prog.kinds.size]
+    if a.shape[0] * a.shape[1] <= _DENSE_PROJECTION:
+        a = a.toarray()  # small system: every projection below is dense
+    return a, b
+
+
+def _project_identities(prog, comp, z: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """z projected onto the identities, moving Gram and free entries (multipliers 100x less); nothing else."""
+    from .program import KIND_FREE, KIND_GRAM_ABS, KIND_GRAM_MULT
+
+    kinds = prog.kinds
+    z = z[: kinds.size].copy()
+    a, b = _identity_system(prog, comp, theta)
+    if a.shape[0] == 0:
+        return z
+    weights = np.zeros(kinds.size)
+    weights[(kinds == KIND_FREE) | (kinds == KIND_GRAM_ABS)] = 1.0
+    weights[kinds == KIND_GRAM_MULT] = 1e-2
+    return _project(a, b, z, weights)
 
 
 def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray, drop_tol: float = 1e-10) -> np.ndarray:
@@ -179,18 +246,14 @@ def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray, drop_tol: float =
 
     Sets ``prog._kept_basis`` (block index -> boolean mask of kept basis rows).
     """
-    from .program import KIND_FREE, KIND_GRAM_ABS, KIND_GRAM_MULT
+    from .program import KIND_FREE, KIND_GRAM_ABS, KIND_GRAM_MULT, KIND_NONNEG
 
     z = z.copy()
     prog._kept_basis = {}
     kinds = prog.kinds
     if z.size > kinds.size:
         z = z[: kinds.size]
-    a, b = comp.form.identity_system(theta)
-    if a.shape[1] != kinds.size:
-        a = a[:, : kinds.size]
-    if a.shape[0] * a.shape[1] <= _DENSE_PROJECTION:
-        a = a.toarray()  # small system: every projection below is dense
+    a, b = _identity_system(prog, comp, theta)
     if a.shape[0] == 0:
         return z
     # 1. all Gram and free entries may move (multipliers 100x less).
@@ -211,10 +274,17 @@ def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray, drop_tol: float =
         d = np.diag(q)
         drop = d <= drop_tol * max(1.0, float(np.abs(d).max()))
         if np.any(drop) and not np.all(drop):
+            before = q.copy()
             q[drop, :] = 0.0
             q[:, drop] = 0.0
             weights[block.offset + np.flatnonzero(drop[i] | drop[j])] = 0.0
             keep[block.index] = ~drop
+            if block.role == "multiplier":
+                # A row with a ~0 diagonal can still carry off-diagonal entries up to
+                # sqrt(Q_jj * |lambda_min|) (1e-4 for a Gram PSD up to 1e-8); zeroing them moves the
+                # multiplier polynomial by that much, and a multiplier is fixed from here on, so the
+                # identity could not absorb it. Put what they produced back on the kept entries.
+                q = _keep_polynomial(block.basis, before, q, ~drop)
         # 3. Multipliers are fixed from now on: lift lambda_min to a tiny floor on the kept rows.
         if block.role == "multiplier":
             k = ~drop if (np.any(drop) and not np.all(drop)) else np.ones(block.size, dtype=bool)
@@ -231,14 +301,40 @@ def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray, drop_tol: float =
         tiny = free & (np.abs(z) < 1e-12 * scale)
         z[tiny] = 0.0
         weights[tiny] = 0.0
+    # 5. Nonnegative scalars a first-order solver left slightly negative (-1e-10) become exactly 0.
+    below = (kinds == KIND_NONNEG) & (z < 0)
+    z[below] = 0.0
+    weights[below] = 0.0
     prog._kept_basis = keep
     if np.array_equal(z, projected):  # steps 2-4 changed nothing: z is already projected
         return z
-    # 5. Final projection moving only absorbing-Gram and free entries.
+    # 6. Final projection moving only absorbing-Gram and free entries.
     return _project(a, b, z, weights)
 
 
 _DENSE_PROJECTION = 4_000_000  # rows x movable columns up to which the projection is done densely
+
+
+def _keep_polynomial(basis: np.ndarray, before: np.ndarray, q: np.ndarray, kept: np.ndarray) -> np.ndarray:
+    """q with its kept x kept entries corrected (least norm) so that m'qm matches m'(before)m where it can."""
+    from .basis import gram_pairs
+
+    i, j, exps = gram_pairs(basis)
+    factor = np.where(i == j, 1.0, 2.0)
+    _, mono = np.unique(exps, axis=0, return_inverse=True)
+    mono = mono.ravel()
+    p = sp.csr_matrix((factor, (mono, np.arange(i.size))), shape=(int(mono.max()) + 1, i.size))
+    target = p @ before[i, j]
+    if np.abs(p @ q[i, j] - target).max(initial=0.0) == 0.0:  # zeroing removed nothing that mattered
+        return q
+    movable = (kept[i] & kept[j]).astype(float)
+    if p.shape[0] * p.shape[1] <= _DENSE_PROJECTION:
+        p = p.toarray()
+    entries = _project(p, -target, q[i, j].copy(), movable)
+    out = np.zeros_like(q)
+    out[i, j] = entries
+    out[j, i] = entries
+    return out
 
 
 def _project(a: np.ndarray | sp.csc_matrix, b: np.ndarray, z: np.ndarray, weights: np.ndarray, passes: int = 3) -> np.ndarray:
@@ -282,7 +378,10 @@ def _project(a: np.ndarray | sp.csc_matrix, b: np.ndarray, z: np.ndarray, weight
         ridge = 1e-14 * float(diag.max())
         ajr = aj[rows]
         try:
-            solve = spla.splu(sp.csc_matrix(g + ridge * sp.identity(rows.size))).solve
+            # G is symmetric positive (semi)definite: a symmetric ordering keeps the factor sparse
+            # (measured: 0.04 s against COLAMD's 0.8 s at 3,481 rows, 0.1 s against 13 s at 8,988)
+            solve = spla.splu(sp.csc_matrix(g + ridge * sp.identity(rows.size)), permc_spec="MMD_AT_PLUS_A",
+                              options={"SymmetricMode": True}).solve
         except RuntimeError:
             def solve(rhs):
                 return spla.lsqr(g, rhs, atol=1e-16, btol=1e-16, iter_lim=10 * rows.size)[0]
