@@ -61,7 +61,7 @@ def captured_output(sink: list[str]):
 
 
 def _outcome(status, raw, x, q, c0, solver_time, compile_time, comp, wall0, time_limit, iterations, error=None, **extra):
-    from .lowering import SolverOutcome
+    from .outcome import SolverOutcome
 
     form = comp.form
     solved = x is not None and status in ("optimal", "optimal_inaccurate")

@@ -162,7 +162,12 @@ def _svec_order(n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def conic_form(prog) -> ConicForm:
-    """Assemble the conic standard form of ``prog`` (its current structure)."""
+    """Assemble the conic standard form of ``prog`` (its current structure).
+
+    Long because it fills the rows of one sparse matrix cone by cone (identities, scalar and DSOS
+    rows, SOC pairs, PSD blocks) with shared column and row counters; split, each part would take
+    and return the same counters and triplet lists.
+    """
     t0 = time.perf_counter()
     nz = max(prog.num_decision_variables, 1)
     nparam = len(prog._param_names)

@@ -33,6 +33,7 @@ import scipy.sparse as sp
 from certify.errors import CertifyError
 
 from .backends import captured_output
+from .outcome import SolverOutcome
 from .conic import SQRT2, ConicForm, _svec_order, conic_form
 
 __all__ = ["compile_program", "run_solver", "SolverOutcome", "BACKENDS", "SOLVERS", "IPM_SOLVERS"]
@@ -79,24 +80,6 @@ class _Compiled:
     @property
     def eq_mats(self) -> list[tuple[sp.csr_matrix, np.ndarray]]:
         return self.form.eq_mats
-
-
-@dataclass
-class SolverOutcome:
-    """Raw outcome of one solver call: cvxpy-style status, solver status text, timings, z (shape (D,))."""
-
-    cvx_status: str
-    solver_status: str
-    z: np.ndarray | None
-    objective: float | None
-    solver_time: float
-    compile_time: float
-    assemble_time: float
-    wall_time: float
-    time_limit: float
-    iterations: int | None
-    error: str | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
 def default_backend(solver: str) -> str:

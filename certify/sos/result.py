@@ -69,7 +69,7 @@ class SOSResult:
     def value(self, x):
         """Numeric value: Polynomial -> numeric Polynomial (degree 0 -> float); GramHandle -> list of
         Gram matrices; GramBlock -> matrix (N, N)."""
-        from .program import GramBlock, GramHandle
+        from .handles import GramBlock, GramHandle
 
         self._require_values()
         if isinstance(x, GramHandle):
@@ -228,7 +228,7 @@ def _identity_system(prog, comp, theta):
 
 def _project_identities(prog, comp, z: np.ndarray, theta: np.ndarray) -> np.ndarray:
     """z projected onto the identities, moving Gram and free entries (multipliers 100x less); nothing else."""
-    from .program import KIND_FREE, KIND_GRAM_ABS, KIND_GRAM_MULT
+    from .handles import KIND_FREE, KIND_GRAM_ABS, KIND_GRAM_MULT
 
     kinds = prog.kinds
     z = z[: kinds.size].copy()
@@ -246,7 +246,7 @@ def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray, drop_tol: float =
 
     Sets ``prog._kept_basis`` (block index -> boolean mask of kept basis rows).
     """
-    from .program import KIND_FREE, KIND_GRAM_ABS, KIND_GRAM_MULT, KIND_NONNEG
+    from .handles import KIND_FREE, KIND_GRAM_ABS, KIND_GRAM_MULT, KIND_NONNEG
 
     z = z.copy()
     prog._kept_basis = {}

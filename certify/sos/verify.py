@@ -110,6 +110,10 @@ def verify(data: dict[str, Any], *, level: str = "sound", equal_tol: float = 1e-
     It exists because a polynomial on the boundary of the SOS cone (every Gram matrix singular,
     e.g. p with real zeros such as (x^2 - y^2)^2 + 1) can never pass the sound test in floating
     point. Both verdicts are always reported (``sound_passed``, ``numerical_passed``).
+
+    Long because it is the criterion of the module docstring written out step by step (residuals
+    with their rounding bounds, absorption into Gram entries, the eigenvalue test per block, the
+    multiplier, equality and scalar checks), in the order a reader checks it against the proof.
     """
     if level not in ("sound", "numerical"):
         raise CertifyError(f"verification level must be 'sound' or 'numerical', got {level!r}")
