@@ -23,11 +23,11 @@ analyze = normal_form
 """Alias: ``cf.analyze(problem)`` derives the normal form."""
 
 from certify.api import (  # noqa: E402
-    Simulation, certify, gamma_min, grid, has_gamma_stage, render_report, run, run_sweep, simulate,
+    Simulation, certify, check, gamma_min, grid, has_gamma_stage, render_report, run, run_sweep, simulate,
 )
 
 __all__ = [
     "AnalysisError", "CertifyError", "NormalForm", "Problem", "ProblemError", "SolverError", "ZeroDynamics",
     "__version__", "analyze", "load_problem", "make_problem", "normal_form", "zero_dynamics",
-    "Simulation", "certify", "gamma_min", "grid", "has_gamma_stage", "render_report", "run", "run_sweep", "simulate",
+    "Simulation", "certify", "check", "gamma_min", "grid", "has_gamma_stage", "render_report", "run", "run_sweep", "simulate",
 ]

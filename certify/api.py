@@ -148,6 +148,25 @@ def gamma_min(problem: Problem, certificate: Certificate | None = None, *, progr
     return find_gamma_min(nf, certificate, progress=progress, **options)
 
 
+def check(certificate: Certificate | dict | str | Path):
+    """Re-prove a certificate from its content alone, as ``certify check`` does (a ``CheckReport``).
+
+    ``certificate``: a ``Certificate``, its JSON data, or the path of a certificate file.
+    ``report.passed``, ``report.checks`` (name, ok, detail), ``report.failures()``.
+    """
+    from certify.certificate.check import check_certificate
+    from certify.certificate.io import load_certificate
+    from certify.model.certificate import Certificate as _Certificate
+
+    if isinstance(certificate, _Certificate):
+        data = certificate.to_json()
+    elif isinstance(certificate, dict):
+        data = certificate
+    else:
+        data = load_certificate(certificate)
+    return check_certificate(data)
+
+
 def has_gamma_stage() -> bool:
     """Whether ``certify.gamma.search`` (the gamma_min stage) is available."""
     import importlib.util
@@ -155,5 +174,5 @@ def has_gamma_stage() -> bool:
     return importlib.util.find_spec("certify.gamma.search") is not None
 
 
-__all__ = ["Simulation", "certify", "gamma_min", "grid", "has_gamma_stage", "render_report", "run", "run_sweep",
+__all__ = ["Simulation", "certify", "check", "gamma_min", "grid", "has_gamma_stage", "render_report", "run", "run_sweep",
            "simulate"]
