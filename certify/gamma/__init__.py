@@ -51,10 +51,11 @@ constraint holds along the certified closed loop; with W as CLF and the lambda f
 CLF-CBF-QP (eq. clf-cbf-qp) is feasible on the region (its corollary): u with mu(x, u) = kappa
 satisfies both constraints.
 
-**Fixed input.** For a constant kappa, dkappa/deta = 0 and dphi' = A_gamma dphi decouples:
-Theorem 1's proof gives boundedness for every gamma > 0, so gamma does not matter; the tool
-says so, checks the composite certificate at several gammas and reports gamma_min as the
-smallest gamma checked (``gamma_matters = False``).
+**Fixed input.** For a constant kappa, dkappa/deta = 0 and dphi' = A_gamma dphi decouples.
+With a global V of linear zero dynamics, Theorem 1's proof gives boundedness for every gamma > 0;
+with a regional V it does not (the phi transient can push eta out of the region), so the tool
+checks the composite certificate at several gammas and stores the smallest certified one, which
+is the full-state claim (``gamma_matters = False``: kappa does not depend on gamma).
 
 A gamma is ``certified`` only if the SOS engine's sound verification passed AND an independent
 check (dense sampling of W' + lambda W <= 0 on the region under the true kappa, and an ipopt

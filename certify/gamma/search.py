@@ -155,17 +155,18 @@ def find_gamma_min(nf: NormalForm, certificate: Certificate, *, profile: Sequenc
 
 
 def _fixed_input_gammas(loop: ClosedLoop, runner: _Steps, x0: np.ndarray | None):
-    """Fixed input: gamma does not matter (Theorem 1); the composite W is checked at FIXED_INPUT_FACTORS."""
+    """Fixed input: the composite W is checked at FIXED_INPUT_FACTORS; the smallest certified one is the claim."""
     tried = [loop.gamma_ref * f for f in FIXED_INPUT_FACTORS]
     results = [runner.solve(g, x0) for g in tried]
     good = [r for r in results if r.outcome == CERTIFIED]
     bad = [r for r in results if r.outcome != CERTIFIED]
     best = min(good, key=lambda r: r.gamma) if good else None
     reason = ("fixed input (kappa constant): dkappa/deta = 0, so dphi' = A_gamma dphi decouples from eta and "
-              "dphi -> 0 at rate gamma_min for every gamma > 0; the zero dynamics under the constant mu_e do the "
-              "rest (Theorem 1's cascade argument). gamma does not matter: gamma_min is reported as the smallest "
-              f"gamma checked ({tried[0]:.4g}); the composite W was certified at "
-              f"{len(good)} of {len(tried)} gammas from {tried[0]:.4g} to {tried[-1]:.4g}")
+              "dphi -> 0 at rate gamma_min for every gamma > 0. With a global V of linear zero dynamics that is "
+              "Theorem 1's cascade argument, for every gamma; with a regional V the phi transient can push eta out "
+              "of the region, so only a composite certificate bounds the full state. The composite W was certified "
+              f"at {len(good)} of {len(tried)} gammas from {tried[0]:.4g} to {tried[-1]:.4g}; the smallest certified "
+              "one is stored and is the claim (gamma_min)")
     if bad:
         reason += ("; not at " + ", ".join(f"{r.gamma:.4g} ({r.outcome})" for r in bad) +
                    " (a regional polynomial certificate: the coupling through phi is bounded only on the box)")

@@ -92,7 +92,7 @@ def test_fixed_input_gamma_does_not_matter(name):
     assert all(s.outcome == CERTIFIED for s in r.steps) and len(r.steps) >= 5
     assert r.gamma_min == min(s.gamma for s in r.steps)
     assert r.gamma_min_theorem == r.gamma_min
-    assert "gamma does not matter" in r.reason
+    assert "decouples from eta" in r.reason and "the smallest certified one is stored and is the claim" in r.reason
     assert r.region["kind"] == "global" and r.x0_in_region is True
 
 

@@ -63,7 +63,7 @@ def test_recast_loop_is_exact_on_the_circle(pendulum):
 
 def test_pendulum_fixed_input_composite_is_certified_at_every_gamma(pendulum_result):
     r = pendulum_result
-    assert not r.gamma_matters and "gamma does not matter" in r.reason
+    assert not r.gamma_matters and "only a composite certificate bounds the full state" in r.reason
     assert len(r.steps) >= 5 and all(s.outcome == CERTIFIED for s in r.steps)
     assert r.gamma_min == min(s.gamma for s in r.steps)
     data = r.certificate
