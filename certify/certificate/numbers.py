@@ -18,6 +18,7 @@ from certify.errors import CertifyError
 from certify.model.expressions import parse_expression
 from certify.model.problem import GAMMA
 from certify.sos import Polynomial
+from certify.synthesis.kappa import gamma_scaling
 
 FLOW_SAMPLES = 64
 FLOW_TOLERANCE = 1e-6
@@ -92,11 +93,11 @@ def check_kappa(data: dict[str, Any], derived: Derived, report: CheckReport) -> 
                    kappa["holds_for_every_mu_e"] is (data.get("method") == "lmi-fixed-input"), "")
     scaling = kappa.get("gamma_scaling")
     if scaling is not None:
-        expected = derived.nf.internal_sees_only_h
-        ok = (expected and int(scaling["power"]) == derived.nf.relative_degree and
-              abs(float(scaling["gamma_min"]) - float(min(derived.nf.cascade.gamma))) <= 1e-12)
+        expected = gamma_scaling(derived.nf)  # None unless the internal dynamics see phi only through h
+        ok = (expected is not None and int(scaling["power"]) == expected["power"] and
+              abs(float(scaling["gamma_min"]) - expected["gamma_min"]) <= 1e-12)
         report.add("kappa: its gamma scaling (gamma/gamma_min)^r holds for these coordinates", ok,
-                   f"power {scaling.get('power')}, internal dynamics see phi only through h: {expected}")
+                   f"power {scaling.get('power')}, internal dynamics see phi only through h: {expected is not None}")
 
 
 def _sample_eta(data: dict[str, Any], derived: Derived, count: int) -> np.ndarray:

@@ -29,16 +29,17 @@ class RunOutcome:
         """The ``run --json`` object of problem-format.md."""
         c = self.certificate
         gamma = c.gamma or {}
-        claims = c.claims
+        data = c.to_json()  # serialised once: the claims, the headline and x0's membership all read it
+        claims = data["claims"]
         full = full_state_claim(claims)
         return {"problem": c.problem, "verdict": c.verdict, "condition": c.condition, "reason": c.reason,
-                "headline": headline(c, self.normal_form), "claims": claims,
+                "headline": headline(data, self.normal_form), "claims": claims,
                 "method": c.method, "gamma_min": gamma.get("gamma_min"),
                 "gamma_min_theorem": gamma.get("gamma_min_theorem"), "gamma_matters": gamma.get("gamma_matters"),
                 "region": c.region, "full_state": None if full is None else {
                     "gamma": full["gamma"], "region": gamma.get("region") if full["gamma"]["kind"] == "at" else
                     {"kind": "global", "description": "all of x"}},
-                "x0_in_region": x0_in_region(self.normal_form, c), "certificate": certificate_path,
+                "x0_in_region": x0_in_region(self.normal_form, c, claims), "certificate": certificate_path,
                 "validation": c.validation}
 
 
@@ -75,13 +76,13 @@ def gamma_stage(certificate: Certificate, nf: NormalForm, *, progress=None, **op
     return certificate.with_(gamma=gamma_section(result))
 
 
-def x0_in_region(nf: NormalForm, certificate: Certificate) -> bool | None:
+def x0_in_region(nf: NormalForm, certificate: Certificate, claims: list[dict] | None = None) -> bool | None:
     """Whether the problem's x0 lies in the certified FULL-STATE region (None: no x0 or no full-state claim).
 
     The region is the full-state claim's: all of x for a global linear cascade, else the composite
     certificate's {W <= rho} at its gamma (computed by the gamma stage, re-computed by ``certify check``).
     """
-    claim = full_state_claim(certificate.claims)
+    claim = full_state_claim(certificate.claims if claims is None else claims)
     if nf.problem.x0 is None or claim is None:
         return None
     if claim["region"].get("kind") == "global" and claim["gamma"]["kind"] == "every":

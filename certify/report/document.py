@@ -279,7 +279,6 @@ def _gamma_blocks(c: Certificate) -> list[Block]:
         rows.append(("bisection bracket", _fmt(g.get("bracket"))))
     if g.get("steps"):
         rows.append(("bisection steps", str(len(g["steps"]))))
-    blocks.append(Block("table", rows=tuple(rows)))
     claim = full_state_claim(c.claims)
     if claim is None:
         rows.append(("full-state claim", "none (no composite certificate of the closed loop)"))
@@ -292,7 +291,7 @@ def _gamma_blocks(c: Certificate) -> list[Block]:
         rows.append(("full-state region", f"{g['region'].get('kind')}: {g['region'].get('description', '')}"))
     if g.get("x0_in_region") is not None:
         rows.append(("x0 in the full-state region", _fmt(g["x0_in_region"])))
-    blocks[-1] = Block("table", rows=tuple(rows))
+    blocks.append(Block("table", rows=tuple(rows)))
     if g.get("gamma_min") and g.get("gamma_min_theorem") and g["gamma_min_theorem"] > 1.001 * g["gamma_min"]:
         blocks.append(Block("p", f"The certified gamma_min is {g['gamma_min_theorem'] / g['gamma_min']:.3g} times "
                                  "smaller than the proof's bound."))
