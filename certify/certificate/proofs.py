@@ -7,12 +7,14 @@ polynomial ones, the eigenvector equations for refutations, and the composite ce
 
 from __future__ import annotations
 
+from fractions import Fraction
+
 import numpy as np
 import sympy
 
 from certify.certificate.check_report import CheckReport
 from certify.gamma.loop import IDENTITY_TOLERANCE, gram_polynomial, replace_identity
-from certify.sos import Polynomial, verify
+from certify.sos import Polynomial, RationalPolynomial, check_certificate
 from certify.synthesis import lmi
 
 
@@ -144,7 +146,8 @@ def _check_sublevel(data, V: Polynomial, inequalities, equalities, names, report
     """{V <= rho} lies inside the domain: rebuild V - rho_box + t_i g_i - sum l_ik e_k from the file and verify."""
     rho = data["region"].get("rho")
     if rho is None:
-        report.add("region is global", not inequalities, "no domain constraints" if not inequalities else
+        report.add("region is global", not inequalities and data["proof"].get("sublevel") is None,
+                   "no domain constraints" if not inequalities else
                    "a global region with domain constraints is not allowed")
         return
     proof = data["proof"].get("sublevel")
@@ -162,6 +165,7 @@ def _check_sublevel(data, V: Polynomial, inequalities, equalities, names, report
     grams = {g["name"]: g for g in sos["grams"]}
     multipliers = {k: Polynomial.from_dict(v) for k, v in proof.get("multipliers", {}).items()}
     gaps: list[float] = []
+    rebuilt = {}
     for i, g in enumerate(inequalities):
         expr = V - rho_box + gram_polynomial(grams[f"t{i}"], names) * g
         for k, e in enumerate(equalities):
@@ -169,11 +173,50 @@ def _check_sublevel(data, V: Polynomial, inequalities, equalities, names, report
         for identity in sos["identities"]:
             if identity["name"] == f"sublevel{i}":
                 gaps.append(replace_identity(identity, expr))
+                rebuilt[identity["name"]] = expr
     report.add("{V <= rho} inside the domain: the stored identities are the rebuilt ones",
                max(gaps, default=0.0) <= IDENTITY_TOLERANCE, f"max relative gap {max(gaps, default=0.0):.3g}")
-    outcome = verify(sos)
-    report.add("{V <= rho} inside the domain (SOS identities rebuilt from V, sound test)", outcome.passed,
-               "; ".join(outcome.failures) if outcome.failures else "")
+    passed, how, detail = check_certificate(sos, rebuilt)
+    report.add(f"{{V <= rho}} inside the domain (SOS identities rebuilt from V, {how})", passed, detail)
+
+
+def _exact_identities(data, sos, names, rho_multiplier) -> dict:
+    """V_positive and V_decrease rebuilt in rational arithmetic from the file's numbers (each float read
+    exactly): V, the flow, eps, the free multipliers, and the Gram multipliers' exact matrices.
+
+    The same polynomials as ``check_sos``'s float rebuild, without its float rounding of the products,
+    so the exact check proves the identities for V and the flow exactly as stored.
+    """
+    n = len(names)
+    exact_grams = {g["name"]: g for g in sos["exact"]["grams"]}
+
+    def poly(d) -> RationalPolynomial:
+        return RationalPolynomial.from_dict(d, n)
+
+    def gram(name) -> RationalPolynomial:
+        return RationalPolynomial.from_gram(exact_grams[name]["basis"], exact_grams[name]["gram"])
+
+    proof = data["proof"]
+    V = poly(data["V"]["polynomial"])
+    flow = [poly(f) for f in proof["flow"]]
+    eps = Fraction(float(proof["epsilon"]))
+    inequalities = [poly(g) for g in data["region"].get("constraints", [])]
+    equalities = [poly(e) for e in data["region"].get("equalities", [])]
+    multipliers = {k: poly(v) for k, v in proof.get("multipliers", {}).items() if isinstance(v, dict)}
+    norm2 = RationalPolynomial(n, {tuple(int(i == j) * 2 for j in range(n)): Fraction(1) for i in range(n)})
+    positive = V - norm2 * eps
+    for k, e in enumerate(equalities):
+        positive = positive - multipliers[f"l{k}"] * e
+    decrease = -RationalPolynomial.sum((V.diff(i) * f for i, f in enumerate(flow)), n) - norm2 * eps
+    if rho_multiplier:
+        rho = RationalPolynomial(n, {(0,) * n: Fraction(float(data["region"]["rho"]))})
+        decrease = decrease - gram(rho_multiplier) * (rho - V)
+    else:
+        for i, g in enumerate(inequalities):
+            decrease = decrease - gram(f"s{i}") * g
+        for k, e in enumerate(equalities):
+            decrease = decrease - multipliers[f"m{k}"] * e
+    return {"V_positive": positive, "V_decrease": decrease}
 
 
 def check_sos(data, report: CheckReport) -> None:
@@ -217,9 +260,9 @@ def check_sos(data, report: CheckReport) -> None:
             if identity["name"] in rebuilt]
     report.add("the stored SOS identities are the ones rebuilt from V", max(gaps, default=0.0) <= IDENTITY_TOLERANCE,
                f"max relative gap {max(gaps, default=0.0):.3g}")
-    outcome = verify(sos)
-    report.add("SOS identities rebuilt from V hold with PSD Gram matrices (sound test)", outcome.passed,
-               "; ".join(outcome.failures) if outcome.failures else outcome.criterion)
+    exact_rebuilt = _exact_identities(data, sos, names, rho_multiplier) if isinstance(sos.get("exact"), dict) else rebuilt
+    passed, how, detail = check_certificate(sos, exact_rebuilt)
+    report.add(f"SOS identities rebuilt from V hold with PSD Gram matrices ({how})", passed, detail)
     _check_sublevel(data, V, inequalities, equalities, names, report)
     multiplier_grams = [g for name, g in grams.items() if name.startswith("s") and name[1:].isdigit()]
     report.add("inequality multipliers are SOS", all(np.linalg.eigvalsh(np.array(g["gram"]))[0] >= 0

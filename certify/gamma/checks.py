@@ -4,6 +4,8 @@ check on the true closed loop (dense sampling + ipopt falsification) that a cert
 
 from __future__ import annotations
 
+from fractions import Fraction
+
 import numpy as np
 
 from certify.gamma.loop import IDENTITY_TOLERANCE, replace_identity, ClosedLoop, gram_polynomial
@@ -13,7 +15,8 @@ from certify.gamma.recast_program import (
     rebuild_recast,
     recast_check,
 )
-from certify.sos import Polynomial, verify
+from certify.gamma.exact_checks import exact_identities
+from certify.sos import Polynomial, check_certificate, verify
 from certify.synthesis import falsification
 
 
@@ -75,9 +78,17 @@ def check_composite(data: dict) -> list[tuple[str, bool, str]]:
             if identity["name"] in claims]
     checks.append(("composite: the stored identities are the rebuilt ones", max(gaps, default=0.0) <=
                    IDENTITY_TOLERANCE, f"max relative gap {max(gaps, default=0.0):.3g}"))
-    outcome = verify(sos)
-    checks.append(("composite: W' <= -lambda W identities rebuilt from W and the flow, PSD Gram matrices (sound)",
-                   outcome.passed, "; ".join(outcome.failures) if outcome.failures else outcome.criterion))
+    exact = exact_identities(data)
+    if data.get("P_exact") is not None:
+        copy = float(np.abs(np.array([[float(Fraction(v)) for v in row] for row in data["P_exact"]]) -
+                            np.array(data["P"], dtype=float)).max())
+        checks.append(("composite: P is the float copy of the exact W = z' P_exact z", copy <= 1e-12 * max(
+            1.0, float(np.abs(np.array(data["P"], dtype=float)).max())), f"max |P - P_exact| = {copy:.3g}"))
+    passed, how, detail = check_certificate(sos, exact if exact is not None else claims)
+    if exact is None and isinstance(sos.get("exact"), dict):
+        detail += " (p rebuilt in float64 and read exactly: no exact W stored, or a recast loop)"
+    checks.append((f"composite: W' <= -lambda W identities rebuilt from W and the flow, PSD Gram matrices ({how})",
+                   passed, detail))
     scalars = data["sos"].get("scalars", {})
     taus = [float(scalars[name]) for piece in data["pieces"] for name in piece.get("taus") or []]
     checks.append(("composite: the S-procedure multipliers of the half-spaces are >= 0 (the values the identities use)",

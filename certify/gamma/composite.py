@@ -8,6 +8,8 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from fractions import Fraction
+
 import numpy as np
 import scipy.linalg
 
@@ -286,7 +288,11 @@ def _certificate_data(cp: CompositeProgram, result, gamma: float, lam: float, ta
     loop = cp.loop
     s = gamma / loop.gamma_ref
     names = loop.variables
-    P = result.gram(cp.W_handle)[0]
+    sos = result.certificate_data()
+    exact_W = next((g["gram"] for g in (sos.get("exact") or {}).get("grams", []) if g["name"] == cp.W_handle.blocks[0].name),
+                   None)
+    # W is the exact Gram matrix when the rational rounding succeeded (its float copy for the numerics).
+    P = np.array([[float(Fraction(v)) for v in row] for row in exact_W]) if exact_W else result.gram(cp.W_handle)[0]
     pieces = []
     for piece, record in zip(loop.pieces, cp.identities):
         pieces.append({"name": piece.name, "flow": [f.to_dict() for f in loop.flow_at(piece, s)],
@@ -305,7 +311,7 @@ def _certificate_data(cp: CompositeProgram, result, gamma: float, lam: float, ta
         rho = largest_sublevel_in_box(P, loop.box_at(s), names)
     data = {"gamma": gamma, "s": s, "lambda": lam, "tau2": tau2, "variables": list(names), "P": P.tolist(),
             "rho": rho, "pieces": pieces, "box": box, "z0": None if z0 is None else z0.tolist(),
-            "sos": result.certificate_data(),
+            "P_exact": exact_W, "sos": sos,
             "sos_verification": result.verification.to_json() if result.verification else None}
     if loop.is_recast:
         data["recast"] = recast_certificate_data(cp, result)

@@ -31,9 +31,16 @@ fallback) for large ones; ``solver=`` overrides.
 Verification (see :mod:`certify.sos.verify`): residual r of each identity is absorbed into its
 Gram matrix as E with ||E||_F <= N max|r|; accepted iff lambda_min(Q) - 10 N u ||Q||_F > ||E||_F
 (Löfberg 2009). "feasible" means solver optimal AND this check passed on the exported numbers.
+Exact certificates (see :mod:`certify.sos.exact`): ``r.exact_certificate()`` rounds the solution to
+rationals, projects it exactly onto the identities and proves every Gram PSD by an exact LDL';
+``verify_exact(data)`` re-checks that ``"exact"`` section, ``check_certificate`` is the one check
+(exact when the data carry the section). A float-test failure that the exact rounding proves
+(a singular Gram, a solver's 1e-24 noise) is reported feasible at level "exact".
 Full documentation: docs/sos.md.
 """
 
+from .exact import check_certificate, rational_of, verify_exact
+from .rational import RationalPolynomial
 from .basis import monomials, newton_basis, sign_symmetry_classes
 from .polynomial import Polynomial
 from .portfolio import SolverChoice
@@ -44,4 +51,5 @@ from .verify import VerificationReport, verify
 __all__ = [
     "CONES", "GramBlock", "GramHandle", "Polynomial", "PutinarCertificate", "SOSProgram", "SOSResult", "SolverChoice",
     "VerificationReport", "monomials", "newton_basis", "sign_symmetry_classes", "verify",
+    "RationalPolynomial", "check_certificate", "rational_of", "verify_exact",
 ]

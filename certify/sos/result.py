@@ -57,6 +57,7 @@ class SOSResult:
     _theta: np.ndarray | None = field(default=None, repr=False)
     _certificate: dict[str, Any] | None = field(default=None, repr=False)
     _program: Any = field(default=None, repr=False)
+    _exact: dict[str, Any] = field(default_factory=dict, repr=False)
 
     @property
     def feasible(self) -> bool:
@@ -90,11 +91,37 @@ class SOSResult:
         self._require_values()
         return [b.matrix(self._z) for b in handle.blocks]
 
-    def certificate_data(self) -> dict[str, Any]:
-        """Plain JSON-ready certificate (bases, Gram matrices, multipliers, identities); see :func:`verify`."""
+    def certificate_data(self, exact: bool = True) -> dict[str, Any]:
+        """Plain JSON-ready certificate (bases, Gram matrices, multipliers, identities); see :func:`verify`.
+
+        With ``exact`` (the default) a feasible result's data carry the ``"exact"`` section of
+        :meth:`exact_certificate` when the rational rounding succeeds (see :func:`verify_exact`).
+        """
         if self._certificate is None:
             raise CertifyError(f"no certificate: status {self.status} ({self.solver_status}): {self.message}")
-        return json.loads(json.dumps(self._certificate, default=_plain))
+        if exact and self.feasible:
+            self.exact_certificate()
+        data = json.loads(json.dumps(self._certificate, default=_plain))
+        if self._exact.get("section") is not None:
+            data["exact"] = json.loads(json.dumps(self._exact["section"]))
+        return data
+
+    def exact_certificate(self) -> dict[str, Any] | None:
+        """The exact rational certificate (:mod:`certify.sos.exact`: rounding, projection, exact LDL'),
+        computed once; None when the rounding did not give PSD rational Gram matrices (``exact_report``
+        says why)."""
+        self._require_values()
+        if "report" not in self._exact:
+            from .exact import exact_certificate
+
+            section, report = exact_certificate(self._program, self._z, self._theta)
+            self._exact.update(section=section, report=report)
+        return self._exact["section"]
+
+    @property
+    def exact_report(self):
+        """The :class:`certify.sos.exact.ExactReport` of :meth:`exact_certificate` (None before it ran)."""
+        return self._exact.get("report")
 
     def with_message(self, message: str, **timings: float) -> "SOSResult":
         """A copy with another message (and extra timing entries)."""
@@ -151,6 +178,12 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float, choice=None) -> S
         obj = _objective_value(prog, z, theta)
         if report.passed:
             return finish(FEASIBLE, f"solved and verified ({report.level})", obj, report, z, cert)
+        rescued = _exact_rescue(prog, z, theta, report) if report.level == "sound" else None
+        if rescued is not None:
+            result = finish(FEASIBLE, "solved and verified (exact: the float test failed, the rounded rational "
+                                      "certificate passed)", obj, rescued[1], z, cert)
+            result._exact.update(section=rescued[0], report=rescued[2])
+            return result
         msg = "solver reported optimal but the certificate failed verification: " + "; ".join(report.failures[:3])
         if report.notes:
             msg += ". " + report.notes[-1]
@@ -179,6 +212,21 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float, choice=None) -> S
     if log and st == "solver_error":
         msg += " [solver output: " + " | ".join(log.strip().splitlines()[-3:]) + "]"
     return finish(UNKNOWN, msg)
+
+
+def _exact_rescue(prog, z: np.ndarray, theta: np.ndarray, report):
+    """(exact section, report marked exact, exact report) when rational rounding proves what the float
+    sound test could not (a boundary-of-cone Gram, a solver's 1e-24 noise on a monomial no Gram entry
+    can absorb); None otherwise. The exact LDL' is a proof, so the result may be called feasible."""
+    from .exact import exact_certificate
+
+    section, exact_report = exact_certificate(prog, z, theta)
+    if section is None:
+        return None
+    marked = dataclasses.replace(report, passed=True, level="exact",
+                                 notes=(*report.notes, "float sound test failed: " + "; ".join(report.failures[:2]),
+                                        "exact rational certificate passed (rounding, projection, exact LDL')"))
+    return section, marked, exact_report
 
 
 def _best_candidate(prog, comp, z_raw: np.ndarray, theta: np.ndarray):

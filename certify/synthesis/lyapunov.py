@@ -69,9 +69,11 @@ def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], e
     z = rc.variables
     names = tuple(f"w{i + 1}" for i in range(len(z)))
     w = [sympy.Symbol(n, real=True) for n in names]
-    at_e = dict(zip(eta, [sympy.Float(v) for v in eta_e]))
-    z_e = np.array([float(rc.of[v].subs(at_e)) for v in z])
-    shift = {v: wi + sympy.Float(c) for v, wi, c in zip(z, w, z_e)}
+    at_e = dict(zip(eta, [_exact_or_float(v) for v in eta_e]))
+    z_e_exact = [rc.of[v].subs(at_e) for v in z]
+    z_e = np.array([float(c) for c in z_e_exact])
+    # An exact eta_e (rational or algebraic) shifts the flow exactly: F(0) = 0 with no constant term to drop.
+    shift = {v: wi + (c if _is_exact(eta_e) else sympy.Float(float(c))) for v, wi, c in zip(z, w, z_e_exact)}
 
     derivatives = rc.time_derivatives(dict(zip(eta, q)))
     parts = [rc.rewrite(derivatives[v]) for v in z]
@@ -123,6 +125,15 @@ def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], e
     return LyapunovCertificate(names, {n: sympy.sstr(rc.of[v]) for n, v in zip(names, z)}, z_e, V, tuple(flow),
                                D_poly, tuple(inequalities), tuple(equalities), rho, EPSILON, degree, sos_data,
                                multipliers, check, notes, region, local, sublevel)
+
+
+def _is_exact(eta_e) -> bool:
+    """Whether eta_e is given as exact sympy numbers (rational or algebraic), not floats."""
+    return all(isinstance(v, sympy.Basic) and not v.has(sympy.Float) for v in eta_e)
+
+
+def _exact_or_float(value):
+    return value if isinstance(value, sympy.Basic) else sympy.Float(value)
 
 
 def _drop_equilibrium_residual(flow, names, tolerance: float = 1e-10):

@@ -37,10 +37,29 @@ from certify.analysis.zero_dynamics import MU, ZeroDynamics
 
 @dataclass(frozen=True)
 class Equilibrium:
+    """An equilibrium of the zero dynamics under the constant input mu_e.
+
+    ``mu_exact`` and ``eta_exact`` are the same point as exact sympy numbers (mu_e rational, eta_e
+    rational or algebraic) when q(eta, mu_e) = 0 was solved exactly over the rationals; then the
+    flow is shifted exactly and no rounding of the equilibrium enters the SOS identities.
+    """
+
     mu_e: float
     eta_e: np.ndarray
     decay: float  # -max Re(eig(Jacobian))
     jacobian_eigenvalues: np.ndarray
+    mu_exact: sympy.Expr | None = None
+    eta_exact: tuple[sympy.Expr, ...] | None = None
+
+    @property
+    def shift_point(self):
+        """eta_e for the shift of the flow: exact when known, else the float point."""
+        return self.eta_exact if self.eta_exact is not None else self.eta_e
+
+    @property
+    def mu_value(self) -> sympy.Expr:
+        """mu_e as a sympy number: exact when known."""
+        return self.mu_exact if self.mu_exact is not None else sympy.Float(self.mu_e)
 
 
 def certify_nonlinear(nf: NormalForm, zd: ZeroDynamics, say) -> Certificate:
@@ -84,15 +103,10 @@ def _search(nf: NormalForm, zd: ZeroDynamics, say, refusal: list[str]) -> Certif
     candidates = [e for e in equilibria if e.decay > 0]
     attempts = []
     if candidates:
-        best = max(candidates, key=lambda e: e.decay)
-        say(f"{problem.name}: fixed input mu_e = {best.mu_e:.4g}, eta_e = {np.round(best.eta_e, 6).tolist()}, "
-            f"linearised decay {best.decay:.4g}")
-        for degree in (2, 4):
-            found = _fixed_input_sos(nf, zd, best, degree, say)
-            if found is not None:
-                return _guard_singular(nf, found.with_(**{k: v for k, v in base.items() if k != "problem"}), say)
-        attempts.append(f"fixed input: the equilibrium eta_e = {np.round(best.eta_e, 6).tolist()} under mu_e = "
-                        f"{best.mu_e:.4g} is locally exponentially stable, but no SOS V of degree 2 or 4 was certified")
+        found, tried = _fixed_input_choice(nf, zd, candidates, say)
+        if found is not None:
+            return _guard_singular(nf, found.with_(**{k: v for k, v in base.items() if k != "problem"}), say)
+        attempts.append(tried)
     else:
         attempts.append("fixed input: no equilibrium with a constant mu >= 0 has a Hurwitz linearisation on the domain")
     anchor = max(equilibria, key=lambda e: e.decay) if equilibria else None
@@ -111,6 +125,45 @@ def _search(nf: NormalForm, zd: ZeroDynamics, say, refusal: list[str]) -> Certif
     return Certificate(verdict="inconclusive", condition=condition, method="sos",
                        reason="nothing certified with the settings tried: " + "; ".join(attempts) +
                               ". Next: a smaller [domain], a higher degree, or a [feedback] kappa", **base)
+
+
+def _fixed_input_choice(nf: NormalForm, zd: ZeroDynamics, candidates: list[Equilibrium], say):
+    """(certificate or None, what was tried): the fixed-input search (Def. 3) and the choice of mu_e.
+
+    mu_e = 0 comes first: when its equilibrium has a global certificate, no other input is needed
+    (the filter then only has to keep h at 0 on the manifold). Otherwise the equilibrium with the
+    fastest linearised decay is tried, and the certificate says why mu_e = 0 was not taken; a regional
+    certificate at mu_e = 0 is kept when the fastest one finds none.
+    """
+    at_zero = next((e for e in candidates if e.mu_e == 0.0), None)
+    best = max(candidates, key=lambda e: e.decay)
+    regional_at_zero, why_not_zero = None, "mu_e = 0 has no locally exponentially stable equilibrium"
+    if at_zero is not None:
+        found = _fixed_input_at(nf, zd, at_zero, say)
+        if found is not None and found.region.get("kind") == "global":
+            return found, ""
+        regional_at_zero = found
+        why_not_zero = ("mu_e = 0: only a regional certificate" if found is not None
+                        else "mu_e = 0: no SOS V of degree 2 or 4 was certified")
+    if best is not at_zero:
+        found = _fixed_input_at(nf, zd, best, say)
+        if found is not None and (regional_at_zero is None or found.region.get("kind") == "global"):
+            reason = f"{found.reason}. mu_e = {best.mu_e:.6g} (the fastest linearised decay) was chosen because {why_not_zero}"
+            return found.with_(reason=reason, notes=[*found.notes, f"choice of mu_e: {why_not_zero}"]), ""
+    if regional_at_zero is not None:
+        return regional_at_zero, ""
+    return None, (f"fixed input: the equilibrium eta_e = {np.round(best.eta_e, 6).tolist()} under mu_e = "
+                  f"{best.mu_e:.4g} is locally exponentially stable, but no SOS V of degree 2 or 4 was certified")
+
+
+def _fixed_input_at(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium, say) -> Certificate | None:
+    say(f"{nf.problem.name}: fixed input mu_e = {eq.mu_e:.4g}, eta_e = {np.round(eq.eta_e, 6).tolist()}"
+        f"{' (exact)' if eq.eta_exact is not None else ''}, linearised decay {eq.decay:.4g}")
+    for degree in (2, 4):
+        found = _fixed_input_sos(nf, zd, eq, degree, say)
+        if found is not None:
+            return found
+    return None
 
 
 def _guard_singular(nf: NormalForm, certificate: Certificate, say) -> Certificate:
@@ -212,6 +265,7 @@ def _equilibria(nf: NormalForm, zd: ZeroDynamics, say) -> list[Equilibrium] | st
         return "none"
     low, high = _mu_range(nf)
     grid = np.linspace(low, high, 41)[1:] if high > low else np.array([1.0])
+    grid = np.concatenate([[0.0], grid])  # mu_e = 0 first: its equilibrium is solved exactly
     J = sympy.Matrix(zd.q).jacobian(zd.eta)
     found = []
     if not zd.leftover:
@@ -219,7 +273,9 @@ def _equilibria(nf: NormalForm, zd: ZeroDynamics, say) -> list[Equilibrium] | st
         equations_of = sympy.lambdify([list(zd.eta), MU], list(zd.q), modules="numpy")
         jacobian_of = sympy.lambdify([list(zd.eta), MU], J, modules="numpy")
         for mu_value in grid:
-            candidates = [np.array([complex(b[s].subs(MU, mu_value)) for s in zd.eta]) for b in branches]
+            exact = _exact_equilibria(zd, sympy.Rational(mu_value)) if mu_value == 0 else []
+            candidates = [np.array([complex(v) for v in point]) for point in exact]
+            candidates += [np.array([complex(b[s].subs(MU, mu_value)) for s in zd.eta]) for b in branches]
             candidates += _numeric_roots(equations_of, mu_value, nf, zd)
             for eta_e in _distinct(candidates):
                 if np.max(np.abs(np.imag(eta_e))) > 1e-9 or not np.all(np.isfinite(np.real(eta_e))):
@@ -228,11 +284,37 @@ def _equilibria(nf: NormalForm, zd: ZeroDynamics, say) -> list[Equilibrium] | st
                 if not _inside_eta_box(nf, zd, eta_e):
                     continue
                 eig = np.linalg.eigvals(np.array(jacobian_of(list(eta_e), mu_value), dtype=float))
-                found.append(Equilibrium(float(mu_value), eta_e, float(-eig.real.max()), eig))
+                point = next((p for p in exact if np.allclose([complex(v) for v in p], eta_e, atol=1e-9)), None)
+                found.append(Equilibrium(float(mu_value), eta_e, float(-eig.real.max()), eig,
+                                         mu_exact=sympy.Rational(mu_value) if point is not None else None,
+                                         eta_exact=point))
     else:
         found = [Equilibrium(float("nan"), np.array([]), float("nan"), np.array([]))]
     say(f"{nf.problem.name}: {len(found)} equilibrium candidate(s) for mu in [{low:.3g}, {high:.3g}]")
     return found
+
+
+def _exact_equilibria(zd: ZeroDynamics, mu_value: sympy.Rational) -> list[tuple[sympy.Expr, ...]]:
+    """Real solutions of the polynomial system q(eta, mu_value) = 0 over the rationals, as exact numbers.
+
+    Rational or algebraic (radicals) points from sympy.solve within 5 s; [] when q is not polynomial,
+    the solution set is not finite, or sympy cannot solve it in time (the numeric roots remain).
+    """
+    equations = [sympy.expand(q.subs(MU, mu_value)) for q in zd.q]
+    if not all(e.is_polynomial(*zd.eta) for e in equations) or any(e.has(sympy.Float) for e in equations):
+        return []
+    try:
+        with _time_limit(5.0):
+            solutions = sympy.solve(equations, list(zd.eta), dict=True)
+    except (_SimplifyTimeout, NotImplementedError, ValueError, TypeError):
+        return []
+    points = []
+    for solution in solutions:
+        point = tuple(solution.get(s) for s in zd.eta)
+        if any(v is None or v.free_symbols or not v.is_real for v in point):
+            continue
+        points.append(point)
+    return points
 
 
 def _numeric_roots(equations_of, mu_value: float, nf: NormalForm, zd: ZeroDynamics) -> list[np.ndarray]:
@@ -373,10 +455,10 @@ def _eta_domain(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium):
 def _fixed_input_sos(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium, degree: int, say) -> Certificate | None:
     from certify.synthesis.lyapunov import lyapunov_certificate
 
-    q = [qi.subs(MU, sympy.Float(eq.mu_e)) for qi in zd.q]
+    q = [qi.subs(MU, eq.mu_value) for qi in zd.q]
     bounds, constraints, described = _eta_domain(nf, zd, eq)
     try:
-        found = lyapunov_certificate(q, zd.eta, eq.eta_e, bounds, constraints, degree, say, nf.problem.name)
+        found = lyapunov_certificate(q, zd.eta, eq.shift_point, bounds, constraints, degree, say, nf.problem.name)
     except CertifyError as error:
         say(f"{nf.problem.name}: {error}")
         return None

@@ -1,0 +1,414 @@
+"""Exact SOS certificates: rational rounding and projection (Peyrl and Parrilo 2008), and their check.
+
+From a solved program's decision vector z (floats):
+
+1. round every entry to a rational (:func:`certify.sos.rational.round_rational`; a solver's 1e-24
+   noise becomes 0);
+2. facial reduction (optional): basis monomials whose Gram diagonal is numerically 0 get exactly
+   zero rows, and no identity may use them (a polynomial on the boundary of the SOS cone);
+3. the identities' monomials that no usable absorbing Gram entry produces ("uncovered") are made
+   to hold exactly by a least-norm correction of the other decision values (free coefficients,
+   multiplier Grams, scalars), solved in exact rational arithmetic (a small system: one row per
+   uncovered monomial);
+4. every other monomial of every identity is made to hold exactly by moving only that monomial's
+   absorbing Gram entries (least norm, per monomial: the identities are sparse, each absorbing entry
+   appears in one monomial of one identity, so this is a diagonal system);
+5. an exact LDL' of every Gram matrix proves it PSD; nonnegative scalars and inequalities are
+   checked exactly.
+
+The result is the ``"exact"`` section of the certificate data: rationals as strings "p/q".
+:func:`verify_exact` re-checks that section from the data alone. No floating-point number enters
+the check: float data (the identities' g, e) are read as the exact rationals they are.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from fractions import Fraction
+from typing import Any
+
+import numpy as np
+
+from certify.errors import CertifyError
+
+from .handles import KIND_FREE, KIND_GRAM_ABS, KIND_GRAM_MULT, KIND_NONNEG, KIND_SCALAR
+from .rational import RationalPolynomial, fraction, fraction_text, psd_by_ldl, round_rational
+
+__all__ = ["EXACT_FORMAT", "ExactReport", "check_certificate", "exact_certificate", "rational_of", "verify_exact"]
+
+EXACT_FORMAT = "certify.sos.exact/1"
+DROP_TOLERANCES = (None, 1e-9, 1e-7)
+"""Facial-reduction thresholds tried in order (relative to the block's largest diagonal); None: none."""
+GRID_BITS = (40, 20)
+"""Rounding grids 2^-bits tried in order: fine first (an interior solution), then coarse (a boundary one)."""
+
+
+@dataclass
+class ExactReport:
+    """Outcome of :func:`verify_exact` (or of the rounding): passed, the failures, the time taken."""
+
+    passed: bool
+    failures: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+    checked: list[str] = field(default_factory=list)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"passed": self.passed, "failures": list(self.failures), "seconds": self.seconds,
+                "checked": list(self.checked)}
+
+
+# ----------------------------------------------------------------------------------------
+# rounding and projection (from a program)
+
+
+def _rows_of(poly, z: list[Fraction], theta: list[Fraction]):
+    """Per monomial row of a decision polynomial: (constant part, {var index: coefficient}) exactly."""
+    constant = [Fraction(0)] * poly.exponents.shape[0]
+    linear: list[dict[int, Fraction]] = [dict() for _ in range(poly.exponents.shape[0])]
+    for r, p, v, c in zip(poly._r.tolist(), poly._p.tolist(), poly._v.tolist(), poly._c.tolist()):
+        value = Fraction(c) * theta[p]
+        if v == 0:
+            constant[r] += value
+        else:
+            linear[r][v - 1] = linear[r].get(v - 1, Fraction(0)) + value
+    return constant, linear
+
+
+def _value(poly, z: list[Fraction], theta: list[Fraction]) -> RationalPolynomial:
+    """The exact numeric polynomial of a decision polynomial at rational z and theta."""
+    constant, linear = _rows_of(poly, z, theta)
+    terms = {}
+    for row, (c, lin) in enumerate(zip(constant, linear)):
+        total = c + sum((a * z[k] for k, a in lin.items()), Fraction(0))
+        if total:
+            terms[tuple(int(e) for e in poly.exponents[row])] = total
+    return RationalPolynomial(poly.exponents.shape[1], terms)
+
+
+def _solve_least_norm(rows: list[dict[int, Fraction]], rhs: list[Fraction]) -> dict[int, Fraction] | None:
+    """The least-norm dz with rows . dz = rhs, exactly (normal equations, elimination); None if inconsistent."""
+    m = len(rows)
+    gram = [[sum((a * rows[j].get(k, 0) for k, a in rows[i].items()), Fraction(0)) for j in range(m)] for i in range(m)]
+    augmented = [gram[i] + [rhs[i]] for i in range(m)]
+    pivots, r = [], 0
+    for col in range(m):
+        pivot = next((i for i in range(r, m) if augmented[i][col] != 0), None)
+        if pivot is None:
+            continue
+        augmented[r], augmented[pivot] = augmented[pivot], augmented[r]
+        lead = augmented[r][col]
+        augmented[r] = [x / lead for x in augmented[r]]
+        for i in range(m):
+            if i != r and augmented[i][col] != 0:
+                f = augmented[i][col]
+                augmented[i] = [x - f * y for x, y in zip(augmented[i], augmented[r])]
+        pivots.append(col)
+        r += 1
+    if any(augmented[i][m] != 0 for i in range(r, m)):
+        return None
+    y = [Fraction(0)] * m
+    for i, col in enumerate(pivots):
+        y[col] = augmented[i][m]
+    dz: dict[int, Fraction] = {}
+    for i, row in enumerate(rows):
+        if y[i]:
+            for k, a in row.items():
+                dz[k] = dz.get(k, Fraction(0)) + a * y[i]
+    return dz
+
+
+def _zero_rows(prog, z_float: np.ndarray, tolerance: float | None) -> tuple[set[int], list[str]]:
+    """Decision indices fixed to 0 by facial reduction (rows of numerically-zero Gram diagonals)."""
+    fixed: set[int] = set()
+    notes = []
+    if tolerance is None:
+        return fixed, notes
+    for block in prog._blocks:
+        q = block.matrix(z_float)
+        diag = np.diag(q)
+        if not diag.size:
+            continue
+        scale = max(1.0, float(np.abs(diag).max()))
+        dropped = np.flatnonzero(diag <= tolerance * scale)
+        if not dropped.size:
+            continue
+        n = block.size
+        index = {}
+        k = block.offset
+        for i in range(n):
+            for j in range(i, n):
+                index[(i, j)] = k
+                k += 1
+        for i in dropped.tolist():
+            for j in range(n):
+                fixed.add(index[(min(i, j), max(i, j))])
+        notes.append(f"{block.name}: {dropped.size} basis monomial(s) with zero diagonal removed")
+    return fixed, notes
+
+
+def exact_certificate(prog, z_float: np.ndarray, theta: np.ndarray) -> tuple[dict[str, Any] | None, ExactReport]:
+    """The exact section for a solved program (steps of the module docstring), or None and why not.
+
+    Facial reduction thresholds are tried in order (:data:`DROP_TOLERANCES`); the first that gives
+    PSD rational Gram matrices wins.
+    """
+    start = time.perf_counter()
+    failures: list[str] = []
+    for bits in GRID_BITS:
+        for tolerance in DROP_TOLERANCES:
+            data, why = _round_and_project(prog, np.asarray(z_float, dtype=float), theta, tolerance, bits)
+            if data is not None:
+                seconds = time.perf_counter() - start
+                data["seconds"] = seconds
+                return data, ExactReport(True, [], seconds, [f"rounded to 2^-{bits} and projected (facial reduction: "
+                                                             f"{tolerance})"])
+            failures.append(f"grid 2^-{bits}, facial reduction {tolerance}: {why}")
+    return None, ExactReport(False, failures, time.perf_counter() - start)
+
+
+def _round_and_project(prog, z_float, theta, tolerance, bits):
+    """One attempt: (exact section, "") or (None, why). Long because: it is the five steps of the module
+    docstring on one shared state (z and the identity rows), which splitting would only pass around."""
+    kinds = prog.kinds
+    z = [round_rational(v, bits) for v in z_float[: kinds.size]]
+    th = [Fraction(1)] + [Fraction(float(t)) for t in theta]
+    fixed, notes = _zero_rows(prog, z_float, tolerance)
+    for k in fixed:
+        z[k] = Fraction(0)
+    rows = []  # (identity name, exponent row, constant, {var: coefficient})
+    for ident in prog._identities:
+        constant, linear = _rows_of(ident.expr, z, th)
+        for r in range(len(constant)):
+            rows.append((ident.name, ident.expr.exponents[r], constant[r], linear[r]))
+    appearances: dict[int, int] = {}
+    for *_, lin in rows:
+        for k in lin:
+            appearances[k] = appearances.get(k, 0) + 1
+    absorbing = {k for k in appearances if kinds[k] == KIND_GRAM_ABS and appearances[k] == 1 and k not in fixed}
+    movable = {KIND_FREE, KIND_GRAM_MULT, KIND_SCALAR, KIND_NONNEG}
+
+    def residual(constant, lin):
+        return constant + sum((a * z[k] for k, a in lin.items()), Fraction(0))
+
+    uncovered = [(name, e, c, lin) for name, e, c, lin in rows if not (set(lin) & absorbing)]
+    system, rhs = [], []
+    for name, e, c, lin in uncovered:
+        moving = {k: a for k, a in lin.items() if kinds[k] in movable and k not in fixed}
+        r = residual(c, lin)
+        if not moving:
+            if r != 0:
+                return None, (f"identity {name}: the monomial {list(map(int, e))} has the exact residual {float(r):.3g} "
+                              "and no decision value can absorb it")
+            continue
+        system.append(moving)
+        rhs.append(-r)
+    if system and any(rhs):
+        dz = _solve_least_norm(system, rhs)
+        if dz is None:
+            return None, "the uncovered monomials' identities are inconsistent in exact arithmetic"
+        for k, d in dz.items():
+            z[k] += d
+    for name, e, c, lin in rows:
+        own = {k: a for k, a in lin.items() if k in absorbing}
+        if not own:
+            continue
+        r = residual(c, lin)
+        if r:
+            weight = sum((a * a for a in own.values()), Fraction(0))
+            for k, a in own.items():
+                z[k] -= r * a / weight
+    for name, e, c, lin in rows:
+        if residual(c, lin) != 0:
+            return None, f"identity {name}: the monomial {list(map(int, e))} does not hold after projection"
+    for k in np.flatnonzero(kinds == KIND_NONNEG).tolist():
+        if z[k] < 0:
+            return None, f"the nonnegative scalar z{k} is {float(z[k]):.3g} < 0 after projection"
+    grams = []
+    for block in prog._blocks:
+        q = _block_matrix(block, z)
+        ok, why = psd_by_ldl(q)
+        if not ok:
+            return None, f"Gram {block.name}: not PSD in exact arithmetic ({why})"
+        grams.append({"name": block.name, "basis": block.basis.tolist(),
+                      "gram": [[fraction_text(v) for v in row] for row in q]})
+    return _section(prog, z, th, grams, notes, bits), ""
+
+
+def _block_matrix(block, z: list[Fraction]) -> list[list[Fraction]]:
+    n = block.size
+    q = [[Fraction(0)] * n for _ in range(n)]
+    k = block.offset
+    for i in range(n):
+        for j in range(i, n):
+            q[i][j] = q[j][i] = z[k]
+            k += 1
+    return q
+
+
+def _section(prog, z, th, grams, notes, bits) -> dict[str, Any]:
+    identities = []
+    for ident in prog._identities:
+        if ident.kind == "equal":
+            identities.append({"name": ident.name, "kind": "equal", "lhs": _value(ident.lhs, z, th).to_dict(),
+                               "rhs": _value(ident.rhs, z, th).to_dict()})
+        else:
+            identities.append({"name": ident.name, "kind": "sos", "p": _value(ident.p, z, th).to_dict(),
+                               "l": [_value(lj, z, th).to_dict() for _, lj in ident.eq_terms]})
+    inequalities = [{"name": prog._scalar_names.get(int(i), f"z{i}"), "value": fraction_text(z[i])}
+                    for i in np.flatnonzero(prog.kinds == KIND_NONNEG)]
+    for name, expr in prog._ineqs:
+        value = _value(expr, z, th)
+        inequalities.append({"name": name, "value": fraction_text(value.terms.get((0,) * value.nvars, Fraction(0)))})
+    return {"format": EXACT_FORMAT, "grams": grams, "identities": identities, "inequalities": inequalities,
+            "scalars": {name: fraction_text(z[i]) for i, name in prog._scalar_names.items()},
+            "parameters": {n: fraction_text(t) for n, t in zip(prog._param_names, th[1:])},
+            "facial_reduction": notes, "grid_bits": bits}
+
+
+# ----------------------------------------------------------------------------------------
+# the exact check (from the data alone)
+
+
+def verify_exact(data: dict[str, Any], rebuilt: dict[str, RationalPolynomial] | None = None) -> ExactReport:
+    """Re-check a certificate's ``"exact"`` section in rational arithmetic.
+
+    For each "sos" identity p - sum_i s_i g_i - sum_j l_j e_j = sum_b m_b' Q_b m_b must hold exactly,
+    with s_i, Q_b the exact Gram matrices (each PSD by an exact LDL'), l_j the exact free multipliers
+    and g_i, e_j the identity's data read exactly. ``rebuilt`` may give p for some identities as the
+    caller re-derived it exactly from its own data; then the difference to the stored exact p (the
+    float rounding of the program's products, ~1e-16 relative) is absorbed exactly into the absorbing
+    Gram entries of each monomial, and the corrected Gram must still pass the exact LDL'. "equal"
+    identities must hold exactly; inequalities must be >= 0 exactly.
+    """
+    start = time.perf_counter()
+    failures: list[str] = []
+    checked: list[str] = []
+    exact = data.get("exact")
+    if not isinstance(exact, dict) or exact.get("format") != EXACT_FORMAT:
+        return ExactReport(False, ["the certificate has no exact section"], 0.0)
+    try:
+        _verify_exact(data, exact, rebuilt or {}, failures, checked)
+    except (KeyError, TypeError, ValueError, IndexError, CertifyError) as error:
+        failures.append(f"the exact section is malformed ({type(error).__name__}: {error})")
+    return ExactReport(not failures, failures, time.perf_counter() - start, checked)
+
+
+def _verify_exact(data, exact, rebuilt, failures, checked) -> None:
+    nvars = len(data["variables"])
+    grams = {g["name"]: g for g in exact["grams"]}
+    for g in exact["grams"]:
+        ok, why = psd_by_ldl([[fraction(v) for v in row] for row in g["gram"]])
+        if not ok:
+            failures.append(f"Gram {g['name']}: not PSD ({why})")
+    float_bases = {g["name"]: {tuple(map(int, row)) for row in g["basis"]} for g in data["grams"]}
+    for g in exact["grams"]:
+        rows = {tuple(map(int, row)) for row in g["basis"]}
+        if g["name"] not in float_bases or not float_bases[g["name"]] <= rows:
+            failures.append(f"Gram {g['name']}: its exact basis does not contain the stored basis")
+    stored = {i["name"]: i for i in exact["identities"]}
+    for identity in data["identities"]:
+        name = identity["name"]
+        own = stored.get(name)
+        if own is None or own["kind"] != identity["kind"]:
+            failures.append(f"identity {name}: no exact data")
+            continue
+        if identity["kind"] == "equal":
+            if not (RationalPolynomial.from_dict(own["lhs"], nvars) - RationalPolynomial.from_dict(own["rhs"], nvars)).is_zero():
+                failures.append(f"identity {name}: lhs != rhs exactly")
+            checked.append(name)
+            continue
+        p = RationalPolynomial.from_dict(own["p"], nvars)
+        rest = RationalPolynomial(nvars)
+        for term in identity["ineq_terms"]:
+            g = RationalPolynomial.from_dict(term["g"], nvars)
+            for block in term["grams"]:
+                rest = rest + RationalPolynomial.from_gram(grams[block]["basis"], grams[block]["gram"]) * g
+        if len(own["l"]) != len(identity["eq_terms"]):
+            failures.append(f"identity {name}: {len(own['l'])} exact equality multipliers for "
+                            f"{len(identity['eq_terms'])} equalities")
+            continue
+        for term, l_exact in zip(identity["eq_terms"], own["l"]):
+            rest = rest + RationalPolynomial.from_dict(l_exact, nvars) * RationalPolynomial.from_dict(term["e"], nvars)
+        absorbing = [grams[b] for b in identity["grams"]]
+        square = RationalPolynomial.sum((RationalPolynomial.from_gram(g["basis"], g["gram"]) for g in absorbing), nvars)
+        gap = p - rest - square
+        if not gap.is_zero():
+            failures.append(f"identity {name}: p - sum s_i g_i - sum l_j e_j - m'Qm has {len(gap.terms)} nonzero "
+                            f"coefficient(s) in exact arithmetic")
+            continue
+        if name in rebuilt:
+            why = _absorb(rebuilt[name] - p, absorbing)
+            if why:
+                failures.append(f"identity {name} (p rebuilt from the caller's data): {why}")
+                continue
+        checked.append(name)
+    for item in exact["inequalities"]:
+        if fraction(item["value"]) < 0:
+            failures.append(f"inequality {item['name']}: {item['value']} < 0")
+    floats = data.get("scalars", {})
+    for name, value in exact.get("scalars", {}).items():
+        x = float(floats.get(name, float("nan")))
+        if not abs(float(fraction(value)) - x) <= 1e-6 * max(1.0, abs(x)):
+            failures.append(f"scalar {name}: the exact value {value} is not the stored {x:.6g}")
+    for name, value in exact.get("parameters", {}).items():
+        if fraction(value) != fraction(data.get("parameters", {}).get(name, float("nan"))):
+            failures.append(f"parameter {name}: the exact value {value} is not the stored one")
+
+
+def _absorb(difference: RationalPolynomial, absorbing: list[dict]) -> str:
+    """Add the exact difference to the absorbing Grams (least norm, per monomial) and re-run the LDL'."""
+    if difference.is_zero():
+        return ""
+    matrices = [[[fraction(v) for v in row] for row in g["gram"]] for g in absorbing]
+    slots: dict[tuple[int, ...], list[tuple[int, int, int]]] = {}
+    for b, g in enumerate(absorbing):
+        basis = [tuple(int(e) for e in m) for m in g["basis"]]
+        for i, mi in enumerate(basis):
+            for j, mj in enumerate(basis):
+                if any(matrices[b][i][i] == 0 or matrices[b][j][j] == 0 for _ in (0,)):
+                    continue  # a zero row stays zero (facial reduction)
+                slots.setdefault(tuple(x + y for x, y in zip(mi, mj)), []).append((b, i, j))
+    for monomial, value in difference.terms.items():
+        pairs = slots.get(monomial)
+        if not pairs:
+            return f"the monomial {list(monomial)} differs by {float(value):.3g} and no Gram entry can absorb it"
+        share = value / len(pairs)
+        for b, i, j in pairs:
+            matrices[b][i][j] += share
+    for g, q in zip(absorbing, matrices):
+        ok, why = psd_by_ldl(q)
+        if not ok:
+            return f"Gram {g['name']} after absorbing the difference: not PSD ({why})"
+    return ""
+
+
+def rational_of(poly) -> RationalPolynomial:
+    """A numeric :class:`~certify.sos.polynomial.Polynomial` as the exact rational polynomial its floats are."""
+    poly = poly.numeric() if hasattr(poly, "numeric") else poly
+    terms: dict[tuple[int, ...], Fraction] = {}
+    for exps, c in zip(poly.exponents.tolist(), poly.coefficients.tolist()):
+        key = tuple(int(e) for e in exps)
+        terms[key] = terms.get(key, Fraction(0)) + Fraction(c)
+    return RationalPolynomial(poly.exponents.shape[1], terms)
+
+
+def check_certificate(data: dict[str, Any], rebuilt: dict[str, Any] | None = None) -> tuple[bool, str, str]:
+    """The one check of a stored SOS certificate: (passed, how, detail).
+
+    With an ``"exact"`` section, :func:`verify_exact` decides (``rebuilt``: the caller's own numeric
+    polynomials p per identity, read exactly and absorbed exactly); the float sound test is then only
+    reported. Without one (an older certificate), the float sound test decides.
+    """
+    from .verify import verify
+
+    if isinstance(data.get("exact"), dict):
+        report = verify_exact(data, {k: v if isinstance(v, RationalPolynomial) else rational_of(v)
+                                     for k, v in (rebuilt or {}).items()})
+        float_test = verify(data)
+        detail = ("; ".join(report.failures) if report.failures else
+                  f"{len(report.checked)} identities exact, Gram matrices PSD by exact LDL' ({report.seconds * 1e3:.0f} ms)")
+        detail += f"; float sound test {'passed' if float_test.passed else 'failed (not needed)'}"
+        return report.passed, "exact rational arithmetic", detail
+    outcome = verify(data)
+    return outcome.passed, "sound float test", "; ".join(outcome.failures) if outcome.failures else outcome.criterion

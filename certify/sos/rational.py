@@ -1,0 +1,173 @@
+"""Exact rational arithmetic for SOS certificates: numbers, sparse polynomials, the LDL' PSD test.
+
+A certificate's floats are dyadic rationals, so every stored float64 *is* an exact rational
+(``Fraction(x)``); exact data are written as strings "p/q" (or "p"). Polynomials here are plain
+dicts from exponent tuples to ``Fraction``: small, immutable in use, and independent of the
+decision-variable polynomials of :mod:`certify.sos.polynomial`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from fractions import Fraction
+from typing import Any
+
+from certify.errors import CertifyError
+
+__all__ = ["RationalPolynomial", "fraction", "fraction_text", "round_rational", "psd_by_ldl"]
+
+
+def fraction(value: Any) -> Fraction:
+    """The exact value of a float, an int, a Fraction or a "p/q" string."""
+    if isinstance(value, Fraction):
+        return value
+    if isinstance(value, str):
+        try:
+            return Fraction(value)
+        except (ValueError, ZeroDivisionError) as error:
+            raise CertifyError(f"not a rational number: {value!r} (expected 'p/q')") from error
+    if isinstance(value, bool):
+        raise CertifyError(f"not a rational number: {value!r}")
+    try:
+        return Fraction(value)
+    except (TypeError, ValueError, OverflowError) as error:
+        raise CertifyError(f"not a finite number: {value!r}") from error
+
+
+def fraction_text(value: Fraction) -> str:
+    """'p/q' (or 'p' for an integer): the JSON form of an exact number."""
+    return str(value)
+
+
+def round_rational(x: float, grid_bits: int = 40, denominator: int = 10**6) -> Fraction:
+    """A rational near x: the continued-fraction convergent with denominator <= ``denominator``
+    when it is within 2^-grid_bits relative (recovers 1/3, 0.1), else x rounded to the grid 2^-grid_bits.
+
+    Values below the grid's resolution become 0: that is what removes a solver's 1e-24 noise. A
+    coarse grid (few bits) snaps a boundary solution's 1e-9 noise to the nearby simple rationals.
+    """
+    x = float(x)
+    scale = 1 << grid_bits
+    snapped = Fraction(x).limit_denominator(denominator)
+    if abs(float(snapped) - x) <= max(1.0, abs(x)) / scale:
+        return snapped
+    return Fraction(round(x * scale), scale)
+
+
+def psd_by_ldl(matrix: Sequence[Sequence[Fraction]]) -> tuple[bool, str]:
+    """Exact LDL' of a symmetric rational matrix: (PSD?, why not).
+
+    Gaussian elimination on the diagonal in order: every pivot must be >= 0 and a zero pivot must
+    have a zero row (a PSD matrix with Q_kk = 0 has Q_kj = 0), after which the Schur complement is
+    again PSD exactly when the matrix is. No pivoting is needed for a semidefinite test.
+    """
+    n = len(matrix)
+    a = [list(map(fraction, row)) for row in matrix]
+    for i in range(n):
+        for j in range(i):
+            if a[i][j] != a[j][i]:
+                return False, f"not symmetric at ({i}, {j})"
+    for k in range(n):
+        pivot = a[k][k]
+        if pivot < 0:
+            return False, f"pivot {k} is negative ({float(pivot):.3g})"
+        if pivot == 0:
+            nonzero = next((j for j in range(k + 1, n) if a[k][j] != 0), None)
+            if nonzero is not None:
+                return False, f"pivot {k} is 0 but its row has the entry {float(a[k][nonzero]):.3g}"
+            continue
+        row = a[k]
+        for i in range(k + 1, n):
+            if row[i] == 0:
+                continue
+            factor = row[i] / pivot
+            ai = a[i]
+            for j in range(i, n):
+                if row[j]:
+                    ai[j] -= factor * row[j]
+            for j in range(i + 1, n):
+                a[j][i] = ai[j]
+    return True, ""
+
+
+class RationalPolynomial:
+    """A polynomial with ``Fraction`` coefficients: ``terms`` maps exponent tuples to nonzero values."""
+
+    __slots__ = ("nvars", "terms")
+
+    def __init__(self, nvars: int, terms: Mapping[tuple[int, ...], Fraction] | None = None) -> None:
+        self.nvars = nvars
+        self.terms = {e: c for e, c in (terms or {}).items() if c != 0}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], nvars: int) -> RationalPolynomial:
+        """From {"exponents": [[...]], "coefficients": [...]} (floats read exactly, or "p/q" strings)."""
+        result: dict[tuple[int, ...], Fraction] = {}
+        for exps, c in zip(data.get("exponents", []), data.get("coefficients", [])):
+            key = tuple(int(e) for e in exps)
+            if len(key) != nvars:
+                raise CertifyError(f"a monomial has {len(key)} exponents, expected {nvars}")
+            result[key] = result.get(key, Fraction(0)) + fraction(c)
+        return cls(nvars, result)
+
+    @classmethod
+    def from_gram(cls, basis: Sequence[Sequence[int]], gram: Sequence[Sequence[Any]]) -> RationalPolynomial:
+        """m' Q m for the monomial vector m of ``basis`` (rows of exponents) and a rational Q."""
+        nvars = len(basis[0]) if len(basis) else 0
+        terms: dict[tuple[int, ...], Fraction] = {}
+        rows = [tuple(int(e) for e in b) for b in basis]
+        for i, mi in enumerate(rows):
+            for j, mj in enumerate(rows):
+                q = fraction(gram[i][j])
+                if q:
+                    key = tuple(a + b for a, b in zip(mi, mj))
+                    terms[key] = terms.get(key, Fraction(0)) + q
+        return cls(nvars, terms)
+
+    def to_dict(self) -> dict[str, Any]:
+        keys = sorted(self.terms)
+        return {"exponents": [list(k) for k in keys], "coefficients": [fraction_text(self.terms[k]) for k in keys]}
+
+    def __add__(self, other: RationalPolynomial) -> RationalPolynomial:
+        terms = dict(self.terms)
+        for e, c in other.terms.items():
+            terms[e] = terms.get(e, Fraction(0)) + c
+        return RationalPolynomial(self.nvars, terms)
+
+    def __neg__(self) -> RationalPolynomial:
+        return RationalPolynomial(self.nvars, {e: -c for e, c in self.terms.items()})
+
+    def __sub__(self, other: RationalPolynomial) -> RationalPolynomial:
+        return self + (-other)
+
+    def __mul__(self, other: RationalPolynomial | Fraction | int) -> RationalPolynomial:
+        if not isinstance(other, RationalPolynomial):
+            factor = fraction(other)
+            return RationalPolynomial(self.nvars, {e: c * factor for e, c in self.terms.items()})
+        terms: dict[tuple[int, ...], Fraction] = {}
+        for e1, c1 in self.terms.items():
+            for e2, c2 in other.terms.items():
+                key = tuple(a + b for a, b in zip(e1, e2))
+                terms[key] = terms.get(key, Fraction(0)) + c1 * c2
+        return RationalPolynomial(self.nvars, terms)
+
+    __rmul__ = __mul__
+
+    def diff(self, index: int) -> RationalPolynomial:
+        """d/dx_index."""
+        terms: dict[tuple[int, ...], Fraction] = {}
+        for e, c in self.terms.items():
+            if e[index]:
+                key = e[:index] + (e[index] - 1,) + e[index + 1:]
+                terms[key] = terms.get(key, Fraction(0)) + c * e[index]
+        return RationalPolynomial(self.nvars, terms)
+
+    def is_zero(self) -> bool:
+        return not self.terms
+
+    @classmethod
+    def sum(cls, items: Iterable[RationalPolynomial], nvars: int) -> RationalPolynomial:
+        total = cls(nvars)
+        for item in items:
+            total = total + item
+        return total
