@@ -10,9 +10,11 @@ From a solved program's decision vector z (floats):
    to hold exactly by a least-norm correction of the other decision values (free coefficients,
    multiplier Grams, scalars), solved in exact rational arithmetic (a small system: one row per
    uncovered monomial);
-4. every other monomial of every identity is made to hold exactly by moving only that monomial's
-   absorbing Gram entries (least norm, per monomial: the identities are sparse, each absorbing entry
-   appears in one monomial of one identity, so this is a diagonal system);
+4. every other monomial of every identity is made to hold exactly by moving only one of that
+   monomial's absorbing Gram entries (a diagonal one when there is one): the identities are sparse,
+   each absorbing entry appears in one monomial of one identity, so this is a diagonal system. One
+   entry rather than the least-norm spread keeps the denominators dyadic (the data are floats), which
+   keeps the exact LDL' cheap; the residuals moved are ~1e-12, far below the Gram margins;
 5. an exact LDL' of every Gram matrix proves it PSD; nonnegative scalars and inequalities are
    checked exactly.
 
@@ -209,15 +211,17 @@ def _round_and_project(prog, z_float, theta, tolerance, bits):
             return None, "the uncovered monomials' identities are inconsistent in exact arithmetic"
         for k, d in dz.items():
             z[k] += d
+    diagonal = _diagonal_entries(prog)
     for name, e, c, lin in rows:
         own = {k: a for k, a in lin.items() if k in absorbing}
         if not own:
             continue
         r = residual(c, lin)
         if r:
-            weight = sum((a * a for a in own.values()), Fraction(0))
-            for k, a in own.items():
-                z[k] -= r * a / weight
+            # all of the residual on one entry, a diagonal one when there is one (as the float test does):
+            # its coefficient is 1 or 2, so dyadic data keep dyadic (cheap) denominators
+            k = next((k for k in own if k in diagonal), next(iter(own)))
+            z[k] -= r / own[k]
     for name, e, c, lin in rows:
         if residual(c, lin) != 0:
             return None, f"identity {name}: the monomial {list(map(int, e))} does not hold after projection"
@@ -233,6 +237,17 @@ def _round_and_project(prog, z_float, theta, tolerance, bits):
         grams.append({"name": block.name, "basis": block.basis.tolist(),
                       "gram": [[fraction_text(v) for v in row] for row in q]})
     return _section(prog, z, th, grams, notes, bits), ""
+
+
+def _diagonal_entries(prog) -> set[int]:
+    """Decision indices of the Gram matrices' diagonal entries."""
+    indices = set()
+    for block in prog._blocks:
+        n, k = block.size, block.offset
+        for i in range(n):
+            indices.add(k)
+            k += n - i
+    return indices
 
 
 def _block_matrix(block, z: list[Fraction]) -> list[list[Fraction]]:

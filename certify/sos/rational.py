@@ -9,6 +9,7 @@ decision-variable polynomials of :mod:`certify.sos.polynomial`.
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
+import math
 from fractions import Fraction
 from typing import Any
 
@@ -39,54 +40,66 @@ def fraction_text(value: Fraction) -> str:
     return str(value)
 
 
-def round_rational(x: float, grid_bits: int = 40, denominator: int = 10**6) -> Fraction:
-    """A rational near x: the continued-fraction convergent with denominator <= ``denominator``
-    when it is within 2^-grid_bits relative (recovers 1/3, 0.1), else x rounded to the grid 2^-grid_bits.
+def round_rational(x: float, grid_bits: int = 40, denominator: int = 0) -> Fraction:
+    """A rational near x: with ``denominator``, the continued-fraction convergent with denominator <=
+    ``denominator`` when it is within 2^-grid_bits relative (recovers 1/3, 0.1); else (the default,
+    whose dyadic denominators keep exact arithmetic cheap) x rounded to the grid 2^-grid_bits.
 
     Values below the grid's resolution become 0: that is what removes a solver's 1e-24 noise. A
     coarse grid (few bits) snaps a boundary solution's 1e-9 noise to the nearby simple rationals.
     """
     x = float(x)
     scale = 1 << grid_bits
-    snapped = Fraction(x).limit_denominator(denominator)
-    if abs(float(snapped) - x) <= max(1.0, abs(x)) / scale:
-        return snapped
+    if denominator:
+        snapped = Fraction(x).limit_denominator(denominator)
+        if abs(float(snapped) - x) <= max(1.0, abs(x)) / scale:
+            return snapped
     return Fraction(round(x * scale), scale)
 
 
-def psd_by_ldl(matrix: Sequence[Sequence[Fraction]]) -> tuple[bool, str]:
+def psd_by_ldl(matrix: Sequence[Sequence[Any]]) -> tuple[bool, str]:
     """Exact LDL' of a symmetric rational matrix: (PSD?, why not).
 
-    Gaussian elimination on the diagonal in order: every pivot must be >= 0 and a zero pivot must
-    have a zero row (a PSD matrix with Q_kk = 0 has Q_kj = 0), after which the Schur complement is
-    again PSD exactly when the matrix is. No pivoting is needed for a semidefinite test.
+    Symmetric Gaussian elimination in order: every pivot must be >= 0, and a zero pivot must have a
+    zero row (a PSD matrix with Q_kk = 0 has Q_kj = 0; that index is then dropped, which leaves the
+    Schur complement unchanged). Done fraction-free (Bareiss): the matrix is scaled to integers by
+    its denominators' lcm (a positive factor), and each step divides exactly by the previous pivot,
+    so every entry is a scaled Schur-complement entry of the same sign and no gcd is ever computed.
     """
     n = len(matrix)
-    a = [list(map(fraction, row)) for row in matrix]
+    q = [[fraction(v) for v in row] for row in matrix]
     for i in range(n):
         for j in range(i):
-            if a[i][j] != a[j][i]:
+            if q[i][j] != q[j][i]:
                 return False, f"not symmetric at ({i}, {j})"
-    for k in range(n):
+    scale = 1
+    for row in q:
+        for v in row:
+            scale = math.lcm(scale, v.denominator)
+    a = [[v.numerator * (scale // v.denominator) for v in row] for row in q]
+    active = list(range(n))
+    previous = 1
+    for position, k in enumerate(active):
         pivot = a[k][k]
+        later = active[position + 1:]
         if pivot < 0:
-            return False, f"pivot {k} is negative ({float(pivot):.3g})"
+            return False, f"pivot {k} is negative ({pivot / (previous * scale):.3g})"
         if pivot == 0:
-            nonzero = next((j for j in range(k + 1, n) if a[k][j] != 0), None)
+            nonzero = next((j for j in later if a[k][j] != 0), None)
             if nonzero is not None:
-                return False, f"pivot {k} is 0 but its row has the entry {float(a[k][nonzero]):.3g}"
+                return False, f"pivot {k} is 0 but its row has the entry {a[k][nonzero] / (previous * scale):.3g}"
             continue
         row = a[k]
-        for i in range(k + 1, n):
-            if row[i] == 0:
-                continue
-            factor = row[i] / pivot
-            ai = a[i]
-            for j in range(i, n):
-                if row[j]:
-                    ai[j] -= factor * row[j]
-            for j in range(i + 1, n):
-                a[j][i] = ai[j]
+        for i in later:
+            ai, aik = a[i], row[i]
+            for j in later:
+                if j >= i:
+                    ai[j] = (pivot * ai[j] - aik * row[j]) // previous
+        for i in later:
+            for j in later:
+                if j > i:
+                    a[j][i] = a[i][j]
+        previous = pivot
     return True, ""
 
 

@@ -132,8 +132,8 @@ def _fixed_input_choice(nf: NormalForm, zd: ZeroDynamics, candidates: list[Equil
 
     mu_e = 0 comes first: when its equilibrium has a global certificate, no other input is needed
     (the filter then only has to keep h at 0 on the manifold). Otherwise the equilibrium with the
-    fastest linearised decay is tried, and the certificate says why mu_e = 0 was not taken; a regional
-    certificate at mu_e = 0 is kept when the fastest one finds none.
+    fastest linearised decay is tried (as before issue 14), and the certificate says why mu_e = 0 was
+    not taken; a regional certificate at mu_e = 0 is kept only when the fastest one finds none.
     """
     at_zero = next((e for e in candidates if e.mu_e == 0.0), None)
     best = max(candidates, key=lambda e: e.decay)
@@ -147,7 +147,7 @@ def _fixed_input_choice(nf: NormalForm, zd: ZeroDynamics, candidates: list[Equil
                         else "mu_e = 0: no SOS V of degree 2 or 4 was certified")
     if best is not at_zero:
         found = _fixed_input_at(nf, zd, best, say)
-        if found is not None and (regional_at_zero is None or found.region.get("kind") == "global"):
+        if found is not None:
             reason = f"{found.reason}. mu_e = {best.mu_e:.6g} (the fastest linearised decay) was chosen because {why_not_zero}"
             return found.with_(reason=reason, notes=[*found.notes, f"choice of mu_e: {why_not_zero}"]), ""
     if regional_at_zero is not None:
