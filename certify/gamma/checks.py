@@ -84,6 +84,10 @@ def check_composite(data: dict) -> list[tuple[str, bool, str]]:
                             np.array(data["P"], dtype=float)).max())
         checks.append(("composite: P is the float copy of the exact W = z' P_exact z", copy <= 1e-12 * max(
             1.0, float(np.abs(np.array(data["P"], dtype=float)).max())), f"max |P - P_exact| = {copy:.3g}"))
+        exact_W = next((g["gram"] for g in (sos.get("exact") or {}).get("grams", []) if g["name"] == "W"), None)
+        same = exact_W is not None and [[Fraction(v) for v in row] for row in exact_W] == \
+            [[Fraction(v) for v in row] for row in data["P_exact"]]
+        checks.append(("composite: P_exact is W's exact Gram matrix (exact rational arithmetic)", same, ""))
     passed, how, detail = check_certificate(sos, exact if exact is not None else claims)
     if exact is None and isinstance(sos.get("exact"), dict):
         detail += " (p rebuilt in float64 and read exactly: no exact W stored, or a recast loop)"

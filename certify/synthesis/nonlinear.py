@@ -136,7 +136,8 @@ def _fixed_input_choice(nf: NormalForm, zd: ZeroDynamics, candidates: list[Equil
     not taken; a regional certificate at mu_e = 0 is kept only when the fastest one finds none.
     """
     at_zero = next((e for e in candidates if e.mu_e == 0.0), None)
-    best = max(candidates, key=lambda e: e.decay)
+    positive = [e for e in candidates if e.mu_e != 0.0]
+    best = max(positive, key=lambda e: e.decay) if positive else at_zero  # as before issue 14: mu_e > 0
     regional_at_zero, why_not_zero = None, "mu_e = 0 has no locally exponentially stable equilibrium"
     if at_zero is not None:
         found = _fixed_input_at(nf, zd, at_zero, say)
@@ -475,9 +476,9 @@ def _fixed_input_sos(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium, degree: 
                 f" have the equilibrium eta_e = {np.round(eq.eta_e, 6).tolist()}, and the degree-{degree} polynomial V "
                 f"(in w = z - z_e, z = {', '.join(found.z_of_eta.values())}) decreases at rate >= {found.epsilon:g} "
                 f"|w|^2 on {region_text}{recast_text}: every state of the zero dynamics starting there converges to "
-                "eta_e (Def. 3, regional). This is a claim about the zero dynamics only: Theorem 1's cascade argument "
-                "is global and does not carry over to a regional V, so whether the full state stays bounded is "
-                "decided by the composite certificate of the gamma stage"),
+                f"eta_e (Def. 3, {'regional' if np.isfinite(rho) else 'global'}). This is a claim about the zero dynamics "
+                "only: Theorem 1's cascade argument is global and does not carry over to a regional V, so whether "
+                "the full state stays bounded is decided by the composite certificate of the gamma stage"),
         mu_e=eq.mu_e, eta_e=eq.eta_e.tolist(),
         kappa={"kind": "constant", "expression": f"{eq.mu_e:.12g}", "mu_e": eq.mu_e,
                "gamma_scaling": gamma_scaling(nf)},
