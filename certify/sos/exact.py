@@ -316,11 +316,14 @@ def _verify_exact(data, exact, rebuilt, failures, checked) -> None:
         ok, why = psd_by_ldl([[fraction(v) for v in row] for row in g["gram"]])
         if not ok:
             failures.append(f"Gram {g['name']}: not PSD ({why})")
-    float_bases = {g["name"]: {tuple(map(int, row)) for row in g["basis"]} for g in data["grams"]}
+    float_grams = {g["name"]: g for g in data["grams"]}
     for g in exact["grams"]:
-        rows = {tuple(map(int, row)) for row in g["basis"]}
-        if g["name"] not in float_bases or not float_bases[g["name"]] <= rows:
+        rows = {tuple(map(int, row)): i for i, row in enumerate(g["basis"])}
+        copy = float_grams.get(g["name"])
+        if copy is None or not all(tuple(map(int, row)) in rows for row in copy["basis"]):
             failures.append(f"Gram {g['name']}: its exact basis does not contain the stored basis")
+            continue
+        _same_gram(copy, g, rows, failures)
     stored = {i["name"]: i for i in exact["identities"]}
     for identity in data["identities"]:
         name = identity["name"]
@@ -329,11 +332,15 @@ def _verify_exact(data, exact, rebuilt, failures, checked) -> None:
             failures.append(f"identity {name}: no exact data")
             continue
         if identity["kind"] == "equal":
-            if not (RationalPolynomial.from_dict(own["lhs"], nvars) - RationalPolynomial.from_dict(own["rhs"], nvars)).is_zero():
+            lhs, rhs = RationalPolynomial.from_dict(own["lhs"], nvars), RationalPolynomial.from_dict(own["rhs"], nvars)
+            if not (lhs - rhs).is_zero():
                 failures.append(f"identity {name}: lhs != rhs exactly")
+            for side, exact_side in (("lhs", lhs), ("rhs", rhs)):
+                _same_copy(identity[side], exact_side, nvars, f"identity {name}: {side}", failures)
             checked.append(name)
             continue
         p = RationalPolynomial.from_dict(own["p"], nvars)
+        _same_copy(identity["p"], p, nvars, f"identity {name}: p", failures)
         rest = RationalPolynomial(nvars)
         for term in identity["ineq_terms"]:
             g = RationalPolynomial.from_dict(term["g"], nvars)
@@ -369,6 +376,29 @@ def _verify_exact(data, exact, rebuilt, failures, checked) -> None:
     for name, value in exact.get("parameters", {}).items():
         if fraction(value) != fraction(data.get("parameters", {}).get(name, float("nan"))):
             failures.append(f"parameter {name}: the exact value {value} is not the stored one")
+
+
+def _same_gram(copy: dict, exact: dict, rows: dict, failures: list[str]) -> None:
+    """The file's float Gram matrix must be the exact one up to the projection's change (1e-6 relative)."""
+    index = [rows[tuple(map(int, row))] for row in copy["basis"]]
+    q = [[float(fraction(v)) for v in row] for row in exact["gram"]]
+    scale = max([1.0] + [abs(v) for row in q for v in row])
+    for a, i in enumerate(index):
+        for b, j in enumerate(index):
+            if not abs(float(copy["gram"][a][b]) - q[i][j]) <= 1e-6 * scale:
+                failures.append(f"Gram {exact['name']}: the stored float copy differs from the exact matrix at "
+                                f"({a}, {b})")
+                return
+
+
+def _same_copy(stored: dict, exact: RationalPolynomial, nvars: int, label: str, failures: list[str]) -> None:
+    """The file's float copy of an exact polynomial must be that polynomial up to rounding (1e-9 relative):
+    an edited copy is a claim the proof does not support."""
+    gap = RationalPolynomial.from_dict(stored, nvars) - exact
+    scale = max([1.0] + [abs(float(c)) for c in exact.terms.values()])
+    worst = max((abs(float(c)) for c in gap.terms.values()), default=0.0)
+    if worst > 1e-9 * scale:
+        failures.append(f"{label}: the stored float copy differs from the exact polynomial by {worst:.3g}")
 
 
 def _absorb(difference: RationalPolynomial, absorbing: list[dict]) -> str:
