@@ -78,6 +78,10 @@ def check_composite(data: dict) -> list[tuple[str, bool, str]]:
             if identity["name"] in claims]
     checks.append(("composite: the stored identities are the rebuilt ones", max(gaps, default=0.0) <=
                    IDENTITY_TOLERANCE, f"max relative gap {max(gaps, default=0.0):.3g}"))
+    target = data.get("target") or {}
+    if target and not target.get("identity"):
+        checks.append(("composite: a target without an identity (x0 in {W <= 1}) states no matrix Y",
+                       target.get("Y") is None, ""))
     exact = exact_identities(data)
     if data.get("P_exact") is not None:
         copy = float(np.abs(np.array([[float(Fraction(v)) for v in row] for row in data["P_exact"]]) -
