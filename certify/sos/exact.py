@@ -37,7 +37,8 @@ from certify.errors import CertifyError
 from .handles import KIND_FREE, KIND_GRAM_ABS, KIND_GRAM_MULT, KIND_NONNEG, KIND_SCALAR
 from .rational import RationalPolynomial, fraction, fraction_text, psd_by_ldl, round_rational
 
-__all__ = ["EXACT_FORMAT", "ExactReport", "check_certificate", "exact_certificate", "rational_of", "verify_exact"]
+__all__ = ["EXACT_FORMAT", "ExactReport", "check_certificate", "exact_certificate", "rational_of", "solve_exact",
+           "verify_exact"]
 
 EXACT_FORMAT = "certify.sos.exact/1"
 DROP_TOLERANCES = (None, 1e-9, 1e-7)
@@ -457,3 +458,38 @@ def check_certificate(data: dict[str, Any], rebuilt: dict[str, Any] | None = Non
         return report.passed, "exact rational arithmetic", detail
     outcome = verify(data)
     return outcome.passed, "sound float test", "; ".join(outcome.failures) if outcome.failures else outcome.criterion
+
+
+MARGINS = (1e-7, 1e-5)
+"""Gram margins of the re-solve when a solution on the boundary of the cone has no exact certificate."""
+
+
+def solve_exact(prog, margins: tuple[float, ...] = MARGINS, **solve_options):
+    """Solve ``prog`` and return a result with an exact certificate when one is found.
+
+    First the plain solve (its exact rounding, with facial reduction, is tried by
+    ``certificate_data``/the rescue); when that gives no exact certificate, the program is re-solved
+    with every absorbing Gram matrix required to be >= margin * I (Q - margin I in the cone), which
+    moves a boundary solution strictly inside the cone where rounding keeps it PSD. The margins of the
+    program are restored afterwards; the returned result's ``message`` says which margin was used.
+    A margin can make a feasible program infeasible (a polynomial exactly on the boundary): then the
+    plain result is returned.
+    """
+    import dataclasses
+
+    result = prog.solve(**solve_options)
+    if result.feasible and result.exact_certificate() is not None:
+        return result
+    original = list(prog._blocks)
+    try:
+        for margin in margins:
+            prog._blocks = [dataclasses.replace(b, margin=max(b.margin, margin)) if b.role == "absorbing" else b
+                            for b in original]
+            prog._version += 1
+            retry = prog.solve(**solve_options)
+            if retry.feasible and retry.exact_certificate() is not None:
+                return retry.with_message(f"{retry.message}; exact after a re-solve with Gram margin {margin:g}")
+    finally:
+        prog._blocks = original
+        prog._version += 1
+    return result

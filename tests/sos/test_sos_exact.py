@@ -126,3 +126,25 @@ def test_putinar_certificate_with_multipliers_is_exact():
     multiplier = next(g for g in bad["exact"]["grams"] if g["name"] != bad["identities"][0]["grams"][0])
     multiplier["gram"][0][0] = str(Fraction(multiplier["gram"][0][0]) + Fraction(1, 10**9))
     assert not verify_exact(bad).passed
+
+
+def test_margin_re_solve_gives_an_exact_certificate_off_the_boundary():
+    # max t with (x^2 + y^2 - 1)^2 + x y + 3 - t SOS: the optimal Gram is singular and its kernel is not a
+    # coordinate direction, so neither the float test nor the zero-diagonal facial reduction proves it;
+    # re-solving with Q >= 1e-7 I gives a slightly smaller t with a strictly PSD, exactly rounded Gram.
+    from certify.sos.exact import solve_exact
+
+    prog = SOSProgram(("x", "y"))
+    t = prog.scalar("t")
+    prog.add_sos((x * x + y * y - 1) ** 2 + x * y + 3 - t, name="p")
+    prog.maximize(t)
+    plain = prog.solve(time_limit=20)
+    assert plain.status == "unknown" and plain.exact_certificate() is None
+    result = solve_exact(prog, time_limit=20)
+    assert result.feasible and "margin" in result.message
+    data = result.certificate_data()
+    assert verify_exact(data).passed
+    bound = Fraction(data["exact"]["scalars"]["t"])
+    # by hand: on y = -x, p = (2x^2 - 1)^2 - x^2 + 3 = 4u^2 - 5u + 4 (u = x^2), minimum 39/16 at u = 5/8,
+    # so every valid lower bound t is <= 39/16; the proved one is within 1e-5 of it
+    assert 39 / 16 - 1e-5 < bound <= Fraction(39, 16)
