@@ -178,7 +178,18 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float, choice=None) -> S
         obj = _objective_value(prog, z, theta)
         if report.passed:
             return finish(FEASIBLE, f"solved and verified ({report.level})", obj, report, z, cert)
-        rescued = _exact_rescue(prog, z, theta, report) if report.level == "sound" else None
+        rescued = None
+        if report.level == "sound":  # the exact rounding of the chosen candidate, then of the raw solution
+            rescued = _exact_rescue(prog, z, theta, report)
+            if rescued is None:  # post-processing can spoil a good solution (issue 17): start from the raw one
+                raw, kept = outcome.z[: prog.kinds.size].copy(), prog._kept_basis
+                prog._kept_basis = {}
+                raw_cert = certificate(prog, raw, theta)
+                rescued = _exact_rescue(prog, raw, theta, verify(raw_cert, level=prog.verification_level))
+                if rescued is not None:
+                    z, cert, obj = raw, raw_cert, _objective_value(prog, raw, theta)
+                else:
+                    prog._kept_basis = kept
         if rescued is not None:
             result = finish(FEASIBLE, "solved and verified (exact: the float test failed, the rounded rational "
                                       "certificate passed)", obj, rescued[1], z, cert)

@@ -158,6 +158,7 @@ def _fixed_input_choice(nf: NormalForm, zd: ZeroDynamics, candidates: list[Equil
 
 
 def _fixed_input_at(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium, say) -> Certificate | None:
+    eq = _made_exact(zd, eq)
     say(f"{nf.problem.name}: fixed input mu_e = {eq.mu_e:.4g}, eta_e = {np.round(eq.eta_e, 6).tolist()}"
         f"{' (exact)' if eq.eta_exact is not None else ''}, linearised decay {eq.decay:.4g}")
     for degree in (2, 4):
@@ -165,6 +166,20 @@ def _fixed_input_at(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium, say) -> C
         if found is not None:
             return found
     return None
+
+
+def _made_exact(zd: ZeroDynamics, eq: Equilibrium) -> Equilibrium:
+    """eq with its exact point when q(eta, mu_e) = 0 solves exactly at mu_e read as the exact rational
+    it is (so mu_e keeps its value): the solution nearest eta_e within 1e-9; else eq unchanged."""
+    if eq.eta_exact is not None:
+        return eq
+    mu = sympy.Rational(eq.mu_e)
+    for point in _exact_equilibria(zd, mu):
+        values = np.array([complex(v) for v in point])
+        if np.max(np.abs(values - eq.eta_e)) <= 1e-9 * max(1.0, float(np.abs(eq.eta_e).max(initial=0.0))):
+            return Equilibrium(eq.mu_e, np.real(values), eq.decay, eq.jacobian_eigenvalues, mu_exact=mu,
+                               eta_exact=point)
+    return eq
 
 
 def _guard_singular(nf: NormalForm, certificate: Certificate, say) -> Certificate:
