@@ -76,17 +76,14 @@ class Simulation(SimulationResult):
              labels: Sequence[str] | None = None) -> Path:
         """Write a PNG of this run (and ``others`` of the same problem) and return its path.
 
-        Default path: ``<tempdir>/certify-<problem>-<controller>.png``. In Jupyter show it with
-        ``IPython.display.Image(sim.plot())``.
+        Default path: ``<problem>-<controller>.png`` in the current folder (certify writes nowhere else
+        unasked). In Jupyter show it with ``IPython.display.Image(sim.plot())``.
         """
-        import tempfile
-
         from certify.report.figures import plot_comparison
 
         runs = [self, *others]
         names = list(labels) if labels is not None else [f"{r.controller}, gamma = {min(r.gamma):g}" for r in runs]
-        target = Path(path) if path is not None else Path(tempfile.gettempdir()) / \
-            f"certify-{self.problem}-{self.controller}.png"
+        target = Path(path) if path is not None else Path(f"{self.problem}-{self.controller}.png")
         return plot_comparison(runs, names, target, title or f"{self.problem}: {self.description}")
 
 

@@ -7,3 +7,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 # Plots are written to files only; never try to open a window.
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _scratch_under_pytest(tmp_path_factory):
+    """Shared runs (helpers.bundled_run) write under pytest's session folder, which pytest prunes."""
+    import helpers
+
+    helpers.SCRATCH = tmp_path_factory.mktemp("shared")
+    yield

@@ -19,6 +19,14 @@ ROOT = TESTS.parent
 PROBLEMS = ROOT / "problems"
 BAD_PROBLEMS = TESTS / "bad_problems"
 
+SCRATCH: Path | None = None
+"""pytest's session folder (set by conftest.py), so that tests write nowhere but pytest's own temporary folders."""
+
+
+def scratch_dir(prefix: str) -> Path:
+    """A fresh folder under pytest's session folder (under the system temp folder only outside pytest)."""
+    return Path(tempfile.mkdtemp(prefix=prefix, dir=SCRATCH))
+
 
 def bundled(name: str, **parameters: float) -> Problem:
     return load_problem(PROBLEMS / f"{name}.toml", parameters or None)
@@ -52,7 +60,7 @@ def bundled_run() -> tuple[Path, tuple[dict, ...], tuple[str, ...]]:
     """
     from certify.cli import main
 
-    out = Path(tempfile.mkdtemp(prefix="certify-results-"))
+    out = scratch_dir("certify-results-")
     records, failures = [], []
     for path in sorted(PROBLEMS.glob("*.toml")):
         buffer = io.StringIO()

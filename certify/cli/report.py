@@ -30,7 +30,8 @@ def run(args: argparse.Namespace) -> int:
     from certify.analysis.normal_form import normal_form
     from certify.pipeline.run import RunOutcome, run_problem
     from certify.model.problem import load_problem
-    from certify.report.document import write_atomic, write_report
+    from certify.certificate.io import write_certificate
+    from certify.report.document import write_report
 
     problems = [load_problem(path) for path in problem_files(args.target)]
     out = Path(args.out)
@@ -50,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
                 print(f"certify: {target} is not a readable certificate: re-running", file=sys.stderr)
         if certificate is None:
             outcome = run_problem(problem, validation=not args.no_validation)
-            write_atomic(target, outcome.certificate.dumps())
+            write_certificate(target, outcome.certificate.to_json())
         else:
             outcome = RunOutcome(problem, normal_form(problem), certificate)
         markdown, page = write_report(outcome, out)

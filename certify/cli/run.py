@@ -9,7 +9,7 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-from certify.cli.common import internal_error_line, print_json, problem_files, write_atomic
+from certify.cli.common import internal_error_line, print_json, problem_files
 from certify.errors import CertifyError, ProblemError
 
 
@@ -22,16 +22,23 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--json", action="store_true", help="print the run objects of problem-format.md")
     parser.add_argument("--no-validation", action="store_true", help="skip the closed-loop simulations")
     parser.add_argument("--quiet", action="store_true", help="no progress messages")
+    parser.add_argument("--gamma-time-budget", type=float, default=None, metavar="SECONDS",
+                        help="also stop refining each gamma_min bracket after SECONDS (default: no time limit; the "
+                        "refinement is a fixed number of bisection steps, so reruns give the same gamma_min)")
     return parser
 
 
 def run(args: argparse.Namespace) -> int:
+    """Exit 0 when every problem was run; 1 when a run could not be completed; 2 when a file was bad input.
+
+    In a folder, a bad file is reported on one line and skipped: the other problems still run.
+    """
+    from certify.certificate.io import write_certificate
     from certify.pipeline.run import run_problem
-    from certify.model.problem import load_problem
     from certify.report.document import write_report
 
     files = problem_files(args.target)
-    problems = [load_problem(path) for path in files]  # all input errors before any output is written
+    problems, bad = _load_problems(files, single=not Path(args.target).is_dir())
     out = Path(args.out)
     results, failed = [], 0
     started = time.perf_counter()
@@ -40,7 +47,8 @@ def run(args: argparse.Namespace) -> int:
         begun = time.perf_counter()
         target = out / problem.name / "certificate.json"
         try:
-            outcome = run_problem(problem, validation=not args.no_validation, progress=progress)
+            outcome = run_problem(problem, validation=not args.no_validation, progress=progress,
+                                  gamma_time_budget=args.gamma_time_budget)
         except ProblemError:
             raise
         except CertifyError as error:
@@ -57,18 +65,36 @@ def run(args: argparse.Namespace) -> int:
             results.append({"problem": problem.name, "verdict": "inconclusive", "error": repr(error)})
             print(internal_error_line("run", error, problem.name), file=sys.stderr)
             continue
-        write_atomic(target, outcome.certificate.dumps())
+        seconds = time.perf_counter() - begun
+        write_certificate(target, outcome.certificate.to_json(), seconds=seconds)
         write_report(outcome, out)
         record = outcome.run_json(str(target))
-        record["seconds"] = round(time.perf_counter() - begun, 2)
+        record["seconds"] = round(seconds, 2)
         results.append(record)
         if not args.json:
             _verdict_line(record)
     if args.json:
         print_json(results[0] if len(results) == 1 else results)
-    else:
+    elif results:
         _summary(results, time.perf_counter() - started)
-    return 1 if failed else 0
+    for path, error in bad:
+        print(f"certify: error: {error} (skipped {path})", file=sys.stderr)
+    return 2 if bad else (1 if failed else 0)
+
+
+def _load_problems(files: list[Path], *, single: bool):
+    """The problems of ``files`` and the bad files with their errors; one bad file alone is raised (exit 2)."""
+    from certify.model.problem import load_problem
+
+    problems, bad = [], []
+    for path in files:
+        try:
+            problems.append(load_problem(path))
+        except ProblemError as error:
+            if single:
+                raise
+            bad.append((path, error))
+    return problems, bad
 
 
 def _mark_stale(target: Path) -> None:

@@ -24,6 +24,7 @@ from certify.gamma.settings import (
     CERTIFIED,
     FIXED_INPUT_FACTORS,
     UNKNOWN,
+    REFINEMENT_STEPS,
     X0_DOUBLINGS,
     ZD_TARGET_FRACTION,
     Progress,
@@ -111,11 +112,12 @@ class _Steps:
 def find_gamma_min(nf: NormalForm, certificate: Certificate, *, profile: Sequence[float] | None = None,
                    tol: float = 0.02, progress: Progress | None = None, max_doublings: int = 12,
                    check: bool = True, x0_doublings: int = X0_DOUBLINGS,
-                   time_budget: float | None = None) -> GammaResult:
+                   refinements: int | None = REFINEMENT_STEPS, time_budget: float | None = None) -> GammaResult:
     """The smallest gamma_min with a certified composite W (bisection; the gamma stage's docstring).
 
-    ``time_budget`` (seconds): stop refining the bracket once it is spent; the result is still a
-    certified gamma (the bracket's upper end), with the tolerance reached so far stated.
+    ``refinements``: at most this many bisection steps refine the bracket (None: until ``tol``);
+    ``time_budget`` (seconds, only when asked for): also stop refining once it is spent. Either way
+    the result is a certified gamma (the bracket's upper end), with the tolerance reached stated.
     """
     say = progress or (lambda message: None)
     if certificate.verdict != "certified":
@@ -136,7 +138,8 @@ def find_gamma_min(nf: NormalForm, certificate: Certificate, *, profile: Sequenc
         x0_used = _feedback_target(loop, certificate, runner, x0, x0_doublings, notes)
         label = f" ({runner.cp.target if loop.polynomial else 'region'})"
         chosen, lo, hi, g = _bracket(loop, runner, lambda gamma: runner.solve(gamma, x0_used, label),
-                                     max_doublings=max_doublings, tol=tol, time_budget=time_budget, started=started)
+                                     max_doublings=max_doublings, tol=tol, refinements=refinements,
+                                     time_budget=time_budget, started=started)
         gamma_min = hi if chosen is not None else None
         bracket = (lo, hi)
         reason = _feedback_reason(loop, runner, chosen, lo, hi, g, max_doublings=max_doublings, tol=tol)
@@ -210,7 +213,7 @@ def _feedback_target(loop: ClosedLoop, certificate: Certificate, runner: _Steps,
 
 
 def _bracket(loop: ClosedLoop, runner: _Steps, step: Callable[[float], StepResult], *, max_doublings: int,
-             tol: float, time_budget: float | None, started: float):
+             tol: float, refinements: int | None, time_budget: float | None, started: float):
     """Bracket gamma_min between a failed lo and a certified hi, then bisect geometrically to ``tol``.
 
     Returns (the certified step at hi or None, lo, hi, the last gamma tried when bracketing).
@@ -253,7 +256,12 @@ def _bracket(loop: ClosedLoop, runner: _Steps, step: Callable[[float], StepResul
                     break
                 lo = g
     if chosen is not None and lo is not None:
+        done = 0
         while hi / lo - 1 > tol:
+            if refinements is not None and done >= refinements:
+                say(f"{name}: {refinements} refinement step(s) done: bracket [{lo:.5g}, {hi:.5g}] kept")
+                break
+            done += 1
             if time_budget is not None and time.perf_counter() - started > time_budget:
                 say(f"{name}: time budget of {time_budget:g} s spent: bracket [{lo:.5g}, {hi:.5g}] kept")
                 break

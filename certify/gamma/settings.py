@@ -10,6 +10,11 @@ Progress = Callable[[str], None]
 TIME_LIMIT = 30.0
 
 
+REFINEMENT_STEPS = 8
+"""Bisection steps that refine a gamma_min bracket once it is found (a count, not a time, so that a rerun gives the
+same gamma_min on any machine and under any load; 8 geometric halvings take a factor-2 bracket below 0.3 %)."""
+
+
 GRAM_MARGIN = 1e-7
 
 

@@ -43,12 +43,11 @@ class RunOutcome:
                 "validation": c.validation}
 
 
-GAMMA_TIME_BUDGET = 12.0
-"""Seconds ``certify run`` spends refining each gamma_min bracket (``certify gamma`` has no budget)."""
-
-
 def run_problem(problem: Problem, *, validation: bool = True, progress=None,
-                gamma_time_budget: float | None = GAMMA_TIME_BUDGET) -> RunOutcome:
+                gamma_time_budget: float | None = None) -> RunOutcome:
+    """The pipeline on one problem. The gamma_min bracket is refined by a fixed number of bisection steps
+    (certify.gamma.settings.REFINEMENT_STEPS), so reruns agree; ``gamma_time_budget`` (seconds) also caps
+    that refinement by time, and only when the caller asks for it (``certify run --gamma-time-budget``)."""
     nf = normal_form(problem)
     certificate = certify_problem(problem, nf=nf, progress=progress)
     certificate = gamma_stage(certificate, nf, progress=progress, time_budget=gamma_time_budget)

@@ -22,6 +22,7 @@ import sympy
 from certify.model.certificate import Certificate
 from certify.model.claims import derive_claims, full_state_claim
 from certify.analysis.normal_form import NormalForm
+from certify.certificate.io import write_atomic  # one writer for every output
 from certify.model.problem import Problem
 
 # ----------------------------------------------------------------------------------------
@@ -469,26 +470,6 @@ def render_html(blocks: Sequence[Block], title: str = "certify report") -> str:
 
 # ----------------------------------------------------------------------------------------
 # files
-
-
-def write_atomic(path: str | Path, text: str) -> Path:
-    """Write ``text`` via a temporary file in the same folder and a rename: never half-written."""
-    import os
-    import tempfile
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as handle:
-            handle.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
 
 def figures_in(folder: str | Path) -> list[str]:
     """PNG files next to the report, as relative names (sorted)."""

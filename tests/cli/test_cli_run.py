@@ -7,6 +7,14 @@ from certify.cli import main
 
 from helpers import PROBLEMS
 
+
+def _umask() -> int:
+    import os
+
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
 RUN_KEYS = {"problem", "verdict", "condition", "reason", "gamma_min", "gamma_min_theorem", "region",
             "x0_in_region", "certificate", "validation"}
 
@@ -21,16 +29,30 @@ def test_run_writes_a_certificate_and_prints_the_contract(tmp_path, capsys):
     assert saved["schema_version"] and saved["meta"]["problem_sha256"]
     assert data["validation"]["filter_from_x0"]["bounded"] is True
     written = sorted(p.name for p in (out / "linear-siso-minphase").iterdir())
-    assert written == ["certificate.json", "report.html", "report.md"]  # and no temporary files left behind
+    assert {"certificate.json", "report.html", "report.md", "run-info.json"} <= set(written)
+    assert not [name for name in written if name.startswith(".")]  # no temporary files left behind
+    for name in written:  # the mode a plain open() gives under the umask, not mkstemp's 0600
+        assert (out / "linear-siso-minphase" / name).stat().st_mode & 0o777 == 0o666 & ~_umask(), name
+    info = json.loads((out / "linear-siso-minphase" / "run-info.json").read_text())
+    assert info["timings"] and "wall_time" not in json.dumps(saved)  # timings live beside the certificate
     assert main(["check", data["certificate"]]) == 0
 
 
-def test_bad_input_writes_nothing(tmp_path, capsys):
+def test_a_bad_file_in_a_folder_is_reported_and_the_others_still_run(tmp_path, capsys):
     folder = tmp_path / "problems"
     folder.mkdir()
     shutil.copy(PROBLEMS / "acc.toml", folder / "acc.toml")
     shutil.copy(PROBLEMS.parent / "tests" / "bad_problems" / "huge-exponent.toml", folder / "zz-bad.toml")
     out = tmp_path / "out"
-    assert main(["run", str(folder), "--out", str(out)]) == 2
+    assert main(["run", str(folder), "--out", str(out), "--no-validation", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "power too large" in err and "zz-bad.toml" in err
+    assert (out / "acc" / "certificate.json").exists()  # the good problem was still run
+
+
+def test_a_single_bad_file_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "out"
+    bad = PROBLEMS.parent / "tests" / "bad_problems" / "huge-exponent.toml"
+    assert main(["run", str(bad), "--out", str(out)]) == 2
     assert "power too large" in capsys.readouterr().err
-    assert not out.exists()  # every file is validated before anything is written
+    assert not out.exists()

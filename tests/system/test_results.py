@@ -50,7 +50,8 @@ def test_every_problem_wrote_a_certificate():
 def _table_one_by_one() -> dict[str, dict[str, str | None]]:
     """Each problem on its own, so that one crashing problem does not hide the others' verdicts."""
     table = {}
-    out = Path(tempfile.mkdtemp(prefix="certify-results-"))
+    scratch = tempfile.TemporaryDirectory(prefix="certify-results-")  # removed when the table is built
+    out = Path(scratch.name)
     for path in sorted((ROOT / "problems").glob("*.toml")):
         done = subprocess.run([sys.executable, "-m", "certify", "run", str(path), "--out", str(out), "--no-validation",
                                "--json"], capture_output=True, text=True, cwd=ROOT, timeout=300)
@@ -59,6 +60,7 @@ def _table_one_by_one() -> dict[str, dict[str, str | None]]:
             continue
         record = json.loads(done.stdout)
         table[record["problem"]] = {"verdict": record["verdict"], "condition": record.get("condition")}
+    scratch.cleanup()
     return table
 
 
