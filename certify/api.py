@@ -112,7 +112,7 @@ def render_report(problem: Problem | RunOutcome, certificate: Certificate | None
             raise TypeError("render_report(problem, certificate): give the certificate, or a RunOutcome from cf.run")
         outcome = RunOutcome(problem, normal_form(problem), certificate)
     figures = figures_in(figures_dir) if figures_dir is not None else []
-    return build_report(outcome.problem, outcome.normal_form, outcome.certificate, figures)
+    return build_report(outcome.problem, outcome.normal_form, outcome.certificate, figures, figures_dir)
 
 
 def grid(start: float, stop: float, count: int) -> list[float]:

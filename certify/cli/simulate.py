@@ -90,11 +90,10 @@ def run(args: argparse.Namespace) -> int:
         progress(None, None)
     figure = None
     if args.plot:
-        from certify.report.figures import plot_comparison
+        from certify.report.standard_figure import standard_figure
 
-        figure = plot_comparison([result], [f"{result.controller}, gamma = {min(result.gamma):g}"],
-                                 Path(args.out) / problem.name / f"simulate-{result.controller}.png",
-                                 f"{problem.name}: {result.description}")
+        figure = standard_figure(problem, result, Path(args.out) / problem.name / f"simulate-{result.controller}.png",
+                                 f"{problem.name}: {result.description}, gamma = {min(result.gamma):.4g}")
     if args.json:
         data = result.to_json()
         if figure is not None:

@@ -6,7 +6,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 
@@ -24,6 +24,8 @@ class RunOutcome:
     problem: Problem
     normal_form: NormalForm
     certificate: Certificate
+    runs: dict[str, Any] = field(default_factory=dict, compare=False)
+    """The validation's simulations (SimulationResult by name, e.g. "filter_from_x0"), for the report's figures."""
 
     def run_json(self, certificate_path: str | None) -> dict[str, Any]:
         """The ``run --json`` object of problem-format.md."""
@@ -51,12 +53,13 @@ def run_problem(problem: Problem, *, validation: bool = True, progress=None,
     nf = normal_form(problem)
     certificate = certify_problem(problem, nf=nf, progress=progress)
     certificate = gamma_stage(certificate, nf, progress=progress, time_budget=gamma_time_budget)
+    runs: dict[str, Any] = {}
     if validation:
         from certify.validation.validate import validate
 
-        certificate, summary = validate(certificate, nf, progress=progress)
+        certificate, summary = validate(certificate, nf, progress=progress, runs=runs)
         certificate = certificate.with_(validation=summary)
-    return RunOutcome(problem, nf, certificate)
+    return RunOutcome(problem, nf, certificate, runs)
 
 
 def gamma_stage(certificate: Certificate, nf: NormalForm, *, progress=None, **options) -> Certificate:

@@ -5,7 +5,7 @@ the verdict in a control engineer's words, the certificate's numbers (kappa, V, 
 region), gamma_min against Theorem 2's bound when the gamma stage ran, the closed-loop
 validation, and the figures found next to the certificate. Both files come from one list of
 blocks (``report_blocks``), so Markdown and HTML always say the same thing. The HTML is
-self-contained (inline CSS, MathML for formulas, figures as relative PNG paths): no network.
+self-contained (inline CSS, MathML for formulas, figures embedded as data URIs): no network, and a copied report keeps its figures.
 """
 
 from __future__ import annotations
@@ -353,8 +353,12 @@ def _validation_blocks(c: Certificate) -> list[Block]:
 
 
 def report_blocks(problem: Problem, nf: NormalForm, certificate: Certificate,
-                  figures: Sequence[str] = ()) -> list[Block]:
-    """Everything a report says, in order (renderers only format it)."""
+                  figures: Sequence[str] = (), folder: str | Path | None = None) -> list[Block]:
+    """Everything a report says, in order (renderers only format it).
+
+    ``figures``: PNG names; with ``folder`` (where they are) the HTML embeds them as data URIs, so a
+    copied report.html keeps its figures and loads nothing from anywhere.
+    """
     c = certificate
     blocks = [Block("h1", f"{problem.title or problem.name} ({problem.name})"),
               Block("verdict", headline(c, nf), extra={"verdict": c.verdict})]
@@ -365,7 +369,7 @@ def report_blocks(problem: Problem, nf: NormalForm, certificate: Certificate,
     blocks += _validation_blocks(c)
     if figures:
         blocks.append(Block("h2", "Figures"))
-        blocks += [Block("figure", name) for name in figures]
+        blocks += [_figure_block(name, folder) for name in figures]
     sha = (c.meta or {}).get("problem_sha256", "")
     software = (c.meta or {}).get("software", {})
     blocks.append(Block("h2", "Reproduce"))
@@ -373,6 +377,23 @@ def report_blocks(problem: Problem, nf: NormalForm, certificate: Certificate,
     blocks.append(Block("p", f"Problem text sha256 {sha or '-'}; certificate format {c.to_json()['schema_version']}; "
                              + ", ".join(f"{k} {v}" for k, v in software.items())))
     return blocks
+
+
+STANDARD_FIGURE = "filter-from-x0.png"
+"""The standard figure of the declared filter's run from x0 (certify/report/standard_figure.py)."""
+
+FIGURE_CAPTIONS = {STANDARD_FIGURE: "The declared filter from x0 (simulation evidence, not proof): h(t) and the "
+                                    "boundary h = 0, the internal states, and each input with the reference "
+                                    "pi_ref(x(t)) overlaid; shaded: the filter changes the reference."}
+
+
+def _figure_block(name: str, folder: str | Path | None) -> Block:
+    import base64
+
+    extra: dict[str, Any] = {"caption": FIGURE_CAPTIONS.get(name, name)}
+    if folder is not None and (Path(folder) / name).is_file():
+        extra["png"] = base64.b64encode((Path(folder) / name).read_bytes()).decode("ascii")
+    return Block("figure", name, extra=extra)
 
 
 # ----------------------------------------------------------------------------------------
@@ -462,7 +483,9 @@ def render_html(blocks: Sequence[Block], title: str = "certify report") -> str:
             body.append(f"<pre>{html.escape(b.text)}</pre>")
         elif b.kind == "figure":
             name = html.escape(b.text, quote=True)
-            body.append(f'<figure><img src="{name}" alt="{name}"><figcaption>{name}</figcaption></figure>')
+            source = f"data:image/png;base64,{b.extra['png']}" if b.extra.get("png") else name
+            caption = html.escape(b.extra.get("caption") or b.text)
+            body.append(f'<figure><img src="{source}" alt="{name}"><figcaption>{caption}</figcaption></figure>')
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>\n"
             + "\n".join(body) + "\n</body></html>\n")
@@ -500,8 +523,10 @@ class Report:
         return md, page
 
 
-def build_report(problem: Problem, nf: NormalForm, certificate: Certificate, figures: Sequence[str] = ()) -> Report:
-    blocks = report_blocks(problem, nf, certificate, figures)
+def build_report(problem: Problem, nf: NormalForm, certificate: Certificate, figures: Sequence[str] = (),
+                 folder: str | Path | None = None) -> Report:
+    """The report; ``folder`` holds the ``figures`` (their PNG bytes are embedded in the HTML)."""
+    blocks = report_blocks(problem, nf, certificate, figures, folder)
     return Report(problem.name, render_markdown(blocks),
                   render_html(blocks, title=f"certify: {problem.name} -- {certificate.verdict}"))
 
@@ -509,11 +534,18 @@ def build_report(problem: Problem, nf: NormalForm, certificate: Certificate, fig
 def write_report(outcome, out_dir: str | Path = "results") -> tuple[Path, Path]:
     """Write ``<out_dir>/<problem>/report.md`` and ``report.html`` for a ``RunOutcome``.
 
-    Figures already in that folder (``*.png``) are referenced by relative path.
+    The standard figure of the filter's run from x0 is drawn first when the outcome carries that run;
+    figures in the folder (``*.png``) are linked from report.md and embedded in report.html.
     Returns the two paths.
     """
     folder = Path(out_dir) / outcome.problem.name
-    report = build_report(outcome.problem, outcome.normal_form, outcome.certificate, figures_in(folder))
+    run = (getattr(outcome, "runs", None) or {}).get("filter_from_x0")
+    if run is not None:
+        from certify.report.standard_figure import standard_figure
+
+        standard_figure(outcome.problem, run, folder / STANDARD_FIGURE,
+                        f"{outcome.problem.name}: {run.description}, gamma = {min(run.gamma):.4g}")
+    report = build_report(outcome.problem, outcome.normal_form, outcome.certificate, figures_in(folder), folder)
     return report.write(folder)
 
 

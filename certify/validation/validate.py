@@ -255,7 +255,7 @@ def _certified_gamma(certificate: Certificate) -> float | None:
     return None
 
 
-def _filter_run(nf: NormalForm, t_final: float | None, dt: float | None) -> dict[str, Any]:
+def _filter_run(nf: NormalForm, t_final: float | None, dt: float | None, runs: dict | None = None) -> dict[str, Any]:
     problem = nf.problem
     use_clf = problem.filter.clf is not None
     controller = "clf-cbf-qp" if use_clf else "filter"
@@ -264,12 +264,16 @@ def _filter_run(nf: NormalForm, t_final: float | None, dt: float | None) -> dict
                                    float(problem.t_final if t_final is None else t_final), rates,
                                    why_rates="the [cbf] gammas" + (" and the CLF rate" if use_clf else ""))
     run = simulate(problem, controller, t_final=horizon, dt=step)
+    if runs is not None:
+        runs["filter_from_x0"] = run
     return run.to_json() | {"dt_rule": why}
 
 
 def validate(certificate: Certificate, nf: NormalForm, *, progress=None, t_final: float | None = None,
-             dt: float | None = None) -> tuple[Certificate, dict[str, Any]]:
+             dt: float | None = None, runs: dict | None = None) -> tuple[Certificate, dict[str, Any]]:
     """Run the declared filter from x0 and, when there is a kappa, Monte Carlo of mu = kappa(eta).
+
+    ``runs``: if given, the filter's SimulationResult is stored under "filter_from_x0" (for figures).
 
     Returns the certificate (turned to ``inconclusive`` with "internal inconsistency" if a run
     diverged from inside the region of a fixed-input zero-dynamics claim) and the validation summary. ``dt``
@@ -278,7 +282,7 @@ def validate(certificate: Certificate, nf: NormalForm, *, progress=None, t_final
     problem = nf.problem
     summary: dict[str, Any] = {}
     if problem.x0 is not None:
-        summary["filter_from_x0"] = _filter_run(nf, t_final, dt)
+        summary["filter_from_x0"] = _filter_run(nf, t_final, dt, runs)
         summary["dt"] = summary["filter_from_x0"]["dt"]
     kappa = kappa_expression(certificate, nf)
     if certificate.verdict != "certified" or kappa is None or nf.inversion.leftover:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import base64
 import json
 import re
 from dataclasses import replace
@@ -55,9 +56,11 @@ def test_report_files_markdown_and_html(tmp_path, minphase):
                    "## Closed-loop validation", "![some-figure.png](some-figure.png)", "alpha4", "Not computed"):
         assert needle in md, needle
     assert "$$\n\\dot{x} =" in md and r"\dot{\eta}_{1} &= - \eta_{1} + \frac{\mu}{3}" in md
-    # self-contained HTML: no scripts or remote assets; the figure by relative path; formulas as MathML
+    # self-contained HTML: no scripts or remote assets; the figure embedded as a data URI; formulas as MathML
     assert "<script" not in page and "http://" not in page and "https://" not in page
-    assert '<img src="some-figure.png"' in page and '<math display="block"' in page
+    embedded = base64.b64encode(b"\x89PNG\r\n\x1a\n").decode()
+    assert f'<img src="data:image/png;base64,{embedded}" alt="some-figure.png"' in page
+    assert '<img src="some-figure.png"' not in page and '<math display="block"' in page
     assert 'class="verdict certified"' in page
     parser = HTMLParser()
     parser.feed(page)  # well-formed enough to parse
