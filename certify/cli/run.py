@@ -119,14 +119,16 @@ _COLOURS = {"certified": "green", "refuted": "red", "inconclusive": "yellow"}
 
 
 def _verdict_line(record: dict[str, Any]) -> None:
+    """Two lines per problem: the CBF's verdict (from the claims), then the user's filter (simulation evidence)."""
     from rich.console import Console
     from rich.markup import escape
 
     console = Console(highlight=False, soft_wrap=True)
     colour = _COLOURS.get(record["verdict"], "white")
-    condition = f" ({record['condition']})" if record.get("condition") else ""
-    console.print(f"[bold {colour}]{record['verdict']:>12}[/bold {colour}]{condition}  {record['problem']}: "
-                  + escape(record.get("headline") or record["reason"]))
+    cbf, yours = record.get("verdict_line") or (record["verdict"], "")
+    console.print(f"[bold]{escape(record['problem'])}[/bold]: [{colour}]{escape(cbf)}[/{colour}]")
+    if yours:
+        console.print(f"    {escape(yours)}")
 
 
 def _full_state_text(full: dict[str, Any] | None) -> str:
@@ -144,19 +146,16 @@ def _summary(results: list[dict[str, Any]], seconds: float) -> None:
     from rich.table import Table
 
     table = Table(title=f"certify run: {len(results)} problem(s) in {seconds:.1f} s")
-    for column in ("problem", "verdict", "condition", "zero-dynamics region", "full state bounded", "x0 in region",
-                   "filter from x0"):
+    for column in ("problem", "CBF minimum phase (proved)", "full-state claim", "x0 in region",
+                   "your filter from x0 (simulation)"):
         table.add_column(column)
     for r in results:
         colour = _COLOURS.get(r["verdict"], "white")
-        validation = r.get("validation") or {}
-        run = validation.get("filter_from_x0")
-        filter_text = "-" if not run else ("bounded" if run["bounded"] else "NOT bounded") + (
-            ", converged" if run.get("converged") else "")
-        table.add_row(r["problem"], f"[{colour}]{r['verdict']}[/{colour}]", r.get("condition") or "-",
-                      (r.get("region") or {}).get("kind", "-") if r["verdict"] == "certified" else "-",
+        condition = f" ({r['condition']})" if r.get("condition") else ""
+        yours = (r.get("filter") or {}).get("verdict", "-") if "error" not in r else "-"
+        table.add_row(r["problem"], f"[{colour}]{r['verdict']}{condition}[/{colour}]",
                       _full_state_text(r.get("full_state")),
-                      {True: "yes", False: "no", None: "-"}[r.get("x0_in_region")], filter_text)
+                      {True: "yes", False: "no", None: "-"}[r.get("x0_in_region")], yours)
     console = Console(highlight=False)
     if not console.is_terminal:
         console = Console(highlight=False, width=150)

@@ -14,6 +14,7 @@ from typing import Any
 from certify.model.certificate import Certificate
 from certify.model.claims import full_state_claim
 from certify.report.document import headline
+from certify.report.verdict_line import filter_part, verdict_lines
 from certify.analysis.normal_form import NormalForm, normal_form
 from certify.model.problem import Problem
 from certify.synthesis.verdict import certify_problem
@@ -34,7 +35,10 @@ class RunOutcome:
         data = c.to_json()  # serialised once: the claims, the headline and x0's membership all read it
         claims = data["claims"]
         full = full_state_claim(claims)
+        cbf_line, filter_line = verdict_lines(data)
+        filter_object = {k: v for k, v in filter_part(data).items() if k != "text"}
         return {"problem": c.problem, "verdict": c.verdict, "condition": c.condition, "reason": c.reason,
+                "verdict_line": [cbf_line, filter_line], "filter": filter_object,
                 "headline": headline(data, self.normal_form), "claims": claims,
                 "method": c.method, "gamma_min": gamma.get("gamma_min"),
                 "gamma_min_theorem": gamma.get("gamma_min_theorem"), "gamma_matters": gamma.get("gamma_matters"),

@@ -24,6 +24,7 @@ from certify.model.claims import derive_claims, full_state_claim
 from certify.analysis.normal_form import NormalForm
 from certify.certificate.io import write_atomic  # one writer for every output
 from certify.model.problem import Problem
+from certify.report.verdict_line import verdict_lines
 
 # ----------------------------------------------------------------------------------------
 # blocks: the common form of both renderings
@@ -361,7 +362,7 @@ def report_blocks(problem: Problem, nf: NormalForm, certificate: Certificate,
     """
     c = certificate
     blocks = [Block("h1", f"{problem.title or problem.name} ({problem.name})"),
-              Block("verdict", headline(c, nf), extra={"verdict": c.verdict})]
+              Block("verdict", headline(c, nf), extra={"verdict": c.verdict, "lines": verdict_lines(c.to_json())})]
     blocks += _problem_blocks(problem)
     blocks += _normal_form_blocks(nf)
     blocks += _numbers_blocks(c)
@@ -399,9 +400,6 @@ def _figure_block(name: str, folder: str | Path | None) -> Block:
 # ----------------------------------------------------------------------------------------
 # renderers
 
-_VERDICT_LABEL = {"certified": "CERTIFIED", "refuted": "REFUTED", "inconclusive": "INCONCLUSIVE"}
-
-
 def _md_cell(text: str) -> str:
     return text.replace("|", "\\|").replace("\n", " ")
 
@@ -414,7 +412,8 @@ def render_markdown(blocks: Sequence[Block]) -> str:
         elif b.kind == "h2":
             out.append(f"## {b.text}")
         elif b.kind == "verdict":
-            out.append(f"> **{_VERDICT_LABEL[b.extra['verdict']]}.** {b.text}")
+            cbf, yours = b.extra["lines"]
+            out.append(f"> **{cbf}.**  \n> {yours}.\n>\n> {b.text}")
         elif b.kind == "p":
             out.append(b.text)
         elif b.kind == "math":
@@ -467,7 +466,9 @@ def render_html(blocks: Sequence[Block], title: str = "certify report") -> str:
             body.append(f"<h2>{html.escape(b.text)}</h2>")
         elif b.kind == "verdict":
             v = b.extra["verdict"]
-            body.append(f'<p class="verdict {v}"><span class="label">{_VERDICT_LABEL[v]}.</span> {_inline(b.text)}</p>')
+            cbf, yours = b.extra["lines"]
+            body.append(f'<p class="verdict {v}"><span class="label">{html.escape(cbf)}.</span><br>{_inline(yours)}.</p>'
+                        f'<p>{_inline(b.text)}</p>')
         elif b.kind == "p":
             body.append(f"<p>{_inline(b.text)}</p>")
         elif b.kind == "math":

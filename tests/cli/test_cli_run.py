@@ -28,6 +28,9 @@ def test_run_writes_a_certificate_and_prints_the_contract(tmp_path, capsys):
     saved = json.loads((out / "linear-siso-minphase" / "certificate.json").read_text())
     assert saved["schema_version"] and saved["meta"]["problem_sha256"]
     assert data["validation"]["filter_from_x0"]["bounded"] is True
+    assert data["filter"] == {"verdict": "bounded in simulation", "evidence": "simulation",
+                              "reason": "from x0 h stayed >= 0 and the whole state stayed bounded (converged)"}
+    assert data["verdict_line"][0].startswith("CBF minimum phase: certified (fixed input; full state bounded for every")
     written = sorted(p.name for p in (out / "linear-siso-minphase").iterdir())
     assert {"certificate.json", "report.html", "report.md", "run-info.json"} <= set(written)
     assert not [name for name in written if name.startswith(".")]  # no temporary files left behind
