@@ -262,7 +262,8 @@ def solve_at(cp: CompositeProgram, gamma: float, *, zd_decay: float, x0: np.ndar
             solver_time += result.solve_time
             if result.status == "unknown":
                 saw_unknown = True
-                details.append(f"{label}: unknown ({result.solver_status}: {result.message})")
+                details.append(f"{label}: unknown (solver error: {result.message})" if "solver failed" in result.message
+                               else f"{label}: unknown ({result.solver_status}: {result.message})")
                 continue
         if not result.feasible:
             details.append(f"{label}: {result.status} ({result.solver_status})")

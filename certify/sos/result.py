@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -177,8 +178,25 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float, choice=None) -> S
     if outcome.error:
         msg += f": {outcome.error}"
     if log and st == "solver_error":
-        msg += " [solver output: " + " | ".join(log.strip().splitlines()[-3:]) + "]"
+        msg += " [solver output: " + solver_log_summary(log) + "]"
     return finish(UNKNOWN, msg)
+
+
+def solver_log_summary(log: str, limit: int = 240) -> str:
+    """The informative lines of a captured solver log, on one line: a Rust panic's message, not its backtrace.
+
+    With RUST_BACKTRACE set, a panic prints "thread ... panicked at FILE:", the message, then stack frames
+    ("  12: clarabel::..." and "at /path/file.rs:1:2") and a "note:" line; only the first two are kept.
+    """
+    lines = [line.strip() for line in log.strip().splitlines() if line.strip()]
+    panic = next((i for i, line in enumerate(lines) if "panicked at" in line), None)
+    if panic is not None:
+        kept = lines[panic:panic + 2]
+    else:
+        frame = re.compile(r"^(\d+:|at |stack backtrace:|note: )")
+        kept = [line for line in lines if not frame.match(line)][-3:]
+    text = " | ".join(kept)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _best_candidate(prog, comp, z_raw: np.ndarray, theta: np.ndarray):
