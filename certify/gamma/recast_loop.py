@@ -158,7 +158,9 @@ def recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict,
     for state, g, text in box_exprs:
         num, den = rcS.rewrite(g)
         if not den.is_number:
-            raise CertifyError(f"the domain bound {text} is not polynomial in the recast variables")
+            raise CertifyError(f"the domain bound {text}, rewritten in the recast coordinates y of the composite "
+                               f"certificate, has the non-constant denominator {sympy.sstr(den)} (the bound is "
+                               "polynomial in x, but x(y) is not), so it cannot enter the SOS program")
         box.append(laurent(to_y(num / den), y_syms, y_names))
         texts.append(text)
     # the TRUE closed loop in the original coordinates (no recasting): for the independent check

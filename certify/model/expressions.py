@@ -343,6 +343,7 @@ class _Builder:
         return value
 
     def name(self, identifier: str) -> sympy.Expr:
+        """A declared state, input or parameter, or a constant; a misspelt name gets a "did you mean"."""
         if identifier in self.names:
             return self.names[identifier]
         if identifier in CONSTANTS:
@@ -350,7 +351,8 @@ class _Builder:
         if identifier in FUNCTIONS:
             raise self.fail(f"function {identifier!r} used without calling it")
         allowed = ", ".join(sorted(self.names)) or "none"
-        raise self.fail(f"unknown name {identifier!r} (declared names: {allowed})")
+        guess = did_you_mean(identifier, list(self.names) + list(CONSTANTS) + list(FUNCTIONS))
+        raise self.fail(f"unknown name {identifier!r}{guess} (declared names: {allowed})")
 
     def call(self, node: ast.Call) -> sympy.Expr:
         if not isinstance(node.func, ast.Name):
@@ -358,7 +360,8 @@ class _Builder:
                             "(only the listed functions may be called)")
         function = node.func.id
         if function not in FUNCTIONS:
-            raise self.fail(f"call of {function!r} is not allowed (allowed: {', '.join(FUNCTIONS)})")
+            raise self.fail(f"call of {function!r} is not allowed{did_you_mean(function, list(FUNCTIONS))} "
+                            f"(allowed: {', '.join(FUNCTIONS)})")
         if node.keywords:
             raise self.fail("keyword arguments are not allowed")
         if any(isinstance(arg, ast.Starred) for arg in node.args):
@@ -405,3 +408,12 @@ def check_sympy_expression(expr: object, allowed: set[sympy.Symbol], *, where: s
         ):
             raise ProblemError(f"unsupported construct {sub}", where=where, key=key)
     return expr
+
+
+def did_you_mean(name: str, known: list[str]) -> str:
+    """" (did you mean 'p1'?)" for the declared name closest to ``name`` (case first, then difflib), else ""."""
+    import difflib
+
+    same_case = [k for k in known if k.lower() == name.lower()]
+    close = same_case or difflib.get_close_matches(name, known, n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""

@@ -268,6 +268,12 @@ def _numbers_blocks(c: Certificate) -> list[Block]:
 
 
 def _gamma_blocks(c: Certificate) -> list[Block]:
+    """The gamma section, rendered from the full-state claim first, then the search that produced it.
+
+    A fixed-input search checks a list of gammas (no bisection); a positive-feedback search bisects.
+    A blank gamma_min always comes with its reason, and a claim for every gamma > 0 is never shown
+    beside a "smallest gamma" as if one were needed.
+    """
     blocks = [Block("h2", "CBF rate gamma_min")]
     g = c.gamma
     if not g:
@@ -275,31 +281,46 @@ def _gamma_blocks(c: Certificate) -> list[Block]:
                                  "says 'gamma large enough'; certify's gamma stage finds the smallest gamma it can "
                                  "certify). Without it there is no full-state claim beyond what the claims above state."))
         return blocks
-    rows = [("quantity", "value"), ("smallest certified gamma_min", _fmt(g.get("gamma_min"))),
-            ("bound from Theorem 2's constants (sampled constants: an estimate)", _fmt(g.get("gamma_min_theorem")))]
-    if g.get("bracket") is not None:
-        rows.append(("bisection bracket", _fmt(g.get("bracket"))))
-    if g.get("steps"):
-        rows.append(("bisection steps", str(len(g["steps"]))))
     claim = full_state_claim(c.claims)
+    steps = g.get("steps") or []
+    certified = [s for s in steps if s.get("outcome") == "certified"]
+    rows = [("quantity", "value")]
     if claim is None:
         rows.append(("full-state claim", "none (no composite certificate of the closed loop)"))
+        rows.append(("smallest certified gamma", "none: " + _first_clause(g.get("reason") or "no certified gamma")))
     elif claim["gamma"]["kind"] == "every":
         rows.append(("full-state claim", "every gamma > 0 (global linear cascade, Theorem 1)"))
+        rows.append(("smallest certified gamma", "none needed: every gamma > 0 is covered"))
     else:
         rows.append(("full-state claim", "at gamma = " + ", ".join(f"{v:.5g}" for v in claim["gamma"]["values"])
                      + " only (the stored composite certificate)"))
+        rows.append(("smallest certified gamma", _fmt(g.get("gamma_min"))))
+    theorem = g.get("gamma_min_theorem")
+    rows.append(("bound from Theorem 2's constants (sampled constants: an estimate)", _fmt(theorem) if theorem is not None
+                 else "not available: " + str((g.get("theorem") or {}).get("reason") or "not estimated")))
+    if g.get("gamma_matters") and steps:
+        rows.append(("bisection", f"{len(steps)} steps, bracket {_fmt(g.get('bracket'))} (relative tolerance "
+                                  f"{_fmt(g.get('tol'))})"))
+    elif steps:
+        rows.append(("gammas checked (fixed input, no bisection)",
+                     f"{len(steps)}: composite W certified at {len(certified)} of them"))
     if claim is not None and isinstance(g.get("region"), dict):
         rows.append(("full-state region", f"{g['region'].get('kind')}: {g['region'].get('description', '')}"))
-    if g.get("x0_in_region") is not None:
+    if claim is not None and g.get("x0_in_region") is not None:
         rows.append(("x0 in the full-state region", _fmt(g["x0_in_region"])))
     blocks.append(Block("table", rows=tuple(rows)))
-    if g.get("gamma_min") and g.get("gamma_min_theorem") and g["gamma_min_theorem"] > 1.001 * g["gamma_min"]:
-        blocks.append(Block("p", f"The certified gamma_min is {g['gamma_min_theorem'] / g['gamma_min']:.3g} times "
+    if claim is not None and claim["gamma"]["kind"] == "at" and g.get("gamma_min") and theorem and \
+            theorem > 1.001 * g["gamma_min"]:
+        blocks.append(Block("p", f"The certified gamma_min is {theorem / g['gamma_min']:.3g} times "
                                  "smaller than the proof's bound."))
     if g.get("reason"):
         blocks.append(Block("p", _sentence(str(g["reason"]))))
     return blocks
+
+
+def _first_clause(text: str) -> str:
+    """The first clause of a reason (up to the first '; '), for a table cell."""
+    return text.split("; ")[0]
 
 
 def _validation_blocks(c: Certificate) -> list[Block]:

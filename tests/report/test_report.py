@@ -71,9 +71,24 @@ def test_gamma_section_when_the_gamma_stage_ran(minphase):
     certificate = minphase.certificate.with_(gamma={"gamma_min": 2.0, "gamma_min_theorem": 50.0, "bracket": [1.9, 2.0],
                                                     "gamma_matters": True, "reason": "bisection"})
     report = build_report(minphase.problem, minphase.normal_form, certificate)
-    assert "| smallest certified gamma_min | 2 |" in report.markdown
+    # the claims of this certificate cover every gamma > 0 (global linear cascade): no smallest gamma is needed,
+    # whatever the gamma search stored, and no "times smaller" comparison is drawn
+    assert "| full-state claim | every gamma > 0 (global linear cascade, Theorem 1) |" in report.markdown
+    assert "| smallest certified gamma | none needed: every gamma > 0 is covered |" in report.markdown
     assert "| bound from Theorem 2's constants (sampled constants: an estimate) | 50 |" in report.markdown
-    assert "25 times smaller" in report.markdown
+    assert "times smaller" not in report.markdown
+
+
+def test_gamma_section_gives_a_reason_for_every_blank(minphase):
+    certificate = minphase.certificate.with_(gamma={"gamma_min": None, "gamma_min_theorem": None, "gamma_matters": False,
+                                                    "theorem": {"reason": "no alpha constants"},
+                                                    "steps": [{"gamma": 1.0, "outcome": "not certified"}],
+                                                    "reason": "fixed input; not at 1"})
+    markdown = build_report(minphase.problem, minphase.normal_form, certificate).markdown
+    assert "| bound from Theorem 2's constants (sampled constants: an estimate) | not available: no alpha constants |" \
+        in markdown
+    assert "| gammas checked (fixed input, no bisection) | 1: composite W certified at 0 of them |" in markdown
+    assert "bisection bracket" not in markdown
 
 
 def test_certify_report_cli_runs_then_reuses(tmp_path, capsys):
