@@ -116,10 +116,11 @@ def render_report(problem: Problem | RunOutcome, certificate: Certificate | None
 
 
 def grid(start: float, stop: float, count: int) -> list[float]:
-    """``count`` evenly spaced values from start to stop inclusive (what ``--param a=START:STOP:COUNT`` means)."""
-    import numpy as np
+    """``count`` evenly spaced values from start to stop inclusive, rounded to the grid's precision (what
+    ``--param a=START:STOP:COUNT`` means)."""
+    from certify.pipeline.sweep import grid_values
 
-    return [float(v) for v in np.linspace(start, stop, int(count))]
+    return grid_values(float(start), float(stop), int(count))
 
 
 def run_sweep(problem: Problem, grid: Mapping[str, Sequence[float]], **options: Any) -> SweepResult:

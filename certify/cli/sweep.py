@@ -68,6 +68,10 @@ def run(args: argparse.Namespace) -> int:
         for where, before, after in result.switches():
             lo, hi = where.values()
             print(f"  verdict changes from {before} to {after} between {result.names[0]} = {lo:g} and {hi:g}")
+        blanks = [p for p in result.points if p.note]
+        if blanks:
+            print(f"  {len(blanks)} certified point(s) without gamma_min, e.g. "
+                  + ", ".join(f"{k} = {v:g}" for k, v in blanks[0].values.items()) + f": {blanks[0].note}")
         print(f"  {result.csv}\n  {result.figure}")
     for point in result.errors[:3]:
         print(f"certify: point {point.values}: {point.error}", file=sys.stderr)
@@ -77,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
 def _printer():
     def show(done: int, total: int, point) -> None:
         values = ", ".join(f"{k} = {v:g}" for k, v in point.values.items())
-        print(f"  .. [{done}/{total}] {values}: {point.verdict}", file=sys.stderr, flush=True)
+        note = f" ({point.note})" if point.note else ""
+        print(f"  .. [{done}/{total}] {values}: {point.verdict}{note}", file=sys.stderr, flush=True)
 
     return show

@@ -31,7 +31,7 @@ from certify.model.problem import Problem, problem_from_data
 GAMMA_NAME = "gamma"
 """The grid name that scales the [cbf] gamma profile instead of a [parameters] value."""
 VERDICT_ORDER = ("certified", "inconclusive", "refuted", "error")
-COLUMNS_AFTER = ("verdict", "condition", "method", "gamma_min", "gamma_min_theorem", "seconds", "error")
+COLUMNS_AFTER = ("verdict", "condition", "method", "gamma_min", "gamma_min_theorem", "seconds", "error", "note")
 
 Progress = Callable[[int, int, "SweepPoint"], None]
 """progress(done, total, point), called as each point finishes (also for points read from the CSV: no)."""
@@ -49,6 +49,8 @@ class SweepPoint:
     gamma_min_theorem: float | None = None
     seconds: float = 0.0
     error: str = ""
+    note: str = ""
+    """Why gamma_min is blank at a certified point (the gamma stage's reason, first clause)."""
 
     def key(self, names: Sequence[str]) -> tuple[str, ...]:
         return point_key(names, self.values)
@@ -59,7 +61,7 @@ class SweepPoint:
 
         return [repr(float(self.values[n])) for n in names] + [
             self.verdict, self.condition or "", self.method, text(self.gamma_min), text(self.gamma_min_theorem),
-            f"{self.seconds:.3f}", self.error.replace("\n", " ")]
+            f"{self.seconds:.3f}", self.error.replace("\n", " "), self.note.replace("\n", " ")]
 
     @classmethod
     def from_row(cls, names: Sequence[str], row: Mapping[str, str]) -> SweepPoint:
@@ -69,7 +71,7 @@ class SweepPoint:
         return cls(values={n: float(row[n]) for n in names}, verdict=row["verdict"],
                    condition=row["condition"] or None, method=row["method"], gamma_min=number(row["gamma_min"]),
                    gamma_min_theorem=number(row["gamma_min_theorem"]), seconds=float(row["seconds"] or 0.0),
-                   error=row["error"])
+                   error=row["error"], note=row.get("note") or "")
 
 
 def point_key(names: Sequence[str], values: Mapping[str, float]) -> tuple[str, ...]:
@@ -98,14 +100,21 @@ class SweepResult:
         raise KeyError(f"no grid point {values}")
 
     def switches(self) -> list[tuple[dict[str, float], str, str]]:
-        """1-D sweeps: (between which values, verdict before, verdict after) wherever the verdict changes."""
+        """1-D sweeps: (between which values, before, after) wherever the verdict or the condition changes.
+
+        before/after are the verdicts, with the condition added ("certified (positive-feedback)") when
+        the condition is what changed, so a fixed-input -> positive-feedback change is not hidden.
+        """
         if len(self.names) != 1:
             return []
         name = self.names[0]
         out = []
         for a, b in itertools.pairwise(self.points):
-            if a.verdict != b.verdict:
-                out.append(({f"{name}_low": a.values[name], f"{name}_high": b.values[name]}, a.verdict, b.verdict))
+            if (a.verdict, a.condition) != (b.verdict, b.condition):
+                with_condition = a.condition != b.condition and a.verdict == b.verdict
+                before, after = ((f"{p.verdict} ({p.condition or 'no condition'})" if with_condition else p.verdict)
+                                 for p in (a, b))
+                out.append(({f"{name}_low": a.values[name], f"{name}_high": b.values[name]}, before, after))
         return out
 
     @property
@@ -135,6 +144,28 @@ class SweepResult:
 # grids and problem variants
 
 
+def grid_values(start: float, stop: float, count: int) -> list[float]:
+    """``count`` evenly spaced values from start to stop inclusive, rounded to the grid's own precision.
+
+    The precision is the most decimals that start, stop or the step need (to 12 significant digits),
+    so -2:2:41 gives -0.3, not -0.30000000000000004, and 0, not 2.77556e-17.
+    """
+    if count == 1:
+        return [float(start)]
+    step = (stop - start) / (count - 1)
+    digits = max(_decimals(start), _decimals(stop), _decimals(step))
+    values = [round(start + step * i, digits) for i in range(count)]
+    return [0.0 if v == 0 else v for v in values]
+
+
+def _decimals(value: float) -> int:
+    """Decimals of ``value`` written to 12 significant digits (0.25 -> 2, 3 -> 0, 1e-05 -> 5)."""
+    text = f"{float(value):.12g}"
+    mantissa, _, exponent = text.partition("e")
+    places = len(mantissa.partition(".")[2])
+    return max(0, places - int(exponent or 0))
+
+
 def parse_grid(text: str) -> tuple[str, list[float]]:
     """``NAME=START:STOP:COUNT`` (inclusive, evenly spaced), ``NAME=V1,V2,...`` or ``NAME=V``."""
     name, sep, spec = text.partition("=")
@@ -149,7 +180,7 @@ def parse_grid(text: str) -> tuple[str, list[float]]:
             start, stop, count = float(parts[0]), float(parts[1]), int(parts[2])
             if count < 1:
                 raise ProblemError(f"--param {name}: COUNT must be at least 1, got {count}")
-            values = [start] if count == 1 else [start + (stop - start) * i / (count - 1) for i in range(count)]
+            values = grid_values(start, stop, count)
         else:
             values = [float(v) for v in spec.split(",")]
     except ValueError:
@@ -213,8 +244,11 @@ def evaluate_point(problem: Problem, values: dict[str, float], validate: bool = 
                           error=f"internal error {type(error).__name__}: {error}")
     c = outcome.certificate
     gamma = c.gamma or {}
+    note = ""
+    if c.verdict == "certified" and gamma.get("gamma_min") is None:
+        note = "gamma_min blank: " + (str(gamma.get("reason") or "").split("; ")[0] or "the gamma stage did not run")
     return SweepPoint(values, c.verdict, c.condition, c.method, _number(gamma.get("gamma_min")),
-                      _number(gamma.get("gamma_min_theorem")), time.perf_counter() - started)
+                      _number(gamma.get("gamma_min_theorem")), time.perf_counter() - started, note=note)
 
 
 def _number(value: Any) -> float | None:
@@ -391,6 +425,10 @@ LABELS = {"certified": "certified (minimum phase)", "inconclusive": "inconclusiv
           "error": "could not run"}
 
 
+HATCHES = {"fixed-input": "", "positive-feedback": "//", "closed-loop": ".."}
+"""Hatching of a verdict strip's cells by condition, when a sweep crosses more than one condition."""
+
+
 def _cells(values: Sequence[float]) -> list[tuple[float, float]]:
     """Each grid value's cell: from the midpoint with its left neighbour to the midpoint with its right one."""
     if len(values) == 1:
@@ -431,8 +469,14 @@ def plot_sweep(result: SweepResult, path: str | Path) -> Path:
             figure, axes = plt.subplots(rows, 1, figsize=(8, 2.0 + 2.4 * (rows - 1)), sharex=True, squeeze=False,
                                         layout="constrained", height_ratios=[1] + [2] * (rows - 1))
             strip = axes[0][0]
+            conditions = sorted({p.condition for p in result.points if p.condition})
+            hatched = len(conditions) > 1  # more than one condition: hatch each cell by its condition
             for (lo, hi), p in zip(_cells(xs), result.points):
-                strip.axvspan(lo, hi, color=COLOURS[p.verdict], alpha=0.85, linewidth=0)
+                strip.axvspan(lo, hi, facecolor=COLOURS[p.verdict], alpha=0.85, linewidth=0,
+                              hatch=HATCHES.get(p.condition, "") if hatched else None, edgecolor="white")
+            if hatched:
+                handles += [Patch(facecolor="white", edgecolor="black", hatch=HATCHES.get(c, ""), label=f"condition: {c}")
+                            for c in conditions]
             strip.plot(xs, [0.5] * len(xs), "o", color="white", markersize=3, markeredgecolor="black",
                        markeredgewidth=0.5, label="grid points")
             strip.set_yticks([])
@@ -460,7 +504,7 @@ def plot_sweep(result: SweepResult, path: str | Path) -> Path:
                 ax.set_ylabel(r"$\gamma_{\min}$")
                 ax.legend(frameon=False)
             axes[-1][0].set_xlabel(_label(name))
-            figure.legend(handles=handles, loc="outside lower center", ncol=len(handles), frameon=False)
+            figure.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 4), frameon=False)
         else:
             xname, yname = result.names[:2]
             xs, ys = result.grids[xname], result.grids[yname]

@@ -48,21 +48,34 @@ class Block:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
+_INVISIBLE_TIMES = "<mo>&InvisibleTimes;</mo>"
+_SPACED_TIMES = '<mo>&InvisibleTimes;</mo><mspace width="0.17em"/>'
+
+
+def _mathml(expr: sympy.Basic, printer: str = "presentation") -> str:
+    """Presentation MathML of ``expr`` with a thin space at each implied product.
+
+    sympy writes products as invisible times, which browsers draw with no gap, so the names of a
+    product run together ("20thetadotsin(theta)"); the thin space keeps "20 thetadot sin(theta)" legible.
+    """
+    return sympy.mathml(expr, printer=printer).replace(_INVISIBLE_TIMES, _SPACED_TIMES)
+
+
 def _eq(lhs: sympy.Basic | str, rhs: sympy.Basic, *, dot: bool = False) -> Math:
     """``lhs = rhs`` (``lhs`` dotted for a time derivative)."""
     if isinstance(lhs, str):
         lhs = sympy.Symbol(lhs)
-    lt, lm = sympy.latex(lhs), sympy.mathml(lhs, printer="presentation")
+    lt, lm = sympy.latex(lhs), _mathml(lhs, printer="presentation")
     if dot:
         head, sep, sub = lt.partition("_")
         lt = rf"\dot{{{head}}}{sep}{sub}"
         lm = f"<mover>{lm}<mo>&#x02D9;</mo></mover>"
     return Math(f"{lt} = {sympy.latex(rhs)}",
-                f"<mrow>{lm}<mo>=</mo>{sympy.mathml(rhs, printer='presentation')}</mrow>")
+                f"<mrow>{lm}<mo>=</mo>{_mathml(rhs, printer='presentation')}</mrow>")
 
 
 def _expr(expr: sympy.Basic) -> Math:
-    return Math(sympy.latex(expr), sympy.mathml(expr, printer="presentation"))
+    return Math(sympy.latex(expr), _mathml(expr, printer="presentation"))
 
 
 def _system(lines: Sequence[Math]) -> Math:
@@ -166,9 +179,9 @@ def _problem_blocks(problem: Problem) -> list[Block]:
         rf"\dot{{x}} = {sympy.latex(sympy.Matrix(problem.f))} + {sympy.latex(sympy.Matrix(problem.g))}\,"
         rf"{sympy.latex(sympy.Matrix(problem.inputs))}, \quad x = {sympy.latex(x)}",
         f"<mrow><mover><mi>x</mi><mo>&#x02D9;</mo></mover><mo>=</mo>"
-        f"{sympy.mathml(sympy.Matrix(problem.f), printer='presentation')}<mo>+</mo>"
-        f"{sympy.mathml(sympy.Matrix(problem.g), printer='presentation')}"
-        f"{sympy.mathml(sympy.Matrix(problem.inputs), printer='presentation')}</mrow>")))
+        f"{_mathml(sympy.Matrix(problem.f), printer='presentation')}<mo>+</mo>"
+        f"{_mathml(sympy.Matrix(problem.g), printer='presentation')}"
+        f"{_mathml(sympy.Matrix(problem.inputs), printer='presentation')}</mrow>")))
     blocks.append(Block("p", "Control barrier function (safe set C = {h >= 0}):"))
     blocks.append(Block("math", math=_eq("h", problem.h)))
     return blocks
@@ -192,7 +205,7 @@ def _normal_form_blocks(nf: NormalForm) -> list[Block]:
     blocks.append(Block("math", math=_system([_eq(s, q, dot=True) for s, q in zip(nf.eta_symbols, nf.internal)])))
     blocks.append(Block("p", "CBF zero dynamics (phi = Gamma mu, mu >= 0 the virtual input):"))
     zlines = [_eq(s, q, dot=True) for s, q in zip(nf.eta_symbols, zd.q)]
-    zlines += [Math(f"0 = {sympy.latex(e)}", f"<mrow><mn>0</mn><mo>=</mo>{sympy.mathml(e, printer='presentation')}"
+    zlines += [Math(f"0 = {sympy.latex(e)}", f"<mrow><mn>0</mn><mo>=</mo>{_mathml(e, printer='presentation')}"
                                              "</mrow>") for e in zd.manifold]
     blocks.append(Block("math", math=_system(zlines)))
     notes = []

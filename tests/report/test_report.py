@@ -124,3 +124,14 @@ def test_jupyter_displays(minphase):
     assert latex.startswith("$$") and r"\begin{aligned}" in latex
     assert "Normal form of linear-siso-minphase" in minphase.normal_form._repr_markdown_()
     assert re.search(r"\| region \| global", cf.render_report(minphase).markdown)
+
+
+def test_mathml_products_keep_a_space_between_names():
+    import sympy
+
+    from certify.report.document import _mathml
+
+    thetadot, theta = sympy.symbols("thetadot theta")
+    markup = _mathml(-20 * thetadot * sympy.sin(theta))
+    assert markup.count('<mspace width="0.17em"/>') == 2  # 20 . thetadot . sin(theta)
+    assert "<mi>thetadot</mi><mo>&InvisibleTimes;</mo><mrow>" not in markup
