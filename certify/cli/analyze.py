@@ -68,6 +68,7 @@ def text_report(nf: NormalForm) -> str:
         lines.append(f"  A_eta = {_matrix(nf.linear.A_eta)}   B_eta = {_matrix(nf.linear.B_eta)}"
                      + (f"   E_eta = {_matrix(nf.linear.E_eta)}" if nf.multi_input else "")
                      + (f"   d_eta = {_matrix(nf.linear.d_eta)}" if any(nf.linear.d_eta) else ""))
+        lines += zeros_and_poles_lines(nf)
     lines.append("zero dynamics (phi = Gamma mu, mu >= 0):")
     lines += [f"  {s}' = {sympy.sstr(q)}" for s, q in zip(nf.eta_symbols, zd.q)]
     if zd.manifold:
@@ -80,6 +81,61 @@ def text_report(nf: NormalForm) -> str:
         lines.append("singular set: empty")
     lines += [f"warning: {w}" for w in nf.warnings]
     return "\n".join(lines)
+
+
+def _complex_list(values) -> str:
+    def one(z: complex) -> str:
+        if abs(z.imag) < 1e-12:
+            return f"{z.real:.4g}"
+        return f"{z.real:.4g} {'+' if z.imag > 0 else '-'} {abs(z.imag):.4g}i"
+
+    ordered = sorted(values, key=lambda z: (round(z.real, 12), round(z.imag, 12)))
+    return ", ".join(one(complex(z)) for z in ordered) or "none"
+
+
+def zeros_and_poles(nf: NormalForm) -> tuple[list[complex], list[complex]]:
+    """(zeros, poles) of a linear system from u to y = h: eig(A_eta) and eig(A).
+
+    In the normal form the zero dynamics are eta' = A_eta eta + b mu: the invariant zeros of (A, b, h)
+    are the eigenvalues of A_eta (the transmission zeros when the realisation is minimal; otherwise
+    they also hold the modes h does not see), and the poles are the eigenvalues of A.
+    """
+    import numpy as np
+
+    p = nf.problem
+    A = np.array(sympy.Matrix(p.f).jacobian(p.states), dtype=float)
+    A_eta = np.array(nf.linear.A_eta, dtype=float)
+    return list(np.linalg.eigvals(A_eta)) if A_eta.size else [], list(np.linalg.eigvals(A))
+
+
+def zeros_and_poles_lines(nf: NormalForm) -> list[str]:
+    """The zeros and poles of a linear problem, and what the paper's Prop. 1 (and its correction) make of them."""
+    zeros, poles = zeros_and_poles(nf)
+    lines = [f"zeros (u -> h, invariant zeros; modes that h does not see included) = eigenvalues of A_eta: "
+             f"{_complex_list(zeros)}",
+             f"poles = eigenvalues of A: {_complex_list(poles)}"]
+    if nf.multi_input:
+        lines.append("  several inputs: the zero dynamics depend on the free inputs (Theorem 3), so the zeros alone do "
+                     "not decide the condition")
+        return lines
+    tol = 1e-9
+    hurwitz = all(z.real < -tol for z in zeros)
+    real_positive = [z for z in zeros if abs(z.imag) < tol and z.real > tol]
+    at_zero = [z for z in zeros if abs(z) <= tol]
+    if hurwitz:
+        here = "all zeros have negative real part: A_eta is Hurwitz, so the fixed-input condition holds"
+    elif real_positive:
+        here = ("a real zero > 0: no kappa >= 0 makes every internal state converge (the condition fails in the global "
+                "sense; certify run proves it with the left eigenvector)")
+    elif at_zero:
+        here = "a zero at 0: decided by certify run (it depends on the constant term d_eta and on v'b)"
+    else:
+        here = ("the unstable zeros are complex: A_eta is not Hurwitz, yet a nonnegative feedback kappa(eta) can "
+                "stabilise them (certify run searches for one)")
+    return lines + ["  paper's Prop. 1: a single-input linear CBF is minimum phase iff A_eta is Hurwitz (all zeros stable).",
+                    "  corrected (Brammer 1972; Heemels et al. 1998, Thm. 3.1): with mu >= 0 only a real zero >= 0 "
+                    "(or an unstabilisable mode) rules out a kappa >= 0; an unstable complex pair does not.",
+                    f"  here: {here}"]
 
 
 def latex_report(nf: NormalForm) -> str:

@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from certify.cli import main
 
 from helpers import PROBLEMS
@@ -40,3 +42,40 @@ def test_text_and_latex(capsys):
 def test_usage_errors_exit_2(capsys):
     assert main(["analyze", "no-such-file.toml"]) == 2
     assert "file not found" in capsys.readouterr().err
+
+
+def _invariant_zeros(A, b, c):
+    """Finite roots of det [sI - A, -b; c, 0] = 0 (the Rosenbrock system matrix), by a generalised eigenproblem."""
+    import numpy as np
+    import scipy.linalg
+
+    n = A.shape[0]
+    M = np.block([[A, b.reshape(n, 1)], [-c.reshape(1, n), np.zeros((1, 1))]])
+    N = np.block([[np.eye(n), np.zeros((n, 1))], [np.zeros((1, n)), np.zeros((1, 1))]])
+    values = scipy.linalg.eigvals(M, N)
+    return sorted((complex(v) for v in values if np.isfinite(v)), key=lambda z: (round(z.real, 9), round(z.imag, 9)))
+
+
+@pytest.mark.parametrize("name, expected_here", [("linear-complex-pair", "the unstable zeros are complex"),
+                                                 ("linear-siso-nonminphase", "a real zero > 0"),
+                                                 ("linear-siso-minphase", "A_eta is Hurwitz")])
+def test_zeros_are_the_invariant_zeros_and_poles_the_eigenvalues_of_A(name, expected_here):
+    import numpy as np
+    import sympy
+
+    from certify.analysis.normal_form import normal_form
+    from certify.cli.analyze import text_report, zeros_and_poles
+
+    from helpers import bundled
+
+    problem = bundled(name)
+    A = np.array(sympy.Matrix(problem.f).jacobian(problem.states), dtype=float)
+    b = np.array(problem.g, dtype=float)[:, 0]
+    c = np.array([float(problem.h.diff(s)) for s in problem.states])  # h is linear in x
+    nf = normal_form(problem)
+    zeros, poles = zeros_and_poles(nf)
+    key = lambda z: (round(z.real, 9), round(z.imag, 9))  # noqa: E731
+    assert np.allclose(sorted(map(complex, zeros), key=key), _invariant_zeros(A, b, c), atol=1e-8)
+    assert np.allclose(sorted(map(complex, poles), key=key), sorted(map(complex, np.linalg.eigvals(A)), key=key))
+    report = text_report(nf)
+    assert "= eigenvalues of A_eta" in report and "Prop. 1" in report and expected_here in report
