@@ -28,7 +28,7 @@ def test_committed_without_outputs(path):
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
-def test_notebook_runs(path):
+def test_notebook_runs(path, tmp_path):
     from jupyter_client.kernelspec import find_kernel_specs
     from nbclient import NotebookClient
 
@@ -36,6 +36,9 @@ def test_notebook_runs(path):
         pytest.fail("no 'python3' Jupyter kernel: install ipykernel in this environment (pip install -e '.[test]'); "
                     "the test does not install kernels itself")
     nb = nbformat.read(path, as_version=4)
-    NotebookClient(nb, kernel_name="python3", timeout=120, resources={"metadata": {"path": str(path.parent)}}).execute()
+    # run in a scratch folder (figures a notebook writes land there, not in notebooks/); the notebooks find
+    # the bundled problems as ./problems, so link them in
+    (tmp_path / "problems").symlink_to(path.parent.parent / "problems", target_is_directory=True)
+    NotebookClient(nb, kernel_name="python3", timeout=120, resources={"metadata": {"path": str(tmp_path)}}).execute()
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"]
     assert not errors
