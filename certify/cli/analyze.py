@@ -84,8 +84,11 @@ def text_report(nf: NormalForm) -> str:
 
 
 def _complex_list(values) -> str:
+    """Eigenvalues for reading: a repeated root's rounding noise (~1e-8) is not printed as a complex pair."""
     def one(z: complex) -> str:
-        if abs(z.imag) < 1e-12:
+        noise = 1e-6 * (1 + abs(z))
+        z = complex(0.0 if abs(z.real) < noise else z.real, 0.0 if abs(z.imag) < noise else z.imag)
+        if z.imag == 0:
             return f"{z.real:.4g}"
         return f"{z.real:.4g} {'+' if z.imag > 0 else '-'} {abs(z.imag):.4g}i"
 

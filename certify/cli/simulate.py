@@ -129,8 +129,19 @@ def _certified_kappa(problem, path: str, gamma: float | None):
         raise ProblemError(f"kappa of kind {data['kappa'].get('kind')!r} cannot be rebuilt as an expression",
                            where=path, key="kappa")
     if gamma is None:
-        gamma = (data.get("gamma") or {}).get("gamma_min")
+        gamma = _certified_gamma(data)
     return kappa, gamma
+
+
+def _certified_gamma(data: dict) -> float | None:
+    """The gamma the full-state claim covers: its one gamma, or None (the problem's own gamma) when it covers
+    every gamma > 0 (a global linear cascade: the smallest gamma checked would only make the run slow)."""
+    from certify.model.claims import derive_claims, full_state_claim
+
+    claim = full_state_claim(data.get("claims") or derive_claims(data))
+    if claim is not None and claim["gamma"]["kind"] == "every":
+        return None
+    return (data.get("gamma") or {}).get("gamma_min")
 
 
 def _kappa_warning(problem, gamma: float | None) -> str | None:

@@ -102,22 +102,22 @@ def filter_part(data: dict[str, Any]) -> dict[str, Any]:
                 "evidence": None, "text": "your filter: not simulated (no x0, or validation off)"}
     who = _your_filter(run)
     safe = run.get("safe", (run.get("min_h") or 0) >= -1e-6)
-    if not safe:
-        verdict, seen = "UNSAFE in simulation", f"h went below 0 from x0 (min h = {_g(run.get('min_h') or 0)})"
-    elif run.get("bounded"):
-        verdict = "bounded in simulation"
-        seen = "from x0 h stayed >= 0 and the whole state stayed bounded" + (
-            " (converged)" if run.get("converged") else "")
+    bounded = bool(run.get("bounded"))
+    min_h = _g(run.get("min_h") or 0)
+    if bounded:
+        seen = "from x0 the whole state stayed bounded" + (" (converged)" if run.get("converged") else "")
     else:
-        verdict = "NOT bounded in simulation"
-        seen = f"from x0 h stayed >= 0 but the state did not stay bounded ({run.get('bounded_reason', '')})"
-    reason = seen
-    if verdict != "bounded in simulation":
-        reason += "; " + certified_alternative(data)
+        seen = f"from x0 the state did not stay bounded ({run.get('bounded_reason', '')})"
+    seen = (f"from x0 h stayed >= 0 and " if safe else f"from x0 h went below 0 (min h = {min_h}, the input held "
+            f"over each dt = {_g(float(run.get('dt') or 0))}) and ") + seen.removeprefix("from x0 ")
+    verdict = ("bounded in simulation" if bounded else "NOT bounded in simulation") if safe else \
+        "UNSAFE in simulation"
+    reason = seen if bounded else f"{seen}; {certified_alternative(data)}"
     short = {"bounded in simulation": "bounded from x0 in simulation",
              "NOT bounded in simulation": f"NOT bounded from x0 in simulation ({run.get('bounded_reason', '')})",
-             "UNSAFE in simulation": f"UNSAFE from x0 in simulation (min h = {_g(run.get('min_h') or 0)})"}[verdict]
-    text = f"{who}: {short}" + ("" if verdict == "bounded in simulation" else f": {certified_alternative(data)}")
+             "UNSAFE in simulation": f"UNSAFE from x0 in simulation (min h = {min_h} with the input held over each "
+                                     f"dt; the state {'stayed' if bounded else 'did NOT stay'} bounded)"}[verdict]
+    text = f"{who}: {short}" + ("" if bounded else f": {certified_alternative(data)}")
     return {"verdict": verdict, "reason": reason, "evidence": "simulation", "text": text}
 
 
@@ -126,18 +126,23 @@ def certified_alternative(data: dict[str, Any]) -> str:
     claim = full_state_claim(_claims(data))
     if claim is None:
         return "no certified alternative (no full-state claim)"
-    kappa = (data.get("kappa") or {}).get("expression")
-    law = f"kappa = {kappa}" if kappa and len(str(kappa)) <= 60 else "the certificate's kappa"
+    kappa_data = data.get("kappa") or {}
+    kappa = kappa_data.get("expression")
+    if kappa_data.get("kind") == "constant" and data.get("mu_e") is not None:
+        law = f"mu = mu_e = {_g(float(data['mu_e']))}"
+    else:
+        law = f"mu = kappa(eta), kappa = {kappa}" if kappa and len(str(kappa)) <= 60 else \
+            "mu = kappa(eta) (the certificate's kappa)"
     gammas = "any gamma > 0" if claim["gamma"]["kind"] == "every" else \
         "gamma = " + ", ".join(_g(v) for v in claim["gamma"]["values"])
     inside = x0_in_full_state_region(data)
     if inside:
-        return (f"use the minimum-phase filter mu = kappa(eta) with {law} at {gammas} (certified bounded from x0; "
+        return (f"use the minimum-phase filter {law} at {gammas} (certified bounded from x0; "
                 "certify simulate --certificate runs it)")
     if inside is False:
-        return (f"the certified minimum-phase filter (mu = kappa(eta), {law}, at {gammas}) is bounded only from its "
+        return (f"the certified minimum-phase filter ({law}, at {gammas}) is bounded only from its "
                 "region, which does not contain x0")
-    return f"the certified minimum-phase filter is mu = kappa(eta) with {law} at {gammas}"
+    return f"the certified minimum-phase filter is {law} at {gammas}"
 
 
 def verdict_lines(data: dict[str, Any]) -> tuple[str, str]:

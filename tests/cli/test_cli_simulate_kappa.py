@@ -103,3 +103,11 @@ def test_certificate_with_another_controller_is_a_usage_error(tmp_path, capsys):
     path, _ = _certificate(tmp_path)
     assert main(["simulate", str(PROBLEM), "--certificate", str(path), "--controller", "filter"]) == 2
     assert "minphase" in capsys.readouterr().err
+
+
+def test_an_every_gamma_claim_runs_at_the_problems_own_gamma(capsys):
+    # the committed certificate of linear-siso-minphase claims a bounded full state for every gamma > 0
+    certificate = PROBLEMS.parent / "results" / "linear-siso-minphase" / "certificate.json"
+    assert main(["simulate", str(PROBLEMS / "linear-siso-minphase.toml"), "--certificate", str(certificate),
+                 "--t-final", "0.2", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["gamma"] == [2.0, 3.0]  # k = [6, 5]: (s + 2)(s + 3)

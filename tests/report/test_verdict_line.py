@@ -48,7 +48,14 @@ def test_filter_part_is_simulation_evidence_and_names_the_certified_alternative(
     assert diverged["verdict"] == "NOT bounded in simulation"
     assert "does not contain x0" in diverged["text"] and "gamma = 3.536" in diverged["text"]
     inside = SPIRAL_LIKE | {"gamma": {"x0_in_region": True}, "validation": {"filter_from_x0": _run(bounded=False)}}
-    assert "use the minimum-phase filter mu = kappa(eta) with kappa = eta1**2 at gamma = 3.536" in filter_part(inside)["text"]
+    assert "use the minimum-phase filter mu = kappa(eta), kappa = eta1**2 at gamma = 3.536" in filter_part(inside)["text"]
+
+
+def test_a_sampled_safety_violation_is_unsafe_not_unbounded():
+    run = _run(safe=False, min_h=-9e-6, bounded=True, dt=0.001)
+    part = filter_part(SPIRAL_LIKE | {"validation": {"filter_from_x0": run}})
+    assert part["verdict"] == "UNSAFE in simulation" and "the state stayed bounded" in part["text"]
+    assert "min h = -9e-06" in part["text"] and "use the minimum-phase filter" not in part["text"]
 
 
 @pytest.mark.parametrize("validation", [None, {}])
