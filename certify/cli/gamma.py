@@ -55,13 +55,30 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(out)
         return 0
-    print(f"{problem.name}: gamma_min = {_num(out['gamma_min'])} (certified), theorem bound = "
-          f"{_num(out['gamma_min_theorem'])}, bracket = [{_num(out['bracket'][0])}, {_num(out['bracket'][1])}]")
+    print(_summary_line(problem.name, out))
     for step in out["steps"]:
         print(f"  gamma = {step['gamma']:.6g}: {step['outcome']}")
     print(f"  region: {(out['region'] or {}).get('description', '-')}; x0 in region: {out['x0_in_region']}")
     print(f"  {out['reason']}")
     return 0
+
+
+def _summary_line(name: str, out: dict) -> str:
+    """gamma_min, the theorem's bound and the search, each blank with its reason (no bracket for a fixed input)."""
+    steps = out.get("steps") or []
+    if out.get("gamma_min") is None:
+        head = f"{name}: no certified gamma_min ({str(out.get('reason') or '').split('; ')[0]})"
+    else:
+        head = f"{name}: gamma_min = {_num(out['gamma_min'])} (certified)"
+    theorem = out.get("gamma_min_theorem")
+    bound = _num(theorem) if theorem is not None else \
+        f"not available ({(out.get('theorem') or {}).get('reason') or 'not estimated'})"
+    if out.get("gamma_matters"):
+        search = f"bisection bracket [{_num(out['bracket'][0])}, {_num(out['bracket'][1])}]"
+    else:
+        certified = sum(step.get("outcome") == "certified" for step in steps)
+        search = f"fixed input: {len(steps)} gammas checked, W certified at {certified}"
+    return f"{head}; theorem bound {bound}; {search}"
 
 
 def _num(value) -> str:
