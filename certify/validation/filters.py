@@ -37,6 +37,7 @@ import sympy
 
 from certify.analysis.casadi_lowering import to_casadi
 from certify.analysis.reference import lqr_gain, reference_expressions
+from certify.sos.backends import captured_output
 from certify.errors import ProblemError, SolverError
 from certify.analysis.normal_form import NormalForm, cascade, cbf_virtual_input, normal_form
 from certify.model.problem import GAMMA, Problem
@@ -287,9 +288,15 @@ def _solve_filter_qp(data: QPData, rate: float, relaxed: bool, weight: float) ->
     settings.verbose = False
     settings.tol_gap_abs = settings.tol_gap_rel = 1e-10
     settings.tol_feas = 1e-10
-    solver = clarabel.DefaultSolver(scipy.sparse.csc_matrix(np.triu(P)), q, scipy.sparse.csc_matrix(A), b,
-                                    cones, settings)
-    solution = solver.solve()
+    log: list[str] = []  # Clarabel's prints and Rust panics never reach the terminal (certify.sos.backends)
+    try:
+        with captured_output(log):
+            solution = clarabel.DefaultSolver(scipy.sparse.csc_matrix(np.triu(P)), q, scipy.sparse.csc_matrix(A), b,
+                                              cones, settings).solve()
+    except BaseException as error:  # a Rust panic is a BaseException subclass: the step's QP failed
+        if isinstance(error, (KeyboardInterrupt, SystemExit)):
+            raise
+        return QPOutcome(np.full(m, np.nan), "failed")
     status = str(solution.status)
     z = np.array(solution.x, dtype=float)
     if status in ("Solved", "AlmostSolved"):
