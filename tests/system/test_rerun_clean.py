@@ -38,3 +38,11 @@ def test_a_rerun_reproduces_the_committed_results(tmp_path):
     differing = [name for name in sorted(written) if not filecmp.cmp(fresh / name, RESULTS / name, shallow=False)]
     assert not differing, (f"a rerun changed {differing}: either an output is not deterministic (a timing, a time "
                            "budget, an unseeded draw, a path) or results/ is stale (regenerate and commit)")
+
+
+def test_every_committed_report_has_a_figure_embedded():
+    for folder in sorted(p for p in RESULTS.iterdir() if p.is_dir()):
+        assert (folder / "filter-from-x0.png").is_file(), folder.name
+        page = (folder / "report.html").read_text()
+        assert "data:image/png;base64," in page and "http://" not in page and "https://" not in page, folder.name
+        assert "![filter-from-x0.png](filter-from-x0.png)" in (folder / "report.md").read_text(), folder.name
