@@ -104,12 +104,11 @@ def filter_part(data: dict[str, Any]) -> dict[str, Any]:
     safe = run.get("safe", (run.get("min_h") or 0) >= -1e-6)
     bounded = bool(run.get("bounded"))
     min_h = _g(run.get("min_h") or 0)
-    if bounded:
-        seen = "from x0 the whole state stayed bounded" + (" (converged)" if run.get("converged") else "")
-    else:
-        seen = f"from x0 the state did not stay bounded ({run.get('bounded_reason', '')})"
-    seen = (f"from x0 h stayed >= 0 and " if safe else f"from x0 h went below 0 (min h = {min_h}, the input held "
-            f"over each dt = {_g(float(run.get('dt') or 0))}) and ") + seen.removeprefix("from x0 ")
+    h_seen = "h stayed >= 0" if safe else \
+        f"h went below 0 (min h = {min_h}, the input held over each dt = {_g(float(run.get('dt') or 0))})"
+    state_seen = ("the whole state stayed bounded" + (" (converged)" if run.get("converged") else "")) if bounded \
+        else f"the state did not stay bounded ({run.get('bounded_reason', '')})"
+    seen = f"from x0 {h_seen} and {state_seen}"
     verdict = ("bounded in simulation" if bounded else "NOT bounded in simulation") if safe else \
         "UNSAFE in simulation"
     reason = seen if bounded else f"{seen}; {certified_alternative(data)}"
@@ -126,23 +125,21 @@ def certified_alternative(data: dict[str, Any]) -> str:
     claim = full_state_claim(_claims(data))
     if claim is None:
         return "no certified alternative (no full-state claim)"
-    kappa_data = data.get("kappa") or {}
-    kappa = kappa_data.get("expression")
-    if kappa_data.get("kind") == "constant" and data.get("mu_e") is not None:
-        law = f"mu = mu_e = {_g(float(data['mu_e']))}"
-    else:
-        law = f"mu = kappa(eta), kappa = {kappa}" if kappa and len(str(kappa)) <= 60 else \
-            "mu = kappa(eta) (the certificate's kappa)"
+    every = claim["gamma"]["kind"] == "every"
+    if every and (data.get("kappa") or {}).get("kind") == "constant" and data.get("mu_e") is not None:
+        law = f"mu = mu_e = {_g(float(data['mu_e']))}"  # the global linear cascade: the same mu_e at every gamma
+    else:  # kappa is scaled with gamma (kappa.gamma_scaling): the claim states the law at its gamma
+        law = "mu = kappa(eta), as the full-state claim states it"
     gammas = "any gamma > 0" if claim["gamma"]["kind"] == "every" else \
         "gamma = " + ", ".join(_g(v) for v in claim["gamma"]["values"])
     inside = x0_in_full_state_region(data)
     if inside:
-        return (f"use the minimum-phase filter {law} at {gammas} (certified bounded from x0; "
+        return (f"use the minimum-phase filter {law}, at {gammas} (certified bounded from x0; "
                 "certify simulate --certificate runs it)")
     if inside is False:
         return (f"the certified minimum-phase filter ({law}, at {gammas}) is bounded only from its "
                 "region, which does not contain x0")
-    return f"the certified minimum-phase filter is {law} at {gammas}"
+    return f"the certified minimum-phase filter is {law}, at {gammas}"
 
 
 def verdict_lines(data: dict[str, Any]) -> tuple[str, str]:

@@ -48,7 +48,8 @@ def test_filter_part_is_simulation_evidence_and_names_the_certified_alternative(
     assert diverged["verdict"] == "NOT bounded in simulation"
     assert "does not contain x0" in diverged["text"] and "gamma = 3.536" in diverged["text"]
     inside = SPIRAL_LIKE | {"gamma": {"x0_in_region": True}, "validation": {"filter_from_x0": _run(bounded=False)}}
-    assert "use the minimum-phase filter mu = kappa(eta), kappa = eta1**2 at gamma = 3.536" in filter_part(inside)["text"]
+    assert "use the minimum-phase filter mu = kappa(eta), as the full-state claim states it, at gamma = 3.536" in \
+        filter_part(inside)["text"]
 
 
 def test_a_sampled_safety_violation_is_unsafe_not_unbounded():
