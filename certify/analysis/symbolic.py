@@ -48,7 +48,12 @@ def _raise_timeout(signum, frame):  # pragma: no cover - timing dependent
     raise _SimplifyTimeout
 
 
-def tidy(expr: sympy.Expr, budget: float = 1.0) -> sympy.Expr:
+TIDY_BUDGET = 4.0
+"""Seconds a rewrite may take: a guard against runaway simplification, set well above the slowest bundled
+expression (cartpole, ~0.7 s) so that the chosen form, and so the committed results, do not depend on load."""
+
+
+def tidy(expr: sympy.Expr, budget: float = TIDY_BUDGET) -> sympy.Expr:
     """A readable, equivalent form of ``expr``: the shortest of a few rewrites tried in ``budget`` s."""
     if isinstance(expr, (int, float)):
         expr = sympy.Integer(expr) if isinstance(expr, int) else sympy.Float(expr)

@@ -224,7 +224,7 @@ def _equilibria(nf: NormalForm, zd: ZeroDynamics, say) -> list[Equilibrium] | st
             for eta_e in _distinct(candidates):
                 if np.max(np.abs(np.imag(eta_e))) > 1e-9 or not np.all(np.isfinite(np.real(eta_e))):
                     continue
-                eta_e = np.real(eta_e)
+                eta_e = _polished(zd, np.real(eta_e), float(mu_value))
                 if not _inside_eta_box(nf, zd, eta_e):
                     continue
                 eig = np.linalg.eigvals(np.array(jacobian_of(list(eta_e), mu_value), dtype=float))
@@ -233,6 +233,26 @@ def _equilibria(nf: NormalForm, zd: ZeroDynamics, say) -> list[Equilibrium] | st
         found = [Equilibrium(float("nan"), np.array([]), float("nan"), np.array([]))]
     say(f"{nf.problem.name}: {len(found)} equilibrium candidate(s) for mu in [{low:.3g}, {high:.3g}]")
     return found
+
+
+def _polished(zd: ZeroDynamics, eta_e: np.ndarray, mu_value: float) -> np.ndarray:
+    """eta_e refined by Newton's method at 30 digits (mpmath) and rounded to doubles.
+
+    The same equilibrium comes from sympy.solve (time-limited, so it may not finish under load) or
+    from the numeric roots, a few ulps apart; polished, both give the same doubles, so a rerun's
+    certificate does not depend on the machine's load. Unchanged if the refinement fails.
+    """
+    import mpmath
+
+    try:
+        with mpmath.workdps(30):
+            q = sympy.lambdify(list(zd.eta), [e.subs(MU, sympy.Float(mu_value, 30)) for e in zd.q], modules="mpmath")
+            root = mpmath.findroot(lambda *e: q(*e), [mpmath.mpf(float(v)) for v in eta_e])
+            values = [root] if len(eta_e) == 1 else list(root)
+            refined = np.array([float(v) for v in values])
+    except (ValueError, TypeError, ZeroDivisionError, ArithmeticError):
+        return eta_e
+    return refined if np.all(np.isfinite(refined)) and np.max(np.abs(refined - eta_e)) < 1e-6 else eta_e
 
 
 def _numeric_roots(equations_of, mu_value: float, nf: NormalForm, zd: ZeroDynamics) -> list[np.ndarray]:
