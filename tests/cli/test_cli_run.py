@@ -59,3 +59,12 @@ def test_a_single_bad_file_writes_nothing(tmp_path, capsys):
     assert main(["run", str(bad), "--out", str(out)]) == 2
     assert "power too large" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_check_takes_several_certificates(capsys):
+    committed = PROBLEMS.parent / "results"
+    paths = [str(committed / name / "certificate.json") for name in ("acc", "unicycle-wall")]
+    assert main(["check", *paths, "--json"]) == 0
+    records = json.loads(capsys.readouterr().out)
+    assert [r["certificate"] for r in records] == paths and all(r["passed"] for r in records)
+    assert main(["check", *paths, "--x0", "0", "0"]) == 2  # --x0 needs one certificate
