@@ -76,17 +76,14 @@ class Simulation(SimulationResult):
              labels: Sequence[str] | None = None) -> Path:
         """Write a PNG of this run (and ``others`` of the same problem) and return its path.
 
-        Default path: ``<tempdir>/certify-<problem>-<controller>.png``. In Jupyter show it with
-        ``IPython.display.Image(sim.plot())``.
+        Default path: ``<problem>-<controller>.png`` in the current folder (certify writes nowhere else
+        unasked). In Jupyter show it with ``IPython.display.Image(sim.plot())``.
         """
-        import tempfile
-
         from certify.report.figures import plot_comparison
 
         runs = [self, *others]
         names = list(labels) if labels is not None else [f"{r.controller}, gamma = {min(r.gamma):g}" for r in runs]
-        target = Path(path) if path is not None else Path(tempfile.gettempdir()) / \
-            f"certify-{self.problem}-{self.controller}.png"
+        target = Path(path) if path is not None else Path(f"{self.problem}-{self.controller}.png")
         return plot_comparison(runs, names, target, title or f"{self.problem}: {self.description}")
 
 
@@ -115,14 +112,15 @@ def render_report(problem: Problem | RunOutcome, certificate: Certificate | None
             raise TypeError("render_report(problem, certificate): give the certificate, or a RunOutcome from cf.run")
         outcome = RunOutcome(problem, normal_form(problem), certificate)
     figures = figures_in(figures_dir) if figures_dir is not None else []
-    return build_report(outcome.problem, outcome.normal_form, outcome.certificate, figures)
+    return build_report(outcome.problem, outcome.normal_form, outcome.certificate, figures, figures_dir)
 
 
 def grid(start: float, stop: float, count: int) -> list[float]:
-    """``count`` evenly spaced values from start to stop inclusive (what ``--param a=START:STOP:COUNT`` means)."""
-    import numpy as np
+    """``count`` evenly spaced values from start to stop inclusive, rounded to the grid's precision (what
+    ``--param a=START:STOP:COUNT`` means)."""
+    from certify.pipeline.sweep import grid_values
 
-    return [float(v) for v in np.linspace(start, stop, int(count))]
+    return grid_values(float(start), float(stop), int(count))
 
 
 def run_sweep(problem: Problem, grid: Mapping[str, Sequence[float]], **options: Any) -> SweepResult:

@@ -6,7 +6,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 
@@ -14,6 +14,7 @@ from typing import Any
 from certify.model.certificate import Certificate
 from certify.model.claims import full_state_claim
 from certify.report.document import headline
+from certify.report.verdict_line import filter_part, verdict_lines
 from certify.analysis.normal_form import NormalForm, normal_form
 from certify.model.problem import Problem
 from certify.synthesis.verdict import certify_problem
@@ -24,6 +25,8 @@ class RunOutcome:
     problem: Problem
     normal_form: NormalForm
     certificate: Certificate
+    runs: dict[str, Any] = field(default_factory=dict, compare=False)
+    """The validation's simulations (SimulationResult by name, e.g. "filter_from_x0"), for the report's figures."""
 
     def run_json(self, certificate_path: str | None) -> dict[str, Any]:
         """The ``run --json`` object of problem-format.md."""
@@ -32,7 +35,10 @@ class RunOutcome:
         data = c.to_json()  # serialised once: the claims, the headline and x0's membership all read it
         claims = data["claims"]
         full = full_state_claim(claims)
+        cbf_line, filter_line = verdict_lines(data)
+        filter_object = {k: v for k, v in filter_part(data).items() if k != "text"}
         return {"problem": c.problem, "verdict": c.verdict, "condition": c.condition, "reason": c.reason,
+                "verdict_line": [cbf_line, filter_line], "filter": filter_object,
                 "headline": headline(data, self.normal_form), "claims": claims,
                 "method": c.method, "gamma_min": gamma.get("gamma_min"),
                 "gamma_min_theorem": gamma.get("gamma_min_theorem"), "gamma_matters": gamma.get("gamma_matters"),
@@ -43,21 +49,21 @@ class RunOutcome:
                 "validation": c.validation}
 
 
-GAMMA_TIME_BUDGET = 12.0
-"""Seconds ``certify run`` spends refining each gamma_min bracket (``certify gamma`` has no budget)."""
-
-
 def run_problem(problem: Problem, *, validation: bool = True, progress=None,
-                gamma_time_budget: float | None = GAMMA_TIME_BUDGET) -> RunOutcome:
+                gamma_time_budget: float | None = None) -> RunOutcome:
+    """The pipeline on one problem. The gamma_min bracket is refined by a fixed number of bisection steps
+    (certify.gamma.settings.REFINEMENT_STEPS), so reruns agree; ``gamma_time_budget`` (seconds) also caps
+    that refinement by time, and only when the caller asks for it (``certify run --gamma-time-budget``)."""
     nf = normal_form(problem)
     certificate = certify_problem(problem, nf=nf, progress=progress)
     certificate = gamma_stage(certificate, nf, progress=progress, time_budget=gamma_time_budget)
+    runs: dict[str, Any] = {}
     if validation:
         from certify.validation.validate import validate
 
-        certificate, summary = validate(certificate, nf, progress=progress)
+        certificate, summary = validate(certificate, nf, progress=progress, runs=runs)
         certificate = certificate.with_(validation=summary)
-    return RunOutcome(problem, nf, certificate)
+    return RunOutcome(problem, nf, certificate, runs)
 
 
 def gamma_stage(certificate: Certificate, nf: NormalForm, *, progress=None, **options) -> Certificate:

@@ -5,7 +5,7 @@ the verdict in a control engineer's words, the certificate's numbers (kappa, V, 
 region), gamma_min against Theorem 2's bound when the gamma stage ran, the closed-loop
 validation, and the figures found next to the certificate. Both files come from one list of
 blocks (``report_blocks``), so Markdown and HTML always say the same thing. The HTML is
-self-contained (inline CSS, MathML for formulas, figures as relative PNG paths): no network.
+self-contained (inline CSS, MathML for formulas, figures embedded as data URIs): no network, and a copied report keeps its figures.
 """
 
 from __future__ import annotations
@@ -22,7 +22,9 @@ import sympy
 from certify.model.certificate import Certificate
 from certify.model.claims import derive_claims, full_state_claim
 from certify.analysis.normal_form import NormalForm
+from certify.certificate.io import write_atomic  # one writer for every output
 from certify.model.problem import Problem
+from certify.report.verdict_line import verdict_lines
 
 # ----------------------------------------------------------------------------------------
 # blocks: the common form of both renderings
@@ -46,21 +48,34 @@ class Block:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
+_INVISIBLE_TIMES = "<mo>&InvisibleTimes;</mo>"
+_SPACED_TIMES = '<mo>&InvisibleTimes;</mo><mspace width="0.17em"/>'
+
+
+def _mathml(expr: sympy.Basic, printer: str = "presentation") -> str:
+    """Presentation MathML of ``expr`` with a thin space at each implied product.
+
+    sympy writes products as invisible times, which browsers draw with no gap, so the names of a
+    product run together ("20thetadotsin(theta)"); the thin space keeps "20 thetadot sin(theta)" legible.
+    """
+    return sympy.mathml(expr, printer=printer).replace(_INVISIBLE_TIMES, _SPACED_TIMES)
+
+
 def _eq(lhs: sympy.Basic | str, rhs: sympy.Basic, *, dot: bool = False) -> Math:
     """``lhs = rhs`` (``lhs`` dotted for a time derivative)."""
     if isinstance(lhs, str):
         lhs = sympy.Symbol(lhs)
-    lt, lm = sympy.latex(lhs), sympy.mathml(lhs, printer="presentation")
+    lt, lm = sympy.latex(lhs), _mathml(lhs, printer="presentation")
     if dot:
         head, sep, sub = lt.partition("_")
         lt = rf"\dot{{{head}}}{sep}{sub}"
         lm = f"<mover>{lm}<mo>&#x02D9;</mo></mover>"
     return Math(f"{lt} = {sympy.latex(rhs)}",
-                f"<mrow>{lm}<mo>=</mo>{sympy.mathml(rhs, printer='presentation')}</mrow>")
+                f"<mrow>{lm}<mo>=</mo>{_mathml(rhs, printer='presentation')}</mrow>")
 
 
 def _expr(expr: sympy.Basic) -> Math:
-    return Math(sympy.latex(expr), sympy.mathml(expr, printer="presentation"))
+    return Math(sympy.latex(expr), _mathml(expr, printer="presentation"))
 
 
 def _system(lines: Sequence[Math]) -> Math:
@@ -164,9 +179,9 @@ def _problem_blocks(problem: Problem) -> list[Block]:
         rf"\dot{{x}} = {sympy.latex(sympy.Matrix(problem.f))} + {sympy.latex(sympy.Matrix(problem.g))}\,"
         rf"{sympy.latex(sympy.Matrix(problem.inputs))}, \quad x = {sympy.latex(x)}",
         f"<mrow><mover><mi>x</mi><mo>&#x02D9;</mo></mover><mo>=</mo>"
-        f"{sympy.mathml(sympy.Matrix(problem.f), printer='presentation')}<mo>+</mo>"
-        f"{sympy.mathml(sympy.Matrix(problem.g), printer='presentation')}"
-        f"{sympy.mathml(sympy.Matrix(problem.inputs), printer='presentation')}</mrow>")))
+        f"{_mathml(sympy.Matrix(problem.f), printer='presentation')}<mo>+</mo>"
+        f"{_mathml(sympy.Matrix(problem.g), printer='presentation')}"
+        f"{_mathml(sympy.Matrix(problem.inputs), printer='presentation')}</mrow>")))
     blocks.append(Block("p", "Control barrier function (safe set C = {h >= 0}):"))
     blocks.append(Block("math", math=_eq("h", problem.h)))
     return blocks
@@ -190,7 +205,7 @@ def _normal_form_blocks(nf: NormalForm) -> list[Block]:
     blocks.append(Block("math", math=_system([_eq(s, q, dot=True) for s, q in zip(nf.eta_symbols, nf.internal)])))
     blocks.append(Block("p", "CBF zero dynamics (phi = Gamma mu, mu >= 0 the virtual input):"))
     zlines = [_eq(s, q, dot=True) for s, q in zip(nf.eta_symbols, zd.q)]
-    zlines += [Math(f"0 = {sympy.latex(e)}", f"<mrow><mn>0</mn><mo>=</mo>{sympy.mathml(e, printer='presentation')}"
+    zlines += [Math(f"0 = {sympy.latex(e)}", f"<mrow><mn>0</mn><mo>=</mo>{_mathml(e, printer='presentation')}"
                                              "</mrow>") for e in zd.manifold]
     blocks.append(Block("math", math=_system(zlines)))
     notes = []
@@ -266,6 +281,12 @@ def _numbers_blocks(c: Certificate) -> list[Block]:
 
 
 def _gamma_blocks(c: Certificate) -> list[Block]:
+    """The gamma section, rendered from the full-state claim first, then the search that produced it.
+
+    A fixed-input search checks a list of gammas (no bisection); a positive-feedback search bisects.
+    A blank gamma_min always comes with its reason, and a claim for every gamma > 0 is never shown
+    beside a "smallest gamma" as if one were needed.
+    """
     blocks = [Block("h2", "CBF rate gamma_min")]
     g = c.gamma
     if not g:
@@ -273,31 +294,46 @@ def _gamma_blocks(c: Certificate) -> list[Block]:
                                  "says 'gamma large enough'; certify's gamma stage finds the smallest gamma it can "
                                  "certify). Without it there is no full-state claim beyond what the claims above state."))
         return blocks
-    rows = [("quantity", "value"), ("smallest certified gamma_min", _fmt(g.get("gamma_min"))),
-            ("bound from Theorem 2's constants (sampled constants: an estimate)", _fmt(g.get("gamma_min_theorem")))]
-    if g.get("bracket") is not None:
-        rows.append(("bisection bracket", _fmt(g.get("bracket"))))
-    if g.get("steps"):
-        rows.append(("bisection steps", str(len(g["steps"]))))
     claim = full_state_claim(c.claims)
+    steps = g.get("steps") or []
+    certified = [s for s in steps if s.get("outcome") == "certified"]
+    rows = [("quantity", "value")]
     if claim is None:
         rows.append(("full-state claim", "none (no composite certificate of the closed loop)"))
+        rows.append(("smallest certified gamma", "none: " + _first_clause(g.get("reason") or "no certified gamma")))
     elif claim["gamma"]["kind"] == "every":
         rows.append(("full-state claim", "every gamma > 0 (global linear cascade, Theorem 1)"))
+        rows.append(("smallest certified gamma", "none needed: every gamma > 0 is covered"))
     else:
         rows.append(("full-state claim", "at gamma = " + ", ".join(f"{v:.5g}" for v in claim["gamma"]["values"])
                      + " only (the stored composite certificate)"))
+        rows.append(("smallest certified gamma", _fmt(g.get("gamma_min"))))
+    theorem = g.get("gamma_min_theorem")
+    rows.append(("bound from Theorem 2's constants (sampled constants: an estimate)", _fmt(theorem) if theorem is not None
+                 else "not available: " + str((g.get("theorem") or {}).get("reason") or "not estimated")))
+    if g.get("gamma_matters") and steps:
+        rows.append(("bisection", f"{len(steps)} steps, bracket {_fmt(g.get('bracket'))} (relative tolerance "
+                                  f"{_fmt(g.get('tol'))})"))
+    elif steps:
+        rows.append(("gammas checked (fixed input, no bisection)",
+                     f"{len(steps)}: composite W certified at {len(certified)} of them"))
     if claim is not None and isinstance(g.get("region"), dict):
         rows.append(("full-state region", f"{g['region'].get('kind')}: {g['region'].get('description', '')}"))
-    if g.get("x0_in_region") is not None:
+    if claim is not None and g.get("x0_in_region") is not None:
         rows.append(("x0 in the full-state region", _fmt(g["x0_in_region"])))
     blocks.append(Block("table", rows=tuple(rows)))
-    if g.get("gamma_min") and g.get("gamma_min_theorem") and g["gamma_min_theorem"] > 1.001 * g["gamma_min"]:
-        blocks.append(Block("p", f"The certified gamma_min is {g['gamma_min_theorem'] / g['gamma_min']:.3g} times "
+    if claim is not None and claim["gamma"]["kind"] == "at" and g.get("gamma_min") and theorem and \
+            theorem > 1.001 * g["gamma_min"]:
+        blocks.append(Block("p", f"The certified gamma_min is {theorem / g['gamma_min']:.3g} times "
                                  "smaller than the proof's bound."))
     if g.get("reason"):
         blocks.append(Block("p", _sentence(str(g["reason"]))))
     return blocks
+
+
+def _first_clause(text: str) -> str:
+    """The first clause of a reason (up to the first '; '), for a table cell."""
+    return text.split("; ")[0]
 
 
 def _validation_blocks(c: Certificate) -> list[Block]:
@@ -352,11 +388,15 @@ def _validation_blocks(c: Certificate) -> list[Block]:
 
 
 def report_blocks(problem: Problem, nf: NormalForm, certificate: Certificate,
-                  figures: Sequence[str] = ()) -> list[Block]:
-    """Everything a report says, in order (renderers only format it)."""
+                  figures: Sequence[str] = (), folder: str | Path | None = None) -> list[Block]:
+    """Everything a report says, in order (renderers only format it).
+
+    ``figures``: PNG names; with ``folder`` (where they are) the HTML embeds them as data URIs, so a
+    copied report.html keeps its figures and loads nothing from anywhere.
+    """
     c = certificate
     blocks = [Block("h1", f"{problem.title or problem.name} ({problem.name})"),
-              Block("verdict", headline(c, nf), extra={"verdict": c.verdict})]
+              Block("verdict", headline(c, nf), extra={"verdict": c.verdict, "lines": verdict_lines(c.to_json())})]
     blocks += _problem_blocks(problem)
     blocks += _normal_form_blocks(nf)
     blocks += _numbers_blocks(c)
@@ -364,7 +404,7 @@ def report_blocks(problem: Problem, nf: NormalForm, certificate: Certificate,
     blocks += _validation_blocks(c)
     if figures:
         blocks.append(Block("h2", "Figures"))
-        blocks += [Block("figure", name) for name in figures]
+        blocks += [_figure_block(name, folder) for name in figures]
     sha = (c.meta or {}).get("problem_sha256", "")
     software = (c.meta or {}).get("software", {})
     blocks.append(Block("h2", "Reproduce"))
@@ -374,11 +414,25 @@ def report_blocks(problem: Problem, nf: NormalForm, certificate: Certificate,
     return blocks
 
 
+STANDARD_FIGURE = "filter-from-x0.png"
+"""The standard figure of the declared filter's run from x0 (certify/report/standard_figure.py)."""
+
+FIGURE_CAPTIONS = {STANDARD_FIGURE: "The declared filter from x0 (simulation evidence, not proof): h(t) and the "
+                                    "boundary h = 0, the internal states, and each input with the reference "
+                                    "pi_ref(x(t)) overlaid; shaded: the filter changes the reference."}
+
+
+def _figure_block(name: str, folder: str | Path | None) -> Block:
+    import base64
+
+    extra: dict[str, Any] = {"caption": FIGURE_CAPTIONS.get(name, name)}
+    if folder is not None and (Path(folder) / name).is_file():
+        extra["png"] = base64.b64encode((Path(folder) / name).read_bytes()).decode("ascii")
+    return Block("figure", name, extra=extra)
+
+
 # ----------------------------------------------------------------------------------------
 # renderers
-
-_VERDICT_LABEL = {"certified": "CERTIFIED", "refuted": "REFUTED", "inconclusive": "INCONCLUSIVE"}
-
 
 def _md_cell(text: str) -> str:
     return text.replace("|", "\\|").replace("\n", " ")
@@ -392,7 +446,8 @@ def render_markdown(blocks: Sequence[Block]) -> str:
         elif b.kind == "h2":
             out.append(f"## {b.text}")
         elif b.kind == "verdict":
-            out.append(f"> **{_VERDICT_LABEL[b.extra['verdict']]}.** {b.text}")
+            cbf, yours = b.extra["lines"]
+            out.append(f"> **{cbf}.**  \n> {yours}.\n>\n> {b.text}")
         elif b.kind == "p":
             out.append(b.text)
         elif b.kind == "math":
@@ -445,7 +500,9 @@ def render_html(blocks: Sequence[Block], title: str = "certify report") -> str:
             body.append(f"<h2>{html.escape(b.text)}</h2>")
         elif b.kind == "verdict":
             v = b.extra["verdict"]
-            body.append(f'<p class="verdict {v}"><span class="label">{_VERDICT_LABEL[v]}.</span> {_inline(b.text)}</p>')
+            cbf, yours = b.extra["lines"]
+            body.append(f'<p class="verdict {v}"><span class="label">{html.escape(cbf)}.</span><br>{_inline(yours)}.</p>'
+                        f'<p>{_inline(b.text)}</p>')
         elif b.kind == "p":
             body.append(f"<p>{_inline(b.text)}</p>")
         elif b.kind == "math":
@@ -461,7 +518,9 @@ def render_html(blocks: Sequence[Block], title: str = "certify report") -> str:
             body.append(f"<pre>{html.escape(b.text)}</pre>")
         elif b.kind == "figure":
             name = html.escape(b.text, quote=True)
-            body.append(f'<figure><img src="{name}" alt="{name}"><figcaption>{name}</figcaption></figure>')
+            source = f"data:image/png;base64,{b.extra['png']}" if b.extra.get("png") else name
+            caption = html.escape(b.extra.get("caption") or b.text)
+            body.append(f'<figure><img src="{source}" alt="{name}"><figcaption>{caption}</figcaption></figure>')
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>\n"
             + "\n".join(body) + "\n</body></html>\n")
@@ -469,26 +528,6 @@ def render_html(blocks: Sequence[Block], title: str = "certify report") -> str:
 
 # ----------------------------------------------------------------------------------------
 # files
-
-
-def write_atomic(path: str | Path, text: str) -> Path:
-    """Write ``text`` via a temporary file in the same folder and a rename: never half-written."""
-    import os
-    import tempfile
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as handle:
-            handle.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
 
 def figures_in(folder: str | Path) -> list[str]:
     """PNG files next to the report, as relative names (sorted)."""
@@ -519,8 +558,10 @@ class Report:
         return md, page
 
 
-def build_report(problem: Problem, nf: NormalForm, certificate: Certificate, figures: Sequence[str] = ()) -> Report:
-    blocks = report_blocks(problem, nf, certificate, figures)
+def build_report(problem: Problem, nf: NormalForm, certificate: Certificate, figures: Sequence[str] = (),
+                 folder: str | Path | None = None) -> Report:
+    """The report; ``folder`` holds the ``figures`` (their PNG bytes are embedded in the HTML)."""
+    blocks = report_blocks(problem, nf, certificate, figures, folder)
     return Report(problem.name, render_markdown(blocks),
                   render_html(blocks, title=f"certify: {problem.name} -- {certificate.verdict}"))
 
@@ -528,11 +569,18 @@ def build_report(problem: Problem, nf: NormalForm, certificate: Certificate, fig
 def write_report(outcome, out_dir: str | Path = "results") -> tuple[Path, Path]:
     """Write ``<out_dir>/<problem>/report.md`` and ``report.html`` for a ``RunOutcome``.
 
-    Figures already in that folder (``*.png``) are referenced by relative path.
+    The standard figure of the filter's run from x0 is drawn first when the outcome carries that run;
+    figures in the folder (``*.png``) are linked from report.md and embedded in report.html.
     Returns the two paths.
     """
     folder = Path(out_dir) / outcome.problem.name
-    report = build_report(outcome.problem, outcome.normal_form, outcome.certificate, figures_in(folder))
+    run = (getattr(outcome, "runs", None) or {}).get("filter_from_x0")
+    if run is not None:
+        from certify.report.standard_figure import standard_figure
+
+        standard_figure(outcome.problem, run, folder / STANDARD_FIGURE,
+                        f"{outcome.problem.name}: {run.description}, gamma = {min(run.gamma):.4g}")
+    report = build_report(outcome.problem, outcome.normal_form, outcome.certificate, figures_in(folder), folder)
     return report.write(folder)
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import base64
 import json
 import re
 from dataclasses import replace
@@ -55,9 +56,11 @@ def test_report_files_markdown_and_html(tmp_path, minphase):
                    "## Closed-loop validation", "![some-figure.png](some-figure.png)", "alpha4", "Not computed"):
         assert needle in md, needle
     assert "$$\n\\dot{x} =" in md and r"\dot{\eta}_{1} &= - \eta_{1} + \frac{\mu}{3}" in md
-    # self-contained HTML: no scripts or remote assets; the figure by relative path; formulas as MathML
+    # self-contained HTML: no scripts or remote assets; the figure embedded as a data URI; formulas as MathML
     assert "<script" not in page and "http://" not in page and "https://" not in page
-    assert '<img src="some-figure.png"' in page and '<math display="block"' in page
+    embedded = base64.b64encode(b"\x89PNG\r\n\x1a\n").decode()
+    assert f'<img src="data:image/png;base64,{embedded}" alt="some-figure.png"' in page
+    assert '<img src="some-figure.png"' not in page and '<math display="block"' in page
     assert 'class="verdict certified"' in page
     parser = HTMLParser()
     parser.feed(page)  # well-formed enough to parse
@@ -68,9 +71,24 @@ def test_gamma_section_when_the_gamma_stage_ran(minphase):
     certificate = minphase.certificate.with_(gamma={"gamma_min": 2.0, "gamma_min_theorem": 50.0, "bracket": [1.9, 2.0],
                                                     "gamma_matters": True, "reason": "bisection"})
     report = build_report(minphase.problem, minphase.normal_form, certificate)
-    assert "| smallest certified gamma_min | 2 |" in report.markdown
+    # the claims of this certificate cover every gamma > 0 (global linear cascade): no smallest gamma is needed,
+    # whatever the gamma search stored, and no "times smaller" comparison is drawn
+    assert "| full-state claim | every gamma > 0 (global linear cascade, Theorem 1) |" in report.markdown
+    assert "| smallest certified gamma | none needed: every gamma > 0 is covered |" in report.markdown
     assert "| bound from Theorem 2's constants (sampled constants: an estimate) | 50 |" in report.markdown
-    assert "25 times smaller" in report.markdown
+    assert "times smaller" not in report.markdown
+
+
+def test_gamma_section_gives_a_reason_for_every_blank(minphase):
+    certificate = minphase.certificate.with_(gamma={"gamma_min": None, "gamma_min_theorem": None, "gamma_matters": False,
+                                                    "theorem": {"reason": "no alpha constants"},
+                                                    "steps": [{"gamma": 1.0, "outcome": "not certified"}],
+                                                    "reason": "fixed input; not at 1"})
+    markdown = build_report(minphase.problem, minphase.normal_form, certificate).markdown
+    assert "| bound from Theorem 2's constants (sampled constants: an estimate) | not available: no alpha constants |" \
+        in markdown
+    assert "| gammas checked (fixed input, no bisection) | 1: composite W certified at 0 of them |" in markdown
+    assert "bisection bracket" not in markdown
 
 
 def test_certify_report_cli_runs_then_reuses(tmp_path, capsys):
@@ -106,3 +124,14 @@ def test_jupyter_displays(minphase):
     assert latex.startswith("$$") and r"\begin{aligned}" in latex
     assert "Normal form of linear-siso-minphase" in minphase.normal_form._repr_markdown_()
     assert re.search(r"\| region \| global", cf.render_report(minphase).markdown)
+
+
+def test_mathml_products_keep_a_space_between_names():
+    import sympy
+
+    from certify.report.document import _mathml
+
+    thetadot, theta = sympy.symbols("thetadot theta")
+    markup = _mathml(-20 * thetadot * sympy.sin(theta))
+    assert markup.count('<mspace width="0.17em"/>') == 2  # 20 . thetadot . sin(theta)
+    assert "<mi>thetadot</mi><mo>&InvisibleTimes;</mo><mrow>" not in markup
