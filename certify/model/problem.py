@@ -22,12 +22,14 @@ import sympy
 
 from certify.errors import ProblemError
 from certify.model.expressions import check_sympy_expression, parse_expression, validate_name
+from certify.model.input_bounds import InputBox, input_box
 
 NAME_RE = r"[a-z0-9-]+"
 
 _SCHEMA: dict[str, set[str]] = {
     "problem": {"name", "title", "description"},
     "system": {"states", "inputs"},
+    "inputs": {"bounds"},  # input bounds, certify/model/input_bounds.py
     "parameters": set(),  # any declared name
     "dynamics": {"xdot", "f", "g"},
     "cbf": {"h", "gamma", "k"},
@@ -86,6 +88,7 @@ class Problem:
     internal_style: str = "h-only"
     bounds: Mapping[sympy.Symbol, tuple[sympy.Expr, sympy.Expr]] = field(default_factory=dict)
     constraints: tuple[sympy.Expr, ...] = ()
+    input_bounds: InputBox = field(default_factory=dict)  # the box U per input; empty: U = R^m
     kappa: sympy.Expr | None = None
     filter: FilterSpec = field(default_factory=FilterSpec)
     reference_u: tuple[sympy.Expr, ...] | None = None
@@ -407,7 +410,7 @@ def problem_from_data(
         f=sympy.ImmutableMatrix(f), g=sympy.ImmutableMatrix(g), h=h, gamma=gamma, k=k,
         internal=internal, internal_style=style, bounds=bounds, constraints=constraints, kappa=kappa,
         filter=filt, reference_u=reference_u, reference_lqr=lqr, x0=x0, t_final=t_final, dt=dt,
-        source=source, source_text=source_text, data=dict(data),
+        source=source, source_text=source_text, data=dict(data), input_bounds=input_box(data, expr, inputs, parameters, source),
         overrides={key: float(value) for key, value in (overrides or {}).items()},
     )
 
