@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from certify.certificate import numbers, proofs, provenance
+from certify.certificate import input_bounds, numbers, proofs, provenance
 from certify.certificate.check_report import CheckReport
 from certify.certificate.coverage import track, unchecked
 from certify.errors import CertifyError
@@ -72,6 +72,7 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
     if derived is not None:
         provenance.check_normal_form(data, derived, report)
         provenance.check_zero_dynamics(data, derived, report)
+    input_bounds.check_input_bounds(data, derived, report)
     if verdict != "certified":
         stated = [key for key in ("kappa", "V", "eta_e", "mu_e", "x_e", "gamma") if data.get(key)]
         stated += [key for key in ("constants", "region") if data.get(key) and key != "region" or

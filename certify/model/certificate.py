@@ -52,6 +52,7 @@ class Certificate:
     alternatives: list[dict[str, Any]] = field(default_factory=list)
     gamma: dict[str, Any] | None = None
     validation: dict[str, Any] | None = None
+    input_bounds: dict[str, Any] | None = None  # filter feasibility under [inputs] bounds (omitted when None)
     meta: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -66,6 +67,8 @@ class Certificate:
     def to_json(self) -> dict[str, Any]:
         """The certificate file's content: the fields, the schema version and the claims the proofs support."""
         data = json.loads(json.dumps(asdict(self), allow_nan=False, default=_plain))
+        if data.get("input_bounds") is None:
+            data.pop("input_bounds", None)  # problems without input bounds keep the format they had
         data["schema_version"] = SCHEMA_VERSION
         data["claims"] = derive_claims(data)
         return data

@@ -19,13 +19,17 @@ The levels are kept apart (DESIGN.md, "Verdicts and claims"):
   or a composite certificate W of the full closed loop (Theorem 2's proof) at the one gamma whose
   W the file stores.
 * ``not-minimum-phase``: a refutation proof (a left eigenvector of A_eta, or no equilibrium).
+* ``filter-feasibility``: under the problem's input bounds U, the CBF condition mu(x, u) >= 0 is
+  satisfiable by some u in U at every state of the safe set within the domain box (an exact
+  bound), or is not at a stated witness state (refuted). It is about the filter's barrier
+  constraint at the problem's gamma, not about minimum phase (``input_bounds`` section).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-CLAIM_KINDS = ("zero-dynamics", "full-state", "not-minimum-phase")
+CLAIM_KINDS = ("zero-dynamics", "full-state", "not-minimum-phase", "filter-feasibility")
 
 CLAIMS_BY_METHOD = {
     "lmi-fixed-input": ("certified", ("fixed-input", "closed-loop")),
@@ -188,7 +192,41 @@ def _refutation_claim(data: dict) -> dict | None:
 
 
 def derive_claims(data: dict) -> list[dict]:
-    """The claims the proofs in a certificate (its JSON data) support, in the order they are printed.
+    """The claims the proofs in a certificate (its JSON data) support, in the order they are printed:
+    those about minimum phase, then the filter-feasibility claim under input bounds, if any."""
+    claims = _minimum_phase_claims(data)
+    if data.get("input_bounds"):
+        for claim in claims:
+            claim["statement"] += (" This claim ignores the input bounds: the barrier input it uses may need inputs "
+                                   "outside them.")
+    return claims + _feasibility_claims(data.get("input_bounds"))
+
+
+def _feasibility_claims(section: dict | None) -> list[dict]:
+    """The filter-feasibility claim of an ``input_bounds`` section (certify/synthesis/filter_feasibility.py)."""
+    if not section or section.get("verdict") not in ("certified", "refuted"):
+        return []
+    box = ", ".join(f"{u} in [{lo}, {hi}]" for u, (lo, hi) in (section.get("box") or {}).items())
+    domain = ", ".join(f"{x} in [{lo}, {hi}]" for x, (lo, hi) in (section.get("domain") or {}).items())
+    where = f"the safe set {{h >= 0}} within the domain ({domain})" if domain else "the safe set {h >= 0}"
+    at = f"at gamma = [{', '.join(section.get('gamma') or [])}]"
+    if section["verdict"] == "certified":
+        statement = (f"Under the input bounds {box}, some admissible u meets the CBF condition mu(x, u) >= 0 at "
+                     f"every state of {where}, {at}: mu_max(x) >= {section.get('lower_bound')} there (exact linear "
+                     f"bound, multiplier t = {section.get('multiplier')} of h), so the safety filter's QP with the "
+                     "box never becomes infeasible on that set.")
+        proof, check = ["input_bounds.multiplier", "input_bounds.lower_bound"], ["linear-lagrangian"]
+    else:
+        statement = (f"Under the input bounds {box}, the safety filter can become infeasible: at the state x = "
+                     f"({', '.join(section.get('witness') or [])}) of {where}, every admissible u gives "
+                     f"mu(x, u) <= {section.get('mu_max_at_witness')} < 0, {at}.")
+        proof, check = ["input_bounds.witness", "input_bounds.mu_max_at_witness"], ["witness-state"]
+    return [{"kind": "filter-feasibility", "statement": statement, "verdict": section["verdict"],
+             "proof": proof, "check": check}]
+
+
+def _minimum_phase_claims(data: dict) -> list[dict]:
+    """The claims about minimum phase (zero dynamics, full state, refutation).
 
     The verdict and method must agree (``CLAIMS_BY_METHOD``): a certificate whose verdict its
     method's proof cannot support claims nothing, and ``certify check`` fails on it.

@@ -1,0 +1,118 @@
+"""Re-prove the ``input_bounds`` section (filter feasibility under input bounds) from the file alone.
+
+The section says that under the box U the CBF condition mu(x, u) >= 0 is satisfiable on the safe
+set within the domain box (a multiplier t >= 0 of h with an exact lower bound L(t) >= 0, linear
+systems) or is not, at a witness state. Everything is recomputed from the problem text the file
+carries, exactly (sympy rationals), with code that does not call the synthesis module:
+
+* the box, the domain box and the gamma profile equal the problem's;
+* certified: the system is linear; a(x), b and the bound are rebuilt from the normal form's mu;
+  for the stored t >= 0, L(t) = min over the domain box of mu_max(x) - t h(x) is evaluated
+  coordinate by coordinate and equals the stored lower bound, which is >= 0;
+* refuted: the witness is a rational state with h >= 0, inside the domain box and its
+  constraints, and mu(witness, u) at every vertex of U (an affine function's maximum over a box is
+  at a vertex) is at most the stored mu_max_at_witness < 0; an open side of U that mu could use
+  makes it no witness.
+
+A problem with input bounds must carry the section, and a file without them must not.
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import Any
+
+import sympy
+
+from certify.certificate.check_report import CheckReport
+
+
+def _exact(text: str) -> sympy.Expr:
+    """An exact number written by sympy.sstr (a rational, an integer, oo); never eval'd code."""
+    value = sympy.Rational(text) if text not in ("oo", "-oo") else (sympy.oo if text == "oo" else -sympy.oo)
+    return value
+
+
+def _box_strings(box) -> dict[str, list[str]]:
+    return {str(s): [sympy.sstr(low), sympy.sstr(high)] for s, (low, high) in box.items()}
+
+
+def check_input_bounds(data: dict[str, Any], derived, report: CheckReport) -> None:
+    """The ``input_bounds`` section against the problem re-derived from the file (``derived``, or None)."""
+    section = data.get("input_bounds")
+    if derived is None:
+        if section is not None:
+            report.add("input bounds: the problem is re-derived", False, "the problem text could not be re-derived")
+        return
+    problem, nf = derived.problem, derived.nf
+    if not problem.input_bounds:
+        report.add("input bounds: none in the problem, none claimed", section is None,
+                   "the file has an input_bounds section but its problem has no [inputs] bounds")
+        return
+    if section is None:
+        report.add("input bounds: the feasibility section is present", False,
+                   "the problem has [inputs] bounds but the file says nothing about filter feasibility")
+        return
+    same = (section.consume("box") == _box_strings(problem.input_bounds)
+            and section.consume("domain") == _box_strings(problem.bounds)
+            and section.consume("gamma") == [sympy.sstr(g) for g in nf.cascade.gamma])
+    report.add("input bounds: box, domain and gamma are the problem's", same,
+               f"box {section.get('box')}, domain {section.get('domain')}, gamma {section.get('gamma')}")
+    verdict = section.get("verdict")
+    if verdict == "certified":
+        _check_multiplier(section, derived, report)
+    elif verdict == "refuted":
+        _check_witness(section, derived, report)
+    else:
+        report.add("input bounds: inconclusive claims nothing", verdict == "inconclusive" and section.get(
+            "method") == "witness-search", f"verdict {verdict!r}, method {section.get('method')!r}")
+
+
+def _check_multiplier(section: dict[str, Any], derived, report: CheckReport) -> None:
+    """L(t) >= 0 for the stored t, recomputed exactly (linear systems only)."""
+    problem, nf = derived.problem, derived.nf
+    states, inputs = problem.states, problem.inputs
+    ok_method = section.get("method") == "linear-lagrangian" and problem.is_linear
+    t = _exact(section["multiplier"])
+    stored = _exact(section["lower_bound"])
+    a = sympy.expand(nf.mu.subs({u: 0 for u in inputs}))
+    beta = sympy.Integer(0)
+    for u in inputs:
+        b_u = sympy.diff(nf.mu, u)
+        low, high = problem.input_bounds.get(u, (-sympy.oo, sympy.oo))
+        beta += 0 if b_u == 0 else max(b_u * low, b_u * high)
+    remainder = sympy.expand(a + beta - t * problem.h)  # mu_max(x) - t h(x), affine in x
+    bound = remainder.subs({x: 0 for x in states})
+    for x in states:
+        low, high = problem.bounds.get(x, (-sympy.oo, sympy.oo))
+        slope = remainder.coeff(x)
+        bound += 0 if slope == 0 else min(slope * low, slope * high)
+    ok = ok_method and t >= 0 and bound == stored and stored >= 0
+    report.add("input bounds: mu_max >= L(t) >= 0 on the safe set in the domain (exact)", bool(ok),
+               f"t = {t}, L(t) = {bound} (stored {stored})")
+
+
+def _check_witness(section: dict[str, Any], derived, report: CheckReport) -> None:
+    """The witness is in S within the domain and no vertex of U gives mu >= its stored (negative) value."""
+    problem, nf = derived.problem, derived.nf
+    witness = [_exact(v) for v in section["witness"]]
+    claimed = _exact(section["mu_max_at_witness"])
+    ok = section.get("method") == "witness-state" and len(witness) == problem.n and claimed < 0
+    point = dict(zip(problem.states, witness))
+    for x in problem.states:
+        low, high = problem.bounds.get(x, (-sympy.oo, sympy.oo))
+        ok = ok and bool(low <= point[x] <= high)
+    for g in (problem.h, *problem.constraints):
+        ok = ok and sympy.sympify(g.subs(point)).is_nonnegative is True
+    mu = nf.mu.subs(point)
+    sides = []
+    for u in problem.inputs:
+        low, high = problem.input_bounds.get(u, (-sympy.oo, sympy.oo))
+        slope = sympy.simplify(sympy.diff(mu, u))
+        ok = ok and not (slope > 0 and high == sympy.oo or slope < 0 and low == -sympy.oo)
+        sides.append([side for side in (low, high) if side.is_finite] or [sympy.Integer(0)])
+    values = [sympy.simplify(mu.subs(dict(zip(problem.inputs, vertex)))) for vertex in itertools.product(*sides)]
+    ok = ok and all((value - claimed).is_nonpositive is True for value in values)
+    report.add("input bounds: no admissible u meets the CBF condition at the witness (exact)", bool(ok),
+               f"witness {section['witness']}, max over the vertices of U of mu = "
+               f"{max(values, key=float) if values else '?'} (stored {claimed})")
