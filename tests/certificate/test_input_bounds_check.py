@@ -1,0 +1,92 @@
+"""``certify check`` re-proves the filter-feasibility claim, and fails on every tampering of it.
+
+Truth by hand (problems/linear-siso-bounded.toml): mu_max = u_max + 6 x1 + 5 x2 on x1 in [0, 2],
+x2 in [-2, 2], minimum u_max - 10 at (0, -2): u_max = 12 is feasible with bound 2, u_max = 8 is
+refuted at (0, -2, *) with mu_max = -2. Each tampered file gets its claims derived again from the
+tampered data, so it is the proof check, not the claim comparison, that must catch it.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+
+from certify.certificate.check import check_certificate
+from certify.model.claims import derive_claims
+from certify.model.problem import load_problem
+from certify.pipeline.run import run_problem
+from helpers import PROBLEMS
+
+FILE = PROBLEMS / "linear-siso-bounded.toml"
+
+
+@pytest.fixture(scope="module")
+def certificates() -> dict[float, dict]:
+    return {u_max: run_problem(load_problem(FILE, {"u_max": u_max}), validation=False).certificate.to_json()
+            for u_max in (8.0, 12.0)}
+
+
+def _tampered(data: dict, **changes) -> dict:
+    out = copy.deepcopy(data)
+    for key, value in changes.items():
+        if value is None:
+            out["input_bounds"].pop(key, None)
+        else:
+            out["input_bounds"][key] = value
+    out["claims"] = derive_claims(out)
+    return out
+
+
+def test_sections_are_what_the_hand_analysis_says(certificates):
+    refuted, certified = certificates[8.0]["input_bounds"], certificates[12.0]["input_bounds"]
+    assert refuted["verdict"] == "refuted" and refuted["witness"][:2] == ["0", "-2"]
+    assert refuted["mu_max_at_witness"] == "-2"
+    assert certified["verdict"] == "certified" and certified["lower_bound"] == "2"
+    kinds = [c["kind"] for c in certificates[8.0]["claims"]]
+    assert kinds[-1] == "filter-feasibility"
+
+
+@pytest.mark.parametrize("u_max", [8.0, 12.0])
+def test_untampered_files_pass(certificates, u_max):
+    assert check_certificate(certificates[u_max]).passed
+
+
+@pytest.mark.parametrize("changes", [
+    {"lower_bound": "3"},                       # a larger bound than the LP allows
+    {"multiplier": "-1"},                       # a negative multiplier of h
+    {"multiplier": "100"},                      # L(100) != 2
+    {"box": {"u": ["-20", "20"]}},              # the box of another problem
+    {"gamma": ["4", "6"]},                      # another gamma
+    {"domain": {"x1": ["0", "2"], "x2": ["-1", "1"], "x3": ["-10", "30"]}},  # a smaller domain
+    {"method": "witness-state"},
+    {"verdict": "refuted"},                     # a certified file relabelled refuted (no witness)
+])
+def test_tampered_certified_section_fails(certificates, changes):
+    assert not check_certificate(_tampered(certificates[12.0], **changes)).passed
+
+
+@pytest.mark.parametrize("changes", [
+    {"mu_max_at_witness": "-3"},                # more negative than mu_max at the witness
+    {"mu_max_at_witness": "1"},                 # not negative
+    {"witness": ["0", "-3", "0"]},              # outside the domain box
+    {"witness": ["-1/10", "-2", "0"]},          # outside the safe set (h = x1 < 0)
+    {"witness": ["1", "-2", "0"]},              # mu_max = 8 + 6 - 10 = 4 > -2
+    {"witness": ["0", "-2"]},                   # wrong length
+    {"verdict": "certified"},                   # relabelled certified (no multiplier)
+])
+def test_tampered_refuted_section_fails(certificates, changes):
+    assert not check_certificate(_tampered(certificates[8.0], **changes)).passed
+
+
+def test_section_cannot_be_dropped_or_added(certificates):
+    dropped = copy.deepcopy(certificates[8.0])
+    dropped.pop("input_bounds")
+    dropped["claims"] = derive_claims(dropped)
+    assert not check_certificate(dropped).passed
+    unbounded = run_problem(load_problem(PROBLEMS / "linear-siso-minphase.toml"), validation=False).certificate.to_json()
+    assert check_certificate(unbounded).passed
+    added = copy.deepcopy(unbounded)
+    added["input_bounds"] = copy.deepcopy(certificates[12.0]["input_bounds"])
+    added["claims"] = derive_claims(added)
+    assert not check_certificate(added).passed
