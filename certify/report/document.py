@@ -580,6 +580,10 @@ def write_report(outcome, out_dir: str | Path = "results") -> tuple[Path, Path]:
 
         standard_figure(outcome.problem, run, folder / STANDARD_FIGURE,
                         f"{outcome.problem.name}: {run.description}, gamma = {min(run.gamma):.4g}")
+    if outcome.problem.input_bounds:
+        from certify.report.bounded_figure import FIGURE, bounded_figure
+
+        bounded_figure(outcome.problem, folder / FIGURE)
     report = build_report(outcome.problem, outcome.normal_form, outcome.certificate, figures_in(folder), folder)
     return report.write(folder)
 

@@ -28,6 +28,7 @@ import casadi
 import numpy as np
 
 from certify.errors import ProblemError
+from certify.validation.bounded import bounded_controller
 from certify.validation.filters import Controller, build_controller
 from certify.model.problem import Problem
 from certify.validation.simulate import (BLOWUP_BOUND, SAFETY_TOL, envelope_reason, growing_envelope, rk4_step,
@@ -131,8 +132,8 @@ def monte_carlo(
     """Simulate ``runs`` initial states from ``inside_sampler`` (and optionally outside) and judge each."""
     if runs < 1:
         raise ProblemError(f"runs must be at least 1, got {runs}")
-    control = controller if isinstance(controller, Controller) else build_controller(
-        problem, controller, gamma=gamma, kappa=kappa)
+    control = controller if isinstance(controller, Controller) else bounded_controller(problem, build_controller(
+        problem, controller, gamma=gamma, kappa=kappa))  # saturated to [inputs] bounds, if any
     horizon = float(problem.t_final if t_final is None else t_final)
     period = float(problem.dt if dt is None else dt)
     rng = np.random.default_rng(seed)

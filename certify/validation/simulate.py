@@ -30,6 +30,7 @@ import numpy as np
 import sympy
 
 from certify.errors import ProblemError
+from certify.validation.bounded import bounded_controller
 from certify.validation.filters import (SINGULAR_CLAMP, SINGULAR_TOL, SLACK_WEIGHT, CompiledSystem, Controller,
                              as_kappa_expression, build_controller, compile_system, validate_x0)
 from certify.model.problem import GAMMA, Problem
@@ -305,8 +306,8 @@ def simulate(
     if isinstance(controller, Controller):
         control = controller
     else:
-        control = build_controller(problem, controller, gamma=gamma, kappa=kappa, singular_tol=singular_tol,
-                                   slack_weight=slack_weight)
+        control = bounded_controller(problem, build_controller(  # saturated to [inputs] bounds, if any
+            problem, controller, gamma=gamma, kappa=kappa, singular_tol=singular_tol, slack_weight=slack_weight))
     system = control.system
     start = validate_x0(problem, x0)
     horizon = float(problem.t_final if t_final is None else t_final)
