@@ -24,6 +24,7 @@ from certify.model.claims import derive_claims, full_state_claim
 from certify.analysis.normal_form import NormalForm
 from certify.certificate.io import write_atomic  # one writer for every output
 from certify.model.problem import Problem
+from certify.report.input_bounds import input_bounds_blocks
 from certify.report.verdict_line import verdict_lines
 
 # ----------------------------------------------------------------------------------------
@@ -402,6 +403,7 @@ def report_blocks(problem: Problem, nf: NormalForm, certificate: Certificate,
     blocks += _numbers_blocks(c)
     blocks += _gamma_blocks(c)
     blocks += _validation_blocks(c)
+    blocks += [Block(**fields) for fields in input_bounds_blocks(c)]
     if figures:
         blocks.append(Block("h2", "Figures"))
         blocks += [_figure_block(name, folder) for name in figures]
@@ -581,9 +583,9 @@ def write_report(outcome, out_dir: str | Path = "results") -> tuple[Path, Path]:
         standard_figure(outcome.problem, run, folder / STANDARD_FIGURE,
                         f"{outcome.problem.name}: {run.description}, gamma = {min(run.gamma):.4g}")
     if outcome.problem.input_bounds:
-        from certify.report.bounded_figure import FIGURE, bounded_figure
+        from certify.report.input_bounds import FIGURE, bounded_figure
 
-        bounded_figure(outcome.problem, folder / FIGURE)
+        bounded_figure(outcome.problem, folder / FIGURE)  # before build_report, which embeds the folder's figures
     report = build_report(outcome.problem, outcome.normal_form, outcome.certificate, figures_in(folder), folder)
     return report.write(folder)
 
