@@ -51,6 +51,8 @@ class SweepPoint:
     error: str = ""
     note: str = ""
     """Why gamma_min is blank at a certified point (the gamma stage's reason, first clause)."""
+    feasibility: str = ""
+    """Filter feasibility under [inputs] bounds (the input_bounds section's verdict); "" without bounds."""
 
     def key(self, names: Sequence[str]) -> tuple[str, ...]:
         return point_key(names, self.values)
@@ -71,7 +73,7 @@ class SweepPoint:
         return cls(values={n: float(row[n]) for n in names}, verdict=row["verdict"],
                    condition=row["condition"] or None, method=row["method"], gamma_min=number(row["gamma_min"]),
                    gamma_min_theorem=number(row["gamma_min_theorem"]), seconds=float(row["seconds"] or 0.0),
-                   error=row["error"], note=row.get("note") or "")
+                   error=row["error"], note=row.get("note") or "", feasibility=row.get("feasibility") or "")
 
 
 def point_key(names: Sequence[str], values: Mapping[str, float]) -> tuple[str, ...]:
@@ -248,7 +250,8 @@ def evaluate_point(problem: Problem, values: dict[str, float], validate: bool = 
     if c.verdict == "certified" and gamma.get("gamma_min") is None:
         note = "gamma_min blank: " + (str(gamma.get("reason") or "").split("; ")[0] or "the gamma stage did not run")
     return SweepPoint(values, c.verdict, c.condition, c.method, _number(gamma.get("gamma_min")),
-                      _number(gamma.get("gamma_min_theorem")), time.perf_counter() - started, note=note)
+                      _number(gamma.get("gamma_min_theorem")), time.perf_counter() - started, note=note,
+                      feasibility=(c.input_bounds or {}).get("verdict", ""))
 
 
 def _number(value: Any) -> float | None:
@@ -265,9 +268,12 @@ def _number(value: Any) -> float | None:
 class _Journal:
     """Append-only CSV of finished points (header first); read back to resume."""
 
-    def __init__(self, path: Path | None, names: Sequence[str]):
-        self.path, self.names = path, list(names)
-        self.header = self.names + list(COLUMNS_AFTER)
+    def __init__(self, path: Path | None, names: Sequence[str], feasibility: bool = False):
+        self.path, self.names, self.feasibility = path, list(names), feasibility
+        self.header = self.names + list(COLUMNS_AFTER) + (["feasibility"] if feasibility else [])
+
+    def _row(self, point: SweepPoint) -> list[str]:
+        return point.row(self.names) + ([point.feasibility] if self.feasibility else [])
 
     def read(self) -> dict[tuple[str, ...], SweepPoint]:
         if self.path is None or not self.path.exists():
@@ -302,7 +308,7 @@ class _Journal:
         if self.path is None:
             return
         with self.path.open("a", newline="") as handle:
-            handle.write(_csv_text([point.row(self.names)]))
+            handle.write(_csv_text([self._row(point)]))
             handle.flush()
             os.fsync(handle.fileno())
 
@@ -311,7 +317,7 @@ class _Journal:
             return
         from certify.report.document import write_atomic
 
-        write_atomic(self.path, _csv_text([self.header] + [p.row(self.names) for p in points]))
+        write_atomic(self.path, _csv_text([self.header] + [self._row(p) for p in points]))
 
 
 def _csv_text(rows: Iterable[Sequence[str]]) -> str:
@@ -341,7 +347,7 @@ def run_sweep(problem: Problem, grid: Mapping[str, Sequence[float]], *, validate
     check_grid(problem, grids)
     names = tuple(grids)
     todo_all = [dict(zip(names, combo)) for combo in itertools.product(*grids.values())]
-    journal = _Journal(Path(csv_path) if csv_path is not None else None, names)
+    journal = _Journal(Path(csv_path) if csv_path is not None else None, names, bool(problem.input_bounds))
     done = journal.read()
     journal.start()
     resumed = sum(point_key(names, v) in done for v in todo_all)
@@ -442,6 +448,26 @@ def _label(name: str) -> str:
     return r"CBF rate $\gamma_{\min}$" if name == GAMMA_NAME else f"parameter ${name}$"
 
 
+FEASIBILITY_LABELS = {"certified": "filter feasible on the safe set (proved)",
+                      "refuted": "filter infeasible at a witness state (proved)",
+                      "inconclusive": "filter feasibility not decided"}
+
+
+def _feasibility_strip(strip, cells, points) -> list:
+    """The lower half of a 1-D verdict strip: filter feasibility under the input bounds per point."""
+    from matplotlib.patches import Patch
+
+    for (lo, hi), p in zip(cells, points):
+        if p.feasibility:
+            strip.axvspan(lo, hi, ymax=0.5, facecolor=COLOURS[p.feasibility], alpha=0.45, linewidth=0,
+                          hatch="..", edgecolor="white")
+    strip.text(0.005, 0.75, "minimum phase", transform=strip.transAxes, fontsize=8, va="center")
+    strip.text(0.005, 0.25, "filter feasibility under the input bounds", transform=strip.transAxes, fontsize=8,
+               va="center")
+    present = [v for v in FEASIBILITY_LABELS if any(p.feasibility == v for p in points)]
+    return [Patch(facecolor=COLOURS[v], alpha=0.45, hatch="..", label=FEASIBILITY_LABELS[v]) for v in present]
+
+
 def plot_sweep(result: SweepResult, path: str | Path) -> Path:
     """Phase diagram PNG: 1-D a verdict strip (and gamma_min below when known); 2-D a verdict map and a
     gamma_min heat map.
@@ -471,9 +497,12 @@ def plot_sweep(result: SweepResult, path: str | Path) -> Path:
             strip = axes[0][0]
             conditions = sorted({p.condition for p in result.points if p.condition})
             hatched = len(conditions) > 1  # more than one condition: hatch each cell by its condition
+            feasibility = any(p.feasibility for p in result.points)  # [inputs] bounds: a lower half strip
             for (lo, hi), p in zip(_cells(xs), result.points):
-                strip.axvspan(lo, hi, facecolor=COLOURS[p.verdict], alpha=0.85, linewidth=0,
-                              hatch=HATCHES.get(p.condition, "") if hatched else None, edgecolor="white")
+                strip.axvspan(lo, hi, ymin=0.5 if feasibility else 0.0, facecolor=COLOURS[p.verdict], alpha=0.85,
+                              linewidth=0, hatch=HATCHES.get(p.condition, "") if hatched else None, edgecolor="white")
+            if feasibility:
+                handles += _feasibility_strip(strip, _cells(xs), result.points)
             if hatched:
                 handles += [Patch(facecolor="white", edgecolor="black", hatch=HATCHES.get(c, ""), label=f"condition: {c}")
                             for c in conditions]

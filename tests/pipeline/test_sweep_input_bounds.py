@@ -1,0 +1,24 @@
+"""A sweep over an input bound records filter feasibility per point: the threshold by hand is u_max = 10.
+
+problems/linear-siso-bounded.toml: mu_max = u_max + 6 x1 + 5 x2, minimum u_max - 10 on the safe set
+within the domain (x1 in [0, 2], x2 in [-2, 2]).
+"""
+
+import csv
+
+from certify.model.problem import load_problem
+from certify.pipeline.sweep import run_sweep
+from helpers import PROBLEMS
+
+
+def test_feasibility_switches_at_the_hand_threshold(tmp_path):
+    problem = load_problem(PROBLEMS / "linear-siso-bounded.toml")
+    result = run_sweep(problem, {"u_max": [9.9, 10.0]}, workers=0, csv_path=tmp_path / "s.csv",
+                       figure_path=tmp_path / "s.png")
+    assert [p.feasibility for p in result.points] == ["refuted", "certified"]
+    assert [p.verdict for p in result.points] == ["certified", "certified"]  # min phase ignores the bound
+    rows = list(csv.DictReader((tmp_path / "s.csv").open()))
+    assert [r["feasibility"] for r in rows] == ["refuted", "certified"]
+    assert (tmp_path / "s.png").stat().st_size > 0
+    again = run_sweep(problem, {"u_max": [9.9, 10.0]}, workers=0, csv_path=tmp_path / "s.csv")
+    assert again.resumed == 2 and [p.feasibility for p in again.points] == ["refuted", "certified"]
