@@ -129,6 +129,9 @@ def _verdict_line(record: dict[str, Any]) -> None:
     console.print(f"[bold]{escape(record['problem'])}[/bold]: [{colour}]{escape(cbf)}[/{colour}]")
     if yours:
         console.print(f"    {escape(yours)}")
+    for claim in record.get("claims") or []:  # under [inputs] bounds: the filter-feasibility claim, as proved
+        if claim.get("kind") == "filter-feasibility":
+            console.print(f"    input bounds (the verdict above ignores them): {escape(claim['statement'])}")
 
 
 def _full_state_text(full: dict[str, Any] | None) -> str:
