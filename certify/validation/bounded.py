@@ -13,8 +13,10 @@ through the saturation u_i -> min(hi_i, max(lo_i, u_i)), as a real actuator woul
   mu = min(kappa(eta), mu_max(x)) whenever kappa(eta) >= mu_min(x): the barrier input kappa is
   capped at the largest mu that some u in U achieves (issue 18, item 3).
 * ``reference``, ``baseline``: the same saturation.
-* several inputs: each input is saturated (an actuator's behaviour); this is not the box QP's
-  solution, and the description says so.
+* several inputs: ``filter`` / ``plain`` without [filter] terms solve the box QP with Clarabel at
+  each control period (``BoxQPController``; when it is infeasible the vertex of U that maximises
+  mu is applied and the period is counted as infeasible); every other law is saturated input by
+  input (an actuator's behaviour, not a QP's solution), and the description says so.
 
 The barrier constraint is then no longer guaranteed: the run's mu (the applied mu(x, u)) is
 negative where the filter was infeasible, and h may go negative (a safety event).
@@ -30,7 +32,7 @@ import sympy
 
 from certify.analysis.casadi_lowering import to_casadi
 from certify.model.problem import Problem
-from certify.validation.filters import Controller, QPOutcome
+from certify.validation.filters import Controller, QPOutcome, build_controller
 
 
 @dataclass(frozen=True)
@@ -43,6 +45,53 @@ class SaturatedController(Controller):
     def solve_qp(self, x: np.ndarray) -> QPOutcome:
         outcome = super().solve_qp(x)
         return QPOutcome(np.clip(outcome.u, self.low, self.high), outcome.status, outcome.slack)
+
+
+@dataclass(frozen=True)
+class BoxQPController(Controller):
+    """The min-norm CBF filter with the input box: min |u - u_ref|^2 s.t. mu(x, u) >= 0, low <= u <= high.
+
+    ``parts`` (casadi, x -> [u_ref; mu(x, 0); L_g L_f^(r-1) h(x)']) gives the QP data, mu being affine in u.
+    """
+
+    low: tuple[float, ...] = ()
+    high: tuple[float, ...] = ()
+    parts: casadi.Function | None = None
+
+    def solve_qp(self, x: np.ndarray) -> QPOutcome:
+        m = len(self.low)
+        values = np.asarray(self.parts(x), dtype=float).ravel()
+        u_ref, mu0, a = values[:m], values[m], values[m + 1:]
+        solution = box_qp(u_ref, mu0, a, np.array(self.low), np.array(self.high))
+        if solution is not None:
+            return QPOutcome(solution, "solved")
+        best = np.where(a > 0, self.high, self.low)  # the vertex of U where mu is largest
+        return QPOutcome(np.where(np.isfinite(best), best, u_ref), "infeasible")
+
+
+def box_qp(u_ref: np.ndarray, mu0: float, a: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray | None:
+    """Clarabel's solution of min |u - u_ref|^2 s.t. mu0 + a u >= 0, low <= u <= high (None if infeasible)."""
+    import clarabel
+    import scipy.sparse
+
+    m = len(u_ref)
+    rows, rhs = [-a], [mu0]
+    for i in range(m):
+        unit = np.eye(m)[i]
+        if np.isfinite(high[i]):
+            rows.append(unit)
+            rhs.append(high[i])
+        if np.isfinite(low[i]):
+            rows.append(-unit)
+            rhs.append(-low[i])
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-10  # as the filter QPs (filters.py)
+    solver = clarabel.DefaultSolver(scipy.sparse.csc_matrix(2.0 * np.eye(m)), -2.0 * u_ref,
+                                    scipy.sparse.csc_matrix(np.array(rows)), np.array(rhs, dtype=float),
+                                    [clarabel.NonnegativeConeT(len(rows))], settings)
+    solution = solver.solve()
+    return np.array(solution.x[:m], dtype=float) if str(solution.status) in ("Solved", "AlmostSolved") else None
 
 
 def input_limits(problem: Problem) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -69,6 +118,8 @@ def bounded_controller(problem: Problem, control: Controller) -> Controller:
     note = (", saturated to the input bounds (for one input: the box QP's solution)" if problem.m == 1
             else ", each input saturated to its bounds (not the box QP's solution for several inputs)")
     description = control.description + note
+    if problem.m > 1 and control.name in ("filter", "plain") and control.closed_form:
+        return _box_qp_controller(problem, control, low, high)
     if not control.closed_form:
         return _saturated_qp(control, low, high, description)
     box = [problem.input_bounds.get(u, (-sympy.oo, sympy.oo)) for u in problem.inputs]
@@ -86,3 +137,15 @@ def _saturated_qp(control: Controller, low, high, description: str) -> Saturated
     fields = {name: getattr(control, name) for name in Controller.__dataclass_fields__}
     fields["description"] = description
     return SaturatedController(**fields, low=low, high=high)
+
+
+def _box_qp_controller(problem: Problem, control: Controller, low, high) -> BoxQPController:
+    """The min-norm filter of several inputs as the box QP (module docstring)."""
+    system = control.system
+    reference = build_controller(problem, "reference", system=system)
+    x = system.x_sx
+    parts = casadi.vertcat(reference.law(x), system.mu(x, casadi.DM.zeros(problem.m)), system.LgLf(x).T)
+    fields = {name: getattr(control, name) for name in Controller.__dataclass_fields__}
+    fields.update(description=control.description.replace("(closed form)", "") + " as the QP with the input box",
+                  law=None, law_numpy=None, law_expr=None)
+    return BoxQPController(**fields, low=low, high=high, parts=casadi.Function("box_qp_parts", [x], [parts]))

@@ -382,7 +382,8 @@ def _summarise(problem, control: Controller, method, x0, xs, us, dt, horizon, st
     failed = [s for s in statuses if s[1] == "failed"]
     if infeasible:
         events.append(f"QP infeasible at {len(infeasible)} control period(s), first t = {infeasible[0][0]:.3f} "
-                      "(hard CLF dropped, barrier constraint kept)")
+                      "(hard CLF dropped, barrier constraint kept; under input bounds: the admissible u that "
+                      "maximises mu used)")
     if failed:
         events.append(f"QP failed at {len(failed)} control period(s), first t = {failed[0][0]:.3f}")
 

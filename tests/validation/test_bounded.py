@@ -75,3 +75,46 @@ def test_no_bounds_leaves_the_controller_alone():
     problem = load_problem(PROBLEMS / "linear-siso-minphase.toml")
     control = build_controller(problem, "filter")
     assert bounded_controller(problem, control) is control
+
+
+TWO_INPUTS = """
+[problem]
+name = "two-inputs"
+[system]
+states = ["x1", "x2"]
+inputs = ["u1", "u2"]
+[dynamics]
+f = ["0", "x1 - x2"]
+g = [["1", "1"], ["0", "0"]]
+[cbf]
+h = "1 - x1"
+gamma = [1]
+[inputs]
+bounds = { u1 = [-1, 1], u2 = [-0.3, 0.3] }
+[reference]
+u = ["2", "2"]
+[simulation]
+x0 = [0.5, 0]
+"""
+
+
+def test_two_input_box_qp_by_hand():
+    # mu = -(u1 + u2) + (1 - x1). At x1 = 0.5 and u_ref = (2, 2) the barrier asks u1 + u2 <= 0.5: the
+    # projection of (2, 2) onto that half-plane is (0.25, 0.25), inside the box |u2| <= 0.3.
+    # At x1 = -1 it asks u1 + u2 <= 2: the projection (1, 1) leaves the box, the box QP's solution is
+    # (1, 0.3) (both at their upper limits: u1 + u2 = 1.3 <= 2). At x1 = 0.9: u1 + u2 <= 0.1, the
+    # projection (0.05, 0.05) is inside the box (saturating (2, 2) input by input would give (1, 0.3)).
+    from certify.model.problem import problem_from_text
+
+    problem = problem_from_text(TWO_INPUTS, source="t.toml")
+    control = bounded_controller(problem, build_controller(problem, "filter"))
+    assert "QP with the input box" in control.description and not control.closed_form
+    for x1, expected in ((0.5, (0.25, 0.25)), (-1.0, (1.0, 0.3)), (0.9, (0.05, 0.05))):
+        outcome = control.solve_qp(np.array([x1, 0.0]))
+        assert outcome.status == "solved"
+        assert outcome.u == pytest.approx(expected, abs=1e-5)
+    # at x1 = 3 the barrier asks u1 + u2 <= -2, beyond the box's -1.3: infeasible, the vertex (-1, -0.3)
+    outcome = control.solve_qp(np.array([3.0, 0.0]))
+    assert outcome.status == "infeasible" and outcome.u == pytest.approx((-1.0, -0.3))
+    run = simulate(problem, control, t_final=1.0, dt=0.01)
+    assert run.safe and np.all(np.abs(run.u[:, 1]) <= 0.3 + 1e-9)
