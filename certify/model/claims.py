@@ -213,13 +213,14 @@ def _feasibility_claims(section: dict | None) -> list[dict]:
     if section["verdict"] == "certified":
         statement = (f"Under the input bounds {box}, some admissible u meets the CBF condition mu(x, u) >= 0 at "
                      f"every state of {where}, {at}: mu_max(x) >= {section.get('lower_bound')} there (exact linear "
-                     f"bound, multiplier t = {section.get('multiplier')} of h), so the safety filter's QP with the "
-                     "box never becomes infeasible on that set.")
+                     f"bound, multiplier t = {section.get('multiplier')} of h), so a CBF filter's QP with the box "
+                     "(the barrier constraint and the box only) never becomes infeasible on that set.")
         proof, check = ["input_bounds.multiplier", "input_bounds.lower_bound"], ["linear-lagrangian"]
     else:
-        statement = (f"Under the input bounds {box}, the safety filter can become infeasible: at the state x = "
+        statement = (f"Under the input bounds {box}, the CBF condition cannot be met everywhere: at the state x = "
                      f"({', '.join(section.get('witness') or [])}) of {where}, every admissible u gives "
-                     f"mu(x, u) <= {section.get('mu_max_at_witness')} < 0, {at}.")
+                     f"mu(x, u) <= {section.get('mu_max_at_witness')} < 0, {at}, so a filter that enforces "
+                     "mu >= 0 within the bounds is infeasible there.")
         proof, check = ["input_bounds.witness", "input_bounds.mu_max_at_witness"], ["witness-state"]
     return [{"kind": "filter-feasibility", "statement": statement, "verdict": section["verdict"],
              "proof": proof, "check": check}]

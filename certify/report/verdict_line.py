@@ -125,6 +125,8 @@ def certified_alternative(data: dict[str, Any]) -> str:
     claim = full_state_claim(_claims(data))
     if claim is None:
         return "no certified alternative (no full-state claim)"
+    if data.get("input_bounds"):  # the full-state claim ignores the bounds: no alternative *under* them
+        return "no certified alternative under the input bounds (the full-state claim ignores them)"
     every = claim["gamma"]["kind"] == "every"
     if every and (data.get("kappa") or {}).get("kind") == "constant" and data.get("mu_e") is not None:
         law = f"mu = mu_e = {_g(float(data['mu_e']))}"  # the global linear cascade: the same mu_e at every gamma

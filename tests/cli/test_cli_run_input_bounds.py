@@ -11,8 +11,8 @@ def test_run_prints_the_feasibility_claim(tmp_path, capsys):
     code = main(["run", str(PROBLEMS / "linear-siso-bounded.toml"), "--out", str(tmp_path), "--no-validation"])
     out = capsys.readouterr().out
     assert code == 0
-    assert "input bounds (the verdict above ignores them): Under the input bounds u in [-3/2, 3/2], the safety " \
-           "filter can become infeasible" in " ".join(out.split())
+    assert "input bounds (the verdict above ignores them): Under the input bounds u in [-3/2, 3/2], the CBF " \
+           "condition cannot be met everywhere" in " ".join(out.split())
     data = json.loads((tmp_path / "linear-siso-bounded" / "certificate.json").read_text())
     assert data["input_bounds"]["witness"] == ["0", "-2", "-10"]  # mu_max = 1.5 + 0 - 10 = -8.5 by hand
     assert data["input_bounds"]["mu_max_at_witness"] == "-17/2"
