@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from certify.certificate import numbers, proofs, provenance
+from certify.certificate import kappa_region, numbers, proofs, provenance
 from certify.certificate.check_report import CheckReport
 from certify.certificate.coverage import track, unchecked
 from certify.errors import CertifyError
@@ -95,6 +95,7 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
     if derived is not None and verdict == "certified":
         numbers.check_kappa(data, derived, report)
         numbers.check_flow(data, derived, report)
+        kappa_region.check_kappa_region(data, derived, report)
     proofs.check_gamma_section(data, report)
     numbers.check_gamma_numbers(data, derived, report)
 

@@ -25,6 +25,7 @@ from certify.errors import CertifyError
 from certify.synthesis.kappa import gamma_scaling, negative_on_domain, negative_text
 from certify.synthesis.lipschitz import lipschitz_phi
 from certify.synthesis.lyapunov import lyapunov_certificate
+from certify.synthesis.region_kappa import kappa_on_region
 from certify.analysis.normal_form import NormalForm
 from certify.model.problem import GAMMA
 from certify.analysis.zero_dynamics import MU, ZeroDynamics
@@ -70,24 +71,24 @@ def user_feedback(nf: NormalForm, zd: ZeroDynamics, domain, say) -> tuple[Certif
     stray = kappa.free_symbols - set(zd.eta)
     if stray:
         return None, f"the [feedback] kappa uses {', '.join(sorted(map(str, stray)))}, which are not eta1..eta{len(zd.eta)}"
-    witness = negative_on_domain(nf, kappa)
-    if witness is not None:
-        return None, (f"kappa = {sympy.sstr(kappa)} is not >= 0 on the domain ({negative_text(witness)}), so the "
-                      "filter's barrier constraint can be violated under mu = kappa(eta)")
+    witness = negative_on_domain(nf, kappa)  # not a refusal: kappa >= 0 is needed on the certified region only
     q_cl = [q.subs(MU, kappa) for q in zd.q]
     eta_e = _closed_loop_equilibrium(q_cl, zd.eta, bounds)
     if eta_e is None:
         return None, "the closed loop eta' = q(eta, Gamma kappa(eta)) has no equilibrium in the domain"
+    if float(kappa.subs(dict(zip(zd.eta, map(sympy.Float, eta_e))))) <= 0:
+        return None, (f"kappa = {sympy.sstr(kappa)} is not > 0 at the closed-loop equilibrium eta_e = "
+                      f"{np.round(eta_e, 6).tolist()}, so no region around it has kappa >= 0 proved")
+    nonneg = ("proved >= 0 on the certified region {V <= rho} by an S-procedure (SOS, proof.kappa_nonnegative)" +
+              (f"; it is negative elsewhere in the domain ({negative_text(witness)})" if witness else ""))
     try:
-        if not _nonnegative(kappa, zd.eta, bounds, constraints):
-            return None, (f"kappa = {sympy.sstr(kappa)} could not be proved >= 0 on the region (SOS), so the barrier "
-                          "constraint mu = kappa(eta) >= 0 is not guaranteed")
         certificate = _certify_kappa(nf, zd, kappa, eta_e, bounds, constraints, described, say, kind="user",
-                                     nonneg_reason="proved >= 0 on the region by an SOS certificate")
+                                     nonneg_reason=nonneg, on_region=True)
     except CertifyError as error:
         return None, f"the [feedback] kappa cannot be certified as given: {error}"
     if certificate is None:
-        return None, "no Lyapunov certificate of degree 2 or 4 was found for the closed loop under the given kappa"
+        return None, ("no Lyapunov certificate of degree 2 or 4 was found for the closed loop under the given kappa, "
+                      "with kappa >= 0 proved on its region")
     return certificate, ""
 
 
@@ -144,15 +145,21 @@ def _nonnegative(kappa: sympy.Expr, eta, bounds, constraints) -> bool:
     return _positive_on(poly(numerator), inequalities, equalities, names)
 
 
-def _certify_kappa(nf, zd, kappa, eta_e, bounds, constraints, described, say, *, kind, nonneg_reason) -> Certificate | None:
-
+def _certify_kappa(nf, zd, kappa, eta_e, bounds, constraints, described, say, *, kind, nonneg_reason,
+                   on_region: bool = False) -> Certificate | None:
+    """The positive-feedback certificate under ``kappa``; ``on_region``: prove kappa >= 0 on {V <= rho} too."""
     q_cl = [q.subs(MU, kappa) for q in zd.q]
     for degree in (2, 4):
         found = lyapunov_certificate(q_cl, zd.eta, np.asarray(eta_e, dtype=float), bounds, constraints, degree, say,
-                                     nf.problem.name)
+                                     nf.problem.name, extra=[kappa] if on_region else ())
         if found is None:
             continue
-        rho = found.rho
+        rho, kappa_proof = found.rho, None
+        if on_region:
+            kappa_proof = kappa_on_region(found, say, nf.problem.name)
+            if kappa_proof is None:
+                continue
+            rho = min(rho, kappa_proof["rho"])
         w_symbols = [sympy.Symbol(n) for n in found.names]
         region_text = ("the domain " + "; ".join(described) if described else "all of R^N") + (
             f", within V <= {rho:.4g}" if np.isfinite(rho) else "")
@@ -178,6 +185,7 @@ def _certify_kappa(nf, zd, kappa, eta_e, bounds, constraints, described, say, *,
                     "equalities": [e.to_dict() for e in found.equalities]},
             proof={"sos": found.sos_data, "flow": [f.to_dict() for f in found.flow],
                    "denominator": found.denominator.to_dict(), "multipliers": found.multipliers,
-                   "epsilon": found.epsilon, "sublevel": found.sublevel},
+                   "epsilon": found.epsilon, "sublevel": found.sublevel}
+                  | ({"kappa_nonnegative": kappa_proof} if kappa_proof else {}),
             verification=found.verification)
     return None

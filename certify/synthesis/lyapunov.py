@@ -55,17 +55,20 @@ class LyapunovCertificate:
     region_text: str
     local: bool = False
     sublevel: dict | None = None
+    extra: tuple[Polynomial, ...] = ()  # the ``extra`` expressions (e.g. a kappa) as polynomials in w
 
 
 def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], eta_e: np.ndarray,
                          bounds: dict, constraints: Sequence[sympy.Expr], degree: int, say,
-                         label: str) -> LyapunovCertificate | None:
+                         label: str, extra: Sequence[sympy.Expr] = ()) -> LyapunovCertificate | None:
     """Search V of ``degree`` for eta' = q(eta) around eta_e; None when not found or not verified.
 
     ``bounds``: {eta_j: (lo, hi)} for coordinates with interval bounds; ``constraints``: further
-    expressions of eta that are >= 0 on the domain. Raises CertifyError when q cannot be recast.
+    expressions of eta that are >= 0 on the domain; ``extra``: expressions (a feedback kappa) to
+    return as polynomials in the certificate's w (they must recast without a denominator). Raises
+    CertifyError when q cannot be recast.
     """
-    rc = recast(list(q) + list(constraints), eta, bounds)
+    rc = recast(list(q) + list(constraints) + list(extra), eta, bounds)
     z = rc.variables
     names = tuple(f"w{i + 1}" for i in range(len(z)))
     w = [sympy.Symbol(n, real=True) for n in names]
@@ -88,8 +91,9 @@ def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], e
 
     inequalities = [poly(rc.rewrite(g)[0]) for g in constraints] + [poly(g) for g in rc.inequalities]
     inequalities += [poly((v - lo) * (hi - v)) for v, (lo, hi) in bounds.items() if v in z]
-    equalities = [poly(e) for e in rc.equalities]
+    equalities = [_on_variety(poly(e), names) for e in rc.equalities]
     flow = [poly(f) for f in flow_z]
+    extra_polys = tuple(_polynomial_of(rc, x, poly) for x in extra)
     flow, offset = _drop_equilibrium_residual(flow, names)
     D_poly = poly(common)
     for D in denominators:
@@ -122,7 +126,27 @@ def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], e
     region = "; ".join(notes)
     return LyapunovCertificate(names, {n: sympy.sstr(rc.of[v]) for n, v in zip(names, z)}, z_e, V, tuple(flow),
                                D_poly, tuple(inequalities), tuple(equalities), rho, EPSILON, degree, sos_data,
-                               multipliers, check, notes, region, local, sublevel)
+                               multipliers, check, notes, region, local, sublevel, extra_polys)
+
+
+def _polynomial_of(rc: Recast, expr: sympy.Expr, poly) -> Polynomial:
+    """``expr`` as a polynomial in w (exact recasting; a non-constant denominator is refused)."""
+    numerator, denominator = rc.rewrite(expr)
+    if not denominator.is_number or float(denominator) == 0:
+        raise CertifyError(f"{sympy.sstr(expr)} has the denominator {sympy.sstr(denominator)} after recasting")
+    return poly(numerator / denominator)
+
+
+def _on_variety(e: Polynomial, names, tolerance: float = 1e-12) -> Polynomial:
+    """The equality e(w) = 0 without the rounding residue e(0) of the float point z_e (s_e^2 + c_e^2 - 1 ~ 1e-16).
+
+    A constant of that size makes the constant monomial structural in every identity that uses e,
+    and the Gram margin then asks for multipliers of size margin / e(0): the solver fails.
+    """
+    constant = float(e.evaluate(np.zeros(len(names))))
+    if constant == 0.0 or abs(constant) > tolerance:
+        return e
+    return e - constant
 
 
 def _drop_equilibrium_residual(flow, names, tolerance: float = 1e-10):
