@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from certify.certificate import kappa_region, numbers, proofs, provenance
+from certify.certificate import comparison, kappa_region, numbers, proofs, provenance
 from certify.certificate.check_report import CheckReport
 from certify.certificate.coverage import track, unchecked
 from certify.errors import CertifyError
@@ -33,6 +33,7 @@ PROOF_CHECKERS = {
     "lmi-fixed-input": proofs.check_fixed_input, "lmi-saturated-feedback": proofs.check_saturated,
     "eigenvector-refutation": proofs.check_refutation, "sos-fixed-input": proofs.check_sos,
     "sos-positive-feedback": proofs.check_sos, "structure": proofs.check_no_equilibrium,
+    "comparison-refutation": comparison.check_comparison,
 }
 MALFORMED = (KeyError, TypeError, ValueError, IndexError, StopIteration, AttributeError, np.linalg.LinAlgError,
              CertifyError)

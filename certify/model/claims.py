@@ -34,6 +34,7 @@ CLAIMS_BY_METHOD = {
     "sos-positive-feedback": ("certified", ("positive-feedback",)),
     "eigenvector-refutation": ("refuted", ("fixed-input", "positive-feedback", "closed-loop")),
     "structure": ("refuted", ("fixed-input", "positive-feedback", "closed-loop")),
+    "comparison-refutation": ("refuted", ("fixed-input", "positive-feedback", "closed-loop")),
 }
 """method -> (the only verdict its proof can support, the conditions it can be about)."""
 
@@ -181,10 +182,30 @@ def _refutation_claim(data: dict) -> dict | None:
                      f"so {SENSES[sense]}, whatever the filter does.")
         return {"kind": "not-minimum-phase", "condition": data.get("condition"), "statement": statement,
                 "sense": sense, "proof": ["zero_dynamics", "proof"], "check": ["eigenvector-refutation"]}
+    if method == "comparison-refutation":
+        return _comparison_claim(data, proof)
     statement = ("Not minimum phase: the CBF zero dynamics have no equilibrium for any mu >= 0, so the internal "
                  "state cannot converge under any filter that keeps the barrier constraint.")
     return {"kind": "not-minimum-phase", "condition": data.get("condition"), "statement": statement,
             "sense": "unbounded-or-no-equilibrium", "proof": ["zero_dynamics", "proof"], "check": ["structure"]}
+
+
+def _comparison_claim(data: dict, proof: dict) -> dict:
+    """y = sigma eta_i with y' >= c0 + c2 y^2 for every state and mu >= 0 (certify.synthesis.refutation_nonlinear)."""
+    eta = (data.get("zero_dynamics") or {}).get("eta") or []
+    index = int(proof.get("index") or 0)
+    y = ("-" if int(proof.get("sign") or 1) < 0 else "") + (eta[index] if index < len(eta) else "?")
+    if proof.get("kind") == "no-equilibrium":
+        sense = "unbounded"
+        statement = (f"Not minimum phase ({sense} sense): d/dt ({y}) >= {_fmt(float(proof.get('c0') or 0.0))} > 0 along "
+                     f"the zero dynamics for every state and every mu >= 0, so {SENSES[sense]} (no equilibrium exists).")
+    else:
+        sense = "global"
+        statement = (f"Not minimum phase ({sense} sense): y = {y} satisfies y' >= {_fmt(float(proof.get('c2') or 0.0))} "
+                     "y^2 along the zero dynamics for every state and every mu >= 0, so every solution with y(0) > 0 "
+                     f"escapes in finite time: {SENSES[sense].split(' (')[0]}, whatever the filter does.")
+    return {"kind": "not-minimum-phase", "condition": data.get("condition"), "statement": statement,
+            "sense": sense, "proof": ["zero_dynamics", "proof"], "check": ["comparison-refutation"]}
 
 
 def derive_claims(data: dict) -> list[dict]:

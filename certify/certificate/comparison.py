@@ -1,0 +1,49 @@
+"""Re-check of a comparison refutation (certify.synthesis.refutation_nonlinear) from the file alone.
+
+The polynomial sigma q_i is rebuilt from the certificate's zero dynamics (``zero_dynamics.q``, which
+provenance re-derives from the problem text) by the same exact recasting; the identity
+sigma q_i - c0 - c2 y^2 - tau mu - sum l_k e_k is rebuilt from it, the stored c0, c2, tau's Gram matrix
+and the free multipliers l_k, and the SOS engine's sound Gram test proves it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from certify.certificate.check_report import CheckReport
+from certify.gamma.loop import IDENTITY_TOLERANCE, gram_polynomial, replace_identity
+from certify.sos import Polynomial, verify
+from certify.synthesis.refutation_nonlinear import SMALLEST, comparison_polynomials
+
+
+def check_comparison(data: dict[str, Any], report: CheckReport) -> None:
+    """The comparison inequality y' >= c0 + c2 y^2 for every state and mu >= 0 (module docstring)."""
+    proof, zd = data["proof"], data["zero_dynamics"]
+    index, sign, kind = int(proof["index"]), int(proof["sign"]), proof["kind"]
+    c0, c2 = float(proof["c0"]), float(proof["c2"])
+    report.add("comparison: the stored q is the certificate's zero dynamics", proof["q"] == zd["q"], "")
+    variables, poly, equalities = comparison_polynomials(list(zd["q"]), list(zd["eta"]), index, sign)
+    report.add("comparison: the polynomial variables are the exact recast of the zero dynamics",
+               list(proof["variables"]) == list(variables), ", ".join(variables))
+    coordinate = zd["eta"][index]
+    kind_ok = (kind == "no-equilibrium" and c0 >= SMALLEST and c2 == 0.0) or (
+        kind == "finite-escape" and c0 == 0.0 and c2 >= SMALLEST and coordinate in variables)
+    report.add(f"comparison: {kind} with c0 = {c0:.4g}, c2 = {c2:.4g} (sign {sign:+d})", kind_ok and sign in (1, -1), "")
+    if not kind_ok:
+        return
+    w = Polynomial.variables_of(variables)
+    y = w[variables.index(coordinate)] if coordinate in variables else None
+    mu = w[variables.index("mu")]
+    sos = proof["sos"]
+    grams = {g["name"]: g for g in sos["grams"]}
+    multipliers = {k: Polynomial.from_dict(v) for k, v in proof.get("multipliers", {}).items()}
+    expr = poly - (Polynomial.constant(c0, variables) if kind == "no-equilibrium" else c2 * y * y)
+    expr = expr - gram_polynomial(grams["tau"], variables) * mu
+    for k, e in enumerate(equalities):
+        expr = expr - multipliers[f"l{k}"] * e
+    gaps = [replace_identity(identity, expr) for identity in sos["identities"] if identity["name"] == "comparison"]
+    report.add("comparison: the stored identity is the one rebuilt from q, c0, c2 and the multipliers",
+               len(gaps) == 1 and gaps[0] <= IDENTITY_TOLERANCE, f"relative gap {max(gaps, default=float('inf')):.3g}")
+    outcome = verify(sos)
+    report.add("comparison: sigma q_i - c0 - c2 y^2 - tau mu - sum l_k e_k is SOS with tau SOS (sound test)",
+               outcome.passed, "; ".join(outcome.failures) if outcome.failures else outcome.criterion)

@@ -1,0 +1,129 @@
+"""Nonlinear refutations by a comparison function, with the SOS proof stored and re-checked.
+
+For one coordinate y = sigma eta_i (sigma = +1 or -1) of the zero dynamics eta' = q(eta, mu),
+
+    sigma q_i(eta, mu) - c0 - c2 y^2 - tau(z, mu) mu - sum_k l_k e_k   is SOS in (z, mu)
+
+with tau SOS, l_k free and e_k the exact recast equalities (s^2 + c^2 = 1 of each angle; no domain
+bound is used, so the inequality holds on all of R^n and for every mu >= 0). Then along every
+solution, whatever mu(t) >= 0 the filter applies, y' >= c0 + c2 y^2:
+
+* c0 > 0: y grows at least linearly: no equilibrium for any mu >= 0 and every solution is unbounded
+  (e.g. eta' = 2 + sin(eta) + mu >= 1, with 1 + sin = ((1 + s)^2 + c^2) / 2 on the circle);
+* c0 = 0, c2 > 0: from every y(0) > 0 the solution escapes in finite time (at most 1 / (c2 y(0))), so no
+  filter makes every internal state converge: the global condition fails (e.g. eta' = eta^2 + mu).
+
+The program maximises c0 (then, if c0 is 0, c2); the proof record names the coordinate, the sign,
+c0, c2, the polynomial variables and the Gram data (certify.certificate.comparison re-checks it).
+"""
+
+from __future__ import annotations
+
+import sympy
+
+from certify.analysis.zero_dynamics import MU, ZeroDynamics
+from certify.errors import CertifyError
+from certify.synthesis.recast import recast
+from certify.sos import Polynomial, SOSProgram
+
+GRAM_MARGIN = 1e-7
+TIME_LIMIT = 20.0
+SMALLEST = 1e-5
+"""c0 or c2 below this is not a proof of anything useful (the Gram margin alone can push c below it)."""
+
+
+def comparison_polynomials(q_text: list[str], eta_names: list[str], index: int, sign: int):
+    """(variables, sigma q_i as a Polynomial, the recast equalities, z_i) rebuilt from the zero dynamics' text.
+
+    Shared by the search and by ``certify check`` (which re-derives everything from q's strings).
+    """
+    from certify.model.expressions import parse_expression
+
+    names = {n: sympy.Symbol(n, real=True) for n in eta_names} | {"mu": MU}
+    q = [parse_expression(text, names, key="zero_dynamics.q") for text in q_text]
+    eta = [names[n] for n in eta_names]
+    rc = recast(q, [*eta, MU], {})
+    variables = tuple(str(v) for v in rc.variables)
+    numerator, denominator = rc.rewrite(q[index])
+    if not denominator.is_number or float(denominator) <= 0:
+        raise CertifyError(f"{sympy.sstr(q[index])} has a non-constant denominator after recasting")
+    poly = Polynomial.from_sympy(sympy.expand(sign * numerator / denominator), list(rc.variables))
+    equalities = [Polynomial.from_sympy(sympy.expand(e), list(rc.variables)) for e in rc.equalities]
+    return variables, poly, equalities
+
+
+def comparison_refutation(zd: ZeroDynamics, say, label: str) -> dict | None:
+    """The first coordinate and sign whose comparison inequality is proved (module docstring), or None."""
+    if zd.leftover or zd.manifold:
+        return None
+    q_text = [sympy.sstr(q) for q in zd.q]
+    eta_names = [str(s) for s in zd.eta]
+    for index in range(len(eta_names)):
+        for sign in (1, -1):
+            try:
+                variables, poly, equalities = comparison_polynomials(q_text, eta_names, index, sign)
+            except CertifyError:
+                continue
+            kinds = ("no-equilibrium", "finite-escape") if eta_names[index] in variables else ("no-equilibrium",)
+            for kind in kinds:
+                found = _solve(variables, poly, equalities, eta_names[index], kind)
+                if found is not None:
+                    say(f"{label}: comparison refutation: {'-' if sign < 0 else ''}{eta_names[index]}' >= "
+                        f"{found['c0']:.4g} + {found['c2']:.4g} y^2 for every mu >= 0 ({kind})")
+                    return {"index": index, "sign": sign, "variables": list(variables), "kind": kind, **found}
+    return None
+
+
+def _solve(variables, poly: Polynomial, equalities, coordinate: str, kind: str) -> dict | None:
+    prog = SOSProgram(variables, margin=GRAM_MARGIN, name=f"comparison refutation ({kind})")
+    y = Polynomial.variables_of(variables)[variables.index(coordinate)] if coordinate in variables else None
+    mu = Polynomial.variables_of(variables)[variables.index("mu")]
+    c = prog.scalar("c", nonneg=True)
+    prog.add_le(c, Polynomial.constant(1e3, variables))
+    expr = poly - (c if kind == "no-equilibrium" else c * y * y)
+    top = max([poly.degree, 2] + [e.degree for e in equalities])
+    top += top % 2
+    tau, _ = prog.sos_poly(max(top - 2, 0), name="tau")
+    expr = expr - tau * mu
+    free = {}
+    for k, e in enumerate(equalities):
+        l_k = prog.free_poly(max(top - e.degree, 0), name=f"l{k}")
+        free[f"l{k}"] = l_k
+        expr = expr - l_k * e
+    prog.add_sos(expr, name="comparison")
+    prog.maximize(c)
+    result = prog.solve(time_limit=TIME_LIMIT)
+    if not result.feasible:
+        return None
+    value = float(result.value(c))
+    if value < SMALLEST:
+        return None
+    multipliers = {k: (v if isinstance(v := result.value(p), Polynomial) else Polynomial.constant(float(v), variables))
+                   .to_dict() for k, p in free.items()}
+    return {"c0": value if kind == "no-equilibrium" else 0.0, "c2": value if kind == "finite-escape" else 0.0,
+            "sos": result.certificate_data(), "multipliers": multipliers}
+
+
+def comparison_certificate(zd: ZeroDynamics, say, label: str, base: dict):
+    """A ``refuted`` Certificate from ``comparison_refutation``, or None when no comparison is proved."""
+    from certify.model.certificate import Certificate
+
+    found = comparison_refutation(zd, say, label)
+    if found is None:
+        return None
+    y = ("-" if found["sign"] < 0 else "") + str(zd.eta[found["index"]])
+    q_text = ", ".join(f"{s}' = {sympy.sstr(q)}" for s, q in zip(zd.eta, zd.q))
+    if found["kind"] == "no-equilibrium":
+        consequence = (f"d/dt ({y}) >= {found['c0']:.4g} > 0 for every state and every mu >= 0, so the zero dynamics "
+                       "have no equilibrium for any mu >= 0 and every solution is unbounded, whatever the filter does")
+    else:
+        consequence = (f"d/dt y >= {found['c2']:.4g} y^2 (y = {y}) for every state and every mu >= 0, so every solution "
+                       f"with y(0) > 0 escapes to infinity in finite time (by t = 1 / ({found['c2']:.4g} y(0))), "
+                       "whatever the filter does: no kappa >= 0 makes every internal state converge")
+    return Certificate(
+        verdict="refuted", condition="fixed-input", method="comparison-refutation",
+        reason=f"not minimum phase: the CBF zero dynamics {q_text} satisfy {consequence} (SOS comparison proof, exact "
+               "recasting of sin/cos on the circle, no domain bound used)",
+        proof={**found, "q": [sympy.sstr(q) for q in zd.q],
+               "statement": "sigma q_i - c0 - c2 y^2 - tau mu - sum l_k e_k is SOS (tau SOS, e_k the circles)"},
+        **base)
