@@ -24,7 +24,7 @@ import sympy
 from certify.analysis.zero_dynamics import MU, ZeroDynamics
 from certify.errors import CertifyError
 from certify.synthesis.recast import recast
-from certify.sos import Polynomial, SOSProgram
+from certify.sos import Polynomial, SOSProgram, monomials
 
 GRAM_MARGIN = 1e-7
 TIME_LIMIT = 20.0
@@ -83,7 +83,9 @@ def _solve(variables, poly: Polynomial, equalities, coordinate: str, kind: str) 
     expr = poly - (c if kind == "no-equilibrium" else c * y * y)
     top = max([poly.degree, 2] + [e.degree for e in equalities])
     top += top % 2
-    tau, _ = prog.sos_poly(max(top - 2, 0), name="tau")
+    basis = monomials(len(variables), max(top - 2, 0) // 2)
+    basis = basis[basis[:, variables.index("mu")] == 0]  # tau(z): a mu^2 block would need Q_mu,mu = 0 < margin
+    tau, _ = prog.sos_poly(basis, name="tau")
     expr = expr - tau * mu
     free = {}
     for k, e in enumerate(equalities):

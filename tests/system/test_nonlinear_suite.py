@@ -1,0 +1,141 @@
+"""The nonlinear suite (tests/system/nonlinear_suite/): verdicts against truths established by hand.
+
+Each problem file states its truth in its header; the tests below re-derive it here (closed forms,
+sign changes, a small RK4 written in this file), never from certify's simulator, and every
+certificate must pass ``certify check``. A mutation of each new proof (kappa >= 0 on the region,
+the comparison refutation) must make the check fail.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from certify.certificate.check import check_certificate
+from certify.model.problem import load_problem
+from certify.synthesis.verdict import certify_problem
+
+SUITE = Path(__file__).resolve().parent / "nonlinear_suite"
+
+
+@pytest.fixture(scope="module")
+def certificates() -> dict[str, dict]:
+    return {path.stem: json.loads(certify_problem(load_problem(path)).dumps()) for path in sorted(SUITE.glob("*.toml"))}
+
+
+def _rk4(f, y0: float, t_final: float, dt: float = 1e-3) -> list[float]:
+    """A plain RK4 of y' = f(y) (our own integrator); stops when |y| > 1e6."""
+    ys, y = [y0], y0
+    for _ in range(int(t_final / dt)):
+        k1 = f(y)
+        k2 = f(y + dt / 2 * k1)
+        k3 = f(y + dt / 2 * k2)
+        k4 = f(y + dt * k3)
+        y = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        ys.append(y)
+        if abs(y) > 1e6:
+            break
+    return ys
+
+
+def _checked(data: dict) -> None:
+    report = check_certificate(copy.deepcopy(data))
+    assert report.passed, [c for c in report.checks if not c.ok]
+
+
+def _V_on(data: dict, z: np.ndarray) -> float:
+    """V of the certificate at the recast point z (its polynomial in w = z - z_e)."""
+    from certify.sos import Polynomial
+
+    return float(Polynomial.from_dict(data["V"]["polynomial"]).evaluate(np.asarray(z) - np.array(data["V"]["z_e"])))
+
+
+def test_angle_cbf_user_kappa_is_certified_only_where_it_is_nonnegative(certificates):
+    """p' = 1/2 - sin p under kappa = 2 sin p - 1/2 (gamma = 1): p_e = pi/6 exactly, kappa(p_e) = 1/2.
+
+    kappa >= 0 iff sin p >= 1/4: the certified region {V <= rho} on the circle must lie in that set,
+    and (since V is a quadratic in (sin p, cos p) and rho was bisected) come within a few percent of
+    the largest such level, V at p = asin(1/4). From the region's edge our RK4 converges to pi/6 with
+    kappa >= 0 all along (p' has the sign of p_e - p on [-pi/2, pi/2]).
+    """
+    data = certificates["angle-cbf-trig-kappa"]
+    _checked(data)
+    assert data["verdict"] == "certified" and data["kappa"]["origin"] == "user"
+    assert data["condition"] == "positive-feedback"
+    assert abs(data["eta_e"][0] - math.pi / 6) < 1e-8 and abs(data["mu_e"] - 0.5) < 1e-8
+    rho = data["region"]["rho"]
+    p = np.linspace(-1.5, 1.5, 30001)
+    inside = np.array([_V_on(data, [math.sin(a), math.cos(a)]) <= rho for a in p])
+    assert inside.any() and np.all(np.sin(p[inside]) >= 0.25 - 1e-9)  # region within {kappa >= 0}
+    edge = _V_on(data, [0.25, math.sqrt(1 - 0.25**2)])
+    assert 0.8 * edge <= rho <= edge
+    assert "negative elsewhere in the domain" in data["kappa"]["nonnegative"]
+    for start in (p[inside].min(), p[inside].max()):
+        run = _rk4(lambda a: 0.5 - math.sin(a), float(start), 20.0)
+        assert abs(run[-1] - math.pi / 6) < 1e-6
+        assert min(2 * math.sin(a) - 0.5 for a in run) >= -1e-12
+
+
+def test_cubic_user_kappa_negative_on_most_of_the_domain_is_certified_on_its_region(certificates):
+    """z' = z^3 - 2 z - 1/2 under kappa = -3 z - 1/2: z_e in (-0.26, -0.25), kappa >= 0 iff z <= -1/6.
+
+    V = (z - z_e)^2 (any quadratic in one variable is a multiple of it), so the region is
+    |z - z_e| <= sqrt(rho) and must satisfy z_e + sqrt(rho) <= -1/6, within a few percent of equality.
+    """
+    data = certificates["cubic-user-kappa-regional"]
+    _checked(data)
+    f = lambda z: z**3 - 2 * z - 0.5
+    assert f(-0.26) > 0 > f(-0.25)
+    z_e = data["eta_e"][0]
+    assert -0.26 < z_e < -0.25 and abs(f(z_e)) < 1e-10
+    assert data["verdict"] == "certified" and data["kappa"]["origin"] == "user"
+    coefficient = data["V"]["polynomial"]["coefficients"]
+    half_width = math.sqrt(data["region"]["rho"] / coefficient[0])
+    assert z_e + half_width <= -1 / 6 + 1e-9
+    assert z_e + half_width >= -1 / 6 - 0.05 * (-1 / 6 - z_e)
+    for start in (z_e - half_width, z_e + half_width):
+        run = _rk4(f, start, 20.0)
+        assert abs(run[-1] - z_e) < 1e-6 and max(run) <= -1 / 6 + 1e-9  # kappa >= 0 along the run
+
+
+@pytest.mark.parametrize("name, kind, sense", [("finite-escape", "finite-escape", "global"),
+                                               ("no-equilibrium-trig", "no-equilibrium", "unbounded"),
+                                               ("downward-drift", "no-equilibrium", "unbounded")])
+def test_comparison_refutations(certificates, name, kind, sense):
+    """By hand: z' = z^2 + mu >= z^2; z' = 2 + sin z + mu >= 1; -z' = 1 + z^2 + mu (1 + z^2) >= 1."""
+    data = certificates[name]
+    _checked(data)
+    assert data["verdict"] == "refuted" and data["method"] == "comparison-refutation"
+    assert data["proof"]["kind"] == kind and data["claims"][0]["sense"] == sense
+    constant = data["proof"]["c0"] if kind == "no-equilibrium" else data["proof"]["c2"]
+    assert 0.99 <= constant <= 1.0  # the true best constants are 1 in all three cases
+    if name == "finite-escape":  # our RK4 under mu = 0 from z0 = 0.5 blows up before t = 1 / z0 = 2
+        run = _rk4(lambda z: z * z, 0.5, 2.5)
+        assert abs(run[-1]) > 1e6 and len(run) * 1e-3 < 2.0 + 1e-2
+
+
+def test_a_smaller_proved_kappa_region_breaks_the_check(certificates):
+    data = copy.deepcopy(certificates["angle-cbf-trig-kappa"])
+    data["proof"]["kappa_nonnegative"]["rho"] = data["region"]["rho"] / 2
+    assert not check_certificate(data).passed
+    data = copy.deepcopy(certificates["angle-cbf-trig-kappa"])
+    del data["proof"]["kappa_nonnegative"]
+    assert not check_certificate(data).passed
+    data = copy.deepcopy(certificates["cubic-user-kappa-regional"])
+    kappa = data["proof"]["kappa_nonnegative"]["polynomial"]
+    kappa["coefficients"] = [c + 0.5 for c in kappa["coefficients"]]  # a larger kappa than the certificate's
+    assert not check_certificate(data).passed
+
+
+def test_a_tampered_comparison_breaks_the_check(certificates):
+    data = copy.deepcopy(certificates["no-equilibrium-trig"])
+    data["proof"]["c0"] = 1.5  # 2 + sin z >= 1.5 is false at z = -pi/2
+    assert not check_certificate(data).passed
+    data = copy.deepcopy(certificates["finite-escape"])
+    data["proof"]["sign"] = -1
+    assert not check_certificate(data).passed
