@@ -69,6 +69,9 @@ def polynomial_kappa(nf: NormalForm, certificate: Certificate) -> sympy.Expr:
         built = nf.problem.kappa.subs(GAMMA, sympy.nsimplify(min(nf.cascade.gamma)))
     else:
         built = stored
+    if not all(sympy.expand(e).is_polynomial(*eta) for e in (built, stored)):
+        raise CertifyError(f"kappa = {sympy.sstr(stored)} is not polynomial in eta: the composite certificate of a "
+                           "recast closed loop takes a constant kappa only")
     gap = sympy.Poly(sympy.expand(built - stored), *eta) if eta else None
     scale = max([1.0] + [abs(float(c)) for c in sympy.Poly(sympy.expand(stored), *eta).coeffs()])
     if gap is not None and any(abs(float(c)) > 1e-9 * scale for c in gap.coeffs()):
@@ -104,6 +107,9 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
                            "polynomial and user are supported)")
     if nf.inversion.leftover:
         raise CertifyError("the closed loop keeps states that x -> (phi, eta) cannot express")
+    if "kappa_nonnegative" in (certificate.proof or {}):
+        raise CertifyError("kappa >= 0 is proved on the zero-dynamics region {V <= rho} only; a composite region "
+                           "would need its own proof of kappa >= 0 (not implemented)")
     r, N = nf.relative_degree, len(nf.eta)
     ratios = _ratios(nf, profile)
     gamma_ref = float(min(nf.cascade.gamma))
