@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from certify.certificate import comparison, kappa_region, numbers, proofs, provenance
+from certify.certificate import comparison, kappa_region, numbers, proofs, provenance, sector
 from certify.certificate.check_report import CheckReport
 from certify.certificate.coverage import track, unchecked
 from certify.errors import CertifyError
@@ -33,7 +33,7 @@ PROOF_CHECKERS = {
     "lmi-fixed-input": proofs.check_fixed_input, "lmi-saturated-feedback": proofs.check_saturated,
     "eigenvector-refutation": proofs.check_refutation, "sos-fixed-input": proofs.check_sos,
     "sos-positive-feedback": proofs.check_sos, "structure": proofs.check_no_equilibrium,
-    "comparison-refutation": comparison.check_comparison,
+    "comparison-refutation": comparison.check_comparison, "sector-fixed-input": sector.check_sector,
 }
 MALFORMED = (KeyError, TypeError, ValueError, IndexError, StopIteration, AttributeError, np.linalg.LinAlgError,
              CertifyError)
@@ -117,7 +117,8 @@ def _check_support(verdict: str, method: str | None, condition: str | None, repo
 
 
 REGION_KINDS = {"lmi-fixed-input": ("global",), "lmi-saturated-feedback": ("sublevel",),
-                "sos-fixed-input": ("global", "sublevel"), "sos-positive-feedback": ("global", "sublevel")}
+                "sos-fixed-input": ("global", "sublevel"), "sos-positive-feedback": ("global", "sublevel"),
+                "sector-fixed-input": ("global",)}
 
 
 def _check_region_kind(data: dict[str, Any], report: CheckReport) -> None:

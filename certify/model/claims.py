@@ -31,6 +31,7 @@ CLAIMS_BY_METHOD = {
     "lmi-fixed-input": ("certified", ("fixed-input", "closed-loop")),
     "lmi-saturated-feedback": ("certified", ("positive-feedback", "closed-loop")),
     "sos-fixed-input": ("certified", ("fixed-input",)),
+    "sector-fixed-input": ("certified", ("fixed-input",)),
     "sos-positive-feedback": ("certified", ("positive-feedback",)),
     "eigenvector-refutation": ("refuted", ("fixed-input", "positive-feedback", "closed-loop")),
     "structure": ("refuted", ("fixed-input", "positive-feedback", "closed-loop")),

@@ -53,9 +53,13 @@ def designed_feedback(nf: NormalForm, zd: ZeroDynamics, equilibria, domain, say)
             deviation = sum(sympy.Float(k) * (s - sympy.Float(c)) for k, s, c in zip(K, zd.eta, eq.eta_e))
             kappa = (2 * sympy.Float(eq.mu_e) - deviation) ** 2 / (4 * sympy.Float(eq.mu_e))
             say(f"{nf.problem.name}: designed kappa at mu_e = {eq.mu_e:.4g} with K = {np.round(K, 4).tolist()}")
-            certificate = _certify_kappa(nf, zd, kappa, eq.eta_e, bounds, constraints, described, say,
-                                         kind="polynomial",
-                                         nonneg_reason="a square: kappa >= 0 everywhere by construction")
+            try:
+                certificate = _certify_kappa(nf, zd, kappa, eq.eta_e, bounds, constraints, described, say,
+                                             kind="polynomial",
+                                             nonneg_reason="a square: kappa >= 0 everywhere by construction")
+            except CertifyError as error:  # the closed loop cannot be recast: no designed kappa helps
+                say(f"{nf.problem.name}: designed kappa: {error}")
+                return None
             if certificate is not None:
                 return certificate.with_(kappa=certificate.kappa | {"mu_e": eq.mu_e, "K": K.tolist(),
                                                                     "design": "square of the LQR-linearised feedback"})

@@ -32,6 +32,7 @@ from certify.synthesis.kappa import gamma_scaling, kappa_expression, with_kappa_
 from certify.synthesis.lipschitz import lipschitz_phi
 from certify.synthesis.feedback import designed_feedback, user_feedback
 from certify.synthesis.refutation_nonlinear import comparison_certificate
+from certify.synthesis.nonpolynomial import sector_certificate
 from certify.analysis.zero_dynamics import MU, ZeroDynamics
 
 
@@ -96,6 +97,9 @@ def _search(nf: NormalForm, zd: ZeroDynamics, say, refusal: list[str]) -> Certif
             found = _fixed_input_sos(nf, zd, best, degree, say)
             if found is not None:
                 return _guard_singular(nf, found.with_(**{k: v for k, v in base.items() if k != "problem"}), say)
+        found = sector_certificate(nf, zd, best, say, base)
+        if found is not None:
+            return found
         attempts.append(f"fixed input: the equilibrium eta_e = {np.round(best.eta_e, 6).tolist()} under mu_e = "
                         f"{best.mu_e:.4g} is locally exponentially stable, but no SOS V of degree 2 or 4 was certified")
     else:

@@ -139,3 +139,71 @@ def test_a_tampered_comparison_breaks_the_check(certificates):
     data = copy.deepcopy(certificates["finite-escape"])
     data["proof"]["sign"] = -1
     assert not check_certificate(data).passed
+
+
+def _root(f, low: float, high: float) -> float:
+    """Bisection (our own) for a sign change of f on [low, high]."""
+    assert f(low) * f(high) < 0
+    for _ in range(200):
+        middle = (low + high) / 2
+        low, high = (middle, high) if f(low) * f(middle) > 0 else (low, middle)
+    return (low + high) / 2
+
+
+def test_exp_term_is_certified_globally_with_the_exact_slope(certificates):
+    """z' = 2 - z - e^z + mu_e: secant slope <= -1 exactly (e^z increasing), so the rate is 1, alpha4 = 2."""
+    data = certificates["exp-slope"]
+    _checked(data)
+    assert data["verdict"] == "certified" and data["method"] == "sector-fixed-input"
+    assert data["region"]["kind"] == "global" and data["condition"] == "fixed-input"
+    mu_e = data["mu_e"]
+    f = lambda z: 2 - z - math.exp(z) + mu_e
+    assert abs(data["eta_e"][0] - _root(f, -10, 10)) < 1e-9
+    assert data["proof"]["rate"] == 1.0 and data["constants"]["alpha4"] == 2.0
+    for start in (-8.0, 6.0):
+        run = _rk4(f, start, 30.0)
+        assert abs(run[-1] - data["eta_e"][0]) < 1e-6
+
+
+def test_shifted_sine_is_certified_globally_with_a_sound_and_tight_rate(certificates):
+    """z' = -z + sin(z - 1) + mu_e: rate = 1 - sup_d (sin(u_e + d) - sin u_e) / d, u_e = z_e - 1.
+
+    The sup is computed here on a dense grid over |d| <= 400 (beyond, the secant is below 2/400):
+    the certified rate must be below 1 - sup (sound) and within 0.01 of it (the enclosures are tight).
+    """
+    data = certificates["shifted-sine"]
+    _checked(data)
+    assert data["verdict"] == "certified" and data["region"]["kind"] == "global"
+    mu_e = data["mu_e"]
+    f = lambda z: -z + math.sin(z - 1) + mu_e
+    z_e = _root(f, -10, 10)
+    assert abs(data["eta_e"][0] - z_e) < 1e-9
+    d = np.linspace(-400, 400, 8_000_001)
+    d = d[d != 0]
+    sup = float(np.max((np.sin(z_e - 1 + d) - np.sin(z_e - 1)) / d))
+    rate = data["proof"]["rate"]
+    assert rate <= 1 - sup and rate >= 1 - sup - 0.01
+    for start in (-20.0, 20.0):
+        run = _rk4(f, start, 60.0)
+        assert abs(run[-1] - z_e) < 1e-6
+
+
+def test_two_stable_equilibria_get_no_global_certificate(certificates):
+    """z' = -z/2 + 2 sin z + mu: two attractors for every small mu (header), so nothing global may be claimed."""
+    data = certificates["sine-two-equilibria"]
+    _checked(data)
+    f = lambda z: -z / 2 + 2 * math.sin(z)
+    left, right = _root(f, -3.0, -2.0), _root(f, 2.0, 3.0)
+    assert -0.5 + 2 * math.cos(left) < 0 and -0.5 + 2 * math.cos(right) < 0
+    assert not (data["verdict"] == "certified" and (data["region"] or {}).get("kind") == "global")
+
+
+def test_a_tampered_sector_certificate_breaks_the_check(certificates):
+    data = copy.deepcopy(certificates["shifted-sine"])
+    data["proof"]["rate"] = 0.9  # more than the secant bound allows
+    data["constants"]["alpha4"] = 1.8
+    assert not check_certificate(data).passed
+    data = copy.deepcopy(certificates["exp-slope"])
+    data["mu_e"] = data["mu_e"] + 0.1  # eta_e is no longer the equilibrium
+    data["kappa"]["mu_e"] = data["mu_e"]
+    assert not check_certificate(data).passed
