@@ -34,6 +34,7 @@ PROOF_CHECKERS = {
     "eigenvector-refutation": proofs.check_refutation, "sos-fixed-input": proofs.check_sos,
     "sos-positive-feedback": proofs.check_sos, "structure": proofs.check_no_equilibrium,
     "comparison-refutation": comparison.check_comparison, "sector-fixed-input": sector.check_sector,
+    "unstable-equilibria-refutation": comparison.check_unstable_equilibria,
 }
 MALFORMED = (KeyError, TypeError, ValueError, IndexError, StopIteration, AttributeError, np.linalg.LinAlgError,
              CertifyError)

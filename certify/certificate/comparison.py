@@ -47,3 +47,24 @@ def check_comparison(data: dict[str, Any], report: CheckReport) -> None:
     outcome = verify(sos)
     report.add("comparison: sigma q_i - c0 - c2 y^2 - tau mu - sum l_k e_k is SOS with tau SOS (sound test)",
                outcome.passed, "; ".join(outcome.failures) if outcome.failures else outcome.criterion)
+
+
+def check_unstable_equilibria(data: dict[str, Any], report: CheckReport) -> None:
+    """mu does not enter q, sympy.solve finds the finite real roots again, each with an unstable eigenvalue."""
+    from certify.synthesis.refutation_nonlinear import EIGENVALUE_MARGIN, unstable_equilibria
+
+    proof, zd = data["proof"], data["zero_dynamics"]
+    report.add("unstable equilibria: the stored q is the certificate's zero dynamics", proof["q"] == zd["q"], "")
+    found = unstable_equilibria(list(zd["q"]), list(zd["eta"]))
+    report.add("unstable equilibria: q is polynomial, does not contain mu, and its equilibria are finitely many",
+               found is not None, "")
+    if found is None:
+        return
+    stored = proof.consume("equilibria") if hasattr(proof, "consume") else proof["equilibria"]
+    same = len(stored) == len(found) and all(
+        max(abs(a - b) for a, b in zip(s["eta"], f["eta"])) <= 1e-9 for s, f in zip(stored, found))
+    report.add("unstable equilibria: the stored equilibria are all the real roots of q = 0 (re-solved)", same,
+               f"{len(found)} real root(s)")
+    report.add("unstable equilibria: each has a Jacobian eigenvalue with Re > 0 (recomputed)",
+               bool(found) and all(f["growth"] >= EIGENVALUE_MARGIN for f in found),
+               ", ".join(f"{f['growth']:.4g}" for f in found))

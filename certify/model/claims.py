@@ -36,6 +36,7 @@ CLAIMS_BY_METHOD = {
     "eigenvector-refutation": ("refuted", ("fixed-input", "positive-feedback", "closed-loop")),
     "structure": ("refuted", ("fixed-input", "positive-feedback", "closed-loop")),
     "comparison-refutation": ("refuted", ("fixed-input", "positive-feedback", "closed-loop")),
+    "unstable-equilibria-refutation": ("refuted", ("fixed-input", "positive-feedback", "closed-loop")),
 }
 """method -> (the only verdict its proof can support, the conditions it can be about)."""
 
@@ -185,6 +186,12 @@ def _refutation_claim(data: dict) -> dict | None:
                 "sense": sense, "proof": ["zero_dynamics", "proof"], "check": ["eigenvector-refutation"]}
     if method == "comparison-refutation":
         return _comparison_claim(data, proof)
+    if method == "unstable-equilibria-refutation":
+        count = len(proof.get("equilibria") or [])
+        statement = (f"Not minimum phase (local sense): the CBF zero dynamics do not depend on mu and each of their "
+                     f"{count} equilibria has a Jacobian eigenvalue with positive real part, so {SENSES['local']}.")
+        return {"kind": "not-minimum-phase", "condition": data.get("condition"), "statement": statement,
+                "sense": "local", "proof": ["zero_dynamics", "proof"], "check": ["unstable-equilibria-refutation"]}
     statement = ("Not minimum phase: the CBF zero dynamics have no equilibrium for any mu >= 0, so the internal "
                  "state cannot converge under any filter that keeps the barrier constraint.")
     return {"kind": "not-minimum-phase", "condition": data.get("condition"), "statement": statement,

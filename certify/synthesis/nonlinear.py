@@ -31,7 +31,7 @@ from certify.model.problem import GAMMA as GAMMA_SYMBOL
 from certify.synthesis.kappa import gamma_scaling, kappa_expression, with_kappa_origin
 from certify.synthesis.lipschitz import lipschitz_phi
 from certify.synthesis.feedback import designed_feedback, user_feedback
-from certify.synthesis.refutation_nonlinear import comparison_certificate
+from certify.synthesis.refutation_nonlinear import comparison_certificate, unstable_certificate
 from certify.synthesis.nonpolynomial import sector_certificate
 from certify.analysis.zero_dynamics import MU, ZeroDynamics
 
@@ -85,7 +85,7 @@ def _search(nf: NormalForm, zd: ZeroDynamics, say, refusal: list[str]) -> Certif
                                   "manifold equations; recasting them is not supported for this problem", **base)
     candidates = [e for e in equilibria if e.decay > 0]
     if not candidates:  # no locally exponentially stable equilibrium: try a comparison refutation first
-        refuted = comparison_certificate(zd, say, problem.name, base)
+        refuted = comparison_certificate(zd, say, problem.name, base) or unstable_certificate(zd, say, problem.name, base)
         if refuted is not None:
             return refuted
     attempts = []

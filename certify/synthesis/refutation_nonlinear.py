@@ -19,6 +19,7 @@ c0, c2, the polynomial variables and the Gram data (certify.certificate.comparis
 
 from __future__ import annotations
 
+import numpy as np
 import sympy
 
 from certify.analysis.zero_dynamics import MU, ZeroDynamics
@@ -128,4 +129,67 @@ def comparison_certificate(zd: ZeroDynamics, say, label: str, base: dict):
                "recasting of sin/cos on the circle, no domain bound used)",
         proof={**found, "q": [sympy.sstr(q) for q in zd.q],
                "statement": "sigma q_i - c0 - c2 y^2 - tau mu - sum l_k e_k is SOS (tau SOS, e_k the circles)"},
+        **base)
+
+
+# ----------------------------------------------------------------------------------------
+# zero dynamics that do not see mu, with every equilibrium unstable
+
+EIGENVALUE_MARGIN = 1e-6
+
+
+def unstable_equilibria(q_text: list[str], eta_names: list[str]) -> list[dict] | None:
+    """Every real equilibrium of eta' = q(eta) with its Jacobian's largest real eigenvalue part, or None.
+
+    None unless q is polynomial, does not depend on mu, and sympy.solve returns a finite, isolated
+    solution set (Groebner-based for polynomial systems, so complete). Shared with ``certify check``.
+    """
+    from certify.analysis.symbolic import _SimplifyTimeout, _time_limit
+    from certify.model.expressions import parse_expression
+
+    names = {n: sympy.Symbol(n, real=True) for n in eta_names} | {"mu": MU}
+    q = [parse_expression(text, names, key="zero_dynamics.q") for text in q_text]
+    eta = [names[n] for n in eta_names]
+    if any(qi.has(MU) for qi in q) or not all(qi.is_polynomial(*eta) for qi in q):
+        return None
+    complex_eta = [sympy.Symbol(n) for n in eta_names]  # complex unknowns: solve must not drop roots by assumption
+    system = [qi.subs(dict(zip(eta, complex_eta))) for qi in q]
+    try:
+        with _time_limit(5.0):
+            solutions = sympy.solve(system, complex_eta, dict=True)
+    except (_SimplifyTimeout, NotImplementedError, ValueError, TypeError):
+        return None
+    J = sympy.Matrix(q).jacobian(eta)
+    found = []
+    for solution in solutions:
+        if set(solution) != set(complex_eta) or any(v.free_symbols for v in solution.values()):
+            return None  # a continuum of equilibria: not isolated
+        values = [sympy.N(solution[s], 30) for s in complex_eta]
+        if any(abs(sympy.im(v)) > 1e-20 for v in values):
+            continue
+        point = {s: sympy.re(v) for s, v in zip(eta, values)}
+        eigenvalues = np.linalg.eigvals(np.array(J.subs(point).evalf(30), dtype=float))
+        found.append({"eta": [float(sympy.re(v)) for v in values], "growth": float(eigenvalues.real.max())})
+    return found
+
+
+def unstable_certificate(zd: ZeroDynamics, say, label: str, base: dict):
+    """``refuted`` (local sense) when mu does not enter and every equilibrium has an eigenvalue with Re > 0."""
+    from certify.model.certificate import Certificate
+
+    if zd.leftover or zd.manifold:
+        return None
+    found = unstable_equilibria([sympy.sstr(q) for q in zd.q], [str(s) for s in zd.eta])
+    if not found or any(e["growth"] < EIGENVALUE_MARGIN for e in found):
+        return None
+    say(f"{label}: mu does not enter the zero dynamics and all {len(found)} equilibria are unstable")
+    listing = "; ".join(f"eta = {np.round(e['eta'], 6).tolist()} (max Re lambda = {e['growth']:.4g})" for e in found)
+    return Certificate(
+        verdict="refuted", condition="fixed-input", method="unstable-equilibria-refutation",
+        reason=("not minimum phase: the CBF zero dynamics do not depend on mu, so no filter changes them, and each of "
+                f"their equilibria ({listing}) has a Jacobian eigenvalue with positive real part (unstable, by "
+                "Lyapunov's indirect method): no equilibrium is asymptotically stable, whatever kappa >= 0"),
+        proof={"equilibria": found, "q": [sympy.sstr(q) for q in zd.q],
+               "statement": "sympy.solve of the polynomial q = 0 (complete, finite); every real root's Jacobian "
+                            "has max Re(eig) > 0; q does not contain mu"},
         **base)

@@ -207,3 +207,35 @@ def test_a_tampered_sector_certificate_breaks_the_check(certificates):
     data["mu_e"] = data["mu_e"] + 0.1  # eta_e is no longer the equilibrium
     data["kappa"]["mu_e"] = data["mu_e"]
     assert not check_certificate(data).passed
+
+
+def _rk4_vector(f, y0, t_final: float, dt: float = 1e-3) -> np.ndarray:
+    y = np.array(y0, dtype=float)
+    for _ in range(int(t_final / dt)):
+        k1 = f(y)
+        k2 = f(y + dt / 2 * k1)
+        k3 = f(y + dt / 2 * k2)
+        k4 = f(y + dt * k3)
+        y = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return y
+
+
+@pytest.mark.parametrize("name, growth", [("unstable-focus", 1.0), ("cubic-repeller", (math.sqrt(5) - 1) / 2)])
+def test_unstable_equilibria_untouched_by_mu_are_refuted_locally(certificates, name, growth):
+    """Only equilibrium (0, 0) (by hand, in the headers): eigenvalues 1 +- i, or (-1 +- sqrt 5) / 2."""
+    data = certificates[name]
+    _checked(data)
+    assert data["verdict"] == "refuted" and data["method"] == "unstable-equilibria-refutation"
+    assert data["claims"][0]["sense"] == "local"
+    (equilibrium,) = data["proof"]["equilibria"]
+    assert np.allclose(equilibrium["eta"], [0.0, 0.0]) and abs(equilibrium["growth"] - growth) < 1e-9
+    if name == "unstable-focus":  # our RK4: from inside and outside, the radius goes to 1 (a cycle, not a point)
+        f = lambda y: np.array([y[1] + y[0] * (1 - y @ y), -y[0] + y[1] * (1 - y @ y)])
+        for start in ([0.1, 0.0], [1.9, 0.0]):
+            assert abs(np.linalg.norm(_rk4_vector(f, start, 20.0)) - 1.0) < 1e-6
+
+
+def test_a_tampered_unstable_equilibria_refutation_breaks_the_check(certificates):
+    data = copy.deepcopy(certificates["cubic-repeller"])
+    data["proof"]["equilibria"][0]["eta"] = [0.5, 0.25]
+    assert not check_certificate(data).passed
