@@ -22,6 +22,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--json", action="store_true", help="print the run objects of problem-format.md")
     parser.add_argument("--no-validation", action="store_true", help="skip the closed-loop simulations")
     parser.add_argument("--quiet", action="store_true", help="no progress messages")
+    parser.add_argument("--synthesis", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a [synthesis] setting: v_degree=2,4 multiplier_degree=2 cone=sos|sdsos|dsos "
+                             "time_budget=SECONDS (repeatable)")
     return parser
 
 
@@ -31,7 +34,9 @@ def run(args: argparse.Namespace) -> int:
     from certify.report.document import write_report
 
     files = problem_files(args.target)
-    problems = [load_problem(path) for path in files]  # all input errors before any output is written
+    from certify.model.synthesis_settings import with_overrides
+
+    problems = [with_overrides(load_problem(path), args.synthesis) for path in files]  # input errors before output
     out = Path(args.out)
     results, failed = [], 0
     started = time.perf_counter()

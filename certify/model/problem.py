@@ -20,6 +20,7 @@ from typing import Any
 
 import sympy
 
+from certify.model.synthesis_settings import KEYS, SynthesisSettings, parse_synthesis
 from certify.errors import ProblemError
 from certify.model.expressions import check_sympy_expression, parse_expression, validate_name
 
@@ -37,6 +38,7 @@ _SCHEMA: dict[str, set[str]] = {
     "filter": {"equalities", "clf", "clf_rate", "clf_relaxed"},
     "reference": {"u", "lqr"},
     "simulation": {"x0", "t_final", "dt"},
+    "synthesis": KEYS,
 }
 INTERNAL_STYLES = ("h-only", "plain")
 """Automatic internal coordinates: 'h-only' (dynamics see phi only through phi_1 = h where
@@ -98,6 +100,7 @@ class Problem:
     data: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
     overrides: Mapping[str, float] = field(default_factory=dict, compare=False, repr=False)
     """[parameters] values given over the text's (``load_problem(path, parameters)``, sweeps)."""
+    synthesis: SynthesisSettings = field(default_factory=SynthesisSettings, compare=False)
 
     @property
     def n(self) -> int:
@@ -387,6 +390,7 @@ def problem_from_data(
         filter=filt, reference_u=reference_u, reference_lqr=lqr, x0=x0, t_final=t_final, dt=dt,
         source=source, source_text=source_text, data=dict(data),
         overrides={key: float(value) for key, value in (overrides or {}).items()},
+        synthesis=parse_synthesis(read.table(data, "synthesis"), read.fail),
     )
 
 

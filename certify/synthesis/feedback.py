@@ -26,12 +26,13 @@ from certify.synthesis.kappa import gamma_scaling, negative_on_domain, negative_
 from certify.synthesis.lipschitz import lipschitz_phi
 from certify.synthesis.lyapunov import lyapunov_certificate
 from certify.synthesis.region_kappa import kappa_on_region
+from certify.synthesis.settings import Search
 from certify.analysis.normal_form import NormalForm
 from certify.model.problem import GAMMA
 from certify.analysis.zero_dynamics import MU, ZeroDynamics
 
 
-def designed_feedback(nf: NormalForm, zd: ZeroDynamics, equilibria, domain, say) -> Certificate | None:
+def designed_feedback(nf: NormalForm, zd: ZeroDynamics, equilibria, domain, say, search=None) -> Certificate | None:
     """Try the linearisation-based square feedback at the equilibria with mu_e > 0 (best decay first)."""
     bounds, constraints, described = domain
     J = sympy.Matrix(zd.q).jacobian(zd.eta)
@@ -56,7 +57,8 @@ def designed_feedback(nf: NormalForm, zd: ZeroDynamics, equilibria, domain, say)
             try:
                 certificate = _certify_kappa(nf, zd, kappa, eq.eta_e, bounds, constraints, described, say,
                                              kind="polynomial",
-                                             nonneg_reason="a square: kappa >= 0 everywhere by construction")
+                                             nonneg_reason="a square: kappa >= 0 everywhere by construction",
+                                             search=search)
             except CertifyError as error:  # the closed loop cannot be recast: no designed kappa helps
                 say(f"{nf.problem.name}: designed kappa: {error}")
                 return None
@@ -68,7 +70,7 @@ def designed_feedback(nf: NormalForm, zd: ZeroDynamics, equilibria, domain, say)
     return None
 
 
-def user_feedback(nf: NormalForm, zd: ZeroDynamics, domain, say) -> tuple[Certificate | None, str]:
+def user_feedback(nf: NormalForm, zd: ZeroDynamics, domain, say, search=None) -> tuple[Certificate | None, str]:
     """Certify the user's kappa as given; returns (certificate or None, reason when refused)."""
     bounds, constraints, described = domain
     kappa = nf.problem.kappa.subs(GAMMA, sympy.nsimplify(min(nf.cascade.gamma)))
@@ -87,11 +89,12 @@ def user_feedback(nf: NormalForm, zd: ZeroDynamics, domain, say) -> tuple[Certif
               (f"; it is negative elsewhere in the domain ({negative_text(witness)})" if witness else ""))
     try:
         certificate = _certify_kappa(nf, zd, kappa, eta_e, bounds, constraints, described, say, kind="user",
-                                     nonneg_reason=nonneg, on_region=True)
+                                     nonneg_reason=nonneg, on_region=True, search=search)
     except CertifyError as error:
         return None, f"the [feedback] kappa cannot be certified as given: {error}"
     if certificate is None:
-        return None, ("no Lyapunov certificate of degree 2 or 4 was found for the closed loop under the given kappa, "
+        degrees = " or ".join(map(str, (search or Search(nf.problem.synthesis)).v_degrees))
+        return None, (f"no Lyapunov certificate of degree {degrees} was found for the closed loop under the given kappa, "
                       "with kappa >= 0 proved on its region")
     return certificate, ""
 
@@ -150,12 +153,13 @@ def _nonnegative(kappa: sympy.Expr, eta, bounds, constraints) -> bool:
 
 
 def _certify_kappa(nf, zd, kappa, eta_e, bounds, constraints, described, say, *, kind, nonneg_reason,
-                   on_region: bool = False) -> Certificate | None:
+                   on_region: bool = False, search=None) -> Certificate | None:
     """The positive-feedback certificate under ``kappa``; ``on_region``: prove kappa >= 0 on {V <= rho} too."""
     q_cl = [q.subs(MU, kappa) for q in zd.q]
-    for degree in (2, 4):
+    search = search or Search(nf.problem.synthesis)
+    for degree in search.degrees(f"{kind} kappa"):
         found = lyapunov_certificate(q_cl, zd.eta, np.asarray(eta_e, dtype=float), bounds, constraints, degree, say,
-                                     nf.problem.name, extra=[kappa] if on_region else ())
+                                     nf.problem.name, extra=[kappa] if on_region else (), settings=search)
         if found is None:
             continue
         rho, kappa_proof = found.rho, None

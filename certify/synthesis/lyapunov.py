@@ -60,13 +60,14 @@ class LyapunovCertificate:
 
 def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], eta_e: np.ndarray,
                          bounds: dict, constraints: Sequence[sympy.Expr], degree: int, say,
-                         label: str, extra: Sequence[sympy.Expr] = ()) -> LyapunovCertificate | None:
+                         label: str, extra: Sequence[sympy.Expr] = (), settings=None) -> LyapunovCertificate | None:
     """Search V of ``degree`` for eta' = q(eta) around eta_e; None when not found or not verified.
 
     ``bounds``: {eta_j: (lo, hi)} for coordinates with interval bounds; ``constraints``: further
     expressions of eta that are >= 0 on the domain; ``extra``: expressions (a feedback kappa) to
-    return as polynomials in the certificate's w (they must recast without a denominator). Raises
-    CertifyError when q cannot be recast.
+    return as polynomials in the certificate's w (they must recast without a denominator); ``settings``:
+    a ``certify.synthesis.settings.Search`` (cone, multiplier degree, time left). Raises CertifyError when
+    q cannot be recast.
     """
     rc = recast(list(q) + list(constraints) + list(extra), eta, bounds)
     z = rc.variables
@@ -102,7 +103,7 @@ def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], e
                                "the dynamics cannot be multiplied through by it")
 
     local = False
-    result = _search(names, flow, inequalities, equalities, degree, say, label)
+    result = _search(names, flow, inequalities, equalities, degree, say, label, settings)
     if result is None and degree == 2 and not equalities:
         result = _local_search(names, flow, D_poly, inequalities, say, label)
         local = result is not None
@@ -162,35 +163,38 @@ def _drop_equilibrium_residual(flow, names, tolerance: float = 1e-10):
     return cleaned, offset
 
 
-def _search(names, flow, inequalities, equalities, degree, say, label):
+def _search(names, flow, inequalities, equalities, degree, say, label, settings=None):
+    cone = settings.cone if settings is not None else "sos"
+    multiplier_degree = settings.multiplier_degree if settings is not None else None
     zero = Polynomial.zero(names)
     w = Polynomial.variables_of(names)
     norm2 = sum((x * x for x in w), zero)
     prog = SOSProgram(names, margin=GRAM_MARGIN, name=f"{label}: V of degree {degree}")
     basis = np.vstack([row for row in monomials(len(names), degree // 2) if row.sum() >= 1])
-    V, _ = prog.sos_poly(basis, name="V")
+    V, _ = prog.sos_poly(basis, cone, name="V")
     positive = V - EPSILON * norm2
     free = {}
     for k, e in enumerate(equalities):
         l_k = prog.free_poly(max(degree - e.degree, 0), name=f"l{k}")
         free[f"l{k}"] = l_k
         positive = positive - l_k * e
-    prog.add_sos(positive, name="V_positive")
+    prog.add_sos(positive, cone, name="V_positive")
     V_dot = sum((V.diff(n) * f for n, f in zip(names, flow)), zero)
     decrease = -V_dot - EPSILON * norm2
     top = max([degree - 1 + f.degree for f in flow] + [2])
     top += top % 2
     for i, g in enumerate(inequalities):
-        s_i, _ = prog.sos_poly(max(top - g.degree, 2) // 2 * 2, min_degree=2, name=f"s{i}")
+        s_degree = multiplier_degree or max(top - g.degree, 2) // 2 * 2
+        s_i, _ = prog.sos_poly(s_degree, min_degree=2, name=f"s{i}")
         decrease = decrease - s_i * g
     for k, e in enumerate(equalities):
         m_k = prog.free_poly(max(top - e.degree, 0), name=f"m{k}")
         free[f"m{k}"] = m_k
         decrease = decrease - m_k * e
-    prog.add_sos(decrease, name="V_decrease")
+    prog.add_sos(decrease, cone, name="V_decrease")
     quad = sum((V.diff(n).diff(n) for n in names), zero)
     prog.add_equal(quad.subs({n: 0.0 for n in names}), Polynomial.constant(2.0 * len(names), names))
-    result = prog.solve(time_limit=TIME_LIMIT)
+    result = prog.solve(time_limit=settings.time_limit() if settings is not None else TIME_LIMIT)
     say(f"{label}: SOS for V of degree {degree}: {result.status} ({result.solver_status}, {result.solve_time:.2f} s)")
     if not result.feasible:
         return None

@@ -33,6 +33,7 @@ from certify.synthesis.lipschitz import lipschitz_phi
 from certify.synthesis.feedback import designed_feedback, user_feedback
 from certify.synthesis.refutation_nonlinear import comparison_certificate, unstable_certificate
 from certify.synthesis.nonpolynomial import sector_certificate
+from certify.synthesis.settings import Search
 from certify.analysis.zero_dynamics import MU, ZeroDynamics
 
 
@@ -55,6 +56,7 @@ def certify_nonlinear(nf: NormalForm, zd: ZeroDynamics, say) -> Certificate:
 def _search(nf: NormalForm, zd: ZeroDynamics, say, refusal: list[str]) -> Certificate:
     """The order of work of the module docstring; a refused [feedback] kappa's reason goes to ``refusal``."""
     problem = nf.problem
+    search = Search(problem.synthesis)
     base = {"problem": problem.name,
             "zero_dynamics": {"kind": "nonlinear", "eta": [str(s) for s in zd.eta],
                               "q": [sympy.sstr(q) for q in zd.q], "manifold": [sympy.sstr(e) for e in zd.manifold],
@@ -93,33 +95,35 @@ def _search(nf: NormalForm, zd: ZeroDynamics, say, refusal: list[str]) -> Certif
         best = max(candidates, key=lambda e: e.decay)
         say(f"{problem.name}: fixed input mu_e = {best.mu_e:.4g}, eta_e = {np.round(best.eta_e, 6).tolist()}, "
             f"linearised decay {best.decay:.4g}")
-        for degree in (2, 4):
-            found = _fixed_input_sos(nf, zd, best, degree, say)
+        for degree in search.degrees("fixed input"):
+            found = _fixed_input_sos(nf, zd, best, degree, say, search)
             if found is not None:
                 return _guard_singular(nf, found.with_(**{k: v for k, v in base.items() if k != "problem"}), say)
         found = sector_certificate(nf, zd, best, say, base)
         if found is not None:
             return found
         attempts.append(f"fixed input: the equilibrium eta_e = {np.round(best.eta_e, 6).tolist()} under mu_e = "
-                        f"{best.mu_e:.4g} is locally exponentially stable, but no SOS V of degree 2 or 4 was certified")
+                        f"{best.mu_e:.4g} is locally exponentially stable, but no SOS V of degree "
+                        f"{' or '.join(map(str, search.v_degrees))} was certified")
     else:
         attempts.append("fixed input: no equilibrium with a constant mu >= 0 has a Hurwitz linearisation on the domain")
     anchor = max(equilibria, key=lambda e: e.decay) if equilibria else None
     domain = _eta_domain(nf, zd, anchor) if anchor is not None else ({}, [], [])
     if problem.kappa is not None:
-        found, why = user_feedback(nf, zd, domain, say)
+        found, why = user_feedback(nf, zd, domain, say, search)
         if found is not None:
             return _guard_singular(nf, found.with_(**{k: v for k, v in base.items() if k != "problem"}), say)
         attempts.append(f"the given [feedback] kappa: {why}")
         refusal.append(why)
-    found = designed_feedback(nf, zd, equilibria, domain, say)
+    found = designed_feedback(nf, zd, equilibria, domain, say, search)
     if found is not None:
         return _guard_singular(nf, found.with_(**{k: v for k, v in base.items() if k != "problem"}), say)
     attempts.append("a designed polynomial kappa (square of the linearised LQR feedback): no certificate")
     condition = "positive-feedback" if len(attempts) > 1 else "fixed-input"
     return Certificate(verdict="inconclusive", condition=condition, method="sos",
                        reason="nothing certified with the settings tried: " + "; ".join(attempts) +
-                              ". Next: a smaller [domain], a higher degree, or a [feedback] kappa", **base)
+                              ". Next: a smaller [domain], a higher degree ([synthesis] v_degree), or a [feedback] "
+                              "kappa (" + search.summary() + ")", **base)
 
 
 def _guard_singular(nf: NormalForm, certificate: Certificate, say) -> Certificate:
@@ -379,13 +383,15 @@ def _eta_domain(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium):
     return bounds, constraints, described
 
 
-def _fixed_input_sos(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium, degree: int, say) -> Certificate | None:
+def _fixed_input_sos(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium, degree: int, say,
+                     search=None) -> Certificate | None:
     from certify.synthesis.lyapunov import lyapunov_certificate
 
     q = [qi.subs(MU, sympy.Float(eq.mu_e)) for qi in zd.q]
     bounds, constraints, described = _eta_domain(nf, zd, eq)
     try:
-        found = lyapunov_certificate(q, zd.eta, eq.eta_e, bounds, constraints, degree, say, nf.problem.name)
+        found = lyapunov_certificate(q, zd.eta, eq.eta_e, bounds, constraints, degree, say, nf.problem.name,
+                                     settings=search)
     except CertifyError as error:
         say(f"{nf.problem.name}: {error}")
         return None

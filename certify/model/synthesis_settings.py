@@ -1,0 +1,111 @@
+"""The ``[synthesis]`` table: how hard the nonlinear (SOS) search tries, validated like every other table.
+
+Keys (all optional; docs/problem-format.md):
+
+* ``v_degree``: the degrees of the polynomial V tried, in order (an even integer >= 2 or a list of
+  them; default [2, 4]): the search escalates through them and stops at the first certificate;
+* ``multiplier_degree``: the degree of the S-procedure multipliers of the domain inequalities in
+  the decrease condition (an even integer >= 2; default: chosen from the degrees of V and the flow);
+* ``cone``: "sos" (default), "sdsos" or "dsos" for V and the decrease condition (the inner
+  approximations are cheaper and may fail where SOS succeeds);
+* ``time_budget``: seconds for the whole zero-dynamics search (default 120); each SOS solve gets at
+  most what is left, and the escalation stops when it is spent (the reason says where it stopped).
+
+The same keys are accepted on the command line (``certify run --synthesis KEY=VALUE``), checked by the
+same validator, so a bad value gives one line naming the key and exit code 2.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+KEYS = {"v_degree", "multiplier_degree", "cone", "time_budget"}
+CONES = ("sos", "sdsos", "dsos")
+
+
+@dataclass(frozen=True)
+class SynthesisSettings:
+    """Validated ``[synthesis]`` settings (module docstring)."""
+
+    v_degrees: tuple[int, ...] = (2, 4)
+    multiplier_degree: int | None = None
+    cone: str = "sos"
+    time_budget: float = 120.0
+
+    def describe(self) -> str:
+        """The settings in words, for reasons that say what was tried."""
+        multiplier = f", multiplier degree {self.multiplier_degree}" if self.multiplier_degree else ""
+        return (f"V degree {' then '.join(map(str, self.v_degrees))}, cone {self.cone}{multiplier}, "
+                f"time budget {self.time_budget:g} s")
+
+
+def parse_synthesis(table: Mapping[str, Any], fail: Callable[[str, str], Exception]) -> SynthesisSettings:
+    """Validate a [synthesis] table; ``fail(key, message)`` builds the error that names the key path."""
+    for key in table:
+        if key not in KEYS:
+            raise fail(f"synthesis.{key}", f"unknown key '{key}' in [synthesis] (known: {', '.join(sorted(KEYS))})")
+    settings = SynthesisSettings()
+    if "v_degree" in table:
+        raw = table["v_degree"]
+        degrees = raw if isinstance(raw, list) else [raw]
+        if not degrees or not all(_even_degree(d) for d in degrees):
+            raise fail("synthesis.v_degree", f"must be an even integer >= 2 or a non-empty list of them, got {raw!r}")
+        settings = dataclasses.replace(settings, v_degrees=tuple(int(d) for d in degrees))
+    if "multiplier_degree" in table:
+        raw = table["multiplier_degree"]
+        if not _even_degree(raw):
+            raise fail("synthesis.multiplier_degree", f"must be an even integer >= 2, got {raw!r}")
+        settings = dataclasses.replace(settings, multiplier_degree=int(raw))
+    if "cone" in table:
+        if table["cone"] not in CONES:
+            raise fail("synthesis.cone", f"must be one of {', '.join(CONES)}, got {table['cone']!r}")
+        settings = dataclasses.replace(settings, cone=table["cone"])
+    if "time_budget" in table:
+        raw = table["time_budget"]
+        if isinstance(raw, bool) or not isinstance(raw, (int, float)) or not 0 < raw < float("inf"):
+            raise fail("synthesis.time_budget", f"must be a positive finite number of seconds, got {raw!r}")
+        settings = dataclasses.replace(settings, time_budget=float(raw))
+    return settings
+
+
+def parse_overrides(items: list[str], fail: Callable[[str, str], Exception]) -> dict[str, Any]:
+    """``KEY=VALUE`` strings of the command line as a [synthesis] table (numbers and lists a,b parsed)."""
+    table: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise fail("--synthesis", f"expected KEY=VALUE, got {item!r}")
+        table[key.strip()] = _value(value.strip())
+    return table
+
+
+def _value(text: str) -> Any:
+    if "," in text:
+        return [_value(part) for part in text.split(",") if part.strip()]
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    return text
+
+
+def _even_degree(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 2 and value % 2 == 0
+
+
+def with_overrides(problem, items: list[str]):
+    """``problem`` with its [synthesis] table updated by command-line ``KEY=VALUE`` items (validated the same way)."""
+    from certify.errors import ProblemError
+
+    if not items:
+        return problem
+
+    def fail(key: str, message: str) -> Exception:
+        return ProblemError(message, where=f"{problem.source} (--synthesis)", key=key)
+
+    table = dict((problem.data or {}).get("synthesis") or {}) | parse_overrides(items, fail)
+    return dataclasses.replace(problem, synthesis=parse_synthesis(table, fail))
