@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from certify.certificate import comparison, kappa_region, numbers, proofs, provenance, sector
+from certify.certificate import comparison, kappa_region, numbers, proofs, provenance, saturated, sector
 from certify.certificate.check_report import CheckReport
 from certify.certificate.coverage import track, unchecked
 from certify.errors import CertifyError
@@ -35,6 +35,7 @@ PROOF_CHECKERS = {
     "sos-positive-feedback": proofs.check_sos, "structure": proofs.check_no_equilibrium,
     "comparison-refutation": comparison.check_comparison, "sector-fixed-input": sector.check_sector,
     "unstable-equilibria-refutation": comparison.check_unstable_equilibria,
+    "sos-saturated-feedback": saturated.check_saturated_polynomial,
 }
 MALFORMED = (KeyError, TypeError, ValueError, IndexError, StopIteration, AttributeError, np.linalg.LinAlgError,
              CertifyError)
@@ -98,6 +99,7 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
         numbers.check_kappa(data, derived, report)
         numbers.check_flow(data, derived, report)
         kappa_region.check_kappa_region(data, derived, report)
+        saturated.check_saturated_numbers(data, derived, report)
     proofs.check_gamma_section(data, report)
     numbers.check_gamma_numbers(data, derived, report)
 
@@ -119,7 +121,7 @@ def _check_support(verdict: str, method: str | None, condition: str | None, repo
 
 REGION_KINDS = {"lmi-fixed-input": ("global",), "lmi-saturated-feedback": ("sublevel",),
                 "sos-fixed-input": ("global", "sublevel"), "sos-positive-feedback": ("global", "sublevel"),
-                "sector-fixed-input": ("global",)}
+                "sector-fixed-input": ("global",), "sos-saturated-feedback": ("global", "sublevel")}
 
 
 def _check_region_kind(data: dict[str, Any], report: CheckReport) -> None:

@@ -33,6 +33,7 @@ CLAIMS_BY_METHOD = {
     "sos-fixed-input": ("certified", ("fixed-input",)),
     "sector-fixed-input": ("certified", ("fixed-input",)),
     "sos-positive-feedback": ("certified", ("positive-feedback",)),
+    "sos-saturated-feedback": ("certified", ("positive-feedback",)),
     "eigenvector-refutation": ("refuted", ("fixed-input", "positive-feedback", "closed-loop")),
     "structure": ("refuted", ("fixed-input", "positive-feedback", "closed-loop")),
     "comparison-refutation": ("refuted", ("fixed-input", "positive-feedback", "closed-loop")),

@@ -26,6 +26,7 @@ from certify.synthesis.kappa import gamma_scaling, negative_on_domain, negative_
 from certify.synthesis.lipschitz import lipschitz_phi
 from certify.synthesis.lyapunov import lyapunov_certificate
 from certify.synthesis.region_kappa import kappa_on_region
+from certify.synthesis.saturated_polynomial import saturated_feedback
 from certify.synthesis.settings import Search
 from certify.analysis.normal_form import NormalForm
 from certify.model.problem import GAMMA
@@ -85,6 +86,15 @@ def user_feedback(nf: NormalForm, zd: ZeroDynamics, domain, say, search=None) ->
     if float(kappa.subs(dict(zip(zd.eta, map(sympy.Float, eta_e))))) <= 0:
         return None, (f"kappa = {sympy.sstr(kappa)} is not > 0 at the closed-loop equilibrium eta_e = "
                       f"{np.round(eta_e, 6).tolist()}, so no region around it has kappa >= 0 proved")
+    if witness is not None:  # negative somewhere: its saturation max(0, kappa) is >= 0 everywhere, try it first
+        try:
+            saturated = saturated_feedback(nf, zd, kappa, eta_e, domain, say, search)
+        except CertifyError as error:
+            say(f"{nf.problem.name}: max(0, kappa): {error}")
+            saturated = None
+        if saturated is not None:
+            return saturated, (f"kappa = {sympy.sstr(kappa)} is negative on part of the domain, so its saturation "
+                               "max(0, kappa) is certified instead (two-piece certificate)")
     nonneg = ("proved >= 0 on the certified region {V <= rho} by an S-procedure (SOS, proof.kappa_nonnegative)" +
               (f"; it is negative elsewhere in the domain ({negative_text(witness)})" if witness else ""))
     try:

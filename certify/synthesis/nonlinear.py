@@ -112,6 +112,7 @@ def _search(nf: NormalForm, zd: ZeroDynamics, say, refusal: list[str]) -> Certif
     if problem.kappa is not None:
         found, why = user_feedback(nf, zd, domain, say, search)
         if found is not None:
+            refusal.extend([why] if why else [])
             return _guard_singular(nf, found.with_(**{k: v for k, v in base.items() if k != "problem"}), say)
         attempts.append(f"the given [feedback] kappa: {why}")
         refusal.append(why)

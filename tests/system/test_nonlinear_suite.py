@@ -81,26 +81,26 @@ def test_angle_cbf_user_kappa_is_certified_only_where_it_is_nonnegative(certific
         assert min(2 * math.sin(a) - 0.5 for a in run) >= -1e-12
 
 
-def test_cubic_user_kappa_negative_on_most_of_the_domain_is_certified_on_its_region(certificates):
-    """z' = z^3 - 2 z - 1/2 under kappa = -3 z - 1/2: z_e in (-0.26, -0.25), kappa >= 0 iff z <= -1/6.
+def test_cubic_user_kappa_negative_on_most_of_the_domain_is_certified_saturated(certificates):
+    """z' = z + z^3 + max(0, -3 z - 1/2): z_e in (-0.26, -0.25) solves z^3 - 2 z - 1/2 = 0 (slope 3 z^2 - 2 < 0).
 
-    V = (z - z_e)^2 (any quadratic in one variable is a multiple of it), so the region is
-    |z - z_e| <= sqrt(rho) and must satisfy z_e + sqrt(rho) <= -1/6, within a few percent of equality.
+    By hand: on the off piece (z > -1/6) z' = z + z^3 < 0 while z < 0, and on the on piece z' > 0 between
+    the left root z_l in (-1.5, -1) of z^3 - 2 z - 1/2 and z_e: the true basin is (z_l, 0). V = c (z - z_e)^2,
+    so the region is |z - z_e| <= sqrt(rho / c): it must lie in (z_l, 0) and reach past z = -1/6 (where
+    the unsaturated kappa turns negative, the limit of the regional user-kappa certificate).
     """
     data = certificates["cubic-user-kappa-regional"]
     _checked(data)
     f = lambda z: z**3 - 2 * z - 0.5
-    assert f(-0.26) > 0 > f(-0.25)
-    z_e = data["eta_e"][0]
-    assert -0.26 < z_e < -0.25 and abs(f(z_e)) < 1e-10
-    assert data["verdict"] == "certified" and data["kappa"]["origin"] == "user"
-    coefficient = data["V"]["polynomial"]["coefficients"]
-    half_width = math.sqrt(data["region"]["rho"] / coefficient[0])
-    assert z_e + half_width <= -1 / 6 + 1e-9
-    assert z_e + half_width >= -1 / 6 - 0.05 * (-1 / 6 - z_e)
+    z_e, z_l = data["eta_e"][0], _root(f, -1.5, -1.0)
+    assert abs(z_e - _root(f, -0.26, -0.25)) < 1e-9
+    assert data["verdict"] == "certified" and data["kappa"]["kind"] == "saturated-polynomial"
+    half_width = math.sqrt(data["region"]["rho"] / data["V"]["polynomial"]["coefficients"][0])
+    assert z_l < z_e - half_width and z_e + half_width < 0
+    assert z_e + half_width > -1 / 6
+    closed = lambda z: z + z**3 + max(0.0, -3 * z - 0.5)
     for start in (z_e - half_width, z_e + half_width):
-        run = _rk4(f, start, 20.0)
-        assert abs(run[-1] - z_e) < 1e-6 and max(run) <= -1 / 6 + 1e-9  # kappa >= 0 along the run
+        assert abs(_rk4(closed, start, 40.0)[-1] - z_e) < 1e-6
 
 
 @pytest.mark.parametrize("name, kind, sense", [("finite-escape", "finite-escape", "global"),
@@ -126,7 +126,7 @@ def test_a_smaller_proved_kappa_region_breaks_the_check(certificates):
     data = copy.deepcopy(certificates["angle-cbf-trig-kappa"])
     del data["proof"]["kappa_nonnegative"]
     assert not check_certificate(data).passed
-    data = copy.deepcopy(certificates["cubic-user-kappa-regional"])
+    data = copy.deepcopy(certificates["angle-cbf-trig-kappa"])
     kappa = data["proof"]["kappa_nonnegative"]["polynomial"]
     kappa["coefficients"] = [c + 0.5 for c in kappa["coefficients"]]  # a larger kappa than the certificate's
     assert not check_certificate(data).passed
@@ -238,4 +238,44 @@ def test_unstable_equilibria_untouched_by_mu_are_refuted_locally(certificates, n
 def test_a_tampered_unstable_equilibria_refutation_breaks_the_check(certificates):
     data = copy.deepcopy(certificates["cubic-repeller"])
     data["proof"]["equilibria"][0]["eta"] = [0.5, 0.25]
+    assert not check_certificate(data).passed
+
+
+def test_saturated_user_kappa_is_certified_on_a_region_that_crosses_its_zero_set(certificates):
+    """eta1' = eta1/5 + eta2 + mu/25, eta2' = -eta1 - eta1^3/10 + eta2/5 under mu = max(0, 2 - 20 eta1 + 4 eta2).
+
+    By hand: the Jacobian under any constant mu has trace 2/5 > 0, so a feedback is needed. The
+    certificate must contain states where p < 0 (the saturated piece is used), and from the region's
+    boundary our RK4 of the true saturated closed loop converges to eta_e with V decreasing.
+    """
+    from certify.sos import Polynomial
+
+    data = certificates["spiral-saturated"]
+    _checked(data)
+    assert data["verdict"] == "certified" and data["kappa"]["kind"] == "saturated-polynomial"
+    assert "user_kappa_refused" in data["kappa"] and "max(0, kappa)" in data["kappa"]["user_kappa_refused"]
+    p = lambda e: 2 - 20 * e[0] + 4 * e[1]
+    f = lambda e: np.array([e[0] / 5 + e[1] + max(0.0, p(e)) / 25, -e[0] - e[0] ** 3 / 10 + e[1] / 5])
+    eta_e = np.array(data["eta_e"])
+    assert np.abs(f(eta_e)).max() < 1e-9 and p(eta_e) > 0
+    V = Polynomial.from_dict(data["V"]["polynomial"])
+    rho = data["region"]["rho"]
+    boundary = []
+    for angle in np.linspace(0, 2 * np.pi, 24, endpoint=False):
+        d = np.array([math.cos(angle), math.sin(angle)])
+        boundary.append(eta_e + d * math.sqrt(rho / float(V.evaluate(d))))
+    assert min(p(e) for e in boundary) < 0 < max(p(e) for e in boundary)
+    for start in boundary[::4]:
+        end = _rk4_vector(f, start, 60.0)
+        assert np.linalg.norm(end - eta_e) < 1e-6
+        midway = _rk4_vector(f, start, 0.5)
+        assert float(V.evaluate(midway - eta_e)) < rho
+
+
+def test_a_tampered_saturated_certificate_breaks_the_check(certificates):
+    data = copy.deepcopy(certificates["spiral-saturated"])
+    data["region"]["rho"] *= 2  # the region-of-attraction identity holds for the stored rho only
+    assert not check_certificate(data).passed
+    data = copy.deepcopy(certificates["spiral-saturated"])
+    data["proof"]["flow_off"] = data["proof"]["flow_on"]  # the off piece must be the system under mu = 0
     assert not check_certificate(data).passed

@@ -1,0 +1,116 @@
+"""Re-check of the saturated polynomial feedback kappa = max(0, p) (certify.synthesis.saturated_polynomial).
+
+``check_saturated_polynomial`` (the proof): V is its Gram form (or, in the region-of-attraction form, a
+fixed quadratic w'Pw with P - eps I > 0, exact LDL'); the identities V_positive (domain-wide form),
+V_decrease_on and V_decrease_off are rebuilt from V, the stored flows, p, the region and the multipliers
+and proved by the SOS engine's sound Gram test; {V <= rho} lies in the domain (as for check_sos).
+``check_saturated_numbers`` (the numbers): p and both flows are the system's, in the proof's
+coordinates w = z(eta) - z_e (sampled, as the flow check of certify.certificate.numbers), and the
+certificate's kappa is max(0, p).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import sympy
+
+from certify.analysis.zero_dynamics import MU
+from certify.certificate.check_report import CheckReport
+from certify.certificate.numbers import _eta_names, _sample_eta, kappa_of
+from certify.certificate.proofs import _check_sublevel
+from certify.certificate.provenance import Derived
+from certify.gamma.loop import IDENTITY_TOLERANCE, gram_polynomial, replace_identity
+from certify.model.expressions import parse_expression
+from certify.sos import Polynomial, verify
+from certify.synthesis import lmi
+
+
+def check_saturated_polynomial(data: dict[str, Any], report: CheckReport) -> None:
+    """The two-piece SOS certificate of max(0, p), rebuilt from the file (module docstring)."""
+    V = Polynomial.from_dict(data["V"]["polynomial"])
+    names = V.variables
+    proof = data["proof"]
+    p = Polynomial.from_dict(proof["p"])
+    flows = {piece: [Polynomial.from_dict(f) for f in proof[f"flow_{piece}"]] for piece in ("on", "off")}
+    inequalities = [Polynomial.from_dict(g) for g in data["region"].get("constraints", [])]
+    equalities = [Polynomial.from_dict(e) for e in data["region"].get("equalities", [])]
+    multipliers = {k: Polynomial.from_dict(v) for k, v in proof.get("multipliers", {}).items() if isinstance(v, dict)}
+    roa = proof.get("multipliers", {}).get("rho_multiplier") == "r"
+    eps = float(proof["epsilon"])
+    sos = proof["sos"]
+    grams = {g["name"]: g for g in sos["grams"]}
+    zero = Polynomial.zero(names)
+    norm2 = sum((x * x for x in Polynomial.variables_of(names)), zero)
+    rebuilt = {}
+    if roa:
+        P = lmi.rational_matrix(lmi.quadratic_matrix(V, names, strict=True))
+        report.add("max(0, p): V = w'Pw with P - eps I > 0 (exact LDL')", V.degree == 2 and lmi.exact_positive_definite(
+            P - sympy.Rational(lmi.rational(eps)) * sympy.eye(len(names))), "")
+        rho = float(data["region"]["rho"])
+    else:
+        gap = float(np.abs((V - gram_polynomial(grams["V"], names)).coefficients).max(initial=0.0))
+        report.add("max(0, p): V equals its Gram form", gap <= 1e-8, f"max coefficient gap {gap:.3g}")
+        positive = V - eps * norm2
+        for k, e in enumerate(equalities):
+            positive = positive - multipliers[f"l{k}"] * e
+        rebuilt["V_positive"] = positive
+    for piece, sign in (("on", 1.0), ("off", -1.0)):
+        expr = -sum((V.diff(n) * f for n, f in zip(names, flows[piece])), zero) - eps * norm2
+        expr = expr - sign * gram_polynomial(grams[f"{piece}_p"], names) * p
+        if roa:
+            expr = expr - gram_polynomial(grams[f"{piece}_r"], names) * (rho - V)
+        else:
+            for i, g in enumerate(inequalities):
+                expr = expr - gram_polynomial(grams[f"{piece}_s{i}"], names) * g
+            for k, e in enumerate(equalities):
+                expr = expr - multipliers[f"{piece}_m{k}"] * e
+        rebuilt[f"V_decrease_{piece}"] = expr
+    gaps = [replace_identity(identity, rebuilt[identity["name"]]) for identity in sos["identities"]
+            if identity["name"] in rebuilt]
+    report.add("max(0, p): the stored identities are the ones rebuilt (V, both pieces)",
+               len(gaps) == len(rebuilt) and max(gaps, default=0.0) <= IDENTITY_TOLERANCE,
+               f"{len(gaps)} of {len(rebuilt)}, max relative gap {max(gaps, default=0.0):.3g}")
+    outcome = verify(sos)
+    report.add("max(0, p): decrease on p >= 0 (mu = p) and on p <= 0 (mu = 0), SOS with PSD Gram matrices (sound "
+               "test)", outcome.passed, "; ".join(outcome.failures) if outcome.failures else outcome.criterion)
+    report.add("max(0, p): the multipliers are SOS", all(not g["gram"] or np.linalg.eigvalsh(
+        np.array(g["gram"], dtype=float))[0] >= 0 for name, g in grams.items() if name != "V"), "")
+    _check_sublevel(data, V, inequalities, equalities, names, report)
+
+
+def check_saturated_numbers(data: dict[str, Any], derived: Derived, report: CheckReport) -> None:
+    """p and the two flows are the system's in w (sampled), and kappa is max(0, p)."""
+    if (data.get("kappa") or {}).get("kind") != "saturated-polynomial" or data.get("verdict") != "certified":
+        return
+    V, proof = data["V"], data["proof"]
+    names = _eta_names(derived)
+    eta = list(derived.zd.eta)
+    w_names = list(V["z_of_eta"])
+    z_exprs = [parse_expression(V["z_of_eta"][w], names, key="V.z_of_eta") for w in w_names]
+    z_e = np.array(V["z_e"], dtype=float)
+    kappa = kappa_of(data, derived)
+    inner = [a for a in kappa.args if a != 0] if isinstance(kappa, sympy.Max) and len(kappa.args) == 2 else []
+    report.add("max(0, p): the kappa expression is max(0, p) with p polynomial after recasting", len(inner) == 1, "")
+    if len(inner) != 1:
+        return
+    p_expr = inner[0]
+    jac = sympy.Matrix(z_exprs).jacobian(eta)
+    pieces = {"on": [q.subs(MU, p_expr) for q in derived.zd.q], "off": [q.subs(MU, 0) for q in derived.zd.q]}
+    functions = {piece: sympy.lambdify(eta, list(jac * sympy.Matrix(q)), modules="numpy") for piece, q in pieces.items()}
+    z_fun = sympy.lambdify(eta, z_exprs, modules="numpy")
+    p_fun = sympy.lambdify(eta, p_expr, modules="numpy")
+    p_w = Polynomial.from_dict(proof["p"])
+    flows = {piece: [Polynomial.from_dict(f) for f in proof[f"flow_{piece}"]] for piece in ("on", "off")}
+    worst = 0.0
+    for point in _sample_eta(data, derived, 64):
+        w = np.array(z_fun(*point), dtype=float) - z_e
+        want = float(p_fun(*point))
+        worst = max(worst, abs(float(p_w.evaluate(w)) - want) / max(1.0, abs(want)))
+        for piece, function in functions.items():
+            expected = np.array(function(*point), dtype=float).ravel()
+            got = np.array([f.evaluate(w) for f in flows[piece]], dtype=float)
+            worst = max(worst, float(np.max(np.abs(got - expected) / np.maximum(1.0, np.abs(expected)))))
+    report.add("max(0, p): p and the flows of both pieces are the re-derived zero dynamics in the proof's coordinates "
+               "(64 points)", list(p_w.variables) == w_names and worst <= 1e-6, f"max relative gap {worst:.3g}")
