@@ -1,9 +1,10 @@
 """Re-check of a comparison refutation (certify.synthesis.refutation_nonlinear) from the file alone.
 
-The polynomial sigma q_i is rebuilt from the certificate's zero dynamics (``zero_dynamics.q``, which
-provenance re-derives from the problem text) by the same exact recasting; the identity
-sigma q_i - c0 - c2 y^2 - tau mu - sum l_k e_k is rebuilt from it, the stored c0, c2, tau's Gram matrix
-and the free multipliers l_k, and the SOS engine's sound Gram test proves it.
+The polynomials a, b of sigma q_i = a + b mu are rebuilt from the certificate's zero dynamics
+(``zero_dynamics.q``, which provenance re-derives from the problem text) by the same exact recasting;
+the identities a - c0 - c2 y^2 - sum l_k e_k and b - sum m_k e_k are rebuilt from them, the stored c0,
+c2 and free multipliers, and the SOS engine's sound Gram test proves both (then sigma q_i >= c0 + c2 y^2
+for every state and every mu >= 0).
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 from certify.certificate.check_report import CheckReport
-from certify.gamma.loop import IDENTITY_TOLERANCE, gram_polynomial, replace_identity
+from certify.gamma.loop import IDENTITY_TOLERANCE, replace_identity
 from certify.sos import Polynomial, verify
 from certify.synthesis.refutation_nonlinear import SMALLEST, comparison_polynomials
 
@@ -22,7 +23,7 @@ def check_comparison(data: dict[str, Any], report: CheckReport) -> None:
     index, sign, kind = int(proof["index"]), int(proof["sign"]), proof["kind"]
     c0, c2 = float(proof["c0"]), float(proof["c2"])
     report.add("comparison: the stored q is the certificate's zero dynamics", proof["q"] == zd["q"], "")
-    variables, poly, equalities = comparison_polynomials(list(zd["q"]), list(zd["eta"]), index, sign)
+    variables, poly, gain, equalities = comparison_polynomials(list(zd["q"]), list(zd["eta"]), index, sign)
     report.add("comparison: the polynomial variables are the exact recast of the zero dynamics",
                list(proof["variables"]) == list(variables), ", ".join(variables))
     coordinate = zd["eta"][index]
@@ -31,22 +32,21 @@ def check_comparison(data: dict[str, Any], report: CheckReport) -> None:
     report.add(f"comparison: {kind} with c0 = {c0:.4g}, c2 = {c2:.4g} (sign {sign:+d})", kind_ok and sign in (1, -1), "")
     if not kind_ok:
         return
-    w = Polynomial.variables_of(variables)
-    y = w[variables.index(coordinate)] if coordinate in variables else None
-    mu = w[variables.index("mu")]
+    y = Polynomial.variables_of(variables)[variables.index(coordinate)] if coordinate in variables else None
     sos = proof["sos"]
-    grams = {g["name"]: g for g in sos["grams"]}
     multipliers = {k: Polynomial.from_dict(v) for k, v in proof.get("multipliers", {}).items()}
-    expr = poly - (Polynomial.constant(c0, variables) if kind == "no-equilibrium" else c2 * y * y)
-    expr = expr - gram_polynomial(grams["tau"], variables) * mu
-    for k, e in enumerate(equalities):
-        expr = expr - multipliers[f"l{k}"] * e
-    gaps = [replace_identity(identity, expr) for identity in sos["identities"] if identity["name"] == "comparison"]
-    report.add("comparison: the stored identity is the one rebuilt from q, c0, c2 and the multipliers",
-               len(gaps) == 1 and gaps[0] <= IDENTITY_TOLERANCE, f"relative gap {max(gaps, default=float('inf')):.3g}")
+    rebuilt = {"comparison": poly - (Polynomial.constant(c0, variables) if kind == "no-equilibrium" else c2 * y * y),
+               "input_gain": gain}
+    for name in rebuilt:
+        for k, e in enumerate(equalities):
+            rebuilt[name] = rebuilt[name] - multipliers[f"{name}_l{k}"] * e
+    gaps = [replace_identity(identity, rebuilt[identity["name"]]) for identity in sos["identities"]
+            if identity["name"] in rebuilt]
+    report.add("comparison: the stored identities are the ones rebuilt from q, c0, c2 and the multipliers",
+               len(gaps) == 2 and max(gaps) <= IDENTITY_TOLERANCE, f"relative gap {max(gaps, default=float('inf')):.3g}")
     outcome = verify(sos)
-    report.add("comparison: sigma q_i - c0 - c2 y^2 - tau mu - sum l_k e_k is SOS with tau SOS (sound test)",
-               outcome.passed, "; ".join(outcome.failures) if outcome.failures else outcome.criterion)
+    report.add("comparison: a - c0 - c2 y^2 and the input gain b (sigma q_i = a + b mu) are SOS modulo the circles "
+               "(sound test)", outcome.passed, "; ".join(outcome.failures) if outcome.failures else outcome.criterion)
 
 
 def check_unstable_equilibria(data: dict[str, Any], report: CheckReport) -> None:

@@ -2,10 +2,11 @@
 
 For one coordinate y = sigma eta_i (sigma = +1 or -1) of the zero dynamics eta' = q(eta, mu),
 
-    sigma q_i(eta, mu) - c0 - c2 y^2 - tau(z, mu) mu - sum_k l_k e_k   is SOS in (z, mu)
+    sigma q_i = a(z) + b(z) mu  (q affine in mu), with
+    a - c0 - c2 y^2 - sum_k l_k e_k   and   b - sum_k m_k e_k   SOS in z
 
-with tau SOS, l_k free and e_k the exact recast equalities (s^2 + c^2 = 1 of each angle; no domain
-bound is used, so the inequality holds on all of R^n and for every mu >= 0). Then along every
+(l_k, m_k free, e_k the exact recast equalities s^2 + c^2 = 1 of each angle; no domain bound is used,
+so sigma q_i >= c0 + c2 y^2 holds on all of R^n and for every mu >= 0). Then along every
 solution, whatever mu(t) >= 0 the filter applies, y' >= c0 + c2 y^2:
 
 * c0 > 0: y grows at least linearly: no equilibrium for any mu >= 0 and every solution is unbounded
@@ -34,23 +35,32 @@ SMALLEST = 1e-5
 
 
 def comparison_polynomials(q_text: list[str], eta_names: list[str], index: int, sign: int):
-    """(variables, sigma q_i as a Polynomial, the recast equalities, z_i) rebuilt from the zero dynamics' text.
+    """(variables, a, b, the recast equalities) with sigma q_i = a + b mu, rebuilt from the zero dynamics' text.
 
     Shared by the search and by ``certify check`` (which re-derives everything from q's strings).
+    Raises CertifyError when q_i is not affine in mu or not polynomial after recasting.
     """
     from certify.model.expressions import parse_expression
 
     names = {n: sympy.Symbol(n, real=True) for n in eta_names} | {"mu": MU}
     q = [parse_expression(text, names, key="zero_dynamics.q") for text in q_text]
     eta = [names[n] for n in eta_names]
-    rc = recast(q, [*eta, MU], {})
+    expanded = sympy.expand(q[index])
+    for qi in q:  # every q_j = a_j + b_j mu exactly (a_j, b_j free of mu), or nothing is claimed
+        e = sympy.expand(qi)
+        a, b = e.coeff(MU, 0), e.coeff(MU, 1)
+        if a.has(MU) or b.has(MU) or sympy.expand(e - a - b * MU) != 0:
+            raise CertifyError(f"{sympy.sstr(qi)} is not affine in mu")
+    rc = recast([sympy.expand(qi).coeff(MU, k) for qi in q for k in (0, 1)], eta, {})
     variables = tuple(str(v) for v in rc.variables)
-    numerator, denominator = rc.rewrite(q[index])
-    if not denominator.is_number or float(denominator) <= 0:
-        raise CertifyError(f"{sympy.sstr(q[index])} has a non-constant denominator after recasting")
-    poly = Polynomial.from_sympy(sympy.expand(sign * numerator / denominator), list(rc.variables))
+    parts = []
+    for k in (0, 1):
+        numerator, denominator = rc.rewrite(expanded.coeff(MU, k))
+        if not denominator.is_number or float(denominator) <= 0:
+            raise CertifyError(f"{sympy.sstr(q[index])} has a non-constant denominator after recasting")
+        parts.append(Polynomial.from_sympy(sympy.expand(sign * numerator / denominator), list(rc.variables)))
     equalities = [Polynomial.from_sympy(sympy.expand(e), list(rc.variables)) for e in rc.equalities]
-    return variables, poly, equalities
+    return variables, parts[0], parts[1], equalities
 
 
 def comparison_refutation(zd: ZeroDynamics, say, label: str) -> dict | None:
@@ -62,12 +72,12 @@ def comparison_refutation(zd: ZeroDynamics, say, label: str) -> dict | None:
     for index in range(len(eta_names)):
         for sign in (1, -1):
             try:
-                variables, poly, equalities = comparison_polynomials(q_text, eta_names, index, sign)
-            except CertifyError:
+                variables, poly, gain, equalities = comparison_polynomials(q_text, eta_names, index, sign)
+            except (CertifyError, sympy.PolynomialError):
                 continue
             kinds = ("no-equilibrium", "finite-escape") if eta_names[index] in variables else ("no-equilibrium",)
             for kind in kinds:
-                found = _solve(variables, poly, equalities, eta_names[index], kind)
+                found = _solve(variables, poly, gain, equalities, eta_names[index], kind)
                 if found is not None:
                     say(f"{label}: comparison refutation: {'-' if sign < 0 else ''}{eta_names[index]}' >= "
                         f"{found['c0']:.4g} + {found['c2']:.4g} y^2 for every mu >= 0 ({kind})")
@@ -75,35 +85,49 @@ def comparison_refutation(zd: ZeroDynamics, say, label: str) -> dict | None:
     return None
 
 
-def _solve(variables, poly: Polynomial, equalities, coordinate: str, kind: str) -> dict | None:
+def _solve(variables, poly: Polynomial, gain: Polynomial, equalities, coordinate: str, kind: str) -> dict | None:
+    """The largest c (bisected, so the stored Gram matrices are interior, not on the cone's boundary) with a proof."""
     prog = SOSProgram(variables, margin=GRAM_MARGIN, name=f"comparison refutation ({kind})")
     y = Polynomial.variables_of(variables)[variables.index(coordinate)] if coordinate in variables else None
-    mu = Polynomial.variables_of(variables)[variables.index("mu")]
-    c = prog.scalar("c", nonneg=True)
-    prog.add_le(c, Polynomial.constant(1e3, variables))
-    expr = poly - (c if kind == "no-equilibrium" else c * y * y)
-    top = max([poly.degree, 2] + [e.degree for e in equalities])
+    c = prog.parameter("c", 1.0)
+    drift = poly - (c if kind == "no-equilibrium" else c * y * y)
+    top = max([poly.degree, gain.degree, 2] + [e.degree for e in equalities])
     top += top % 2
-    basis = monomials(len(variables), max(top - 2, 0) // 2)
-    basis = basis[basis[:, variables.index("mu")] == 0]  # tau(z): a mu^2 block would need Q_mu,mu = 0 < margin
-    tau, _ = prog.sos_poly(basis, name="tau")
-    expr = expr - tau * mu
     free = {}
-    for k, e in enumerate(equalities):
-        l_k = prog.free_poly(max(top - e.degree, 0), name=f"l{k}")
-        free[f"l{k}"] = l_k
-        expr = expr - l_k * e
-    prog.add_sos(expr, name="comparison")
-    prog.maximize(c)
-    result = prog.solve(time_limit=TIME_LIMIT)
-    if not result.feasible:
+    for name, expr in (("comparison", drift), ("input_gain", gain)):
+        for k, e in enumerate(equalities):
+            free[f"{name}_l{k}"] = prog.free_poly(max(top - e.degree, 0), name=f"{name}_l{k}")
+            expr = expr - free[f"{name}_l{k}"] * e
+        prog.add_sos(expr, name=name)
+    proofs: dict[float, object] = {}
+
+    def feasible(value: float) -> bool:
+        prog.set_parameters(c=value)
+        result = prog.solve(time_limit=TIME_LIMIT)
+        if result.feasible:
+            proofs[value] = result
+        return result.feasible
+
+    low, high = 0.0, 1.0
+    if feasible(high):
+        while high < 1e3 and feasible(2 * high):
+            high *= 2
+        low, high = high, 2 * high
+    else:
+        while high > SMALLEST and not feasible(high / 2):
+            high /= 2
+        low = high / 2 if high / 2 in proofs else 0.0
+    for _ in range(12):
+        if low <= 0 or high - low <= 1e-3 * low:
+            break
+        middle = (low + high) / 2
+        low, high = (middle, high) if feasible(middle) else (low, middle)
+    if low < SMALLEST or low not in proofs:
         return None
-    value = float(result.value(c))
-    if value < SMALLEST:
-        return None
+    result = proofs[low]
     multipliers = {k: (v if isinstance(v := result.value(p), Polynomial) else Polynomial.constant(float(v), variables))
                    .to_dict() for k, p in free.items()}
-    return {"c0": value if kind == "no-equilibrium" else 0.0, "c2": value if kind == "finite-escape" else 0.0,
+    return {"c0": low if kind == "no-equilibrium" else 0.0, "c2": low if kind == "finite-escape" else 0.0,
             "sos": result.certificate_data(), "multipliers": multipliers}
 
 
@@ -128,7 +152,8 @@ def comparison_certificate(zd: ZeroDynamics, say, label: str, base: dict):
         reason=f"not minimum phase: the CBF zero dynamics {q_text} satisfy {consequence} (SOS comparison proof, exact "
                "recasting of sin/cos on the circle, no domain bound used)",
         proof={**found, "q": [sympy.sstr(q) for q in zd.q],
-               "statement": "sigma q_i - c0 - c2 y^2 - tau mu - sum l_k e_k is SOS (tau SOS, e_k the circles)"},
+               "statement": "sigma q_i = a + b mu with a - c0 - c2 y^2 - sum l_k e_k and b - sum m_k e_k SOS (e_k the "
+                            "circles)"},
         **base)
 
 

@@ -105,9 +105,11 @@ def test_cubic_user_kappa_negative_on_most_of_the_domain_is_certified_saturated(
 
 @pytest.mark.parametrize("name, kind, sense", [("finite-escape", "finite-escape", "global"),
                                                ("no-equilibrium-trig", "no-equilibrium", "unbounded"),
-                                               ("downward-drift", "no-equilibrium", "unbounded")])
+                                               ("downward-drift", "no-equilibrium", "unbounded"),
+                                               ("trig-product-drift", "no-equilibrium", "unbounded")])
 def test_comparison_refutations(certificates, name, kind, sense):
-    """By hand: z' = z^2 + mu >= z^2; z' = 2 + sin z + mu >= 1; -z' = 1 + z^2 + mu (1 + z^2) >= 1."""
+    """By hand: z' = z^2 + mu >= z^2; z' = 2 + sin z + mu >= 1; -z' = 1 + z^2 + mu (1 + z^2) >= 1;
+    z' = 3/2 + sin(2z)/2 + mu (1 + sin^2 z) >= 1."""
     data = certificates[name]
     _checked(data)
     assert data["verdict"] == "refuted" and data["method"] == "comparison-refutation"
@@ -279,3 +281,18 @@ def test_a_tampered_saturated_certificate_breaks_the_check(certificates):
     data = copy.deepcopy(certificates["spiral-saturated"])
     data["proof"]["flow_off"] = data["proof"]["flow_on"]  # the off piece must be the system under mu = 0
     assert not check_certificate(data).passed
+
+
+def test_scaled_shifted_sine_contraction_is_certified_globally(certificates):
+    """z' = -2 z + sin(3z/2 + 3/10) + mu_e: secant of the sine term in (-3/2, 3/2), so rate in [1/2, 2 - sup]."""
+    data = certificates["sine-scaled-contraction"]
+    _checked(data)
+    assert data["verdict"] == "certified" and data["region"]["kind"] == "global"
+    mu_e = data["mu_e"]
+    f = lambda z: -2 * z + math.sin(1.5 * z + 0.3) + mu_e
+    z_e = _root(f, -10, 10)
+    assert abs(data["eta_e"][0] - z_e) < 1e-9
+    d = np.linspace(-400, 400, 8_000_001)
+    d = d[d != 0]
+    sup = float(np.max((np.sin(1.5 * (z_e + d) + 0.3) - np.sin(1.5 * z_e + 0.3)) / d))
+    assert 0.5 - 1e-6 <= data["proof"]["rate"] <= 2 - sup
