@@ -9,7 +9,9 @@ Keys (all optional; docs/problem-format.md):
 * ``cone``: "sos" (default), "sdsos" or "dsos" for V and the decrease condition (the inner
   approximations are cheaper and may fail where SOS succeeds);
 * ``time_budget``: seconds for the whole zero-dynamics search (default 120); each SOS solve gets at
-  most what is left, and the escalation stops when it is spent (the reason says where it stopped).
+  most what is left, and the escalation stops when it is spent (the reason says where it stopped);
+* ``alternations``: the most V <-> multiplier alternation steps that grow a region-of-attraction
+  certificate (certify.synthesis.alternation; default 0: the linearisation's V is kept, as before).
 
 The same keys are accepted on the command line (``certify run --synthesis KEY=VALUE``), checked by the
 same validator, so a bad value gives one line naming the key and exit code 2.
@@ -22,7 +24,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-KEYS = {"v_degree", "multiplier_degree", "cone", "time_budget"}
+KEYS = {"v_degree", "multiplier_degree", "cone", "time_budget", "alternations"}
 CONES = ("sos", "sdsos", "dsos")
 
 
@@ -34,11 +36,13 @@ class SynthesisSettings:
     multiplier_degree: int | None = None
     cone: str = "sos"
     time_budget: float = 120.0
+    alternations: int = 0
 
     def describe(self) -> str:
         """The settings in words, for reasons that say what was tried."""
         multiplier = f", multiplier degree {self.multiplier_degree}" if self.multiplier_degree else ""
-        return (f"V degree {' then '.join(map(str, self.v_degrees))}, cone {self.cone}{multiplier}, "
+        alternations = f", up to {self.alternations} alternation steps" if self.alternations else ""
+        return (f"V degree {' then '.join(map(str, self.v_degrees))}, cone {self.cone}{multiplier}{alternations}, "
                 f"time budget {self.time_budget:g} s")
 
 
@@ -68,6 +72,11 @@ def parse_synthesis(table: Mapping[str, Any], fail: Callable[[str, str], Excepti
         if isinstance(raw, bool) or not isinstance(raw, (int, float)) or not 0 < raw < float("inf"):
             raise fail("synthesis.time_budget", f"must be a positive finite number of seconds, got {raw!r}")
         settings = dataclasses.replace(settings, time_budget=float(raw))
+    if "alternations" in table:
+        raw = table["alternations"]
+        if isinstance(raw, bool) or not isinstance(raw, int) or not 0 <= raw <= 100:
+            raise fail("synthesis.alternations", f"must be an integer from 0 to 100, got {raw!r}")
+        settings = dataclasses.replace(settings, alternations=raw)
     return settings
 
 

@@ -105,7 +105,8 @@ def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], e
     local = False
     result = _search(names, flow, inequalities, equalities, degree, say, label, settings)
     if result is None and degree == 2 and not equalities:
-        result = _local_search(names, flow, D_poly, inequalities, say, label)
+        result = _local_search(names, flow, D_poly, inequalities, say, label,
+                               settings.alternations if settings is not None else 0)
         local = result is not None
     if result is None:
         return None
@@ -207,7 +208,7 @@ def _numeric_poly(value, names) -> Polynomial:
     return value if isinstance(value, Polynomial) else Polynomial.constant(float(value), names)
 
 
-def _local_search(names, flow, D: Polynomial, inequalities, say, label):
+def _local_search(names, flow, D: Polynomial, inequalities, say, label, alternations: int = 0):
     """Region-of-attraction certificate: V from the linearisation, largest rho with decrease on {V <= rho}.
 
     V = w'Pw with A'P + PA = -I (A the Jacobian of F / D at 0); then for each rho the program
@@ -225,7 +226,25 @@ def _local_search(names, flow, D: Polynomial, inequalities, say, label):
     w = Polynomial.variables_of(names)
     zero = Polynomial.zero(names)
     V = sum((float(P[i, j]) * w[i] * w[j] for i in range(n) for j in range(n)), zero)
+    found = _roa_bisect(V, names, flow, inequalities, say, label)
+    if found is None:
+        return None
+    from certify.synthesis.alternation import grow_region
+
+    rho, data, sublevel = found
+    if not alternations:
+        return V, data, {"rho_multiplier": "r0"}, float(rho), sublevel
+    V, rho, (data, sublevel), record = grow_region(
+        names, flow, inequalities, V, rho, (data, sublevel),
+        lambda shape: _roa_bisect(shape, names, flow, inequalities, say, label), say, label, alternations)
+    return V, data, {"rho_multiplier": "r0", "alternation_volumes": record}, float(rho), sublevel
+
+
+def _roa_bisect(V, names, flow, inequalities, say, label):
+    """The largest rho (bisected, capped by the domain) with -(grad V . F) - eps|w|^2 - r (rho - V) SOS: (rho, data, sublevel)."""
     cap, sublevel = _largest_sublevel(V, inequalities, (), names, say, label) if inequalities else (float("inf"), None)
+    zero = Polynomial.zero(names)
+    w = Polynomial.variables_of(names)
     norm2 = sum((x * x for x in w), zero)
     V_dot = sum((V.diff(m) * f for m, f in zip(names, flow)), zero)
     prog = SOSProgram(names, margin=GRAM_MARGIN, name=f"{label}: region of attraction")
@@ -267,7 +286,7 @@ def _local_search(names, flow, D: Polynomial, inequalities, say, label):
         else:
             high = middle
     value, result = best
-    return V, result.certificate_data(), {"rho_multiplier": "r0"}, float(value), sublevel
+    return float(value), result.certificate_data(), sublevel
 
 
 def _positive_on(D: Polynomial, inequalities, equalities, names) -> bool:

@@ -32,6 +32,10 @@ class Search:
         return self.settings.cone
 
     @property
+    def alternations(self) -> int:
+        return self.settings.alternations
+
+    @property
     def multiplier_degree(self) -> int | None:
         return self.settings.multiplier_degree
 
