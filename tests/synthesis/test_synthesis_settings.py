@@ -43,7 +43,8 @@ def test_defaults_and_parsing():
     assert parse_overrides(["v_degree=2,4", "cone=sdsos", "time_budget=2.5"], _fail) == {
         "v_degree": [2, 4], "cone": "sdsos", "time_budget": 2.5}
     for bad in ({"v_degree": 0}, {"v_degree": []}, {"v_degree": True}, {"multiplier_degree": 3},
-                {"cone": "psd"}, {"time_budget": float("inf")}, {"alternations": 3}):
+                {"cone": "psd"}, {"time_budget": float("inf")}, {"alternations": -1}, {"alternations": 2.5},
+                {"alternation": 3}):
         with pytest.raises(ProblemError):
             parse_synthesis(bad, _fail)
 
