@@ -75,7 +75,7 @@ def new_shape(names, flow, r: Polynomial, epsilon: float, margin: float, time_li
 
 
 def grow_region(names, flow, inequalities, V: Polynomial, rho: float, extra, bisect, say, label: str,
-                iterations: int = ITERATIONS):
+                iterations: int = ITERATIONS, epsilon: float = 1e-3, margin: float = 1e-6):
     """Alternate (module docstring) from the certificate (V, rho, extra = (Gram data, sublevel proof)).
 
     ``bisect(V)`` is the region-of-attraction bisection of certify.synthesis.lyapunov for a fixed V:
@@ -91,7 +91,7 @@ def grow_region(names, flow, inequalities, V: Polynomial, rho: float, extra, bis
             say(f"{label}: alternation stopped after {step} step(s): time budget {TIME_BUDGET:g} s")
             break
         grams = {g["name"]: g for g in best[2][0]["grams"]}
-        shape = new_shape(names, flow, gram_value(grams["r0"], names), EPSILON, GRAM_MARGIN, time_limit=10.0)
+        shape = new_shape(names, flow, gram_value(grams["r0"], names), epsilon, margin, time_limit=10.0)
         found = bisect(shape) if shape is not None else None
         if found is None:
             break

@@ -236,7 +236,8 @@ def _local_search(names, flow, D: Polynomial, inequalities, say, label, alternat
         return V, data, {"rho_multiplier": "r0"}, float(rho), sublevel
     V, rho, (data, sublevel), record = grow_region(
         names, flow, inequalities, V, rho, (data, sublevel),
-        lambda shape: _roa_bisect(shape, names, flow, inequalities, say, label), say, label, alternations)
+        lambda shape: _roa_bisect(shape, names, flow, inequalities, say, label), say, label, alternations,
+        epsilon=EPSILON, margin=GRAM_MARGIN)
     return V, data, {"rho_multiplier": "r0", "alternation_volumes": record}, float(rho), sublevel
 
 
