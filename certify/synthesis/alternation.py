@@ -80,9 +80,8 @@ def grow_region(names, flow, inequalities, V: Polynomial, rho: float, extra, bis
 
     ``bisect(V)`` is the region-of-attraction bisection of certify.synthesis.lyapunov for a fixed V:
     (rho, Gram data, sublevel proof) or None. Returns the best (V, rho, extra, record of volumes).
+    ``epsilon`` and ``margin`` are the Lyapunov search's (its decrease rate and Gram margin).
     """
-    from certify.synthesis.lyapunov import EPSILON, GRAM_MARGIN
-
     record = [volume(V, rho, names)]
     best = (V, rho, extra)
     started = time.monotonic()
