@@ -38,7 +38,7 @@ def kappa_expression(certificate: Certificate, nf: NormalForm) -> sympy.Expr | N
         deviation = sum(sympy.Float(k) * (s - sympy.Float(e))
                         for k, s, e in zip(kappa["K"], nf.eta_symbols, kappa["eta_e"]))
         base = sympy.Max(0, sympy.Float(kappa["mu_e"]) - deviation)
-    elif kappa["kind"] in ("polynomial", "user") and kappa.get("expression"):
+    elif kappa["kind"] in ("polynomial", "user", "saturated-polynomial") and kappa.get("expression"):
         names = {str(s): s for s in nf.eta_symbols}
         base = parse_expression(kappa["expression"], names, key="kappa.expression")
     else:

@@ -101,7 +101,7 @@ def _search(nf: NormalForm, zd: ZeroDynamics, say, refusal: list[str]) -> Certif
                 return _guard_singular(nf, found.with_(**{k: v for k, v in base.items() if k != "problem"}), say)
         found = sector_certificate(nf, zd, best, say, base)
         if found is not None:
-            return found
+            return _guard_singular(nf, found, say)
         attempts.append(f"fixed input: the equilibrium eta_e = {np.round(best.eta_e, 6).tolist()} under mu_e = "
                         f"{best.mu_e:.4g} is locally exponentially stable, but no SOS V of degree "
                         f"{' or '.join(map(str, search.v_degrees))} was certified")
