@@ -150,7 +150,7 @@ def _refuse_other_functions(exprs: Sequence[sympy.Expr]) -> None:
                 raise CertifyError(f"cannot recast {sympy.sstr(f)} exactly as a polynomial: certify recasts sin/cos "
                                    "of a coordinate and rational terms only, and never Taylor-expands silently")
         for p in e.atoms(sympy.Pow):
-            if p.exp.is_number and not p.exp.is_integer:
+            if p.exp.is_number and not p.exp.is_integer and p.base.free_symbols:  # sqrt(3) is a constant
                 raise CertifyError(f"cannot recast {sympy.sstr(p)} (a fractional power) exactly as a polynomial")
 
 

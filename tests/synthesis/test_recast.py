@@ -62,3 +62,13 @@ def test_bare_angle_without_bounds_is_refused():
 def test_other_non_polynomial_terms_are_refused(expr):
     with pytest.raises(CertifyError, match="recast"):
         recast([expr], [x, omega], {})
+
+
+def test_irrational_constants_are_not_refused_as_fractional_powers():
+    """sqrt(3) (e.g. from cos(pi/6)) is a number, not a fractional power of a variable: (x, s, c) stay exact."""
+    rc = recast([sympy.sqrt(3) * sympy.sin(theta) - x / 2], [x, theta], {})
+    numerator, denominator = rc.rewrite(sympy.sqrt(3) * sympy.sin(theta) - x / 2)
+    s, _ = rc.angles[theta]
+    assert sympy.simplify(numerator / denominator - (sympy.sqrt(3) * s - x / 2)) == 0
+    with pytest.raises(CertifyError, match="fractional power"):
+        recast([sympy.sqrt(x) + 1], [x], {})
