@@ -25,12 +25,15 @@ from certify.errors import CertifyError
 from certify.synthesis.kappa import gamma_scaling, negative_on_domain, negative_text
 from certify.synthesis.lipschitz import lipschitz_phi
 from certify.synthesis.lyapunov import lyapunov_certificate
+from certify.synthesis.region_kappa import kappa_on_region
+from certify.synthesis.saturated_polynomial import saturated_feedback
+from certify.synthesis.settings import Search
 from certify.analysis.normal_form import NormalForm
 from certify.model.problem import GAMMA
 from certify.analysis.zero_dynamics import MU, ZeroDynamics
 
 
-def designed_feedback(nf: NormalForm, zd: ZeroDynamics, equilibria, domain, say) -> Certificate | None:
+def designed_feedback(nf: NormalForm, zd: ZeroDynamics, equilibria, domain, say, search=None) -> Certificate | None:
     """Try the linearisation-based square feedback at the equilibria with mu_e > 0 (best decay first)."""
     bounds, constraints, described = domain
     J = sympy.Matrix(zd.q).jacobian(zd.eta)
@@ -52,9 +55,14 @@ def designed_feedback(nf: NormalForm, zd: ZeroDynamics, equilibria, domain, say)
             deviation = sum(sympy.Float(k) * (s - sympy.Float(c)) for k, s, c in zip(K, zd.eta, eq.eta_e))
             kappa = (2 * sympy.Float(eq.mu_e) - deviation) ** 2 / (4 * sympy.Float(eq.mu_e))
             say(f"{nf.problem.name}: designed kappa at mu_e = {eq.mu_e:.4g} with K = {np.round(K, 4).tolist()}")
-            certificate = _certify_kappa(nf, zd, kappa, eq.eta_e, bounds, constraints, described, say,
-                                         kind="polynomial",
-                                         nonneg_reason="a square: kappa >= 0 everywhere by construction")
+            try:
+                certificate = _certify_kappa(nf, zd, kappa, eq.eta_e, bounds, constraints, described, say,
+                                             kind="polynomial",
+                                             nonneg_reason="a square: kappa >= 0 everywhere by construction",
+                                             search=search)
+            except CertifyError as error:  # the closed loop cannot be recast: no designed kappa helps
+                say(f"{nf.problem.name}: designed kappa: {error}")
+                return None
             if certificate is not None:
                 return certificate.with_(kappa=certificate.kappa | {"mu_e": eq.mu_e, "K": K.tolist(),
                                                                     "design": "square of the LQR-linearised feedback"})
@@ -63,31 +71,41 @@ def designed_feedback(nf: NormalForm, zd: ZeroDynamics, equilibria, domain, say)
     return None
 
 
-def user_feedback(nf: NormalForm, zd: ZeroDynamics, domain, say) -> tuple[Certificate | None, str]:
+def user_feedback(nf: NormalForm, zd: ZeroDynamics, domain, say, search=None) -> tuple[Certificate | None, str]:
     """Certify the user's kappa as given; returns (certificate or None, reason when refused)."""
     bounds, constraints, described = domain
     kappa = nf.problem.kappa.subs(GAMMA, sympy.nsimplify(min(nf.cascade.gamma)))
     stray = kappa.free_symbols - set(zd.eta)
     if stray:
         return None, f"the [feedback] kappa uses {', '.join(sorted(map(str, stray)))}, which are not eta1..eta{len(zd.eta)}"
-    witness = negative_on_domain(nf, kappa)
-    if witness is not None:
-        return None, (f"kappa = {sympy.sstr(kappa)} is not >= 0 on the domain ({negative_text(witness)}), so the "
-                      "filter's barrier constraint can be violated under mu = kappa(eta)")
+    witness = negative_on_domain(nf, kappa)  # not a refusal: kappa >= 0 is needed on the certified region only
     q_cl = [q.subs(MU, kappa) for q in zd.q]
     eta_e = _closed_loop_equilibrium(q_cl, zd.eta, bounds)
     if eta_e is None:
         return None, "the closed loop eta' = q(eta, Gamma kappa(eta)) has no equilibrium in the domain"
+    if float(kappa.subs(dict(zip(zd.eta, map(sympy.Float, eta_e))))) <= 0:
+        return None, (f"kappa = {sympy.sstr(kappa)} is not > 0 at the closed-loop equilibrium eta_e = "
+                      f"{np.round(eta_e, 6).tolist()}, so no region around it has kappa >= 0 proved")
+    if witness is not None:  # negative somewhere: its saturation max(0, kappa) is >= 0 everywhere, try it first
+        try:
+            saturated = saturated_feedback(nf, zd, kappa, eta_e, domain, say, search)
+        except CertifyError as error:
+            say(f"{nf.problem.name}: max(0, kappa): {error}")
+            saturated = None
+        if saturated is not None:
+            return saturated, (f"kappa = {sympy.sstr(kappa)} is negative on part of the domain, so its saturation "
+                               "max(0, kappa) is certified instead (two-piece certificate)")
+    nonneg = ("proved >= 0 on the certified region {V <= rho} by an S-procedure (SOS, proof.kappa_nonnegative)" +
+              (f"; it is negative elsewhere in the domain ({negative_text(witness)})" if witness else ""))
     try:
-        if not _nonnegative(kappa, zd.eta, bounds, constraints):
-            return None, (f"kappa = {sympy.sstr(kappa)} could not be proved >= 0 on the region (SOS), so the barrier "
-                          "constraint mu = kappa(eta) >= 0 is not guaranteed")
         certificate = _certify_kappa(nf, zd, kappa, eta_e, bounds, constraints, described, say, kind="user",
-                                     nonneg_reason="proved >= 0 on the region by an SOS certificate")
+                                     nonneg_reason=nonneg, on_region=True, search=search)
     except CertifyError as error:
         return None, f"the [feedback] kappa cannot be certified as given: {error}"
     if certificate is None:
-        return None, "no Lyapunov certificate of degree 2 or 4 was found for the closed loop under the given kappa"
+        degrees = " or ".join(map(str, (search or Search(nf.problem.synthesis)).v_degrees))
+        return None, (f"no Lyapunov certificate of degree {degrees} was found for the closed loop under the given kappa, "
+                      "with kappa >= 0 proved on its region")
     return certificate, ""
 
 
@@ -144,15 +162,22 @@ def _nonnegative(kappa: sympy.Expr, eta, bounds, constraints) -> bool:
     return _positive_on(poly(numerator), inequalities, equalities, names)
 
 
-def _certify_kappa(nf, zd, kappa, eta_e, bounds, constraints, described, say, *, kind, nonneg_reason) -> Certificate | None:
-
+def _certify_kappa(nf, zd, kappa, eta_e, bounds, constraints, described, say, *, kind, nonneg_reason,
+                   on_region: bool = False, search=None) -> Certificate | None:
+    """The positive-feedback certificate under ``kappa``; ``on_region``: prove kappa >= 0 on {V <= rho} too."""
     q_cl = [q.subs(MU, kappa) for q in zd.q]
-    for degree in (2, 4):
+    search = search or Search(nf.problem.synthesis)
+    for degree in search.degrees(f"{kind} kappa"):
         found = lyapunov_certificate(q_cl, zd.eta, np.asarray(eta_e, dtype=float), bounds, constraints, degree, say,
-                                     nf.problem.name)
+                                     nf.problem.name, extra=[kappa] if on_region else (), settings=search)
         if found is None:
             continue
-        rho = found.rho
+        rho, kappa_proof = found.rho, None
+        if on_region:
+            kappa_proof = kappa_on_region(found, say, nf.problem.name)
+            if kappa_proof is None:
+                continue
+            rho = min(rho, kappa_proof["rho"])
         w_symbols = [sympy.Symbol(n) for n in found.names]
         region_text = ("the domain " + "; ".join(described) if described else "all of R^N") + (
             f", within V <= {rho:.4g}" if np.isfinite(rho) else "")
@@ -178,6 +203,7 @@ def _certify_kappa(nf, zd, kappa, eta_e, bounds, constraints, described, say, *,
                     "equalities": [e.to_dict() for e in found.equalities]},
             proof={"sos": found.sos_data, "flow": [f.to_dict() for f in found.flow],
                    "denominator": found.denominator.to_dict(), "multipliers": found.multipliers,
-                   "epsilon": found.epsilon, "sublevel": found.sublevel},
+                   "epsilon": found.epsilon, "sublevel": found.sublevel}
+                  | ({"kappa_nonnegative": kappa_proof} if kappa_proof else {}),
             verification=found.verification)
     return None

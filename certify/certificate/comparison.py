@@ -1,0 +1,70 @@
+"""Re-check of a comparison refutation (certify.synthesis.refutation_nonlinear) from the file alone.
+
+The polynomials a, b of sigma q_i = a + b mu are rebuilt from the certificate's zero dynamics
+(``zero_dynamics.q``, which provenance re-derives from the problem text) by the same exact recasting;
+the identities a - c0 - c2 y^2 - sum l_k e_k and b - sum m_k e_k are rebuilt from them, the stored c0,
+c2 and free multipliers, and the SOS engine's sound Gram test proves both (then sigma q_i >= c0 + c2 y^2
+for every state and every mu >= 0).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from certify.certificate.check_report import CheckReport
+from certify.gamma.loop import IDENTITY_TOLERANCE, replace_identity
+from certify.sos import Polynomial, verify
+from certify.synthesis.refutation_nonlinear import SMALLEST, comparison_polynomials
+
+
+def check_comparison(data: dict[str, Any], report: CheckReport) -> None:
+    """The comparison inequality y' >= c0 + c2 y^2 for every state and mu >= 0 (module docstring)."""
+    proof, zd = data["proof"], data["zero_dynamics"]
+    index, sign, kind = int(proof["index"]), int(proof["sign"]), proof["kind"]
+    c0, c2 = float(proof["c0"]), float(proof["c2"])
+    report.add("comparison: the stored q is the certificate's zero dynamics", proof["q"] == zd["q"], "")
+    variables, poly, gain, equalities = comparison_polynomials(list(zd["q"]), list(zd["eta"]), index, sign)
+    report.add("comparison: the polynomial variables are the exact recast of the zero dynamics",
+               list(proof["variables"]) == list(variables), ", ".join(variables))
+    coordinate = zd["eta"][index]
+    kind_ok = (kind == "no-equilibrium" and c0 >= SMALLEST and c2 == 0.0) or (
+        kind == "finite-escape" and c0 == 0.0 and c2 >= SMALLEST and coordinate in variables)
+    report.add(f"comparison: {kind} with c0 = {c0:.4g}, c2 = {c2:.4g} (sign {sign:+d})", kind_ok and sign in (1, -1), "")
+    if not kind_ok:
+        return
+    y = Polynomial.variables_of(variables)[variables.index(coordinate)] if coordinate in variables else None
+    sos = proof["sos"]
+    multipliers = {k: Polynomial.from_dict(v) for k, v in proof.get("multipliers", {}).items()}
+    rebuilt = {"comparison": poly - (Polynomial.constant(c0, variables) if kind == "no-equilibrium" else c2 * y * y),
+               "input_gain": gain}
+    for name in rebuilt:
+        for k, e in enumerate(equalities):
+            rebuilt[name] = rebuilt[name] - multipliers[f"{name}_l{k}"] * e
+    gaps = [replace_identity(identity, rebuilt[identity["name"]]) for identity in sos["identities"]
+            if identity["name"] in rebuilt]
+    report.add("comparison: the stored identities are the ones rebuilt from q, c0, c2 and the multipliers",
+               len(gaps) == 2 and max(gaps) <= IDENTITY_TOLERANCE, f"relative gap {max(gaps, default=float('inf')):.3g}")
+    outcome = verify(sos)
+    report.add("comparison: a - c0 - c2 y^2 and the input gain b (sigma q_i = a + b mu) are SOS modulo the circles "
+               "(sound test)", outcome.passed, "; ".join(outcome.failures) if outcome.failures else outcome.criterion)
+
+
+def check_unstable_equilibria(data: dict[str, Any], report: CheckReport) -> None:
+    """mu does not enter q, sympy.solve finds the finite real roots again, each with an unstable eigenvalue."""
+    from certify.synthesis.refutation_nonlinear import EIGENVALUE_MARGIN, unstable_equilibria
+
+    proof, zd = data["proof"], data["zero_dynamics"]
+    report.add("unstable equilibria: the stored q is the certificate's zero dynamics", proof["q"] == zd["q"], "")
+    found = unstable_equilibria(list(zd["q"]), list(zd["eta"]))
+    report.add("unstable equilibria: q is polynomial, does not contain mu, and its equilibria are finitely many",
+               found is not None, "")
+    if found is None:
+        return
+    stored = proof.consume("equilibria") if hasattr(proof, "consume") else proof["equilibria"]
+    same = len(stored) == len(found) and all(
+        max(abs(a - b) for a, b in zip(s["eta"], f["eta"])) <= 1e-9 for s, f in zip(stored, found))
+    report.add("unstable equilibria: the stored equilibria are all the real roots of q = 0 (re-solved)", same,
+               f"{len(found)} real root(s)")
+    report.add("unstable equilibria: each has a Jacobian eigenvalue with Re > 0 (recomputed)",
+               bool(found) and all(f["growth"] >= EIGENVALUE_MARGIN for f in found),
+               ", ".join(f"{f['growth']:.4g}" for f in found))
