@@ -25,6 +25,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--gamma-time-budget", type=float, default=None, metavar="SECONDS",
                         help="also stop refining each gamma_min bracket after SECONDS (default: no time limit; the "
                         "refinement is a fixed number of bisection steps, so reruns give the same gamma_min)")
+    parser.add_argument("--synthesis", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a [synthesis] setting: v_degree=2,4 multiplier_degree=2 cone=sos|sdsos|dsos "
+                             "time_budget=SECONDS (repeatable)")
     return parser
 
 
@@ -38,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
     from certify.report.document import write_report
 
     files = problem_files(args.target)
-    problems, bad = _load_problems(files, single=not Path(args.target).is_dir())
+    problems, bad = _load_problems(files, single=not Path(args.target).is_dir(), overrides=args.synthesis)
     out = Path(args.out)
     results, failed = [], 0
     started = time.perf_counter()
@@ -82,18 +85,22 @@ def run(args: argparse.Namespace) -> int:
     return 2 if bad else (1 if failed else 0)
 
 
-def _load_problems(files: list[Path], *, single: bool):
-    """The problems of ``files`` and the bad files with their errors; one bad file alone is raised (exit 2)."""
+def _load_problems(files: list[Path], *, single: bool, overrides: list[str]):
+    """The problems of ``files`` (with the --synthesis ``overrides``) and the bad files with their errors;
+    one bad file alone is raised (exit 2), and so is a bad override (it is wrong for every file)."""
     from certify.model.problem import load_problem
+    from certify.model.synthesis_settings import with_overrides
 
     problems, bad = [], []
     for path in files:
         try:
-            problems.append(load_problem(path))
+            problem = load_problem(path)
         except ProblemError as error:
             if single:
                 raise
             bad.append((path, error))
+            continue
+        problems.append(with_overrides(problem, overrides))
     return problems, bad
 
 

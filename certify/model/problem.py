@@ -20,9 +20,11 @@ from typing import Any
 
 import sympy
 
+from certify.model.synthesis_settings import KEYS, SynthesisSettings, parse_synthesis
 from certify.errors import ProblemError
 from certify.model.expressions import check_sympy_expression, parse_expression, validate_name
 from certify.model.input_bounds import InputBox, input_box
+from certify.model.toml_hints import toml_quote_hint
 
 NAME_RE = r"[a-z0-9-]+"
 
@@ -39,6 +41,7 @@ _SCHEMA: dict[str, set[str]] = {
     "filter": {"equalities", "clf", "clf_rate", "clf_relaxed"},
     "reference": {"u", "lqr"},
     "simulation": {"x0", "t_final", "dt"},
+    "synthesis": KEYS,
 }
 INTERNAL_STYLES = ("h-only", "plain")
 """Automatic internal coordinates: 'h-only' (dynamics see phi only through phi_1 = h where
@@ -101,6 +104,7 @@ class Problem:
     data: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
     overrides: Mapping[str, float] = field(default_factory=dict, compare=False, repr=False)
     """[parameters] values given over the text's (``load_problem(path, parameters)``, sweeps)."""
+    synthesis: SynthesisSettings = field(default_factory=SynthesisSettings, compare=False)
 
     @property
     def n(self) -> int:
@@ -249,28 +253,6 @@ def problem_from_text(text: str, *, source: str, overrides: Mapping[str, float] 
     return problem_from_data(data, source=source, source_text=text, overrides=overrides)
 
 
-def toml_quote_hint(text: str, error: Exception) -> str:
-    """A fix for the commonest TOML error in a problem file: an expression written without quotes.
-
-    ``h = 1 - p1`` is not TOML (expressions are strings): the hint names the key and shows the quoted
-    form. Returns "" when the failing line does not look like an unquoted expression.
-    """
-    import re
-
-    found = re.search(r"at line (\d+)", str(error))
-    lines = text.splitlines()
-    if not found or not 0 < int(found.group(1)) <= len(lines):
-        return ""
-    line = lines[int(found.group(1)) - 1].split("#", 1)[0].strip()
-    key, sep, value = line.partition("=")
-    value = value.strip()
-    if not sep or not value or value[0] in "\"'[{" or not re.search(r"[A-Za-z_]", value):
-        return ""
-    if value in ("true", "false") or not re.fullmatch(r"[\w\s.+\-*/()^,]+", value):
-        return ""
-    return (f"; expressions are TOML strings: quote them, e.g. {key.strip()} = \"{value}\"")
-
-
 class _Reader:
     """Typed access to the raw data with errors that name the key path."""
 
@@ -412,6 +394,7 @@ def problem_from_data(
         filter=filt, reference_u=reference_u, reference_lqr=lqr, x0=x0, t_final=t_final, dt=dt,
         source=source, source_text=source_text, data=dict(data), input_bounds=input_box(data, expr, inputs, parameters, source),
         overrides={key: float(value) for key, value in (overrides or {}).items()},
+        synthesis=parse_synthesis(read.table(data, "synthesis"), read.fail),
     )
 
 

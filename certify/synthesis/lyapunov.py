@@ -55,17 +55,21 @@ class LyapunovCertificate:
     region_text: str
     local: bool = False
     sublevel: dict | None = None
+    extra: tuple[Polynomial, ...] = ()  # the ``extra`` expressions (e.g. a kappa) as polynomials in w
 
 
 def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], eta_e: np.ndarray,
                          bounds: dict, constraints: Sequence[sympy.Expr], degree: int, say,
-                         label: str) -> LyapunovCertificate | None:
+                         label: str, extra: Sequence[sympy.Expr] = (), settings=None) -> LyapunovCertificate | None:
     """Search V of ``degree`` for eta' = q(eta) around eta_e; None when not found or not verified.
 
     ``bounds``: {eta_j: (lo, hi)} for coordinates with interval bounds; ``constraints``: further
-    expressions of eta that are >= 0 on the domain. Raises CertifyError when q cannot be recast.
+    expressions of eta that are >= 0 on the domain; ``extra``: expressions (a feedback kappa) to
+    return as polynomials in the certificate's w (they must recast without a denominator); ``settings``:
+    a ``certify.synthesis.settings.Search`` (cone, multiplier degree, time left). Raises CertifyError when
+    q cannot be recast.
     """
-    rc = recast(list(q) + list(constraints), eta, bounds)
+    rc = recast(list(q) + list(constraints) + list(extra), eta, bounds)
     z = rc.variables
     names = tuple(f"w{i + 1}" for i in range(len(z)))
     w = [sympy.Symbol(n, real=True) for n in names]
@@ -90,8 +94,9 @@ def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], e
 
     inequalities = [poly(rc.rewrite(g)[0]) for g in constraints] + [poly(g) for g in rc.inequalities]
     inequalities += [poly((v - lo) * (hi - v)) for v, (lo, hi) in bounds.items() if v in z]
-    equalities = [poly(e) for e in rc.equalities]
+    equalities = [_on_variety(poly(e), names) for e in rc.equalities]
     flow = [poly(f) for f in flow_z]
+    extra_polys = tuple(_polynomial_of(rc, x, poly) for x in extra)
     flow, offset = _drop_equilibrium_residual(flow, names)
     D_poly = poly(common)
     for D in denominators:
@@ -100,9 +105,10 @@ def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], e
                                "the dynamics cannot be multiplied through by it")
 
     local = False
-    result = _search(names, flow, inequalities, equalities, degree, say, label)
+    result = _search(names, flow, inequalities, equalities, degree, say, label, settings)
     if result is None and degree == 2 and not equalities:
-        result = _local_search(names, flow, D_poly, inequalities, say, label)
+        result = _local_search(names, flow, D_poly, inequalities, say, label,
+                               settings.alternations if settings is not None else 0)
         local = result is not None
     if result is None:
         return None
@@ -124,7 +130,27 @@ def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], e
     region = "; ".join(notes)
     return LyapunovCertificate(names, {n: sympy.sstr(rc.of[v]) for n, v in zip(names, z)}, z_e, V, tuple(flow),
                                D_poly, tuple(inequalities), tuple(equalities), rho, EPSILON, degree, sos_data,
-                               multipliers, check, notes, region, local, sublevel)
+                               multipliers, check, notes, region, local, sublevel, extra_polys)
+
+
+def _polynomial_of(rc: Recast, expr: sympy.Expr, poly) -> Polynomial:
+    """``expr`` as a polynomial in w (exact recasting; a non-constant denominator is refused)."""
+    numerator, denominator = rc.rewrite(expr)
+    if not denominator.is_number or float(denominator) == 0:
+        raise CertifyError(f"{sympy.sstr(expr)} has the denominator {sympy.sstr(denominator)} after recasting")
+    return poly(numerator / denominator)
+
+
+def _on_variety(e: Polynomial, names, tolerance: float = 1e-12) -> Polynomial:
+    """The equality e(w) = 0 without the rounding residue e(0) of the float point z_e (s_e^2 + c_e^2 - 1 ~ 1e-16).
+
+    A constant of that size makes the constant monomial structural in every identity that uses e,
+    and the Gram margin then asks for multipliers of size margin / e(0): the solver fails.
+    """
+    constant = float(e.evaluate(np.zeros(len(names))))
+    if constant == 0.0 or abs(constant) > tolerance:
+        return e
+    return e - constant
 
 
 def _is_exact(eta_e) -> bool:
@@ -149,35 +175,38 @@ def _drop_equilibrium_residual(flow, names, tolerance: float = 1e-10):
     return cleaned, offset
 
 
-def _search(names, flow, inequalities, equalities, degree, say, label):
+def _search(names, flow, inequalities, equalities, degree, say, label, settings=None):
+    cone = settings.cone if settings is not None else "sos"
+    multiplier_degree = settings.multiplier_degree if settings is not None else None
     zero = Polynomial.zero(names)
     w = Polynomial.variables_of(names)
     norm2 = sum((x * x for x in w), zero)
     prog = SOSProgram(names, margin=GRAM_MARGIN, name=f"{label}: V of degree {degree}")
     basis = np.vstack([row for row in monomials(len(names), degree // 2) if row.sum() >= 1])
-    V, _ = prog.sos_poly(basis, name="V")
+    V, _ = prog.sos_poly(basis, cone, name="V")
     positive = V - EPSILON * norm2
     free = {}
     for k, e in enumerate(equalities):
         l_k = prog.free_poly(max(degree - e.degree, 0), name=f"l{k}")
         free[f"l{k}"] = l_k
         positive = positive - l_k * e
-    prog.add_sos(positive, name="V_positive")
+    prog.add_sos(positive, cone, name="V_positive")
     V_dot = sum((V.diff(n) * f for n, f in zip(names, flow)), zero)
     decrease = -V_dot - EPSILON * norm2
     top = max([degree - 1 + f.degree for f in flow] + [2])
     top += top % 2
     for i, g in enumerate(inequalities):
-        s_i, _ = prog.sos_poly(max(top - g.degree, 2) // 2 * 2, min_degree=2, name=f"s{i}")
+        s_degree = multiplier_degree or max(top - g.degree, 2) // 2 * 2
+        s_i, _ = prog.sos_poly(s_degree, min_degree=2, name=f"s{i}")
         decrease = decrease - s_i * g
     for k, e in enumerate(equalities):
         m_k = prog.free_poly(max(top - e.degree, 0), name=f"m{k}")
         free[f"m{k}"] = m_k
         decrease = decrease - m_k * e
-    prog.add_sos(decrease, name="V_decrease")
+    prog.add_sos(decrease, cone, name="V_decrease")
     quad = sum((V.diff(n).diff(n) for n in names), zero)
     prog.add_equal(quad.subs({n: 0.0 for n in names}), Polynomial.constant(2.0 * len(names), names))
-    result = prog.solve(time_limit=TIME_LIMIT)
+    result = prog.solve(time_limit=settings.time_limit() if settings is not None else TIME_LIMIT)
     say(f"{label}: SOS for V of degree {degree}: {result.status} ({result.solver_status}, {result.solve_time:.2f} s)")
     if not result.feasible:
         return None
@@ -190,7 +219,7 @@ def _numeric_poly(value, names) -> Polynomial:
     return value if isinstance(value, Polynomial) else Polynomial.constant(float(value), names)
 
 
-def _local_search(names, flow, D: Polynomial, inequalities, say, label):
+def _local_search(names, flow, D: Polynomial, inequalities, say, label, alternations: int = 0):
     """Region-of-attraction certificate: V from the linearisation, largest rho with decrease on {V <= rho}.
 
     V = w'Pw with A'P + PA = -I (A the Jacobian of F / D at 0); then for each rho the program
@@ -208,7 +237,26 @@ def _local_search(names, flow, D: Polynomial, inequalities, say, label):
     w = Polynomial.variables_of(names)
     zero = Polynomial.zero(names)
     V = sum((float(P[i, j]) * w[i] * w[j] for i in range(n) for j in range(n)), zero)
+    found = _roa_bisect(V, names, flow, inequalities, say, label)
+    if found is None:
+        return None
+    from certify.synthesis.alternation import grow_region
+
+    rho, data, sublevel = found
+    if not alternations:
+        return V, data, {"rho_multiplier": "r0"}, float(rho), sublevel
+    V, rho, (data, sublevel), record = grow_region(
+        names, flow, inequalities, V, rho, (data, sublevel),
+        lambda shape: _roa_bisect(shape, names, flow, inequalities, say, label), say, label, alternations,
+        epsilon=EPSILON, margin=GRAM_MARGIN)
+    return V, data, {"rho_multiplier": "r0", "alternation_volumes": record}, float(rho), sublevel
+
+
+def _roa_bisect(V, names, flow, inequalities, say, label):
+    """The largest rho (bisected, capped by the domain) with -(grad V . F) - eps|w|^2 - r (rho - V) SOS: (rho, data, sublevel)."""
     cap, sublevel = _largest_sublevel(V, inequalities, (), names, say, label) if inequalities else (float("inf"), None)
+    zero = Polynomial.zero(names)
+    w = Polynomial.variables_of(names)
     norm2 = sum((x * x for x in w), zero)
     V_dot = sum((V.diff(m) * f for m, f in zip(names, flow)), zero)
     prog = SOSProgram(names, margin=GRAM_MARGIN, name=f"{label}: region of attraction")
@@ -250,7 +298,7 @@ def _local_search(names, flow, D: Polynomial, inequalities, say, label):
         else:
             high = middle
     value, result = best
-    return V, result.certificate_data(), {"rho_multiplier": "r0"}, float(value), sublevel
+    return float(value), result.certificate_data(), sublevel
 
 
 def _positive_on(D: Polynomial, inequalities, equalities, names) -> bool:

@@ -31,6 +31,9 @@ from certify.model.problem import GAMMA as GAMMA_SYMBOL
 from certify.synthesis.kappa import gamma_scaling, kappa_expression, with_kappa_origin
 from certify.synthesis.lipschitz import lipschitz_phi
 from certify.synthesis.feedback import designed_feedback, user_feedback
+from certify.synthesis.refutation_nonlinear import comparison_certificate, unstable_certificate
+from certify.synthesis.nonpolynomial import sector_certificate
+from certify.synthesis.settings import Search
 from certify.analysis.zero_dynamics import MU, ZeroDynamics
 
 
@@ -72,6 +75,7 @@ def certify_nonlinear(nf: NormalForm, zd: ZeroDynamics, say) -> Certificate:
 def _search(nf: NormalForm, zd: ZeroDynamics, say, refusal: list[str]) -> Certificate:
     """The order of work of the module docstring; a refused [feedback] kappa's reason goes to ``refusal``."""
     problem = nf.problem
+    search = Search(problem.synthesis)
     base = {"problem": problem.name,
             "zero_dynamics": {"kind": "nonlinear", "eta": [str(s) for s in zd.eta],
                               "q": [sympy.sstr(q) for q in zd.q], "manifold": [sympy.sstr(e) for e in zd.manifold],
@@ -101,9 +105,17 @@ def _search(nf: NormalForm, zd: ZeroDynamics, say, refusal: list[str]) -> Certif
                            reason=f"the zero dynamics keep the states {', '.join(map(str, zd.leftover))} tied to mu by "
                                   "manifold equations; recasting them is not supported for this problem", **base)
     candidates = [e for e in equilibria if e.decay > 0]
+    if not candidates:  # no locally exponentially stable equilibrium: try a comparison refutation first
+        refuted = comparison_certificate(zd, say, problem.name, base) or unstable_certificate(zd, say, problem.name, base)
+        if refuted is not None:
+            return refuted
     attempts = []
     if candidates:
-        found, tried = _fixed_input_choice(nf, zd, candidates, say)
+        found, tried = _fixed_input_choice(nf, zd, candidates, say, search)
+        if found is None:
+            found = sector_certificate(nf, zd, max(candidates, key=lambda e: e.decay), say, base)
+            if found is not None:
+                return _guard_singular(nf, found, say)
         if found is not None:
             return _guard_singular(nf, found.with_(**{k: v for k, v in base.items() if k != "problem"}), say)
         attempts.append(tried)
@@ -112,22 +124,24 @@ def _search(nf: NormalForm, zd: ZeroDynamics, say, refusal: list[str]) -> Certif
     anchor = max(equilibria, key=lambda e: e.decay) if equilibria else None
     domain = _eta_domain(nf, zd, anchor) if anchor is not None else ({}, [], [])
     if problem.kappa is not None:
-        found, why = user_feedback(nf, zd, domain, say)
+        found, why = user_feedback(nf, zd, domain, say, search)
         if found is not None:
+            refusal.extend([why] if why else [])
             return _guard_singular(nf, found.with_(**{k: v for k, v in base.items() if k != "problem"}), say)
         attempts.append(f"the given [feedback] kappa: {why}")
         refusal.append(why)
-    found = designed_feedback(nf, zd, equilibria, domain, say)
+    found = designed_feedback(nf, zd, equilibria, domain, say, search)
     if found is not None:
         return _guard_singular(nf, found.with_(**{k: v for k, v in base.items() if k != "problem"}), say)
     attempts.append("a designed polynomial kappa (square of the linearised LQR feedback): no certificate")
     condition = "positive-feedback" if len(attempts) > 1 else "fixed-input"
     return Certificate(verdict="inconclusive", condition=condition, method="sos",
                        reason="nothing certified with the settings tried: " + "; ".join(attempts) +
-                              ". Next: a smaller [domain], a higher degree, or a [feedback] kappa", **base)
+                              ". Next: a smaller [domain], a higher degree ([synthesis] v_degree), or a [feedback] "
+                              "kappa (" + search.summary() + ")", **base)
 
 
-def _fixed_input_choice(nf: NormalForm, zd: ZeroDynamics, candidates: list[Equilibrium], say):
+def _fixed_input_choice(nf: NormalForm, zd: ZeroDynamics, candidates: list[Equilibrium], say, search: Search):
     """(certificate or None, what was tried): the fixed-input search (Def. 3) and the choice of mu_e.
 
     mu_e = 0 comes first: when its equilibrium has a global certificate, no other input is needed
@@ -140,29 +154,30 @@ def _fixed_input_choice(nf: NormalForm, zd: ZeroDynamics, candidates: list[Equil
     best = max(positive, key=lambda e: e.decay) if positive else at_zero  # as before issue 14: mu_e > 0
     regional_at_zero, why_not_zero = None, "mu_e = 0 has no locally exponentially stable equilibrium"
     if at_zero is not None:
-        found = _fixed_input_at(nf, zd, at_zero, say)
+        found = _fixed_input_at(nf, zd, at_zero, say, search)
         if found is not None and found.region.get("kind") == "global":
             return found, ""
         regional_at_zero = found
         why_not_zero = ("mu_e = 0: only a regional certificate" if found is not None
-                        else "mu_e = 0: no SOS V of degree 2 or 4 was certified")
+                        else f"mu_e = 0: no SOS V of degree {' or '.join(map(str, search.v_degrees))} was certified")
     if best is not at_zero:
-        found = _fixed_input_at(nf, zd, best, say)
+        found = _fixed_input_at(nf, zd, best, say, search)
         if found is not None:
             reason = f"{found.reason}. mu_e = {best.mu_e:.6g} (the fastest linearised decay) was chosen because {why_not_zero}"
             return found.with_(reason=reason, notes=[*found.notes, f"choice of mu_e: {why_not_zero}"]), ""
     if regional_at_zero is not None:
         return regional_at_zero, ""
     return None, (f"fixed input: the equilibrium eta_e = {np.round(best.eta_e, 6).tolist()} under mu_e = "
-                  f"{best.mu_e:.4g} is locally exponentially stable, but no SOS V of degree 2 or 4 was certified")
+                  f"{best.mu_e:.4g} is locally exponentially stable, but no SOS V of degree "
+                  f"{' or '.join(map(str, search.v_degrees))} was certified")
 
 
-def _fixed_input_at(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium, say) -> Certificate | None:
+def _fixed_input_at(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium, say, search: Search) -> Certificate | None:
     eq = _made_exact(zd, eq)
     say(f"{nf.problem.name}: fixed input mu_e = {eq.mu_e:.4g}, eta_e = {np.round(eq.eta_e, 6).tolist()}"
         f"{' (exact)' if eq.eta_exact is not None else ''}, linearised decay {eq.decay:.4g}")
-    for degree in (2, 4):
-        found = _fixed_input_sos(nf, zd, eq, degree, say)
+    for degree in search.degrees("fixed input"):
+        found = _fixed_input_sos(nf, zd, eq, degree, say, search)
         if found is not None:
             return found
     return None
@@ -488,13 +503,15 @@ def _eta_domain(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium):
     return bounds, constraints, described
 
 
-def _fixed_input_sos(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium, degree: int, say) -> Certificate | None:
+def _fixed_input_sos(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium, degree: int, say,
+                     search=None) -> Certificate | None:
     from certify.synthesis.lyapunov import lyapunov_certificate
 
     q = [qi.subs(MU, eq.mu_value) for qi in zd.q]
     bounds, constraints, described = _eta_domain(nf, zd, eq)
     try:
-        found = lyapunov_certificate(q, zd.eta, eq.shift_point, bounds, constraints, degree, say, nf.problem.name)
+        found = lyapunov_certificate(q, zd.eta, eq.shift_point, bounds, constraints, degree, say, nf.problem.name,
+                                     settings=search)
     except CertifyError as error:
         say(f"{nf.problem.name}: {error}")
         return None

@@ -1,0 +1,298 @@
+"""The nonlinear suite (tests/system/nonlinear_suite/): verdicts against truths established by hand.
+
+Each problem file states its truth in its header; the tests below re-derive it here (closed forms,
+sign changes, a small RK4 written in this file), never from certify's simulator, and every
+certificate must pass ``certify check``. A mutation of each new proof (kappa >= 0 on the region,
+the comparison refutation) must make the check fail.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from certify.certificate.check import check_certificate
+from certify.model.problem import load_problem
+from certify.synthesis.verdict import certify_problem
+
+SUITE = Path(__file__).resolve().parent / "nonlinear_suite"
+
+
+@pytest.fixture(scope="module")
+def certificates() -> dict[str, dict]:
+    return {path.stem: json.loads(certify_problem(load_problem(path)).dumps()) for path in sorted(SUITE.glob("*.toml"))}
+
+
+def _rk4(f, y0: float, t_final: float, dt: float = 1e-3) -> list[float]:
+    """A plain RK4 of y' = f(y) (our own integrator); stops when |y| > 1e6."""
+    ys, y = [y0], y0
+    for _ in range(int(t_final / dt)):
+        k1 = f(y)
+        k2 = f(y + dt / 2 * k1)
+        k3 = f(y + dt / 2 * k2)
+        k4 = f(y + dt * k3)
+        y = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        ys.append(y)
+        if abs(y) > 1e6:
+            break
+    return ys
+
+
+def _checked(data: dict) -> None:
+    report = check_certificate(copy.deepcopy(data))
+    assert report.passed, [c for c in report.checks if not c.ok]
+
+
+def _V_on(data: dict, z: np.ndarray) -> float:
+    """V of the certificate at the recast point z (its polynomial in w = z - z_e)."""
+    from certify.sos import Polynomial
+
+    return float(Polynomial.from_dict(data["V"]["polynomial"]).evaluate(np.asarray(z) - np.array(data["V"]["z_e"])))
+
+
+def test_angle_cbf_user_kappa_is_certified_only_where_it_is_nonnegative(certificates):
+    """p' = 1/2 - sin p under kappa = 2 sin p - 1/2 (gamma = 1): p_e = pi/6 exactly, kappa(p_e) = 1/2.
+
+    kappa >= 0 iff sin p >= 1/4: the certified region {V <= rho} on the circle must lie in that set,
+    and (since V is a quadratic in (sin p, cos p) and rho was bisected) come within a few percent of
+    the largest such level, V at p = asin(1/4). From the region's edge our RK4 converges to pi/6 with
+    kappa >= 0 all along (p' has the sign of p_e - p on [-pi/2, pi/2]).
+    """
+    data = certificates["angle-cbf-trig-kappa"]
+    _checked(data)
+    assert data["verdict"] == "certified" and data["kappa"]["origin"] == "user"
+    assert data["condition"] == "positive-feedback"
+    assert abs(data["eta_e"][0] - math.pi / 6) < 1e-8 and abs(data["mu_e"] - 0.5) < 1e-8
+    rho = data["region"]["rho"]
+    p = np.linspace(-1.5, 1.5, 30001)
+    inside = np.array([_V_on(data, [math.sin(a), math.cos(a)]) <= rho for a in p])
+    assert inside.any() and np.all(np.sin(p[inside]) >= 0.25 - 1e-9)  # region within {kappa >= 0}
+    edge = _V_on(data, [0.25, math.sqrt(1 - 0.25**2)])
+    assert 0.8 * edge <= rho <= edge
+    assert "negative elsewhere in the domain" in data["kappa"]["nonnegative"]
+    for start in (p[inside].min(), p[inside].max()):
+        run = _rk4(lambda a: 0.5 - math.sin(a), float(start), 20.0)
+        assert abs(run[-1] - math.pi / 6) < 1e-6
+        assert min(2 * math.sin(a) - 0.5 for a in run) >= -1e-12
+
+
+def test_cubic_user_kappa_negative_on_most_of_the_domain_is_certified_saturated(certificates):
+    """z' = z + z^3 + max(0, -3 z - 1/2): z_e in (-0.26, -0.25) solves z^3 - 2 z - 1/2 = 0 (slope 3 z^2 - 2 < 0).
+
+    By hand: on the off piece (z > -1/6) z' = z + z^3 < 0 while z < 0, and on the on piece z' > 0 between
+    the left root z_l in (-1.5, -1) of z^3 - 2 z - 1/2 and z_e: the true basin is (z_l, 0). V = c (z - z_e)^2,
+    so the region is |z - z_e| <= sqrt(rho / c): it must lie in (z_l, 0) and reach past z = -1/6 (where
+    the unsaturated kappa turns negative, the limit of the regional user-kappa certificate).
+    """
+    data = certificates["cubic-user-kappa-regional"]
+    _checked(data)
+    f = lambda z: z**3 - 2 * z - 0.5
+    z_e, z_l = data["eta_e"][0], _root(f, -1.5, -1.0)
+    assert abs(z_e - _root(f, -0.26, -0.25)) < 1e-9
+    assert data["verdict"] == "certified" and data["kappa"]["kind"] == "saturated-polynomial"
+    half_width = math.sqrt(data["region"]["rho"] / data["V"]["polynomial"]["coefficients"][0])
+    assert z_l < z_e - half_width and z_e + half_width < 0
+    assert z_e + half_width > -1 / 6
+    closed = lambda z: z + z**3 + max(0.0, -3 * z - 0.5)
+    for start in (z_e - half_width, z_e + half_width):
+        assert abs(_rk4(closed, start, 40.0)[-1] - z_e) < 1e-6
+
+
+@pytest.mark.parametrize("name, kind, sense", [("finite-escape", "finite-escape", "global"),
+                                               ("no-equilibrium-trig", "no-equilibrium", "unbounded"),
+                                               ("downward-drift", "no-equilibrium", "unbounded"),
+                                               ("trig-product-drift", "no-equilibrium", "unbounded")])
+def test_comparison_refutations(certificates, name, kind, sense):
+    """By hand: z' = z^2 + mu >= z^2; z' = 2 + sin z + mu >= 1; -z' = 1 + z^2 + mu (1 + z^2) >= 1;
+    z' = 3/2 + sin(2z)/2 + mu (1 + sin^2 z) >= 1."""
+    data = certificates[name]
+    _checked(data)
+    assert data["verdict"] == "refuted" and data["method"] == "comparison-refutation"
+    assert data["proof"]["kind"] == kind and data["claims"][0]["sense"] == sense
+    constant = data["proof"]["c0"] if kind == "no-equilibrium" else data["proof"]["c2"]
+    assert 0.99 <= constant <= 1.0  # the true best constants are 1 in all three cases
+    if name == "finite-escape":  # our RK4 under mu = 0 from z0 = 0.5 blows up before t = 1 / z0 = 2
+        run = _rk4(lambda z: z * z, 0.5, 2.5)
+        assert abs(run[-1]) > 1e6 and len(run) * 1e-3 < 2.0 + 1e-2
+
+
+def test_a_smaller_proved_kappa_region_breaks_the_check(certificates):
+    data = copy.deepcopy(certificates["angle-cbf-trig-kappa"])
+    data["proof"]["kappa_nonnegative"]["rho"] = data["region"]["rho"] / 2
+    assert not check_certificate(data).passed
+    data = copy.deepcopy(certificates["angle-cbf-trig-kappa"])
+    del data["proof"]["kappa_nonnegative"]
+    assert not check_certificate(data).passed
+    data = copy.deepcopy(certificates["angle-cbf-trig-kappa"])
+    kappa = data["proof"]["kappa_nonnegative"]["polynomial"]
+    kappa["coefficients"] = [c + 0.5 for c in kappa["coefficients"]]  # a larger kappa than the certificate's
+    assert not check_certificate(data).passed
+
+
+def test_a_tampered_comparison_breaks_the_check(certificates):
+    data = copy.deepcopy(certificates["no-equilibrium-trig"])
+    data["proof"]["c0"] = 1.5  # 2 + sin z >= 1.5 is false at z = -pi/2
+    assert not check_certificate(data).passed
+    data = copy.deepcopy(certificates["finite-escape"])
+    data["proof"]["sign"] = -1
+    assert not check_certificate(data).passed
+
+
+def _root(f, low: float, high: float) -> float:
+    """Bisection (our own) for a sign change of f on [low, high]."""
+    assert f(low) * f(high) < 0
+    for _ in range(200):
+        middle = (low + high) / 2
+        low, high = (middle, high) if f(low) * f(middle) > 0 else (low, middle)
+    return (low + high) / 2
+
+
+def test_exp_term_is_certified_globally_with_the_exact_slope(certificates):
+    """z' = 2 - z - e^z + mu_e: secant slope <= -1 exactly (e^z increasing), so the rate is 1, alpha4 = 2."""
+    data = certificates["exp-slope"]
+    _checked(data)
+    assert data["verdict"] == "certified" and data["method"] == "sector-fixed-input"
+    assert data["region"]["kind"] == "global" and data["condition"] == "fixed-input"
+    mu_e = data["mu_e"]
+    f = lambda z: 2 - z - math.exp(z) + mu_e
+    assert abs(data["eta_e"][0] - _root(f, -10, 10)) < 1e-9
+    assert data["proof"]["rate"] == 1.0 and data["constants"]["alpha4"] == 2.0
+    for start in (-8.0, 6.0):
+        run = _rk4(f, start, 30.0)
+        assert abs(run[-1] - data["eta_e"][0]) < 1e-6
+
+
+def test_shifted_sine_is_certified_globally_with_a_sound_and_tight_rate(certificates):
+    """z' = -z + sin(z - 1) + mu_e: rate = 1 - sup_d (sin(u_e + d) - sin u_e) / d, u_e = z_e - 1.
+
+    The sup is computed here on a dense grid over |d| <= 400 (beyond, the secant is below 2/400):
+    the certified rate must be below 1 - sup (sound) and within 0.01 of it (the enclosures are tight).
+    """
+    data = certificates["shifted-sine"]
+    _checked(data)
+    assert data["verdict"] == "certified" and data["region"]["kind"] == "global"
+    mu_e = data["mu_e"]
+    f = lambda z: -z + math.sin(z - 1) + mu_e
+    z_e = _root(f, -10, 10)
+    assert abs(data["eta_e"][0] - z_e) < 1e-9
+    d = np.linspace(-400, 400, 8_000_001)
+    d = d[d != 0]
+    sup = float(np.max((np.sin(z_e - 1 + d) - np.sin(z_e - 1)) / d))
+    rate = data["proof"]["rate"]
+    assert rate <= 1 - sup and rate >= 1 - sup - 0.01
+    for start in (-20.0, 20.0):
+        run = _rk4(f, start, 60.0)
+        assert abs(run[-1] - z_e) < 1e-6
+
+
+def test_two_stable_equilibria_get_no_global_certificate(certificates):
+    """z' = -z/2 + 2 sin z + mu: two attractors for every small mu (header), so nothing global may be claimed."""
+    data = certificates["sine-two-equilibria"]
+    _checked(data)
+    f = lambda z: -z / 2 + 2 * math.sin(z)
+    left, right = _root(f, -3.0, -2.0), _root(f, 2.0, 3.0)
+    assert -0.5 + 2 * math.cos(left) < 0 and -0.5 + 2 * math.cos(right) < 0
+    assert not (data["verdict"] == "certified" and (data["region"] or {}).get("kind") == "global")
+
+
+def test_a_tampered_sector_certificate_breaks_the_check(certificates):
+    data = copy.deepcopy(certificates["shifted-sine"])
+    data["proof"]["rate"] = 0.9  # more than the secant bound allows
+    data["constants"]["alpha4"] = 1.8
+    assert not check_certificate(data).passed
+    data = copy.deepcopy(certificates["exp-slope"])
+    data["mu_e"] = data["mu_e"] + 0.1  # eta_e is no longer the equilibrium
+    data["kappa"]["mu_e"] = data["mu_e"]
+    assert not check_certificate(data).passed
+
+
+def _rk4_vector(f, y0, t_final: float, dt: float = 1e-3) -> np.ndarray:
+    y = np.array(y0, dtype=float)
+    for _ in range(int(t_final / dt)):
+        k1 = f(y)
+        k2 = f(y + dt / 2 * k1)
+        k3 = f(y + dt / 2 * k2)
+        k4 = f(y + dt * k3)
+        y = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return y
+
+
+@pytest.mark.parametrize("name, growth", [("unstable-focus", 1.0), ("cubic-repeller", (math.sqrt(5) - 1) / 2)])
+def test_unstable_equilibria_untouched_by_mu_are_refuted_locally(certificates, name, growth):
+    """Only equilibrium (0, 0) (by hand, in the headers): eigenvalues 1 +- i, or (-1 +- sqrt 5) / 2."""
+    data = certificates[name]
+    _checked(data)
+    assert data["verdict"] == "refuted" and data["method"] == "unstable-equilibria-refutation"
+    assert data["claims"][0]["sense"] == "local"
+    (equilibrium,) = data["proof"]["equilibria"]
+    assert np.allclose(equilibrium["eta"], [0.0, 0.0]) and abs(equilibrium["growth"] - growth) < 1e-9
+    if name == "unstable-focus":  # our RK4: from inside and outside, the radius goes to 1 (a cycle, not a point)
+        f = lambda y: np.array([y[1] + y[0] * (1 - y @ y), -y[0] + y[1] * (1 - y @ y)])
+        for start in ([0.1, 0.0], [1.9, 0.0]):
+            assert abs(np.linalg.norm(_rk4_vector(f, start, 20.0)) - 1.0) < 1e-6
+
+
+def test_a_tampered_unstable_equilibria_refutation_breaks_the_check(certificates):
+    data = copy.deepcopy(certificates["cubic-repeller"])
+    data["proof"]["equilibria"][0]["eta"] = [0.5, 0.25]
+    assert not check_certificate(data).passed
+
+
+def test_saturated_user_kappa_is_certified_on_a_region_that_crosses_its_zero_set(certificates):
+    """eta1' = eta1/5 + eta2 + mu/25, eta2' = -eta1 - eta1^3/10 + eta2/5 under mu = max(0, 2 - 20 eta1 + 4 eta2).
+
+    By hand: the Jacobian under any constant mu has trace 2/5 > 0, so a feedback is needed. The
+    certificate must contain states where p < 0 (the saturated piece is used), and from the region's
+    boundary our RK4 of the true saturated closed loop converges to eta_e with V decreasing.
+    """
+    from certify.sos import Polynomial
+
+    data = certificates["spiral-saturated"]
+    _checked(data)
+    assert data["verdict"] == "certified" and data["kappa"]["kind"] == "saturated-polynomial"
+    assert "user_kappa_refused" in data["kappa"] and "max(0, kappa)" in data["kappa"]["user_kappa_refused"]
+    p = lambda e: 2 - 20 * e[0] + 4 * e[1]
+    f = lambda e: np.array([e[0] / 5 + e[1] + max(0.0, p(e)) / 25, -e[0] - e[0] ** 3 / 10 + e[1] / 5])
+    eta_e = np.array(data["eta_e"])
+    assert np.abs(f(eta_e)).max() < 1e-9 and p(eta_e) > 0
+    V = Polynomial.from_dict(data["V"]["polynomial"])
+    rho = data["region"]["rho"]
+    boundary = []
+    for angle in np.linspace(0, 2 * np.pi, 24, endpoint=False):
+        d = np.array([math.cos(angle), math.sin(angle)])
+        boundary.append(eta_e + d * math.sqrt(rho / float(V.evaluate(d))))
+    assert min(p(e) for e in boundary) < 0 < max(p(e) for e in boundary)
+    for start in boundary[::4]:
+        end = _rk4_vector(f, start, 60.0)
+        assert np.linalg.norm(end - eta_e) < 1e-6
+        midway = _rk4_vector(f, start, 0.5)
+        assert float(V.evaluate(midway - eta_e)) < rho
+
+
+def test_a_tampered_saturated_certificate_breaks_the_check(certificates):
+    data = copy.deepcopy(certificates["spiral-saturated"])
+    data["region"]["rho"] *= 2  # the region-of-attraction identity holds for the stored rho only
+    assert not check_certificate(data).passed
+    data = copy.deepcopy(certificates["spiral-saturated"])
+    data["proof"]["flow_off"] = data["proof"]["flow_on"]  # the off piece must be the system under mu = 0
+    assert not check_certificate(data).passed
+
+
+def test_scaled_shifted_sine_contraction_is_certified_globally(certificates):
+    """z' = -2 z + sin(3z/2 + 3/10) + mu_e: secant of the sine term in (-3/2, 3/2), so rate in [1/2, 2 - sup]."""
+    data = certificates["sine-scaled-contraction"]
+    _checked(data)
+    assert data["verdict"] == "certified" and data["region"]["kind"] == "global"
+    mu_e = data["mu_e"]
+    f = lambda z: -2 * z + math.sin(1.5 * z + 0.3) + mu_e
+    z_e = _root(f, -10, 10)
+    assert abs(data["eta_e"][0] - z_e) < 1e-9
+    d = np.linspace(-400, 400, 8_000_001)
+    d = d[d != 0]
+    sup = float(np.max((np.sin(1.5 * (z_e + d) + 0.3) - np.sin(1.5 * z_e + 0.3)) / d))
+    assert 0.5 - 1e-6 <= data["proof"]["rate"] <= 2 - sup
