@@ -58,13 +58,16 @@ def round_rational(x: float, grid_bits: int = 40, denominator: int = 0) -> Fract
 
 
 def psd_by_ldl(matrix: Sequence[Sequence[Any]]) -> tuple[bool, str]:
-    """Exact LDL' of a symmetric rational matrix: (PSD?, why not).
+    """Exact PSD test of a symmetric rational matrix: (PSD?, why not).
 
-    Symmetric Gaussian elimination in order: every pivot must be >= 0, and a zero pivot must have a
-    zero row (a PSD matrix with Q_kk = 0 has Q_kj = 0; that index is then dropped, which leaves the
-    Schur complement unchanged). Done fraction-free (Bareiss): the matrix is scaled to integers by
-    its denominators' lcm (a positive factor), and each step divides exactly by the previous pivot,
-    so every entry is a scaled Schur-complement entry of the same sign and no gcd is ever computed.
+    Fast path first (:func:`psd_by_cholesky_remainder`: Q = L L' + R exactly with R diagonally
+    dominant), which proves a positive definite Q in integer matrix products; when it cannot (Q
+    singular or nearly so), the exact LDL'. Symmetric Gaussian elimination in order: every pivot
+    must be >= 0, and a zero pivot must have a zero row (a PSD matrix with Q_kk = 0 has Q_kj = 0;
+    that index is then dropped, which leaves the Schur complement unchanged). Done fraction-free
+    (Bareiss): the matrix is scaled to integers by its denominators' lcm (a positive factor), and
+    each step divides exactly by the previous pivot, so every entry is a scaled Schur-complement
+    entry of the same sign and no gcd is ever computed.
     """
     n = len(matrix)
     q = [[fraction(v) for v in row] for row in matrix]
@@ -77,6 +80,8 @@ def psd_by_ldl(matrix: Sequence[Sequence[Any]]) -> tuple[bool, str]:
         for v in row:
             scale = math.lcm(scale, v.denominator)
     a = [[v.numerator * (scale // v.denominator) for v in row] for row in q]
+    if psd_by_cholesky_remainder(a, scale):
+        return True, ""
     active = list(range(n))
     previous = 1
     for position, k in enumerate(active):
@@ -101,6 +106,64 @@ def psd_by_ldl(matrix: Sequence[Sequence[Any]]) -> tuple[bool, str]:
                     a[j][i] = a[i][j]
         previous = pivot
     return True, ""
+
+
+FAST_MIN_SIZE = 8
+"""Below this size the exact LDL' is as fast as the Cholesky-remainder proof: it runs directly."""
+
+
+def psd_by_cholesky_remainder(a: list[list[int]], scale: int) -> bool:
+    """True when Q = a / scale (a symmetric integer matrix) is proven PSD as Q = L L' + R.
+
+    L is a floating-point Cholesky factor of Q - delta I (delta half Q's smallest eigenvalue, so
+    that R is about delta I), read as the exact dyadic numbers it holds: L = L_int / 2^e with
+    |L_int| < 2^52. L L' is formed exactly by splitting L_int into 26-bit halves (three int64
+    products, each entry < n 2^52 < 2^63), and R = Q - L L' is computed in integers. R diagonally
+    dominant with a nonnegative diagonal is PSD (Gershgorin), so Q is a sum of two PSD matrices.
+    False means "not proven this way" (Q singular, nearly so, or too large for int64 sums), never
+    "not PSD": the caller then runs the exact LDL'. Exact zero rows are set aside first.
+    """
+    import numpy as np
+
+    n = len(a)
+    if n < FAST_MIN_SIZE or n >= 2000:
+        return False
+    keep = [i for i in range(n) if a[i][i] != 0 or any(a[i])]
+    if any(a[i][i] == 0 for i in keep):
+        return False  # a zero diagonal with a nonzero row: the LDL' reports it
+    a = [[a[i][j] for j in keep] for i in keep]
+    m = len(a)
+    q = np.array([[float(Fraction(v, scale)) for v in row] for row in a])
+    if not np.all(np.isfinite(q)):
+        return False
+    lam = float(np.linalg.eigvalsh(q)[0])
+    if not lam > 0:
+        return False
+    try:
+        chol = np.linalg.cholesky(q - 0.5 * lam * np.eye(m))
+    except np.linalg.LinAlgError:
+        return False
+    top = float(np.abs(chol).max())
+    if not np.isfinite(top) or top == 0:
+        return False
+    e = 51 - math.frexp(top)[1]  # |chol| * 2^e < 2^51
+    l_int = np.rint(np.ldexp(chol, e)).astype(np.int64)
+    hi = l_int >> 26
+    lo = l_int - (hi << 26)
+    hh, hl, ll = hi @ hi.T, hi @ lo.T, lo @ lo.T
+    # L L' * 2^(2e) exactly, in Python integers
+    prod = (hh.astype(object) * (1 << 52)) + (hl + hl.T).astype(object) * (1 << 26) + ll.astype(object)
+    if e >= 0:
+        left, right = 1 << (2 * e), scale  # R * scale * 2^(2e) = a * 2^(2e) - prod * scale
+    else:
+        left, right = 1, scale << (-2 * e)
+    for i in range(m):
+        row, prow = a[i], prod[i]
+        r = [row[j] * left - int(prow[j]) * right for j in range(m)]
+        diagonal = r[i]
+        if diagonal < 0 or diagonal < sum(abs(v) for v in r) - diagonal:
+            return False
+    return True
 
 
 class RationalPolynomial:
