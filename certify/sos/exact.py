@@ -282,6 +282,21 @@ def _section(prog, z, th, grams, notes, bits) -> dict[str, Any]:
             "facial_reduction": notes, "grid_bits": bits}
 
 
+
+def exact_objective(prog, section: dict[str, Any]) -> Fraction | None:
+    """The objective at the exact certificate's values (its scalars and parameters), or None when the
+    program has no objective or the objective reads a decision value that is not a named scalar.
+    A bound read off a float solution can exceed what the exact certificate proves (a maximised
+    gamma of 2e-10 where the exact gamma is <= 0): this is the bound to report."""
+    if prog._objective is None:
+        return None
+    th = [Fraction(1)] + [fraction(section["parameters"][n]) for n in prog._param_names]
+    values = {i: fraction(section["scalars"][name]) for i, name in prog._scalar_names.items()}
+    constant, linear = _rows_of(prog._objective, [], th)
+    if any(k not in values for lin in linear for k in lin):
+        return None
+    return sum(constant, Fraction(0)) + sum((a * values[k] for lin in linear for k, a in lin.items()), Fraction(0))
+
 # ----------------------------------------------------------------------------------------
 # the exact check (from the data alone)
 

@@ -156,6 +156,82 @@ def size_problem(choice: SolverChoice) -> str | None:
             f"{choice.psd_rows} PSD rows, moment size {choice.moment_size}), above {MAX_BYTES / 2**30:.0f} GB")
 
 
+PROVED_SOLVERS = ("scs", "cvxopt")
+"""Solvers whose float solution the portfolio turns into a proof when the float sound test fails: the
+exact rounding of :mod:`certify.sos.exact`, then the margin re-solve (PROOF_MARGINS)."""
+
+PROOF_MARGINS = (1e-7, 1e-5)
+"""Gram margins of the re-solve when an optimal solution sits on the boundary of the cone (every Gram
+singular, no exact rounding): Q >= margin I moves it inside, where rounding keeps it PSD. A slightly
+conservative program (its bound is lower by about the margin), whose certificate is a certificate of
+the original one."""
+
+
+def proven(result) -> bool:
+    """Feasible with a proof: the float sound test passed or the exact rational certificate did."""
+    from .result import FEASIBLE
+
+    rep = result.verification
+    return result.status == FEASIBLE and rep is not None and (rep.sound_passed or rep.level == "exact")
+
+
+def _prove(prog, result, choice: SolverChoice, theta: np.ndarray, *, time_limit: float, verbose: bool, t0: float):
+    """``result`` (an optimal solve whose float sound test failed, or a numerical-level pass) made a proof:
+    the exact rounding of its solution; else the margin re-solve with the same solver while time is
+    left. Returns a proven result, or ``result`` unchanged (with the attempts in its message)."""
+    from .result import UNKNOWN, _exact_objective, _exact_rescue
+
+    rep = result.verification
+    if rep is None or proven(result):
+        return result
+    if result.status == "feasible":  # numerical-level pass: make_result ran no exact rescue
+        rescued = _exact_rescue(prog, result._z, theta, rep)
+        if rescued is not None:
+            exact = dataclasses.replace(result, verification=rescued[1], message=result.message.replace(
+                "(numerical)", "(exact: the float sound test failed, the rounded rational certificate passed)"),
+                objective=_exact_objective(prog, rescued[0], result.objective),
+                _exact={"section": rescued[0], "report": rescued[2]})
+            return exact
+    notes = []
+    for margin in PROOF_MARGINS:
+        left = time_limit - (time.perf_counter() - t0)
+        if left <= 0 or (choice.solver == "cvxopt" and choice.cvxopt_seconds > left):
+            notes.append(f"no time left for the margin {margin:g} re-solve")
+            break
+        retry = _margin_solve(prog, choice, theta, margin, left, verbose, t0)
+        if proven(retry):
+            return retry.with_message(f"{retry.message}; proof after a re-solve with Gram margin {margin:g} "
+                                      f"(the plain {choice.solver} solution: {result.message})")
+        notes.append(f"margin {margin:g}: {retry.status} ({retry.message})")
+        if retry.status != "feasible" and retry.status != UNKNOWN:
+            break  # a margin that makes the program infeasible: a larger one will not help
+    return result.with_message(f"{result.message}; no proof from the {choice.solver} solution ("
+                               + "; ".join(notes) + ")")
+
+
+def _margin_solve(prog, choice: SolverChoice, theta: np.ndarray, margin: float, left: float, verbose: bool, t0: float):
+    """One solve of ``prog`` with every absorbing Gram >= ``margin`` I, by ``choice``'s solver; the
+    program's blocks, version and compiled form are restored afterwards."""
+    from .lowering import compile_program
+    from .result import make_result
+
+    blocks, version, compiled = list(prog._blocks), prog._version, prog._compiled
+    try:
+        prog._blocks = [dataclasses.replace(b, margin=max(b.margin, margin)) if b.role == "absorbing" else b
+                        for b in blocks]
+        prog._version = -1 - version  # a version no real state has: a fresh compile
+        comp = prog._compiled = compile_program(prog, "clarabel", "clarabel")
+        comp.solver = comp.backend = ""
+        lowering.select(comp, choice.solver, None)
+        limit = scs_time_box(choice, left) if choice.solver not in IPM_SOLVERS else left
+        out = lowering.run_solver(comp, theta, time_limit=limit, verbose=verbose,
+                                  options=_solver_options(choice, choice.solver, limit, {}))
+        why = dataclasses.replace(choice, reason=choice.reason + f"; re-solved with Gram margin {margin:g} for a proof")
+        return make_result(prog, out, theta, time.perf_counter() - t0, why)
+    finally:
+        prog._blocks, prog._version, prog._compiled = blocks, version, compiled
+
+
 CVXOPT_ITERATIONS = 12
 """Typical CVXOPT iteration count on the benchmark programs (9-13): its per-iteration time estimate is
 cvxopt_seconds / CVXOPT_ITERATIONS, and the time left buys that many iterations (CVXOPT has no time limit)."""
@@ -187,8 +263,12 @@ def solve_with_portfolio(prog, comp, choice: SolverChoice, theta: np.ndarray, *,
     out = lowering.run_solver(comp, theta, time_limit=limit, verbose=verbose,
                               options=_solver_options(choice, choice.solver, limit, options))
     result = make_result(prog, out, theta, time.perf_counter() - t0, choice)
-    if result.status == FEASIBLE:
+    if result.status == FEASIBLE and (not first_order or proven(result)):
         return result
+    if choice.solver in PROVED_SOLVERS:
+        result = _prove(prog, result, choice, theta, time_limit=time_limit, verbose=verbose, t0=t0)
+        if proven(result) or (result.status == FEASIBLE and not first_order):
+            return result
     if not first_order:
         # "auto" only: CVXOPT failing numerically (not a limit, not a verdict) hands over to Clarabel
         if not (choice.requested == "auto" and choice.solver == "cvxopt" and out.cvx_status == "solver_error"

@@ -191,6 +191,7 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float, choice=None) -> S
                 else:
                     prog._kept_basis = kept
         if rescued is not None:
+            obj = _exact_objective(prog, rescued[0], obj)
             result = finish(FEASIBLE, "solved and verified (exact: the float test failed, the rounded rational "
                                       "certificate passed)", obj, rescued[1], z, cert)
             result._exact.update(section=rescued[0], report=rescued[2])
@@ -223,6 +224,14 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float, choice=None) -> S
     if log and st == "solver_error":
         msg += " [solver output: " + " | ".join(log.strip().splitlines()[-3:]) + "]"
     return finish(UNKNOWN, msg)
+
+
+def _exact_objective(prog, section, fallback: float | None) -> float | None:
+    """The objective the exact certificate proves (:func:`certify.sos.exact.exact_objective`), else ``fallback``."""
+    from .exact import exact_objective
+
+    value = exact_objective(prog, section)
+    return fallback if value is None else float(value)
 
 
 def _exact_rescue(prog, z: np.ndarray, theta: np.ndarray, report):
