@@ -253,15 +253,23 @@ def _best_candidate(prog, comp, z_raw: np.ndarray, theta: np.ndarray):
     """(z, certificate, report) of the first candidate that passes verification, else the least bad.
 
     Soundness comes from verify(); post-processing is heuristic and can make a good solution worse
-    (a ROA program's raw residual 3e-9 / lambda_min -9e-9 once became 1.1e-4 / -3e-4), so the
-    candidates, in order, are: full post-processing with a strict and a more aggressive zero-row
-    threshold, the projection onto the identities alone, and the solver's raw numbers.
+    (a ROA program's raw residual 3e-9 / lambda_min -9e-9 once became 1.1e-4 / -3e-4: zeroing the
+    rows of a multiplier Gram's ~0 diagonal moves its off-diagonal mass), so the solver's raw numbers
+    come first when they pass the sound test, and the least bad candidate is kept when none passes
+    (never worse than the raw one). Candidates after the raw numbers, in order: full post-processing
+    with a strict and a more aggressive zero-row threshold, the projection onto the identities alone.
     """
-    best = None
-    for kind in (1e-10, 1e-7, "projected", "raw"):
-        if kind == "raw":
-            z, keep = z_raw[: prog.kinds.size].copy(), {}
-        elif kind == "projected":
+    # The solver's own numbers first: when they already pass the sound test (an interior solution with
+    # a margin, the common case) post-processing can only cost time (2-4 projections) and change them.
+    z = z_raw[: prog.kinds.size].copy()
+    prog._kept_basis = {}
+    cert = certificate(prog, z, theta)
+    report = verify(cert, level=prog.verification_level)
+    if report.sound_passed:
+        return z, cert, report
+    best = raw = (_badness(report), z, {}, cert, report)
+    for kind in (1e-10, 1e-7, "projected"):
+        if kind == "projected":
             z, keep = _project_identities(prog, comp, z_raw, theta), {}
         else:
             z = _postprocess(prog, comp, z_raw, theta, kind)
@@ -274,7 +282,7 @@ def _best_candidate(prog, comp, z_raw: np.ndarray, theta: np.ndarray):
         bad = _badness(report)
         if best is None or bad < best[0]:
             best = (bad, z, keep, cert, report)
-    _, z, keep, cert, report = best
+    _, z, keep, cert, report = raw if raw[4].passed else best  # raw passing the numerical level: as before
     prog._kept_basis = keep
     return z, cert, report
 
