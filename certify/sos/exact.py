@@ -232,12 +232,27 @@ def _round_and_project(prog, z_float, theta, tolerance, bits):
     grams = []
     for block in prog._blocks:
         q = _block_matrix(block, z)
+        lam = _clearly_negative(q)
+        if lam is not None:  # the exact LDL' would only confirm it, at the cost of seconds on a large block
+            return None, f"Gram {block.name}: not PSD after rounding (float lambda_min {lam:.3g})"
         ok, why = psd_by_ldl(q)
         if not ok:
             return None, f"Gram {block.name}: not PSD in exact arithmetic ({why})"
         grams.append({"name": block.name, "basis": block.basis.tolist(),
                       "gram": [[fraction_text(v) for v in row] for row in q]})
     return _section(prog, z, th, grams, notes, bits), ""
+
+
+def _clearly_negative(q: list[list[Fraction]]) -> float | None:
+    """The float smallest eigenvalue of the rational matrix ``q`` when it is negative beyond the
+    eigen-solver's and the conversion's error (10 n u ||Q||_F, the bound the float sound test uses),
+    else None. Only the search for a rounding uses it: the exact check always runs the exact test."""
+    n = len(q)
+    if n < 2:
+        return None
+    f = np.array([[float(v) for v in row] for row in q])
+    lam = float(np.linalg.eigvalsh(f)[0])
+    return lam if lam < -10 * n * 2.0**-53 * float(np.linalg.norm(f)) else None
 
 
 def _diagonal_entries(prog) -> set[int]:

@@ -187,7 +187,9 @@ def _prove(prog, result, choice: SolverChoice, theta: np.ndarray, *, time_limit:
     if result.status == "feasible":  # numerical-level pass: make_result ran no exact rescue
         rescued = _exact_rescue(prog, result._z, theta, rep)
         if rescued is not None:
-            exact = dataclasses.replace(result, verification=rescued[1], message=result.message.replace(
+            seconds = rescued[2].seconds
+            timings = {**result.timings, "exact": seconds, "total": result.timings.get("total", 0.0) + seconds}
+            exact = dataclasses.replace(result, verification=rescued[1], timings=timings, message=result.message.replace(
                 "(numerical)", "(exact: the float sound test failed, the rounded rational certificate passed)"),
                 objective=_exact_objective(prog, rescued[0], result.objective),
                 _exact={"section": rescued[0], "report": rescued[2]})
