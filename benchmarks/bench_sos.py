@@ -96,6 +96,14 @@ def best_of(fn, case, repeats, **kwargs):
 
 
 # --------------------------------------------------------------------------- certify.sos
+def proof_of(r) -> str:
+    """"sound" (the float sound test passed), "exact" (the exact rational certificate did) or "not sound"."""
+    rep = r.verification
+    if rep is None:
+        return "-"
+    return "sound" if rep.sound_passed else "exact" if rep.level == "exact" else "not sound"
+
+
 def run_certify(case, solver="auto"):
     t0 = time.perf_counter()
     names = tuple(str(s) for s in case["xs"])
@@ -134,6 +142,11 @@ def run_certify(case, solver="auto"):
     t_model = time.perf_counter() - t0
     r = prog.solve(time_limit=300, solver=solver)
     total = time.perf_counter() - t0
+    proof, post_exact = proof_of(r), None
+    if r.status == "feasible" and proof == "not sound":  # a numerical-level pass: can the exact rounding prove it?
+        t1 = time.perf_counter()
+        proof = "exact (post hoc)" if r.exact_certificate() is not None else "not sound"
+        post_exact = time.perf_counter() - t1
     return {
         "solver": r.solver_choice.solver if r.solver_choice else solver,
         "largest": max((b.size for b in prog.blocks), default=0),
@@ -143,7 +156,8 @@ def run_certify(case, solver="auto"):
         "objective": r.objective,
         "status": r.status,
         "gram_entries": sum(b.size**2 for b in prog.blocks),
-        "sound": r.verification.sound_passed if r.verification else False,
+        "proof": proof,
+        "post_exact": post_exact,
         "prog": prog,
         "result": r,
     }
@@ -370,21 +384,28 @@ def main(argv=None):
              "cvxpy constraint per monomial) uses Clarabel. Objective agreement: |obj - obj_SoS.py| / max(1, "
              "|obj_SoS.py|). Every engine is warmed up once; small programs: best of "
              f"{SMALL_REPEATS} runs per engine; large programs: one run. Other jobs may share the 2 cores, so "
-             "small-program times are noisy (a few ms). certify.sos runs with verification='numerical' here "
-             "(objectives at the optimum are on the boundary of the SOS cone); the status column also says whether "
-             "the strict floating-point (sound) test passed.",
+             "small-program times are noisy (a few ms); the benchmark ran under `nice` while two other engineers' "
+             "jobs shared the machine. certify.sos runs with verification='numerical' here "
+             "(objectives at the optimum are on the boundary of the SOS cone); the proof column says what proves the "
+             "row's certificate: 'sound' (the strict floating-point test), 'exact' (the exact rational certificate: "
+             "rounding, projection, exact PSD test), 'exact (post hoc)' (a numerical-level pass of Clarabel or CVXOPT "
+             "that the exact rounding, tried after the solve, proves; its time is the 'post-hoc exact' column, not in "
+             "total) or 'not sound' (a numerical-tolerance pass only; the post-hoc rounding failed: a boundary "
+             "solution). "
+             "An SCS or CVXOPT solution is only accepted with a proof (the exact rounding, else a re-solve with a "
+             "Gram margin, whose bound is lower by about the margin), else an interior-point method decides.",
              "",
-             "| program | certify solver | status (sound test) | build | solve | total | SoS.py total | naive total "
-             "| SoS.py / certify | obj. agreement with SoS.py |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "| program | certify solver | status (proof) | build | solve | total | post-hoc exact | SoS.py total "
+             "| naive total | SoS.py / certify | obj. agreement with SoS.py |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     fmt = lambda v: "n/a (feasibility)" if v is None else (f"{v:.1e}" + (" ok" if v <= 1e-6 else " >1e-6"))
     for case, ours, s, n in rows:
         for solver in SOLVERS:
             o = ours[solver]
             label = f"auto ({o['solver']})" if solver == "auto" else solver + ("" if o["solver"] == solver else f" -> {o['solver']}")
             lines.append(
-                f"| {case['name']} | {label} | {o['status']} ({'sound' if o['sound'] else 'not sound'}) | {o['build']:.4f} "
-                f"| {o['solve']:.4f} | {o['total']:.4f} | {s['total']:.3f} | {'-' if n is None else format(n['total'], '.3f')} "
+                f"| {case['name']} | {label} | {o['status']} ({o['proof']}) | {o['build']:.4f} "
+                f"| {o['solve']:.4f} | {o['total']:.4f} | {'-' if o['post_exact'] is None else format(o['post_exact'], '.4f')} | {s['total']:.3f} | {'-' if n is None else format(n['total'], '.3f')} "
                 f"| {'>' if s.get('timed_out') else ''}{s['total'] / o['total']:.1f}x "
                 f"| {fmt(rel(o['objective'], s['objective'])) if not s.get('timed_out') else 'n/a (SoS.py stopped)'} |")
     lines.append("")

@@ -55,10 +55,12 @@ CLARABEL_BYTES_PER_ROW2 = 56.0
 """Clarabel's memory per sum of svec(n_b)^2 over PSD blocks (its dense KKT blocks): measured 3 GB at
 7,140 + 2 x 630 rows (quartic Lyapunov, 7 states) and 10 GB at 13,530 + 2 x 990 rows (8 states)."""
 
-CVXOPT_MAX_SECONDS = 1.0
+CVXOPT_MAX_SECONDS = 0.25
 """Above this estimated CVXOPT time "auto" goes first-order. Below it an interior-point method is
 worth its time: it returns a central (strictly interior) solution, where SCS returns some point
-of the optimal face, which changes downstream results (e.g. the region a certificate describes)."""
+of the optimal face, which changes downstream results (e.g. the region a certificate describes).
+Was 1.0 s; lowered once an SCS solution could be proved cheaply (exact rounding with the fast PSD
+proof): on the dense 84x84 program (estimate 0.9 s) CVXOPT took 1.5 s, SCS 0.15 s + 0.4 s exact."""
 
 MAX_BYTES = 6 * 2**30
 """Estimated solver memory the size guard allows (the machine has 24 GB, shared)."""
@@ -167,6 +169,12 @@ conservative program (its bound is lower by about the margin), whose certificate
 the original one."""
 
 
+MARGIN_BOX_MIN, MARGIN_BOX_FACTOR = 0.2, 10.0
+"""A first-order margin re-solve may take max(MARGIN_BOX_MIN, MARGIN_BOX_FACTOR x the first solve's time)
+seconds: with the margin the program is as easy as without it, or nearly infeasible, where SCS would
+iterate up to its whole time box (measured 2 s per margin on a small program before the IPM took over)."""
+
+
 def proven(result) -> bool:
     """Feasible with a proof: the float sound test passed or the exact rational certificate did."""
     from .result import FEASIBLE
@@ -200,6 +208,8 @@ def _prove(prog, result, choice: SolverChoice, theta: np.ndarray, *, time_limit:
         if left <= 0 or (choice.solver == "cvxopt" and choice.cvxopt_seconds > left):
             notes.append(f"no time left for the margin {margin:g} re-solve")
             break
+        if choice.solver not in IPM_SOLVERS:  # a first-order re-solve gets a box scaled by the first solve
+            left = min(left, max(MARGIN_BOX_MIN, MARGIN_BOX_FACTOR * result.solve_time))
         retry = _margin_solve(prog, choice, theta, margin, left, verbose, t0)
         if proven(retry):
             return retry.with_message(f"{retry.message}; proof after a re-solve with Gram margin {margin:g} "
