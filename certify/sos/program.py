@@ -222,7 +222,8 @@ class SOSProgram:
         The basis defaults to the Newton-polytope basis of p's structural support, split into
         sign-symmetry classes (one Gram block each) when ``symmetry``. ``sparsity="term"`` splits
         each class further into the cliques of a chordal extension of its term sparsity graph
-        (:mod:`certify.sos.sparsity`; a restriction: may lose feasibility); "none" stays dense.
+        (:mod:`certify.sos.sparsity`; a restriction: may lose feasibility); ``"correlative"`` into
+        the monomials of each clique of the variables graph's chordal extension; "none" stays dense.
         ``handle.dense_sizes`` / ``[b.size for b in handle.blocks]``: block sizes before / after.
         """
         p = self.poly(p)
@@ -239,13 +240,14 @@ class SOSProgram:
         else:
             basis = self._basis_arg(basis, 0)
         classes = sign_symmetry_classes(support, basis) if symmetry and basis.shape[0] > 1 else [np.arange(basis.shape[0])]
-        if sparsity not in ("none", "term"):
-            raise CertifyError(f"sparsity must be 'none' or 'term', got {sparsity!r}")
+        if sparsity not in ("none", "term", "correlative"):
+            raise CertifyError(f"sparsity must be 'none', 'term' or 'correlative', got {sparsity!r}")
         if sparsity == "none":
             return self._gram_handle([basis[c] for c in classes], cone, "absorbing", name, margin)
-        from .sparsity import term_sparsity_cliques
+        from .sparsity import correlative_sparsity_cliques, term_sparsity_cliques
 
-        pieces = [basis[c][k] for c in classes for k in term_sparsity_cliques(support, basis[c])]
+        cliques = term_sparsity_cliques if sparsity == "term" else correlative_sparsity_cliques
+        pieces = [basis[c][k] for c in classes for k in cliques(support, basis[c])]
         handle = self._gram_handle(pieces, cone, "absorbing", name, margin)
         return GramHandle(handle.name, handle.blocks, handle.poly, tuple(int(c.size) for c in classes if c.size))
 

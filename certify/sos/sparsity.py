@@ -8,6 +8,13 @@ solution is an SOS certificate (verified like any other: the cliques are ordinar
 a program feasible dense may become infeasible sparse. Opt-in (``add_sos(..., sparsity="term")``);
 the default stays dense.
 
+Correlative sparsity (``sparsity="correlative"``; Waki, Kim, Kojima, Muramatsu 2006): the
+variables graph joins x_i and x_j when some monomial of p's support contains both; a chordal
+extension has maximal cliques I_1..I_r of variables, and the basis monomials supported in I_k form
+block k (a monomial in several cliques, e.g. 1, belongs to each). Also a restriction of the dense
+program. It helps when p couples few variables at a time (a chain, a banded system); a p with a
+monomial in every pair of variables (e.g. a Lyapunov derivative through |x|^2) has one clique.
+
 The extension is greedy minimum-degree elimination (exact for chordal graphs, a heuristic
 otherwise); cliques are returned as index arrays into the basis.
 """
@@ -18,7 +25,7 @@ import numpy as np
 
 from .polynomial import monomial_keys
 
-__all__ = ["term_sparsity_cliques", "chordal_cliques"]
+__all__ = ["term_sparsity_cliques", "correlative_sparsity_cliques", "variable_cliques", "chordal_cliques"]
 
 
 def term_sparsity_cliques(support: np.ndarray, basis: np.ndarray) -> list[np.ndarray]:
@@ -38,6 +45,39 @@ def term_sparsity_cliques(support: np.ndarray, basis: np.ndarray) -> list[np.nda
     allowed = set(keys[0]) | set(keys[1])
     hit = np.fromiter((k in allowed for k in keys[2]), dtype=bool, count=prod.shape[0])
     return chordal_cliques(n, i[hit], j[hit])
+
+
+def variable_cliques(support: np.ndarray) -> list[np.ndarray]:
+    """Maximal cliques (variable indices) of the chordal extension of the variables graph of ``support``."""
+    support = np.asarray(support, dtype=np.int64)
+    nvars = support.shape[1]
+    rows, cols = [], []
+    for present in {tuple(np.flatnonzero(e).tolist()) for e in support}:
+        for a in range(len(present)):
+            for b in range(a + 1, len(present)):
+                rows.append(present[a])
+                cols.append(present[b])
+    return chordal_cliques(nvars, np.array(rows, dtype=np.int64), np.array(cols, dtype=np.int64))
+
+
+def correlative_sparsity_cliques(support: np.ndarray, basis: np.ndarray) -> list[np.ndarray]:
+    """Per variable clique, the basis monomials supported in it (index arrays into ``basis``; empty
+    ones dropped). A monomial no clique holds (its variables never occur together in the support)
+    becomes a block of its own, so the basis is kept whole."""
+    if basis.shape[0] <= 2:
+        return [np.arange(basis.shape[0])]
+    pieces = []
+    for clique in variable_cliques(support):
+        outside = np.setdiff1d(np.arange(basis.shape[1]), clique)
+        inside = np.flatnonzero(~np.any(basis[:, outside] != 0, axis=1))
+        if inside.size:
+            pieces.append(inside)
+    covered = np.zeros(basis.shape[0], dtype=bool)
+    for piece in pieces:
+        covered[piece] = True
+    if not covered.all():  # a monomial whose variables no clique holds (a supplied basis): its own block
+        pieces += [np.array([k]) for k in np.flatnonzero(~covered)]
+    return pieces
 
 
 def chordal_cliques(n: int, rows: np.ndarray, cols: np.ndarray) -> list[np.ndarray]:

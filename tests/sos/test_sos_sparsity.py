@@ -60,4 +60,41 @@ def test_term_sparsity_splits_a_chain_and_keeps_its_bound():
 def test_sparsity_option_is_checked():
     names, p = chain(2)
     with pytest.raises(CertifyError, match="sparsity"):
-        SOSProgram(names).add_sos(p, sparsity="correlative")
+        SOSProgram(names).add_sos(p, sparsity="chordal")
+
+
+def test_correlative_sparsity_splits_a_chain_and_keeps_its_bound():
+    # p = sum_i (x_i^2 - 1)^2 + sum_i (x_i - x_{i+1})^2 couples only neighbours: the variables graph is a
+    # path, its cliques the pairs {x_i, x_{i+1}}. p is a sum of clique-local squares and p(1, ..., 1) = 0,
+    # so the best lower bound is 0, dense and sparse alike (by hand).
+    from certify.sos.sparsity import variable_cliques
+
+    n = 7
+    names = tuple(f"x{i}" for i in range(n))
+    xs = Polynomial.variables_of(names)
+    p = sum(((v * v - 1) ** 2 for v in xs), Polynomial.constant(0, names))
+    p = p + sum(((xs[i] - xs[i + 1]) ** 2 for i in range(n - 1)), Polynomial.constant(0, names))
+    assert sorted(tuple(c.tolist()) for c in variable_cliques(p.exponents)) == [(i, i + 1) for i in range(n - 1)]
+    bounds, sizes = {}, {}
+    for sparsity in ("none", "correlative"):
+        prog = SOSProgram(names)
+        g = prog.scalar("g")
+        handle = prog.add_sos(p - g, sparsity=sparsity)
+        prog.maximize(g)
+        r = prog.solve(time_limit=30)
+        assert r.status in ("feasible", "unknown"), r.message
+        bounds[sparsity] = r.objective
+        sizes[sparsity] = (handle.dense_sizes, [b.size for b in handle.blocks])
+    assert bounds["none"] == pytest.approx(0.0, abs=1e-6) and bounds["correlative"] == pytest.approx(0.0, abs=1e-6)
+    dense_largest = max(sizes["none"][1])
+    sparse_largest = max(sizes["correlative"][1])
+    assert sparse_largest <= 6 < dense_largest  # a pair's basis {1, x_i, x_j, x_i^2, x_i x_j, x_j^2}, within a sign class
+
+
+def test_correlative_sparsity_of_a_fully_coupled_polynomial_is_dense():
+    names = ("x", "y", "z")
+    x, y, z = Polynomial.variables_of(names)
+    p = (x * x + y * y + z * z) ** 2 + 1  # x^2 y^2, y^2 z^2, x^2 z^2: every pair coupled, one clique
+    prog = SOSProgram(names)
+    handle = prog.add_sos(p, sparsity="correlative")
+    assert [b.size for b in handle.blocks] == list(handle.dense_sizes)
