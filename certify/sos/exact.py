@@ -232,12 +232,27 @@ def _round_and_project(prog, z_float, theta, tolerance, bits):
     grams = []
     for block in prog._blocks:
         q = _block_matrix(block, z)
+        lam = _clearly_negative(q)
+        if lam is not None:  # the exact LDL' would only confirm it, at the cost of seconds on a large block
+            return None, f"Gram {block.name}: not PSD after rounding (float lambda_min {lam:.3g})"
         ok, why = psd_by_ldl(q)
         if not ok:
             return None, f"Gram {block.name}: not PSD in exact arithmetic ({why})"
         grams.append({"name": block.name, "basis": block.basis.tolist(),
                       "gram": [[fraction_text(v) for v in row] for row in q]})
     return _section(prog, z, th, grams, notes, bits), ""
+
+
+def _clearly_negative(q: list[list[Fraction]]) -> float | None:
+    """The float smallest eigenvalue of the rational matrix ``q`` when it is negative beyond the
+    eigen-solver's and the conversion's error (10 n u ||Q||_F, the bound the float sound test uses),
+    else None. Only the search for a rounding uses it: the exact check always runs the exact test."""
+    n = len(q)
+    if n < 2:
+        return None
+    f = np.array([[float(v) for v in row] for row in q])
+    lam = float(np.linalg.eigvalsh(f)[0])
+    return lam if lam < -10 * n * 2.0**-53 * float(np.linalg.norm(f)) else None
 
 
 def _diagonal_entries(prog) -> set[int]:
@@ -281,6 +296,21 @@ def _section(prog, z, th, grams, notes, bits) -> dict[str, Any]:
             "parameters": {n: fraction_text(t) for n, t in zip(prog._param_names, th[1:])},
             "facial_reduction": notes, "grid_bits": bits}
 
+
+
+def exact_objective(prog, section: dict[str, Any]) -> Fraction | None:
+    """The objective at the exact certificate's values (its scalars and parameters), or None when the
+    program has no objective or the objective reads a decision value that is not a named scalar.
+    A bound read off a float solution can exceed what the exact certificate proves (a maximised
+    gamma of 2e-10 where the exact gamma is <= 0): this is the bound to report."""
+    if prog._objective is None:
+        return None
+    th = [Fraction(1)] + [fraction(section["parameters"][n]) for n in prog._param_names]
+    values = {i: fraction(section["scalars"][name]) for i, name in prog._scalar_names.items()}
+    constant, linear = _rows_of(prog._objective, [], th)
+    if any(k not in values for lin in linear for k in lin):
+        return None
+    return sum(constant, Fraction(0)) + sum((a * values[k] for lin in linear for k, a in lin.items()), Fraction(0))
 
 # ----------------------------------------------------------------------------------------
 # the exact check (from the data alone)
