@@ -3,8 +3,9 @@
 The polynomials a, b of sigma q_i = a + b mu are rebuilt from the certificate's zero dynamics
 (``zero_dynamics.q``, which provenance re-derives from the problem text) by the same exact recasting;
 the identities a - c0 - c2 y^2 - sum l_k e_k and b - sum m_k e_k are rebuilt from them, the stored c0,
-c2 and free multipliers, and the SOS engine's sound Gram test proves both (then sigma q_i >= c0 + c2 y^2
-for every state and every mu >= 0).
+c2 and free multipliers, and the SOS engine's exact check proves both in rational arithmetic (a, b and
+the circles exact from q's text when its coefficients are rational; certify.certificate.exact_rebuild),
+so sigma q_i >= c0 + c2 y^2 for every state and every mu >= 0.
 """
 
 from __future__ import annotations
@@ -12,8 +13,9 @@ from __future__ import annotations
 from typing import Any
 
 from certify.certificate.check_report import CheckReport
+from certify.certificate.exact_rebuild import comparison_identities, has_exact
 from certify.gamma.loop import IDENTITY_TOLERANCE, replace_identity
-from certify.sos import Polynomial, verify
+from certify.sos import Polynomial, check_certificate
 from certify.synthesis.refutation_nonlinear import SMALLEST, comparison_polynomials
 
 
@@ -44,9 +46,16 @@ def check_comparison(data: dict[str, Any], report: CheckReport) -> None:
             if identity["name"] in rebuilt]
     report.add("comparison: the stored identities are the ones rebuilt from q, c0, c2 and the multipliers",
                len(gaps) == 2 and max(gaps) <= IDENTITY_TOLERANCE, f"relative gap {max(gaps, default=float('inf')):.3g}")
-    outcome = verify(sos)
-    report.add("comparison: a - c0 - c2 y^2 and the input gain b (sigma q_i = a + b mu) are SOS modulo the circles "
-               "(sound test)", outcome.passed, "; ".join(outcome.failures) if outcome.failures else outcome.criterion)
+    exact_rebuilt, source_exact = rebuilt, False
+    if has_exact(sos):
+        exact_parts = comparison_polynomials(list(zd["q"]), list(zd["eta"]), index, sign, exact=True)[1:]
+        exact_rebuilt, source_exact = comparison_identities(proof, coordinate, exact_parts, (poly, gain, equalities))
+    passed, how, detail = check_certificate(sos, exact_rebuilt)
+    if has_exact(sos):
+        detail += ("; a, b and the circles rebuilt exactly from q's text" if source_exact else
+                   "; a, b rebuilt in float64 from q's text (an irrational coefficient) and read exactly")
+    report.add(f"comparison: a - c0 - c2 y^2 and the input gain b (sigma q_i = a + b mu) are SOS modulo the circles "
+               f"({how})", passed, detail)
 
 
 def check_unstable_equilibria(data: dict[str, Any], report: CheckReport) -> None:

@@ -5,8 +5,9 @@ polynomial in the proof's coordinates w, the S-procedure's Gram matrices and fre
 The check (1) compares that polynomial with kappa(eta) rebuilt from the kappa data, in
 w = z(eta) - z_e (sampled: an identity between analytic functions, as for the flow), (2) requires
 the region's rho to be at most the proof's, (3) rebuilds kappa - t (rho - V) - sum s_i g_i - sum l_k e_k
-from V, the region's inequalities and equalities and the stored multipliers, and (4) runs the SOS
-engine's sound Gram test on it.
+from V, the region's inequalities and equalities and the stored multipliers, and (4) proves it with the
+SOS engine's exact check (the same identity rebuilt in rational arithmetic from the exact Gram
+multipliers, certify.certificate.exact_rebuild; the float sound test where a file has no exact section).
 """
 
 from __future__ import annotations
@@ -17,11 +18,12 @@ import numpy as np
 import sympy
 
 from certify.certificate.check_report import CheckReport
+from certify.certificate.exact_rebuild import has_exact, kappa_region_identity
 from certify.certificate.numbers import _eta_names, _sample_eta, kappa_of
 from certify.certificate.provenance import Derived
 from certify.gamma.loop import IDENTITY_TOLERANCE, gram_polynomial, replace_identity
 from certify.model.expressions import parse_expression
-from certify.sos import Polynomial, verify
+from certify.sos import Polynomial, check_certificate
 
 NEEDS_REGION_PROOF = ("user",)
 """kappa kinds whose nonnegativity is not by construction (a constant mu_e >= 0, a square, max(0, .))."""
@@ -57,9 +59,9 @@ def check_kappa_region(data: dict[str, Any], derived: Derived | None, report: Ch
     gaps = [replace_identity(identity, expr) for identity in sos["identities"] if identity["name"] == "kappa_nonnegative"]
     report.add("kappa >= 0 on the region: the stored identity is the one rebuilt from kappa, V and the region",
                len(gaps) == 1 and gaps[0] <= IDENTITY_TOLERANCE, f"relative gap {max(gaps, default=float('inf')):.3g}")
-    outcome = verify(sos)
-    report.add("kappa >= 0 on {V <= rho} (S-procedure identity with PSD Gram matrices, sound test)", outcome.passed,
-               "; ".join(outcome.failures) if outcome.failures else outcome.criterion)
+    passed, how, detail = check_certificate(sos, kappa_region_identity(data, record) if has_exact(sos) else
+                                            {"kappa_nonnegative": expr})
+    report.add(f"kappa >= 0 on {{V <= rho}} (S-procedure identity with PSD Gram matrices, {how})", passed, detail)
     multiplier_grams = [g for name, g in grams.items() if name.startswith("kappa_")]
     report.add("kappa >= 0: the multipliers t, s_i are SOS", all(
         not g["gram"] or np.linalg.eigvalsh(np.array(g["gram"], dtype=float))[0] >= 0 for g in multiplier_grams), "")

@@ -3,7 +3,8 @@
 ``check_saturated_polynomial`` (the proof): V is its Gram form (or, in the region-of-attraction form, a
 fixed quadratic w'Pw with P - eps I > 0, exact LDL'); the identities V_positive (domain-wide form),
 V_decrease_on and V_decrease_off are rebuilt from V, the stored flows, p, the region and the multipliers
-and proved by the SOS engine's sound Gram test; {V <= rho} lies in the domain (as for check_sos).
+and proved by the SOS engine's exact check (rebuilt in rational arithmetic from the exact Gram
+multipliers, certify.certificate.exact_rebuild); {V <= rho} lies in the domain (as for check_sos).
 ``check_saturated_numbers`` (the numbers): p and both flows are the system's, in the proof's
 coordinates w = z(eta) - z_e (sampled, as the flow check of certify.certificate.numbers), and the
 certificate's kappa is max(0, p).
@@ -18,12 +19,13 @@ import sympy
 
 from certify.analysis.zero_dynamics import MU
 from certify.certificate.check_report import CheckReport
+from certify.certificate.exact_rebuild import has_exact, saturated_identities
 from certify.certificate.numbers import _eta_names, _sample_eta, kappa_of
 from certify.certificate.proofs import _check_sublevel
 from certify.certificate.provenance import Derived
 from certify.gamma.loop import IDENTITY_TOLERANCE, gram_polynomial, replace_identity
 from certify.model.expressions import parse_expression
-from certify.sos import Polynomial, verify
+from certify.sos import Polynomial, check_certificate
 from certify.synthesis import lmi
 
 
@@ -72,9 +74,9 @@ def check_saturated_polynomial(data: dict[str, Any], report: CheckReport) -> Non
     report.add("max(0, p): the stored identities are the ones rebuilt (V, both pieces)",
                len(gaps) == len(rebuilt) and max(gaps, default=0.0) <= IDENTITY_TOLERANCE,
                f"{len(gaps)} of {len(rebuilt)}, max relative gap {max(gaps, default=0.0):.3g}")
-    outcome = verify(sos)
-    report.add("max(0, p): decrease on p >= 0 (mu = p) and on p <= 0 (mu = 0), SOS with PSD Gram matrices (sound "
-               "test)", outcome.passed, "; ".join(outcome.failures) if outcome.failures else outcome.criterion)
+    passed, how, detail = check_certificate(sos, saturated_identities(data) if has_exact(sos) else rebuilt)
+    report.add(f"max(0, p): decrease on p >= 0 (mu = p) and on p <= 0 (mu = 0), SOS with PSD Gram matrices ({how})",
+               passed, detail)
     report.add("max(0, p): the multipliers are SOS", all(not g["gram"] or np.linalg.eigvalsh(
         np.array(g["gram"], dtype=float))[0] >= 0 for name, g in grams.items() if name != "V"), "")
     _check_sublevel(data, V, inequalities, equalities, names, report)

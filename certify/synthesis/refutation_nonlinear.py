@@ -34,11 +34,13 @@ SMALLEST = 1e-5
 """c0 or c2 below this is not a proof of anything useful (the Gram margin alone can push c below it)."""
 
 
-def comparison_polynomials(q_text: list[str], eta_names: list[str], index: int, sign: int):
+def comparison_polynomials(q_text: list[str], eta_names: list[str], index: int, sign: int, exact: bool = False):
     """(variables, a, b, the recast equalities) with sigma q_i = a + b mu, rebuilt from the zero dynamics' text.
 
     Shared by the search and by ``certify check`` (which re-derives everything from q's strings).
-    Raises CertifyError when q_i is not affine in mu or not polynomial after recasting.
+    With ``exact``: (variables, their symbols, [a, b], equalities) as sympy expressions, exact as recast
+    (rational coefficients where the text's are), for the exact check. Raises CertifyError when q_i is
+    not affine in mu or not polynomial after recasting.
     """
     from certify.model.expressions import parse_expression
 
@@ -58,7 +60,10 @@ def comparison_polynomials(q_text: list[str], eta_names: list[str], index: int, 
         numerator, denominator = rc.rewrite(expanded.coeff(MU, k))
         if not denominator.is_number or float(denominator) <= 0:
             raise CertifyError(f"{sympy.sstr(q[index])} has a non-constant denominator after recasting")
-        parts.append(Polynomial.from_sympy(sympy.expand(sign * numerator / denominator), list(rc.variables)))
+        parts.append(sympy.expand(sign * numerator / denominator))
+    if exact:
+        return variables, list(rc.variables), parts, [sympy.expand(e) for e in rc.equalities]
+    parts = [Polynomial.from_sympy(part, list(rc.variables)) for part in parts]
     equalities = [Polynomial.from_sympy(sympy.expand(e), list(rc.variables)) for e in rc.equalities]
     return variables, parts[0], parts[1], equalities
 

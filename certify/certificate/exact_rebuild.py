@@ -1,0 +1,137 @@
+"""The nonlinear checkers' identities rebuilt in exact rational arithmetic (for ``check_certificate``).
+
+kappa >= 0 on a region (certify.certificate.kappa_region), the saturated feedback max(0, p)
+(certify.certificate.saturated) and the comparison refutation (certify.certificate.comparison) each
+rebuild the polynomial p of their SOS identities from the file's data. Here the same polynomials are
+built from the same stored numbers, each float read as the exact rational it is, with every Gram
+multiplier taken from the exact section of the SOS certificate and without the float rounding of
+the products; the exact SOS check then absorbs the difference to its own exact p and proves the
+identity exactly for the data the claims use. Where the data are exact at the source (the comparison's
+a and b, recast from the zero dynamics' text with rational coefficients) they are rebuilt from that
+source, not from a float copy.
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+from typing import Any
+
+import sympy
+
+from certify.sos import RationalPolynomial
+
+
+def _poly(d: dict, names: tuple[str, ...]) -> RationalPolynomial:
+    """A stored polynomial read exactly, in the proof's variable order ``names`` (a different order raises)."""
+    stored = d.get("variables")
+    if stored is not None and tuple(stored) != tuple(names):
+        raise ValueError(f"a stored polynomial is in the variables {stored}, not {list(names)}")
+    return RationalPolynomial.from_dict(d, len(names))
+
+
+def _gram(sos: dict, name: str) -> RationalPolynomial:
+    """m' Q m from the exact Gram matrix ``name`` of an SOS certificate."""
+    block = next(g for g in sos["exact"]["grams"] if g["name"] == name)
+    return RationalPolynomial.from_gram(block["basis"], block["gram"])
+
+
+def _constant(value: Any, n: int) -> RationalPolynomial:
+    return RationalPolynomial(n, {(0,) * n: Fraction(value)})
+
+
+def _norm2(n: int) -> RationalPolynomial:
+    return RationalPolynomial(n, {tuple(2 * int(i == j) for j in range(n)): Fraction(1) for i in range(n)})
+
+
+def has_exact(sos: dict) -> bool:
+    """Whether an SOS certificate carries the exact section the exact rebuild needs."""
+    return isinstance(sos.get("exact"), dict)
+
+
+def kappa_region_identity(data: dict, record: dict) -> dict[str, RationalPolynomial]:
+    """kappa(w) - t (rho - V) - sum s_i g_i - sum l_k e_k, exactly (certify.certificate.kappa_region)."""
+    names = tuple(data["V"]["polynomial"]["variables"])
+    n = len(names)
+    sos = record["sos"]
+    V = _poly(data["V"]["polynomial"], names)
+    expr = _poly(record["polynomial"], names) - _gram(sos, "kappa_t") * (_constant(float(record["rho"]), n) - V)
+    for i, g in enumerate(data["region"].get("constraints", [])):
+        expr = expr - _gram(sos, f"kappa_s{i}") * _poly(g, names)
+    for k, e in enumerate(data["region"].get("equalities", [])):
+        expr = expr - _poly(record["multipliers"][f"kappa_l{k}"], names) * _poly(e, names)
+    return {"kappa_nonnegative": expr}
+
+
+def saturated_identities(data: dict) -> dict[str, RationalPolynomial]:
+    """V_positive (domain-wide form) and V_decrease_on/off of max(0, p), exactly (certify.certificate.saturated)."""
+    names = tuple(data["V"]["polynomial"]["variables"])
+    n = len(names)
+    proof = data["proof"]
+    sos = proof["sos"]
+    V = _poly(data["V"]["polynomial"], names)
+    p = _poly(proof["p"], names)
+    eps = Fraction(float(proof["epsilon"]))
+    inequalities = [_poly(g, names) for g in data["region"].get("constraints", [])]
+    equalities = [_poly(e, names) for e in data["region"].get("equalities", [])]
+    multipliers = {k: _poly(v, names) for k, v in proof.get("multipliers", {}).items() if isinstance(v, dict)}
+    roa = proof.get("multipliers", {}).get("rho_multiplier") == "r"
+    out: dict[str, RationalPolynomial] = {}
+    if not roa:
+        positive = V - _norm2(n) * eps
+        for k, e in enumerate(equalities):
+            positive = positive - multipliers[f"l{k}"] * e
+        out["V_positive"] = positive
+    for piece, sign in (("on", 1), ("off", -1)):
+        flow = [_poly(f, names) for f in proof[f"flow_{piece}"]]
+        expr = -RationalPolynomial.sum((V.diff(i) * f for i, f in enumerate(flow)), n) - _norm2(n) * eps
+        expr = expr - _gram(sos, f"{piece}_p") * p * sign
+        if roa:
+            expr = expr - _gram(sos, f"{piece}_r") * (_constant(float(data["region"]["rho"]), n) - V)
+        else:
+            for i, g in enumerate(inequalities):
+                expr = expr - _gram(sos, f"{piece}_s{i}") * g
+            for k, e in enumerate(equalities):
+                expr = expr - multipliers[f"{piece}_m{k}"] * e
+        out[f"V_decrease_{piece}"] = expr
+    return out
+
+
+def sympy_rational(expr, symbols) -> RationalPolynomial | None:
+    """A sympy polynomial with rational coefficients as a RationalPolynomial; None if a coefficient is irrational."""
+    from sympy.polys.polyutils import dict_from_expr
+
+    terms, _ = dict_from_expr(sympy.expand(expr), gens=tuple(symbols))
+    out: dict[tuple[int, ...], Fraction] = {}
+    for monomial, c in terms.items():
+        if not isinstance(c, sympy.Rational):
+            return None
+        out[tuple(int(e) for e in monomial)] = Fraction(int(c.p), int(c.q))
+    return RationalPolynomial(len(symbols), out)
+
+
+def comparison_identities(proof: dict, coordinate: str, exact_parts, floats) -> tuple[dict[str, RationalPolynomial], bool]:
+    """a - c0 - c2 y^2 - sum l_k e_k and b - sum m_k e_k exactly, and whether a, b, e_k are exact at the source.
+
+    ``exact_parts`` is (symbols, [a, b], equalities) as sympy expressions from the zero dynamics' text
+    (``comparison_polynomials(..., exact=True)``); where a coefficient is irrational, ``floats`` (the
+    float a, b and equalities) are used instead, each float read as the exact rational it is.
+    """
+    names = tuple(proof["variables"])
+    n = len(names)
+    symbols, parts, equalities = exact_parts
+    exact = [sympy_rational(e, symbols) for e in (*parts, *equalities)]
+    source_exact = all(e is not None for e in exact)
+    if not source_exact:
+        a_float, b_float, e_float = floats
+        exact = [RationalPolynomial.from_dict(e.to_dict(), n) for e in (a_float, b_float, *e_float)]
+    a, b, es = exact[0], exact[1], exact[2:]
+    if proof["kind"] == "no-equilibrium":
+        a = a - _constant(float(proof["c0"]), n)
+    else:
+        y = names.index(coordinate)
+        a = a - RationalPolynomial(n, {tuple(2 * int(j == y) for j in range(n)): Fraction(float(proof["c2"]))})
+    out = {"comparison": a, "input_gain": b}
+    for name in out:
+        for k, e in enumerate(es):
+            out[name] = out[name] - _poly(proof["multipliers"][f"{name}_l{k}"], names) * e
+    return out, source_exact
