@@ -2,7 +2,8 @@
 
 The zero dynamics q(eta, mu) come from the certificate (``zero_dynamics.q``, re-derived from the
 problem text by provenance); under the stored mu_e the secant bound is recomputed by the same
-interval enclosures (never read from the file), and the stored rate must not exceed it. V must be
+outward-rounded interval enclosures (mpmath.iv, from the exact coefficients; never read from the
+file), and the stored rate must not exceed it, with no slack: the rate is proved, not sampled. V must be
 exactly (eta - eta_e)^2, and the numerical equilibrium close enough to the true one for the
 enclosures' centre slack.
 """
@@ -18,7 +19,7 @@ from certify.analysis.zero_dynamics import MU
 from certify.certificate.check_report import CheckReport
 from certify.model.expressions import parse_expression
 from certify.sos import Polynomial
-from certify.synthesis.nonpolynomial import CELLS, CENTER_SLACK, SMALLEST_RATE, TAIL, sector_rate
+from certify.synthesis.nonpolynomial import CELLS, CENTER_SLACK, SMALLEST_RATE, TAIL, equilibrium_residual, sector_rate
 
 
 def check_sector(data: dict[str, Any], report: CheckReport) -> None:
@@ -37,15 +38,17 @@ def check_sector(data: dict[str, Any], report: CheckReport) -> None:
     found = sector_rate(q, eta, eta_e)
     rate = float(proof["rate"])
     stored_terms = proof.consume("terms") if hasattr(proof, "consume") else proof["terms"]
-    ok = found is not None and SMALLEST_RATE <= rate <= found[0] * (1 + 1e-12) + 1e-15
-    report.add("sector: (q(eta) - q(eta_e)) / (eta - eta_e) <= -rate for every eta (recomputed interval bound)", ok,
+    ok = found is not None and SMALLEST_RATE <= rate <= found[0]
+    report.add("sector: (q(eta) - q(eta_e)) / (eta - eta_e) <= -rate for every eta (recomputed outward-rounded "
+               "interval bound)", ok,
                f"stored rate {rate:.6g}, recomputed {found[0] if found else None}")
     report.add("sector: the stored term bounds are the recomputed ones", found is not None and len(stored_terms) ==
                len(found[1]) and all(abs(float(s["bound"]) - t["bound"]) <= 1e-12 for s, t in zip(stored_terms, found[1])),
                "")
-    residual = abs(float(q.subs(eta, sympy.Float(eta_e))))
-    report.add("sector: the true equilibrium is within the centre slack of eta_e (|q(eta_e)| / rate)",
-               rate > 0 and residual / rate <= CENTER_SLACK, f"|q(eta_e)| = {residual:.3g}")
+    residual = equilibrium_residual(q, eta, eta_e)
+    report.add("sector: the true equilibrium is within the centre slack of eta_e (|q(eta_e)| / rate, |q(eta_e)| "
+               "bounded by interval arithmetic)", rate > 0 and residual <= CENTER_SLACK * rate,
+               f"|q(eta_e)| <= {residual:.3g}")
     V = data["V"]
     polynomial = Polynomial.from_dict(V["polynomial"])
     w1 = Polynomial.variables_of(("w1",))[0]
@@ -53,4 +56,4 @@ def check_sector(data: dict[str, Any], report: CheckReport) -> None:
     report.add("sector: V = (eta - eta_e)^2 exactly", exact and list(V["z_of_eta"]) == ["w1"]
                and V["z_of_eta"]["w1"] == zd["eta"][0], "")
     alpha4 = float(data["constants"]["alpha4"])
-    report.add("sector: alpha4 = 2 rate", abs(alpha4 - 2 * rate) <= 1e-12 * max(1.0, alpha4), f"alpha4 = {alpha4:.6g}")
+    report.add("sector: alpha4 <= 2 rate (exactly)", 0 < alpha4 <= 2 * rate, f"alpha4 = {alpha4:.6g}")

@@ -12,13 +12,14 @@ u_e = a_j eta_e + b_j:
 * exp: S > 0 (exp is increasing): B = 0 when c a < 0; c a > 0 is refused (no finite upper bound);
 * sin (cos u = sin(u + pi/2)): S(d) = cos(u_e + d/2) sinc(d/2) with d = u - u_e; |S| <= 2/D for
   |d| >= D, and on a partition of [-D, D] into cells the product of interval enclosures of cos
-  (Lipschitz 1 around the cell's midpoint) and sinc (monotone on [0, pi], |sinc x| <= 1/|x| beyond)
-  bounds S from both sides. The enclosures are widened by the centre's uncertainty CENTER_SLACK
-  (so the bound holds for the true equilibrium near eta_e) and by ROUNDING_SLACK.
+  and sinc (sin x / x, or its Taylor series with remainder near 0) bounds S from both sides, in
+  outward-rounded interval arithmetic (mpmath.iv) from the exact coefficients (pi/2 of a cosine as
+  an enclosure of pi), for every centre within CENTER_SLACK of eta_e (so the bound holds for the
+  true equilibrium near eta_e). The stored rate is that interval bound rounded down: proved.
 
-The equilibrium is numerical: |q(eta_e)| = r, and since q decreases with slope <= -rate, the true
-equilibrium lies within r / rate of eta_e (intermediate values); the certificate requires
-r / rate <= CENTER_SLACK. ``certify check`` recomputes the bound from the zero dynamics alone
+The equilibrium is numerical: |q(eta_e)| <= r (an interval bound), and since q decreases with slope
+<= -rate, the true equilibrium lies within r / rate of eta_e (intermediate values); the certificate
+requires r / rate <= CENTER_SLACK. ``certify check`` recomputes the bound from the zero dynamics alone
 (certify.certificate.sector).
 """
 
@@ -26,30 +27,34 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
+import mpmath
 import sympy
+from mpmath import iv
 
 from certify.analysis.zero_dynamics import MU
 
 TAIL = 40.0
 CELLS = 8000
 CENTER_SLACK = 1e-6
-ROUNDING_SLACK = 1e-9
 SMALLEST_RATE = 1e-4
 
 
 def decompose(q: sympy.Expr, eta: sympy.Symbol):
-    """(p0, p1, [(kind, c, a, b), ...]) with q = p0 + p1 eta + sum c g(a eta + b), or None if q has another form."""
-    p0, p1, terms = 0.0, 0.0, []
+    """(p0, p1, [(kind, c, a, b), ...]) with q = p0 + p1 eta + sum c g(a eta + b), or None if q has another form.
+
+    The numbers are exact sympy numbers (rationals as parsed, pi/2 for a cosine's shift), so the interval
+    bounds below start from the problem's own values, not from their float rounding.
+    """
+    p0, p1, terms = sympy.Integer(0), sympy.Integer(0), []
     for term in sympy.Add.make_args(sympy.expand(q)):
         if not term.has(eta):
-            p0 += float(term)
+            p0 += term
             continue
         if term.is_polynomial(eta):
             poly = sympy.Poly(term, eta)
             if poly.degree() != 1:
                 return None
-            p1 += float(poly.coeff_monomial(eta))
+            p1 += poly.coeff_monomial(eta)
             continue
         coefficient, rest = term.as_independent(eta, as_Add=False)
         if not isinstance(rest, (sympy.sin, sympy.cos, sympy.exp)):
@@ -57,53 +62,120 @@ def decompose(q: sympy.Expr, eta: sympy.Symbol):
         argument = rest.args[0]
         if not argument.is_polynomial(eta) or sympy.Poly(argument, eta).degree() != 1:
             return None
-        a = float(sympy.Poly(argument, eta).coeff_monomial(eta))
-        b = float(argument.subs(eta, 0))
+        a = sympy.Poly(argument, eta).coeff_monomial(eta)
+        b = argument.subs(eta, 0)
         kind = type(rest).__name__
         if kind == "cos":
-            kind, b = "sin", b + math.pi / 2
-        terms.append((kind, float(coefficient), a, b))
+            kind, b = "sin", b + sympy.pi / 2
+        terms.append((kind, coefficient, a, b))
     return p0, p1, terms
 
 
-def sin_secant_range(u_e: float, slack: float) -> tuple[float, float]:
-    """[lower, upper] of S(d) = (sin(u + d) - sin(u)) / d over d != 0 and |u - u_e| <= slack (module docstring)."""
-    edges = np.linspace(-TAIL, TAIL, CELLS + 1)
-    lo, hi = edges[:-1], edges[1:]
-    half = (hi - lo) / 4 + slack  # |cos(u + d/2) - cos(u_e + mid/2)| <= |d - mid|/2 + |u - u_e|
-    middle = np.cos(u_e + (lo + hi) / 4)
-    c_lo, c_hi = np.clip(middle - half, -1, 1), np.clip(middle + half, -1, 1)
-    x_lo = np.where((lo < 0) & (hi > 0), 0.0, np.minimum(np.abs(lo), np.abs(hi)) / 2)
-    x_hi = np.maximum(np.abs(lo), np.abs(hi)) / 2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s_hi = np.where(x_lo <= 0, 1.0, np.where(x_lo < math.pi, np.sin(x_lo) / x_lo, 1.0 / x_lo))
-        s_hi = np.maximum(s_hi, np.where(x_hi > math.pi, 1.0 / np.maximum(x_lo, math.pi), -np.inf))
-        s_lo = np.where(x_hi <= math.pi, np.sin(x_hi) / x_hi, -1.0 / np.maximum(x_lo, math.pi))
-    corners = np.stack([c_lo * s_lo, c_lo * s_hi, c_hi * s_lo, c_hi * s_hi])
-    tail = 2.0 / TAIL
-    upper = max(float(corners.max()), tail) + ROUNDING_SLACK
-    lower = min(float(corners.min()), -tail) - ROUNDING_SLACK
+def sin_secant_range(u_e, slack) -> tuple:
+    """An interval [lower, upper] (mpmath.iv bounds) containing S(d) = (sin(u + d) - sin(u)) / d for every
+    d != 0 and every u in [u_e - slack, u_e + slack] (``u_e``, ``slack``: intervals or exact numbers).
+
+    S(d) = cos(u + d/2) sinc(d/2). On each of CELLS cells of [-TAIL, TAIL] the product is evaluated in
+    outward-rounded interval arithmetic (mpmath.iv): cos of the interval u + d/2, and sinc of x = d/2 by
+    sin(x)/x where the cell avoids |x| <= 1 and by its alternating Taylor series with remainder,
+    sinc x in [1 - x^2/6, 1 - x^2/6 + x^4/120], where |x| <= 1. Beyond, |S| <= 2/|d| <= 2/TAIL.
+    """
+    U = iv.mpf(u_e) + iv.mpf([-1, 1]) * slack
+    tail = iv.mpf(2) / TAIL
+    lower, upper = -tail.b, tail.b
+    step = iv.mpf(2 * TAIL) / CELLS
+    for k in range(CELLS):
+        D = iv.mpf([(-TAIL + k * step).a, (-TAIL + (k + 1) * step).b])
+        X = D / 2
+        if X.a >= -1 and X.b <= 1:
+            X2 = X ** 2
+            sinc = 1 - X2 / 6 + iv.mpf([0, (X2 * X2 / 120).b])
+        else:
+            sinc = iv.sin(X) / X
+        S = iv.cos(U + X) * sinc
+        lower, upper = min(lower, S.a), max(upper, S.b)
     return lower, upper
 
 
+def _interval(number) -> "iv.mpf":
+    """An outward-rounded interval containing an exact sympy number (rationals, pi, e, sums, products, powers,
+    sin, cos, exp of such) or a float (exact as it is). Anything else raises ValueError."""
+    if isinstance(number, (int, float)):
+        return iv.mpf(number)
+    number = sympy.sympify(number) if not isinstance(number, sympy.Basic) else number
+    if isinstance(number, sympy.Integer):
+        return iv.mpf(int(number))
+    if isinstance(number, sympy.Rational):
+        return iv.mpf(int(number.p)) / int(number.q)
+    if isinstance(number, sympy.Float):
+        return iv.mpf(mpmath.mpf(number._mpf_))
+    if number is sympy.pi:
+        return iv.pi
+    if number is sympy.E:
+        return iv.e
+    if isinstance(number, sympy.Add):
+        return sum((_interval(t) for t in number.args), iv.mpf(0))
+    if isinstance(number, sympy.Mul):
+        out = iv.mpf(1)
+        for t in number.args:
+            out = out * _interval(t)
+        return out
+    if isinstance(number, sympy.Pow) and number.exp.is_Integer:
+        return _interval(number.base) ** int(number.exp)
+    functions = {sympy.sin: iv.sin, sympy.cos: iv.cos, sympy.exp: iv.exp}
+    if type(number) in functions:
+        return functions[type(number)](_interval(number.args[0]))
+    raise ValueError(f"no interval enclosure for {number}")
+
+
+def _float_down(x) -> float:
+    """The largest float <= the mpf x (a rounded-down copy that stays a valid lower bound)."""
+    value = float(x)
+    return value if mpmath.mpf(value) <= x else math.nextafter(value, -math.inf)
+
+
+def _float_up(x) -> float:
+    value = float(x)
+    return value if mpmath.mpf(value) >= x else math.nextafter(value, math.inf)
+
+
 def sector_rate(q_fixed: sympy.Expr, eta: sympy.Symbol, eta_e: float) -> tuple[float, list[dict]] | None:
-    """rate with (q(eta) - q(eta_e)) / (eta - eta_e) <= -rate globally, and each term's bound; None if not proved."""
+    """rate with (q(eta) - q(eta_e)) / (eta - eta_e) <= -rate globally, and each term's bound; None if not proved.
+
+    Every number is an outward-rounded interval (mpmath.iv) from the exact data, and the centre is every
+    point within CENTER_SLACK of eta_e, so the returned float rate (rounded down) is proved, not sampled.
+    """
     parts = decompose(q_fixed, eta)
     if parts is None:
         return None
     _, p1, terms = parts
-    total, bounds = p1, []
-    for kind, c, a, b in terms:
-        if kind == "exp":
-            if c * a >= 0:
-                return None
-            bound = 0.0
-        else:
-            lower, upper = sin_secant_range(a * eta_e + b, abs(a) * CENTER_SLACK)
-            bound = c * a * (upper if c * a > 0 else lower)
-        bounds.append({"kind": kind, "c": c, "a": a, "b": b, "bound": bound})
-        total += bound
-    return -total, bounds
+    try:
+        total, bounds = _interval(p1), []
+        for kind, c, a, b in terms:
+            ca = _interval(c) * _interval(a)
+            if kind == "exp":
+                if not ca.b < 0:
+                    return None
+                bound = iv.mpf(0)
+            else:
+                u_e = _interval(a) * iv.mpf(eta_e) + _interval(b)
+                lower, upper = sin_secant_range(u_e, (abs(_interval(a)) * CENTER_SLACK).b)
+                bound = ca * (upper if ca.a > 0 else lower if ca.b < 0 else iv.mpf([lower, upper]))
+                bound = iv.mpf(bound.b)
+            bounds.append({"kind": kind, "c": float(c), "a": float(a), "b": float(b), "bound": _float_up(bound.b)})
+            total += bound
+    except ValueError:
+        return None
+    return _float_down(-total.b), bounds
+
+
+def equilibrium_residual(q_fixed: sympy.Expr, eta: sympy.Symbol, eta_e: float) -> float:
+    """An upper bound of |q(eta_e)| in outward-rounded interval arithmetic (inf if q has no enclosure)."""
+    try:
+        value = _interval(q_fixed.subs(eta, sympy.Float(eta_e)))
+    except ValueError:
+        return math.inf
+    return _float_up(max(abs(value.a), abs(value.b)))
 
 
 def sector_certificate(nf, zd, eq, say, base: dict):
@@ -119,7 +191,7 @@ def sector_certificate(nf, zd, eq, say, base: dict):
     if found is None:
         return None
     rate, bounds = found
-    residual = abs(float(q_fixed.subs(eta, sympy.Float(eq.eta_e[0]))))
+    residual = equilibrium_residual(q_fixed, eta, float(eq.eta_e[0]))
     if rate < SMALLEST_RATE or residual / rate > CENTER_SLACK:
         return None
     say(f"{nf.problem.name}: sector bound: the secant slope of q is <= {-rate:.4g} everywhere (global)")

@@ -296,3 +296,13 @@ def test_scaled_shifted_sine_contraction_is_certified_globally(certificates):
     d = d[d != 0]
     sup = float(np.max((np.sin(1.5 * (z_e + d) + 0.3) - np.sin(1.5 * z_e + 0.3)) / d))
     assert 0.5 - 1e-6 <= data["proof"]["rate"] <= 2 - sup
+
+
+@pytest.mark.parametrize("name", ["shifted-sine", "sine-scaled-contraction", "exp-slope"])
+def test_a_sector_rate_one_ulp_above_the_proved_one_fails_the_check(name, certificates):
+    """The stored rate is an outward-rounded interval bound with no slack: one float step up is not proved."""
+    data = copy.deepcopy(certificates[name])
+    _checked(data)
+    data["proof"]["rate"] = math.nextafter(data["proof"]["rate"], math.inf)
+    failed = [check for check, ok, _ in check_certificate(data).checks if not ok]
+    assert any("interval bound" in check for check in failed), failed
