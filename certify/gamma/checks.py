@@ -94,7 +94,10 @@ def check_composite(data: dict) -> list[tuple[str, bool, str]]:
         checks.append(("composite: P_exact is W's exact Gram matrix (exact rational arithmetic)", same, ""))
     passed, how, detail = check_certificate(sos, exact if exact is not None else claims)
     if exact is None and isinstance(sos.get("exact"), dict):
-        detail += " (p rebuilt in float64 and read exactly: no exact W stored, or a recast loop)"
+        detail += " (p rebuilt in float64 and read exactly: no exact W stored)"
+    elif data.get("recast"):
+        detail += (" (p rebuilt exactly from W = z' P_exact z and the stored flow read exactly; the flow's sin/cos "
+                   "constants are float roundings, tied to the true loop by the sampled check)")
     checks.append((f"composite: W' <= -lambda W identities rebuilt from W and the flow, PSD Gram matrices ({how})",
                    passed, detail))
     scalars = data["sos"].get("scalars", {})

@@ -4,7 +4,8 @@ The same polynomials as :func:`certify.gamma.checks.rebuild_identities`, from th
 numbers (each float read as the exact rational it is) but with W = z' P_exact z from the exact
 Gram matrix and every multiplier from the exact section of the SOS certificate, and without the
 float rounding of the products. The exact SOS check then proves W' <= -lambda W exactly for the
-W that the claims use. Recast (trigonometric) composites keep the float rebuild (stated in the check).
+W that the claims use. Recast (trigonometric) composites likewise (``_recast_identities``): their
+identities are exact for the stored flow, whose trigonometric constants are float roundings.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ def exact_identities(data: dict) -> dict[str, RationalPolynomial] | None:
     """{identity name: p} rebuilt exactly, or None when the data carry no exact W (or are recast)."""
     sos = data["sos"]
     P_exact = data.get("P_exact")
-    if data.get("recast") or not isinstance(sos.get("exact"), dict) or P_exact is None:
+    if not isinstance(sos.get("exact"), dict) or P_exact is None:
         return None
     n = len(data["variables"])
     P = [[fraction(v) for v in row] for row in P_exact]
@@ -30,6 +31,8 @@ def exact_identities(data: dict) -> dict[str, RationalPolynomial] | None:
     box = [RationalPolynomial.from_dict(g, n) for g in data.get("box", [])]
     lam = Fraction(float(data["lambda"]))
     one = RationalPolynomial(n, {(0,) * n: Fraction(1)})
+    if data.get("recast"):
+        return _recast_identities(data, W, grams, box, lam)
     out: dict[str, RationalPolynomial] = {}
     zMz = None
     outer = data.get("outer")
@@ -54,6 +57,44 @@ def exact_identities(data: dict) -> dict[str, RationalPolynomial] | None:
         if piece.get("outer_multiplier"):
             p = p - grams[piece["outer_multiplier"]] * (one - zMz)
         out[piece["identity"]] = p
+    return out
+
+
+def _recast_identities(data: dict, W: RationalPolynomial, grams: dict, box: list, lam: Fraction) -> dict:
+    """The recast composite's identities exactly (as ``certify.gamma.recast_program.rebuild_recast``):
+    -W' - lambda D W - sum sigma_i g_i - sum l_k e_k per piece and D - sum tau_i g_i - sum m_k e_k, with the
+    circles e_k = s^2 + c^2 + 2 c rebuilt from the angles (integer coefficients), W from P_exact, the Gram
+    multipliers exact, and the stored flow, D and free multipliers read as the exact rationals they are.
+
+    The flow's trigonometric constants (sin/cos of eta_e) are float roundings in the file: the identity
+    is exact for the stored flow; that flow is the true closed loop is the sampled ``recast_check``.
+    """
+    names = tuple(data["variables"])
+    n = len(names)
+    rc = data["recast"]
+    index = {name: i for i, name in enumerate(names)}
+    equalities = []
+    for _, sv, cv in rc["angles"]:
+        s, c = (tuple(2 * int(j == index[v]) for j in range(n)) for v in (sv, cv))
+        equalities.append(RationalPolynomial(n, {s: Fraction(1), c: Fraction(1), tuple(int(j == index[cv]) for j in
+                                                                                        range(n)): Fraction(2)}))
+    D = RationalPolynomial.from_dict(rc["denominator"], n)
+    free = {k: RationalPolynomial.from_dict(v, n) for k, v in rc["equality_multipliers"].items()}
+    out: dict[str, RationalPolynomial] = {}
+    for piece in data["pieces"]:
+        flow = [RationalPolynomial.from_dict(f, n) for f in piece["flow"]]
+        p = -RationalPolynomial.sum((W.diff(i) * f for i, f in enumerate(flow)), n) - D * W * lam
+        for name, g in zip(piece["multipliers"], box, strict=True):
+            p = p - grams[name] * g
+        for name, e in zip(piece["equality_multipliers"], equalities, strict=True):
+            p = p - free[name] * e
+        out[piece["identity"]] = p
+    positive = D
+    for name, g in zip(rc["denominator_multipliers"], box, strict=True):
+        positive = positive - grams[name] * g
+    for m, e in zip(rc["denominator_equality_multipliers"].values(), equalities, strict=True):
+        positive = positive - RationalPolynomial.from_dict(m, n) * e
+    out[rc["denominator_identity"]] = positive
     return out
 
 
