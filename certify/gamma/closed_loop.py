@@ -13,6 +13,7 @@ import sympy
 
 from certify.analysis.normal_form import NormalForm, cascade
 from certify.errors import CertifyError
+from certify.gamma.exact_point import exact_shift
 from certify.gamma.loop import ClosedLoop, Laurent, Piece, S, laurent, z_of_x_map
 from certify.gamma.recast_loop import needs_recast, recast_closed_loop
 from certify.gamma.settings import POLYNOMIAL_KINDS
@@ -138,7 +139,11 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
     gammas = [sympy.nsimplify(c) * sympy.nsimplify(gamma_ref) * S for c in ratios]
     cas = cascade(gammas)
     D = sympy.diag(*[S**i for i in range(r)])
-    eta = [sympy.Float(v) + ej for v, ej in zip(eta_e, e)]
+    eta_point, mu_value, exact_point = exact_shift(nf, eta_e, mu_e)
+    if exact_point:
+        notes.append(f"the closed loop is shifted by the exact equilibrium eta_e = ({', '.join(map(sympy.sstr, eta_point))}) "
+                     "(a rational root of q(eta, mu_e) = 0), so its flow has no rounding constant terms")
+    eta = [v + ej for v, ej in zip(eta_point, e)]
     eta_sub = dict(zip(nf.eta_symbols, eta))
     sigma = S**power
 
@@ -189,19 +194,19 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
                      "for every z and the certificate is the region {W <= 1}, not a subset of the domain box; "
                      "whether the region lies in the domain is sampled and reported")
     elif kind == "constant" and needs_recast(nf):
-        return recast_closed_loop(nf, names, w, e, raw_flows(sympy.Float(mu_e), expand=False),
-                                   {state: state_in_z(state, sigma * sympy.Float(mu_e)) for state in nf.problem.bounds},
+        return recast_closed_loop(nf, names, w, e, raw_flows(mu_value, expand=False),
+                                   {state: state_in_z(state, sigma * mu_value) for state in nf.problem.bounds},
                                    ratios=ratios, gamma_ref=gamma_ref, eta_e=eta_e, mu_e=mu_e, power=power,
                                    notes=notes)
     elif kind == "constant":
-        flow = flows(sympy.Float(mu_e), False)
+        flow = flows(mu_value, False)
         linear = all(p.degree <= 1 for f in flow for p in f.values())
         pieces.append(Piece("fixed input", flow, (), True, linear))
     else:
         deviation = sum((sympy.Float(k) * ej for k, ej in zip(K, e)), sympy.Integer(0))
-        unsat = flows(sympy.Float(mu_e) - deviation, False)
+        unsat = flows(mu_value - deviation, False)
         sat = flows(sympy.Integer(0), True)
-        Ke = Polynomial.from_sympy(deviation - sympy.Float(mu_e), symbols)
+        Ke = Polynomial.from_sympy(deviation - mu_value, symbols)
         pieces.append(Piece("unsaturated (kappa > 0)", unsat, (-1.0 * Ke,), True, True))
         pieces.append(Piece("saturated (kappa = 0)", sat, (Ke,), False, True))
 
@@ -216,7 +221,7 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
                            laurent(sympy.expand(hi - x_expr), symbols, names), f"{sympy.sstr(lo)} <= {state} <= "
                            f"{sympy.sstr(hi)}"))
     elif nf.linear is None and nf.problem.bounds:
-        mu = sigma * sympy.Float(mu_e)
+        mu = sigma * mu_value
         phi = cas.Gamma * mu + D * sympy.Matrix(w)
         xi_of_phi = dict(zip(nf.xi_symbols, cas.T.inv() * phi))
         for state, (lo, hi) in nf.problem.bounds.items():

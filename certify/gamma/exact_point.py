@@ -1,0 +1,54 @@
+"""The equilibrium the gamma stage shifts by: exact when the zero dynamics have a rational one there.
+
+The zero-dynamics certificate stores eta_e and mu_e as floats. Shifting the closed loop by those floats
+(sympy.Float) leaves constant terms of the order of their rounding in the flow (the "dropped constant
+terms" of issue 14) whenever the true equilibrium is not a dyadic number (acc's 12501/500 is not).
+Here q(eta, mu_e) = 0 is solved exactly at mu_e read as the exact rational it is (as the synthesis
+stage does, certify.synthesis.nonlinear), and a rational solution within 1e-9 of eta_e replaces the
+floats, so the gamma identities carry no spurious constants. An algebraic (radical) solution is not
+used: its Cardano form would have to be simplified symbolically through every product of the flow;
+the float point is kept then (docs/limitations.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import sympy
+
+from certify.analysis.normal_form import NormalForm
+from certify.errors import CertifyError
+
+_CACHE: dict[tuple, tuple[tuple[sympy.Expr, ...], sympy.Expr] | None] = {}
+
+
+def exact_shift(nf: NormalForm, eta_e: np.ndarray, mu_e: float) -> tuple[list[sympy.Expr], sympy.Expr, bool]:
+    """(eta_e, mu_e, exact?) as sympy numbers: the rational equilibrium at the exact mu_e, else the floats."""
+    key = (nf.problem.name, str(getattr(nf, "internal_xi", None)), str(getattr(nf, "internal_x", None)),
+           tuple(float(v) for v in eta_e), float(mu_e))
+    if key not in _CACHE:
+        _CACHE[key] = _rational_point(nf, eta_e, mu_e)
+    found = _CACHE[key]
+    if found is None:
+        return [sympy.Float(float(v)) for v in eta_e], sympy.Float(float(mu_e)), False
+    return list(found[0]), found[1], True
+
+
+def _rational_point(nf: NormalForm, eta_e: np.ndarray, mu_e: float):
+    from certify.analysis.zero_dynamics import zero_dynamics
+    from certify.synthesis.nonlinear import _exact_equilibria
+
+    if not len(eta_e):
+        return None
+    try:
+        zd = zero_dynamics(nf)
+    except CertifyError:
+        return None
+    if len(zd.eta) != len(eta_e) or zd.leftover or zd.manifold:
+        return None
+    mu = sympy.Rational(float(mu_e))
+    scale = max(1.0, float(np.abs(np.asarray(eta_e, dtype=float)).max()))
+    for point in _exact_equilibria(zd, mu):
+        if all(isinstance(v, sympy.Rational) for v in point) and \
+                max(abs(float(v) - float(x)) for v, x in zip(point, eta_e)) <= 1e-9 * scale:
+            return tuple(point), mu
+    return None
