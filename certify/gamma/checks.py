@@ -64,6 +64,14 @@ def rebuild_identities(data: dict) -> tuple[Polynomial, dict[str, Polynomial]]:
     return W, out
 
 
+def _exact_note(rebuilt_exactly: bool, has_exact: bool, recast: bool) -> str:
+    """What the exact check's p rests on, for its detail."""
+    if not rebuilt_exactly:
+        return " (p rebuilt in float64 and read exactly: no exact W stored)" if has_exact else ""
+    return (" (p rebuilt exactly from W = z' P_exact z and the stored flow read exactly; the flow's sin/cos "
+            "constants are float roundings, tied to the true loop by the sampled check)") if recast else ""
+
+
 def check_composite(data: dict) -> list[tuple[str, bool, str]]:
     """Re-verify a stored composite certificate from its numbers alone (no solver)."""
     checks = []
@@ -93,11 +101,7 @@ def check_composite(data: dict) -> list[tuple[str, bool, str]]:
             [[Fraction(v) for v in row] for row in data["P_exact"]]
         checks.append(("composite: P_exact is W's exact Gram matrix (exact rational arithmetic)", same, ""))
     passed, how, detail = check_certificate(sos, exact if exact is not None else claims)
-    if exact is None and isinstance(sos.get("exact"), dict):
-        detail += " (p rebuilt in float64 and read exactly: no exact W stored)"
-    elif data.get("recast"):
-        detail += (" (p rebuilt exactly from W = z' P_exact z and the stored flow read exactly; the flow's sin/cos "
-                   "constants are float roundings, tied to the true loop by the sampled check)")
+    detail += _exact_note(exact is not None, isinstance(sos.get("exact"), dict), bool(data.get("recast")))
     checks.append((f"composite: W' <= -lambda W identities rebuilt from W and the flow, PSD Gram matrices ({how})",
                    passed, detail))
     scalars = data["sos"].get("scalars", {})
