@@ -16,9 +16,11 @@ from __future__ import annotations
 from fractions import Fraction
 from typing import Any
 
+import numpy as np
 import sympy
 
 from certify.sos import RationalPolynomial
+from certify.sos.rational import psd_by_ldl
 
 
 def _poly(d: dict, names: tuple[str, ...]) -> RationalPolynomial:
@@ -46,6 +48,18 @@ def _norm2(n: int) -> RationalPolynomial:
 def has_exact(sos: dict) -> bool:
     """Whether an SOS certificate carries the exact section the exact rebuild needs."""
     return isinstance(sos.get("exact"), dict)
+
+
+def multipliers_psd(sos: dict, names) -> tuple[bool, str]:
+    """Every Gram multiplier named in ``names`` is PSD: by exact LDL' of its exact matrix when the file has the
+    exact section, else by the float eigenvalue test; (passed, how)."""
+    names = set(names)
+    if has_exact(sos):
+        blocks = [g for g in sos["exact"]["grams"] if g["name"] in names]
+        return all(not g["gram"] or psd_by_ldl(g["gram"])[0] for g in blocks), f"{len(blocks)} by exact LDL'"
+    blocks = [g for g in sos["grams"] if g["name"] in names]
+    return all(not g["gram"] or np.linalg.eigvalsh(np.array(g["gram"], dtype=float))[0] >= 0 for g in blocks), \
+        f"{len(blocks)} by float eigenvalues"
 
 
 def kappa_region_identity(data: dict, record: dict) -> dict[str, RationalPolynomial]:

@@ -18,7 +18,7 @@ import numpy as np
 import sympy
 
 from certify.certificate.check_report import CheckReport
-from certify.certificate.exact_rebuild import has_exact, kappa_region_identity
+from certify.certificate.exact_rebuild import has_exact, kappa_region_identity, multipliers_psd
 from certify.certificate.numbers import _eta_names, _sample_eta, kappa_of
 from certify.certificate.provenance import Derived
 from certify.gamma.loop import IDENTITY_TOLERANCE, gram_polynomial, replace_identity
@@ -63,8 +63,7 @@ def check_kappa_region(data: dict[str, Any], derived: Derived | None, report: Ch
                                             {"kappa_nonnegative": expr})
     report.add(f"kappa >= 0 on {{V <= rho}} (S-procedure identity with PSD Gram matrices, {how})", passed, detail)
     multiplier_grams = [g for name, g in grams.items() if name.startswith("kappa_")]
-    report.add("kappa >= 0: the multipliers t, s_i are SOS", all(
-        not g["gram"] or np.linalg.eigvalsh(np.array(g["gram"], dtype=float))[0] >= 0 for g in multiplier_grams), "")
+    report.add("kappa >= 0: the multipliers t, s_i are SOS", *multipliers_psd(sos, [g["name"] for g in multiplier_grams]))
 
 
 def _check_same_kappa(data: dict[str, Any], derived: Derived, kappa_w: Polynomial, report: CheckReport) -> None:

@@ -13,6 +13,7 @@ import numpy as np
 import sympy
 
 from certify.certificate.check_report import CheckReport
+from certify.certificate.exact_rebuild import multipliers_psd
 from certify.gamma.loop import IDENTITY_TOLERANCE, gram_polynomial, replace_identity
 from certify.sos import Polynomial, RationalPolynomial, check_certificate
 from certify.synthesis import lmi
@@ -265,5 +266,4 @@ def check_sos(data, report: CheckReport) -> None:
     report.add(f"SOS identities rebuilt from V hold with PSD Gram matrices ({how})", passed, detail)
     _check_sublevel(data, V, inequalities, equalities, names, report)
     multiplier_grams = [g for name, g in grams.items() if name.startswith("s") and name[1:].isdigit()]
-    report.add("inequality multipliers are SOS", all(np.linalg.eigvalsh(np.array(g["gram"]))[0] >= 0
-                                                     for g in multiplier_grams if g["gram"]), "")
+    report.add("inequality multipliers are SOS", *multipliers_psd(sos, [g["name"] for g in multiplier_grams]))

@@ -19,7 +19,7 @@ import sympy
 
 from certify.analysis.zero_dynamics import MU
 from certify.certificate.check_report import CheckReport
-from certify.certificate.exact_rebuild import has_exact, saturated_identities
+from certify.certificate.exact_rebuild import has_exact, multipliers_psd, saturated_identities
 from certify.certificate.numbers import _eta_names, _sample_eta, kappa_of
 from certify.certificate.proofs import _check_sublevel
 from certify.certificate.provenance import Derived
@@ -77,8 +77,7 @@ def check_saturated_polynomial(data: dict[str, Any], report: CheckReport) -> Non
     passed, how, detail = check_certificate(sos, saturated_identities(data) if has_exact(sos) else rebuilt)
     report.add(f"max(0, p): decrease on p >= 0 (mu = p) and on p <= 0 (mu = 0), SOS with PSD Gram matrices ({how})",
                passed, detail)
-    report.add("max(0, p): the multipliers are SOS", all(not g["gram"] or np.linalg.eigvalsh(
-        np.array(g["gram"], dtype=float))[0] >= 0 for name, g in grams.items() if name != "V"), "")
+    report.add("max(0, p): the multipliers are SOS", *multipliers_psd(sos, [name for name in grams if name != "V"]))
     _check_sublevel(data, V, inequalities, equalities, names, report)
 
 

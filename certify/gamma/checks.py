@@ -7,6 +7,7 @@ from __future__ import annotations
 from fractions import Fraction
 
 import numpy as np
+import sympy
 
 from certify.gamma.loop import IDENTITY_TOLERANCE, replace_identity, ClosedLoop, gram_polynomial
 from certify.gamma.recast_program import (
@@ -72,6 +73,19 @@ def _exact_note(rebuilt_exactly: bool, has_exact: bool, recast: bool) -> str:
             "constants are float roundings, tied to the true loop by the sampled check)") if recast else ""
 
 
+def _W_positive(data: dict) -> tuple[str, bool, str]:
+    """W > 0: P_exact positive definite by exact LDL' when stored, else the float eigenvalue test."""
+    eig = float(np.linalg.eigvalsh(np.array(data["P"], dtype=float)).min())
+    if data.get("P_exact") is None:
+        return "composite: W > 0", eig > 0, f"lambda_min(P) = {eig:.3g}"
+    from certify.synthesis import lmi
+
+    P = sympy.Matrix([[sympy.Rational(Fraction(v).numerator, Fraction(v).denominator) for v in row]
+                      for row in data["P_exact"]])
+    return "composite: W > 0 (P_exact positive definite, exact LDL')", lmi.exact_positive_definite(P), \
+        f"lambda_min(P) = {eig:.3g}"
+
+
 def check_composite(data: dict) -> list[tuple[str, bool, str]]:
     """Re-verify a stored composite certificate from its numbers alone (no solver)."""
     checks = []
@@ -110,8 +124,7 @@ def check_composite(data: dict) -> list[tuple[str, bool, str]]:
                    all(tau >= 0 for tau in taus), f"taus = {taus}"))
     if any(piece.get("tau2") for piece in data["pieces"]):
         checks.append(("composite: tau2 >= 0", float(data["tau2"]) >= 0, f"tau2 = {data['tau2']}"))
-    eig = float(np.linalg.eigvalsh(np.array(data["P"], dtype=float)).min())
-    checks.append(("composite: W > 0", eig > 0, f"lambda_min(P) = {eig:.3g}"))
+    checks.append(_W_positive(data))
     if data.get("z0") is not None:
         z0 = np.array(data["z0"], dtype=float)
         value = float(W.evaluate(z0))
