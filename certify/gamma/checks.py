@@ -7,6 +7,7 @@ from __future__ import annotations
 from fractions import Fraction
 
 import numpy as np
+import sympy
 
 from certify.gamma.loop import IDENTITY_TOLERANCE, replace_identity, ClosedLoop, gram_polynomial
 from certify.gamma.recast_program import (
@@ -64,6 +65,27 @@ def rebuild_identities(data: dict) -> tuple[Polynomial, dict[str, Polynomial]]:
     return W, out
 
 
+def _exact_note(rebuilt_exactly: bool, has_exact: bool, recast: bool) -> str:
+    """What the exact check's p rests on, for its detail."""
+    if not rebuilt_exactly:
+        return " (p rebuilt in float64 and read exactly: no exact W stored)" if has_exact else ""
+    return (" (p rebuilt exactly from W = z' P_exact z and the stored flow read exactly; the flow's sin/cos "
+            "constants are float roundings, tied to the true loop by the sampled check)") if recast else ""
+
+
+def _W_positive(data: dict) -> tuple[str, bool, str]:
+    """W > 0: P_exact positive definite by exact LDL' when stored, else the float eigenvalue test."""
+    eig = float(np.linalg.eigvalsh(np.array(data["P"], dtype=float)).min())
+    if data.get("P_exact") is None:
+        return "composite: W > 0", eig > 0, f"lambda_min(P) = {eig:.3g}"
+    from certify.synthesis import lmi
+
+    P = sympy.Matrix([[sympy.Rational(Fraction(v).numerator, Fraction(v).denominator) for v in row]
+                      for row in data["P_exact"]])
+    return "composite: W > 0 (P_exact positive definite, exact LDL')", lmi.exact_positive_definite(P), \
+        f"lambda_min(P) = {eig:.3g}"
+
+
 def check_composite(data: dict) -> list[tuple[str, bool, str]]:
     """Re-verify a stored composite certificate from its numbers alone (no solver)."""
     checks = []
@@ -93,8 +115,7 @@ def check_composite(data: dict) -> list[tuple[str, bool, str]]:
             [[Fraction(v) for v in row] for row in data["P_exact"]]
         checks.append(("composite: P_exact is W's exact Gram matrix (exact rational arithmetic)", same, ""))
     passed, how, detail = check_certificate(sos, exact if exact is not None else claims)
-    if exact is None and isinstance(sos.get("exact"), dict):
-        detail += " (p rebuilt in float64 and read exactly: no exact W stored, or a recast loop)"
+    detail += _exact_note(exact is not None, isinstance(sos.get("exact"), dict), bool(data.get("recast")))
     checks.append((f"composite: W' <= -lambda W identities rebuilt from W and the flow, PSD Gram matrices ({how})",
                    passed, detail))
     scalars = data["sos"].get("scalars", {})
@@ -103,8 +124,7 @@ def check_composite(data: dict) -> list[tuple[str, bool, str]]:
                    all(tau >= 0 for tau in taus), f"taus = {taus}"))
     if any(piece.get("tau2") for piece in data["pieces"]):
         checks.append(("composite: tau2 >= 0", float(data["tau2"]) >= 0, f"tau2 = {data['tau2']}"))
-    eig = float(np.linalg.eigvalsh(np.array(data["P"], dtype=float)).min())
-    checks.append(("composite: W > 0", eig > 0, f"lambda_min(P) = {eig:.3g}"))
+    checks.append(_W_positive(data))
     if data.get("z0") is not None:
         z0 = np.array(data["z0"], dtype=float)
         value = float(W.evaluate(z0))
