@@ -232,11 +232,7 @@ def _local_search(names, flow, D: Polynomial, inequalities, say, label, alternat
     A = np.array([[float(f.diff(m).evaluate(np.zeros(n))) / d0 for m in names] for f in flow])
     if np.max(np.linalg.eigvals(A).real) >= 0:
         return None
-    P = scipy.linalg.solve_continuous_lyapunov(A.T, -np.eye(n))
-    P = P / float(np.linalg.eigvalsh(P).min())
-    w = Polynomial.variables_of(names)
-    zero = Polynomial.zero(names)
-    V = sum((float(P[i, j]) * w[i] * w[j] for i in range(n) for j in range(n)), zero)
+    V = linearised_lyapunov(A, names)
     found = _roa_bisect(V, names, flow, inequalities, say, label)
     if found is None:
         return None
@@ -250,6 +246,15 @@ def _local_search(names, flow, D: Polynomial, inequalities, say, label, alternat
         lambda shape: _roa_bisect(shape, names, flow, inequalities, say, label), say, label, alternations,
         epsilon=EPSILON, margin=GRAM_MARGIN)
     return V, data, {"rho_multiplier": "r0", "alternation_volumes": record}, float(rho), sublevel
+
+
+def linearised_lyapunov(A: np.ndarray, names) -> Polynomial:
+    """V = w'Pw with A'P + PA = -I for a Hurwitz linearisation A, scaled so that min eig(P) = 1."""
+    n = len(names)
+    P = scipy.linalg.solve_continuous_lyapunov(A.T, -np.eye(n))
+    P = P / float(np.linalg.eigvalsh(P).min())
+    w = Polynomial.variables_of(names)
+    return sum((float(P[i, j]) * w[i] * w[j] for i in range(n) for j in range(n)), Polynomial.zero(names))
 
 
 def _roa_bisect(V, names, flow, inequalities, say, label):

@@ -21,7 +21,7 @@ import sympy
 
 from certify.errors import CertifyError
 from certify.analysis.zero_dynamics import MU
-from certify.synthesis.lyapunov import EPSILON, GRAM_MARGIN, _largest_sublevel, _on_variety
+from certify.synthesis.lyapunov import EPSILON, GRAM_MARGIN, _largest_sublevel, _on_variety, linearised_lyapunov
 from certify.synthesis.recast import recast
 from certify.sos import Polynomial, SOSProgram, monomials
 
@@ -132,8 +132,6 @@ def saturated_region_search(q, eta, p, eta_e, bounds, constraints, say, label: s
     on each piece (r SOS vanishing at 0), rho bisected with one compiled program and capped by the domain's
     largest sublevel set. Only without recast equalities (as certify.synthesis.lyapunov._local_search).
     """
-    import scipy.linalg
-
     names, z_of_eta, z_e, p_w, flow_on, flow_off, inequalities, equalities = two_piece_flows(
         q, eta, p, eta_e, bounds, constraints)
     n = len(names)
@@ -143,11 +141,8 @@ def saturated_region_search(q, eta, p, eta_e, bounds, constraints, say, label: s
     A = np.array([[float(f.diff(m).evaluate(np.zeros(n))) for m in names] for f in flow_on])
     if np.max(np.linalg.eigvals(A).real) >= 0:
         return None
-    P = scipy.linalg.solve_continuous_lyapunov(A.T, -np.eye(n))
-    P = P / float(np.linalg.eigvalsh(P).min())
-    w = Polynomial.variables_of(names)
-    zero = Polynomial.zero(names)
-    V = sum((float(P[i, j]) * w[i] * w[j] for i in range(n) for j in range(n)), zero)
+    V = linearised_lyapunov(A, names)
+    w, zero = Polynomial.variables_of(names), Polynomial.zero(names)
     cap, sublevel = _largest_sublevel(V, inequalities, (), names, say, label) if inequalities else (1e6, None)
     prog = SOSProgram(names, margin=GRAM_MARGIN, name=f"{label}: max(0, p), region of attraction")
     rho = prog.parameter("rho", 1.0)
