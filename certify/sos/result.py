@@ -322,17 +322,21 @@ def _identity_system(prog, comp, theta):
 
 def _project_identities(prog, comp, z: np.ndarray, theta: np.ndarray) -> np.ndarray:
     """z projected onto the identities, moving Gram and free entries (multipliers 100x less); nothing else."""
-    from .handles import KIND_FREE, KIND_GRAM_ABS, KIND_GRAM_MULT
-
-    kinds = prog.kinds
-    z = z[: kinds.size].copy()
+    z = z[: prog.kinds.size].copy()
     a, b = _identity_system(prog, comp, theta)
     if a.shape[0] == 0:
         return z
+    return _project(a, b, z, _identity_weights(prog.kinds))
+
+
+def _identity_weights(kinds: np.ndarray) -> np.ndarray:
+    """Projection weights: Gram and free entries move freely, multiplier Grams 100x less, nothing else."""
+    from .handles import KIND_FREE, KIND_GRAM_ABS, KIND_GRAM_MULT
+
     weights = np.zeros(kinds.size)
     weights[(kinds == KIND_FREE) | (kinds == KIND_GRAM_ABS)] = 1.0
     weights[kinds == KIND_GRAM_MULT] = 1e-2
-    return _project(a, b, z, weights)
+    return weights
 
 
 def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray, drop_tol: float = 1e-10) -> np.ndarray:
@@ -340,7 +344,7 @@ def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray, drop_tol: float =
 
     Sets ``prog._kept_basis`` (block index -> boolean mask of kept basis rows).
     """
-    from .handles import KIND_FREE, KIND_GRAM_ABS, KIND_GRAM_MULT, KIND_NONNEG
+    from .handles import KIND_FREE, KIND_GRAM_MULT, KIND_NONNEG
 
     z = z.copy()
     prog._kept_basis = {}
@@ -351,9 +355,7 @@ def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray, drop_tol: float =
     if a.shape[0] == 0:
         return z
     # 1. all Gram and free entries may move (multipliers 100x less).
-    weights = np.zeros(kinds.size)
-    weights[(kinds == KIND_FREE) | (kinds == KIND_GRAM_ABS)] = 1.0
-    weights[kinds == KIND_GRAM_MULT] = 1e-2
+    weights = _identity_weights(kinds)
     z = _project(a, b, z, weights)
     projected = z.copy()
     weights[kinds == KIND_GRAM_MULT] = 0.0
