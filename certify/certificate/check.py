@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from certify.certificate import comparison, input_bounds, kappa_region, numbers, proofs, provenance, saturated, sector
+from certify.certificate import comparison, designed_policy, input_bounds, kappa_region, numbers, proofs, provenance, saturated, sector
 from certify.certificate.check_report import CheckReport
 from certify.certificate.coverage import track, unchecked
 from certify.errors import CertifyError
@@ -36,6 +36,7 @@ PROOF_CHECKERS = {
     "comparison-refutation": comparison.check_comparison, "sector-fixed-input": sector.check_sector,
     "unstable-equilibria-refutation": comparison.check_unstable_equilibria,
     "sos-saturated-feedback": saturated.check_saturated_polynomial,
+    "lmi-designed-policy": designed_policy.check_designed_proof,
 }
 MALFORMED = (KeyError, TypeError, ValueError, IndexError, StopIteration, AttributeError, np.linalg.LinAlgError,
              CertifyError)
@@ -101,6 +102,7 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
         numbers.check_flow(data, derived, report)
         kappa_region.check_kappa_region(data, derived, report)
         saturated.check_saturated_numbers(data, derived, report)
+        designed_policy.check_design(data, derived, report)
     proofs.check_gamma_section(data, report)
     numbers.check_gamma_numbers(data, derived, report)
 
@@ -122,7 +124,8 @@ def _check_support(verdict: str, method: str | None, condition: str | None, repo
 
 REGION_KINDS = {"lmi-fixed-input": ("global",), "lmi-saturated-feedback": ("sublevel",),
                 "sos-fixed-input": ("global", "sublevel"), "sos-positive-feedback": ("global", "sublevel"),
-                "sector-fixed-input": ("global",), "sos-saturated-feedback": ("global", "sublevel")}
+                "sector-fixed-input": ("global",), "sos-saturated-feedback": ("global", "sublevel"),
+                "lmi-designed-policy": ("global",)}
 
 
 def _check_region_kind(data: dict[str, Any], report: CheckReport) -> None:
@@ -139,7 +142,7 @@ def _check_region_kind(data: dict[str, Any], report: CheckReport) -> None:
 def _check_V_form(data: dict[str, Any], report: CheckReport) -> None:
     """V's kind, degree, centre and shift are those of the proof that uses it."""
     V, method = data.get("V") or {}, data.get("method")
-    if method in ("lmi-fixed-input", "lmi-saturated-feedback"):
+    if method in ("lmi-fixed-input", "lmi-saturated-feedback", "lmi-designed-policy"):
         center = np.array(V.get("center") or [], dtype=float)
         eta_e = np.array(data.get("eta_e") or [], dtype=float)
         allowed = [eta_e] if method == "lmi-saturated-feedback" else [eta_e, np.zeros_like(eta_e)]

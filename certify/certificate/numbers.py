@@ -90,7 +90,8 @@ def check_kappa(data: dict[str, Any], derived: Derived, report: CheckReport) -> 
                    "was not used", ok, f"origin {kappa.get('origin')}, kind {kappa['kind']}, noted: {noted}")
     if "holds_for_every_mu_e" in kappa:
         report.add("kappa: 'every mu_e >= 0 works' only where the proof is A_eta Hurwitz (independent of mu_e)",
-                   kappa["holds_for_every_mu_e"] is (data.get("method") == "lmi-fixed-input"), "")
+                   kappa["holds_for_every_mu_e"] is (data.get("method") in ("lmi-fixed-input", "lmi-designed-policy")),
+                   "")
     scaling = kappa.get("gamma_scaling")
     if scaling is not None:
         expected = gamma_scaling(derived.nf)  # None unless the internal dynamics see phi only through h

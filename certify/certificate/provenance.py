@@ -134,6 +134,10 @@ def check_zero_dynamics(data: dict[str, Any], derived: Derived, report: CheckRep
 def _linear_of(data: dict[str, Any], derived: Derived):
     """(A, b, d) of the problem's linear zero dynamics, under the certificate's policy for several inputs."""
     nf, zd = derived.nf, derived.zd
+    if "design" in (data.get("zero_dynamics") or {}):  # nonlinear, several inputs: certify's designed policy
+        from certify.certificate.designed_policy import designed_linear
+
+        return designed_linear(data, derived)
     if zd.A_eta is None:
         return None, None, None
     if not nf.multi_input:

@@ -34,6 +34,7 @@ CLAIM_KINDS = ("zero-dynamics", "full-state", "not-minimum-phase", "filter-feasi
 CLAIMS_BY_METHOD = {
     "lmi-fixed-input": ("certified", ("fixed-input", "closed-loop")),
     "lmi-saturated-feedback": ("certified", ("positive-feedback", "closed-loop")),
+    "lmi-designed-policy": ("certified", ("closed-loop",)),
     "sos-fixed-input": ("certified", ("fixed-input",)),
     "sector-fixed-input": ("certified", ("fixed-input",)),
     "sos-positive-feedback": ("certified", ("positive-feedback",)),

@@ -80,13 +80,10 @@ def _search(nf: NormalForm, zd: ZeroDynamics, say, refusal: list[str]) -> Certif
             "zero_dynamics": {"kind": "nonlinear", "eta": [str(s) for s in zd.eta],
                               "q": [sympy.sstr(q) for q in zd.q], "manifold": [sympy.sstr(e) for e in zd.manifold],
                               "leftover_states": [str(s) for s in zd.leftover]}}
-    if nf.multi_input:
-        return Certificate(verdict="inconclusive", condition="closed-loop", method="none",
-                           reason="several inputs with nonlinear dynamics: the closed-loop condition (Def. 6) needs "
-                                  "the filter's policy in closed form; the declared filter (a QP"
-                                  + (" with a CLF" if problem.filter.clf is not None else "") + ") is checked by "
-                                  "simulation instead (certify simulate / the validation section); a certificate "
-                                  "would need an explicit feedback for the free inputs", **base)
+    if nf.multi_input:  # Def. 6: certify's design of the free input directions (certify.synthesis.mimo_policy)
+        from certify.synthesis.mimo_policy import certify_designed_policy
+
+        return certify_designed_policy(nf, zd, say, base)
     equilibria = _equilibria(nf, zd, say)
     if equilibria == "none":
         return Certificate(verdict="refuted", condition="fixed-input", method="structure",

@@ -17,6 +17,8 @@ Controllers (paper names):
 - ``baseline``: mu(x, u) = 0 (the barrier constraint always saturated, Section V-B).
 - ``minphase``: mu(x, u) = kappa(eta(x)) (eq. cart-pole-min-phase-design).
 - ``clf-cbf-qp``: the CLF-CBF-QP with the [filter] CLF (error if there is none).
+- ``designed``: several inputs, nonlinear: the CBF-QP with certify's designed equalities in place of
+  [filter] (certify.synthesis.mimo_policy; Def. 6), the filter its closed-loop certificate is about.
 
 The closed-form laws divide by |L_g L_f^(r-1) h|^2; below SINGULAR_CLAMP^2 (numerically on the
 singular set, e.g. theta = 0 for the cart-pole) the denominator is clamped. The simulator
@@ -42,7 +44,7 @@ from certify.errors import ProblemError, SolverError
 from certify.analysis.normal_form import NormalForm, cascade, cbf_virtual_input, normal_form
 from certify.model.problem import GAMMA, Problem
 
-CONTROLLERS = ("reference", "filter", "plain", "baseline", "minphase", "clf-cbf-qp")
+CONTROLLERS = ("reference", "filter", "plain", "baseline", "minphase", "clf-cbf-qp", "designed")
 SINGULAR_TOL = 1e-3
 """Default |L_g L_f^(r-1) h| below which the simulator reports singular control (an event)."""
 SINGULAR_CLAMP = 1e-9
@@ -350,6 +352,10 @@ def build_controller(problem: Problem, name: str = "filter", *, gamma: float | N
     if name == "filter" and (spec.equalities or spec.clf is not None):
         return _qp_controller(problem, system, "filter", use_equalities=True, use_clf=spec.clf is not None,
                               singular_tol=singular_tol, slack_weight=slack_weight)
+    if name == "designed":
+        return _qp_controller(problem, system, "designed", use_equalities=True, use_clf=False,
+                              singular_tol=singular_tol, slack_weight=slack_weight,
+                              equalities=_designed_equalities(problem, system))
     if name == "clf-cbf-qp":
         return _qp_controller(problem, system, "clf-cbf-qp", use_equalities=True, use_clf=True,
                               singular_tol=singular_tol, slack_weight=slack_weight)
@@ -417,16 +423,29 @@ def _numpy_vector(exprs: Sequence[sympy.Expr], states: Sequence[sympy.Symbol]) -
     return evaluate
 
 
+def _designed_equalities(problem: Problem, system: CompiledSystem) -> list[sympy.Expr]:
+    """certify's designed equalities for the free input directions (error when the design does not apply)."""
+    from certify.synthesis.mimo_policy import design_policy
+
+    design = design_policy(system.nf) if system.nf.multi_input else "the problem has one input"
+    if isinstance(design, str):
+        raise ProblemError(f"the designed filter does not apply: {design}", where=problem.source, key="system.inputs")
+    return list(design.equalities)
+
+
 def _qp_controller(problem: Problem, system: CompiledSystem, name: str, *, use_equalities: bool, use_clf: bool,
-                   singular_tol: float, slack_weight: float) -> Controller:
-    """A filter QP (eq. linear-mimo-ex-internal equalities, eq. clf-cbf-qp CLF) with data from casadi."""
+                   singular_tol: float, slack_weight: float, equalities: list | None = None) -> Controller:
+    """A filter QP (eq. linear-mimo-ex-internal equalities, eq. clf-cbf-qp CLF) with data from casadi.
+
+    ``equalities`` replaces the [filter] equalities (the designed filter's)."""
     spec = problem.filter
     nf = system.nf
     u_ref, x_e = reference_expressions(problem)
     zero_u = {u: 0 for u in problem.inputs}
     mu0 = system.mu_expr.subs(zero_u)
     a = list(nf.LgLf)
-    equalities = list(spec.equalities) if use_equalities else []
+    designed = equalities is not None
+    equalities = list(equalities) if designed else list(spec.equalities) if use_equalities else []
     E = [[sympy.diff(eq, u) for u in problem.inputs] for eq in equalities]
     e0 = [eq.subs(zero_u) for eq in equalities]
     parts: list[tuple[str, list[sympy.Expr]]] = [
@@ -447,7 +466,8 @@ def _qp_controller(problem: Problem, system: CompiledSystem, name: str, *, use_e
     data = casadi.Function(f"qp_{name.replace('-', '_')}", [system.x_sx], [casadi.vertcat(*stacked)])
     what = []
     if equalities:
-        what.append(f"{len(equalities)} equality constraint(s) of [filter]")
+        what.append(f"{len(equalities)} equality constraint(s) " + ("designed by certify (Def. 6): " + "; ".join(
+            f"{sympy.sstr(e)} = 0" for e in equalities) if designed else "of [filter]"))
     if use_clf:
         what.append(f"CLF {sympy.sstr(spec.clf)} ({'soft, slack weight %g' % slack_weight if spec.clf_relaxed else 'hard'})")
     description = ("CLF-CBF-QP" if use_clf else "CBF-QP") + " (Clarabel) with " + " and ".join(what)

@@ -255,10 +255,12 @@ def _certified_gamma(certificate: Certificate) -> float | None:
     return None
 
 
-def _filter_run(nf: NormalForm, t_final: float | None, dt: float | None, runs: dict | None = None) -> dict[str, Any]:
+def _filter_run(nf: NormalForm, t_final: float | None, dt: float | None, runs: dict | None = None,
+                designed: bool = False) -> dict[str, Any]:
+    """The filter from x0: the declared one, or the designed one when the certificate is about it."""
     problem = nf.problem
-    use_clf = problem.filter.clf is not None
-    controller = "clf-cbf-qp" if use_clf else "filter"
+    use_clf = problem.filter.clf is not None and not designed
+    controller = "designed" if designed else "clf-cbf-qp" if use_clf else "filter"
     rates = [float(g) for g in nf.cascade.gamma] + ([float(problem.filter.clf_rate)] if use_clf else [])
     step, horizon, why = step_rule(float(problem.dt if dt is None else dt),
                                    float(problem.t_final if t_final is None else t_final), rates,
@@ -282,7 +284,8 @@ def validate(certificate: Certificate, nf: NormalForm, *, progress=None, t_final
     problem = nf.problem
     summary: dict[str, Any] = {}
     if problem.x0 is not None:
-        summary["filter_from_x0"] = _filter_run(nf, t_final, dt, runs)
+        designed = certificate.verdict == "certified" and "design" in (certificate.zero_dynamics or {})
+        summary["filter_from_x0"] = _filter_run(nf, t_final, dt, runs, designed)
         summary["dt"] = summary["filter_from_x0"]["dt"]
     kappa = kappa_expression(certificate, nf)
     if certificate.verdict != "certified" or kappa is None or nf.inversion.leftover:
