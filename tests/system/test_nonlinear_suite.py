@@ -306,3 +306,29 @@ def test_a_sector_rate_one_ulp_above_the_proved_one_fails_the_check(name, certif
     data["proof"]["rate"] = math.nextafter(data["proof"]["rate"], math.inf)
     failed = [check for check, ok, _ in check_certificate(data).checks if not ok]
     assert any("interval bound" in check for check in failed), failed
+
+
+def test_two_inputs_trig_free_direction_is_designed_exactly(certificates):
+    """v' = sin(y) + u2 - u1/2 (written here): the stored equality, solved for u2, gives v' = -y - 1.732 v."""
+    import sympy
+
+    from certify.model.expressions import parse_expression
+
+    data = certificates["two-input-trig-design"]
+    assert data["verdict"] == "certified" and data["method"] == "lmi-designed-policy"
+    names = {n: sympy.Symbol(n) for n in ("p", "y", "v", "u1", "u2")}
+    y, v, u1, u2 = (names[n] for n in ("y", "v", "u1", "u2"))
+    equality = parse_expression(data["zero_dynamics"]["design"]["equalities"][0], names, key="test")
+    v_dot = (sympy.sin(y) + u2 - u1 / 2).subs(u2, sympy.solve(equality, u2)[0])
+    assert sympy.simplify(v_dot - (-y - sympy.Rational(433, 250) * v)) == 0
+    assert sympy.Rational(433, 250) == pytest.approx(math.sqrt(3), abs=1e-3)  # LQR of the double integrator
+    # the barrier row [1, cos y] and the v' row [-1/2, 1]: determinant 1 + cos(y)/2 >= 1/2, never singular
+    assert min(1 + math.cos(t) / 2 for t in np.linspace(-10, 10, 2001)) >= 0.5
+    _checked(data)
+
+
+def test_two_inputs_with_a_nonlinear_unactuated_row_get_no_design(certificates):
+    data = certificates["two-input-unactuated-nonlinear"]
+    assert data["verdict"] == "inconclusive" and data["condition"] == "closed-loop"
+    assert "not actuated and not linear in eta" in data["reason"]
+    _checked(data)
