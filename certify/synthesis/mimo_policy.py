@@ -217,13 +217,36 @@ def certify_designed_policy(nf: NormalForm, zd: ZeroDynamics, say, base: dict) -
 
 
 def _declared_filter_text(nf: NormalForm) -> str:
-    """Why the declared filter's closed loop is not certified (the policy has no closed form here)."""
+    """Why the declared filter's closed loop is not certified (with the CLF's blind spot when it has one)."""
     spec = nf.problem.filter
-    if spec.clf is not None and spec.clf_relaxed:
-        return ("the declared relaxed CLF-CBF-QP has no certificate: its slack delta lets V' = -c V + delta with "
-                "delta unbounded, so its active-set pieces give no decrease of V (docs/limitations.md)")
-    if spec.clf is not None:
-        return ("the declared hard CLF-CBF-QP is not analysed: its policy is a QP with a state-dependent active set "
-                "(docs/limitations.md)")
-    return "the declared filter (" + ("with [filter] equalities" if spec.equalities else "plain min-norm") + \
-        ") is checked by simulation only"
+    if spec.clf is None:
+        return "the declared filter (" + ("with [filter] equalities" if spec.equalities else "plain min-norm") + \
+            ") has no certificate (checked by simulation only)"
+    kind = "relaxed" if spec.clf_relaxed else "hard"
+    blind = _clf_blind_spot(nf)
+    return (f"the declared {kind} CLF-CBF-QP has no certificate: its policy switches between active sets of a QP "
+            "whose CLF row is L_f V + L_g V u + c V <= " + ("delta" if spec.clf_relaxed else "0")
+            + (f"; {blind}" if blind else "") + " (docs/limitations.md)")
+
+
+def _clf_blind_spot(nf: NormalForm) -> str | None:
+    """Where L_g V = 0 with L_f V + c V > 0 possible: there no u meets the CLF row (only the slack can)."""
+    problem, spec = nf.problem, nf.problem.filter
+    named = {s.name: s for s in spec.clf.free_symbols}
+    V = spec.clf.subs({named[s.name]: e for s, e in zip(nf.eta_symbols, nf.eta) if s.name in named})
+    gradient = [sympy.diff(V, x) for x in problem.states]
+    LfV = sum((gi * fi for gi, fi in zip(gradient, problem.f)), sympy.Integer(0))
+    LgV = [sympy.factor(sympy.simplify(sum(gradient[i] * problem.g[i, j] for i in range(problem.n))))
+           for j in range(problem.m)]
+    common = sympy.gcd_list([sympy.fraction(sympy.together(e))[0] for e in LgV])
+    factors = [f for f in sympy.Mul.make_args(sympy.factor(common)) if f.is_Symbol and f in problem.states]
+    if not factors:
+        return None
+    x = factors[0]
+    rest = sympy.simplify((LfV + sympy.nsimplify(spec.clf_rate) * V).subs(x, 0))
+    if rest == 0:
+        return None
+    return (f"L_g V = {sympy.sstr(LgV)} vanishes at {x} = 0, where L_f V + c V = {sympy.sstr(rest)}: there no input "
+            "decreases V, so the CLF row " + ("is met only through the slack delta and V need not decrease"
+                                              if spec.clf_relaxed else "is infeasible") +
+            "; V is not a control Lyapunov function of the internal state")
