@@ -154,13 +154,15 @@ def headline(certificate: Certificate | dict[str, Any], nf: NormalForm | None = 
                 text += f" The states that drift: {', '.join(drifting)}."
         if c["verdict"] == "certified" and full_state_claim(claims) is None:
             text += (" No full-state claim: no composite certificate of the whole closed loop was found, and a "
-                     "regional zero-dynamics certificate does not bound the full state by itself.")
+                     + ("" if (c.get("region") or {}).get("kind") == "global" else "regional ") +
+                     "zero-dynamics certificate does not bound the full state by itself.")
     run = (c.get("validation") or {}).get("filter_from_x0")
     if run is not None:
         safe = "kept h >= 0" if run.get("safe", run.get("min_h", 0) >= -1e-6) else "VIOLATED h >= 0"
         bounded = "the whole state stayed bounded" if run.get("bounded") else \
             f"the state did NOT stay bounded ({run.get('bounded_reason', '')})"
-        text += (f" Evidence (simulation, not proof): from x0 the {run.get('controller', 'filter')} {safe} "
+        controller = {"designed": "designed CBF-QP"}.get(run.get("controller"), run.get("controller", "filter"))
+        text += (f" Evidence (simulation, not proof): from x0 the {controller} {safe} "
                  f"(min h = {_fmt(run.get('min_h'))}) and {bounded}.")
     return text
 

@@ -84,7 +84,7 @@ def x0_in_full_state_region(data: dict[str, Any]) -> bool | None:
 def _your_filter(run: dict[str, Any]) -> str:
     controller = run.get("controller", "filter")
     kind = {"filter": "reference + CBF filter", "plain": "reference + plain CBF filter",
-            "clf-cbf-qp": "CLF-CBF-QP"}.get(controller, controller)
+            "clf-cbf-qp": "CLF-CBF-QP", "designed": "certify's designed CBF-QP"}.get(controller, controller)
     gamma = run.get("gamma_min", min(run.get("gamma") or [float("nan")]))
     return f"your filter ({kind}, gamma = {_g(float(gamma))})"
 
