@@ -311,16 +311,29 @@ def _positive_on(D: Polynomial, inequalities, equalities, names) -> bool:
 
     The constant monomial is in the basis and the Gram matrix is >= margin * I, so the SOS part is
     >= margin > 0 everywhere; on the region the multiplier terms are >= 0, hence D >= margin there.
+    The lowest degree (D's own, at least 2) is tried first: a denominator such as cos(eta) = c is
+    proved by the arc constraint c >= cos(w) with a constant multiplier, while the degree of the
+    highest constraint (Taylor ties of degree 14) makes a 330 x 330 Gram matrix in four variables.
+    """
+    full = max([D.degree] + [g.degree for g in inequalities] + [e.degree for e in equalities] + [2])
+    low = max(D.degree, 2)
+    return any(_positive_at(D, inequalities, equalities, names, degree + degree % 2)
+               for degree in sorted({low + low % 2, full + full % 2}))
+
+
+def _positive_at(D: Polynomial, inequalities, equalities, names, degree: int) -> bool:
+    """One attempt of ``_positive_on`` with SOS basis degree degree / 2.
+
+    Constraints of a higher degree than ``degree`` are left out (their multiplier would have to be 0,
+    which the solver may fail to find): D > 0 is then proved on a larger set, which is still sound.
     """
     prog = SOSProgram(names, margin=GRAM_MARGIN, name="denominator positivity")
     expr = D
-    degree = max([D.degree] + [g.degree for g in inequalities] + [e.degree for e in equalities] + [2])
-    degree += degree % 2
-    for g in inequalities:
-        s, _ = prog.sos_poly(max(degree - g.degree, 0) // 2 * 2)
+    for g in (g for g in inequalities if g.degree <= degree):
+        s, _ = prog.sos_poly((degree - g.degree) // 2 * 2)
         expr = expr - s * g
-    for e in equalities:
-        expr = expr - prog.free_poly(max(degree - e.degree, 0)) * e
+    for e in (e for e in equalities if e.degree <= degree):
+        expr = expr - prog.free_poly(degree - e.degree) * e
     prog.add_sos(expr, basis=monomials(len(names), degree // 2))
     return prog.solve(time_limit=TIME_LIMIT).feasible
 

@@ -119,7 +119,7 @@ def _search(nf: NormalForm, zd: ZeroDynamics, say, refusal: list[str]) -> Certif
     else:
         attempts.append("fixed input: no equilibrium with a constant mu >= 0 has a Hurwitz linearisation on the domain")
     anchor = max(equilibria, key=lambda e: e.decay) if equilibria else None
-    domain = _eta_domain(nf, zd, anchor) if anchor is not None else ({}, [], [])
+    domain = _eta_domain(nf, zd, anchor) if anchor is not None else _coordinate_domain(nf, zd)
     if problem.kappa is not None:
         found, why = user_feedback(nf, zd, domain, say, search)
         if found is not None:
@@ -498,6 +498,18 @@ def _eta_domain(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium):
             constraints.append((expr - lo) * (hi - expr))
     constraints += [c.subs(state_of) for c in nf.problem.constraints if c.subs(state_of).free_symbols]
     return bounds, constraints, described
+
+
+def _coordinate_domain(nf: NormalForm, zd: ZeroDynamics):
+    """The domain in eta without an equilibrium to place the manifold: the bounds of the states that are
+    internal coordinates themselves (they do not depend on mu), as ``_eta_domain`` gives them."""
+    bounds, described = {}, []
+    for state, (lo, hi) in nf.problem.bounds.items():
+        expr = nf.inversion.solved.get(state)
+        if expr is not None and expr in zd.eta:
+            bounds[expr] = (float(lo), float(hi))
+            described.append(f"{sympy.sstr(lo)} <= {state} <= {sympy.sstr(hi)}")
+    return bounds, [], described
 
 
 def _fixed_input_sos(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium, degree: int, say,
