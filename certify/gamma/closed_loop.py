@@ -32,15 +32,24 @@ def _ratios(nf: NormalForm, profile: Sequence[float] | None) -> tuple[float, ...
     return tuple(c / min(base) for c in base)
 
 
-def _policy_inputs(nf: NormalForm, mu: sympy.Expr) -> dict:
-    """Several inputs: u of the declared min-norm filter with mu(x, u) = mu (and the [filter] equalities)."""
+def _policy_inputs(nf: NormalForm, mu: sympy.Expr, certificate: Certificate | None = None) -> dict:
+    """Several inputs: u of the declared min-norm filter with mu(x, u) = mu (and the [filter] equalities),
+    or with certify's designed equalities when the certificate is about them (certify.synthesis.mimo_policy)."""
     from certify.analysis.reference import reference_expressions
 
     problem = nf.problem
     u_ref, _ = reference_expressions(problem)
     rows = [list(nf.LgLf)]
     targets = [mu - (nf.mu - sum(nf.LgLf[j] * u for j, u in enumerate(nf.inputs)))]
-    for equality in problem.filter.equalities:
+    equalities = problem.filter.equalities
+    if certificate is not None and "design" in (certificate.zero_dynamics or {}):
+        from certify.synthesis.mimo_policy import design_policy
+
+        design = design_policy(nf)
+        if isinstance(design, str):
+            raise CertifyError(f"the certificate's designed policy does not apply to this problem: {design}")
+        equalities = design.equalities
+    for equality in equalities:
         rows.append([sympy.diff(equality, u) for u in nf.inputs])
         targets.append(-equality.subs({u: 0 for u in nf.inputs}))
     M, c, u_ref = sympy.Matrix(rows), sympy.Matrix(targets), sympy.Matrix(list(u_ref))
@@ -153,7 +162,7 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
         xi_of_phi = dict(zip(nf.xi_symbols, cas.T.inv() * phi))
         tidy = sympy.expand if expand else (lambda x: x)
         if nf.multi_input:
-            inputs = _policy_inputs(nf, nf_mu_symbol)
+            inputs = _policy_inputs(nf, nf_mu_symbol, certificate)
             q_x = [expr.subs(inputs) for expr in nf.internal_x]
             q_x = [expr.subs(nf_mu_symbol, mu) for expr in q_x]
             q = [tidy(expr.subs(nf.inversion.solved).subs(xi_of_phi).subs(eta_sub)) for expr in q_x]

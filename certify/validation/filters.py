@@ -19,6 +19,8 @@ Controllers (paper names):
 - ``clf-cbf-qp``: the CLF-CBF-QP with the [filter] CLF (error if there is none).
 - ``designed``: several inputs, nonlinear: the CBF-QP with certify's designed equalities in place of
   [filter] (certify.synthesis.mimo_policy; Def. 6), the filter its closed-loop certificate is about.
+- ``designed-minphase``: mu(x, u) = kappa(eta(x)) with certify's designed equalities (the law the
+  Monte Carlo of a designed certificate runs).
 
 The closed-form laws divide by |L_g L_f^(r-1) h|^2; below SINGULAR_CLAMP^2 (numerically on the
 singular set, e.g. theta = 0 for the cart-pole) the denominator is clamped. The simulator
@@ -44,7 +46,7 @@ from certify.errors import ProblemError, SolverError
 from certify.analysis.normal_form import NormalForm, cascade, cbf_virtual_input, normal_form
 from certify.model.problem import GAMMA, Problem
 
-CONTROLLERS = ("reference", "filter", "plain", "baseline", "minphase", "clf-cbf-qp", "designed")
+CONTROLLERS = ("reference", "filter", "plain", "baseline", "minphase", "clf-cbf-qp", "designed", "designed-minphase")
 SINGULAR_TOL = 1e-3
 """Default |L_g L_f^(r-1) h| below which the simulator reports singular control (an event)."""
 SINGULAR_CLAMP = 1e-9
@@ -390,15 +392,17 @@ def build_controller(problem: Problem, name: str = "filter", *, gamma: float | N
             description = "min-phase feedback: mu(x, u) = kappa(eta(x)) (least-norm change of pi_ref)"
             eta_e = tuple(0.0 for _ in system.nf.eta)
         correction = target - mu_ref
-        if spec.equalities:
+        equalities = _designed_equalities(problem, system) if name == "designed-minphase" else spec.equalities
+        if equalities:
             # The declared policy (Def. 6): mu(x, u) = target AND the [filter] equalities E u + e0 = 0,
             # with the least change of pi_ref: u = u_ref + M'(M M')^-1 (c - M u_ref).
             zero_u = {u: 0 for u in inputs}
-            M = sympy.Matrix([a] + [[sympy.diff(e, u) for u in inputs] for e in spec.equalities])
-            c = sympy.Matrix([target - system.mu_expr.subs(zero_u)] + [-e.subs(zero_u) for e in spec.equalities])
+            M = sympy.Matrix([a] + [[sympy.diff(e, u) for u in inputs] for e in equalities])
+            c = sympy.Matrix([target - system.mu_expr.subs(zero_u)] + [-e.subs(zero_u) for e in equalities])
             u_vec = sympy.Matrix(u_ref)
             law = tuple(u_vec + M.T * (M * M.T).inv() * (c - M * u_vec))
-            description += " with the [filter] equalities"
+            description += (" with certify's designed equalities" if name == "designed-minphase"
+                            else " with the [filter] equalities")
         else:
             law = tuple(r + correction * aj / denominator for r, aj in zip(u_ref, a))
         x_e = None

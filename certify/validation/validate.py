@@ -312,7 +312,8 @@ def validate(certificate: Certificate, nf: NormalForm, *, progress=None, t_final
                                    why_rates="the gammas simulated")
     if gamma is not None:
         summary["gamma"] = {"value": gamma, "why": "the certified gamma_min (certify.gamma.search)"}
-    batch = monte_carlo(problem, "minphase", kappa=kappa, gamma=gamma, inside_sampler=lambda _rng, count: inside[:count],
+    law = "designed-minphase" if "design" in (certificate.zero_dynamics or {}) else "minphase"
+    batch = monte_carlo(problem, law, kappa=kappa, gamma=gamma, inside_sampler=lambda _rng, count: inside[:count],
                         outside_sampler=(lambda _rng, count: outside[:count]) if len(outside) else None,
                         runs=len(inside), outside_runs=len(outside) or None, t_final=horizon, dt=step, seed=0)
     rho = (certificate.region or {}).get("rho")
