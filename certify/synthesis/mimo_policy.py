@@ -178,6 +178,8 @@ def certify_designed_policy(nf: NormalForm, zd: ZeroDynamics, say, base: dict) -
                            reason="several inputs with nonlinear dynamics: " + declared + "; the designed equalities "
                                   "divide by " + ", ".join(map(sympy.sstr, design.denominators)) + ", which could not "
                                   "be shown positive", **base)
+    if _declares(nf, design):
+        declared = "the declared filter's [filter] equalities are these (up to constant factors), so it is this design"
     names = tuple(str(s) for s in nf.eta_symbols)
     A = np.array(design.A, dtype=float)
     say(f"{problem.name}: designed policy: {design.label}")
@@ -197,7 +199,7 @@ def certify_designed_policy(nf: NormalForm, zd: ZeroDynamics, say, base: dict) -
               f"(eigenvalues {spectrum}), whatever mu and phi are: the closed-loop zero dynamics have the globally "
               f"exponentially stable equilibrium eta_e = 0 for every mu_e >= 0. Deploy the CBF-QP with these equalities "
               f"(certify simulate --controller designed); it is feasible where {sympy.sstr(design.joint)} != 0 "
-              f"(the barrier row and the equality rows independent). The declared filter is not certified: {declared}")
+              f"(the barrier row and the equality rows independent). {declared[0].upper()}{declared[1:]}")
     constants = {"alpha1": V.alpha1, "alpha2": V.alpha2, "alpha3": V.alpha3, "alpha4": V.alpha4, "l_phi": 0.0,
                  "l_phi_method": "exact: under the designed equalities eta' = A_des eta does not depend on phi",
                  "theorem2_test": {"holds": True, "a4": V.alpha4, "rhs": 0.0,
@@ -214,6 +216,15 @@ def certify_designed_policy(nf: NormalForm, zd: ZeroDynamics, say, base: dict) -
                               "design": "eta_i' - (A_des eta)_i = equality_i / D_i(x) for each actuated row, "
                                         "D_i > 0 by its form; the other rows equal (A_des eta)_i identically"},
                        verification={"exact_rational_check": True, "design_identity": "sympy, exact"}, **base)
+
+
+def _declares(nf: NormalForm, design: DesignedPolicy) -> bool:
+    """Whether the problem's [filter] equalities are the designed ones, each up to a nonzero constant (no CLF)."""
+    declared = list(nf.problem.filter.equalities)
+    if nf.problem.filter.clf is not None or len(declared) != len(design.equalities):
+        return False
+    ratios = [sympy.simplify(e / d) for e, d in zip(declared, design.equalities)]
+    return all(r.is_number and r != 0 for r in ratios)
 
 
 def _declared_filter_text(nf: NormalForm) -> str:

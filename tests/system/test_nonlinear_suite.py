@@ -332,3 +332,26 @@ def test_two_inputs_with_a_nonlinear_unactuated_row_get_no_design(certificates):
     assert data["verdict"] == "inconclusive" and data["condition"] == "closed-loop"
     assert "not actuated and not linear in eta" in data["reason"]
     _checked(data)
+
+
+def test_one_sided_cartpole_is_minimum_phase_and_never_refuted(certificates):
+    """eta1' = (-4 eta1 + eta2)/cos(eta2), eta2' = -sin(eta2) (by hand, file header) converge from the domain's
+    corners (an RK4 written here); certify must not refute, and its two former blockers are gone (no eta
+    bounds without an equilibrium anchor; the 330 x 330 denominator program)."""
+    def field(z):
+        return np.array([(-4 * z[0] + z[1]) / math.cos(z[1]), -math.sin(z[1])])
+
+    for start in ([5.0, 1.2], [-5.0, 1.2], [5.0, -1.2], [-5.0, -1.2]):
+        z, dt = np.array(start), 1e-3
+        for _ in range(20000):
+            k1 = field(z)
+            k2 = field(z + dt / 2 * k1)
+            k3 = field(z + dt / 2 * k2)
+            k4 = field(z + dt * k3)
+            z = z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            assert abs(z[1]) <= 1.2 and abs(z[0]) <= 5.0 + 1e-9
+        assert np.max(np.abs(z)) < 1e-6
+    data = certificates["cartpole-one-sided-angle"]
+    assert data["verdict"] != "refuted"
+    assert "give [domain] bounds" not in data["reason"] and "too large" not in data["reason"]
+    _checked(data)
