@@ -213,6 +213,8 @@ def rebuilt_loop(data: dict[str, Any]):
     meta = data.get("meta") or {}
     key = {k: data.get(k) for k in ("verdict", "condition", "method", "kappa", "eta_e", "mu_e", "V", "problem")} | {
         "reason": ""}
+    if "design" in (data.get("zero_dynamics") or {}):  # the closed loop is under certify's designed policy
+        key["zero_dynamics"] = data["zero_dynamics"]
     overrides = json.dumps(sorted([str(k), float(v)] for k, v in (meta.get("parameter_overrides") or {}).items()))
     return _loop(meta["problem_text"], overrides, json.dumps(key, sort_keys=True),
                  tuple(float(r) for r in data["gamma"]["composite"]["ratios"]))

@@ -166,6 +166,8 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
             q_x = [expr.subs(inputs) for expr in nf.internal_x]
             q_x = [expr.subs(nf_mu_symbol, mu) for expr in q_x]
             q = [tidy(expr.subs(nf.inversion.solved).subs(xi_of_phi).subs(eta_sub)) for expr in q_x]
+            if "design" in (certificate.zero_dynamics or {}):  # the designed equalities cancel exactly
+                q = [tidy(sympy.simplify(expr)) for expr in q]
         else:
             q = [tidy(expr.subs(xi_of_phi).subs(eta_sub)) for expr in nf.internal_xi]
         dkappa = [sympy.diff(sigma * kappa_ref, ej) for ej in e]

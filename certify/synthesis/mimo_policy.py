@@ -202,6 +202,7 @@ def certify_designed_policy(nf: NormalForm, zd: ZeroDynamics, say, base: dict) -
               f"(the barrier row and the equality rows independent). {declared[0].upper()}{declared[1:]}")
     constants = {"alpha1": V.alpha1, "alpha2": V.alpha2, "alpha3": V.alpha3, "alpha4": V.alpha4, "l_phi": 0.0,
                  "l_phi_method": "exact: under the designed equalities eta' = A_des eta does not depend on phi",
+                 "l_eta": float(np.linalg.norm(A, 2)), "l_eta_method": "exact: spectral norm of A_des",
                  "theorem2_test": {"holds": True, "a4": V.alpha4, "rhs": 0.0,
                                    "note": "l_phi = 0: the closed-loop zero dynamics do not see phi"}}
     return Certificate(verdict="certified", condition="closed-loop", method="lmi-designed-policy", reason=reason,

@@ -355,3 +355,34 @@ def test_one_sided_cartpole_is_minimum_phase_and_never_refuted(certificates):
     assert data["verdict"] != "refuted"
     assert "give [domain] bounds" not in data["reason"] and "too large" not in data["reason"]
     _checked(data)
+
+
+def test_two_inputs_designed_policy_gets_a_global_composite_checked_against_an_rk4():
+    """The full closed loop under mu = 0 and the designed equality (written here): the barrier row
+    u1 + cos(y) u2 = -gamma p and -u1/2 + u2 = v' - sin(y) with v' = -y - 1.732 v, solved for u at each step
+    (determinant 1 + cos(y)/2 >= 1/2); p -> 0 and (y, v) -> 0 from a far state, as the composite claims."""
+    from certify.pipeline.run import run_problem
+
+    outcome = run_problem(load_problem(SUITE / "two-input-trig-design.toml"), validation=False)
+    data = json.loads(outcome.certificate.dumps())
+    full = [c for c in data["claims"] if c["kind"] == "full-state"]
+    assert len(full) == 1 and full[0]["region"]["kind"] == "global"
+    _checked(data)
+    gamma = float(data["gamma"]["composite"]["gamma"])
+    k2 = 433 / 250
+
+    def field(x):
+        p, y, v = x
+        v_dot = -y - k2 * v
+        u1, u2 = np.linalg.solve([[1.0, math.cos(y)], [-0.5, 1.0]], [-gamma * p, v_dot - math.sin(y)])
+        return np.array([u1 + math.cos(y) * u2, v, math.sin(y) + u2 - u1 / 2])
+
+    x, dt = np.array([3.0, 2.0, -1.0]), 1e-3
+    for _ in range(60000):
+        k1 = field(x)
+        k2_ = field(x + dt / 2 * k1)
+        k3 = field(x + dt / 2 * k2_)
+        k4 = field(x + dt * k3)
+        x = x + dt / 6 * (k1 + 2 * k2_ + 2 * k3 + k4)
+        assert np.max(np.abs(x)) < 10
+    assert np.max(np.abs(x)) < 1e-4
