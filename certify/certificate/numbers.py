@@ -90,7 +90,8 @@ def check_kappa(data: dict[str, Any], derived: Derived, report: CheckReport) -> 
                    "was not used", ok, f"origin {kappa.get('origin')}, kind {kappa['kind']}, noted: {noted}")
     if "holds_for_every_mu_e" in kappa:
         report.add("kappa: 'every mu_e >= 0 works' only where the proof is A_eta Hurwitz (independent of mu_e)",
-                   kappa["holds_for_every_mu_e"] is (data.get("method") == "lmi-fixed-input"), "")
+                   kappa["holds_for_every_mu_e"] is (data.get("method") in ("lmi-fixed-input", "lmi-designed-policy")),
+                   "")
     scaling = kappa.get("gamma_scaling")
     if scaling is not None:
         expected = gamma_scaling(derived.nf)  # None unless the internal dynamics see phi only through h
@@ -212,6 +213,8 @@ def rebuilt_loop(data: dict[str, Any]):
     meta = data.get("meta") or {}
     key = {k: data.get(k) for k in ("verdict", "condition", "method", "kappa", "eta_e", "mu_e", "V", "problem")} | {
         "reason": ""}
+    if "design" in (data.get("zero_dynamics") or {}):  # the closed loop is under certify's designed policy
+        key["zero_dynamics"] = data["zero_dynamics"]
     overrides = json.dumps(sorted([str(k), float(v)] for k, v in (meta.get("parameter_overrides") or {}).items()))
     return _loop(meta["problem_text"], overrides, json.dumps(key, sort_keys=True),
                  tuple(float(r) for r in data["gamma"]["composite"]["ratios"]))

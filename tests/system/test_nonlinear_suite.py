@@ -306,3 +306,83 @@ def test_a_sector_rate_one_ulp_above_the_proved_one_fails_the_check(name, certif
     data["proof"]["rate"] = math.nextafter(data["proof"]["rate"], math.inf)
     failed = [check for check, ok, _ in check_certificate(data).checks if not ok]
     assert any("interval bound" in check for check in failed), failed
+
+
+def test_two_inputs_trig_free_direction_is_designed_exactly(certificates):
+    """v' = sin(y) + u2 - u1/2 (written here): the stored equality, solved for u2, gives v' = -y - 1.732 v."""
+    import sympy
+
+    from certify.model.expressions import parse_expression
+
+    data = certificates["two-input-trig-design"]
+    assert data["verdict"] == "certified" and data["method"] == "lmi-designed-policy"
+    names = {n: sympy.Symbol(n) for n in ("p", "y", "v", "u1", "u2")}
+    y, v, u1, u2 = (names[n] for n in ("y", "v", "u1", "u2"))
+    equality = parse_expression(data["zero_dynamics"]["design"]["equalities"][0], names, key="test")
+    v_dot = (sympy.sin(y) + u2 - u1 / 2).subs(u2, sympy.solve(equality, u2)[0])
+    assert sympy.simplify(v_dot - (-y - sympy.Rational(433, 250) * v)) == 0
+    assert sympy.Rational(433, 250) == pytest.approx(math.sqrt(3), abs=1e-3)  # LQR of the double integrator
+    # the barrier row [1, cos y] and the v' row [-1/2, 1]: determinant 1 + cos(y)/2 >= 1/2, never singular
+    assert min(1 + math.cos(t) / 2 for t in np.linspace(-10, 10, 2001)) >= 0.5
+    _checked(data)
+
+
+def test_two_inputs_with_a_nonlinear_unactuated_row_get_no_design(certificates):
+    data = certificates["two-input-unactuated-nonlinear"]
+    assert data["verdict"] == "inconclusive" and data["condition"] == "closed-loop"
+    assert "not actuated and not linear in eta" in data["reason"]
+    _checked(data)
+
+
+def test_one_sided_cartpole_is_minimum_phase_and_never_refuted(certificates):
+    """eta1' = (-4 eta1 + eta2)/cos(eta2), eta2' = -sin(eta2) (by hand, file header) converge from the domain's
+    corners (an RK4 written here); certify must not refute, and its two former blockers are gone (no eta
+    bounds without an equilibrium anchor; the 330 x 330 denominator program)."""
+    def field(z):
+        return np.array([(-4 * z[0] + z[1]) / math.cos(z[1]), -math.sin(z[1])])
+
+    for start in ([5.0, 1.2], [-5.0, 1.2], [5.0, -1.2], [-5.0, -1.2]):
+        z, dt = np.array(start), 1e-3
+        for _ in range(20000):
+            k1 = field(z)
+            k2 = field(z + dt / 2 * k1)
+            k3 = field(z + dt / 2 * k2)
+            k4 = field(z + dt * k3)
+            z = z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            assert abs(z[1]) <= 1.2 and abs(z[0]) <= 5.0 + 1e-9
+        assert np.max(np.abs(z)) < 1e-6
+    data = certificates["cartpole-one-sided-angle"]
+    assert data["verdict"] != "refuted"
+    assert "give [domain] bounds" not in data["reason"] and "too large" not in data["reason"]
+    _checked(data)
+
+
+def test_two_inputs_designed_policy_gets_a_global_composite_checked_against_an_rk4():
+    """The full closed loop under mu = 0 and the designed equality (written here): the barrier row
+    u1 + cos(y) u2 = -gamma p and -u1/2 + u2 = v' - sin(y) with v' = -y - 1.732 v, solved for u at each step
+    (determinant 1 + cos(y)/2 >= 1/2); p -> 0 and (y, v) -> 0 from a far state, as the composite claims."""
+    from certify.pipeline.run import run_problem
+
+    outcome = run_problem(load_problem(SUITE / "two-input-trig-design.toml"), validation=False)
+    data = json.loads(outcome.certificate.dumps())
+    full = [c for c in data["claims"] if c["kind"] == "full-state"]
+    assert len(full) == 1 and full[0]["region"]["kind"] == "global"
+    _checked(data)
+    gamma = float(data["gamma"]["composite"]["gamma"])
+    k2 = 433 / 250
+
+    def field(x):
+        p, y, v = x
+        v_dot = -y - k2 * v
+        u1, u2 = np.linalg.solve([[1.0, math.cos(y)], [-0.5, 1.0]], [-gamma * p, v_dot - math.sin(y)])
+        return np.array([u1 + math.cos(y) * u2, v, math.sin(y) + u2 - u1 / 2])
+
+    x, dt = np.array([3.0, 2.0, -1.0]), 1e-3
+    for _ in range(60000):
+        k1 = field(x)
+        k2_ = field(x + dt / 2 * k1)
+        k3 = field(x + dt / 2 * k2_)
+        k4 = field(x + dt * k3)
+        x = x + dt / 6 * (k1 + 2 * k2_ + 2 * k3 + k4)
+        assert np.max(np.abs(x)) < 10
+    assert np.max(np.abs(x)) < 1e-4
