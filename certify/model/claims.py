@@ -29,7 +29,9 @@ from __future__ import annotations
 
 from typing import Any
 
-CLAIM_KINDS = ("zero-dynamics", "full-state", "not-minimum-phase", "filter-feasibility")
+from certify.model.bounded_claims import bounded_claims
+
+CLAIM_KINDS = ("zero-dynamics", "full-state", "not-minimum-phase", "filter-feasibility", "bounded-zero-dynamics")
 
 CLAIMS_BY_METHOD = {
     "lmi-fixed-input": ("certified", ("fixed-input", "closed-loop")),
@@ -223,13 +225,14 @@ def _comparison_claim(data: dict, proof: dict) -> dict:
 
 def derive_claims(data: dict) -> list[dict]:
     """The claims the proofs in a certificate (its JSON data) support, in the order they are printed:
-    those about minimum phase, then the filter-feasibility claim under input bounds, if any."""
+    those about minimum phase, then those about minimum phase under input bounds and the filter-feasibility
+    claim, if the problem has input bounds."""
     claims = _minimum_phase_claims(data)
     if data.get("input_bounds"):
         for claim in claims:
             claim["statement"] += (" This claim ignores the input bounds: the barrier input it uses may need inputs "
                                    "outside them.")
-    return claims + _feasibility_claims(data.get("input_bounds"))
+    return claims + bounded_claims(data.get("input_bounds")) + _feasibility_claims(data.get("input_bounds"))
 
 
 def _feasibility_claims(section: dict | None) -> list[dict]:
