@@ -24,6 +24,7 @@ from typing import Any
 
 import sympy
 
+from certify.certificate.bounded_full_state import check_bounded_full_state
 from certify.certificate.bounded_minphase import check_bounded_zero_dynamics
 from certify.certificate.check_report import CheckReport
 
@@ -60,6 +61,7 @@ def check_input_bounds(data: dict[str, Any], derived, report: CheckReport) -> No
     report.add("input bounds: box, domain and gamma are the problem's", same,
                f"box {section.get('box')}, domain {section.get('domain')}, gamma {section.get('gamma')}")
     check_bounded_zero_dynamics(section, data, derived, report)
+    check_bounded_full_state(section, data, derived, report)
     verdict = section.get("verdict")
     if verdict == "certified":
         _check_multiplier(section, derived, report)

@@ -3,7 +3,12 @@
 ``bounded-zero-dynamics``: on the zero-dynamics boundary phi = Gamma kappa(eta), some u in U gives
 mu(x, u) = kappa(eta) exactly for every eta of an invariant sublevel set of V, so the zero-dynamics
 claim holds there with the bounds (``input_bounds.zero_dynamics``, certify/synthesis/bounded_minphase.py,
-re-proved by certify/certificate/bounded_minphase.py). Rendered from the numbers only.
+re-proved by certify/certificate/bounded_minphase.py).
+
+``bounded-full-state``: at each grid gamma of an interval [gamma_min, gamma_max] the composite W is
+certified and x0 lies in the sublevel set of W on which the min-phase law's input stays in U, so the
+full state stays bounded from x0 with u in U (``input_bounds.full_state``, certify/gamma/bounded.py,
+re-proved by certify/certificate/bounded_full_state.py). Rendered from the numbers only.
 """
 
 from __future__ import annotations
@@ -17,6 +22,29 @@ def _box_text(section: dict) -> str:
 
 def bounded_claims(section: dict | None) -> list[dict]:
     """The claims of the bounded minimum-phase entries of an ``input_bounds`` section, in print order."""
+    return _zero_dynamics_claims(section) + _full_state_claims(section)
+
+
+def _full_state_claims(section: dict | None) -> list[dict]:
+    """bounded-full-state: the grid gammas at which the min-phase law from x0 needs only inputs in U."""
+    entry = (section or {}).get("full_state") or {}
+    interval = entry.get("gamma_interval")
+    if entry.get("status") != "computed" or not interval:
+        return []
+    gammas = [step["gamma"] for step in entry.get("steps") or [] if interval[0] <= step["gamma"] <= interval[1]]
+    statement = (f"Under the input bounds {_box_text(section)}, the whole state of the CBF-constrained system stays "
+                 f"bounded and converges from x0 under the barrier input mu = kappa(eta) with every input in U, at "
+                 f"each of the gammas {', '.join(f'{g:.4g}' for g in gammas)} (gamma_min = {interval[0]:.4g} to "
+                 f"gamma_max = {interval[1]:.4g} on the grid; the smallest gamma times the problem's profile): there "
+                 "the composite W is certified and x0 lies in {W <= rho_u}, the largest sublevel set of W on which "
+                 "that law's input stays in U (exact). Nothing is claimed between the grid gammas, nor above "
+                 "gamma_max, where the faster phi transient needs larger inputs.")
+    return [{"kind": "bounded-full-state", "statement": statement, "gamma_interval": list(interval),
+             "proof": ["input_bounds.full_state"], "check": ["composite-input-slab"]}]
+
+
+def _zero_dynamics_claims(section: dict | None) -> list[dict]:
+    """bounded-zero-dynamics: the invariant sublevel set of V on which kappa is achievable with u in U."""
     entry = (section or {}).get("zero_dynamics") or {}
     if entry.get("status") != "computed" or entry.get("rho") in (None, "0"):
         return []

@@ -31,7 +31,8 @@ from typing import Any
 
 from certify.model.bounded_claims import bounded_claims
 
-CLAIM_KINDS = ("zero-dynamics", "full-state", "not-minimum-phase", "filter-feasibility", "bounded-zero-dynamics")
+CLAIM_KINDS = ("zero-dynamics", "full-state", "not-minimum-phase", "filter-feasibility", "bounded-zero-dynamics",
+               "bounded-full-state")
 
 CLAIMS_BY_METHOD = {
     "lmi-fixed-input": ("certified", ("fixed-input", "closed-loop")),

@@ -17,6 +17,7 @@ from certify.report.document import headline
 from certify.report.verdict_line import filter_part, verdict_lines
 from certify.analysis.normal_form import NormalForm, normal_form
 from certify.model.problem import Problem
+from certify.gamma.bounded import with_bounded_full_state
 from certify.synthesis.bounded_minphase import with_bounded_zero_dynamics
 from certify.synthesis.filter_feasibility import feasibility_section
 from certify.synthesis.verdict import certify_problem
@@ -60,6 +61,7 @@ def run_problem(problem: Problem, *, validation: bool = True, progress=None,
     certificate = certify_problem(problem, nf=nf, progress=progress)
     certificate = certificate.with_(input_bounds=with_bounded_zero_dynamics(feasibility_section(nf), nf, certificate))
     certificate = gamma_stage(certificate, nf, progress=progress, time_budget=gamma_time_budget)
+    certificate = with_bounded_full_state(nf, certificate)  # the admissible gammas under [inputs] bounds
     runs: dict[str, Any] = {}
     if validation:
         from certify.validation.validate import validate

@@ -1,0 +1,80 @@
+"""Re-prove ``input_bounds.full_state`` (the admissible gammas under input bounds) from the file alone.
+
+For every grid gamma the entry claims admissible (certify/gamma/bounded.py): its composite certificate
+W is re-checked like the gamma section's (``check_composite``: exact identities and Gram matrices;
+``check_composite_system``: every flow rebuilt from the problem text), and in exact rationals, with
+the law's input u(z) = u_0 + g'z and x0's coordinates z0 rebuilt from the problem at that gamma:
+rho_u = min over U's finite sides of (side - u_0)^2 / (g' P^-1 g) with lo < u_0 < hi (P = W's exact
+matrix) equals the stored rho_u, W(z0) = z0' P z0 equals the stored W_x0, and W_x0 <= rho_u. The
+interval's ends are the first and last claimed gammas, every grid gamma between them is claimed,
+and the grid is GRID times the loop's gamma_ref. Outcomes outside the interval claim nothing.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import sympy
+
+from certify.certificate.check_report import CheckReport
+from certify.certificate.numbers import check_composite_system, rebuilt_loop
+from certify.gamma.bounded import GRID, input_map, slab_rho
+from certify.gamma.checks import check_composite
+
+
+def check_bounded_full_state(section, data: dict[str, Any], derived, report: CheckReport) -> None:
+    """The ``full_state`` entry of the input_bounds section (module docstring)."""
+    entry = section.get("full_state")
+    if entry is None:
+        return
+    if entry.get("status") != "computed":
+        report.add("input bounds, full state: not attempted, claims nothing", entry.get("status") == "not-attempted"
+                   and entry.get("reason") is not None, f"status {entry.get('status')!r}")
+        return
+    problem, nf = derived.problem, derived.nf
+    steps, interval = entry["steps"], entry.consume("gamma_interval")
+    claimed = [i for i, step in enumerate(steps) if interval and interval[0] <= step["gamma"] <= interval[1]]
+    ok = (problem.is_linear and len(problem.inputs) == 1 and entry.get("method") == "composite-input-slab"
+          and problem.x0 is not None and (data.get("kappa") or {}).get("kind") == "constant")
+    ok = ok and (not interval or (bool(claimed) and steps[claimed[0]]["gamma"] == interval[0]
+                                  and steps[claimed[-1]]["gamma"] == interval[1]))
+    for step in steps:
+        step.consume("outcome")
+        step.consume("detail")
+    for i in claimed:
+        ok = _check_step(steps[i], data, derived, report) and ok
+    gamma_ref = None
+    if claimed:
+        gamma_ref = float(steps[claimed[0]]["composite"]["gamma_ref"])
+    grid = entry.consume("grid")
+    ok = ok and (gamma_ref is None or grid == [gamma_ref * f for f in GRID]) and [s["gamma"] for s in steps] == grid
+    report.add("input bounds, full state: the admissible gammas form the stated interval of the grid, each with "
+               "its proof", bool(ok), f"interval {interval}, {len(claimed)} claimed gamma(s)")
+
+
+def _check_step(step, data: dict[str, Any], derived, report: CheckReport) -> bool:
+    """One claimed gamma: its composite re-checked, rho_u and W(z0) recomputed exactly."""
+    composite = step["composite"]
+    gamma = step["gamma"]
+    if step["outcome"] != "admissible" or float(composite["gamma"]) != float(gamma):
+        report.add(f"input bounds, full state at gamma = {gamma}: claimed admissible", False, step["outcome"])
+        return False
+    checks = check_composite(composite)
+    for name, passed, detail in checks:
+        report.add(f"input bounds, full state at gamma = {gamma}: {name}", passed, detail)
+    view = {**{k: data.get(k) for k in ("verdict", "condition", "method", "kappa", "eta_e", "mu_e", "V", "problem",
+                                        "meta")},
+            "gamma": {"composite": composite, "profile": (data.get("gamma") or {}).get("profile")}}
+    check_composite_system(view, derived, report)
+    loop = rebuilt_loop(view)
+    u0, g, z0 = input_map(derived.nf, loop, float(gamma))
+    (u,) = derived.problem.inputs
+    P = sympy.Matrix([[sympy.Rational(v) for v in row] for row in composite["P_exact"]])
+    rho_u = slab_rho(derived.problem.input_bounds[u], u0, g, P)
+    Z0 = sympy.Matrix(z0)
+    W_x0 = (Z0.T * P * Z0)[0, 0]
+    ok = (step.consume("rho_u") == sympy.sstr(rho_u) and step.consume("W_x0") == sympy.sstr(W_x0)
+          and bool(W_x0 <= rho_u) and all(passed for _, passed, _ in checks))
+    report.add(f"input bounds, full state at gamma = {gamma}: x0 in {{W <= rho_u}}, where the law's input stays in U "
+               "(exact)", ok, f"u = {sympy.sstr(u0)} + g'z, rho_u = {float(rho_u):.6g}, W(z0) = {float(W_x0):.6g}")
+    return ok

@@ -1,0 +1,189 @@
+"""The full state under input bounds: where the min-phase law's input stays in U, and the admissible gammas.
+
+The composite certificate W (certify.gamma.composite) proves that the whole CBF-constrained state,
+under the law mu = kappa(eta), converges from {W <= rho} (Theorem 2's proof). With input bounds that
+law is applied as it is only while its input u(x) lies in U. For a linear system with a constant
+kappa and one input, u is affine in the loop's coordinates z = (w, e):
+
+    u(z) = (kappa_gamma - a(x(z))) / b = u_0 + g(gamma)' z,
+
+so on the ellipsoid {z' P z <= rho} it ranges over u_0 +- sqrt(rho g' P^-1 g), and
+
+    rho_u(gamma) = min over the finite sides of U of (side - u_0)^2 / (g' P^-1 g)   (lo < u_0 < hi)
+
+is the largest sublevel set of W on which the law never needs more than U. {W <= rho_u} is
+invariant (W decreases), so from there the bounded closed loop is the unbounded one: the full
+state stays bounded and converges with u in U. g grows with gamma (k ~ gamma^r, the phi transient
+is faster), so the bounds cap gamma: a gamma is **admissible** when its W is certified and the
+problem's x0 lies in {W <= rho_u(gamma)}. The W searched here is the composite program of
+certify.gamma.composite with two more constraints that steer it towards that: W(z(x0)) <= 1 and
+W - (g'z)^2 / (c u_margin)^2 SOS ({W <= 1} inside the input slab, c the distance of u_0 to U's
+nearest side). The proof is not that SOS constraint but the exact computation above, redone by
+certify check from W's exact P (certify/certificate/bounded_full_state.py), with u(z) and z(x0)
+rebuilt from the problem in rational arithmetic.
+
+The admissible set is reported over a grid of gammas (``GRID`` times the loop's gamma_ref): the
+interval [gamma_lo, gamma_hi] of the claim is the smallest and largest admissible grid gamma, with
+every grid gamma between them admissible; the claim is made at those grid gammas only (a claim over
+the continuum would need a proof over it).
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+from typing import Any
+
+import numpy as np
+import sympy
+
+from certify.analysis.normal_form import NormalForm, cascade
+from certify.errors import CertifyError
+from certify.gamma.closed_loop import closed_loop
+from certify.gamma.composite import CERTIFIED, build_program, solve_at
+from certify.gamma.exact_point import exact_shift
+from certify.gamma.loop import ClosedLoop
+from certify.gamma.search import _kappa_square, _zd_decay
+from certify.model.certificate import Certificate
+from certify.sos import Polynomial
+
+GRID = (0.0625, 0.125, 0.25, 0.5, 1.0, 2.0, 4.0)
+"""Grid of gammas (times gamma_ref, the problem's smallest gamma) at which admissibility is decided."""
+U_MARGIN = 0.98
+"""The steering SOS constraint asks for {W <= 1} inside the slab shrunk by this factor (room for rounding)."""
+
+
+def rational(value: float) -> sympy.Rational:
+    """A float as the exact rational it is."""
+    return sympy.Rational(Fraction(float(value)))
+
+
+def input_map(nf: NormalForm, loop: ClosedLoop, gamma: float) -> tuple[sympy.Expr, list[sympy.Expr], list | None]:
+    """(u_0, g, z(x0)) exactly: the law's input u(z) = u_0 + g'z at gamma and x0's coordinates (None: no x0).
+
+    z = (w, e): phi = Gamma kappa_gamma + D w, eta = eta_e + e (eq. error-dynamics, the loop's
+    coordinates), kappa_gamma = s^power mu_e, s = gamma / gamma_ref, all in rationals; mu uses the k of
+    this gamma (mu = L_f^r h + L_g L_f^(r-1) h u + k(gamma)' xi).
+    """
+    (u,) = nf.problem.inputs
+    r = nf.relative_degree
+    s = rational(gamma) / rational(loop.gamma_ref)
+    cas = cascade([rational(c) * rational(loop.gamma_ref) * s for c in loop.ratios])
+    D = sympy.diag(*[s**i for i in range(r)])
+    eta_point, mu_value, _ = exact_shift(nf, loop.eta_e, loop.mu_e)
+    eta_point = [rational(v) if isinstance(v, sympy.Float) else v for v in eta_point]
+    kappa = s**loop.kappa_power * (rational(mu_value) if isinstance(mu_value, sympy.Float) else mu_value)
+    z = [sympy.Symbol(name, real=True) for name in loop.variables]
+    w, e = sympy.Matrix(z[:r]), z[r:]
+    xi = dict(zip(nf.xi_symbols, cas.T.inv() * (cas.Gamma * kappa + D * w)))
+    eta = dict(zip(nf.eta_symbols, [p + ej for p, ej in zip(eta_point, e)]))
+    x = {state: expr.subs(xi).subs(eta) for state, expr in nf.inversion.solved.items()}
+    a = nf.lie_derivatives[r] + sum((k * xi_x for k, xi_x in zip(cas.k, nf.xi)), sympy.Integer(0))
+    law = sympy.expand((kappa - a.subs(x)) / nf.LgLf[0].subs(x))  # mu(x, u) = a(x) + LgLf u at this gamma
+    u0, g = law.subs({v: 0 for v in z}), [sympy.diff(law, v) for v in z]
+    z0 = None
+    if nf.problem.x0 is not None:
+        x0 = {state: rational(v) for state, v in zip(nf.problem.states, nf.problem.x0)}
+        xi0 = sympy.Matrix([sympy.expand(v.subs(x0)) for v in nf.xi])
+        w0 = D.inv() * (cas.T * xi0 - cas.Gamma * kappa)
+        z0 = [*list(w0), *[sympy.expand(v.subs(x0)) - p for v, p in zip(nf.eta, eta_point)]]
+    return u0, g, z0
+
+
+def slab_rho(box: tuple[sympy.Expr, sympy.Expr], u0: sympy.Expr, g: list, P: sympy.Matrix) -> sympy.Expr:
+    """rho_u: the largest rho with u_0 + g'z in [lo, hi] on {z' P z <= rho} (0: u_0 outside; oo: g = 0)."""
+    low, high = box
+    if not (low < u0 < high):
+        return sympy.Integer(0)
+    G = sympy.Matrix(g)
+    spread = (G.T * P.inv() * G)[0, 0]
+    if spread == 0:
+        return sympy.oo
+    return min((side - u0) ** 2 for side in (low, high) if side.is_finite) / spread
+
+
+def _not_attempted(nf: NormalForm, certificate: Certificate) -> str | None:
+    kappa = certificate.kappa or {}
+    if certificate.verdict != "certified" or not nf.problem.input_bounds:
+        return "no zero-dynamics certificate or no input bounds"
+    if not nf.problem.is_linear or nf.multi_input or kappa.get("kind") != "constant":
+        return ("the bounded full-state region is implemented for linear single-input systems with a constant "
+                f"kappa (here: {'linear' if nf.problem.is_linear else 'nonlinear'}, {len(nf.problem.inputs)} "
+                f"input(s), kappa {kappa.get('kind')!r})")
+    if nf.problem.x0 is None:
+        return "the admissible gammas are decided for the problem's x0, and the problem has none"
+    return None
+
+
+def bounded_full_state(nf: NormalForm, certificate: Certificate) -> dict[str, Any]:
+    """The ``full_state`` entry of the ``input_bounds`` section (module docstring)."""
+    why = _not_attempted(nf, certificate)
+    if why:
+        return {"status": "not-attempted", "reason": why}
+    try:
+        loop = closed_loop(nf, certificate)
+    except CertifyError as error:
+        return {"status": "not-attempted", "reason": f"no closed loop: {error}"}
+    (u,) = nf.problem.inputs
+    box = nf.problem.input_bounds[u]
+    steps = [_step(nf, loop, certificate, box, loop.gamma_ref * factor) for factor in GRID]
+    admissible = [i for i, step in enumerate(steps) if step["outcome"] == "admissible"]
+    run = _longest_run(admissible)
+    interval = [steps[run[0]]["gamma"], steps[run[-1]]["gamma"]] if run else None
+    for i, step in enumerate(steps):
+        if i not in run:
+            step.pop("composite", None)  # only the claimed gammas keep their proof
+            step.pop("rho_u", None)
+            step.pop("W_x0", None)
+    reason = (f"admissible at every grid gamma in [{interval[0]:.4g}, {interval[1]:.4g}]" if interval else
+              "no grid gamma is admissible: x0 is never inside a certified {W <= rho_u}")
+    return {"status": "computed", "method": "composite-input-slab", "grid": [loop.gamma_ref * f for f in GRID],
+            "steps": steps, "gamma_interval": interval, "reason": reason}
+
+
+def _longest_run(indices: list[int]) -> list[int]:
+    """The longest run of consecutive indices (the first one on a tie)."""
+    best: list[int] = []
+    current: list[int] = []
+    for i in indices:
+        current = current + [i] if current and i == current[-1] + 1 else [i]
+        if len(current) > len(best):
+            best = current
+    return best
+
+
+def _step(nf: NormalForm, loop: ClosedLoop, certificate: Certificate, box, gamma: float) -> dict[str, Any]:
+    """One grid gamma: search W with the steering constraints, then decide admissibility exactly."""
+    u0, g, z0 = input_map(nf, loop, gamma)
+    if not (box[0] < u0 < box[1]):
+        return {"gamma": gamma, "outcome": "not admissible", "detail": f"the equilibrium input u_0 = {u0} is not "
+                "inside U"}
+    cp = build_program(loop, x0=True, global_=False)
+    names = loop.variables
+    z = Polynomial.variables_of(names)
+    gz = sum((float(gi) * zi for gi, zi in zip(g, z)), Polynomial.zero(names))
+    c = float(min(abs(side - u0) for side in box if side.is_finite)) * U_MARGIN
+    cp.prog.add_sos(cp.W - (1.0 / c**2) * (gz * gz), basis=np.eye(len(names), dtype=np.int64), name="input slab")
+    result = solve_at(cp, gamma, zd_decay=_zd_decay(certificate, loop), x0=np.array(nf.problem.x0, dtype=float),
+                      check=False)
+    if result.outcome != CERTIFIED or not result.certificate.get("P_exact"):
+        return {"gamma": gamma, "outcome": "no certificate", "detail": result.detail}
+    data = result.certificate
+    P = sympy.Matrix([[sympy.Rational(v) for v in row] for row in data["P_exact"]])
+    rho_u = slab_rho(box, u0, g, P)
+    Z0 = sympy.Matrix(z0)
+    W_x0 = (Z0.T * P * Z0)[0, 0]
+    outcome = "admissible" if W_x0 <= rho_u else "not admissible"
+    composite = data | {"eta_e": loop.eta_e.tolist(), "ratios": list(loop.ratios), "gamma_ref": loop.gamma_ref,
+                        "kappa_power": loop.kappa_power, "kappa_kind": loop.kappa_kind, "mu_e": loop.mu_e,
+                        "K": None, "kappa_square": _kappa_square(certificate)}
+    return {"gamma": gamma, "outcome": outcome, "rho_u": sympy.sstr(rho_u), "W_x0": sympy.sstr(W_x0),
+            "detail": f"W(z(x0)) = {float(W_x0):.6g} {'<=' if outcome == 'admissible' else '>'} rho_u = "
+                      f"{float(rho_u):.6g}", "composite": composite}
+
+
+def with_bounded_full_state(nf: NormalForm, certificate: Certificate) -> Certificate:
+    """The certificate with ``input_bounds.full_state`` filled in (unchanged without input bounds)."""
+    if certificate.input_bounds is None:
+        return certificate
+    return certificate.with_(input_bounds={**certificate.input_bounds,
+                                           "full_state": bounded_full_state(nf, certificate)})
