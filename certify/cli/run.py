@@ -139,6 +139,8 @@ def _verdict_line(record: dict[str, Any]) -> None:
     for claim in record.get("claims") or []:  # under [inputs] bounds: the filter-feasibility claim, as proved
         if claim.get("kind") == "filter-feasibility":
             console.print(f"    input bounds (the verdict above ignores them): {escape(claim['statement'])}")
+        elif claim.get("kind") in ("bounded-zero-dynamics", "bounded-full-state"):
+            console.print(f"    minimum phase under the input bounds: {escape(claim['statement'])}")
 
 
 def _full_state_text(full: dict[str, Any] | None) -> str:

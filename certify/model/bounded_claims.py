@@ -32,13 +32,15 @@ def _full_state_claims(section: dict | None) -> list[dict]:
     if entry.get("status") != "computed" or not interval:
         return []
     gammas = [step["gamma"] for step in entry.get("steps") or [] if interval[0] <= step["gamma"] <= interval[1]]
+    grid = entry.get("grid") or []
+    low = f"{interval[0]:.4g}" + (" (the grid's smallest)" if grid and interval[0] == grid[0] else "")
     statement = (f"Under the input bounds {_box_text(section)}, the whole state of the CBF-constrained system stays "
-                 f"bounded and converges from x0 under the barrier input mu = kappa(eta) with every input in U, at "
-                 f"each of the gammas {', '.join(f'{g:.4g}' for g in gammas)} (gamma_min = {interval[0]:.4g} to "
-                 f"gamma_max = {interval[1]:.4g} on the grid; the smallest gamma times the problem's profile): there "
-                 "the composite W is certified and x0 lies in {W <= rho_u}, the largest sublevel set of W on which "
-                 "that law's input stays in U (exact). Nothing is claimed between the grid gammas, nor above "
-                 "gamma_max, where the faster phi transient needs larger inputs.")
+                 "bounded and converges from x0 under the barrier input mu = kappa(eta) with every input in U, at "
+                 f"each of the gammas {', '.join(f'{g:.4g}' for g in gammas)} (the smallest gamma, times the "
+                 f"problem's profile; admissible from {low} to gamma_max = {interval[1]:.4g} on the grid): there the "
+                 "composite W is certified and x0 lies in {W <= rho_u}, the largest sublevel set of W on which that "
+                 "law's input stays in U (exact). Nothing is claimed between the grid gammas, nor at the grid gammas "
+                 "outside that range.")
     return [{"kind": "bounded-full-state", "statement": statement, "gamma_interval": list(interval),
              "proof": ["input_bounds.full_state"], "check": ["composite-input-slab"]}]
 

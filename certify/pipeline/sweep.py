@@ -53,6 +53,8 @@ class SweepPoint:
     """Why gamma_min is blank at a certified point (the gamma stage's reason, first clause)."""
     feasibility: str = ""
     """Filter feasibility under [inputs] bounds (the input_bounds section's verdict); "" without bounds."""
+    gamma_max_bounded: float | None = None
+    """Under [inputs] bounds: the largest admissible grid gamma from x0 (input_bounds.full_state); None: none."""
 
     def key(self, names: Sequence[str]) -> tuple[str, ...]:
         return point_key(names, self.values)
@@ -73,7 +75,8 @@ class SweepPoint:
         return cls(values={n: float(row[n]) for n in names}, verdict=row["verdict"],
                    condition=row["condition"] or None, method=row["method"], gamma_min=number(row["gamma_min"]),
                    gamma_min_theorem=number(row["gamma_min_theorem"]), seconds=float(row["seconds"] or 0.0),
-                   error=row["error"], note=row.get("note") or "", feasibility=row.get("feasibility") or "")
+                   error=row["error"], note=row.get("note") or "", feasibility=row.get("feasibility") or "",
+                   gamma_max_bounded=number(row.get("gamma_max_bounded") or ""))
 
 
 def point_key(names: Sequence[str], values: Mapping[str, float]) -> tuple[str, ...]:
@@ -251,7 +254,9 @@ def evaluate_point(problem: Problem, values: dict[str, float], validate: bool = 
         note = "gamma_min blank: " + (str(gamma.get("reason") or "").split("; ")[0] or "the gamma stage did not run")
     return SweepPoint(values, c.verdict, c.condition, c.method, _number(gamma.get("gamma_min")),
                       _number(gamma.get("gamma_min_theorem")), time.perf_counter() - started, note=note,
-                      feasibility=(c.input_bounds or {}).get("verdict", ""))
+                      feasibility=(c.input_bounds or {}).get("verdict", ""),
+                      gamma_max_bounded=_number((((c.input_bounds or {}).get("full_state") or {}).get("gamma_interval")
+                                                 or [None, None])[1]))
 
 
 def _number(value: Any) -> float | None:
@@ -270,10 +275,11 @@ class _Journal:
 
     def __init__(self, path: Path | None, names: Sequence[str], feasibility: bool = False):
         self.path, self.names, self.feasibility = path, list(names), feasibility
-        self.header = self.names + list(COLUMNS_AFTER) + (["feasibility"] if feasibility else [])
+        self.header = self.names + list(COLUMNS_AFTER) + (["feasibility", "gamma_max_bounded"] if feasibility else [])
 
     def _row(self, point: SweepPoint) -> list[str]:
-        return point.row(self.names) + ([point.feasibility] if self.feasibility else [])
+        bounded = [point.feasibility, "" if point.gamma_max_bounded is None else repr(point.gamma_max_bounded)]
+        return point.row(self.names) + (bounded if self.feasibility else [])
 
     def read(self) -> dict[tuple[str, ...], SweepPoint]:
         if self.path is None or not self.path.exists():
@@ -486,7 +492,7 @@ def plot_sweep(result: SweepResult, path: str | Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     present = [v for v in VERDICT_ORDER if any(p.verdict == v for p in result.points)]
     handles = [Patch(facecolor=COLOURS[v], label=LABELS[v]) for v in present]
-    has_gamma = any(p.gamma_min is not None for p in result.points)
+    has_gamma = any(p.gamma_min is not None or p.gamma_max_bounded is not None for p in result.points)
     with plt.rc_context(RC):
         if len(result.names) == 1:
             name = result.names[0]
@@ -529,6 +535,10 @@ def plot_sweep(result: SweepResult, path: str | Path) -> Path:
                            if p.gamma_min_theorem is not None]
                 if theorem:
                     ax.plot(*zip(*theorem), "s--", color="0.4", label="Theorem 2 bound")
+                    ax.set_yscale("log")
+                capped = [(p.values[name], p.gamma_max_bounded) for p in result.points if p.gamma_max_bounded]
+                if capped:  # [inputs] bounds: the largest gamma at which x0 is proved to need only inputs in U
+                    ax.plot(*zip(*capped), "v-", color="#b5651d", label=r"admissible $\gamma_{\max}$ under the bounds")
                     ax.set_yscale("log")
                 ax.set_ylabel(r"$\gamma_{\min}$")
                 ax.legend(frameon=False)

@@ -16,6 +16,7 @@ section, not in this picture.
 from __future__ import annotations
 
 from dataclasses import replace
+from fractions import Fraction
 from pathlib import Path
 
 from certify.model.certificate import Certificate
@@ -39,12 +40,48 @@ def input_bounds_blocks(c: Certificate) -> list[dict]:
                    "refuted": "no: infeasible at x = (" + ", ".join(section.get("witness") or []) + ") (proved)",
                    }.get(section["verdict"], f"not decided ({section.get('reason')})")
     rows = (("", "without the input bounds", f"with {box}"),
-            ("CBF minimum phase", f"{c.verdict}" + (f" ({c.condition})" if c.condition else ""),
-             "not analysed under the bounds yet: the minimum-phase claims ignore them"),
+            ("CBF minimum phase: zero dynamics", f"{c.verdict}" + (f" ({c.condition})" if c.condition else "") +
+             f", region: {_region_text(c.region)}", _zero_dynamics_text(section.get("zero_dynamics"))),
+            ("full state from x0 (law mu = kappa)", _gamma_text(c.gamma), _full_state_text(section.get("full_state"))),
             ("CBF condition satisfiable on {h >= 0} within the domain", "(no input limit)", feasibility))
     return [{"kind": "h2", "text": "Input bounds"}, {"kind": "table", "rows": rows},
             {"kind": "p", "text": "Figure input-bounds.png (simulation evidence, not proof) runs the declared filter from x0 "
                        "with and without the bounds; every controller is saturated to the bounds."}]
+
+
+def _region_text(region: dict | None) -> str:
+    region = region or {}
+    return "all of eta" if region.get("kind") == "global" else (
+        f"V <= {region['rho']:.6g}" if region.get("kind") == "sublevel" else "none")
+
+
+def _zero_dynamics_text(entry: dict | None) -> str:
+    """The bounded zero-dynamics set (input_bounds.zero_dynamics), from its numbers."""
+    entry = entry or {}
+    if entry.get("status") != "computed":
+        return f"not analysed ({entry.get('reason', 'no entry')})"
+    if entry["rho"] == "oo":
+        return "kappa achievable with u in U everywhere: region unchanged (proved)"
+    if entry["rho"] == "0":
+        return "no sublevel set of V on which kappa is achievable with u in U"
+    return f"kappa achievable with u in U on V <= {float(Fraction(entry['rho'])):.6g} (proved)"
+
+
+def _gamma_text(gamma: dict | None) -> str:
+    gamma = gamma or {}
+    return f"composite certified from gamma_min = {gamma['gamma_min']:.4g}" if gamma.get("gamma_min") else "-"
+
+
+def _full_state_text(entry: dict | None) -> str:
+    """The admissible gammas (input_bounds.full_state), from its numbers."""
+    entry = entry or {}
+    if entry.get("status") != "computed":
+        return f"not analysed ({entry.get('reason', 'no entry')})"
+    interval = entry.get("gamma_interval")
+    if not interval:
+        return "no grid gamma at which x0 is proved inside {W <= rho_u}"
+    return (f"admissible gamma in [{interval[0]:.4g}, {interval[1]:.4g}] on the grid (proved at each grid gamma; "
+            "above, the law needs inputs outside U)")
 
 
 def bounded_figure(problem: Problem, path: str | Path, *, t_final: float | None = None) -> Path | None:

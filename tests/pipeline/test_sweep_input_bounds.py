@@ -22,3 +22,16 @@ def test_feasibility_switches_at_the_hand_threshold(tmp_path):
     assert (tmp_path / "s.png").stat().st_size > 0
     again = run_sweep(problem, {"u_max": [9.9, 10.0]}, workers=0, csv_path=tmp_path / "s.csv")
     assert again.resumed == 2 and [p.feasibility for p in again.points] == ["refuted", "certified"]
+
+
+def test_the_admissible_gamma_max_follows_the_hand_threshold(tmp_path):
+    """From x0 the law mu = kappa needs u(x0) = 0.375 g^2 + 5 g (tests/gamma/test_bounded.py), so on the grid
+    0.125 * 2^k the largest admissible gamma is the last grid point below (-5 + sqrt(25 + 1.5 u_max)) / 0.75:
+    0.25 for u_max = 2 (threshold 0.389), 1 for 6 (1.108), 2 for 12 (2.077)."""
+    problem = load_problem(PROBLEMS / "linear-siso-bounded.toml")
+    result = run_sweep(problem, {"u_max": [2.0, 6.0, 12.0]}, workers=0, csv_path=tmp_path / "s.csv")
+    assert [p.gamma_max_bounded for p in result.points] == [0.25, 1.0, 2.0]
+    rows = list(csv.DictReader((tmp_path / "s.csv").open()))
+    assert [float(r["gamma_max_bounded"]) for r in rows] == [0.25, 1.0, 2.0]
+    again = run_sweep(problem, {"u_max": [2.0, 6.0, 12.0]}, workers=0, csv_path=tmp_path / "s.csv")
+    assert [p.gamma_max_bounded for p in again.points] == [0.25, 1.0, 2.0]
