@@ -14,6 +14,11 @@ carries, exactly (sympy rationals), with code that does not call the synthesis m
   at a vertex) is at most the stored mu_max_at_witness < 0; an open side of U that mu could use
   makes it no witness.
 
+* certified by an interval cover (nonlinear systems, on S_phi = {phi_1, .., phi_r >= 0} within the
+  domain box): mu_max is rebuilt as a(x) + sum_i Max(b_i lo_i, b_i hi_i) from the normal form's mu,
+  and every leaf of the stored subdivision is re-evaluated by interval arithmetic
+  (certify.analysis.interval_cover.walk): outside S_phi, or mu_max >= 0 on the whole cell.
+
 A problem with input bounds must carry the section, and a file without them must not.
 """
 
@@ -63,7 +68,11 @@ def check_input_bounds(data: dict[str, Any], derived, report: CheckReport) -> No
     check_bounded_zero_dynamics(section, data, derived, report)
     check_bounded_full_state(section, data, derived, report)
     verdict = section.get("verdict")
-    if verdict == "certified":
+    report.add("input bounds: the set is S for linear systems and the cascade's S_phi otherwise",
+               section.get("set") == (None if problem.is_linear else "cascade"), f"set {section.get('set')!r}")
+    if verdict == "certified" and section.get("method") == "interval-cover":
+        _check_cover(section, derived, report)
+    elif verdict == "certified":
         _check_multiplier(section, derived, report)
     elif verdict == "refuted":
         _check_witness(section, derived, report)
@@ -96,6 +105,28 @@ def _check_multiplier(section: dict[str, Any], derived, report: CheckReport) -> 
                f"t = {t}, L(t) = {bound} (stored {stored})")
 
 
+def _check_cover(section: dict[str, Any], derived, report: CheckReport) -> None:
+    """Every leaf of the interval subdivision re-proved: outside S_phi, or mu_max >= 0 on the cell."""
+    from certify.analysis.interval_cover import walk
+
+    problem, nf = derived.problem, derived.nf
+    mu_max = nf.mu.subs({u: 0 for u in problem.inputs})
+    for u in problem.inputs:  # the largest barrier input over the box, per input (mu is affine in u)
+        b_u = sympy.diff(nf.mu, u)
+        low, high = problem.input_bounds.get(u, (-sympy.oo, sympy.oo))
+        mu_max += 0 if b_u == 0 else sympy.Max(b_u * low, b_u * high)
+    inequalities = [*nf.phi, *problem.constraints]
+    used = [x for x in problem.states if any(x in e.free_symbols for e in (mu_max, *inequalities))]
+    box = [problem.bounds.get(x, (-sympy.oo, sympy.oo)) for x in used]
+    ok = section.consume("variables") == [str(x) for x in used] and all(lo.is_finite and hi.is_finite
+                                                                        for lo, hi in box)
+    passed, leaves, failure = walk(section.consume("proof"), mu_max, inequalities, used, box) if ok else \
+        (False, 0, "the variables or their bounds are not the problem's")
+    ok = ok and passed and section.consume("leaves") == leaves
+    report.add("input bounds: mu_max >= 0 on S_phi within the domain, every cell of the interval subdivision "
+               "re-proved (outward-rounded interval arithmetic)", bool(ok), failure or f"{leaves} cells")
+
+
 def _check_witness(section: dict[str, Any], derived, report: CheckReport) -> None:
     """The witness is in S within the domain and no vertex of U gives mu >= its stored (negative) value."""
     problem, nf = derived.problem, derived.nf
@@ -106,7 +137,7 @@ def _check_witness(section: dict[str, Any], derived, report: CheckReport) -> Non
     for x in problem.states:
         low, high = problem.bounds.get(x, (-sympy.oo, sympy.oo))
         ok = ok and bool(low <= point[x] <= high)
-    for g in (problem.h, *problem.constraints):
+    for g in (problem.h, *problem.constraints, *(nf.phi if section.get("set") == "cascade" else ())):
         ok = ok and sympy.sympify(g.subs(point)).is_nonnegative is True
     mu = nf.mu.subs(point)
     sides = []

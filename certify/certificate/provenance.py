@@ -55,7 +55,7 @@ def derive(data: dict[str, Any], report: CheckReport) -> Derived | None:
                f"sha256 {sha[:12]}.., stored {str(meta.get('problem_sha256'))[:12]}..")
     overrides = meta.get("parameter_overrides") or {}
     try:
-        derived = _derive(text, tuple(sorted((str(k), float(v)) for k, v in dict(overrides).items())))
+        derived = _derive(text, tuple(sorted((str(k), float(v)) for k, v in overrides.items())))  # read: checked
     except (CertifyError, ValueError, TypeError, AttributeError) as error:
         report.add("meta.problem_text parses and has a normal form", False, f"{type(error).__name__}: {error}")
         return None

@@ -243,8 +243,18 @@ def _feasibility_claims(section: dict | None) -> list[dict]:
     box = ", ".join(f"{u} in [{lo}, {hi}]" for u, (lo, hi) in (section.get("box") or {}).items())
     domain = ", ".join(f"{x} in [{lo}, {hi}]" for x, (lo, hi) in (section.get("domain") or {}).items())
     where = f"the safe set {{h >= 0}} within the domain ({domain})" if domain else "the safe set {h >= 0}"
+    if section.get("set") == "cascade":
+        where = ("the cascade's safe set S_phi = {phi_1 >= 0, .., phi_r >= 0} (phi_1 = h; the set the filter never "
+                 f"leaves while it is feasible) within the domain ({domain})")
     at = f"at gamma = [{', '.join(section.get('gamma') or [])}]"
-    if section["verdict"] == "certified":
+    if section["verdict"] == "certified" and section.get("method") == "interval-cover":
+        statement = (f"Under the input bounds {box}, some admissible u meets the CBF condition mu(x, u) >= 0 at "
+                     f"every state of {where}, {at}: mu_max(x) >= 0 on each of the {section.get('leaves')} cells of "
+                     "an interval subdivision that covers that set (outward-rounded interval arithmetic), so a CBF "
+                     "filter's QP with the box (the barrier constraint and the box only) never becomes infeasible "
+                     "on that set.")
+        proof, check = ["input_bounds.proof", "input_bounds.variables"], ["interval-cover"]
+    elif section["verdict"] == "certified":
         statement = (f"Under the input bounds {box}, some admissible u meets the CBF condition mu(x, u) >= 0 at "
                      f"every state of {where}, {at}: mu_max(x) >= {section.get('lower_bound')} there (exact linear "
                      f"bound, multiplier t = {section.get('multiplier')} of h), so a CBF filter's QP with the box "

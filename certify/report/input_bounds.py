@@ -36,14 +36,18 @@ def input_bounds_blocks(c: Certificate) -> list[dict]:
     if not section:
         return []
     box = ", ".join(f"{u} in [{lo}, {hi}]" for u, (lo, hi) in section["box"].items())
-    feasibility = {"certified": "yes at every state (proved: " + f"mu_max >= {section.get('lower_bound')})",
+    certified = (f"yes at every state of S_phi (proved by an interval subdivision, {section.get('leaves')} cells)"
+                 if section.get("method") == "interval-cover" else
+                 "yes at every state (proved: " + f"mu_max >= {section.get('lower_bound')})")
+    feasibility = {"certified": certified,
                    "refuted": "no: infeasible at x = (" + ", ".join(section.get("witness") or []) + ") (proved)",
                    }.get(section["verdict"], f"not decided ({section.get('reason')})")
     rows = (("", "without the input bounds", f"with {box}"),
             ("CBF minimum phase: zero dynamics", f"{c.verdict}" + (f" ({c.condition})" if c.condition else "") +
              f", region: {_region_text(c.region)}", _zero_dynamics_text(section.get("zero_dynamics"))),
             ("full state from x0 (law mu = kappa)", _gamma_text(c.gamma), _full_state_text(section.get("full_state"))),
-            ("CBF condition satisfiable on {h >= 0} within the domain", "(no input limit)", feasibility))
+            ("CBF condition satisfiable on " + ("S_phi" if section.get("set") == "cascade" else "{h >= 0}") +
+             " within the domain", "(no input limit)", feasibility))
     return [{"kind": "h2", "text": "Input bounds"}, {"kind": "table", "rows": rows},
             {"kind": "p", "text": "Figure input-bounds.png (simulation evidence, not proof) runs the declared filter from x0 "
                        "with and without the bounds; every controller is saturated to the bounds."}]

@@ -18,9 +18,12 @@ problem's gamma:
   (one rational number, re-checked by ``certify check``). Otherwise the LP's minimiser (with a
   small margin inside S, rounded to rationals) is a witness state where no admissible u meets
   the CBF condition, re-checked exactly.
-* **other systems**: a witness search (multi-start SLSQP of mu_max over S), re-checked with
-  exact rational states and sympy's certified evaluation. No SOS certificate of mu_max >= 0 is
-  attempted yet (issue 18): without a witness the answer is ``inconclusive``.
+* **other systems, on the cascade's safe set S_phi = {phi_1, .., phi_r >= 0} within the domain**
+  (the set the filter never leaves while it is feasible, smaller than S; ``"set": "cascade"``): a
+  witness search (multi-start SLSQP of mu_max over S_phi), re-checked with exact rational states
+  and sympy's certified evaluation (**refuted**); otherwise an interval subdivision proof that
+  mu_max >= 0 on every cell of S_phi (certify/analysis/interval_cover.py, outward-rounded interval
+  enclosures of the exact expressions: **certified**); otherwise ``inconclusive``.
 
 The result is the certificate's ``input_bounds`` section; certify/certificate/input_bounds.py
 re-proves it from the file alone.
@@ -138,27 +141,57 @@ def _linear_witness(p, c, d, box) -> np.ndarray | None:
     return result.x if result.status == 0 else None
 
 
+def cascade_set(nf: NormalForm) -> list[sympy.Expr]:
+    """The inequalities of the cascade's safe set S_phi = {phi_1 >= 0, .., phi_r >= 0} and the domain's
+    constraints (phi_1 = h): the set a filter that keeps mu >= 0 never leaves (paper, cascading form)."""
+    return [*nf.phi, *nf.problem.constraints]
+
+
 def _nonlinear_feasibility(nf: NormalForm) -> dict[str, Any]:
-    """A witness search by multi-start SLSQP on S within the domain box; inconclusive without a witness."""
+    """On S_phi within the domain box: a witness (multi-start SLSQP), else an interval subdivision proof."""
     from scipy.optimize import minimize
 
     states = nf.problem.states
     mu_max = sympy.lambdify([states], mu_max_expression(nf), modules=["numpy"])
-    h = sympy.lambdify([states], nf.problem.h, modules=["numpy"])
+    cascade = sympy.lambdify([states], cascade_set(nf), modules=["numpy"])
     box = [(-10.0 if lo == -sympy.oo else float(lo), 10.0 if hi == sympy.oo else float(hi)) for lo, hi in state_box(nf)]
     rng = np.random.default_rng(18)
     best = None
     for start in rng.uniform([lo for lo, _ in box], [hi for _, hi in box], size=(STARTS, len(box))):
         shrunk = [(lo + WITNESS_MARGIN, hi - WITNESS_MARGIN) for lo, hi in box]
         result = minimize(lambda x: float(mu_max(x)), start, method="SLSQP", bounds=shrunk,
-                          constraints=[{"type": "ineq", "fun": lambda x: float(h(x)) - WITNESS_MARGIN}])
-        if h(result.x) > 0 and (best is None or mu_max(result.x) < mu_max(best)):
+                          constraints=[{"type": "ineq", "fun": lambda x: np.array(cascade(x), dtype=float).ravel()
+                                        - WITNESS_MARGIN}])
+        if min(cascade(result.x)) > 0 and (best is None or mu_max(result.x) < mu_max(best)):
             best = result.x
     if best is not None and float(mu_max(best)) < 0:
-        return _witness_outcome(nf, best, "a multi-start search found a state where mu_max < 0")
-    return {"verdict": "inconclusive", "method": "witness-search",
-            "reason": f"no state with mu_max < 0 found by {STARTS} SLSQP starts on S within the domain; "
-                      "an SOS certificate of mu_max >= 0 on S is not implemented yet (issue 18)"}
+        return {"set": "cascade"} | _witness_outcome(nf, best, "a multi-start search found a state of S_phi where "
+                                                               "mu_max < 0")
+    return {"set": "cascade"} | _interval_cover(nf)
+
+
+def _interval_cover(nf: NormalForm) -> dict[str, Any]:
+    """mu_max >= 0 on S_phi within the domain box by interval subdivision (certify.analysis.interval_cover)."""
+    from certify.analysis.interval_cover import search
+
+    expressions = [mu_max_expression(nf), *cascade_set(nf)]
+    used = [x for x in nf.problem.states if any(x in e.free_symbols for e in expressions)]
+    box = [b for x, b in zip(nf.problem.states, state_box(nf)) if x in used]
+    why = f"no state with mu_max < 0 found by {STARTS} SLSQP starts on S_phi within the domain"
+    if any(not (lo.is_finite and hi.is_finite) for lo, hi in box):
+        return {"verdict": "inconclusive", "method": "witness-search",
+                "reason": f"{why}; the interval proof needs finite domain bounds on {', '.join(map(str, used))}"}
+    try:
+        proof = search(expressions[0], expressions[1:], used, box)
+    except ValueError as error:
+        proof, why = None, f"{why}; no interval enclosure ({error})"
+    if proof is None:
+        return {"verdict": "inconclusive", "method": "witness-search",
+                "reason": f"{why}, and no interval subdivision proof of mu_max >= 0 was found"}
+    return {"verdict": "certified", "method": "interval-cover", "variables": [str(x) for x in used], "proof": proof,
+            "leaves": proof.count("O") + proof.count("F"),
+            "reason": f"mu_max >= 0 on every cell of S_phi of an interval subdivision ({proof.count('F')} cells "
+                      f"proved feasible, {proof.count('O')} outside S_phi)"}
 
 
 def _witness_outcome(nf: NormalForm, witness: np.ndarray | None, why: str) -> dict[str, Any]:
@@ -188,14 +221,15 @@ def _witness_outcome(nf: NormalForm, witness: np.ndarray | None, why: str) -> di
 def exact_witness_value(nf: NormalForm, witness: list[Fraction]) -> sympy.Expr | None:
     """mu_max at a rational state, exactly, or None if the state is not in S within the domain.
 
-    Membership: h >= 0, the domain box, every domain constraint >= 0, each decided by sympy on the
-    exact rational point (``is_nonnegative``; undecidable counts as outside).
+    Membership: h >= 0 (phi_1 .. phi_r >= 0 for nonlinear systems: S_phi), the domain box, every domain
+    constraint >= 0, each decided by sympy on the exact rational point (``is_nonnegative``; undecidable counts
+    as outside).
     """
     point = {x: sympy.Rational(v.numerator, v.denominator) for x, v in zip(nf.problem.states, witness)}
     for x, (low, high) in zip(nf.problem.states, state_box(nf)):
         if not (low <= point[x] <= high):
             return None
-    for g in (nf.problem.h, *nf.problem.constraints):
+    for g in (cascade_set(nf) if not nf.problem.is_linear else (nf.problem.h, *nf.problem.constraints)):
         if sympy.sympify(g.subs(point)).is_nonnegative is not True:
             return None
     value = sympy.simplify(mu_max_expression(nf).subs(point))

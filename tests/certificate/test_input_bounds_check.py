@@ -90,3 +90,48 @@ def test_section_cannot_be_dropped_or_added(certificates):
     added["input_bounds"] = copy.deepcopy(certificates[12.0]["input_bounds"])
     added["claims"] = derive_claims(added)
     assert not check_certificate(added).passed
+
+
+@pytest.fixture(scope="module")
+def cartpole() -> dict[float, dict]:
+    """cartpole-drag-bounded: certified on S_phi by the interval subdivision at F = 150, refuted at F = 100
+    (hand threshold F* = 769/6 = 128.17, problems/cartpole-drag-bounded.toml)."""
+    file = PROBLEMS / "cartpole-drag-bounded.toml"
+    return {F: run_problem(load_problem(file, {"F": F}), validation=False).certificate.to_json() for F in (100.0, 150.0)}
+
+
+def test_the_interval_cover_passes(cartpole):
+    assert cartpole[150.0]["input_bounds"]["method"] == "interval-cover"
+    assert cartpole[100.0]["input_bounds"]["verdict"] == "refuted"
+    for data in cartpole.values():
+        assert check_certificate(data).passed
+
+
+def _flip_first(proof: str, letter: str) -> str:
+    other = "O" if letter == "F" else "F"
+    i = proof.index(letter)
+    return proof[:i] + other + proof[i + 1:]
+
+
+@pytest.mark.parametrize("change", [
+    lambda s: {"proof": _flip_first(s["proof"], "F")},     # a feasible cell claimed outside S_phi
+    lambda s: {"proof": _flip_first(s["proof"], "O")},     # an outside cell claimed feasible
+    lambda s: {"proof": s["proof"][:-1]},                  # a cell left uncovered
+    lambda s: {"proof": "F"},                              # the whole box at once
+    lambda s: {"leaves": s["leaves"] + 1},
+    lambda s: {"variables": ["theta"]},
+    lambda s: {"set": None},                               # the claim about S, which this proof does not cover
+])
+def test_tampered_interval_cover_fails(cartpole, change):
+    data = cartpole[150.0]
+    assert not check_certificate(_tampered(data, **change(data["input_bounds"]))).passed
+
+
+def test_a_cover_moved_to_a_smaller_force_fails(cartpole):
+    moved = copy.deepcopy(cartpole[100.0])
+    for key in ("verdict", "method", "variables", "proof", "leaves", "reason"):
+        moved["input_bounds"][key] = cartpole[150.0]["input_bounds"][key]
+    for key in ("witness", "mu_max_at_witness"):
+        moved["input_bounds"].pop(key)
+    moved["claims"] = derive_claims(moved)
+    assert not check_certificate(moved).passed
