@@ -159,7 +159,7 @@ def _summary(results: list[dict[str, Any]], seconds: float) -> None:
 
     table = Table(title=f"certify run: {len(results)} problem(s) in {seconds:.1f} s")
     for column in ("problem", "CBF minimum phase (proved)", "full-state claim", "x0 in region",
-                   "your filter from x0 (simulation)"):
+                   "filter feasible under input bounds", "your filter from x0 (simulation)"):
         table.add_column(column)
     for r in results:
         colour = _COLOURS.get(r["verdict"], "white")
@@ -167,7 +167,7 @@ def _summary(results: list[dict[str, Any]], seconds: float) -> None:
         yours = (r.get("filter") or {}).get("verdict", "-") if "error" not in r else "-"
         table.add_row(r["problem"], f"[{colour}]{r['verdict']}{condition}[/{colour}]",
                       _full_state_text(r.get("full_state")),
-                      {True: "yes", False: "no", None: "-"}[r.get("x0_in_region")], yours)
+                      {True: "yes", False: "no", None: "-"}[r.get("x0_in_region")], r.get("feasibility") or "-", yours)
     console = Console(highlight=False)
     if not console.is_terminal:
         console = Console(highlight=False, width=150)

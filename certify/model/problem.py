@@ -195,12 +195,14 @@ def make_problem(
     k: Sequence[float] | None = None,
     parameters: Mapping[str, float | str] | None = None,
     title: str = "",
+    input_bounds: Mapping[str, Sequence[float | str]] | None = None,
     **sections: Mapping[str, Any],
 ) -> Problem:
     """Build a Problem from Python: strings are parsed safely, sympy expressions are checked.
 
     Extra sections (``internal=``, ``domain=``, ``feedback=``, ``filter=``, ``reference=``,
-    ``simulation=``) take the same dicts as the TOML tables. Sympy expressions must use
+    ``simulation=``) take the same dicts as the TOML tables; ``input_bounds={"u": [-10, 10]}`` is the
+    ``[inputs] bounds`` table (float("inf") for an open side). Sympy expressions must use
     ``sympy.Symbol(name, real=True)`` for states and inputs, or plain Symbols of the same names.
     """
     data: dict[str, Any] = {
@@ -219,6 +221,9 @@ def make_problem(
     if k is not None:
         data["cbf"]["k"] = list(k)
     data.update({key: dict(value) for key, value in sections.items()})
+    if input_bounds is not None:
+        data["inputs"] = {"bounds": {str(u): list(pair) if isinstance(pair, (list, tuple)) else pair
+                                     for u, pair in input_bounds.items()}}
     return problem_from_data(data, source="<python>", source_text=_json_text(data))
 
 

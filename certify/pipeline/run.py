@@ -49,6 +49,7 @@ class RunOutcome:
                     "gamma": full["gamma"], "region": gamma.get("region") if full["gamma"]["kind"] == "at" else
                     {"kind": "global", "description": "all of x"}},
                 "x0_in_region": x0_in_region(self.normal_form, c, claims), "certificate": certificate_path,
+                "feasibility": (c.input_bounds or {}).get("verdict"),  # filter feasibility under [inputs] bounds
                 "validation": c.validation}
 
 

@@ -21,9 +21,17 @@ TABLE = ROOT / "results" / "verdicts.json"
 REGENERATE = "python tests/system/test_results.py --write"
 
 
+def entry(record: dict) -> dict[str, str | None]:
+    """A problem's row: verdict and condition, and the filter-feasibility verdict under [inputs] bounds."""
+    row = {"verdict": record["verdict"], "condition": record.get("condition")}
+    if record.get("feasibility"):
+        row["feasibility"] = record["feasibility"]
+    return row
+
+
 def current_table() -> dict[str, dict[str, str | None]]:
     _, records, _ = bundled_run()
-    return {r["problem"]: {"verdict": r["verdict"], "condition": r.get("condition")} for r in records}
+    return {r["problem"]: entry(r) for r in records}
 
 
 def test_verdicts_match_the_committed_table():
@@ -59,7 +67,7 @@ def _table_one_by_one() -> dict[str, dict[str, str | None]]:
             print(f"NOT RECORDED {path.name}: certify run failed: {done.stderr.strip().splitlines()[-1:]}")
             continue
         record = json.loads(done.stdout)
-        table[record["problem"]] = {"verdict": record["verdict"], "condition": record.get("condition")}
+        table[record["problem"]] = entry(record)
     scratch.cleanup()
     return table
 
