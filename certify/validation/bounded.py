@@ -13,6 +13,9 @@ through the saturation u_i -> min(hi_i, max(lo_i, u_i)), as a real actuator woul
   mu = min(kappa(eta), mu_max(x)) whenever kappa(eta) >= mu_min(x): the barrier input kappa is
   capped at the largest mu that some u in U achieves (issue 18, item 3).
 * ``reference``, ``baseline``: the same saturation.
+* QP laws ([filter] equalities, a CLF): the box is added to their QP as constraints
+  (``SaturatedController``); where the box makes it infeasible the CLF is dropped first, then the
+  unbounded solution is saturated and the period counts as infeasible.
 * several inputs: ``filter`` / ``plain`` without [filter] terms solve the box QP with Clarabel at
   each control period (``BoxQPController``; when it is infeasible the vertex of U that maximises
   mu is applied and the period is counted as infeasible); every other law is saturated input by
@@ -37,14 +40,31 @@ from certify.validation.filters import Controller, QPOutcome, build_controller
 
 @dataclass(frozen=True)
 class SaturatedController(Controller):
-    """A controller whose every input is saturated to [low_i, high_i] (QP laws are clipped after the solve)."""
+    """A QP law ([filter] equalities, a CLF) solved with the input box as constraints of the QP.
+
+    When the box makes it infeasible: a CLF is dropped first (safety kept, as without bounds); if the
+    barrier constraint, the equalities and the box still conflict, the unbounded QP's solution is
+    saturated to the box (the least an actuator can do) and the period counts as infeasible.
+    """
 
     low: tuple[float, ...] = ()
     high: tuple[float, ...] = ()
 
     def solve_qp(self, x: np.ndarray) -> QPOutcome:
-        outcome = super().solve_qp(x)
-        return QPOutcome(np.clip(outcome.u, self.low, self.high), outcome.status, outcome.slack)
+        from certify.validation.filters import QPData, _solve_filter_qp
+
+        data = self.unpack(np.asarray(self.qp_data(x)).ravel())
+        box = (np.array(self.low, dtype=float), np.array(self.high, dtype=float))
+        outcome = _solve_filter_qp(data, self.clf_rate, self.clf_relaxed, self.slack_weight, box)
+        if outcome.status == "infeasible" and data.V is not None:
+            relaxed = QPData(data.u_ref, data.mu0, data.a, data.E, data.e0, None, None, None)
+            outcome = _solve_filter_qp(relaxed, self.clf_rate, True, self.slack_weight, box)
+            if outcome.status == "solved":
+                return QPOutcome(outcome.u, "infeasible")
+        if outcome.status == "solved":
+            return outcome
+        unbounded = super().solve_qp(x)
+        return QPOutcome(np.clip(unbounded.u, self.low, self.high), "infeasible", unbounded.slack)
 
 
 @dataclass(frozen=True)
@@ -117,6 +137,8 @@ def bounded_controller(problem: Problem, control: Controller) -> Controller:
     low, high = input_limits(problem)
     note = (", saturated to the input bounds (for one input: the box QP's solution)" if problem.m == 1
             else ", each input saturated to its bounds (not the box QP's solution for several inputs)")
+    if not control.closed_form:
+        note = ", solved with the input bounds as constraints of its QP (saturated where that QP is infeasible)"
     description = control.description + note
     if problem.m > 1 and control.name in ("filter", "plain") and control.closed_form:
         return _box_qp_controller(problem, control, low, high)

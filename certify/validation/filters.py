@@ -253,7 +253,8 @@ class Controller:
         return self.solve_qp(x).u
 
 
-def _solve_filter_qp(data: QPData, rate: float, relaxed: bool, weight: float) -> QPOutcome:
+def _solve_filter_qp(data: QPData, rate: float, relaxed: bool, weight: float, box=None) -> QPOutcome:
+    """The filter QP; ``box`` = (low, high) adds the input bounds lo_i <= u_i <= hi_i (finite sides) as rows."""
     import clarabel
 
     m = len(data.u_ref)
@@ -276,6 +277,11 @@ def _solve_filter_qp(data: QPData, rate: float, relaxed: bool, weight: float) ->
         row = np.concatenate([data.LgV, [-1.0] if slack else []])
         rows_in.append(row)  # LgV u - delta <= -LfV - rate V
         rhs_in.append(-data.LfV - rate * data.V)
+    for i, (low, high) in enumerate(zip(*box) if box is not None else ()):
+        for sign, side in ((1.0, high), (-1.0, low)):
+            if np.isfinite(side):  # sign u_i <= sign side
+                rows_in.append(np.concatenate([sign * np.eye(m)[i], np.zeros(size - m)]))
+                rhs_in.append(sign * side)
     A = np.array(rows_eq + rows_in, dtype=float)
     b = np.array(rhs_eq + rhs_in, dtype=float)
     if not (np.all(np.isfinite(A)) and np.all(np.isfinite(b)) and np.all(np.isfinite(q))):
