@@ -125,8 +125,13 @@ def certified_alternative(data: dict[str, Any]) -> str:
     claim = full_state_claim(_claims(data))
     if claim is None:
         return "no certified alternative (no full-state claim)"
-    if data.get("input_bounds"):  # the full-state claim ignores the bounds: no alternative *under* them
-        return "no certified alternative under the input bounds (the full-state claim ignores them)"
+    if data.get("input_bounds"):  # the full-state claim ignores the bounds: only the bounded claim offers one
+        bounded = next((c for c in _claims(data) if c.get("kind") == "bounded-full-state"), None)
+        if bounded is None:
+            return "no certified alternative under the input bounds (the full-state claim ignores them)"
+        low, high = bounded["gamma_interval"]
+        return (f"under the input bounds the minimum-phase law mu = kappa(eta) is certified bounded from x0 with "
+                f"u in U at the grid gammas from {_g(low)} to {_g(high)} (bounded-full-state claim)")
     every = claim["gamma"]["kind"] == "every"
     if every and (data.get("kappa") or {}).get("kind") == "constant" and data.get("mu_e") is not None:
         law = f"mu = mu_e = {_g(float(data['mu_e']))}"  # the global linear cascade: the same mu_e at every gamma
