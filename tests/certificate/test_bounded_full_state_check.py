@@ -1,6 +1,6 @@
 """``certify check`` re-proves input_bounds.full_state (the admissible gammas), and fails on tampering.
 
-Truth (tests/gamma/test_bounded.py): linear-siso-bounded at u_max = 1.5 is admissible at the grid
+Truth (tests/gamma/test_bounded_full_state.py): linear-siso-bounded at u_max = 1.5 is admissible at the grid
 gammas 0.125 and 0.25 and cannot be at 0.5 (the law needs u(x0) = 2.59 > 1.5 there). Each tampered
 file gets its claims derived again, so the proof check must catch it.
 """

@@ -25,7 +25,7 @@ def test_feasibility_switches_at_the_hand_threshold(tmp_path):
 
 
 def test_the_admissible_gamma_max_follows_the_hand_threshold(tmp_path):
-    """From x0 the law mu = kappa needs u(x0) = 0.375 g^2 + 5 g (tests/gamma/test_bounded.py), so on the grid
+    """From x0 the law mu = kappa needs u(x0) = 0.375 g^2 + 5 g (tests/gamma/test_bounded_full_state.py), so on the grid
     0.125 * 2^k the largest admissible gamma is the last grid point below (-5 + sqrt(25 + 1.5 u_max)) / 0.75:
     0.25 for u_max = 2 (threshold 0.389), 1 for 6 (1.108), 2 for 12 (2.077)."""
     problem = load_problem(PROBLEMS / "linear-siso-bounded.toml")

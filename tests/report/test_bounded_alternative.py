@@ -1,7 +1,7 @@
 """Under input bounds the verdict line offers the min-phase law only at the gammas the bounded claim proves.
 
 linear-siso-bounded at u_max = 1.5: the bounded-full-state claim holds at the grid gammas 0.125 and 0.25
-(below the hand threshold 0.294, tests/gamma/test_bounded.py); without that claim nothing is offered.
+(below the hand threshold 0.294, tests/gamma/test_bounded_full_state.py); without that claim nothing is offered.
 """
 
 import copy
