@@ -84,8 +84,8 @@ def _full_state_text(entry: dict | None) -> str:
     interval = entry.get("gamma_interval")
     if not interval:
         return "no grid gamma at which x0 is proved inside {W <= rho_u}"
-    return (f"admissible gamma in [{interval[0]:.4g}, {interval[1]:.4g}] on the grid (proved at each grid gamma; "
-            "above, the law needs inputs outside U)")
+    return (f"admissible gamma in [{interval[0]:.4g}, {interval[1]:.4g}] on the grid (x0 proved inside a set where the "
+            "law's input stays in U, at each grid gamma of that range; nothing claimed at other gammas)")
 
 
 def bounded_figure(problem: Problem, path: str | Path, *, t_final: float | None = None) -> Path | None:

@@ -84,8 +84,8 @@ def mu_range(nf: NormalForm) -> tuple[sympy.Expr, sympy.Expr]:
 
 def largest_rho(slack: sympy.Expr, eta, center, P_inv: sympy.Matrix) -> sympy.Expr:
     """The largest rho with slack >= 0 on {(eta - c)' P (eta - c) <= rho}; slack affine in eta (oo: all rho)."""
-    if slack in (sympy.oo, -sympy.oo) or slack.has(sympy.oo):
-        return sympy.oo if slack == sympy.oo or slack.has(sympy.oo) else sympy.Integer(0)
+    if slack.has(sympy.oo):  # an open side of U that mu can use: that side never binds
+        return sympy.oo
     g = sympy.Matrix([sympy.diff(slack, s) for s in eta])
     c = slack.subs(dict(zip(eta, center)))
     if c < 0:
