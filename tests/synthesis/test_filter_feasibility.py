@@ -132,9 +132,10 @@ def test_nonlinear_witness_by_hand():
     assert x2 <= 1 and (sympy.sin(x1) + sympy.Rational(3, 2) - x2).is_negative
 
 
-def test_nonlinear_without_witness_is_inconclusive():
-    # u_max = 2: mu_max >= -1 + 3 - 1 = 1 on S; no SOS certificate yet, so no claim
-    assert section(PENDULUM, u_max=2.0)["verdict"] == "inconclusive"
+def test_nonlinear_without_witness_is_proved_by_interval_subdivision():
+    # u_max = 2: mu_max >= -1 + 3 - 1 = 1 on S, so on S_phi too: the interval subdivision proves it
+    out = section(PENDULUM, u_max=2.0)
+    assert out["verdict"] == "certified" and out["method"] == "interval-cover" and out["set"] == "cascade"
 
 
 def test_exact_value_rejects_states_outside_the_safe_set():

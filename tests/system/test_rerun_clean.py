@@ -22,7 +22,8 @@ NOT_WRITTEN_BY_RUN = {"verdicts.json", "benchmarks.md"}  # written by tests/syst
 
 def _committed_files() -> set[str]:
     return {str(p.relative_to(RESULTS)) for p in RESULTS.rglob("*") if p.is_file()
-            and p.name != "run-info.json" and p.name not in NOT_WRITTEN_BY_RUN}
+            and p.name != "run-info.json" and p.name not in NOT_WRITTEN_BY_RUN
+            and not p.name.startswith("sweep-")}  # phase diagrams: written by `certify sweep`, not by run
 
 
 def test_a_rerun_reproduces_the_committed_results(tmp_path):
