@@ -532,9 +532,10 @@ def render_html(blocks: Sequence[Block], title: str = "certify report") -> str:
 # files
 
 def figures_in(folder: str | Path) -> list[str]:
-    """PNG files next to the report, as relative names (sorted)."""
+    """PNG files next to the report, as relative names (sorted); not the phase diagrams ``sweep-*.png`` that
+    ``certify sweep`` writes there (a rerun of ``certify run`` must not depend on whether a sweep ran)."""
     folder = Path(folder)
-    return sorted(p.name for p in folder.glob("*.png")) if folder.is_dir() else []
+    return sorted(p.name for p in folder.glob("*.png") if not p.name.startswith("sweep-")) if folder.is_dir() else []
 
 
 @dataclass(frozen=True)
