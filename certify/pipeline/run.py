@@ -17,6 +17,8 @@ from certify.report.document import headline
 from certify.report.verdict_line import filter_part, verdict_lines
 from certify.analysis.normal_form import NormalForm, normal_form
 from certify.model.problem import Problem
+from certify.gamma.bounded import with_bounded_full_state
+from certify.synthesis.bounded_minphase import with_bounded_zero_dynamics
 from certify.synthesis.filter_feasibility import feasibility_section
 from certify.synthesis.verdict import certify_problem
 
@@ -47,6 +49,7 @@ class RunOutcome:
                     "gamma": full["gamma"], "region": gamma.get("region") if full["gamma"]["kind"] == "at" else
                     {"kind": "global", "description": "all of x"}},
                 "x0_in_region": x0_in_region(self.normal_form, c, claims), "certificate": certificate_path,
+                "feasibility": (c.input_bounds or {}).get("verdict"),  # filter feasibility under [inputs] bounds
                 "validation": c.validation}
 
 
@@ -57,8 +60,9 @@ def run_problem(problem: Problem, *, validation: bool = True, progress=None,
     that refinement by time, and only when the caller asks for it (``certify run --gamma-time-budget``)."""
     nf = normal_form(problem)
     certificate = certify_problem(problem, nf=nf, progress=progress)
-    certificate = certificate.with_(input_bounds=feasibility_section(nf))  # None without [inputs] bounds
+    certificate = certificate.with_(input_bounds=with_bounded_zero_dynamics(feasibility_section(nf), nf, certificate))
     certificate = gamma_stage(certificate, nf, progress=progress, time_budget=gamma_time_budget)
+    certificate = with_bounded_full_state(nf, certificate)  # the admissible gammas under [inputs] bounds
     runs: dict[str, Any] = {}
     if validation:
         from certify.validation.validate import validate

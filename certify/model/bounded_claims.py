@@ -1,0 +1,64 @@
+"""Claims about minimum phase under input bounds (the ``input_bounds`` section's minimum-phase entries).
+
+``bounded-zero-dynamics``: on the zero-dynamics boundary phi = Gamma kappa(eta), some u in U gives
+mu(x, u) = kappa(eta) exactly for every eta of an invariant sublevel set of V, so the zero-dynamics
+claim holds there with the bounds (``input_bounds.zero_dynamics``, certify/synthesis/bounded_minphase.py,
+re-proved by certify/certificate/bounded_minphase.py).
+
+``bounded-full-state``: at each grid gamma of an interval [gamma_min, gamma_max] the composite W is
+certified and x0 lies in the sublevel set of W on which the min-phase law's input stays in U, so the
+full state stays bounded from x0 with u in U (``input_bounds.full_state``, certify/gamma/bounded.py,
+re-proved by certify/certificate/bounded_full_state.py). Rendered from the numbers only.
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+
+def _box_text(section: dict) -> str:
+    return ", ".join(f"{u} in [{lo}, {hi}]" for u, (lo, hi) in (section.get("box") or {}).items())
+
+
+def bounded_claims(section: dict | None) -> list[dict]:
+    """The claims of the bounded minimum-phase entries of an ``input_bounds`` section, in print order."""
+    return _zero_dynamics_claims(section) + _full_state_claims(section)
+
+
+def _full_state_claims(section: dict | None) -> list[dict]:
+    """bounded-full-state: the grid gammas at which the min-phase law from x0 needs only inputs in U."""
+    entry = (section or {}).get("full_state") or {}
+    interval = entry.get("gamma_interval")
+    if entry.get("status") != "computed" or not interval:
+        return []
+    gammas = [step["gamma"] for step in entry.get("steps") or [] if interval[0] <= step["gamma"] <= interval[1]]
+    grid = entry.get("grid") or []
+    low = f"{interval[0]:.4g}" + (" (the grid's smallest)" if grid and interval[0] == grid[0] else "")
+    statement = (f"Under the input bounds {_box_text(section)}, the whole state of the CBF-constrained system stays "
+                 "bounded and converges from x0 under the barrier input mu = kappa(eta) with every input in U, at "
+                 f"each of the gammas {', '.join(f'{g:.4g}' for g in gammas)} (the smallest gamma, times the "
+                 f"problem's profile; admissible from {low} to gamma_max = {interval[1]:.4g} on the grid): there the "
+                 "composite W is certified and x0 lies in {W <= rho_u}, the largest sublevel set of W on which that "
+                 "law's input stays in U (exact). Nothing is claimed between the grid gammas, nor at the grid gammas "
+                 "outside that range.")
+    return [{"kind": "bounded-full-state", "statement": statement, "gamma_interval": list(interval),
+             "proof": ["input_bounds.full_state"], "check": ["composite-input-slab"]}]
+
+
+def _zero_dynamics_claims(section: dict | None) -> list[dict]:
+    """bounded-zero-dynamics: the invariant sublevel set of V on which kappa is achievable with u in U."""
+    entry = (section or {}).get("zero_dynamics") or {}
+    if entry.get("status") != "computed" or entry.get("rho") in (None, "0"):
+        return []
+    box = _box_text(section)
+    if entry["rho"] == "oo":
+        where = "at every eta: the bounds never restrict the zero dynamics"
+    else:
+        rho = float(Fraction(entry["rho"]))
+        region = "all of eta" if entry.get("rho_region") == "oo" else f"V <= {float(Fraction(entry['rho_region'])):.6g}"
+        where = (f"for every eta with V <= {rho:.6g} (V centred at the equilibrium; certified without the bounds: "
+                 f"{region}), a sublevel set the zero dynamics never leave, so they converge from there with u in U")
+    statement = (f"Under the input bounds {box}, the zero-dynamics certificate's barrier input is achievable: on the "
+                 f"boundary phi = Gamma kappa(eta) some admissible u gives mu = kappa(eta) exactly, {where}.")
+    return [{"kind": "bounded-zero-dynamics", "statement": statement, "proof": ["input_bounds.zero_dynamics", "V",
+             "kappa", "region"], "check": ["linear-ellipsoid"]}]
