@@ -16,7 +16,7 @@ from certify.gamma.recast_program import (
     rebuild_recast,
     recast_check,
 )
-from certify.gamma.exact_checks import exact_identities
+from certify.gamma.exact_checks import exact_identities, recast_sublevel_in_box
 from certify.sos import Polynomial, check_certificate, verify
 from certify.synthesis import falsification
 
@@ -150,12 +150,17 @@ def check_composite(data: dict) -> list[tuple[str, bool, str]]:
                        "angles (rebuilt from the angle list; the identities use the rebuilt ones)", same,
                        ", ".join(f"{x}: ({sv}, {cv})" for x, sv, cv in data["recast"]["angles"])))
         box = [Polynomial.from_dict(g) for g in data.get("box", [])]
-        bound = largest_recast_sublevel(np.array(data["P"], dtype=float), box, names)
         rho = data.get("rho")
-        checks.append(("composite (recast): the region {W <= rho} lies in the domain inequalities (exact for a "
-                       "quadratic W)", (rho is None and not np.isfinite(bound)) or (rho is not None and
-                                                                                   0 < rho <= bound * (1 + 1e-9)),
-                       f"rho = {rho}, largest = {bound:.6g}"))
+        if rho is None:
+            bound = largest_recast_sublevel(np.array(data["P"], dtype=float), box, names)
+            checks.append(("composite (recast): no domain inequality bounds the region (global)",
+                           not np.isfinite(bound), f"largest = {bound:.6g}"))
+        else:
+            inside, detail = recast_sublevel_in_box(data.get("P_exact") or data["P"], rho, data.get("box", []),
+                                                    len(names))
+            checks.append(("composite (recast): the region {W <= rho} lies in the domain inequalities (exact "
+                           "rational arithmetic, W = z' P_exact z)", float(rho) > 0 and inside,
+                           f"rho = {rho}; {detail}"))
     if data.get("kappa_ref") is not None:
         checks.append(_check_kappa_nonnegative(data))
     independent = independent_check_data(data, samples=4000, falsify=False)

@@ -109,3 +109,98 @@ def _quadratic(M: list[list[Fraction]], offset: int, n: int) -> RationalPolynomi
                 e[offset + j] += 1
                 terms[tuple(e)] = terms.get(tuple(e), Fraction(0)) + value
     return RationalPolynomial(n, terms)
+
+
+def recast_sublevel_in_box(P_rows, rho, box: list[dict], n: int) -> tuple[bool, str]:
+    """Whether {y' P y <= rho} lies in every box inequality g >= 0, decided in exact rational arithmetic.
+
+    P (``P_exact`` when stored), rho and each g's coefficients are read as the exact rationals they are.
+    With y'Py <= rho, a'y ranges over [-R, R], R^2 = rho a'P^-1 a (P positive definite). An affine g = a'y + b
+    holds on the ellipsoid iff b > 0 and rho a'P^-1 a <= b^2. A quadratic g = -y'Hy... with -H = a a' of rank
+    one and the linear part l = beta a is -t^2 + beta t + g0 in t = a'y, concave: it holds on [-R, R] iff
+    g0 >= R^2 and (g0 - R^2)^2 >= beta^2 R^2, where R^2 = rho trace(P^-1 (-H)) and beta^2 = l'l / trace(-H),
+    all rational, so no square root is taken. Polynomials of degree > 2 (recast.py's Taylor ties of a bare
+    angle) hold wherever the angle's own bound does, which is a box inequality itself, and are skipped
+    (as ``largest_recast_sublevel`` does). Any other quadratic fails the check. (passed, detail).
+    """
+    P = [[fraction(v) for v in row] for row in P_rows]
+    rho = fraction(rho)
+    P_inv = _inverse(P)
+    if P_inv is None:
+        return False, "P is singular"
+    worst = None
+    for k, g in enumerate(box):
+        degree = max((sum(e) for e in g["exponents"]), default=0)
+        if degree > 2:
+            continue
+        constant, linear, H = _quadratic_parts(g, n)
+        if degree <= 1:
+            ok = constant > 0 and rho * _form(P_inv, linear) <= constant * constant
+        else:
+            minus_H = [[-v for v in row] for row in H]
+            trace = sum(minus_H[i][i] for i in range(n))
+            if not _rank_one_psd(minus_H) or trace <= 0 or not _parallel(linear, minus_H, trace):
+                return False, f"box inequality {k} is not of the form -(a'y - t1)(a'y - t2)"
+            R2 = rho * sum(P_inv[i][j] * minus_H[j][i] for i in range(n) for j in range(n))
+            beta2 = sum(v * v for v in linear) / trace
+            ok = constant >= R2 and (constant - R2) ** 2 >= beta2 * R2
+        if not ok:
+            return False, f"box inequality {k} is violated on the ellipsoid"
+        worst = k
+    return True, "every affine and rank-one quadratic box inequality holds on {y'Py <= rho} (exact)" + (
+        "" if worst is not None else "; no inequality of degree <= 2")
+
+
+def _quadratic_parts(g: dict, n: int):
+    """(constant, linear coefficients, symmetric H with g = y'Hy + l'y + g0) of a degree-2 polynomial, exactly."""
+    constant, linear = Fraction(0), [Fraction(0)] * n
+    H = [[Fraction(0)] * n for _ in range(n)]
+    for exponent, c in zip(g["exponents"], g["coefficients"]):
+        c = fraction(c)
+        idx = [i for i in range(n) for _ in range(int(exponent[i]))]
+        if not idx:
+            constant += c
+        elif len(idx) == 1:
+            linear[idx[0]] += c
+        elif idx[0] == idx[1]:
+            H[idx[0]][idx[0]] += c
+        else:
+            H[idx[0]][idx[1]] += c / 2
+            H[idx[1]][idx[0]] += c / 2
+    return constant, linear, H
+
+
+def _rank_one_psd(M) -> bool:
+    """M = a a' for some real a: nonnegative diagonal and every 2 x 2 minor zero (exact)."""
+    n = len(M)
+    return all(M[i][i] >= 0 for i in range(n)) and all(
+        M[i][i] * M[j][j] == M[i][j] * M[j][i] and M[i][j] == M[j][i] and M[i][k] * M[j][l] == M[i][l] * M[j][k]
+        for i in range(n) for j in range(n) for k in range(n) for l in range(n))
+
+
+def _parallel(linear, M, trace) -> bool:
+    """l = beta a for M = a a': l l' trace(M) = (l'l) M entrywise (exact)."""
+    ll = sum(v * v for v in linear)
+    return all(linear[i] * linear[j] * trace == ll * M[i][j] for i in range(len(M)) for j in range(len(M)))
+
+
+def _form(M, v) -> Fraction:
+    return sum(v[i] * M[i][j] * v[j] for i in range(len(v)) for j in range(len(v)))
+
+
+def _inverse(M):
+    """The exact inverse of a square rational matrix (Gauss-Jordan), or None when singular."""
+    n = len(M)
+    A = [list(row) + [Fraction(int(i == j)) for j in range(n)] for i, row in enumerate(M)]
+    for col in range(n):
+        pivot = next((r for r in range(col, n) if A[r][col] != 0), None)
+        if pivot is None:
+            return None
+        A[col], A[pivot] = A[pivot], A[col]
+        inv = 1 / A[col][col]
+        A[col] = [v * inv for v in A[col]]
+        for r in range(n):
+            if r != col and A[r][col] != 0:
+                factor = A[r][col]
+                A[r] = [a - factor * b for a, b in zip(A[r], A[col])]
+    return [row[n:] for row in A]
