@@ -185,3 +185,66 @@ def _exact(value) -> Fraction:
 def _round(value: Fraction, bits: int) -> Fraction:
     """value on the dyadic grid 2^-bits (exact rounding of a long binary fraction to a shorter one)."""
     return Fraction(round(value * 2**bits), 2**bits)
+
+
+def right_half_plane_count(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], box: Enclosure) -> tuple[int, str]:
+    """(k, how): every Jacobian of q on ``box`` has at least k eigenvalues with Re > 0, proved.
+
+    The characteristic polynomial s^n + c1 s^(n-1) + ... + cn of the interval Jacobian J(X) is formed by
+    the Faddeev-LeVerrier recursion in interval arithmetic, so each coefficient interval holds the true
+    coefficient of every Jacobian in X. When every entry of the Routh array's first column excludes 0,
+    its sign changes count the roots with Re > 0 exactly (Routh-Hurwitz), for every polynomial with
+    coefficients in the intervals, in particular the Jacobian at the zero that X encloses. Otherwise a
+    coefficient proved < 0 shows one such root (a monic real polynomial with every root in Re <= 0 has
+    coefficients >= 0). k = 0 when neither decides.
+    """
+    n = len(eta)
+    J = sympy.Matrix(q).jacobian(list(eta))
+    with _interval_precision(PRECISION_BITS):
+        on_X = {s: _interval(m, box.radius) for s, m in zip(eta, box.midpoint)}
+        try:
+            A = [[interval_value(J[i, j], on_X) for j in range(n)] for i in range(n)]
+        except (ValueError, ZeroDivisionError):
+            return 0, "the Jacobian has no interval enclosure"
+        coefficients = _characteristic(A)
+        column = _routh_first_column(coefficients)
+        if column is not None and not any(c.a <= 0 <= c.b for c in column):
+            signs = [1 if c.a > 0 else -1 for c in column]
+            changes = sum(1 for a, b in zip(signs, signs[1:]) if a != b)
+            return changes, f"Routh-Hurwitz: {changes} sign change(s) in the first column"
+        negative = [k for k, c in enumerate(coefficients) if c.b < 0]
+        if negative:
+            return 1, f"the characteristic coefficient c{negative[0]} < 0"
+    return 0, "undecided (a Routh pivot interval contains 0 and no coefficient is proved negative)"
+
+
+def _characteristic(A) -> list:
+    """[1, c1, ..., cn] with det(sI - A) = s^n + c1 s^(n-1) + ... (Faddeev-LeVerrier, interval entries)."""
+    iv = mpmath.iv
+    n = len(A)
+    identity = [[iv.mpf(int(i == j)) for j in range(n)] for i in range(n)]
+    M = [[iv.mpf(0)] * n for _ in range(n)]
+    coefficients = [iv.mpf(1)]
+    for k in range(1, n + 1):
+        M = [[sum((A[i][l] * M[l][j] for l in range(n)), iv.mpf(0)) + coefficients[-1] * identity[i][j]
+              for j in range(n)] for i in range(n)]
+        AM_trace = sum((A[i][l] * M[l][i] for i in range(n) for l in range(n)), iv.mpf(0))
+        coefficients.append(-AM_trace / k)
+    return coefficients
+
+
+def _routh_first_column(coefficients) -> list | None:
+    """The first column of the Routh array of a0 s^n + a1 s^(n-1) + ... (None on a zero pivot interval)."""
+    iv = mpmath.iv
+    rows = [list(coefficients[0::2]), list(coefficients[1::2])]
+    width = len(rows[0])
+    rows = [r + [iv.mpf(0)] * (width - len(r)) for r in rows]
+    column = [rows[0][0]]
+    for _ in range(len(coefficients) - 1):
+        upper, lower = rows[-2], rows[-1]
+        column.append(lower[0])
+        if lower[0].a <= 0 <= lower[0].b:
+            return None
+        nxt = [(lower[0] * upper[j + 1] - upper[0] * lower[j + 1]) / lower[0] for j in range(width - 1)]
+        rows.append(nxt + [iv.mpf(0)])
+    return column

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from certify.analysis.enclosure import Enclosure, krawczyk, right_half_plane_count
 from certify.certificate.check_report import CheckReport
 from certify.certificate.exact_rebuild import comparison_identities, has_exact
 from certify.gamma.loop import IDENTITY_TOLERANCE, replace_identity
@@ -59,8 +60,11 @@ def check_comparison(data: dict[str, Any], report: CheckReport) -> None:
 
 
 def check_unstable_equilibria(data: dict[str, Any], report: CheckReport) -> None:
-    """mu does not enter q, sympy.solve finds the finite real roots again, each with an unstable eigenvalue."""
-    from certify.synthesis.refutation_nonlinear import EIGENVALUE_MARGIN, unstable_equilibria
+    """mu does not enter q; every real root of q = 0 is re-found (sympy.solve) and enclosed in its stored box,
+    each box re-proved by the Krawczyk test to hold exactly one zero, the boxes disjoint (for one coordinate,
+    their number is the exact Sturm count of real roots), and on each box every Jacobian has an eigenvalue with
+    Re > 0 (interval characteristic polynomial and Routh-Hurwitz, certify.analysis.enclosure)."""
+    from certify.synthesis.refutation_nonlinear import unstable_equilibria
 
     proof, zd = data["proof"], data["zero_dynamics"]
     report.add("unstable equilibria: the stored q is the certificate's zero dynamics", proof["q"] == zd["q"], "")
@@ -74,6 +78,49 @@ def check_unstable_equilibria(data: dict[str, Any], report: CheckReport) -> None
         max(abs(a - b) for a, b in zip(s["eta"], f["eta"])) <= 1e-9 for s, f in zip(stored, found))
     report.add("unstable equilibria: the stored equilibria are all the real roots of q = 0 (re-solved)", same,
                f"{len(found)} real root(s)")
-    report.add("unstable equilibria: each has a Jacobian eigenvalue with Re > 0 (recomputed)",
-               bool(found) and all(f["growth"] >= EIGENVALUE_MARGIN for f in found),
-               ", ".join(f"{f['growth']:.4g}" for f in found))
+    q, eta = _parsed(zd)
+    boxes, proved, unstable, details, sizes = [], True, True, [], []
+    for equilibrium in stored:
+        try:
+            box = Enclosure.from_dict(equilibrium["enclosure"])
+        except (KeyError, TypeError, ValueError, ZeroDivisionError):
+            proved = False
+            details.append("no readable enclosure")
+            continue
+        boxes.append(box)
+        holds = krawczyk(q, eta, box) and box.contains(equilibrium["eta"])
+        count, how = right_half_plane_count(q, eta, box)
+        proved, unstable = proved and holds, unstable and count >= 1
+        details.append(how)
+        sizes.append(f"radius {float(box.radius):.1e}" + ("" if holds else " (NOT proved)"))
+    disjoint = all(any(abs(a - b) > box_a.radius + box_b.radius for a, b in zip(box_a.midpoint, box_b.midpoint))
+                   for i, box_a in enumerate(boxes) for box_b in boxes[i + 1:])
+    report.add("unstable equilibria: each stored box holds exactly one zero of q (Krawczyk test, interval "
+               "arithmetic) and the stored point; the boxes are disjoint", proved and disjoint and bool(boxes),
+               "; ".join(sizes))
+    if len(eta) == 1:
+        exact_count = _real_root_count(q[0], eta[0])
+        report.add("unstable equilibria: the number of real roots is the exact Sturm count of q's square-free part",
+                   exact_count == len(boxes), f"{exact_count} real root(s), {len(boxes)} box(es)")
+    report.add("unstable equilibria: on each box every Jacobian has an eigenvalue with Re > 0 (interval "
+               "characteristic polynomial, Routh-Hurwitz or a negative coefficient)", proved and unstable,
+               "; ".join(details))
+
+
+def _parsed(zd: dict):
+    """(q, eta) as sympy expressions from the zero dynamics' text (certify's safe parser)."""
+    import sympy
+
+    from certify.model.expressions import parse_expression
+    from certify.analysis.zero_dynamics import MU
+
+    names = {n: sympy.Symbol(n, real=True) for n in zd["eta"]} | {"mu": MU}
+    return [parse_expression(text, names, key="zero_dynamics.q") for text in zd["q"]], [names[n] for n in zd["eta"]]
+
+
+def _real_root_count(q, x) -> int:
+    """Distinct real roots of the polynomial numerator of q (Sturm sequence, exact over the rationals)."""
+    import sympy
+
+    polynomial = sympy.Poly(sympy.numer(sympy.together(q)), x)
+    return int(polynomial.sqf_part().count_roots()) if polynomial.degree() > 0 else 0

@@ -165,15 +165,13 @@ def comparison_certificate(zd: ZeroDynamics, say, label: str, base: dict):
 # ----------------------------------------------------------------------------------------
 # zero dynamics that do not see mu, with every equilibrium unstable
 
-EIGENVALUE_MARGIN = 1e-6
-
-
 def unstable_equilibria(q_text: list[str], eta_names: list[str]) -> list[dict] | None:
     """Every real equilibrium of eta' = q(eta) with its Jacobian's largest real eigenvalue part, or None.
 
     None unless q is polynomial, does not depend on mu, and sympy.solve returns a finite, isolated
     solution set (Groebner-based for polynomial systems, so complete). Shared with ``certify check``.
     """
+    from certify.analysis.enclosure import enclose, right_half_plane_count
     from certify.analysis.symbolic import _SimplifyTimeout, _time_limit
     from certify.model.expressions import parse_expression
 
@@ -199,7 +197,12 @@ def unstable_equilibria(q_text: list[str], eta_names: list[str]) -> list[dict] |
             continue
         point = {s: sympy.re(v) for s, v in zip(eta, values)}
         eigenvalues = np.linalg.eigvals(np.array(J.subs(point).evalf(30), dtype=float))
-        found.append({"eta": [float(sympy.re(v)) for v in values], "growth": float(eigenvalues.real.max())})
+        box = enclose(q, eta, [sympy.re(v) for v in values])
+        if box is None:
+            return None  # no proved enclosure (a singular Jacobian): the roots are not isolated provably
+        count, how = right_half_plane_count(q, eta, box)
+        found.append({"eta": [float(sympy.re(v)) for v in values], "growth": float(eigenvalues.real.max()),
+                      "enclosure": box.to_dict(), "unstable_eigenvalues": count, "eigenvalue_proof": how})
     return found
 
 
@@ -210,7 +213,7 @@ def unstable_certificate(zd: ZeroDynamics, say, label: str, base: dict):
     if zd.leftover or zd.manifold:
         return None
     found = unstable_equilibria([sympy.sstr(q) for q in zd.q], [str(s) for s in zd.eta])
-    if not found or any(e["growth"] < EIGENVALUE_MARGIN for e in found):
+    if not found or any(e["unstable_eigenvalues"] < 1 for e in found):
         return None
     say(f"{label}: mu does not enter the zero dynamics and all {len(found)} equilibria are unstable")
     listing = "; ".join(f"eta = {np.round(e['eta'], 6).tolist()} (max Re lambda = {e['growth']:.4g})" for e in found)
@@ -220,6 +223,8 @@ def unstable_certificate(zd: ZeroDynamics, say, label: str, base: dict):
                 f"their equilibria ({listing}) has a Jacobian eigenvalue with positive real part (unstable, by "
                 "Lyapunov's indirect method): no equilibrium is asymptotically stable, whatever kappa >= 0"),
         proof={"equilibria": found, "q": [sympy.sstr(q) for q in zd.q],
-               "statement": "sympy.solve of the polynomial q = 0 (complete, finite); every real root's Jacobian "
-                            "has max Re(eig) > 0; q does not contain mu"},
+               "statement": "sympy.solve of the polynomial q = 0 (complete, finite); every real root enclosed in a "
+                            "box proved by the Krawczyk test to hold exactly one zero; on each box, every Jacobian "
+                            "has an eigenvalue with Re > 0 (interval characteristic polynomial, Routh-Hurwitz); q "
+                            "does not contain mu"},
         **base)
