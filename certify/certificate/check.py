@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from certify.certificate import comparison, input_bounds, kappa_region, numbers, proofs, provenance, saturated, sector
+from certify.certificate import comparison, equilibrium, input_bounds, kappa_region, numbers, proofs, provenance, saturated, sector
 from certify.certificate.check_report import CheckReport
 from certify.certificate.coverage import track, unchecked
 from certify.errors import CertifyError
@@ -89,6 +89,7 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
         _check_V_form(data, report)
         if derived is not None:
             provenance.check_equilibrium(data, derived, report)
+            equilibrium.check_exact_equilibrium(data, derived, report)
     if verdict == "inconclusive":
         return
     checker = PROOF_CHECKERS.get(method)

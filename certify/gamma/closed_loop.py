@@ -142,7 +142,7 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
     eta_point, mu_value, exact_point = exact_shift(nf, eta_e, mu_e)
     if exact_point and any(sympy.Rational(float(x)) != v for x, v in zip(eta_e, eta_point)):
         notes.append(f"the closed loop is shifted by the exact equilibrium eta_e = ({', '.join(map(sympy.sstr, eta_point))}) "
-                     "(a rational root of q(eta, mu_e) = 0, not the float stored), so its flow has no rounding constant terms")
+                     "(an exact root of q(eta, mu_e) = 0, not the float stored), so its flow has no rounding constant terms")
     eta = [v + ej for v, ej in zip(eta_point, e)]
     eta_sub = dict(zip(nf.eta_symbols, eta))
     sigma = S**power

@@ -1,13 +1,15 @@
-"""The equilibrium the gamma stage shifts by: exact when the zero dynamics have a rational one there.
+"""The equilibrium the gamma stage shifts by: exact when the zero dynamics have an exact one there.
 
 The zero-dynamics certificate stores eta_e and mu_e as floats. Shifting the closed loop by those floats
 (sympy.Float) leaves constant terms of the order of their rounding in the flow (the "dropped constant
 terms" of issue 14) whenever the true equilibrium is not a dyadic number (acc's 12501/500 is not).
-Here q(eta, mu_e) = 0 is solved exactly at mu_e read as the exact rational it is (as the synthesis
-stage does, certify.synthesis.nonlinear), and a rational solution within 1e-9 of eta_e replaces the
-floats, so the gamma identities carry no spurious constants. An algebraic (radical) solution is not
-used: its Cardano form would have to be simplified symbolically through every product of the flow;
-the float point is kept then (docs/limitations.md).
+Here the exact point behind the floats is recovered: q(eta, mu_e) = 0 solved exactly at mu_e read as
+the exact rational it is (a rational solution within 1e-9 of eta_e), or the point on a rational curve
+of equilibria that the synthesis stage chose (certify.synthesis.exact_equilibrium: rational
+coordinates and mu_e, angles as 2 atan(t) with t rational, so sin and cos of the shift are exact
+rationals) whose floats are exactly the stored ones. An algebraic (radical) solution that is not on
+such a curve is not used: its Cardano form would have to be simplified symbolically through every
+product of the flow; the float point is kept then (docs/limitations.md).
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ def exact_shift(nf: NormalForm, eta_e: np.ndarray, mu_e: float) -> tuple[list[sy
 
 def _rational_point(nf: NormalForm, eta_e: np.ndarray, mu_e: float):
     from certify.analysis.zero_dynamics import zero_dynamics
+    from certify.synthesis.exact_equilibrium import rational_equilibrium
     from certify.synthesis.nonlinear import _exact_equilibria
 
     if not len(eta_e):
@@ -51,4 +54,7 @@ def _rational_point(nf: NormalForm, eta_e: np.ndarray, mu_e: float):
         if all(isinstance(v, sympy.Rational) for v in point) and \
                 max(abs(float(v) - float(x)) for v, x in zip(point, eta_e)) <= 1e-9 * scale:
             return tuple(point), mu
+    on_curve = rational_equilibrium(zd, [float(v) for v in eta_e], float(mu_e), same_floats=True)
+    if on_curve is not None:
+        return on_curve.eta, on_curve.mu
     return None

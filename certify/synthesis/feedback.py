@@ -16,6 +16,8 @@ The Lyapunov search, recasting and the checks on the true dynamics are those of
 
 from __future__ import annotations
 
+from fractions import Fraction
+
 import numpy as np
 import scipy.linalg
 import sympy
@@ -24,6 +26,7 @@ from certify.model.certificate import Certificate
 from certify.errors import CertifyError
 from certify.synthesis.kappa import gamma_scaling, negative_on_domain, negative_text
 from certify.synthesis.lipschitz import lipschitz_phi
+from certify.synthesis.exact_equilibrium import equilibrium_record
 from certify.synthesis.lyapunov import lyapunov_certificate
 from certify.synthesis.region_kappa import kappa_on_region
 from certify.synthesis.saturated_polynomial import saturated_feedback
@@ -50,13 +53,20 @@ def designed_feedback(nf: NormalForm, zd: ZeroDynamics, equilibria, domain, say,
             except (np.linalg.LinAlgError, ValueError):
                 continue
             K = (B.T @ X).ravel() / r_weight
+            exact = eq.eta_exact is not None and all(isinstance(v, sympy.Rational) for v in eq.eta_exact)
+            if exact:  # a rational gain (to 1e-6) keeps kappa exact, so the closed loop is shifted exactly
+                K = np.array([float(Fraction(float(k)).limit_denominator(10**6)) for k in K])
             if np.max(np.linalg.eigvals(A - B @ K[None, :]).real) >= 0:
                 continue
-            deviation = sum(sympy.Float(k) * (s - sympy.Float(c)) for k, s, c in zip(K, zd.eta, eq.eta_e))
-            kappa = (2 * sympy.Float(eq.mu_e) - deviation) ** 2 / (4 * sympy.Float(eq.mu_e))
+            centre = eq.eta_exact if exact else [sympy.Float(c) for c in eq.eta_e]
+            gain = [sympy.Rational(Fraction(float(k)).limit_denominator(10**6)) if exact else sympy.Float(k) for k in K]
+            mu_e = eq.mu_value if exact else sympy.Float(eq.mu_e)
+            deviation = sum(k * (s - c) for k, s, c in zip(gain, zd.eta, centre))
+            kappa = (2 * mu_e - deviation) ** 2 / (4 * mu_e)
             say(f"{nf.problem.name}: designed kappa at mu_e = {eq.mu_e:.4g} with K = {np.round(K, 4).tolist()}")
             try:
-                certificate = _certify_kappa(nf, zd, kappa, eq.eta_e, bounds, constraints, described, say,
+                certificate = _certify_kappa(nf, zd, kappa, centre if exact else eq.eta_e, bounds, constraints,
+                                             described, say,
                                              kind="polynomial",
                                              nonneg_reason="a square: kappa >= 0 everywhere by construction",
                                              search=search)
@@ -167,8 +177,10 @@ def _certify_kappa(nf, zd, kappa, eta_e, bounds, constraints, described, say, *,
     """The positive-feedback certificate under ``kappa``; ``on_region``: prove kappa >= 0 on {V <= rho} too."""
     q_cl = [q.subs(MU, kappa) for q in zd.q]
     search = search or Search(nf.problem.synthesis)
+    exact_point = tuple(eta_e) if all(isinstance(v, sympy.Rational) for v in eta_e) else None
+    eta_e = np.asarray([float(v) for v in eta_e], dtype=float)
     for degree in search.degrees(f"{kind} kappa"):
-        found = lyapunov_certificate(q_cl, zd.eta, np.asarray(eta_e, dtype=float), bounds, constraints, degree, say,
+        found = lyapunov_certificate(q_cl, zd.eta, exact_point or eta_e, bounds, constraints, degree, say,
                                      nf.problem.name, extra=[kappa] if on_region else (), settings=search)
         if found is None:
             continue
@@ -203,7 +215,8 @@ def _certify_kappa(nf, zd, kappa, eta_e, bounds, constraints, described, say, *,
                     "equalities": [e.to_dict() for e in found.equalities]},
             proof={"sos": found.sos_data, "flow": [f.to_dict() for f in found.flow],
                    "denominator": found.denominator.to_dict(), "multipliers": found.multipliers,
-                   "epsilon": found.epsilon, "sublevel": found.sublevel}
+                   "epsilon": found.epsilon, "sublevel": found.sublevel,
+                   "equilibrium": equilibrium_record(zd, exact_point, None, eta_e, mu_at, kappa=kappa)}
                   | ({"kappa_nonnegative": kappa_proof} if kappa_proof else {}),
             verification=found.verification)
     return None

@@ -74,7 +74,7 @@ def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], e
     names = tuple(f"w{i + 1}" for i in range(len(z)))
     w = [sympy.Symbol(n, real=True) for n in names]
     at_e = dict(zip(eta, [_exact_or_float(v) for v in eta_e]))
-    z_e_exact = [rc.of[v].subs(at_e) for v in z]
+    z_e_exact = [sympy.expand_trig(rc.of[v].subs(at_e)) for v in z]  # sin(2 atan(t)) = 2t/(1+t^2)
     z_e = np.array([float(c) for c in z_e_exact])
     # An exact eta_e (rational or algebraic) shifts the flow exactly: F(0) = 0 with no constant term to drop.
     shift = {v: wi + (c if _is_exact(eta_e) else sympy.Float(float(c))) for v, wi, c in zip(z, w, z_e_exact)}

@@ -33,6 +33,7 @@ from certify.synthesis.lipschitz import lipschitz_phi
 from certify.synthesis.feedback import designed_feedback, user_feedback
 from certify.synthesis.refutation_nonlinear import comparison_certificate, unstable_certificate
 from certify.synthesis.nonpolynomial import sector_certificate
+from certify.synthesis.exact_equilibrium import equilibrium_record, rational_equilibrium
 from certify.synthesis.settings import Search
 from certify.analysis.zero_dynamics import MU, ZeroDynamics
 
@@ -314,11 +315,17 @@ def _equilibria(nf: NormalForm, zd: ZeroDynamics, say) -> list[Equilibrium] | st
                 eta_e = _polished(zd, np.real(eta_e), float(mu_value))
                 if not _inside_eta_box(nf, zd, eta_e):
                     continue
-                eig = np.linalg.eigvals(np.array(jacobian_of(list(eta_e), mu_value), dtype=float))
                 point = next((p for p in exact if np.allclose([complex(v) for v in p], eta_e, atol=1e-9)), None)
-                found.append(Equilibrium(float(mu_value), eta_e, float(-eig.real.max()), eig,
-                                         mu_exact=sympy.Rational(mu_value) if point is not None else None,
-                                         eta_exact=point))
+                mu_exact = sympy.Rational(mu_value) if point is not None else None
+                if point is None or not all(v.is_Rational for v in point):
+                    on_curve = rational_equilibrium(zd, eta_e, float(mu_value))
+                    if on_curve is not None:  # mu_e moved by < 1e-7 along a rational curve of equilibria
+                        mu_exact, point = on_curve.mu, on_curve.eta
+                        eta_e = np.array([float(v) for v in point])
+                mu_float = float(mu_exact) if mu_exact is not None else float(mu_value)
+                eig = np.linalg.eigvals(np.array(jacobian_of(list(eta_e), mu_float), dtype=float))
+                found.append(Equilibrium(mu_float, eta_e, float(-eig.real.max()), eig,
+                                         mu_exact=mu_exact, eta_exact=point))
     else:
         found = [Equilibrium(float("nan"), np.array([]), float("nan"), np.array([]))]
     say(f"{nf.problem.name}: {len(found)} equilibrium candidate(s) for mu in [{low:.3g}, {high:.3g}]")
@@ -543,6 +550,7 @@ def _fixed_input_sos(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium, degree: 
                 "equalities": [e.to_dict() for e in found.equalities]},
         proof={"sos": found.sos_data, "flow": [f.to_dict() for f in found.flow], "denominator": found.denominator.to_dict(),
                "multipliers": found.multipliers, "epsilon": found.epsilon, "sublevel": found.sublevel,
+               "equilibrium": equilibrium_record(zd, eq.eta_exact, eq.mu_exact, eq.eta_e, eq.mu_e),
                "statement": "V - eps|w|^2 - sum l_k e_k and -(grad V . F) - eps|w|^2 - sum s_i g_i - sum m_k e_k are "
                             "SOS (F = D w', D > 0 proved on the region)"},
         verification=found.verification | {"sos": (found.sos_data or {}).get("format")})

@@ -1,0 +1,96 @@
+"""Re-check of ``proof.equilibrium``: the exact equilibrium, or the Krawczyk box, from the file alone.
+
+certify.synthesis.exact_equilibrium stores, with a nonlinear SOS certificate, either
+
+* "exact": mu_e and eta_e as exact numbers ("p/q"; an angle as "2*atan(p/q)", whose sin and cos are
+  the rationals 2t/(1+t^2), (1-t^2)/(1+t^2)). Here q(eta, mu) of the RE-DERIVED zero dynamics is
+  evaluated at that point in exact arithmetic and must be exactly 0 (for a feedback kappa, mu is
+  kappa(eta) of the stored kappa expression, also exactly); the stored floats eta_e, mu_e and the
+  shift V.z_e must be that point's roundings. The claims' equilibrium is then exact, not "within
+  rounding" of a float; or
+* "enclosure": mu read as a rational, and a box that the Krawczyk test (certify.analysis.enclosure,
+  interval arithmetic) proves to hold exactly one zero of q(., mu); eta_e must lie in it.
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+from typing import Any
+
+import numpy as np
+import sympy
+
+from certify.analysis.enclosure import Enclosure, krawczyk
+from certify.analysis.zero_dynamics import MU
+from certify.certificate.check_report import CheckReport
+from certify.model.expressions import parse_expression
+
+ROUNDING = 1e-12
+"""Relative agreement required between a stored float and the exact number it rounds."""
+
+
+def check_exact_equilibrium(data: dict[str, Any], derived, report: CheckReport) -> None:
+    """The checks of the module docstring, when the proof carries ``equilibrium``."""
+    record = (data.get("proof") or {}).get("equilibrium")
+    if record is None:
+        return
+    zd = derived.zd
+    if record["kind"] == "exact":
+        _check_exact(data, zd, record, report)
+    elif record["kind"] == "enclosure":
+        _check_enclosure(data, zd, record, report)
+    else:
+        report.add("equilibrium: a known kind (exact, enclosure)", False, f"kind {record['kind']!r}")
+
+
+def _check_exact(data: dict, zd, record: dict, report: CheckReport) -> None:
+    eta = [parse_expression(text, {}, key="proof.equilibrium.eta") for text in record["eta"]]
+    mu = sympy.Rational(str(Fraction(str(record["mu"]))))
+    at = dict(zip(zd.eta, eta))
+    kappa_text = (data.get("kappa") or {}).get("expression") if data.get("method") == "sos-positive-feedback" else None
+    if kappa_text is not None:
+        names = {str(s): s for s in zd.eta}
+        kappa_at = _exact_value(parse_expression(kappa_text, names, key="kappa.expression").subs(at))
+        report.add("equilibrium: mu_e = kappa(eta_e) exactly at the exact point", kappa_at is not None and
+                   kappa_at == mu, f"kappa(eta_e) = {kappa_at}, mu = {mu}")
+    residuals = [_exact_value(q.subs(at).subs(MU, mu)) for q in zd.q]
+    report.add("equilibrium: q(eta_e, mu_e) = 0 exactly at the stored exact point (re-derived zero dynamics)",
+               len(eta) == len(zd.eta) and all(r == 0 for r in residuals),
+               f"mu_e = {mu}, eta_e = ({', '.join(record['eta'])})")
+    floats_ok = _rounds(data.get("mu_e"), mu) and len(data.get("eta_e") or []) == len(eta) and all(
+        _rounds(x, v) for x, v in zip(data["eta_e"], eta))
+    V = data.get("V") or {}
+    z_ok = True
+    if V.get("z_of_eta") is not None:
+        names = {str(s): s for s in zd.eta}
+        z = [_exact_value(parse_expression(V["z_of_eta"][w], names, key="V.z_of_eta").subs(at))
+             for w in V["z_of_eta"]]
+        z_ok = all(v is not None for v in z) and all(_rounds(x, v) for x, v in zip(V["z_e"], z))
+    report.add("equilibrium: eta_e, mu_e and the shift z_e are the roundings of the exact point", floats_ok and z_ok,
+               "" if floats_ok and z_ok else "a stored float is not the exact point's rounding")
+
+
+def _check_enclosure(data: dict, zd, record: dict, report: CheckReport) -> None:
+    mu = Fraction(str(record["mu"]))
+    box = Enclosure.from_dict(record["enclosure"])
+    q = [qi.subs(MU, sympy.Rational(mu.numerator, mu.denominator)) for qi in zd.q]
+    proved = len(box.midpoint) == len(zd.eta) and krawczyk(q, zd.eta, box)
+    inside = proved and mu == Fraction(float(data["mu_e"])) and box.contains(data["eta_e"])
+    report.add("equilibrium: the stored box holds exactly one zero of q(., mu_e) (Krawczyk test, interval "
+               "arithmetic) and eta_e lies in it", inside, f"radius {float(box.radius):.1e}")
+
+
+def _exact_value(expr: sympy.Expr) -> sympy.Rational | None:
+    """expr as an exact rational (sin/cos of 2 atan(t) expanded), or None when it is not one."""
+    value = sympy.expand_trig(sympy.sympify(expr))
+    value = value if value.is_Rational else sympy.simplify(value)  # exact symbolic simplification, no floats
+    return value if value.is_Rational and not value.has(sympy.Float) else None
+
+
+def _rounds(stored: Any, exact: sympy.Expr) -> bool:
+    """Whether the stored float is the exact number's rounding (relative ROUNDING)."""
+    try:
+        x, v = float(stored), float(sympy.N(exact, 30))
+    except (TypeError, ValueError):
+        return False
+    return bool(np.isfinite(x)) and abs(x - v) <= ROUNDING * max(1.0, abs(v))
