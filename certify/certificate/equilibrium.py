@@ -74,7 +74,8 @@ def _check_enclosure(data: dict, zd, record: dict, report: CheckReport) -> None:
     mu = Fraction(str(record["mu"]))
     box = Enclosure.from_dict(record["enclosure"])
     q = [qi.subs(MU, sympy.Rational(mu.numerator, mu.denominator)) for qi in zd.q]
-    proved = len(box.midpoint) == len(zd.eta) and krawczyk(q, zd.eta, box)
+    proved = record["enclosure"]["method"] == "krawczyk" and len(box.midpoint) == len(zd.eta) and \
+        krawczyk(q, zd.eta, box)
     inside = proved and mu == Fraction(float(data["mu_e"])) and box.contains(data["eta_e"])
     report.add("equilibrium: the stored box holds exactly one zero of q(., mu_e) (Krawczyk test, interval "
                "arithmetic) and eta_e lies in it", inside, f"radius {float(box.radius):.1e}")

@@ -165,9 +165,10 @@ def enclosure_of(zd: ZeroDynamics, eta_e, mu_value: sympy.Expr) -> Enclosure | N
         return None
     q = [qi.subs(MU, mu_value) for qi in zd.q]
     try:
-        return enclose(q, zd.eta, [float(v) for v in eta_e])
+        box = enclose(q, zd.eta, [float(v) for v in eta_e], radii=(1e-15, 1e-12, 1e-9))  # wide enough for the floats
     except (ValueError, TypeError, ZeroDivisionError):
         return None
+    return box if box is not None and box.contains([float(v) for v in eta_e]) else None
 
 
 def equilibrium_record(zd: ZeroDynamics, point, mu_exact, eta_e, mu_e: float, kappa: sympy.Expr | None = None

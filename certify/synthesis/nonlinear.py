@@ -54,6 +54,7 @@ class Equilibrium:
     jacobian_eigenvalues: np.ndarray
     mu_exact: sympy.Expr | None = None
     eta_exact: tuple[sympy.Expr, ...] | None = None
+    grid_mu: float | None = None  # the mu of the search grid; mu_e differs by < 1e-7 when moved onto an exact point
 
     @property
     def shift_point(self):
@@ -150,8 +151,8 @@ def _fixed_input_choice(nf: NormalForm, zd: ZeroDynamics, candidates: list[Equil
     fastest linearised decay is tried (as before issue 14), and the certificate says why mu_e = 0 was
     not taken; a regional certificate at mu_e = 0 is kept only when the fastest one finds none.
     """
-    at_zero = next((e for e in candidates if e.mu_e == 0.0), None)
-    positive = [e for e in candidates if e.mu_e != 0.0]
+    at_zero = next((e for e in candidates if e.mu_e == 0.0 or e.grid_mu == 0.0), None)  # or moved by < 1e-7 from 0
+    positive = [e for e in candidates if e is not at_zero]
     best = max(positive, key=lambda e: e.decay) if positive else at_zero  # as before issue 14: mu_e > 0
     regional_at_zero, why_not_zero = None, "mu_e = 0 has no locally exponentially stable equilibrium"
     if at_zero is not None:
@@ -325,7 +326,7 @@ def _equilibria(nf: NormalForm, zd: ZeroDynamics, say) -> list[Equilibrium] | st
                 mu_float = float(mu_exact) if mu_exact is not None else float(mu_value)
                 eig = np.linalg.eigvals(np.array(jacobian_of(list(eta_e), mu_float), dtype=float))
                 found.append(Equilibrium(mu_float, eta_e, float(-eig.real.max()), eig,
-                                         mu_exact=mu_exact, eta_exact=point))
+                                         mu_exact=mu_exact, eta_exact=point, grid_mu=float(mu_value)))
     else:
         found = [Equilibrium(float("nan"), np.array([]), float("nan"), np.array([]))]
     say(f"{nf.problem.name}: {len(found)} equilibrium candidate(s) for mu in [{low:.3g}, {high:.3g}]")
