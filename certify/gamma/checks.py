@@ -150,23 +150,25 @@ def check_composite(data: dict) -> list[tuple[str, bool, str]]:
                        "angles (rebuilt from the angle list; the identities use the rebuilt ones)", same,
                        ", ".join(f"{x}: ({sv}, {cv})" for x, sv, cv in data["recast"]["angles"])))
         box = [Polynomial.from_dict(g) for g in data.get("box", [])]
-        rho = data.get("rho")
-        if rho is None:
-            bound = largest_recast_sublevel(np.array(data["P"], dtype=float), box, names)
-            checks.append(("composite (recast): no domain inequality bounds the region (global)",
-                           not np.isfinite(bound), f"largest = {bound:.6g}"))
-        else:
-            inside, detail = recast_sublevel_in_box(data.get("P_exact") or data["P"], rho, data.get("box", []),
-                                                    len(names))
-            checks.append(("composite (recast): the region {W <= rho} lies in the domain inequalities (exact "
-                           "rational arithmetic, W = z' P_exact z)", float(rho) > 0 and inside,
-                           f"rho = {rho}; {detail}"))
+        checks.append(_recast_region_in_domain(data, box, names))
     if data.get("kappa_ref") is not None:
         checks.append(_check_kappa_nonnegative(data))
     independent = independent_check_data(data, samples=4000, falsify=False)
     checks.append(("composite: sampled W' + lambda W <= 0 on the region", independent["passed"],
                    f"{independent['samples']} samples, max {independent['max_sampled']:.3g}"))
     return checks
+
+
+def _recast_region_in_domain(data: dict, box: list[Polynomial], names) -> tuple[str, bool, str]:
+    """{W <= rho} inside the domain's box inequalities, in exact rational arithmetic (global: none bounds it)."""
+    rho = data.get("rho")
+    if rho is None:
+        bound = largest_recast_sublevel(np.array(data["P"], dtype=float), box, names)
+        return ("composite (recast): no domain inequality bounds the region (global)", not np.isfinite(bound),
+                f"largest = {bound:.6g}")
+    inside, detail = recast_sublevel_in_box(data.get("P_exact") or data["P"], rho, data.get("box", []), len(names))
+    return ("composite (recast): the region {W <= rho} lies in the domain inequalities (exact rational arithmetic, "
+            "W = z' P_exact z)", float(rho) > 0 and inside, f"rho = {rho}; {detail}")
 
 
 def _check_kappa_nonnegative(data: dict) -> tuple[str, bool, str]:
