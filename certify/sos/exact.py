@@ -55,6 +55,7 @@ class ExactReport:
     failures: list[str] = field(default_factory=list)
     seconds: float = 0.0
     checked: list[str] = field(default_factory=list)
+    z: list[float] | None = None  # the projected decision values, when they moved beyond rounding (kernel projection)
 
     def to_json(self) -> dict[str, Any]:
         return {"passed": self.passed, "failures": list(self.failures), "seconds": self.seconds,
@@ -167,7 +168,90 @@ def exact_certificate(prog, z_float: np.ndarray, theta: np.ndarray) -> tuple[dic
                 return data, ExactReport(True, [], seconds, [f"rounded to 2^-{bits} and projected (facial reduction: "
                                                              f"{tolerance})"])
             failures.append(f"grid 2^-{bits}, facial reduction {tolerance}: {why}")
+    for bits in GRID_BITS:  # kernel directions that are not coordinates (certify.sos.facial)
+        data, why = _project_on_kernel(prog, np.asarray(z_float, dtype=float), theta, bits)
+        if data is not None:
+            seconds = time.perf_counter() - start
+            data["seconds"] = seconds
+            projected = data.pop("_z")
+            return data, ExactReport(True, [], seconds, [f"rounded to 2^-{bits} and projected with Q v = 0 on the "
+                                                         "numerical kernel (facial reduction)"], projected)
+        failures.append(f"grid 2^-{bits}, kernel facial reduction: {why}")
     return None, ExactReport(False, failures, time.perf_counter() - start)
+
+
+KERNEL_ROWS = 400
+"""Largest exact system (identity monomials plus kernel rows) the kernel projection solves."""
+
+
+def _project_on_kernel(prog, z_float, theta, bits):
+    """Round z, then one exact least-norm correction of every non-zeroed decision value so that the
+    identities and Q v = 0 for each rational kernel vector v (certify.sos.facial) hold exactly; (section, "")
+    or (None, why). For small programs only (KERNEL_ROWS): the correction moves all Gram entries at once."""
+    from .facial import kernel_vectors
+
+    z = [round_rational(v, bits) for v in z_float[: prog.kinds.size]]
+    th = [Fraction(1)] + [Fraction(float(t)) for t in theta]
+    fixed, notes = _zero_rows(prog, z_float, 1e-7)
+    for k in fixed:
+        z[k] = Fraction(0)
+    rows = []  # ({var: coefficient}, constant)
+    for ident in prog._identities:
+        constant, linear = _rows_of(ident.expr, z, th)
+        rows += [({k: a for k, a in lin.items() if k not in fixed}, c, lin) for c, lin in zip(constant, linear)]
+    kernel_rows = 0
+    for block in prog._blocks:
+        index, k = {}, block.offset
+        for i in range(block.size):
+            for j in range(i, block.size):
+                index[(i, j)] = index[(j, i)] = k
+                k += 1
+        keep = [i for i in range(block.size) if index[(i, i)] not in fixed]
+        vectors = kernel_vectors(block.matrix(z_float), keep)
+        for v in vectors:
+            for i in keep:
+                rows.append(({index[(i, j)]: a for j, a in v.items()}, Fraction(0), {}))
+                kernel_rows += 1
+        if vectors:
+            notes.append(f"{block.name}: Q v = 0 on {len(vectors)} kernel direction(s) "
+                         f"{[[str(v.get(i, 0)) for i in range(block.size)] for v in vectors]}")
+    if not kernel_rows:
+        return None, "no non-coordinate kernel direction"
+    if len(rows) > KERNEL_ROWS:
+        return None, f"{len(rows)} rows: too large for the exact kernel projection"
+
+    def residual(constant, lin):
+        return constant + sum((a * z[k] for k, a in lin.items()), Fraction(0))
+
+    system, rhs = [], []
+    for moving, c, lin in rows:
+        r = residual(c, lin) if lin else sum((a * z[k] for k, a in moving.items()), Fraction(0))
+        if not moving:
+            if r != 0:
+                return None, "a monomial with a nonzero residual has no decision value left to absorb it"
+            continue
+        system.append(moving)
+        rhs.append(-r)
+    dz = _solve_least_norm(system, rhs) if any(rhs) else {}
+    if dz is None:
+        return None, "the identities and the kernel constraints are inconsistent in exact arithmetic"
+    for k, d in dz.items():
+        z[k] += d
+    for moving, c, lin in rows:
+        if (residual(c, lin) if lin else sum((a * z[k] for k, a in moving.items()), Fraction(0))) != 0:
+            return None, "an identity or a kernel constraint does not hold after projection"
+    for k in np.flatnonzero(prog.kinds == KIND_NONNEG).tolist():
+        if z[k] < 0:
+            return None, f"the nonnegative scalar z{k} is {float(z[k]):.3g} < 0 after projection"
+    grams = []
+    for block in prog._blocks:
+        q = _block_matrix(block, z)
+        ok, why = psd_by_ldl(q)
+        if not ok:
+            return None, f"Gram {block.name}: not PSD in exact arithmetic ({why})"
+        grams.append({"name": block.name, "basis": block.basis.tolist(),
+                      "gram": [[fraction_text(v) for v in row] for row in q]})
+    return _section(prog, z, th, grams, notes, bits) | {"_z": [float(v) for v in z]}, ""
 
 
 def _round_and_project(prog, z_float, theta, tolerance, bits):

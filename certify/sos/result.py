@@ -192,6 +192,9 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float, choice=None) -> S
                 else:
                     prog._kept_basis = kept
         if rescued is not None:
+            if rescued[2].z is not None:  # a kernel projection moved the solution onto its face: keep the float copy
+                z = np.asarray(rescued[2].z, dtype=float)  # of the exact certificate (certify.sos.exact)
+                cert = certificate(prog, z, theta)
             obj = _exact_objective(prog, rescued[0], obj)
             result = finish(FEASIBLE, "solved and verified (exact: the float test failed, the rounded rational "
                                       "certificate passed)", obj, rescued[1], z, cert)

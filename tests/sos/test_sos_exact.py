@@ -128,10 +128,11 @@ def test_putinar_certificate_with_multipliers_is_exact():
     assert not verify_exact(bad).passed
 
 
-def test_margin_re_solve_gives_an_exact_certificate_off_the_boundary():
+def test_optimum_with_a_non_coordinate_kernel_is_proved_exactly():
     # max t with (x^2 + y^2 - 1)^2 + x y + 3 - t SOS: the optimal Gram is singular and its kernel is not a
     # coordinate direction, so neither the float test nor the zero-diagonal facial reduction proves it;
-    # re-solving with Q >= 1e-7 I gives a slightly smaller t with a strictly PSD, exactly rounded Gram.
+    # the kernel facial reduction (certify/sos/facial.py) does, and solve_exact keeps that certificate
+    # (before it, the margin re-solve with Q >= 1e-7 I gave a slightly smaller t).
     from certify.sos.exact import solve_exact
 
     prog = SOSProgram(("x", "y"))
@@ -139,9 +140,9 @@ def test_margin_re_solve_gives_an_exact_certificate_off_the_boundary():
     prog.add_sos((x * x + y * y - 1) ** 2 + x * y + 3 - t, name="p")
     prog.maximize(t)
     plain = prog.solve(time_limit=20)
-    assert plain.status == "unknown" and plain.exact_certificate() is None
+    assert plain.feasible and any("kernel direction" in n for n in plain.certificate_data()["exact"]["facial_reduction"])
     result = solve_exact(prog, time_limit=20)
-    assert result.feasible and "margin" in result.message
+    assert result.feasible
     data = result.certificate_data()
     assert verify_exact(data).passed
     bound = Fraction(data["exact"]["scalars"]["t"])

@@ -35,9 +35,8 @@ def test_boundary_sos_is_feasible_numerically_and_honest_when_sound():
     r = solve_sos(p, verification="numerical")
     assert r.status == "feasible"
     assert r.verification.numerical_passed
-    strict = solve_sos(p)
-    assert strict.status == "unknown" and strict.solver_status == "Solved"
-    assert "boundary of the SOS cone" in strict.message
+    strict = solve_sos(p)  # the float sound test fails (singular Gram); the kernel facial reduction proves it exactly
+    assert strict.status == "feasible" and strict.verification.level == "exact" and not strict.verification.sound_passed
 
 
 def test_motzkin_not_sos_but_times_multiplier_is():

@@ -19,15 +19,18 @@ x, y = Polynomial.variables_of(("x", "y"))
 @pytest.mark.parametrize("solver", ["scs", "cvxopt"])
 def test_boundary_solution_is_proved_by_the_margin_re_solve(solver):
     # max t with (x^2 + y^2 - 1)^2 + x y + 3 - t SOS: the optimal Gram is singular with a kernel that is
-    # not a coordinate direction, so neither the float test nor the exact rounding proves the optimum.
+    # not a coordinate direction, so neither the float test nor the zero-diagonal rounding proves the
+    # optimum; the kernel facial reduction or the margin re-solve does.
     prog = SOSProgram(("x", "y"))
     t = prog.scalar("t")
     prog.add_sos((x * x + y * y - 1) ** 2 + x * y + 3 - t, name="p")
     prog.maximize(t)
     r = prog.solve(time_limit=30, solver=solver)
     assert proven(r) and r.solver_choice.solver == solver, r.message
-    assert "Gram margin" in r.message and "Gram margin" in r.solver_choice.reason
     data = r.certificate_data()
+    # the kernel facial reduction (certify/sos/facial.py) proves the optimum itself; else the margin re-solve
+    kernel = any("kernel direction" in n for n in data["exact"]["facial_reduction"])
+    assert kernel or ("Gram margin" in r.message and "Gram margin" in r.solver_choice.reason)
     assert verify_exact(data).passed
     # by hand: on y = -x, p = 4u^2 - 5u + 4 (u = x^2), minimum 39/16, so every valid bound is <= 39/16
     bound = Fraction(data["exact"]["scalars"]["t"])
