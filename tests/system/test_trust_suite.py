@@ -677,7 +677,7 @@ def test_composite_region(runs, name):
     W' <= -lambda W) and bounded. Recast composites (variables not w1..) are not evaluated here."""
     case, res = BY_NAME[name], runs[name]
     comp = ((res.get("cert") or {}).get("gamma") or {}).get("composite") if res["verdict"] == "certified" else None
-    if not comp or comp.get("variables", [""])[0] != "w1":
+    if not comp or comp.get("variables", [""])[0] != "w1" or comp.get("recast"):  # recast variables start w1 too
         return
     gam = tuple(float(comp["gamma"]) * np.array(case.gamma) / min(case.gamma))
     law = kappa_law(case, res["cert"], gam)
