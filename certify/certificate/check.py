@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from certify.certificate import comparison, equilibrium, input_bounds, kappa_region, numbers, proofs, provenance, saturated, sector
+from certify.certificate import comparison, input_bounds, kappa_region, numbers, proofs, provenance, saturated, sector
+from certify.certificate import equilibrium
 from certify.certificate.check_report import CheckReport
 from certify.certificate.coverage import track, unchecked
 from certify.errors import CertifyError
