@@ -23,9 +23,9 @@ from typing import Any
 import numpy as np
 
 from certify.certificate import comparison, input_bounds, kappa_region, numbers, proofs, provenance, saturated, sector
-from certify.certificate import equilibrium
 from certify.certificate.check_report import CheckReport
 from certify.certificate.coverage import track, unchecked
+from certify.certificate.equilibrium import check_exact_equilibrium
 from certify.errors import CertifyError
 from certify.model.certificate import SCHEMA_VERSION
 from certify.model.claims import CLAIMS_BY_METHOD, derive_claims
@@ -90,7 +90,7 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
         _check_V_form(data, report)
         if derived is not None:
             provenance.check_equilibrium(data, derived, report)
-            equilibrium.check_exact_equilibrium(data, derived, report)
+            check_exact_equilibrium(data, derived, report)
     if verdict == "inconclusive":
         return
     checker = PROOF_CHECKERS.get(method)
