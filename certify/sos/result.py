@@ -285,6 +285,11 @@ def _best_candidate(prog, comp, z_raw: np.ndarray, theta: np.ndarray):
     report = verify(cert, level=prog.verification_level)
     if report.sound_passed:
         return z, cert, report
+    if report.passed and prog.verification_level == "numerical":
+        # The level asked for is met by the solver's own numbers; a post-processed candidate could at
+        # most pass the same test (the portfolio's exact rounding starts from any candidate), at the
+        # cost of 2-4 projections, certificates and verifications: most of a small program's time.
+        return z, cert, report
     best = raw = (_badness(report), z, {}, cert, report)
     for kind in (1e-10, 1e-7, "projected"):
         if kind == "projected":
