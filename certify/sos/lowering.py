@@ -35,12 +35,13 @@ from certify.errors import CertifyError
 from .backends import captured_output
 from .outcome import SolverOutcome
 from .conic import SQRT2, ConicForm, _svec_order, conic_form
+from .facial import Reduction, reduce_form
 
 __all__ = ["compile_program", "run_solver", "SolverOutcome", "BACKENDS", "SOLVERS", "IPM_SOLVERS"]
 
 _CVXPY_SOLVERS = {"clarabel": "CLARABEL", "scs": "SCS"}  # cvxpy is imported only when its back end runs (~0.9 s)
-SOLVERS = ("clarabel", "cvxopt", "scs")
-BACKENDS = {"clarabel": ("clarabel", "cvxpy"), "cvxopt": ("cvxopt",), "scs": ("scs", "cvxpy")}
+SOLVERS = ("clarabel", "cvxopt", "scs", "sdpa")
+BACKENDS = {"clarabel": ("clarabel", "cvxpy"), "cvxopt": ("cvxopt",), "scs": ("scs", "cvxpy"), "sdpa": ("sdpa",)}
 """Per solver, its back ends (the first is the default): the solver called directly on the conic
 (or moment) form, or through a cvxpy problem."""
 IPM_SOLVERS = ("clarabel", "cvxopt")  # interior point: their infeasibility certificates are trusted
@@ -76,6 +77,7 @@ class _Compiled:
     params: list[Any] = field(default_factory=list)  # cp.Parameter
     compiled: bool = False
     solves: int = 0
+    reduction: Reduction = field(default_factory=Reduction)  # Gram rows the identities force to zero (facial.py)
 
     @property
     def eq_mats(self) -> list[tuple[sp.csr_matrix, np.ndarray]]:
@@ -93,14 +95,22 @@ def check_solver(solver: str, backend: str | None) -> str:
     backend = backend or default_backend(solver)
     if backend not in BACKENDS[solver]:
         raise CertifyError(f"solver {solver!r} has no back end {backend!r}; use one of {list(BACKENDS[solver])}")
+    if solver == "sdpa":
+        from .sdpa import sdpa_available
+
+        if not sdpa_available():
+            raise CertifyError("solver 'sdpa' needs the optional package sdpa-python (pip install sdpa-python); "
+                               "use solver='auto', 'clarabel', 'cvxopt' or 'scs'")
     return backend
 
 
 def compile_program(prog, solver: str = "clarabel", backend: str | None = None) -> _Compiled:
     """Assemble the conic form of ``prog`` and prepare the chosen back end (nothing solved yet)."""
     backend = check_solver(solver, backend)
-    form = conic_form(prog)
-    comp = _Compiled(prog._version, form, form.assemble_time, param_names=list(prog._param_names))
+    t0 = time.perf_counter()
+    form, reduction = reduce_form(prog, conic_form(prog))
+    comp = _Compiled(prog._version, form, time.perf_counter() - t0, param_names=list(prog._param_names),
+                     reduction=reduction)
     t0 = time.perf_counter()
     _prepare(comp, solver, backend)
     comp.assemble_time += time.perf_counter() - t0
@@ -140,6 +150,10 @@ def run_solver(comp: _Compiled, theta: np.ndarray, *, time_limit: float, verbose
         out = run_cvxopt(comp, theta, time_limit, verbose, options)
     elif backend == "scs":
         out = run_scs(comp, theta, time_limit, verbose, options)
+    elif backend == "sdpa":
+        from .sdpa import run_sdpa
+
+        out = run_sdpa(comp, theta, time_limit, verbose, options)
     else:
         out = _run_cvxpy(comp, theta, time_limit, verbose, options)
     out.compile_time += prep

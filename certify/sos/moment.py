@@ -88,7 +88,9 @@ def moment_form(form: ConicForm, theta: np.ndarray) -> MomentForm:
     pcols, prows, pvals = single[ok], rows_of[ok], vals_of[ok]
     is_pivot = np.zeros(nx, dtype=bool)
     is_pivot[pcols] = True
-    fcols = np.flatnonzero(~is_pivot)
+    # A column in no row with no cost (an entry facial reduction fixed at 0, certify/sos/facial.py) states 0 = 0
+    # in D: left out (its x stays 0), else the equalities would be rank deficient.
+    fcols = np.flatnonzero(~is_pivot & ((np.diff(a.indptr) > 0) | (q != 0)))
     pivot_row = np.zeros(ncr, dtype=bool)
     pivot_row[prows] = True
     crows = np.flatnonzero(~pivot_row)  # C': cone rows kept as unknowns

@@ -158,7 +158,10 @@ def size_problem(choice: SolverChoice) -> str | None:
             f"{choice.psd_rows} PSD rows, moment size {choice.moment_size}), above {MAX_BYTES / 2**30:.0f} GB")
 
 
-PROVED_SOLVERS = ("scs", "cvxopt")
+FIRST_ORDER = ("scs",)
+"""Solvers whose solve is time-boxed (scs_time_box) and whose margin re-solves are boxed (MARGIN_BOX_*)."""
+
+PROVED_SOLVERS = ("scs", "cvxopt", "sdpa")
 """Solvers whose float solution the portfolio turns into a proof when the float sound test fails: the
 exact rounding of :mod:`certify.sos.exact`, then the margin re-solve (PROOF_MARGINS)."""
 
@@ -208,7 +211,7 @@ def _prove(prog, result, choice: SolverChoice, theta: np.ndarray, *, time_limit:
         if left <= 0 or (choice.solver == "cvxopt" and choice.cvxopt_seconds > left):
             notes.append(f"no time left for the margin {margin:g} re-solve")
             break
-        if choice.solver not in IPM_SOLVERS:  # a first-order re-solve gets a box scaled by the first solve
+        if choice.solver in FIRST_ORDER:  # a first-order re-solve gets a box scaled by the first solve
             left = min(left, max(MARGIN_BOX_MIN, MARGIN_BOX_FACTOR * result.solve_time))
         retry = _margin_solve(prog, choice, theta, margin, left, verbose, t0)
         if proven(retry):
@@ -235,7 +238,7 @@ def _margin_solve(prog, choice: SolverChoice, theta: np.ndarray, margin: float, 
         comp = prog._compiled = compile_program(prog, "clarabel", "clarabel")
         comp.solver = comp.backend = ""
         lowering.select(comp, choice.solver, None)
-        limit = scs_time_box(choice, left) if choice.solver not in IPM_SOLVERS else left
+        limit = scs_time_box(choice, left) if choice.solver in FIRST_ORDER else left
         out = lowering.run_solver(comp, theta, time_limit=limit, verbose=verbose,
                                   options=_solver_options(choice, choice.solver, limit, {}))
         why = dataclasses.replace(choice, reason=choice.reason + f"; re-solved with Gram margin {margin:g} for a proof")
@@ -269,8 +272,9 @@ def solve_with_portfolio(prog, comp, choice: SolverChoice, theta: np.ndarray, *,
     solver's time when a second one ran."""
     from .result import FEASIBLE, make_result
 
+    # SCS (first-order) and SDPA (no infeasibility certificate): a candidate only, an IPM decides otherwise
     first_order = choice.solver not in IPM_SOLVERS
-    limit = scs_time_box(choice, time_limit) if first_order else time_limit
+    limit = scs_time_box(choice, time_limit) if choice.solver in FIRST_ORDER else time_limit
     lowering.select(comp, choice.solver, choice.backend)
     out = lowering.run_solver(comp, theta, time_limit=limit, verbose=verbose,
                               options=_solver_options(choice, choice.solver, limit, options))

@@ -183,8 +183,8 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float, choice=None) -> S
         if report.level == "sound":  # the exact rounding of the chosen candidate, then of the raw solution
             rescued = _exact_rescue(prog, z, theta, report)
             if rescued is None:  # post-processing can spoil a good solution (issue 17): start from the raw one
-                raw, kept = outcome.z[: prog.kinds.size].copy(), prog._kept_basis
-                prog._kept_basis = {}
+                raw, kept = _on_face(comp, outcome.z)[: prog.kinds.size].copy(), prog._kept_basis
+                prog._kept_basis = dict(comp.reduction.kept)
                 raw_cert = certificate(prog, raw, theta)
                 rescued = _exact_rescue(prog, raw, theta, verify(raw_cert, level=prog.verification_level))
                 if rescued is not None:
@@ -279,16 +279,18 @@ def _best_candidate(prog, comp, z_raw: np.ndarray, theta: np.ndarray):
     """
     # The solver's own numbers first: when they already pass the sound test (an interior solution with
     # a margin, the common case) post-processing can only cost time (2-4 projections) and change them.
+    z_raw = _on_face(comp, z_raw)
     z = z_raw[: prog.kinds.size].copy()
-    prog._kept_basis = {}
+    prog._kept_basis = dict(comp.reduction.kept)
     cert = certificate(prog, z, theta)
     report = verify(cert, level=prog.verification_level)
     if report.sound_passed:
         return z, cert, report
-    if report.passed and prog.verification_level == "numerical":
-        # The level asked for is met by the solver's own numbers; a post-processed candidate could at
-        # most pass the same test (the portfolio's exact rounding starts from any candidate), at the
-        # cost of 2-4 projections, certificates and verifications: most of a small program's time.
+    if report.passed and prog.verification_level == "numerical" and report.max_residual <= RAW_RESIDUAL:
+        # The level asked for is met by the solver's own numbers, identities to RAW_RESIDUAL: what is left
+        # is the Gram eigenvalues of a boundary optimum, which a projection onto the identities does not
+        # lift. Post-processing would cost 2-4 projections, certificates and verifications (most of a
+        # small program's time) for a candidate that passes the same test.
         return z, cert, report
     best = raw = (_badness(report), z, {}, cert, report)
     for kind in (1e-10, 1e-7, "projected"):
@@ -308,6 +310,20 @@ def _best_candidate(prog, comp, z_raw: np.ndarray, theta: np.ndarray):
     _, z, keep, cert, report = raw if raw[4].passed else best  # raw passing the numerical level: as before
     prog._kept_basis = keep
     return z, cert, report
+
+
+RAW_RESIDUAL = 1e-9
+"""Largest identity residual of a raw solution that skips post-processing under verification="numerical"."""
+
+
+def _on_face(comp, z: np.ndarray) -> np.ndarray:
+    """z with the entries facial reduction fixed at 0 (certify.sos.facial) exactly 0, not the solver's ~1e-12."""
+    fixed = comp.reduction.fixed
+    if fixed.size == 0:
+        return z
+    z = z.copy()
+    z[fixed] = 0.0
+    return z
 
 
 def _badness(report) -> float:

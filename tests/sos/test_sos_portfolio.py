@@ -6,11 +6,12 @@ import pytest
 from certify.errors import CertifyError
 from certify.sos import Polynomial, SOSProgram, monomials
 from certify.sos.lowering import run_solver
+from certify.sos.sdpa import sdpa_available
 
 V2 = ("x", "y")
 x, y = Polynomial.variables_of(V2)
 MOTZKIN = x**4 * y**2 + x**2 * y**4 - 3 * x**2 * y**2 + 1
-SOLVERS = ("clarabel", "cvxopt", "scs")
+SOLVERS = ("clarabel", "cvxopt", "scs") + (("sdpa",) if sdpa_available() else ())  # sdpa-python: optional
 
 
 def every_cone_program(cone: str, margin: float = 1e-6) -> SOSProgram:
