@@ -20,7 +20,8 @@ Programs::
     prog.maximize(g); r = prog.solve(time_limit=60)  # solver="auto": chosen by shape, r.solver_choice says why
     r.status in {"feasible", "infeasible", "unknown"}; r.value(g); r.verification
     verify(r.certificate_data())                  # solver-free re-check
-    prog.set_parameters(theta=2.0); prog.solve()  # re-uses the compiled cvxpy problem
+    prog.set_parameters(theta=2.0); prog.solve()  # re-uses the assembled conic form
+    fam = ProgramFamily(prog); fam.solve(theta=3.0)  # a sequence: SCS warm-started, fam.timings()
 
 Lowering: ONE sparse equality (A_0 + sum_k theta_k A_k) z + b(theta) == 0 for every
 coefficient identity, one stacked inequality, one PSD constraint per Gram block of size >= 3,
@@ -42,6 +43,7 @@ Full documentation: docs/sos.md.
 from .exact import check_certificate, rational_of, verify_exact
 from .rational import RationalPolynomial
 from .basis import monomials, newton_basis, sign_symmetry_classes
+from .family import FamilySolve, ProgramFamily
 from .polynomial import Polynomial
 from .portfolio import SolverChoice
 from .program import CONES, GramBlock, GramHandle, PutinarCertificate, SOSProgram
@@ -49,7 +51,7 @@ from .result import SOSResult
 from .verify import VerificationReport, verify
 
 __all__ = [
-    "CONES", "GramBlock", "GramHandle", "Polynomial", "PutinarCertificate", "SOSProgram", "SOSResult", "SolverChoice",
+    "CONES", "FamilySolve", "GramBlock", "GramHandle", "Polynomial", "ProgramFamily", "PutinarCertificate", "SOSProgram", "SOSResult", "SolverChoice",
     "VerificationReport", "monomials", "newton_basis", "sign_symmetry_classes", "verify",
     "RationalPolynomial", "check_certificate", "rational_of", "verify_exact",
 ]

@@ -232,14 +232,32 @@ def _scs_permutation(form: ConicForm) -> np.ndarray:
     return np.concatenate(perm) if perm else np.zeros(0, dtype=np.int64)
 
 
+def _scs_solver(comp, form: ConicForm, a, b, q, cone: dict, settings: dict):
+    """An SCS solver for this call. When no parameter enters A (only b and c change, e.g. a bound gamma or a
+    level), the solver of the previous call with the same settings is reused through ``update(b, c)``:
+    SCS keeps its factorisation of A, so a re-solve costs the iterations alone."""
+    import scs
+
+    a_fixed = comp.cache.get("scs_a_fixed")
+    if a_fixed is None:
+        a_fixed = comp.cache["scs_a_fixed"] = not np.any(form.a_data[1:])
+    key = tuple(sorted(settings.items()))
+    kept = comp.cache.get("scs_solver")
+    if a_fixed and kept is not None and kept[0] == key:
+        kept[1].update(b=b, c=q)
+        return kept[1]
+    solver = scs.SCS({"A": a, "b": b, "c": q}, cone, **settings)
+    if a_fixed:
+        comp.cache["scs_solver"] = (key, solver)
+    return solver
+
+
 # SCS status_val -> cvxpy-style status (first-order: "infeasible" is only a claim, see portfolio)
 _SCS_STATUS = {1: "optimal", 2: "optimal_inaccurate", -1: "unbounded", -2: "infeasible", -6: "unbounded_inaccurate",
                -7: "infeasible_inaccurate"}
 
 
 def run_scs(comp, theta, time_limit, verbose, options, warm: dict | None = None):
-    import scs
-
     t_wall = time.perf_counter()
     form: ConicForm = comp.form
     perm = comp.cache.get("scs_perm")
@@ -261,13 +279,15 @@ def run_scs(comp, theta, time_limit, verbose, options, warm: dict | None = None)
     settings = {"verbose": bool(verbose), "eps_abs": 1e-9, "eps_rel": 1e-9, "eps_infeas": 1e-9, "max_iters": 100_000,
                 "time_limit_secs": float(time_limit)}
     settings.update(options)
+    if warm is None and getattr(comp, "warm_start", False):
+        warm = comp.cache.get("scs_last")  # the family's last SCS solution (certify.sos.family)
     compile_time = time.perf_counter() - t_wall
     comp.compiled = True
     log: list[str] = []
     t1 = time.perf_counter()
     try:
         with captured_output(log):
-            solver = scs.SCS({"A": a, "b": b, "c": q}, cone, **settings)
+            solver = _scs_solver(comp, form, a, b, q, cone, settings)
             sol = solver.solve(warm_start=warm is not None, **(warm or {}))
     except Exception as exc:  # never feasible
         call_time = time.perf_counter() - t1
@@ -280,5 +300,9 @@ def run_scs(comp, theta, time_limit, verbose, options, warm: dict | None = None)
     if "time_limit" in raw or "max_iters" in raw:
         status = "user_limit"
     x = np.asarray(sol["x"], dtype=float)
+    if status in ("optimal", "optimal_inaccurate"):
+        comp.cache["scs_last"] = {key: np.asarray(sol[key], dtype=float).copy() for key in ("x", "y", "s")}
+    if warm is not None:
+        raw += " (warm start)"
     return _outcome(status, raw, x, q, c0, float(info.get("solve_time", call_time * 1e3)) / 1e3, compile_time, comp,
                     t_wall, time_limit, int(info.get("iter", 0)), solver_call_time=call_time, log="\n".join(log))

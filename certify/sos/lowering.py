@@ -78,6 +78,7 @@ class _Compiled:
     compiled: bool = False
     solves: int = 0
     reduction: Reduction = field(default_factory=Reduction)  # Gram rows the identities force to zero (facial.py)
+    warm_start: bool = False  # SCS starts from the last SCS solution of this structure (certify.sos.family)
 
     @property
     def eq_mats(self) -> list[tuple[sp.csr_matrix, np.ndarray]]:
