@@ -85,6 +85,13 @@ class _Compiled:
         return self.form.eq_mats
 
 
+def available_solvers() -> tuple[str, ...]:
+    """The solvers installed here (SDPA is optional)."""
+    from .sdpa import sdpa_available
+
+    return tuple(s for s in SOLVERS if s != "sdpa" or sdpa_available())
+
+
 def default_backend(solver: str) -> str:
     return BACKENDS[solver][0]
 

@@ -62,6 +62,21 @@ of the optimal face, which changes downstream results (e.g. the region a certifi
 Was 1.0 s; lowered once an SCS solution could be proved cheaply (exact rounding with the fast PSD
 proof): on the dense 84x84 program (estimate 0.9 s) CVXOPT took 1.5 s, SCS 0.15 s + 0.4 s exact."""
 
+CLARABEL_COST = 3e-10
+"""Clarabel's seconds per unit of sum(svec(n_b)^3) (its dense KKT blocks): measured 12.8 s on one 84 x 84
+block (svec 3570) and 56-181 s on one 126 x 126 block (svec 8001), i.e. 1.1e-10 to 3.5e-10."""
+
+SCS_BYTES_PER_NONZERO = 2048.0
+"""SCS's memory per nonzero of the conic form's A (its factorisation of [I A'; A -I] and the cone
+workspace): measured 13 MB (84 x 84 block, 7,141 nonzeros), 23 MB (126 x 126, 16,003), 22 MB and 37 MB
+(quartic Lyapunov, 7 and 8 states: 25,354 and 45,674), i.e. 0.85-1.95 KB per nonzero."""
+
+SDPA_BYTES, SDPA_COST_FACTOR = 8.0, 4.5
+"""SDPA's memory is estimated as SDPA_BYTES * (m^2 + 10 sum(n_b^2)) (its Schur complement and a few dense
+matrices per block; its child process peaked 60 MB above the parent on the 8-state quartic Lyapunov
+program) and its time as SDPA_COST_FACTOR x CVXOPT's estimate: measured 1.8x (126 x 126) to 4.4x (84 x 84);
+on the 7-state quartic Lyapunov program it failed after 94 s (CVXOPT: 14.8 s, SCS: 0.9 s)."""
+
 MAX_BYTES = 6 * 2**30
 """Estimated solver memory the size guard allows (the machine has 24 GB, shared)."""
 
@@ -87,6 +102,10 @@ class SolverChoice:
     cvxopt_seconds: float  # estimated CVXOPT solve time (CVXOPT_COST model)
     cvxopt_bytes: float  # estimated CVXOPT memory
     clarabel_bytes: float  # estimated Clarabel memory
+    clarabel_seconds: float = 0.0  # estimated Clarabel solve time (CLARABEL_COST model)
+    scs_bytes: float = 0.0  # estimated SCS memory
+    sdpa_bytes: float = 0.0  # estimated SDPA memory
+    sdpa_seconds: float = 0.0  # estimated SDPA solve time
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -105,11 +124,16 @@ def shape_of(form: ConicForm) -> dict:
     pivots = int(np.count_nonzero(row_nnz[cone.indices[cone.indptr[single]]] == 1))
     m = zero + (form.nrows - zero - pivots)
     rows = sum(n * (n + 1) // 2 for n in psd)
+    cvxopt_seconds = CVXOPT_COST * (m**3 + m * sum(n**3 for n in psd))
     return {"largest_block": max(psd, default=0), "psd_blocks": len(psd), "psd_rows": rows, "equations": zero,
             "moment_size": m, "columns": form.nx,
-            "cvxopt_seconds": CVXOPT_COST * (m**3 + m * sum(n**3 for n in psd)),
+            "cvxopt_seconds": cvxopt_seconds,
             "cvxopt_bytes": CVXOPT_BYTES * (m**2 + 2 * m * sum(n**2 for n in psd)),
-            "clarabel_bytes": CLARABEL_BYTES_PER_ROW2 * sum((n * (n + 1) // 2) ** 2 for n in psd)}
+            "clarabel_bytes": CLARABEL_BYTES_PER_ROW2 * sum((n * (n + 1) // 2) ** 2 for n in psd),
+            "clarabel_seconds": CLARABEL_COST * sum((n * (n + 1) // 2) ** 3 for n in psd),
+            "scs_bytes": SCS_BYTES_PER_NONZERO * form.indices.size,
+            "sdpa_bytes": SDPA_BYTES * (m**2 + 10 * sum(n**2 for n in psd)),
+            "sdpa_seconds": SDPA_COST_FACTOR * cvxopt_seconds}
 
 
 def choose_solver(form: ConicForm, requested: str = "auto", backend: str | None = None,
@@ -149,13 +173,42 @@ def fallback_ipm(choice: SolverChoice) -> str | None:
     return "clarabel" if choice.clarabel_bytes <= MAX_BYTES else None
 
 
+def estimates(choice: SolverChoice) -> dict[str, tuple[float, float | None]]:
+    """Per solver, (estimated bytes, estimated seconds or None when no time model is measured: SCS)."""
+    return {"clarabel": (choice.clarabel_bytes, choice.clarabel_seconds),
+            "cvxopt": (choice.cvxopt_bytes, choice.cvxopt_seconds),
+            "scs": (choice.scs_bytes, None),
+            "sdpa": (choice.sdpa_bytes, choice.sdpa_seconds)}
+
+
 def size_problem(choice: SolverChoice) -> str | None:
     """Why ``choice``'s solver cannot take this program (estimated memory above MAX_BYTES), or None."""
-    need = {"clarabel": choice.clarabel_bytes, "cvxopt": choice.cvxopt_bytes}.get(choice.solver)
-    if need is None or need <= MAX_BYTES:
+    need = estimates(choice).get(choice.solver, (0.0, None))[0]
+    if need <= MAX_BYTES:
         return None
-    return (f"{choice.solver} would need about {need / 2**30:.1f} GB (largest PSD block {choice.largest_block}, "
+    return (f"{choice.solver} would need about {_size(need)} (largest PSD block {choice.largest_block}, "
             f"{choice.psd_rows} PSD rows, moment size {choice.moment_size}), above {MAX_BYTES / 2**30:.0f} GB")
+
+
+def fitting_solvers(choice: SolverChoice | None, available: tuple[str, ...]) -> str:
+    """The solvers other than ``choice``'s whose estimated memory fits MAX_BYTES, fastest first, each with its
+    estimated memory and time (all of them, described, when the program is not assembled yet)."""
+    notes = {"scs": "first-order, verified, interior-point fallback", "cvxopt": "interior point, moment form",
+             "clarabel": "interior point, Gram form", "sdpa": "interior point, Gram form, child process"}
+    if choice is None:
+        return " or ".join(f"solver={s!r} ({notes[s]})" for s in ("scs", "cvxopt") if s in available)
+    fit = []
+    # SCS first (no time model, but measured the fastest on every large program), then by estimated time
+    for solver, (need, seconds) in sorted(estimates(choice).items(), key=lambda kv: (kv[1][1] is not None, kv[1][1] or 0)):
+        if solver == choice.solver or solver not in available or need > MAX_BYTES:
+            continue
+        when = "" if seconds is None else f", ~{seconds:.2g} s"
+        fit.append(f"solver={solver!r} (~{_size(need)}{when}; {notes[solver]})")
+    return " or ".join(fit) if fit else "no solver here (every estimate is above the memory limit)"
+
+
+def _size(nbytes: float) -> str:
+    return f"{nbytes / 2**30:.1f} GB" if nbytes >= 2**30 else f"{nbytes / 2**20:.0f} MB"
 
 
 FIRST_ORDER = ("scs",)

@@ -343,7 +343,8 @@ class SOSProgram:
 
     def check_size(self, choice=None) -> None:
         """Raise ProgramTooLarge when the program exceeds the size guard (for ``choice``'s solver, if given)."""
-        from .portfolio import size_problem
+        from .lowering import available_solvers
+        from .portfolio import fitting_solvers, size_problem
 
         entries = self.gram_entries
         largest = max((b.size for b in self._blocks if b.cone == "sos"), default=0)
@@ -357,14 +358,12 @@ class SOSProgram:
                 return
         else:
             return
-        alternatives = ("solver='scs' (first-order, verified; least memory) or solver='cvxopt' (moment form)"
-                        if choice is None or choice.solver == "clarabel" else
-                        "solver='scs' (first-order, verified; least memory)" if choice.solver == "cvxopt" else
-                        "solver='cvxopt' (moment form)")
+        alternatives = fitting_solvers(choice, available_solvers())
         raise ProgramTooLarge(
-            f"SOS program {self.name!r} is too large: {why}. Try {alternatives}; use cone='dsos' or cone='sdsos' "
-            "(linear / second-order cones, much cheaper), or a lower degree (or fewer variables); raise the limit "
-            "with max_gram_entries= if you mean it")
+            f"SOS program {self.name!r} is too large: {why}. Try {alternatives}; add_sos(..., sparsity='term' or "
+            "'correlative') to split Gram blocks when the polynomial's support is sparse; use cone='dsos' or "
+            "cone='sdsos' (linear / second-order cones, much cheaper), or a lower degree (or fewer variables); "
+            "raise the limit with max_gram_entries= if you mean it")
 
     def solve(self, time_limit: float = 60.0, solver: str = "auto", verbose: bool = False, *,
               backend: str | None = None, **solver_options):

@@ -237,8 +237,9 @@ def test_size_guard_follows_the_chosen_solver():
     with pytest.raises(ProgramTooLarge) as error:
         prog.solve(solver="clarabel")
     message = str(error.value)
-    assert "clarabel would need about" in message and "solver='scs'" in message and "solver='cvxopt'" in message
-    assert "dsos" in message and "lower degree" in message
+    assert "clarabel would need about" in message and "solver='scs' (~" in message and "solver='cvxopt' (~" in message
+    assert message.index("solver='scs'") < message.index("solver='cvxopt'")  # the fastest first
+    assert "dsos" in message and "lower degree" in message and "sparsity='term'" in message
     form = compile_program(prog).form
     for solver, refused in (("clarabel", True), ("cvxopt", False), ("scs", False), ("auto", False)):
         choice = choose_solver(form, solver)
