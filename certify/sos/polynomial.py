@@ -350,6 +350,8 @@ class Polynomial:
         of ``self`` not in that tuple; if only numbers are substituted it keeps ``self.variables``.
         """
         idx_map: dict[int, Any] = {self._var_index(k): v for k, v in mapping.items()}
+        if not any(isinstance(v, Polynomial) for v in idx_map.values()):
+            return self._subs_numbers(idx_map)
         targets = {v.variables for v in idx_map.values() if isinstance(v, Polynomial)}
         if len(targets) > 1:
             raise CertifyError(f"substituted polynomials use different variable tuples {sorted(targets)}")
@@ -385,6 +387,16 @@ class Polynomial:
                 term = term * powers[i][int(self.exponents[m, i])]
             pieces.append(term)
         return Polynomial.sum(pieces, new_vars)
+
+    def _subs_numbers(self, idx_map: dict[int, Any]) -> Polynomial:
+        """:meth:`subs` with numbers only: every entry scaled by prod_i value_i ** e_i, those exponents set to 0
+        (one canonicalisation, where the general path multiplies polynomials monomial by monomial)."""
+        exps = self.exponents[self._r].copy()
+        scale = np.ones(exps.shape[0])
+        for i, value in idx_map.items():
+            scale *= float(value) ** exps[:, i]
+            exps[:, i] = 0
+        return Polynomial._from_entries(self.variables, exps, self._p, self._v, self._c * scale, self._owner)
 
     def _extend(self, new_vars: tuple[str, ...]) -> Polynomial:
         """Same polynomial expressed in a superset of variables ``new_vars``."""

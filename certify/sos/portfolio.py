@@ -29,7 +29,6 @@ import time
 from dataclasses import asdict, dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from .conic import ConicForm
 from . import lowering
@@ -117,11 +116,13 @@ def shape_of(form: ConicForm) -> dict:
     zero = sum(n for kind, n in form.cones if kind == "zero")
     # Moment-form size without building it: zero rows + cone rows that are not a pivot's own row
     # (:mod:`certify.sos.moment`), read off the union sparsity pattern.
-    cone = sp.csc_matrix((np.ones(form.indices.size), form.indices, form.indptr), shape=(form.nrows, form.nx))[zero:]
-    col_nnz = np.diff(cone.indptr)
-    row_nnz = np.bincount(cone.indices, minlength=cone.shape[0])
-    single = np.flatnonzero(col_nnz == 1)
-    pivots = int(np.count_nonzero(row_nnz[cone.indices[cone.indptr[single]]] == 1))
+    rows = form.indices
+    cols = np.repeat(np.arange(form.nx), np.diff(form.indptr))
+    in_cone = rows >= zero
+    col_nnz = np.bincount(cols[in_cone], minlength=form.nx)
+    row_nnz = np.bincount(rows[in_cone] - zero, minlength=form.nrows - zero)
+    pivot_entry = in_cone & (col_nnz[cols] == 1)  # the one cone entry of a column with one cone entry
+    pivots = int(np.count_nonzero(row_nnz[rows[pivot_entry] - zero] == 1))
     m = zero + (form.nrows - zero - pivots)
     rows = sum(n * (n + 1) // 2 for n in psd)
     cvxopt_seconds = CVXOPT_COST * (m**3 + m * sum(n**3 for n in psd))

@@ -144,9 +144,13 @@ class SOSResult:
 
 
 def _objective_value(prog, z, theta) -> float | None:
-    if prog._objective is None:
+    """The objective (degree 0, affine in z, data affine in theta) at z, theta: sum_k c_k z[v_k] theta[p_k]."""
+    obj = prog._objective
+    if obj is None:
         return None
-    return float(prog._objective.numeric(z, theta).coefficients.sum())
+    z1 = np.concatenate([[1.0], np.asarray(z, dtype=float)])
+    th1 = np.concatenate([[1.0], np.asarray(theta, dtype=float)])
+    return float(np.sum(obj._c * z1[obj._v] * th1[obj._p]))
 
 
 def make_result(prog, outcome, theta: np.ndarray, wall: float, choice=None) -> SOSResult:

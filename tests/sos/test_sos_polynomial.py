@@ -125,3 +125,20 @@ def test_single_sort_canonicalisation_equals_the_general_path():
             continue
         for a, b in zip(fast, general):
             assert np.array_equal(a, b)
+
+
+def test_numeric_subs_matches_the_general_substitution():
+    # numbers only take a one-canonicalisation path; the general path multiplies monomial images
+    names = ("x", "y")
+    prog = SOSProgram(names)
+    s, _ = prog.sos_poly(4)
+    px, py = Polynomial.variables_of(names)
+    p = s * (px**2 - 3 * py) + px**3 * py - 2.0
+    fast = p.subs({"x": 0.5, "y": -2.0})
+    general = p.subs({"x": Polynomial.constant(0.5, names), "y": Polynomial.constant(-2.0, names)})
+    z = np.random.default_rng(3).normal(size=prog.num_decision_variables)
+    assert fast.variables == general.variables == names
+    assert np.array_equal(fast.exponents, general.exponents)
+    assert np.allclose(fast.numeric(z).coefficients, general.numeric(z).coefficients, rtol=1e-14, atol=1e-14)
+    assert np.allclose(p.subs({"y": 3.0}).numeric(z).evaluate(np.array([[0.7, 0.0]])),
+                       p.numeric(z).evaluate(np.array([[0.7, 3.0]])))
