@@ -6,7 +6,7 @@ Run from the repository root:  python -m benchmarks.bench_sos  [--quick]
 Same programs for every engine. Times in seconds: build = from symbolic data to a solver-ready
 problem (for cvxpy engines including cvxpy compilation), solve = solver's own time, total =
 wall time of build + solve (+ certify.sos post-processing and verification). certify runs once
-per solver (``solver="clarabel"``, ``"cvxopt"``, ``"scs"``) and with the automatic choice
+per solver (``solver="clarabel"``, ``"cvxopt"``, ``"scs"``, ``"sdpa"`` when sdpa-python is installed) and with the automatic choice
 (``"auto"``, the default). SumOfSquares.py runs on picos with CVXOPT (picos has no Clarabel
 interface); the naive formulation uses Clarabel. A second table times the three solvers on
 dense single-block programs of growing size: the measurements behind the automatic choice's
@@ -23,8 +23,9 @@ import numpy as np
 import sympy as sp
 
 from benchmarks._report import machine_line, write_section
-from certify.sos import Polynomial, SOSProgram
+from certify.sos import Polynomial, ProgramFamily, SOSProgram
 from certify.sos.basis import monomials
+from certify.sos.sdpa import sdpa_available
 
 # --------------------------------------------------------------------------- program definitions
 # Each case: symbols, a list of ("sos", expr) constraints in sympy with decision polynomials given
@@ -294,21 +295,42 @@ def resolve_ratio(case, values):
     return ratios
 
 
+FAMILY_LEVELS = [0.0, 0.5, 0.75, 0.9, 1.0, 0.95, 1.02, 1.03, 1.035, 1.036]
+"""Levels of the family benchmark: a bisection-like sequence approaching the optimum of dense_bound(3, 6)
+from below (the last steps, within 1e-3 of it, are where a cold SCS start needs the most iterations)."""
+
+
+def family_rows(case) -> dict:
+    """ProgramFamily cold and warm over FAMILY_LEVELS on the dense 84x84 program (gamma a parameter)."""
+    out = {}
+    for warm in (False, True):
+        prog = dense_bound(3, 6, parameter=True)
+        fam = ProgramFamily(prog, solver="scs", time_limit=120, warm_start=warm)
+        for level in FAMILY_LEVELS:
+            fam.solve(gamma=level)
+        out[warm] = fam
+        print("family", "warm" if warm else "cold", fam.timings(), flush=True)
+    return out
+
+
 SMALL_REPEATS = 9
-SOLVERS = ("clarabel", "cvxopt", "scs", "auto")
+SOLVERS = ("clarabel", "cvxopt", "scs") + (("sdpa",) if sdpa_available() else ()) + ("auto",)
+DIRECT = SOLVERS[:-1]
 
 
-def dense_bound(nvars: int, half_degree: int, seed: int = 0) -> SOSProgram:
-    """max gamma s.t. (1 + |x|^2)^d + (random terms of degree < 2d) - gamma SOS: one dense Gram block."""
+def dense_bound(nvars: int, half_degree: int, seed: int = 0, parameter: bool = False) -> SOSProgram:
+    """max gamma s.t. (1 + |x|^2)^d + (random terms of degree < 2d) - gamma SOS: one dense Gram block
+    (with ``parameter``: gamma a program parameter, a feasibility program per level)."""
     names = tuple(f"x{i}" for i in range(nvars))
     xs = Polynomial.variables_of(names)
     base = Polynomial.constant(1.0, names) + sum((v * v for v in xs), Polynomial.zero(names))
     mons = monomials(nvars, 2 * half_degree - 1)
     pert = Polynomial.from_terms(mons, np.random.default_rng(seed).normal(scale=0.3, size=mons.shape[0]), names)
     prog = SOSProgram(names, verification="numerical")
-    g = prog.scalar("g")
+    g = prog.parameter("gamma", 0.0) if parameter else prog.scalar("g")
     prog.add_sos(base**half_degree + pert - g)
-    prog.maximize(g)
+    if not parameter:
+        prog.maximize(g)
     return prog
 
 
@@ -320,7 +342,7 @@ def crossover_rows():
     rows = []
     for nv, d in CROSSOVER:
         row = {"nv": nv, "d": d}
-        for solver in ("clarabel", "cvxopt", "scs"):
+        for solver in DIRECT:
             prog = dense_bound(nv, d)
             r = prog.solve(time_limit=300, solver=solver)
             row[solver] = (r.solve_time, r.status, r.objective)
@@ -359,7 +381,7 @@ def main(argv=None):
         [] if quick else [case_large_even(), case_large(), case_large126()])
     for fn in (run_certify, run_sumofsquares, run_naive):  # warm-up: imports, BLAS threads, caches
         fn(case_motzkin())
-    for solver in SOLVERS[:-1]:
+    for solver in DIRECT:
         run_certify(case_motzkin(), solver=solver)
     rows = []
     for case in cases:
@@ -392,8 +414,10 @@ def main(argv=None):
              "that the exact rounding, tried after the solve, proves; its time is the 'post-hoc exact' column, not in "
              "total) or 'not sound' (a numerical-tolerance pass only; the post-hoc rounding failed: a boundary "
              "solution). "
-             "An SCS or CVXOPT solution is only accepted with a proof (the exact rounding, else a re-solve with a "
-             "Gram margin, whose bound is lower by about the margin), else an interior-point method decides.",
+             "An SCS, CVXOPT or SDPA solution is only accepted with a proof (the exact rounding, else a re-solve with "
+             "a Gram margin, whose bound is lower by about the margin), else an interior-point method decides (for "
+             "SCS and SDPA: Clarabel or CVXOPT; 'sdpa -> clarabel' in the solver column). SDPA (sdpa-python) runs "
+             "in a child process: its times include the fork (tens of ms).",
              "",
              "| program | certify solver | status (proof) | build | solve | total | post-hoc exact | SoS.py total "
              "| naive total | SoS.py / certify | obj. agreement with SoS.py |",
@@ -424,17 +448,36 @@ def main(argv=None):
                          f"({'met' if big[1]['auto']['total'] < 2 else 'MISSED'})")
         lines += ["", "### Solver crossover (dense single-block bound programs; the automatic choice's thresholds)", "",
                   "| variables, degree | largest block | equations m | Clarabel solve | CVXOPT solve | CVXOPT estimate "
-                  "| SCS solve | auto picks | objectives agree (max rel.) |", "|---|---|---|---|---|---|---|---|---|"]
+                  "| SCS solve | SDPA solve | SDPA estimate | auto picks | objectives agree (max rel.) |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in cross:
             c = r["choice"]
-            objs = [r[k][2] for k in ("clarabel", "cvxopt", "scs") if r[k][2] is not None]
+            objs = [r[k][2] for k in DIRECT if r[k][2] is not None]
             spread = (max(objs) - min(objs)) / max(1.0, abs(objs[0])) if objs else float("nan")
+            sdpa = f"{r['sdpa'][0]:.3f} | {c.sdpa_seconds:.3f}" if "sdpa" in r else "- | -"
             lines.append(f"| {r['nv']}, {2 * r['d']} | {c.largest_block} | {c.moment_size} | {r['clarabel'][0]:.3f} "
-                         f"| {r['cvxopt'][0]:.3f} | {c.cvxopt_seconds:.3f} | {r['scs'][0]:.3f} | {r['auto']} | {spread:.1e} |")
+                         f"| {r['cvxopt'][0]:.3f} | {c.cvxopt_seconds:.3f} | {r['scs'][0]:.3f} | {sdpa} | {r['auto']} "
+                         f"| {spread:.1e} |")
         case = next(c for c, *_ in rows if c["name"].startswith("large: degree-12"))
         fac = clarabel_factorizations(case)
         lines += ["", "Clarabel's factorizations on the dense 84x84 program (`direct_solve_method`): "
                   + ", ".join(f"{m}: {t:.1f} s ({st})" for m, (t, st, _) in fac.items())]
+        lines += ["", "### Program family: a level bisection on the dense 84x84 program (gamma a parameter, "
+                  "`certify.sos.ProgramFamily`, SCS)", "",
+                  "Same levels cold (every SCS solve from scratch) and warm (from the family's last SCS solution; "
+                  "SCS's factorisation of A kept, since gamma enters only b). Wall = set_parameters + solve + "
+                  "post-processing + verification (+ the interior-point fallback when SCS's solution did not verify).",
+                  "", "| level gamma | status | cold wall | cold solver | warm wall | warm solver | warm started |",
+                  "|---|---|---|---|---|---|---|"]
+        fams = family_rows(case)
+        for a, b in zip(fams[False].history, fams[True].history):
+            lines.append(f"| {a.values['gamma']:g} | {a.status} / {b.status} ({a.solver} / {b.solver}) | {a.wall:.3f} "
+                         f"| {a.solver_time:.3f} | {b.wall:.3f} | {b.solver_time:.3f} | {'yes' if b.warm else 'no'} |")
+        for warm in (False, True):
+            t = fams[warm].timings()
+            lines.append(f"\n{'Warm' if warm else 'Cold'}: first solve {t['first_wall']:.3f} s, mean re-solve "
+                         f"{t['resolve_wall']:.3f} s, re-solve / first solve = {t['resolve_over_first']:.2f}; total "
+                         f"{sum(h.wall for h in fams[warm].history):.2f} s.")
         rr = resolve_ratio(case, [-10.0, -20.0, -30.0, -40.0])
         lines += ["", "Parameter re-solve (dense 84x84 program, gamma a program parameter, no rebuild, automatic choice): "
                   + ", ".join(f"{sv}: wall {w:.3f} s / solver {s:.3f} s = {w / s:.2f}x (parameter application "

@@ -40,9 +40,15 @@ class Reduction:
         return int(sum(np.count_nonzero(~k) for k in self.kept.values()))
 
 
-def reduce_form(prog, form: ConicForm) -> tuple[ConicForm, Reduction]:
-    """(form restricted to the face the identities force, what was removed); ``form`` itself when nothing is."""
-    blocks = _psd_blocks(prog, form)
+def reduce_form(prog, form: ConicForm, *, face_margins: bool = False) -> tuple[ConicForm, Reduction]:
+    """(form restricted to the face the identities force, what was removed); ``form`` itself when nothing is.
+
+    A block with a Gram margin (Q - margin I in the cone) is left alone: its forced-zero rows make the program
+    infeasible, as asked. With ``face_margins`` it is reduced too and its margin holds on the kept rows only
+    (Q restricted to the face >= margin I): the portfolio's proof re-solve, whose margin is its own device to
+    move a boundary solution inside the cone, not a condition of the program (portfolio._margin_solve).
+    """
+    blocks = _psd_blocks(prog, form, face_margins)
     if not blocks:
         return form, Reduction()
     dropped = _forced_zero(form, blocks)
@@ -52,14 +58,15 @@ def reduce_form(prog, form: ConicForm) -> tuple[ConicForm, Reduction]:
     return _restrict(prog, form, kept)
 
 
-def _psd_blocks(prog, form: ConicForm) -> list:
-    """The program's Gram blocks that are one PSD cone each ("sos", size >= 3) with no margin on it."""
+def _psd_blocks(prog, form: ConicForm, face_margins: bool = False) -> list:
+    """The program's Gram blocks that are one PSD cone each ("sos", size >= 3), with no margin on it unless
+    ``face_margins``."""
     slices = [(size, sl) for kind, size, sl in form.cone_slices() if kind == "psd"]
     blocks = [b for b in prog._blocks if b.cone == "sos" and b.size >= 3]
     if len(blocks) != len(slices):  # not the layout of conic_form: leave the form alone
         return []
     b_any = np.abs(form.b_data).max(axis=0) if form.b_data.size else np.zeros(form.nrows)
-    return [b for b, (size, sl) in zip(blocks, slices) if size == b.size and not b_any[sl].any()]
+    return [b for b, (size, sl) in zip(blocks, slices) if size == b.size and (face_margins or not b_any[sl].any())]
 
 
 def _forced_zero(form: ConicForm, blocks) -> dict[int, np.ndarray]:

@@ -112,11 +112,13 @@ def check_solver(solver: str, backend: str | None) -> str:
     return backend
 
 
-def compile_program(prog, solver: str = "clarabel", backend: str | None = None) -> _Compiled:
-    """Assemble the conic form of ``prog`` and prepare the chosen back end (nothing solved yet)."""
+def compile_program(prog, solver: str = "clarabel", backend: str | None = None, *,
+                    face_margins: bool = False) -> _Compiled:
+    """Assemble the conic form of ``prog`` and prepare the chosen back end (nothing solved yet).
+    ``face_margins``: see :func:`certify.sos.facial.reduce_form`."""
     backend = check_solver(solver, backend)
     t0 = time.perf_counter()
-    form, reduction = reduce_form(prog, conic_form(prog))
+    form, reduction = reduce_form(prog, conic_form(prog), face_margins=face_margins)
     comp = _Compiled(prog._version, form, time.perf_counter() - t0, param_names=list(prog._param_names),
                      reduction=reduction)
     t0 = time.perf_counter()

@@ -24,3 +24,8 @@ class SolverOutcome:
     iterations: int | None
     error: str | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+
+
+PROVED_SOLVERS = ("scs", "cvxopt", "sdpa")
+"""Solvers whose float solution the portfolio turns into a proof when the float sound test fails: the
+exact rounding of :mod:`certify.sos.exact`, then the margin re-solve (portfolio.PROOF_MARGINS)."""

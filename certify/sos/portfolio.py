@@ -33,6 +33,7 @@ import numpy as np
 from .conic import ConicForm
 from . import lowering
 from .lowering import IPM_SOLVERS, check_solver
+from .outcome import PROVED_SOLVERS
 
 __all__ = ["SolverChoice", "choose_solver", "solve_with_portfolio", "size_problem", "CLARABEL_MAX_BLOCK",
            "CVXOPT_COST", "MAX_BYTES"]
@@ -215,9 +216,7 @@ def _size(nbytes: float) -> str:
 FIRST_ORDER = ("scs",)
 """Solvers whose solve is time-boxed (scs_time_box) and whose margin re-solves are boxed (MARGIN_BOX_*)."""
 
-PROVED_SOLVERS = ("scs", "cvxopt", "sdpa")
-"""Solvers whose float solution the portfolio turns into a proof when the float sound test fails: the
-exact rounding of :mod:`certify.sos.exact`, then the margin re-solve (PROOF_MARGINS)."""
+
 
 PROOF_MARGINS = (1e-7, 1e-5)
 """Gram margins of the re-solve when an optimal solution sits on the boundary of the cone (every Gram
@@ -289,7 +288,8 @@ def _margin_solve(prog, choice: SolverChoice, theta: np.ndarray, margin: float, 
         prog._blocks = [dataclasses.replace(b, margin=max(b.margin, margin)) if b.role == "absorbing" else b
                         for b in blocks]
         prog._version = -1 - version  # a version no real state has: a fresh compile
-        comp = prog._compiled = compile_program(prog, "clarabel", "clarabel")
+        # the margin holds on the face the identities force (facial.py): rows forced to 0 cannot be >= margin
+        comp = prog._compiled = compile_program(prog, "clarabel", "clarabel", face_margins=True)
         comp.solver = comp.backend = ""
         lowering.select(comp, choice.solver, None)
         limit = scs_time_box(choice, left) if choice.solver in FIRST_ORDER else left

@@ -24,6 +24,7 @@ import scipy.sparse.linalg as spla
 from certify.errors import CertifyError
 
 from .basis import triu
+from .outcome import PROVED_SOLVERS
 from .polynomial import Polynomial
 from .verify import CERTIFICATE_FORMAT, VerificationReport, verify
 
@@ -290,11 +291,14 @@ def _best_candidate(prog, comp, z_raw: np.ndarray, theta: np.ndarray):
     report = verify(cert, level=prog.verification_level)
     if report.sound_passed:
         return z, cert, report
-    if report.passed and prog.verification_level == "numerical" and report.max_residual <= RAW_RESIDUAL:
+    if (report.passed and prog.verification_level == "numerical" and report.max_residual <= RAW_RESIDUAL
+            and comp.solver not in PROVED_SOLVERS):
         # The level asked for is met by the solver's own numbers, identities to RAW_RESIDUAL: what is left
         # is the Gram eigenvalues of a boundary optimum, which a projection onto the identities does not
         # lift. Post-processing would cost 2-4 projections, certificates and verifications (most of a
-        # small program's time) for a candidate that passes the same test.
+        # small program's time) for a candidate that passes the same test. Not for the solvers whose
+        # solution the portfolio must still prove (PROVED_SOLVERS): their exact rounding starts from this
+        # candidate, and it succeeded from post-processed SCS numbers where it failed from the raw ones.
         return z, cert, report
     best = raw = (_badness(report), z, {}, cert, report)
     for kind in (1e-10, 1e-7, "projected"):

@@ -121,3 +121,22 @@ def test_margin_program_stays_infeasible():
     # Q22 >= 1e-3 and Q22 = 0: infeasible, and the reduction must not hide it
     r = univariate(margin=1e-3).solve(time_limit=30, solver="clarabel")
     assert r.status == "infeasible", r.message
+
+
+def test_proof_margin_holds_on_the_face():
+    # the portfolio's margin re-solve (Q >= margin I to move a boundary optimum inside the cone) applies the
+    # margin on the kept rows only: rows the identities force to 0 cannot be >= margin
+    prog = univariate(margin=1e-3)
+    _, red = reduce_form(prog, conic_form(prog), face_margins=True)
+    s_block = next(b for b in prog.blocks if b.name.startswith("s"))
+    assert red.kept[s_block.index].tolist() == [True, True, False]
+
+
+def test_first_order_solution_of_a_reduced_program_is_proved():
+    from certify.sos.portfolio import proven
+
+    prog = vdp(4)
+    prog.verification_level = "numerical"
+    r = prog.solve(time_limit=30, solver="scs")
+    assert proven(r), r.message
+    assert r.objective == pytest.approx(2.30448, rel=1e-3)
