@@ -17,7 +17,10 @@ HEADER = "# certify benchmarks\n\nEach section is written by one script under `b
 
 
 def machine_line() -> str:
-    return f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}."
+    """The machine, and how loaded it was when the section was written (the 2 cores are shared)."""
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return (f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; load "
+            f"average {load:.1f} when this section was written (other jobs shared the cores; run under `nice`).")
 
 
 def write_section(name: str, markdown: str, path: Path = BENCHMARKS_MD) -> Path:

@@ -172,11 +172,12 @@ def _child(conn, a, b, c, dims, option):
             k = sdpap.SymCone(f=int(dims[0]), l=int(dims[1]), s=tuple(int(n) for n in dims[2]))
             j = sdpap.SymCone(f=int(a.shape[0]))
             x, y, info, timeinfo, sdpainfo = sdpap.solve(a, b.reshape(-1, 1), c.reshape(-1, 1), k, j, option)
-        conn.send({"gap": float(info.get("dualityGap") or float("nan")),
-                   "dual_error": float(info.get("dualError") or float("nan")),"x": np.asarray(x.todense()).ravel(), "phase": str(info.get("phasevalue")),
+        primal_error = info.get("primalError")
+        conn.send({"x": np.asarray(x.todense()).ravel(), "phase": str(info.get("phasevalue")),
                    "iterations": int(sdpainfo.get("iteration", 0) or 0), "sdpa_time": float(timeinfo.get("sdpa", 0.0)),
-                   "error_max": abs(float(info["primalError"])) if info.get("primalError") is not None else float("inf"),
-                   "log": "\n".join(log)})
+                   "error_max": float("inf") if primal_error is None else abs(float(primal_error)),
+                   "dual_error": float(info.get("dualError") or float("nan")),
+                   "gap": float(info.get("dualityGap") or float("nan")), "log": "\n".join(log)})
     except BaseException as exc:  # SDPA's own errors come back as a message; exit() ends the child
         conn.send({"error": f"{type(exc).__name__}: {exc}", "log": "\n".join(log)})
     finally:
