@@ -27,7 +27,8 @@ Lowering: ONE sparse equality (A_0 + sum_k theta_k A_k) z + b(theta) == 0 for ev
 coefficient identity, one stacked inequality, one PSD constraint per Gram block of size >= 3,
 one vectorised SOC for all 2x2 SOS blocks and SDSOS pairs. Solvers (:mod:`certify.sos.portfolio`):
 Clarabel for small blocks, CVXOPT on the moment form, SCS (first-order, verified, interior-point
-fallback) for large ones; ``solver=`` overrides.
+fallback) for large ones; ``solver=`` overrides ("sdpa": optional sdpa-python, in a child process).
+Gram rows the identities force to zero are removed first (:mod:`certify.sos.facial`).
 
 Verification (see :mod:`certify.sos.verify`): residual r of each identity is absorbed into its
 Gram matrix as E with ||E||_F <= N max|r|; accepted iff lambda_min(Q) - 10 N u ||Q||_F > ||E||_F
