@@ -188,7 +188,7 @@ def _project_on_kernel(prog, z_float, theta, bits):
     """Round z, then one exact least-norm correction of every non-zeroed decision value so that the
     identities and Q v = 0 for each rational kernel vector v (certify.sos.facial) hold exactly; (section, "")
     or (None, why). For small programs only (KERNEL_ROWS): the correction moves all Gram entries at once."""
-    from .facial import kernel_vectors
+    from .kernel_facial import kernel_vectors
 
     z = [round_rational(v, bits) for v in z_float[: prog.kinds.size]]
     th = [Fraction(1)] + [Fraction(float(t)) for t in theta]

@@ -24,6 +24,7 @@ import scipy.sparse.linalg as spla
 from certify.errors import CertifyError
 
 from .basis import triu
+from .outcome import PROVED_SOLVERS
 from .polynomial import Polynomial
 from .verify import CERTIFICATE_FORMAT, VerificationReport, verify
 
@@ -144,9 +145,13 @@ class SOSResult:
 
 
 def _objective_value(prog, z, theta) -> float | None:
-    if prog._objective is None:
+    """The objective (degree 0, affine in z, data affine in theta) at z, theta: sum_k c_k z[v_k] theta[p_k]."""
+    obj = prog._objective
+    if obj is None:
         return None
-    return float(prog._objective.numeric(z, theta).coefficients.sum())
+    z1 = np.concatenate([[1.0], np.asarray(z, dtype=float)])
+    th1 = np.concatenate([[1.0], np.asarray(theta, dtype=float)])
+    return float(np.sum(obj._c * z1[obj._v] * th1[obj._p]))
 
 
 def make_result(prog, outcome, theta: np.ndarray, wall: float, choice=None) -> SOSResult:
@@ -183,8 +188,8 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float, choice=None) -> S
         if report.level == "sound":  # the exact rounding of the chosen candidate, then of the raw solution
             rescued = _exact_rescue(prog, z, theta, report)
             if rescued is None:  # post-processing can spoil a good solution (issue 17): start from the raw one
-                raw, kept = outcome.z[: prog.kinds.size].copy(), prog._kept_basis
-                prog._kept_basis = {}
+                raw, kept = _on_face(comp, outcome.z)[: prog.kinds.size].copy(), prog._kept_basis
+                prog._kept_basis = dict(comp.reduction.kept)
                 raw_cert = certificate(prog, raw, theta)
                 rescued = _exact_rescue(prog, raw, theta, verify(raw_cert, level=prog.verification_level))
                 if rescued is not None:
@@ -282,11 +287,21 @@ def _best_candidate(prog, comp, z_raw: np.ndarray, theta: np.ndarray):
     """
     # The solver's own numbers first: when they already pass the sound test (an interior solution with
     # a margin, the common case) post-processing can only cost time (2-4 projections) and change them.
+    z_raw = _on_face(comp, z_raw)
     z = z_raw[: prog.kinds.size].copy()
-    prog._kept_basis = {}
+    prog._kept_basis = dict(comp.reduction.kept)
     cert = certificate(prog, z, theta)
     report = verify(cert, level=prog.verification_level)
     if report.sound_passed:
+        return z, cert, report
+    if (report.passed and prog.verification_level == "numerical" and report.max_residual <= RAW_RESIDUAL
+            and comp.solver not in PROVED_SOLVERS):
+        # The level asked for is met by the solver's own numbers, identities to RAW_RESIDUAL: what is left
+        # is the Gram eigenvalues of a boundary optimum, which a projection onto the identities does not
+        # lift. Post-processing would cost 2-4 projections, certificates and verifications (most of a
+        # small program's time) for a candidate that passes the same test. Not for the solvers whose
+        # solution the portfolio must still prove (PROVED_SOLVERS): their exact rounding starts from this
+        # candidate, and it succeeded from post-processed SCS numbers where it failed from the raw ones.
         return z, cert, report
     best = raw = (_badness(report), z, {}, cert, report)
     for kind in (1e-10, 1e-7, "projected"):
@@ -306,6 +321,20 @@ def _best_candidate(prog, comp, z_raw: np.ndarray, theta: np.ndarray):
     _, z, keep, cert, report = raw if raw[4].passed else best  # raw passing the numerical level: as before
     prog._kept_basis = keep
     return z, cert, report
+
+
+RAW_RESIDUAL = 1e-9
+"""Largest identity residual of a raw solution that skips post-processing under verification="numerical"."""
+
+
+def _on_face(comp, z: np.ndarray) -> np.ndarray:
+    """z with the entries facial reduction fixed at 0 (certify.sos.facial) exactly 0, not the solver's ~1e-12."""
+    fixed = comp.reduction.fixed
+    if fixed.size == 0:
+        return z
+    z = z.copy()
+    z[fixed] = 0.0
+    return z
 
 
 def _badness(report) -> float:

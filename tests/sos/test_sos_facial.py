@@ -1,63 +1,142 @@
-"""Facial reduction along non-coordinate kernel directions (certify/sos/facial.py, issue 14 item 3).
+"""Facial reduction (certify/sos/facial.py): Gram rows the identities force to zero leave the program.
 
-Hand analysis. p = (x^2 - y^2)^2 + 1 in the basis (1, x^2, y^2) (and x, y, xy in their own blocks): the
-x^4, y^4 and x^2 y^2 coefficients force Q(x2,x2) = Q(y2,y2) = 1 and 2 Q(x2,y2) + Q(xy,xy) = -2; PSD forces
-|Q(x2,y2)| <= 1, so Q(x2,y2) = -1 and Q(xy,xy) = 0, and the 2 x 2 block [[1, -1], [-1, 1]] has the kernel
-(1, 1): x^2 + y^2, not a coordinate. PSD then forces Q(1,x2) = -Q(1,y2), while the x^2 and y^2 coefficients
-give Q(x,x) = -2 Q(1,x2) >= 0 and Q(y,y) = -2 Q(1,y2) >= 0: all 0. The unique Gram is diag(1) + the block.
-p = (x^2 - 2 y^2)^2 + x^2 + 1: likewise Q(x2,x2) = 1, Q(y2,y2) = 4, Q(x2,y2) = -2, Q(xy,xy) = 0, kernel
-(2, 1) in (x^2, y^2). Every Gram is singular, so the float sound test fails; the exact certificate must
-hold (summed here by hand from the stored rationals) and an edit of one rational must break it.
+Truths by hand: a PSD Gram matrix with a zero diagonal entry has a zero row, so a multiplier of degree 4
+whose quartic part is constrained to vanish is an SOS of degree 2 (same optimum); and
+max gamma s.t. 1 + x^2 - gamma - s SOS, s SOS, has gamma* = 1 (at x = 0: gamma <= 1 - s(0) <= 1; s = 0 attains it).
 """
 
-import copy
-from fractions import Fraction
+import numpy as np
+import pytest
 
-from certify.sos import Polynomial, RationalPolynomial, SOSProgram, verify, verify_exact
+from certify.sos import Polynomial, SOSProgram, verify
+from certify.sos.conic import conic_form
+from certify.sos.facial import reduce_form
 
-x, y = Polynomial.variables_of(("x", "y"))
-
-
-def _solved(p):
-    prog = SOSProgram(("x", "y"))
-    prog.add_sos(p, name="p")
-    r = prog.solve(time_limit=20)
-    assert r.feasible, r.message
-    return r.certificate_data()
+V1 = ("x",)
+V2 = ("x", "y")
+(X1,) = Polynomial.variables_of(V1)
+x, y = Polynomial.variables_of(V2)
+SOLVERS = ["clarabel", "cvxopt", "scs"]
 
 
-def _total(data) -> dict:
-    total = RationalPolynomial(2)
-    for g in data["exact"]["grams"]:
-        total = total + RationalPolynomial.from_gram(g["basis"], g["gram"])
-    return total.terms
+def quartic_part_zero(prog, s, names):
+    """add_equal: every degree-4 coefficient of s is 0, each read off as a 4th derivative at the origin."""
+    n = len(names)
+    exps = [(a, 4 - a) for a in range(5)] if n == 2 else [(4,)]
+    for e in exps:
+        d = s
+        for var, times in zip(names, e):
+            for _ in range(times):
+                d = d.diff(var)
+        prog.add_equal(d.subs({v: 0.0 for v in names}), Polynomial.zero(names))
 
 
-def _block(data, basis) -> list[list[Fraction]]:
-    g = next(g for g in data["exact"]["grams"] if g["basis"] == basis)
-    return [[Fraction(v) for v in row] for row in g["gram"]]
+def univariate(margin=None, gamma=None):
+    """max gamma (or, with ``gamma`` given, feasibility) s.t. 1 + x^2 - gamma - s SOS, s of degree 4, quartic part 0."""
+    prog = SOSProgram(V1)
+    g = prog.scalar("gamma") if gamma is None else gamma
+    s, _ = prog.sos_poly(4, name="s", margin=margin)  # basis 1, x, x^2: one 3 x 3 PSD block
+    quartic_part_zero(prog, s, V1)
+    prog.add_sos(1 + X1**2 - g - s, name="main")
+    if gamma is None:
+        prog.maximize(g)
+    return prog
 
 
-def test_x2_minus_y2_squared_plus_one_is_proved_with_its_unique_gram():
-    data = _solved((x * x - y * y) ** 2 + 1)
-    assert not verify(data).passed and verify_exact(data).passed
-    assert _block(data, [[0, 0], [2, 0], [0, 2]]) == [[1, 0, 0], [0, 1, -1], [0, -1, 1]]
-    assert _total(data) == {(0, 0): 1, (4, 0): 1, (2, 2): -2, (0, 4): 1}
-    assert any("kernel direction" in note for note in data["exact"]["facial_reduction"])
+def vdp(degree):
+    """Van der Pol ROA, (V - rho)|x|^2 - s Vdot SOS; s of degree 4 has its quartic part forced to 0."""
+    f = [-y, x + (x**2 - 1) * y]
+    v = 1.5 * x**2 - x * y + y**2
+    vdot = Polynomial.sum([v.diff(i) * fi for i, fi in enumerate(f)], V2)
+    prog = SOSProgram(V2)
+    rho = prog.scalar("rho")
+    s, _ = prog.sos_poly(degree, name="s")
+    if degree == 4:
+        quartic_part_zero(prog, s, V2)
+    prog.add_sos((v - rho) * (x**2 + y**2) - s * vdot, name="roa")
+    prog.maximize(rho)
+    return prog
 
 
-def test_x2_minus_2y2_squared_plus_x2_plus_one_has_kernel_2_1():
-    data = _solved((x * x - 2 * y * y) ** 2 + x * x + 1)
-    assert not verify(data).passed and verify_exact(data).passed
-    Q = _block(data, [[0, 0], [2, 0], [0, 2]])
-    assert [row[1:] for row in Q[1:]] == [[1, -2], [-2, 4]]
-    assert [sum(Q[i][j] * v for j, v in enumerate((0, 2, 1))) for i in range(3)] == [0, 0, 0]  # Q (0, 2, 1) = 0
-    assert _total(data) == {(0, 0): 1, (2, 0): 1, (4, 0): 1, (2, 2): -4, (0, 4): 4}
+def test_forced_rows_are_found_to_a_fixed_point():
+    prog = univariate()
+    _, red = reduce_form(prog, conic_form(prog))
+    s_block = next(b for b in prog.blocks if b.name.startswith("s"))
+    # x^4: Q22 = 0 forces the row of x^2; nothing forces 1 or x
+    assert red.kept[s_block.index].tolist() == [True, True, False]
+    # the 2D case needs the fixed point: Q[xy,xy] appears only with Q[x^2,y^2] until x^2 is gone
+    prog = vdp(4)
+    _, red = reduce_form(prog, conic_form(prog))
+    s_block = next(b for b in prog.blocks if b.name.startswith("s"))
+    assert s_block.size == 6 and np.count_nonzero(red.kept[s_block.index]) <= 3
 
 
-def test_an_edited_rational_breaks_the_kernel_certificate():
-    data = _solved((x * x - y * y) ** 2 + 1)
-    bad = copy.deepcopy(data)
-    block = next(g for g in bad["exact"]["grams"] if g["basis"] == [[0, 0], [2, 0], [0, 2]])
-    block["gram"][1][2] = block["gram"][2][1] = str(Fraction(block["gram"][1][2]) + Fraction(1, 2**70))
-    assert not verify_exact(bad).passed
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_reduced_program_has_the_hand_optimum_and_a_sound_certificate(solver):
+    r = univariate().solve(time_limit=30, solver=solver)
+    assert r.status == "feasible", r.message
+    assert r.objective == pytest.approx(1.0, abs=1e-5)
+    # an interior point (gamma = 1/2): the float sound test passes on the reduced basis
+    r = univariate(gamma=0.5).solve(time_limit=30, solver=solver)
+    assert r.status == "feasible" and r.verification.sound_passed, r.message
+    data = r.certificate_data()
+    assert verify(data).passed  # re-checked from the plain numbers (the dropped row is not in the basis)
+    s_gram = next(g for g in data["grams"] if g["name"].startswith("s"))
+    assert len(s_gram["basis"]) == 2
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_degree_four_multiplier_with_zero_quartic_part_equals_degree_two(solver):
+    four = vdp(4).solve(time_limit=30, solver=solver)
+    two = vdp(2).solve(time_limit=30, solver="clarabel")
+    assert four.status == two.status == "feasible", (four.message, two.message)
+    assert four.objective == pytest.approx(two.objective, rel=1e-5)
+    assert four.objective == pytest.approx(2.30448, rel=1e-4)
+
+
+def test_no_reduction_when_a_sign_mix_or_a_margin_or_a_parameter_is_involved():
+    prog = SOSProgram(V1)
+    s, _ = prog.sos_poly(4, name="s")
+    # Q00 - Q22 = 0: terms of both signs force nothing
+    d4 = s.diff("x").diff("x").diff("x").diff("x").subs({"x": 0.0}) / 24.0  # Q22
+    d0 = s.subs({"x": 0.0})  # Q00
+    prog.add_equal(d0 - d4, Polynomial.zero(V1))
+    prog.add_sos(1 + X1**2 + X1**4 - s)  # x^4: 1 - Q22 - M22 = 0 has a constant, forces nothing
+    _, red = reduce_form(prog, conic_form(prog))
+    assert not red.kept
+    # a margin on the block: Q22 >= margin, the identity makes the program infeasible, not reducible
+    _, red = reduce_form(univariate(margin=1e-3), conic_form(univariate(margin=1e-3)))
+    assert not red.kept
+    # a parameter in the forcing identity: left alone (the form is reduced once for all parameter values)
+    prog = SOSProgram(V1)
+    t = prog.parameter("t", 1.0)
+    s, _ = prog.sos_poly(4, name="s")
+    prog.add_equal(t * s.diff("x").diff("x").diff("x").diff("x").subs({"x": 0.0}), Polynomial.zero(V1))
+    prog.add_sos(1 + X1**2 + X1**4 - s)
+    _, red = reduce_form(prog, conic_form(prog))
+    assert not red.kept
+
+
+def test_margin_program_stays_infeasible():
+    # Q22 >= 1e-3 and Q22 = 0: infeasible, and the reduction must not hide it
+    r = univariate(margin=1e-3).solve(time_limit=30, solver="clarabel")
+    assert r.status == "infeasible", r.message
+
+
+def test_proof_margin_holds_on_the_face():
+    # the portfolio's margin re-solve (Q >= margin I to move a boundary optimum inside the cone) applies the
+    # margin on the kept rows only: rows the identities force to 0 cannot be >= margin
+    prog = univariate(margin=1e-3)
+    _, red = reduce_form(prog, conic_form(prog), face_margins=True)
+    s_block = next(b for b in prog.blocks if b.name.startswith("s"))
+    assert red.kept[s_block.index].tolist() == [True, True, False]
+
+
+def test_first_order_solution_of_a_reduced_program_is_proved():
+    from certify.sos.portfolio import proven
+
+    prog = vdp(4)
+    prog.verification_level = "numerical"
+    r = prog.solve(time_limit=30, solver="scs")
+    assert proven(r), r.message
+    assert r.objective == pytest.approx(2.30448, rel=1e-3)

@@ -6,11 +6,12 @@ import pytest
 from certify.errors import CertifyError
 from certify.sos import Polynomial, SOSProgram, monomials
 from certify.sos.lowering import run_solver
+from certify.sos.sdpa import sdpa_available
 
 V2 = ("x", "y")
 x, y = Polynomial.variables_of(V2)
 MOTZKIN = x**4 * y**2 + x**2 * y**4 - 3 * x**2 * y**2 + 1
-SOLVERS = ("clarabel", "cvxopt", "scs")
+SOLVERS = ("clarabel", "cvxopt", "scs") + (("sdpa",) if sdpa_available() else ())  # sdpa-python: optional
 
 
 def every_cone_program(cone: str, margin: float = 1e-6) -> SOSProgram:
@@ -236,8 +237,9 @@ def test_size_guard_follows_the_chosen_solver():
     with pytest.raises(ProgramTooLarge) as error:
         prog.solve(solver="clarabel")
     message = str(error.value)
-    assert "clarabel would need about" in message and "solver='scs'" in message and "solver='cvxopt'" in message
-    assert "dsos" in message and "lower degree" in message
+    assert "clarabel would need about" in message and "solver='scs' (~" in message and "solver='cvxopt' (~" in message
+    assert message.index("solver='scs'") < message.index("solver='cvxopt'")  # the fastest first
+    assert "dsos" in message and "lower degree" in message and "sparsity='term'" in message
     form = compile_program(prog).form
     for solver, refused in (("clarabel", True), ("cvxopt", False), ("scs", False), ("auto", False)):
         choice = choose_solver(form, solver)
