@@ -17,6 +17,7 @@ from certify.gamma.recast_program import (
     recast_check,
 )
 from certify.gamma.exact_checks import exact_identities
+from certify.errors import CertifyError
 from certify.sos import Polynomial, check_certificate, verify
 from certify.synthesis import falsification
 
@@ -61,8 +62,28 @@ def rebuild_identities(data: dict) -> tuple[Polynomial, dict[str, Polynomial]]:
             p = p - float(data["tau2"]) * (1.0 - W)
         if piece.get("outer_multiplier"):
             p = p - gram_polynomial(grams[piece["outer_multiplier"]], names) * (1.0 - zMz)
+        if piece.get("band"):
+            p = p - _band_identities(W, piece, scalars, out)
         out[piece["identity"]] = p
     return W, out
+
+
+def band_direction(hs: Polynomial) -> Polynomial:
+    """a'z = (h - h(0)) / |h(0)| of a saturated half-space h >= 0 with h(0) < 0, so that g = h / |h(0)| = a'z - 1
+    (no constant term left by rounding); refused when h(0) >= 0."""
+    b = float(hs.evaluate(np.zeros(hs.nvars)))
+    if not b < 0:
+        raise CertifyError(f"a band needs h(0) < 0 (the equilibrium unsaturated), got h(0) = {b:.6g}")
+    return (1.0 / abs(b)) * (hs - b)
+
+
+def _band_identities(W: Polynomial, piece: dict, scalars: dict, out: dict) -> Polynomial:
+    """Rebuild the band's identity W - (a'z)^2 / (H + 1)^2 into ``out``; return tau3 g (H - g) (composite._band)."""
+    az = band_direction(Polynomial.from_dict(piece["halfspaces"][0]))
+    g = az - 1.0
+    H = float(piece["band"]["H"])
+    out[piece["band"]["identity"]] = W - (1.0 / (H + 1.0) ** 2) * (az * az)
+    return float(scalars[piece["band"]["tau"]]) * (g * (H - g))
 
 
 def _exact_note(rebuilt_exactly: bool, has_exact: bool, recast: bool) -> str:
@@ -124,6 +145,7 @@ def check_composite(data: dict) -> list[tuple[str, bool, str]]:
                    all(tau >= 0 for tau in taus), f"taus = {taus}"))
     if any(piece.get("tau2") for piece in data["pieces"]):
         checks.append(("composite: tau2 >= 0", float(data["tau2"]) >= 0, f"tau2 = {data['tau2']}"))
+    checks.extend(_band_checks(data, sos, claims))
     checks.append(_W_positive(data))
     if data.get("z0") is not None:
         z0 = np.array(data["z0"], dtype=float)
@@ -162,6 +184,26 @@ def check_composite(data: dict) -> list[tuple[str, bool, str]]:
     checks.append(("composite: sampled W' + lambda W <= 0 on the region", independent["passed"],
                    f"{independent['samples']} samples, max {independent['max_sampled']:.3g}"))
     return checks
+
+
+def _band_checks(data: dict, sos: dict, claims: dict) -> list[tuple[str, bool, str]]:
+    """A band {g <= H} is used soundly: H > -1 (so W >= (a'z)^2 / (H + 1)^2 puts {W <= 1} in {g <= H}),
+    tau3 >= 0 (the value the identity uses), and the band identity was rebuilt and proved."""
+    out = []
+    scalars = sos.get("scalars", {})
+    proved = {identity["name"] for identity in sos["identities"]} & set(claims)
+    for piece in data["pieces"]:
+        if not piece.get("band"):
+            continue
+        if len(piece.get("halfspaces") or []) != 1:
+            out.append((f"composite: {piece['name']}: a band needs exactly one half-space", False, ""))
+            continue
+        H = float(piece["band"]["H"])
+        tau3 = float(scalars[piece["band"]["tau"]])
+        out.append((f"composite: {piece['name']}: the band {{g <= H}} (g = h/|h(0)| = a'z - 1) contains the region "
+                    "(H > -1, W - (a'z)^2/(H + 1)^2 SOS rebuilt and proved) and its multiplier tau3 >= 0",
+                    H > -1 and tau3 >= 0 and piece["band"]["identity"] in proved, f"H = {H:.6g}, tau3 = {tau3:.3g}"))
+    return out
 
 
 def _check_kappa_nonnegative(data: dict) -> tuple[str, bool, str]:

@@ -13,7 +13,7 @@ from fractions import Fraction
 import numpy as np
 import scipy.linalg
 
-from certify.gamma.checks import independent_check
+from certify.gamma.checks import band_direction, independent_check
 from certify.gamma.loop import (
     ClosedLoop,
     CompositeProgram,
@@ -30,6 +30,7 @@ from certify.gamma.settings import (
     CERTIFIED,
     GRAM_MARGIN,
     NOT_CERTIFIED,
+    BAND_GRID,
     OUTER_GRID,
     TAU2_GRID,
     TIGHT_OPTIONS,
@@ -85,6 +86,8 @@ def build_program(loop: ClosedLoop, *, x0: bool, global_: bool, target: str | No
             if not piece.contains_origin:
                 p = p - tau2 + tau2 * W
                 record["tau2"] = True
+                if len(piece.halfspaces) == 1 and float(piece.halfspaces[0].evaluate(np.zeros(n))) < 0:
+                    p = p - _band(prog, W, piece.halfspaces[0], index, record)
             handle_name = f"piece{index}"
             if p.degree <= 2:
                 prog.add_sos(p, basis=affine_basis if not piece.contains_origin else linear_basis,
@@ -103,6 +106,27 @@ def build_program(loop: ClosedLoop, *, x0: bool, global_: bool, target: str | No
                 value = value + pis[(i, j)] * coefficient
         prog.add_nonneg(1.0 - value, name="x0 in {W <= 1}")
     return CompositeProgram(loop, prog, W, W_handle, identities, has_region, x0)
+
+
+def _band(prog: SOSProgram, W: Polynomial, hs: Polynomial, index: int, record: dict) -> Polynomial:
+    """The band {h <= H |h(0)|} around the region, for the S-procedure on the saturated piece {h >= 0} ∩ {W <= 1}.
+
+    With g = h / |h(0)| = a'z - 1 (h(0) < 0: the equilibrium is unsaturated), W - (a'z)^2 / (H + 1)^2 SOS
+    (1/(H + 1)^2 a parameter, H > -1) is P >= a a' / (H + 1)^2, i.e. a' P^-1 a <= (H + 1)^2: {W <= 1} lies in
+    {|a'z| <= H + 1}, so H - g >= 0 on the region. The product tau3 g (H - g) >= 0 on {h >= 0} ∩ {W <= 1} is
+    one more quadratic S-procedure term (tau3 >= 0 a decision, H a parameter): the product of the half-space
+    with the band, which the constant multipliers tau1, tau2 alone cannot express. Returns tau3 g (H - g).
+    """
+    az = band_direction(hs)
+    g = az - 1.0
+    c2 = prog.parameter(f"band_c2_{index}", 0.0)
+    H = prog.parameter(f"band_H_{index}", 0.0)
+    identity = f"region in {{h_{index} <= H |h_{index}(0)|}}"
+    prog.add_sos(W - c2 * (az * az), basis=np.eye(len(hs.variables), dtype=np.int64), name=identity)
+    tau3 = prog.scalar(f"tau3_{index}", nonneg=True)
+    record["band"] = {"tau": f"tau3_{index}", "identity": identity, "H_parameter": f"band_H_{index}",
+                      "c2_parameter": f"band_c2_{index}"}
+    return tau3 * (H * g) - tau3 * (g * g)
 
 
 def _symmetric_parameters(prog: SOSProgram, prefix: str, indices: Sequence[int], names, z) -> Polynomial:
@@ -219,6 +243,20 @@ def _polynomial_settings(cp: CompositeProgram, s: float, lam: float, z0) -> tupl
     return out, None
 
 
+def _region_settings(cp: CompositeProgram, tau2_grid: Sequence[float]) -> list[dict]:
+    """The S-procedure settings of a saturated composite: tau2 times, per band, H in BAND_GRID."""
+    bands = [record["band"] for record in cp.identities if record.get("band")]
+    out = []
+    for f in (BAND_GRID if bands else (None,)):
+        for t in tau2_grid:
+            setting = {"tau2": t, "_label": f"tau2 = {t}" + (f", band H = {f:g} |h(0)|" if f else "")}
+            for band in bands:
+                setting[band["H_parameter"]] = f
+                setting[band["c2_parameter"]] = 1.0 / (f + 1.0) ** 2
+            out.append(setting | {"_band": f})
+    return out
+
+
 def solve_at(cp: CompositeProgram, gamma: float, *, zd_decay: float, x0: np.ndarray | None,
              tau2_grid: Sequence[float] = TAU2_GRID, check: bool = True) -> StepResult:
     """Try to certify one gamma; three outcomes (certified / not certified / unknown)."""
@@ -239,7 +277,7 @@ def solve_at(cp: CompositeProgram, gamma: float, *, zd_decay: float, x0: np.ndar
         if skip:
             return StepResult(gamma, NOT_CERTIFIED, skip, 0.0, 0.0, 0)
     elif cp.has_region:
-        grid = [{"tau2": t, "_label": f"tau2 = {t}"} for t in tau2_grid]
+        grid = _region_settings(cp, tau2_grid)
     else:
         grid = [{"_label": None}]
     started = time.perf_counter()
@@ -300,6 +338,10 @@ def _certificate_data(cp: CompositeProgram, result, gamma: float, lam: float, ta
                        "halfspaces": [h.to_dict() for h in piece.halfspaces], "contains_origin": piece.contains_origin,
                        "identity": record["identity"], "taus": record["taus"], "multipliers": record["multipliers"],
                        "tau2": record["tau2"], "outer_multiplier": record.get("outer_multiplier")})
+        if record.get("band"):
+            band = record["band"]
+            pieces[-1]["band"] = {"H": float(setting[band["H_parameter"]]), "tau": band["tau"],
+                                  "identity": band["identity"]}
     rho = 1.0 if cp.has_region or loop.polynomial else None
     box = [g.to_dict() for g in loop.box_at(s)]
     if loop.is_recast:

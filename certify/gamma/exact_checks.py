@@ -56,8 +56,24 @@ def exact_identities(data: dict) -> dict[str, RationalPolynomial] | None:
             p = p - (one - W) * Fraction(float(data["tau2"]))
         if piece.get("outer_multiplier"):
             p = p - grams[piece["outer_multiplier"]] * (one - zMz)
+        if piece.get("band"):
+            p = p - _band(W, piece, scalars, one, n, out)
         out[piece["identity"]] = p
     return out
+
+
+def _band(W: RationalPolynomial, piece: dict, scalars: dict, one: RationalPolynomial, n: int, out: dict):
+    """The band identity W - (a'z)^2 / (H + 1)^2 exactly into ``out`` (g = h/|h(0)| = a'z - 1, h(0) < 0);
+    returns tau3 g (H - g) (as checks.py)."""
+    hs = RationalPolynomial.from_dict(piece["halfspaces"][0], n)
+    b = hs.terms.get((0,) * n, Fraction(0))
+    if not b < 0:
+        raise ValueError("a band needs h(0) < 0")
+    az = (hs - one * b) * (1 / abs(b))
+    g = az - one
+    H = Fraction(float(piece["band"]["H"]))
+    out[piece["band"]["identity"]] = W - az * az * (1 / (H + 1) ** 2)
+    return g * (one * H - g) * scalars[piece["band"]["tau"]]
 
 
 def _recast_identities(data: dict, W: RationalPolynomial, grams: dict, box: list, lam: Fraction) -> dict:

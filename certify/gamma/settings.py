@@ -21,6 +21,13 @@ GRAM_MARGIN = 1e-7
 TAU2_GRID = (0.3, 1.0, 0.1, 3.0, 0.03, 10.0, 0.01)
 
 
+BAND_GRID = (0.18, 0.1, 0.32, 0.56, 0.056, 1.0, 3.0, 30.0)
+
+
+"""saturated kappa: the band {h <= H} around the region, H = f |h(0)| for f in this grid (h the saturated
+half-space's function, h(0) < 0 at the unsaturated equilibrium); see ``certify.gamma.composite._band``."""
+
+
 OUTER_GRID = (2.0, 1.25, 5.0)
 
 
