@@ -32,6 +32,7 @@ from certify.gamma.settings import (
     NOT_CERTIFIED,
     BAND_GRID,
     OUTER_GRID,
+    SATURATED_DECAY_FRACTION,
     TAU2_GRID,
     TIGHT_OPTIONS,
     TIME_LIMIT,
@@ -205,7 +206,8 @@ class StepResult:
 
 def decay_rate(loop: ClosedLoop, zd_decay: float, gamma: float) -> float:
     """lambda demanded at gamma: a fixed fraction of the slower of the zero dynamics and h's rates."""
-    return 0.05 * min(zd_decay, gamma * min(loop.ratios))
+    fraction = SATURATED_DECAY_FRACTION if loop.kappa_kind == "saturated-linear" else 0.05
+    return fraction * min(zd_decay, gamma * min(loop.ratios))
 
 
 def linearisation(loop: ClosedLoop, s: float) -> np.ndarray:

@@ -18,7 +18,15 @@ same gamma_min on any machine and under any load; 8 geometric halvings take a fa
 GRAM_MARGIN = 1e-7
 
 
-TAU2_GRID = (0.3, 1.0, 0.1, 3.0, 0.03, 10.0, 0.01)
+TAU2_GRID = (0.3, 0.5, 1.0, 0.2, 0.1, 2.0, 5.0, 0.03, 10.0, 0.01)
+
+
+SATURATED_DECAY_FRACTION = 0.01
+
+
+"""saturated kappa: lambda = this fraction of min(zero-dynamics decay, gamma) (other kinds: 0.05). Any lambda > 0
+gives exponential convergence on the region; a small one leaves the S-procedure room (issue 15 item 6: 0.05 -> 0.01
+moved r2-complex-pair-spread's certified gamma_min 8.26 -> 8.0)."""
 
 
 BAND_GRID = (0.18, 0.1, 0.32, 0.56, 0.056, 1.0, 3.0, 30.0)

@@ -39,10 +39,12 @@ def test_saturated_feedback_has_finite_nontrivial_gamma_min(complex_pair_result)
     assert r.gamma_matters
     lo, hi = r.bracket
     assert r.gamma_min == hi and lo < hi <= lo * 1.05 + 1e-12
-    assert 5.0 < r.gamma_min < 20.0  # the problem's gamma = 5 is not certified, 10 is
+    # the unsaturated closed loop is Hurwitz exactly for gamma > 2.686 (docs/gamma.md), a lower bound of every
+    # certificate; the band S-procedure certifies the problem's gamma = 5 and halving to 2.5 fails
+    assert 2.686 < r.gamma_min <= 5.0
     assert r.x0_in_region is True
     outcomes = {s.gamma: s.outcome for s in r.steps}
-    assert outcomes[5.0] == NOT_CERTIFIED and outcomes[r.gamma_min] == CERTIFIED
+    assert outcomes[5.0] == CERTIFIED and outcomes[2.5] == NOT_CERTIFIED and outcomes[r.gamma_min] == CERTIFIED
     assert r.gamma_min_theorem is not None and r.gamma_min <= r.gamma_min_theorem
     assert r.clf_cbf_qp["feasible_on_region"] and r.clf_cbf_qp["lambda"] > 0
 
@@ -80,6 +82,35 @@ def test_certificate_at_gamma_min_rechecks_from_the_file(complex_pair, complex_p
     composite = bad["gamma"]["composite"]
     composite["pieces"][0]["flow"][0]["coefficients"] = [2 * c for c in composite["pieces"][0]["flow"][0]["coefficients"]]
     assert not all(ok for _, ok, _ in check_composite(composite))
+
+
+
+def _failing(composite: dict) -> list[str]:
+    try:
+        return [name for name, ok, _ in check_composite(composite) if not ok]
+    except (KeyError, ValueError, ZeroDivisionError) as error:  # a dropped field is a failed check too
+        return [repr(error)]
+
+
+def test_band_of_the_saturated_piece_is_rechecked(complex_pair, complex_pair_result):
+    """The band {g <= H} (g = h/|h(0)|) and its product multiplier tau3 g (H - g): every stored number is used."""
+    composite = json.loads(json.dumps(complex_pair_result.to_json()["composite"]))
+    assert not _failing(composite)
+    (band,) = [p["band"] for p in composite["pieces"] if p.get("band")]
+    assert band["H"] > -1 and band["tau"] in composite["sos"]["scalars"]
+    tampers = {
+        "a smaller band": lambda c: c["pieces"][1]["band"].__setitem__("H", c["pieces"][1]["band"]["H"] * 0.5),
+        "a larger band": lambda c: c["pieces"][1]["band"].__setitem__("H", c["pieces"][1]["band"]["H"] * 2 + 1),
+        "H <= -1": lambda c: c["pieces"][1]["band"].__setitem__("H", -1.5),
+        "tau3 < 0": lambda c: c["sos"]["scalars"].__setitem__(band["tau"], -abs(c["sos"]["scalars"][band["tau"]]) - 1),
+        "band identity dropped": lambda c: c["sos"]["identities"].__setitem__(
+            slice(None), [i for i in c["sos"]["identities"] if i["name"] != band["identity"]]),
+        "band removed from the piece": lambda c: c["pieces"][1].pop("band"),
+    }
+    for label, tamper in tampers.items():
+        bad = copy.deepcopy(composite)
+        tamper(bad)
+        assert _failing(bad), label
 
 
 @pytest.mark.parametrize("name", ["linear-siso-minphase", "linear-mimo"])
