@@ -151,3 +151,50 @@ def test_certified_gamma_min_is_sound_and_within_two_of_the_true_threshold(certi
 RATIO_BOUND = {"r2-complex-pair-spread": 2.1}
 """Measured ratios (band S-procedure, lambda = 0.01 min(rates)): linear-complex-pair 1.31, r3-complex-pair 1.34,
 r3-complex-pair-fast 1.35, r2-complex-pair-spread 2.05 (the issue's goal of 2 is missed there: one quadratic W)."""
+
+
+def _spiral_field(gamma: float, kappa_ref, eta_e):
+    """nonlinear-spiral (problems/nonlinear-spiral.toml, written by hand) under mu = kappa_gamma(eta):
+    x1' = x2, x2' = u, x3' = 0.2 x3 + x4 + x1, x4' = -x3 + 0.2 x4 - 0.1 x3^3, h = x1, gamma = [g, g],
+    u = (g/5)^2 kappa(x3, x4) - g^2 x1 - 2 g x2."""
+    s = gamma / 5.0
+
+    def f(x):
+        u = s**2 * kappa_ref(x[2], x[3]) - gamma**2 * x[0] - 2 * gamma * x[1]
+        return np.array([x[1], u, 0.2 * x[2] + x[3] + x[0], -x[2] + 0.2 * x[3] - 0.1 * x[2] ** 3])
+
+    return f
+
+
+def test_polynomial_kappa_gamma_min_is_sound_and_within_two_of_the_linearisation_threshold():
+    """nonlinear-spiral (polynomial kappa, region around the zero-dynamics target): the claim needs the
+    equilibrium exponentially stable, so the smallest gamma above which the closed loop's Jacobian at the
+    equilibrium (central differences of the field above, equilibrium by Newton) is Hurwitz is a lower bound."""
+    import json
+
+    data = json.loads((Path(__file__).parents[2] / "results" / "nonlinear-spiral" / "certificate.json").read_text())
+    kappa = data["kappa"]
+    assert kappa["kind"] == "polynomial" and data["meta"]["eta"] == ["x3", "x4"]
+    mu_e, K, eta_e = float(kappa["mu_e"]), np.array(kappa["K"]), np.array(kappa["eta_e"])
+
+    def kappa_ref(a, b):  # the designed square, rebuilt from its numbers
+        return (2 * mu_e - K @ (np.array([a, b]) - eta_e)) ** 2 / (4 * mu_e)
+
+    def hurwitz(gamma):
+        f = _spiral_field(gamma, kappa_ref, eta_e)
+        x = np.array([0.0, 0.0, *eta_e])
+        x[0] = -(0.2 * eta_e[0] + eta_e[1])  # x3' = 0 on the manifold
+        for _ in range(50):  # Newton on f(x) = 0
+            J = np.array([(f(x + 1e-6 * e) - f(x - 1e-6 * e)) / 2e-6 for e in np.eye(4)]).T
+            x = x - np.linalg.solve(J, f(x))
+        assert np.abs(f(x)).max() < 1e-9
+        return bool(np.linalg.eigvals(J).real.max() < 0)
+
+    certified = float(data["gamma"]["gamma_min"])
+    grid = np.geomspace(0.2 * certified, certified, 162)
+    ok = np.array([hurwitz(g) for g in grid])
+    assert ok[-1] and not ok[0]
+    threshold = float(grid[np.nonzero(~ok)[0][-1] + 1])
+    print(f"nonlinear-spiral: certified {certified:.4g}, linearisation threshold {threshold:.4g}, "
+          f"ratio {certified / threshold:.3f}")
+    assert certified >= threshold * (1 - 0.011) and certified / threshold <= 2.0
