@@ -64,6 +64,8 @@ def rebuild_identities(data: dict) -> tuple[Polynomial, dict[str, Polynomial]]:
             p = p - gram_polynomial(grams[piece["outer_multiplier"]], names) * (1.0 - zMz)
         if piece.get("band"):
             p = p - _band_identities(W, piece, scalars, out)
+        for name, hs in zip(piece.get("halfspace_multipliers") or [], piece["halfspaces"], strict=True):
+            p = p - gram_polynomial(grams[name], names) * Polynomial.from_dict(hs)
         out[piece["identity"]] = p
     return W, out
 
@@ -210,6 +212,8 @@ def _check_kappa_nonnegative(data: dict) -> tuple[str, bool, str]:
     """kappa >= 0 on the region: exactly for the designed square (rebuilt from mu_e, K), else sampled."""
     names = tuple(data["variables"])
     kappa = Polynomial.from_dict(data["kappa_ref"])
+    if data.get("kappa_kind") == "saturated-polynomial":
+        return _check_saturated_pieces(data, kappa)
     square = data.get("kappa_square")
     if square:
         n, N = len(names), len(square["K"])
@@ -228,6 +232,19 @@ def _check_kappa_nonnegative(data: dict) -> tuple[str, bool, str]:
     low = float(kappa.evaluate(points).min())
     return ("composite: kappa >= 0 on {W <= 1} (sampled, 20000 points; the zero-dynamics certificate proves it on the "
             "domain)", low >= 0, f"min sampled kappa {low:.3g}")
+
+
+def _check_saturated_pieces(data: dict, p: Polynomial) -> tuple[str, bool, str]:
+    """kappa = max(0, p) >= 0 by construction, provided the two pieces are exactly {p >= 0} and {p <= 0}, each
+    with its multiplier (so the identities prove the decrease where the piece's flow is the true one)."""
+    pieces = data["pieces"]
+    ok = len(pieces) == 2
+    for piece, sign in zip(pieces, (1.0, -1.0)):
+        hs = [Polynomial.from_dict(h) for h in piece.get("halfspaces") or []]
+        ok = ok and len(hs) == 1 and float(np.abs((hs[0] - sign * p).coefficients).max(initial=0.0)) == 0.0
+        ok = ok and len(piece.get("halfspace_multipliers") or []) == 1
+    return ("composite: kappa = max(0, p) >= 0 by construction; the pieces are {p >= 0} and {p <= 0}, each with "
+            "an SOS multiplier of its half-set", bool(ok), f"{len(pieces)} piece(s)")
 
 
 def independent_check(loop: ClosedLoop, data: dict) -> dict:

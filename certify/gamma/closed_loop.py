@@ -61,6 +61,8 @@ def polynomial_kappa(nf: NormalForm, certificate: Certificate) -> sympy.Expr:
     kappa = certificate.kappa or {}
     eta = list(nf.eta_symbols)
     stored = parse_expression(kappa["expression"], {str(s): s for s in eta}, key="kappa.expression")
+    if kappa.get("kind") == "saturated-polynomial":
+        return _saturated_argument(stored, eta)
     if kappa.get("kind") == "polynomial" and "square" in str(kappa.get("design", "")):
         mu_e = sympy.Float(kappa["mu_e"])
         deviation = sum((sympy.Float(k) * (s - sympy.Float(c)) for k, s, c in zip(kappa["K"], eta, kappa["eta_e"])),
@@ -78,6 +80,15 @@ def polynomial_kappa(nf: NormalForm, certificate: Certificate) -> sympy.Expr:
     if gap is not None and any(abs(float(c)) > 1e-9 * scale for c in gap.coeffs()):
         raise CertifyError("the certificate's kappa expression does not match the kappa rebuilt from its numbers")
     return built
+
+
+def _saturated_argument(stored: sympy.Expr, eta) -> sympy.Expr:
+    """p of a stored kappa = max(0, p(eta)) (kind saturated-polynomial), refused unless it has that form."""
+    if isinstance(stored, sympy.Max) and len(stored.args) == 2 and 0 in stored.args:
+        (p,) = [a for a in stored.args if a != 0]
+        if sympy.expand(p).is_polynomial(*eta):
+            return sympy.expand(p)
+    raise CertifyError(f"kappa = {sympy.sstr(stored)} is not max(0, p) with p polynomial in eta")
 
 
 def kappa_expression(certificate: Certificate, nf: NormalForm) -> sympy.Expr | None:
@@ -176,7 +187,19 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
     from certify.analysis.zero_dynamics import MU as nf_mu_symbol
 
     pieces = []
-    if polynomial_kind:
+    if kind == "saturated-polynomial":
+        p_e = sympy.expand(kappa_eta.subs(eta_sub))
+        try:
+            on, off = flows(p_e, False), flows(sympy.Integer(0), True)
+        except (CertifyError, sympy.PolynomialError, ValueError, TypeError) as error:
+            raise CertifyError(f"the closed loop under kappa = max(0, p) is not polynomial in (dphi, eta): {error}") \
+                from error
+        p_z = Polynomial.from_sympy(p_e, symbols)
+        pieces.append(Piece("unsaturated (p > 0)", on, (p_z,), True, False))
+        pieces.append(Piece("saturated (p <= 0)", off, (-1.0 * p_z,), False, False))
+        notes.append("kappa = max(0, p): two polynomial pieces {p >= 0} (mu = p) and {p <= 0} (mu = 0), each "
+                     "certified on the outer ellipsoid with an SOS multiplier of its half-set")
+    elif polynomial_kind:
         kappa_e = sympy.expand(kappa_eta.subs(eta_sub))
         try:
             sympy.Poly(kappa_e, *e)
@@ -238,7 +261,8 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
 
     def kappa_of(eta0: np.ndarray, ee: np.ndarray) -> float:
         if kappa_num is not None:
-            return float(kappa_num(*eta0))
+            value = float(kappa_num(*eta0))
+            return max(0.0, value) if kind == "saturated-polynomial" else value
         return mu_e if K is None else max(0.0, mu_e - float(K @ ee))
 
     z_of_x = z_of_x_map(nf, ratios, gamma_ref, eta_e, power, kappa_of)

@@ -163,16 +163,29 @@ def build_polynomial_program(loop: ClosedLoop, target: str) -> CompositeProgram:
     zero = Polynomial.zero(names)
     zMz = _symmetric_parameters(prog, "M", range(n), names, z)
     prog.add_sos(W - zMz, basis=linear_basis, name="W >= z'Mz")
-    (piece,) = loop.pieces
-    W_dot = zero
-    for i, f in enumerate(piece.flow):
-        grad = W.diff(names[i])
-        for k, p in f.items():
-            W_dot = W_dot + (theta[k] * (grad * p) if k else grad * p)
-    top = max(W_dot.degree, 2)
-    sigma_degree = max(2, top + (top % 2) - 2)
-    sigma, _ = prog.sos_poly(sigma_degree, min_degree=2, name="sigma")
-    prog.add_sos(-1.0 * W_dot - lam * W - sigma + sigma * zMz, name="piece0")
+    identities = []
+    for index, piece in enumerate(loop.pieces):
+        W_dot = zero
+        for i, f in enumerate(piece.flow):
+            grad = W.diff(names[i])
+            for k, p in f.items():
+                W_dot = W_dot + (theta[k] * (grad * p) if k else grad * p)
+        top = max(W_dot.degree, 2)
+        sigma_degree = max(2, top + (top % 2) - 2)
+        suffix = f"_{index}" if index else ""
+        # a piece through the equilibrium (z = 0, where the claim vanishes) needs multipliers vanishing there
+        low = 2 if piece.contains_origin else 0
+        sigma, _ = prog.sos_poly(sigma_degree, min_degree=low, name=f"sigma{suffix}")
+        claim = -1.0 * W_dot - lam * W - sigma + sigma * zMz
+        record = {"piece": piece.name, "taus": [], "multipliers": [], "tau2": False, "identity": f"piece{index}",
+                  "outer_multiplier": f"sigma{suffix}"}
+        for j, hs in enumerate(piece.halfspaces):
+            degree = max(2, sigma_degree - hs.degree + (hs.degree % 2))
+            tau, _ = prog.sos_poly(degree, min_degree=low, name=f"tau_{index}_{j}")
+            claim = claim - tau * hs
+            record.setdefault("halfspace_multipliers", []).append(f"tau_{index}_{j}")
+        prog.add_sos(claim, name=f"piece{index}")
+        identities.append(record)
     if target == "x0":
         value = zero
         for i in range(n):
@@ -184,8 +197,6 @@ def build_polynomial_program(loop: ClosedLoop, target: str) -> CompositeProgram:
         W_e = W.subs({v: 0.0 for v in names[:r]})
         eYe = _symmetric_parameters(prog, "Y", range(r, n), names, z)
         prog.add_sos(eYe - W_e, basis=linear_basis[r:], name="target in {W <= 1}")
-    identities = [{"piece": piece.name, "taus": [], "multipliers": [], "tau2": False, "identity": "piece0",
-                   "outer_multiplier": "sigma"}]
     return CompositeProgram(loop, prog, W, W_handle, identities, False, target == "x0", target=target)
 
 
@@ -340,6 +351,8 @@ def _certificate_data(cp: CompositeProgram, result, gamma: float, lam: float, ta
                        "halfspaces": [h.to_dict() for h in piece.halfspaces], "contains_origin": piece.contains_origin,
                        "identity": record["identity"], "taus": record["taus"], "multipliers": record["multipliers"],
                        "tau2": record["tau2"], "outer_multiplier": record.get("outer_multiplier")})
+        if record.get("halfspace_multipliers"):
+            pieces[-1]["halfspace_multipliers"] = record["halfspace_multipliers"]
         if record.get("band"):
             band = record["band"]
             pieces[-1]["band"] = {"H": float(setting[band["H_parameter"]]), "tau": band["tau"],
@@ -385,5 +398,7 @@ def _domain_report(loop: ClosedLoop, P: np.ndarray, s: float, samples: int = 400
         inside &= (laurent_value(lo, s, loop.variables).evaluate(points) >= 0)
         inside &= (laurent_value(hi, s, loop.variables).evaluate(points) >= 0)
     kappa_min = float(loop.kappa_ref.evaluate(points).min()) * s**loop.kappa_power
+    if loop.kappa_kind == "saturated-polynomial":
+        kappa_min = max(0.0, kappa_min)  # kappa = max(0, p)
     return {"bounds": [text for _, _, text in loop.domain], "fraction_inside_sampled": float(inside.mean()),
             "kappa_min_sampled": kappa_min, "samples": samples}

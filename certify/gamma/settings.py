@@ -64,4 +64,5 @@ TIGHT_OPTIONS = {"max_iter": 400, "tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "t
 CERTIFIED, NOT_CERTIFIED, UNKNOWN = "certified", "not certified", "unknown"
 
 
-POLYNOMIAL_KINDS = ("polynomial", "user")
+POLYNOMIAL_KINDS = ("polynomial", "user", "saturated-polynomial")
+"""kinds whose composite is the outer-ellipsoid SOS program (saturated-polynomial: kappa = max(0, p), two pieces)."""

@@ -166,10 +166,29 @@ def _spiral_field(gamma: float, kappa_ref, eta_e):
     return f
 
 
+def _linearisation_threshold(certified: float, kappa_ref, eta_e: np.ndarray) -> float:
+    """The smallest gamma of a 1 % grid below ``certified`` above which the spiral's closed loop has a Hurwitz
+    Jacobian (central differences of ``_spiral_field``) at its equilibrium (Newton from eta_e)."""
+
+    def hurwitz(gamma):
+        f = _spiral_field(gamma, kappa_ref, eta_e)
+        x = np.array([-(0.2 * eta_e[0] + eta_e[1]), 0.0, *eta_e])  # x3' = 0 on the manifold
+        for _ in range(50):  # Newton on f(x) = 0
+            J = np.array([(f(x + 1e-6 * e) - f(x - 1e-6 * e)) / 2e-6 for e in np.eye(4)]).T
+            x = x - np.linalg.solve(J, f(x))
+        assert np.abs(f(x)).max() < 1e-9
+        return bool(np.linalg.eigvals(J).real.max() < 0)
+
+    grid = np.geomspace(0.2 * certified, certified, 162)
+    ok = np.array([hurwitz(g) for g in grid])
+    assert ok[-1] and not ok[0]
+    return float(grid[np.nonzero(~ok)[0][-1] + 1])
+
+
 def test_polynomial_kappa_gamma_min_is_sound_and_within_two_of_the_linearisation_threshold():
     """nonlinear-spiral (polynomial kappa, region around the zero-dynamics target): the claim needs the
     equilibrium exponentially stable, so the smallest gamma above which the closed loop's Jacobian at the
-    equilibrium (central differences of the field above, equilibrium by Newton) is Hurwitz is a lower bound."""
+    equilibrium is Hurwitz is a lower bound of the true threshold."""
     import json
 
     data = json.loads((Path(__file__).parents[2] / "results" / "nonlinear-spiral" / "certificate.json").read_text())
@@ -180,21 +199,54 @@ def test_polynomial_kappa_gamma_min_is_sound_and_within_two_of_the_linearisation
     def kappa_ref(a, b):  # the designed square, rebuilt from its numbers
         return (2 * mu_e - K @ (np.array([a, b]) - eta_e)) ** 2 / (4 * mu_e)
 
-    def hurwitz(gamma):
-        f = _spiral_field(gamma, kappa_ref, eta_e)
-        x = np.array([0.0, 0.0, *eta_e])
-        x[0] = -(0.2 * eta_e[0] + eta_e[1])  # x3' = 0 on the manifold
-        for _ in range(50):  # Newton on f(x) = 0
-            J = np.array([(f(x + 1e-6 * e) - f(x - 1e-6 * e)) / 2e-6 for e in np.eye(4)]).T
-            x = x - np.linalg.solve(J, f(x))
-        assert np.abs(f(x)).max() < 1e-9
-        return bool(np.linalg.eigvals(J).real.max() < 0)
-
     certified = float(data["gamma"]["gamma_min"])
-    grid = np.geomspace(0.2 * certified, certified, 162)
-    ok = np.array([hurwitz(g) for g in grid])
-    assert ok[-1] and not ok[0]
-    threshold = float(grid[np.nonzero(~ok)[0][-1] + 1])
+    threshold = _linearisation_threshold(certified, kappa_ref, eta_e)
     print(f"nonlinear-spiral: certified {certified:.4g}, linearisation threshold {threshold:.4g}, "
           f"ratio {certified / threshold:.3f}")
     assert certified >= threshold * (1 - 0.011) and certified / threshold <= 2.0
+
+
+def test_saturated_polynomial_kappa_gets_a_checked_composite():
+    """spiral-saturated (issue 15 item 2): kappa = max(0, p), p = 2 - 20 eta1 + 4 eta2 (the file's [feedback]);
+    the composite has two pieces {p >= 0}, {p <= 0} with SOS multipliers; gamma_min is re-checked from the file,
+    tampering fails the check, and it is not below the linearisation threshold (the equilibrium has p > 0)."""
+    import copy
+    import json
+
+    import certify as cf
+    from certify.certificate.check import check_certificate
+    from certify.gamma.checks import check_composite
+
+    problem = cf.load_problem(Path(__file__).parents[2] / "tests/system/nonlinear_suite/spiral-saturated.toml")
+    certificate = cf.certify(problem, validation=False)
+    assert certificate.kappa["kind"] == "saturated-polynomial"
+    data = json.loads(certificate.dumps())
+    report = check_certificate(data)
+    assert report.passed, report.failures()
+    composite = data["gamma"]["composite"]
+    assert [len(p["halfspace_multipliers"]) for p in composite["pieces"]] == [1, 1]
+    eta_e = np.array(certificate.kappa["eta_e"])
+
+    def kappa_ref(a, b):
+        return max(0.0, 2 - 20 * a + 4 * b)
+
+    assert kappa_ref(*eta_e) > 0
+    certified = float(data["gamma"]["gamma_min"])
+    threshold = _linearisation_threshold(certified, kappa_ref, eta_e)
+    print(f"spiral-saturated: certified {certified:.4g}, linearisation threshold {threshold:.4g}, "
+          f"ratio {certified / threshold:.3f}")
+    assert certified >= threshold * (1 - 0.011) and certified / threshold <= 2.0
+    tampers = {
+        "multiplier dropped": lambda c: c["pieces"][1].pop("halfspace_multipliers"),
+        "pieces swapped": lambda c: c["pieces"].reverse(),
+        "half-set flipped": lambda c: c["pieces"][1].__setitem__("halfspaces", c["pieces"][0]["halfspaces"]),
+        "saturated piece dropped": lambda c: c["pieces"].pop(),
+    }
+    for label, tamper in tampers.items():
+        bad = copy.deepcopy(composite)
+        tamper(bad)
+        try:
+            failed = [name for name, ok, _ in check_composite(bad) if not ok]
+        except (KeyError, ValueError) as error:
+            failed = [repr(error)]
+        assert failed, label
