@@ -64,8 +64,9 @@ def rebuild_identities(data: dict) -> tuple[Polynomial, dict[str, Polynomial]]:
             p = p - gram_polynomial(grams[piece["outer_multiplier"]], names) * (1.0 - zMz)
         if piece.get("band"):
             p = p - _band_identities(W, piece, scalars, out)
-        for name, hs in zip(piece.get("halfspace_multipliers") or [], piece["halfspaces"], strict=True):
-            p = p - gram_polynomial(grams[name], names) * Polynomial.from_dict(hs)
+        if piece.get("halfspace_multipliers"):  # the polynomial pieces of kappa = max(0, p)
+            for name, hs in zip(piece["halfspace_multipliers"], piece["halfspaces"], strict=True):
+                p = p - gram_polynomial(grams[name], names) * Polynomial.from_dict(hs)
         out[piece["identity"]] = p
     return W, out
 

@@ -58,8 +58,9 @@ def exact_identities(data: dict) -> dict[str, RationalPolynomial] | None:
             p = p - grams[piece["outer_multiplier"]] * (one - zMz)
         if piece.get("band"):
             p = p - _band(W, piece, scalars, one, n, out)
-        for name, hs in zip(piece.get("halfspace_multipliers") or [], piece["halfspaces"], strict=True):
-            p = p - grams[name] * RationalPolynomial.from_dict(hs, n)
+        if piece.get("halfspace_multipliers"):  # the polynomial pieces of kappa = max(0, p)
+            for name, hs in zip(piece["halfspace_multipliers"], piece["halfspaces"], strict=True):
+                p = p - grams[name] * RationalPolynomial.from_dict(hs, n)
         out[piece["identity"]] = p
     return out
 
