@@ -250,3 +250,40 @@ def test_saturated_polynomial_kappa_gets_a_checked_composite():
         except (KeyError, ValueError) as error:
             failed = [repr(error)]
         assert failed, label
+
+
+def test_saturated_polynomial_kappa_in_one_dimension_against_the_hand_threshold():
+    """cubic-user-kappa-regional: x1' = u, h = x1, z' = z + z^3 + x1, kappa = max(0, -3 z - 1/2), r = 1.
+    By hand: mu = u + gamma x1 = kappa_gamma = (gamma/1) kappa, so x1' = -gamma x1 + gamma kappa(z). At the
+    equilibrium (z_e the root of z^3 - 2 z - 1/2 in (-0.26, -0.25), kappa(z_e) > 0) the Jacobian is
+    [[-gamma, -3 gamma], [1, 1 + 3 z_e^2]]: det = gamma (2 - 3 z_e^2) > 0, trace < 0 iff gamma > 1 + 3 z_e^2.
+    The certified gamma_min must not be below that, and x0 (in the region) must converge (RK4 here)."""
+    import json
+
+    import certify as cf
+    from certify.certificate.check import check_certificate
+
+    problem = cf.load_problem(Path(__file__).parents[2] / "tests/system/nonlinear_suite/cubic-user-kappa-regional.toml")
+    certificate = cf.certify(problem, validation=False)
+    data = json.loads(certificate.dumps())
+    assert certificate.kappa["kind"] == "saturated-polynomial" and check_certificate(data).passed
+    roots = np.roots([1.0, 0.0, -2.0, -0.5])
+    (z_e,) = [z.real for z in roots if abs(z.imag) < 1e-12 and -0.26 < z.real < -0.25]
+    threshold = 1 + 3 * z_e**2
+    certified = float(data["gamma"]["gamma_min"])
+    print(f"cubic-user-kappa-regional: certified {certified:.4g}, hand threshold {threshold:.4g}, "
+          f"ratio {certified / threshold:.3f}")
+    assert threshold <= certified <= 2 * threshold
+    assert data["gamma"]["x0_in_region"]
+    x, dt = np.array(problem.x0, dtype=float), 1e-3
+
+    def f(x):
+        return np.array([-certified * x[0] + certified * max(0.0, -3 * x[1] - 0.5), x[1] + x[1] ** 3 + x[0]])
+
+    for _ in range(60000):
+        k1 = f(x)
+        k2 = f(x + dt / 2 * k1)
+        k3 = f(x + dt / 2 * k2)
+        k4 = f(x + dt * k3)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    assert abs(x[1] - z_e) < 1e-3
