@@ -101,6 +101,8 @@ def kappa_expression(certificate: Certificate, nf: NormalForm) -> sympy.Expr | N
     if kappa.get("kind") not in POLYNOMIAL_KINDS:
         return base_expression(certificate, nf)
     base = polynomial_kappa(nf, certificate)
+    if kappa.get("kind") == "saturated-polynomial":
+        base = sympy.Max(0, base)  # polynomial_kappa gives p of max(0, p)
     scaling = kappa.get("gamma_scaling")
     if scaling:
         base = (GAMMA / sympy.Float(scaling["gamma_min"])) ** scaling["power"] * base

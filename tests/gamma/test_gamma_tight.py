@@ -225,6 +225,12 @@ def test_saturated_polynomial_kappa_gets_a_checked_composite():
     assert report.passed, report.failures()
     composite = data["gamma"]["composite"]
     assert [len(p["halfspace_multipliers"]) for p in composite["pieces"]] == [1, 1]
+    import sympy
+
+    from certify.gamma.closed_loop import kappa_expression
+
+    simulated = kappa_expression(certificate, cf.analyze(problem))  # what simulations of the law use
+    assert simulated.has(sympy.Max)  # max(0, p), not p
     eta_e = np.array(certificate.kappa["eta_e"])
 
     def kappa_ref(a, b):
