@@ -17,6 +17,7 @@ from certify.gamma.recast_program import (
     recast_check,
 )
 from certify.gamma.exact_checks import exact_identities, recast_sublevel_in_box
+from certify.errors import CertifyError
 from certify.sos import Polynomial, check_certificate, verify
 from certify.synthesis import falsification
 
@@ -61,8 +62,31 @@ def rebuild_identities(data: dict) -> tuple[Polynomial, dict[str, Polynomial]]:
             p = p - float(data["tau2"]) * (1.0 - W)
         if piece.get("outer_multiplier"):
             p = p - gram_polynomial(grams[piece["outer_multiplier"]], names) * (1.0 - zMz)
+        if piece.get("band"):
+            p = p - _band_identities(W, piece, scalars, out)
+        if piece.get("halfspace_multipliers"):  # the polynomial pieces of kappa = max(0, p)
+            for name, hs in zip(piece["halfspace_multipliers"], piece["halfspaces"], strict=True):
+                p = p - gram_polynomial(grams[name], names) * Polynomial.from_dict(hs)
         out[piece["identity"]] = p
     return W, out
+
+
+def band_direction(hs: Polynomial) -> Polynomial:
+    """a'z = (h - h(0)) / |h(0)| of a saturated half-space h >= 0 with h(0) < 0, so that g = h / |h(0)| = a'z - 1
+    (no constant term left by rounding); refused when h(0) >= 0."""
+    b = float(hs.evaluate(np.zeros(hs.nvars)))
+    if not b < 0:
+        raise CertifyError(f"a band needs h(0) < 0 (the equilibrium unsaturated), got h(0) = {b:.6g}")
+    return (1.0 / abs(b)) * (hs - b)
+
+
+def _band_identities(W: Polynomial, piece: dict, scalars: dict, out: dict) -> Polynomial:
+    """Rebuild the band's identity W - (a'z)^2 / (H + 1)^2 into ``out``; return tau3 g (H - g) (composite._band)."""
+    az = band_direction(Polynomial.from_dict(piece["halfspaces"][0]))
+    g = az - 1.0
+    H = float(piece["band"]["H"])
+    out[piece["band"]["identity"]] = W - (1.0 / (H + 1.0) ** 2) * (az * az)
+    return float(scalars[piece["band"]["tau"]]) * (g * (H - g))
 
 
 def _exact_note(rebuilt_exactly: bool, has_exact: bool, recast: bool) -> str:
@@ -124,6 +148,7 @@ def check_composite(data: dict) -> list[tuple[str, bool, str]]:
                    all(tau >= 0 for tau in taus), f"taus = {taus}"))
     if any(piece.get("tau2") for piece in data["pieces"]):
         checks.append(("composite: tau2 >= 0", float(data["tau2"]) >= 0, f"tau2 = {data['tau2']}"))
+    checks.extend(_band_checks(data, sos, claims))
     checks.append(_W_positive(data))
     if data.get("z0") is not None:
         z0 = np.array(data["z0"], dtype=float)
@@ -171,10 +196,32 @@ def _recast_region_in_domain(data: dict, box: list[Polynomial], names) -> tuple[
             "W = z' P_exact z)", float(rho) > 0 and inside, f"rho = {rho}; {detail}")
 
 
+def _band_checks(data: dict, sos: dict, claims: dict) -> list[tuple[str, bool, str]]:
+    """A band {g <= H} is used soundly: H > -1 (so W >= (a'z)^2 / (H + 1)^2 puts {W <= 1} in {g <= H}),
+    tau3 >= 0 (the value the identity uses), and the band identity was rebuilt and proved."""
+    out = []
+    scalars = sos.get("scalars", {})
+    proved = {identity["name"] for identity in sos["identities"]} & set(claims)
+    for piece in data["pieces"]:
+        if not piece.get("band"):
+            continue
+        if len(piece.get("halfspaces") or []) != 1:
+            out.append((f"composite: {piece['name']}: a band needs exactly one half-space", False, ""))
+            continue
+        H = float(piece["band"]["H"])
+        tau3 = float(scalars[piece["band"]["tau"]])
+        out.append((f"composite: {piece['name']}: the band {{g <= H}} (g = h/|h(0)| = a'z - 1) contains the region "
+                    "(H > -1, W - (a'z)^2/(H + 1)^2 SOS rebuilt and proved) and its multiplier tau3 >= 0",
+                    H > -1 and tau3 >= 0 and piece["band"]["identity"] in proved, f"H = {H:.6g}, tau3 = {tau3:.3g}"))
+    return out
+
+
 def _check_kappa_nonnegative(data: dict) -> tuple[str, bool, str]:
     """kappa >= 0 on the region: exactly for the designed square (rebuilt from mu_e, K), else sampled."""
     names = tuple(data["variables"])
     kappa = Polynomial.from_dict(data["kappa_ref"])
+    if data.get("kappa_kind") == "saturated-polynomial":
+        return _check_saturated_pieces(data, kappa)
     square = data.get("kappa_square")
     if square:
         n, N = len(names), len(square["K"])
@@ -193,6 +240,19 @@ def _check_kappa_nonnegative(data: dict) -> tuple[str, bool, str]:
     low = float(kappa.evaluate(points).min())
     return ("composite: kappa >= 0 on {W <= 1} (sampled, 20000 points; the zero-dynamics certificate proves it on the "
             "domain)", low >= 0, f"min sampled kappa {low:.3g}")
+
+
+def _check_saturated_pieces(data: dict, p: Polynomial) -> tuple[str, bool, str]:
+    """kappa = max(0, p) >= 0 by construction, provided the two pieces are exactly {p >= 0} and {p <= 0}, each
+    with its multiplier (so the identities prove the decrease where the piece's flow is the true one)."""
+    pieces = data["pieces"]
+    ok = len(pieces) == 2
+    for piece, sign in zip(pieces, (1.0, -1.0)):
+        hs = [Polynomial.from_dict(h) for h in piece.get("halfspaces") or []]
+        ok = ok and len(hs) == 1 and float(np.abs((hs[0] - sign * p).coefficients).max(initial=0.0)) == 0.0
+        ok = ok and len(piece.get("halfspace_multipliers") or []) == 1
+    return ("composite: kappa = max(0, p) >= 0 by construction; the pieces are {p >= 0} and {p <= 0}, each with "
+            "an SOS multiplier of its half-set", bool(ok), f"{len(pieces)} piece(s)")
 
 
 def independent_check(loop: ClosedLoop, data: dict) -> dict:

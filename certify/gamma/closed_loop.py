@@ -70,6 +70,8 @@ def polynomial_kappa(nf: NormalForm, certificate: Certificate) -> sympy.Expr:
     kappa = certificate.kappa or {}
     eta = list(nf.eta_symbols)
     stored = parse_expression(kappa["expression"], {str(s): s for s in eta}, key="kappa.expression")
+    if kappa.get("kind") == "saturated-polynomial":
+        return _saturated_argument(stored, eta)
     if kappa.get("kind") == "polynomial" and "square" in str(kappa.get("design", "")):
         mu_e = sympy.Float(kappa["mu_e"])
         deviation = sum((sympy.Float(k) * (s - sympy.Float(c)) for k, s, c in zip(kappa["K"], eta, kappa["eta_e"])),
@@ -89,6 +91,15 @@ def polynomial_kappa(nf: NormalForm, certificate: Certificate) -> sympy.Expr:
     return built
 
 
+def _saturated_argument(stored: sympy.Expr, eta) -> sympy.Expr:
+    """p of a stored kappa = max(0, p(eta)) (kind saturated-polynomial), refused unless it has that form."""
+    if isinstance(stored, sympy.Max) and len(stored.args) == 2 and 0 in stored.args:
+        (p,) = [a for a in stored.args if a != 0]
+        if sympy.expand(p).is_polynomial(*eta):
+            return sympy.expand(p)
+    raise CertifyError(f"kappa = {sympy.sstr(stored)} is not max(0, p) with p polynomial in eta")
+
+
 def kappa_expression(certificate: Certificate, nf: NormalForm) -> sympy.Expr | None:
     """kappa(eta) over eta1.. and gamma for simulations, including polynomial kinds (following gamma as
     ``gamma_scaling`` says); other kinds as certify.validation.validate.kappa_expression."""
@@ -99,6 +110,8 @@ def kappa_expression(certificate: Certificate, nf: NormalForm) -> sympy.Expr | N
     if kappa.get("kind") not in POLYNOMIAL_KINDS:
         return base_expression(certificate, nf)
     base = polynomial_kappa(nf, certificate)
+    if kappa.get("kind") == "saturated-polynomial":
+        base = sympy.Max(0, base)  # polynomial_kappa gives p of max(0, p)
     scaling = kappa.get("gamma_scaling")
     if scaling:
         base = (GAMMA / sympy.Float(scaling["gamma_min"])) ** scaling["power"] * base
@@ -187,7 +200,19 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
     from certify.analysis.zero_dynamics import MU as nf_mu_symbol
 
     pieces = []
-    if polynomial_kind:
+    if kind == "saturated-polynomial":
+        p_e = sympy.expand(kappa_eta.subs(eta_sub))
+        try:
+            on, off = flows(p_e, False), flows(sympy.Integer(0), True)
+        except (CertifyError, sympy.PolynomialError, ValueError, TypeError) as error:
+            raise CertifyError(f"the closed loop under kappa = max(0, p) is not polynomial in (dphi, eta): {error}") \
+                from error
+        p_z = Polynomial.from_sympy(p_e, symbols)
+        pieces.append(Piece("unsaturated (p > 0)", on, (p_z,), True, False))
+        pieces.append(Piece("saturated (p <= 0)", off, (-1.0 * p_z,), False, False))
+        notes.append("kappa = max(0, p): two polynomial pieces {p >= 0} (mu = p) and {p <= 0} (mu = 0), each "
+                     "certified on the outer ellipsoid with an SOS multiplier of its half-set")
+    elif polynomial_kind:
         kappa_e = sympy.expand(kappa_eta.subs(eta_sub))
         try:
             sympy.Poly(kappa_e, *e)
@@ -249,7 +274,8 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
 
     def kappa_of(eta0: np.ndarray, ee: np.ndarray) -> float:
         if kappa_num is not None:
-            return float(kappa_num(*eta0))
+            value = float(kappa_num(*eta0))
+            return max(0.0, value) if kind == "saturated-polynomial" else value
         return mu_e if K is None else max(0.0, mu_e - float(K @ ee))
 
     z_of_x = z_of_x_map(nf, ratios, gamma_ref, eta_e, power, kappa_of)

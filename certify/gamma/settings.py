@@ -18,7 +18,22 @@ same gamma_min on any machine and under any load; 8 geometric halvings take a fa
 GRAM_MARGIN = 1e-7
 
 
-TAU2_GRID = (0.3, 1.0, 0.1, 3.0, 0.03, 10.0, 0.01)
+TAU2_GRID = (0.3, 0.5, 1.0, 0.2, 0.1, 2.0, 5.0, 0.03, 10.0, 0.01)
+
+
+SATURATED_DECAY_FRACTION = 0.01
+
+
+"""saturated kappa: lambda = this fraction of min(zero-dynamics decay, gamma) (other kinds: 0.05). Any lambda > 0
+gives exponential convergence on the region; a small one leaves the S-procedure room (issue 15 item 6: 0.05 -> 0.01
+moved r2-complex-pair-spread's certified gamma_min 8.26 -> 8.0)."""
+
+
+BAND_GRID = (0.18, 0.1, 0.32, 0.56, 0.056, 1.0, 3.0, 30.0)
+
+
+"""saturated kappa: the band {h <= H} around the region, H = f |h(0)| for f in this grid (h the saturated
+half-space's function, h(0) < 0 at the unsaturated equilibrium); see ``certify.gamma.composite._band``."""
 
 
 OUTER_GRID = (2.0, 1.25, 5.0)
@@ -49,4 +64,5 @@ TIGHT_OPTIONS = {"max_iter": 400, "tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "t
 CERTIFIED, NOT_CERTIFIED, UNKNOWN = "certified", "not certified", "unknown"
 
 
-POLYNOMIAL_KINDS = ("polynomial", "user")
+POLYNOMIAL_KINDS = ("polynomial", "user", "saturated-polynomial")
+"""kinds whose composite is the outer-ellipsoid SOS program (saturated-polynomial: kappa = max(0, p), two pieces)."""
