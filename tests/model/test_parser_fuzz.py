@@ -37,7 +37,9 @@ NAMES = dict(X) | {"a": sympy.Rational(3, 2), "b": sympy.Integer(-2)}
 PARAMETER_VALUES = {"a": 1.5, "b": -2.0}
 SETTINGS = dict(deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much])
-TIME_LIMIT = 1.0
+# A guard against blow-ups (a huge power, exponential expansion), not a performance test: CPU time of
+# this process (a loaded machine or a parallel test worker does not count) and a bound ~100x the usual.
+TIME_LIMIT = 5.0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -108,14 +110,14 @@ CANARY = Canary()
 
 
 def parse_watched(text, names=NAMES):
-    """parse_expression under the canary and a 1 s budget: an Expr or a ProblemError, nothing else."""
-    start = time.perf_counter()
+    """parse_expression under the canary and a CPU-time budget: an Expr or a ProblemError, nothing else."""
+    start = time.process_time()
     with CANARY.watching():
         try:
             result = parse_expression(text, names, where="fuzz.toml", key="cbf.h")
         except ProblemError as error:
             result = error
-    elapsed = time.perf_counter() - start
+    elapsed = time.process_time() - start
     assert not CANARY.calls, f"code ran while parsing {text!r:.80}: {CANARY.calls}"
     assert elapsed < TIME_LIMIT, f"parsing {text!r:.80} took {elapsed:.2f} s"
     if isinstance(result, ProblemError):
