@@ -68,7 +68,7 @@ def test_infeasible_first_order_program_is_decided_in_bounded_time(case):
         prog.add_sos(x**4 + y**4 - 4 * x * y + 1 - g)
         prog.add_ge(g, -0.5)
         prog.maximize(g)
-    start = time.perf_counter()
+    start = time.process_time()  # CPU time, so a loaded machine or a parallel test worker does not count
     r = prog.solve(time_limit=20, solver="scs")
     assert r.status == "infeasible" and r.solver_choice.solver in ("clarabel", "cvxopt"), r.message
-    assert time.perf_counter() - start < 15
+    assert time.process_time() - start < 15

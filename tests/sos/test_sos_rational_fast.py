@@ -79,6 +79,6 @@ def test_a_large_dyadic_gram_is_proved_in_well_under_a_second():
     rng = np.random.default_rng(6)
     b = rng.integers(-2**20, 2**20, size=(126, 126)).tolist()
     q = _gram(b, shift=Fraction(1, 2**20), denominator=2**40)
-    start = time.perf_counter()
+    start = time.process_time()  # CPU time: the old elimination took ~30 s, the fast test well under 1 s
     assert psd_by_ldl(q) == (True, "")
-    assert time.perf_counter() - start < 5.0
+    assert time.process_time() - start < 5.0
