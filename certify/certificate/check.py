@@ -25,6 +25,7 @@ import numpy as np
 from certify.certificate import comparison, designed_policy, input_bounds, kappa_region, numbers, proofs, provenance, saturated, sector
 from certify.certificate.check_report import CheckReport
 from certify.certificate.coverage import track, unchecked
+from certify.certificate.denominator import check_denominator
 from certify.errors import CertifyError
 from certify.model.certificate import SCHEMA_VERSION
 from certify.model.claims import CLAIMS_BY_METHOD, derive_claims
@@ -95,6 +96,7 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
     checker = PROOF_CHECKERS.get(method)
     if checker is not None and CLAIMS_BY_METHOD[method][0] == verdict:
         checker(data, report)
+    check_denominator(data, report)
     if method == "eigenvector-refutation":
         numbers.check_refutation_numbers(data, report)
     if derived is not None and verdict == "certified":

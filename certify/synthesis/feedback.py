@@ -159,7 +159,7 @@ def _nonnegative(kappa: sympy.Expr, eta, bounds, constraints) -> bool:
     inequalities = [poly(rc.rewrite(g)[0]) for g in constraints] + [poly(g) for g in rc.inequalities]
     inequalities += [poly((v - lo) * (hi - v)) for v, (lo, hi) in bounds.items() if v in w]
     equalities = [poly(e) for e in rc.equalities]
-    return _positive_on(poly(numerator), inequalities, equalities, names)
+    return _positive_on(poly(numerator), inequalities, equalities, names) is not None
 
 
 def _certify_kappa(nf, zd, kappa, eta_e, bounds, constraints, described, say, *, kind, nonneg_reason,
@@ -202,7 +202,8 @@ def _certify_kappa(nf, zd, kappa, eta_e, bounds, constraints, described, say, *,
                     "description": region_text, "constraints": [g.to_dict() for g in found.inequalities],
                     "equalities": [e.to_dict() for e in found.equalities]},
             proof={"sos": found.sos_data, "flow": [f.to_dict() for f in found.flow],
-                   "denominator": found.denominator.to_dict(), "multipliers": found.multipliers,
+                   "denominator": found.denominator.to_dict(), "denominator_positive": found.denominator_proof,
+                   "multipliers": found.multipliers,
                    "epsilon": found.epsilon, "sublevel": found.sublevel}
                   | ({"kappa_nonnegative": kappa_proof} if kappa_proof else {}),
             verification=found.verification)

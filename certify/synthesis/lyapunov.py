@@ -56,6 +56,7 @@ class LyapunovCertificate:
     local: bool = False
     sublevel: dict | None = None
     extra: tuple[Polynomial, ...] = ()  # the ``extra`` expressions (e.g. a kappa) as polynomials in w
+    denominator_proof: dict | None = None  # D - delta - sum s_i g_i - sum l_k e_k SOS (None: D is a constant)
 
 
 def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], eta_e: np.ndarray,
@@ -99,10 +100,7 @@ def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], e
     extra_polys = tuple(_polynomial_of(rc, x, poly) for x in extra)
     flow, offset = _drop_equilibrium_residual(flow, names)
     D_poly = poly(common)
-    for D in denominators:
-        if not _positive_on(poly(D), inequalities, equalities, names):
-            raise CertifyError(f"the denominator {sympy.sstr(D)} could not be proved positive on the region, so "
-                               "the dynamics cannot be multiplied through by it")
+    denominator_proof = _denominator_proof(denominators, D_poly, poly, inequalities, equalities, names)
 
     local = False
     result = _search(names, flow, inequalities, equalities, degree, say, label, settings)
@@ -130,7 +128,7 @@ def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], e
     region = "; ".join(notes)
     return LyapunovCertificate(names, {n: sympy.sstr(rc.of[v]) for n, v in zip(names, z)}, z_e, V, tuple(flow),
                                D_poly, tuple(inequalities), tuple(equalities), rho, EPSILON, degree, sos_data,
-                               multipliers, check, notes, region, local, sublevel, extra_polys)
+                               multipliers, check, notes, region, local, sublevel, extra_polys, denominator_proof)
 
 
 def _polynomial_of(rc: Recast, expr: sympy.Expr, poly) -> Polynomial:
@@ -306,36 +304,76 @@ def _roa_bisect(V, names, flow, inequalities, say, label):
     return float(value), result.certificate_data(), sublevel
 
 
-def _positive_on(D: Polynomial, inequalities, equalities, names) -> bool:
-    """Prove D > 0 on the region: D - sum s_i g_i - sum l_k e_k is SOS with a Gram margin.
+def _denominator_proof(denominators, D_poly: Polynomial, poly, inequalities, equalities, names) -> dict | None:
+    """The stored proof that the common denominator D = prod D_j is > 0 on the region (None when D = 1).
 
-    The constant monomial is in the basis and the Gram matrix is >= margin * I, so the SOS part is
-    >= margin > 0 everywhere; on the region the multiplier terms are >= 0, hence D >= margin there.
+    Each factor D_j is tried first, so that a failure names the factor; with several factors their
+    product (the D the flow is multiplied by, and the one ``certify check`` re-proves) is then proved
+    as one polynomial. Raises CertifyError when a positivity proof is not found.
+    """
+    proof = None
+    for D in denominators:
+        proof = _positive_on(poly(D), inequalities, equalities, names)
+        if proof is None:
+            raise CertifyError(f"the denominator {sympy.sstr(D)} could not be proved positive on the region, so "
+                               "the dynamics cannot be multiplied through by it")
+    if len(denominators) > 1:
+        proof = _positive_on(D_poly, inequalities, equalities, names)
+        if proof is None:
+            raise CertifyError("the product of the denominators " + " * ".join(f"({sympy.sstr(D)})" for D in denominators)
+                               + " could not be proved positive on the region as one polynomial")
+    return proof
+
+
+def _positive_on(D: Polynomial, inequalities, equalities, names) -> dict | None:
+    """Prove D > 0 on the region; the proof (``denominator_positive`` of the certificate) or None.
+
+    D - delta - sum s_i g_i - sum l_k e_k is SOS with s_i SOS and delta = DENOMINATOR_DELTA > 0: on the
+    region the multiplier terms are >= 0, hence D >= delta > 0 there (a PSD Gram matrix suffices, so
+    ``certify check`` re-proves it exactly from the stored data).
     The lowest degree (D's own, at least 2) is tried first: a denominator such as cos(eta) = c is
     proved by the arc constraint c >= cos(w) with a constant multiplier, while the degree of the
     highest constraint (Taylor ties of degree 14) makes a 330 x 330 Gram matrix in four variables.
     """
     full = max([D.degree] + [g.degree for g in inequalities] + [e.degree for e in equalities] + [2])
     low = max(D.degree, 2)
-    return any(_positive_at(D, inequalities, equalities, names, degree + degree % 2)
-               for degree in sorted({low + low % 2, full + full % 2}))
+    for degree in sorted({low + low % 2, full + full % 2}):
+        proof = _positive_at(D, inequalities, equalities, names, degree)
+        if proof is not None:
+            return proof
+    return None
 
 
-def _positive_at(D: Polynomial, inequalities, equalities, names, degree: int) -> bool:
-    """One attempt of ``_positive_on`` with SOS basis degree degree / 2.
+DENOMINATOR_DELTA = 1e-6
+"""The proved lower bound of a denominator on the region (D >= delta); the Gram margin makes it free."""
+
+
+def _positive_at(D: Polynomial, inequalities, equalities, names, degree: int) -> dict | None:
+    """One attempt of ``_positive_on`` with SOS basis degree degree / 2: the proof record, or None.
 
     Constraints of a higher degree than ``degree`` are left out (their multiplier would have to be 0,
     which the solver may fail to find): D > 0 is then proved on a larger set, which is still sound.
+    Multipliers keep the index of their constraint (s_i for g_i, l_k for e_k), so the checker rebuilds
+    the identity from the region's lists with the terms the proof uses.
     """
     prog = SOSProgram(names, margin=GRAM_MARGIN, name="denominator positivity")
-    expr = D
-    for g in (g for g in inequalities if g.degree <= degree):
-        s, _ = prog.sos_poly((degree - g.degree) // 2 * 2)
-        expr = expr - s * g
-    for e in (e for e in equalities if e.degree <= degree):
-        expr = expr - prog.free_poly(degree - e.degree) * e
-    prog.add_sos(expr, basis=monomials(len(names), degree // 2))
-    return prog.solve(time_limit=TIME_LIMIT).feasible
+    expr = D - DENOMINATOR_DELTA
+    free = {}
+    for i, g in enumerate(inequalities):
+        if g.degree <= degree:
+            s, _ = prog.sos_poly((degree - g.degree) // 2 * 2, name=f"s{i}")
+            expr = expr - s * g
+    for k, e in enumerate(equalities):
+        if e.degree <= degree:
+            free[f"l{k}"] = prog.free_poly(degree - e.degree, name=f"l{k}")
+            expr = expr - free[f"l{k}"] * e
+    prog.add_sos(expr, basis=monomials(len(names), degree // 2), name="denominator_positive")
+    result = prog.solve(time_limit=TIME_LIMIT)
+    if not result.feasible:
+        return None
+    return {"delta": DENOMINATOR_DELTA, "sos": result.certificate_data(),
+            "multipliers": {k: _numeric_poly(result.value(p), names).to_dict() for k, p in free.items()},
+            "statement": "D - delta - sum s_i g_i - sum l_k e_k is SOS with s_i SOS: D >= delta > 0 on the region"}
 
 
 def _largest_sublevel(V, inequalities, equalities, names, say, label) -> tuple[float, dict | None]:

@@ -551,7 +551,7 @@ def _fixed_input_sos(nf: NormalForm, zd: ZeroDynamics, eq: Equilibrium, degree: 
                 "description": region_text, "constraints": [g.to_dict() for g in found.inequalities],
                 "equalities": [e.to_dict() for e in found.equalities]},
         proof={"sos": found.sos_data, "flow": [f.to_dict() for f in found.flow], "denominator": found.denominator.to_dict(),
-               "multipliers": found.multipliers, "epsilon": found.epsilon, "sublevel": found.sublevel,
+               "denominator_positive": found.denominator_proof, "multipliers": found.multipliers, "epsilon": found.epsilon, "sublevel": found.sublevel,
                "statement": "V - eps|w|^2 - sum l_k e_k and -(grad V . F) - eps|w|^2 - sum s_i g_i - sum m_k e_k are "
                             "SOS (F = D w', D > 0 proved on the region)"},
         verification=found.verification | {"sos": (found.sos_data or {}).get("format")})
