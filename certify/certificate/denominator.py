@@ -29,7 +29,9 @@ IDENTITY = "denominator_positive"
 
 
 def check_denominator(data: dict[str, Any], report: CheckReport) -> None:
-    """D > 0 on the region for a polynomial zero-dynamics proof with a denominator (module docstring)."""
+    """D > 0 on the region for a polynomial zero-dynamics proof with a denominator (module docstring),
+    and strictly for a recast composite's denominator (``check_composite_denominator``)."""
+    check_composite_denominator(data, report)
     proof = data.get("proof") or {}
     if data.get("verdict") != "certified" or not proof.get("denominator") or "flow" not in proof:
         return
@@ -104,3 +106,42 @@ def _exact_identity(data: dict, record: dict, names):
     for k, e in equalities:
         expr = expr - _poly(record["multipliers"][f"l{k}"], names) * _poly(e, names)
     return expr
+
+
+def check_composite_denominator(data: dict[str, Any], report: CheckReport) -> None:
+    """A recast composite's D > 0 strictly, from its stored "denominator > 0" identity.
+
+    certify.gamma.checks proves D - sum tau_j g_j - sum m_k e_k = sum_b m_b' Q_b m_b with PSD Q_b (so
+    D >= 0 on the region). Strictness: the block whose basis holds the constant monomial is positive
+    definite (exact pivots > 0), so that block is >= lambda_min(Q_b) |m_b|^2 >= lambda_min(Q_b) > 0
+    (|m_b| >= 1 as one entry of m_b is 1) and the others >= 0: D > 0 on the region.
+    """
+    composite = (data.get("gamma") or {}).get("composite") or {}
+    recast = composite.get("recast")
+    if not recast:
+        return
+    sos = composite["sos"]
+    identity = next(i for i in sos["identities"] if i["name"] == recast["denominator_identity"])
+    blocks = sos["exact"]["grams"] if has_exact(sos) else sos["grams"]
+    used = [g for g in blocks if g["name"] in set(identity["grams"])]
+    constant = [g for g in used if any(not any(row) for row in g["basis"])]
+    ok = len(constant) == 1 and _positive_definite(constant[0]["gram"])
+    report.add("composite (recast): D > 0 strictly (the denominator identity's Gram block with the constant "
+               "monomial is positive definite, exact pivots)", ok,
+               f"{len(constant)} block(s) with the constant monomial among {len(used)}")
+
+
+def _positive_definite(matrix) -> bool:
+    """Exact positive definiteness of a symmetric rational matrix: Gaussian elimination, every pivot > 0."""
+    q = [[Fraction(v) for v in row] for row in matrix]
+    n = len(q)
+    if any(q[i][j] != q[j][i] for i in range(n) for j in range(i)):
+        return False
+    for k in range(n):
+        if q[k][k] <= 0:
+            return False
+        for i in range(k + 1, n):
+            factor = q[i][k] / q[k][k]
+            for j in range(k + 1, n):
+                q[i][j] -= factor * q[k][j]
+    return n > 0

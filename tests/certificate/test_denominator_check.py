@@ -113,3 +113,18 @@ def test_a_constant_denominator_needs_no_proof_but_must_be_positive(certificates
     data["proof"]["denominator"] = {"variables": names, "exponents": [[0] * len(names)], "coefficients": [-1.0]}
     del data["proof"]["denominator_positive"]
     assert "denominator: D is a positive constant (no positivity proof needed, none stored)" in _failures(data)
+
+
+def test_exact_positive_definiteness_by_hand():
+    from certify.certificate.denominator import _positive_definite
+
+    assert _positive_definite([["2", "1"], ["1", "2"]])  # eigenvalues 1, 3
+    assert not _positive_definite([["1", "0"], ["0", "0"]])  # PSD, singular: D >= 0 only
+    assert not _positive_definite([["1", "2"], ["2", "1"]])  # eigenvalues -1, 3
+
+
+def test_the_recast_composite_denominator_is_proved_strictly_positive():
+    data = json.loads((ROOT / "results" / "pendulum-internal" / "certificate.json").read_text())
+    report = check_certificate(data)
+    assert report.passed, report.failures()
+    assert any(ok for n, ok, _ in report.checks if n.startswith("composite (recast): D > 0 strictly"))
