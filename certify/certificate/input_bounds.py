@@ -1,15 +1,17 @@
 """Re-prove the ``input_bounds`` section (filter feasibility under input bounds) from the file alone.
 
-The section says that under the box U the CBF condition mu(x, u) >= 0 is satisfiable on the safe
-set within the domain box (a multiplier t >= 0 of h with an exact lower bound L(t) >= 0, linear
-systems) or is not, at a witness state. Everything is recomputed from the problem text the file
+The section says that under the box U the CBF condition mu(x, u) >= 0 is satisfiable on the
+cascade's safe set S_phi = {phi_1, .., phi_r >= 0} within the domain box (linear systems:
+multipliers y_i >= 0 of the affine phi_i with an exact lower bound L(y) >= 0; other systems: an
+interval subdivision) or is not, at a witness state. Everything is recomputed from the problem text the file
 carries, exactly (sympy rationals), with code that does not call the synthesis module:
 
 * the box, the domain box and the gamma profile equal the problem's;
 * certified: the system is linear; a(x), b and the bound are rebuilt from the normal form's mu;
-  for the stored t >= 0, L(t) = min over the domain box of mu_max(x) - t h(x) is evaluated
-  coordinate by coordinate and equals the stored lower bound, which is >= 0;
-* refuted: the witness is a rational state with h >= 0, inside the domain box and its
+  for the stored y >= 0 (one per phi_i), L(y) = min over the domain box of
+  mu_max(x) - sum_i y_i phi_i(x) is evaluated coordinate by coordinate and equals the stored lower
+  bound, which is >= 0;
+* refuted: the witness is a rational state with phi_1 = h, .., phi_r >= 0, inside the domain box and its
   constraints, and mu(witness, u) at every vertex of U (an affine function's maximum over a box is
   at a vertex) is at most the stored mu_max_at_witness < 0; an open side of U that mu could use
   makes it no witness.
@@ -68,8 +70,8 @@ def check_input_bounds(data: dict[str, Any], derived, report: CheckReport) -> No
     check_bounded_zero_dynamics(section, data, derived, report)
     check_bounded_full_state(section, data, derived, report)
     verdict = section.get("verdict")
-    report.add("input bounds: the set is S for linear systems and the cascade's S_phi otherwise",
-               section.get("set") == (None if problem.is_linear else "cascade"), f"set {section.get('set')!r}")
+    report.add("input bounds: the set is the cascade's S_phi", section.get("set") == "cascade",
+               f"set {section.get('set')!r}")
     if verdict == "certified" and section.get("method") == "interval-cover":
         _check_cover(section, derived, report)
     elif verdict == "certified":
@@ -82,11 +84,16 @@ def check_input_bounds(data: dict[str, Any], derived, report: CheckReport) -> No
 
 
 def _check_multiplier(section: dict[str, Any], derived, report: CheckReport) -> None:
-    """L(t) >= 0 for the stored t, recomputed exactly (linear systems only)."""
+    """L(y) >= 0 for the stored multipliers y >= 0 of phi_1 .. phi_r, recomputed exactly (linear systems only).
+
+    mu_max(x) - sum_i y_i phi_i(x) is affine in x and at most mu_max(x) on S_phi; its minimum over the
+    domain box, taken coordinate by coordinate, is L(y). Domain constraints only shrink the set."""
     problem, nf = derived.problem, derived.nf
     states, inputs = problem.states, problem.inputs
-    ok_method = section.get("method") == "linear-lagrangian" and problem.is_linear
-    t = _exact(section["multiplier"])
+    stored_y = section.get("multipliers")
+    ok_method = (section.get("method") == "linear-lagrangian" and problem.is_linear
+                 and isinstance(stored_y, list) and len(stored_y) == len(nf.phi))
+    y = [_exact(v) for v in stored_y] if ok_method else []
     stored = _exact(section["lower_bound"])
     a = sympy.expand(nf.mu.subs({u: 0 for u in inputs}))
     beta = sympy.Integer(0)
@@ -94,15 +101,16 @@ def _check_multiplier(section: dict[str, Any], derived, report: CheckReport) -> 
         b_u = sympy.diff(nf.mu, u)
         low, high = problem.input_bounds.get(u, (-sympy.oo, sympy.oo))
         beta += 0 if b_u == 0 else max(b_u * low, b_u * high)
-    remainder = sympy.expand(a + beta - t * problem.h)  # mu_max(x) - t h(x), affine in x
+    # mu_max(x) - sum_i y_i phi_i(x), affine in x
+    remainder = sympy.expand(a + beta - sum((y_i * phi for y_i, phi in zip(y, nf.phi)), sympy.Integer(0)))
     bound = remainder.subs({x: 0 for x in states})
     for x in states:
         low, high = problem.bounds.get(x, (-sympy.oo, sympy.oo))
         slope = remainder.coeff(x)
         bound += 0 if slope == 0 else min(slope * low, slope * high)
-    ok = ok_method and t >= 0 and bound == stored and stored >= 0
-    report.add("input bounds: mu_max >= L(t) >= 0 on the safe set in the domain (exact)", bool(ok),
-               f"t = {t}, L(t) = {bound} (stored {stored})")
+    ok = ok_method and all(y_i >= 0 for y_i in y) and bound == stored and stored >= 0
+    report.add("input bounds: mu_max >= L(y) >= 0 on S_phi within the domain (exact)", bool(ok),
+               f"y = {stored_y}, L(y) = {bound} (stored {stored})")
 
 
 def _check_cover(section: dict[str, Any], derived, report: CheckReport) -> None:
@@ -128,7 +136,7 @@ def _check_cover(section: dict[str, Any], derived, report: CheckReport) -> None:
 
 
 def _check_witness(section: dict[str, Any], derived, report: CheckReport) -> None:
-    """The witness is in S within the domain and no vertex of U gives mu >= its stored (negative) value."""
+    """The witness is in S_phi within the domain and no vertex of U gives mu >= its stored (negative) value."""
     problem, nf = derived.problem, derived.nf
     witness = [_exact(v) for v in section["witness"]]
     claimed = _exact(section["mu_max_at_witness"])
@@ -137,7 +145,7 @@ def _check_witness(section: dict[str, Any], derived, report: CheckReport) -> Non
     for x in problem.states:
         low, high = problem.bounds.get(x, (-sympy.oo, sympy.oo))
         ok = ok and bool(low <= point[x] <= high)
-    for g in (problem.h, *problem.constraints, *(nf.phi if section.get("set") == "cascade" else ())):
+    for g in (problem.h, *problem.constraints, *nf.phi):
         ok = ok and sympy.sympify(g.subs(point)).is_nonnegative is True
     mu = nf.mu.subs(point)
     sides = []

@@ -258,9 +258,10 @@ def _feasibility_claims(section: dict | None) -> list[dict]:
     elif section["verdict"] == "certified":
         statement = (f"Under the input bounds {box}, some admissible u meets the CBF condition mu(x, u) >= 0 at "
                      f"every state of {where}, {at}: mu_max(x) >= {section.get('lower_bound')} there (exact linear "
-                     f"bound, multiplier t = {section.get('multiplier')} of h), so a CBF filter's QP with the box "
-                     "(the barrier constraint and the box only) never becomes infeasible on that set.")
-        proof, check = ["input_bounds.multiplier", "input_bounds.lower_bound"], ["linear-lagrangian"]
+                     f"bound, multipliers y = ({', '.join(section.get('multipliers') or [])}) of phi_1 .. phi_r), "
+                     "so a CBF filter's QP with the box (the barrier constraint and the box only) never becomes "
+                     "infeasible on that set.")
+        proof, check = ["input_bounds.multipliers", "input_bounds.lower_bound"], ["linear-lagrangian"]
     else:
         statement = (f"Under the input bounds {box}, the CBF condition cannot be met everywhere: at the state x = "
                      f"({', '.join(section.get('witness') or [])}) of {where}, every admissible u gives "

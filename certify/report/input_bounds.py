@@ -38,7 +38,7 @@ def input_bounds_blocks(c: Certificate) -> list[dict]:
     box = ", ".join(f"{u} in [{lo}, {hi}]" for u, (lo, hi) in section["box"].items())
     certified = (f"yes at every state of S_phi (proved by an interval subdivision, {section.get('leaves')} cells)"
                  if section.get("method") == "interval-cover" else
-                 "yes at every state (proved: " + f"mu_max >= {section.get('lower_bound')})")
+                 "yes at every state of S_phi (proved: " + f"mu_max >= {section.get('lower_bound')})")
     feasibility = {"certified": certified,
                    "refuted": "no: infeasible at x = (" + ", ".join(section.get("witness") or []) + ") (proved)",
                    }.get(section["verdict"], f"not decided ({section.get('reason')})")

@@ -6,21 +6,21 @@ mu(x, u) = a(x) + b(x) u. Over a box U = prod_i [lo_i, hi_i] its largest value i
     mu_max(x) = a(x) + sum_i max(b_i(x) lo_i, b_i(x) hi_i),
 
 so the safety filter's QP (min |u - u_ref|^2 s.t. mu(x, u) >= 0, u in U) is feasible at x iff
-mu_max(x) >= 0. This module decides "mu_max >= 0 on S = {h >= 0} within the domain box" at the
-problem's gamma:
+mu_max(x) >= 0. This module decides "mu_max >= 0 on the cascade's safe set S_phi = {phi_1, .., phi_r >= 0}
+within the domain box" (phi_1 = h; the set a filter that keeps mu >= 0 never leaves, smaller than
+S = {h >= 0}; ``"set": "cascade"``) at the problem's gamma:
 
 * **linear systems, exactly**: a is affine in x and b constant, so mu_max(x) = p'x + p0 + beta
-  with beta = sum_i max(b_i lo_i, b_i hi_i). For h = c'x + d and any t >= 0, on S
-  mu_max(x) >= (p - t c)'x + p0 + beta - t d >= L(t) := p0 + beta - t d + sum_j min over the box of
-  (p - t c)_j x_j (Lagrangian duality for the LP min mu_max over S, the box kept as it is).
-  L is concave and piecewise linear in t with breakpoints t = p_j / c_j, so its maximum over
-  t >= 0 is at t = 0 or at a breakpoint: an exact rational search. L(t*) >= 0 is the certificate
-  (one rational number, re-checked by ``certify check``). Otherwise the LP's minimiser (with a
-  small margin inside S, rounded to rationals) is a witness state where no admissible u meets
-  the CBF condition, re-checked exactly.
-* **other systems, on the cascade's safe set S_phi = {phi_1, .., phi_r >= 0} within the domain**
-  (the set the filter never leaves while it is feasible, smaller than S; ``"set": "cascade"``): a
-  witness search (multi-start SLSQP of mu_max over S_phi), re-checked with exact rational states
+  with beta = sum_i max(b_i lo_i, b_i hi_i), and each phi_i(x) = c_i'x + d_i is affine. For any
+  y >= 0, on S_phi mu_max(x) >= mu_max(x) - sum_i y_i phi_i(x) >= L(y) := p0 + beta - y'd + sum_j min
+  over the box of (p - C'y)_j x_j (Lagrangian duality for the LP min mu_max over S_phi, the box kept
+  as it is). L is concave and piecewise linear in y; its maximum over y >= 0 is at a vertex of the
+  arrangement of y_i = 0 and (p - C'y)_j = 0: an exact rational enumeration, no solver.
+  L(y*) >= 0 is the certificate (r rational multipliers, re-checked by ``certify check``).
+  Otherwise the LP's minimiser (HiGHS, a small margin inside S_phi and the box, rounded to
+  rationals) is a witness state where no admissible u meets the CBF condition, re-checked exactly.
+  Domain constraints only shrink the set: the certificate ignores them (sound), a witness meets them.
+* **other systems**: a witness search (multi-start SLSQP of mu_max over S_phi), re-checked with exact rational states
   and sympy's certified evaluation (**refuted**); otherwise an interval subdivision proof that
   mu_max >= 0 on every cell of S_phi (certify/analysis/interval_cover.py, outward-rounded interval
   enclosures of the exact expressions: **certified**); otherwise ``inconclusive``.
@@ -31,6 +31,8 @@ re-proves it from the file alone.
 
 from __future__ import annotations
 
+import itertools
+import math
 from fractions import Fraction
 from typing import Any
 
@@ -46,6 +48,8 @@ UNBOUNDED_STATE = 1e6
 """Box half-width the witness LP uses for a state the domain leaves unbounded."""
 STARTS = 40
 """Multi-start points of the nonlinear witness search."""
+MAX_VERTICES = 20000
+"""Most choices of r hyperplanes the exact dual search of a linear system tries (C(n + r, r))."""
 
 
 def mu_parts(nf: NormalForm) -> tuple[sympy.Expr, tuple[sympy.Expr, ...]]:
@@ -75,14 +79,44 @@ def state_box(nf: NormalForm) -> list[tuple[sympy.Expr, sympy.Expr]]:
     return [tuple(bounds.get(x, (-sympy.oo, sympy.oo))) for x in nf.problem.states]
 
 
-def lagrangian_bound(p, p0, beta, c, d, box, t) -> sympy.Expr:
-    """L(t) = p0 + beta - t d + sum_j min over [lo_j, hi_j] of (p_j - t c_j) x_j (exact; -oo if unbounded)."""
-    total = p0 + beta - t * d
-    for p_j, c_j, (low, high) in zip(p, c, box):
-        coefficient = p_j - t * c_j
+def lagrangian_bound(p, p0, beta, rows, box, y) -> sympy.Expr:
+    """L(y) = p0 + beta - sum_i y_i d_i + sum_j min over [lo_j, hi_j] of (p - sum_i y_i c_i)_j x_j.
+
+    rows are the (c_i, d_i) of phi_i(x) = c_i'x + d_i. For y >= 0, mu_max(x) >= mu_max(x) - sum_i y_i phi_i(x)
+    >= L(y) on S_phi within the box (exact; -oo when a nonzero coefficient meets an open side)."""
+    total = p0 + beta - sum((y_i * d_i for y_i, (_, d_i) in zip(y, rows)), sympy.Integer(0))
+    for j, (p_j, (low, high)) in enumerate(zip(p, box)):
+        coefficient = p_j - sum((y_i * c_i[j] for y_i, (c_i, _) in zip(y, rows)), sympy.Integer(0))
         if coefficient != 0:
             total += min(coefficient * low, coefficient * high)
     return total
+
+
+def best_multipliers(p, p0, beta, rows, box) -> tuple[sympy.Expr, list[sympy.Expr]] | None:
+    """max over y >= 0 of L(y), exactly, with its maximiser (None if there are too many vertices to try).
+
+    L is concave and piecewise linear; its pieces are cut by the hyperplanes y_i = 0 and
+    (p - C'y)_j = 0, and y >= 0 is pointed, so a finite maximum is attained at a vertex of that
+    arrangement: every choice of r independent hyperplanes is solved in rationals (no solver; r = 1
+    is the breakpoint search t = p_j / c_j). By LP duality the maximum is the LP's minimum of mu_max
+    over S_phi within the box whenever that set is not empty."""
+    r = len(rows)
+    planes = [([sympy.Integer(int(i == k)) for k in range(r)], sympy.Integer(0)) for i in range(r)]
+    planes += [([c_i[j] for c_i, _ in rows], p_j) for j, p_j in enumerate(p)]
+    if math.comb(len(planes), r) > MAX_VERTICES:
+        return None
+    best = None
+    for chosen in itertools.combinations(planes, r):
+        matrix = sympy.Matrix([normal for normal, _ in chosen])
+        if matrix.det() == 0:
+            continue
+        y = list(matrix.LUsolve(sympy.Matrix([offset for _, offset in chosen])))
+        if any(y_i < 0 for y_i in y):
+            continue
+        bound = lagrangian_bound(p, p0, beta, rows, box, y)
+        if best is None or bound > best[0]:
+            best = (bound, y)
+    return best
 
 
 def affine_coefficients(expr: sympy.Expr, states) -> tuple[list[sympy.Expr], sympy.Expr]:
@@ -110,25 +144,35 @@ def _gamma_text(nf: NormalForm) -> list[str]:
 
 
 def _linear_feasibility(nf: NormalForm) -> dict[str, Any]:
-    """The exact decision for linear systems (module docstring): a multiplier t or a witness state."""
+    """The exact decision for linear systems on S_phi within the box (module docstring): multipliers
+    y >= 0 of phi_1 .. phi_r with L(y) >= 0, or a witness state."""
     states = nf.problem.states
     a, b = mu_parts(nf)
     beta = mu_max_terms(b, nf.problem.input_bounds, nf.problem.inputs)
     p, p0 = affine_coefficients(a, states)
-    c, d = affine_coefficients(sympy.expand(nf.problem.h), states)
+    rows = [affine_coefficients(sympy.expand(phi), states) for phi in nf.phi]
     box = state_box(nf)
-    candidates = [sympy.Integer(0)] + sorted({p_j / c_j for p_j, c_j in zip(p, c) if c_j != 0 and p_j / c_j > 0})
-    bound, t = max(((lagrangian_bound(p, p0, beta, c, d, box, t), t) for t in candidates), key=lambda pair: pair[0])
+    best = best_multipliers(p, p0, beta, rows, box)
+    if best is None:
+        return {"set": "cascade", "verdict": "inconclusive", "method": "witness-search",
+                "reason": f"more than {MAX_VERTICES} vertices of the dual arrangement to try"}
+    bound, y = best
+    shown = ", ".join(sympy.sstr(y_i) for y_i in y)
     if bound >= 0:
-        return {"verdict": "certified", "method": "linear-lagrangian", "multiplier": sympy.sstr(t),
-                "lower_bound": sympy.sstr(bound),
-                "reason": f"mu_max(x) >= L(t) = {sympy.sstr(bound)} >= 0 on S with the multiplier t = {t} of h"}
-    witness = _linear_witness(p, c, d, box)
-    return _witness_outcome(nf, witness, f"the LP bound is L(t) = {sympy.sstr(bound)} < 0 at best (t = {t})")
+        return {"set": "cascade", "verdict": "certified", "method": "linear-lagrangian",
+                "multipliers": [sympy.sstr(y_i) for y_i in y], "lower_bound": sympy.sstr(bound),
+                "reason": f"mu_max(x) >= L(y) = {sympy.sstr(bound)} >= 0 on S_phi with the multipliers y = ({shown}) "
+                          "of phi_1 .. phi_r"}
+    witness = _linear_witness(p, rows, box)
+    return {"set": "cascade"} | _witness_outcome(
+        nf, witness, f"the LP bound is L(y) = {sympy.sstr(bound)} < 0 at best (y = ({shown}))")
 
 
-def _linear_witness(p, c, d, box) -> np.ndarray | None:
-    """The minimiser of p'x over {c'x + d >= margin} within the (margin-shrunk) box, by an LP."""
+def _linear_witness(p, rows, box) -> np.ndarray | None:
+    """The minimiser of p'x over {phi_i(x) >= margin} within the (margin-shrunk) box, by an LP.
+
+    A side the domain leaves open is cut at UNBOUNDED_STATE: if mu_max is unbounded below there, the
+    witness lies far out, still a state of S_phi in the domain (the exact re-check decides)."""
     from scipy.optimize import linprog
 
     bounds = []
@@ -136,8 +180,8 @@ def _linear_witness(p, c, d, box) -> np.ndarray | None:
         lo = -UNBOUNDED_STATE if low == -sympy.oo else float(low) + WITNESS_MARGIN
         hi = UNBOUNDED_STATE if high == sympy.oo else float(high) - WITNESS_MARGIN
         bounds.append((lo, hi))
-    result = linprog(np.array(p, dtype=float), A_ub=-np.array([c], dtype=float),
-                     b_ub=np.array([float(d) - WITNESS_MARGIN]), bounds=bounds, method="highs")
+    result = linprog(np.array(p, dtype=float), A_ub=-np.array([c for c, _ in rows], dtype=float),
+                     b_ub=np.array([float(d) - WITNESS_MARGIN for _, d in rows]), bounds=bounds, method="highs")
     return result.x if result.status == 0 else None
 
 
@@ -221,7 +265,7 @@ def _witness_outcome(nf: NormalForm, witness: np.ndarray | None, why: str) -> di
 def exact_witness_value(nf: NormalForm, witness: list[Fraction]) -> sympy.Expr | None:
     """mu_max at a rational state, exactly, or None if the state is not in S within the domain.
 
-    Membership: h >= 0 (phi_1 .. phi_r >= 0 for nonlinear systems: S_phi), the domain box, every domain
+    Membership: phi_1 .. phi_r >= 0 (S_phi; phi_1 = h), the domain box, every domain
     constraint >= 0, each decided by sympy on the exact rational point (``is_nonnegative``; undecidable counts
     as outside).
     """
@@ -229,7 +273,7 @@ def exact_witness_value(nf: NormalForm, witness: list[Fraction]) -> sympy.Expr |
     for x, (low, high) in zip(nf.problem.states, state_box(nf)):
         if not (low <= point[x] <= high):
             return None
-    for g in (cascade_set(nf) if not nf.problem.is_linear else (nf.problem.h, *nf.problem.constraints)):
+    for g in cascade_set(nf):
         if sympy.sympify(g.subs(point)).is_nonnegative is not True:
             return None
     value = sympy.simplify(mu_max_expression(nf).subs(point))
