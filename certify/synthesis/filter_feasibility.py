@@ -182,7 +182,12 @@ def _linear_witness(p, rows, box) -> np.ndarray | None:
         bounds.append((lo, hi))
     result = linprog(np.array(p, dtype=float), A_ub=-np.array([c for c, _ in rows], dtype=float),
                      b_ub=np.array([float(d) - WITNESS_MARGIN for _, d in rows]), bounds=bounds, method="highs")
-    return result.x if result.status == 0 else None
+    if result.status != 0:
+        return None
+    for j, (lo, hi) in enumerate(bounds):  # a state neither mu_max nor S_phi involves: the simplest value
+        if p[j] == 0 and all(c[j] == 0 for c, _ in rows):
+            result.x[j] = min(max(0.0, lo), hi)
+    return result.x
 
 
 def cascade_set(nf: NormalForm) -> list[sympy.Expr]:

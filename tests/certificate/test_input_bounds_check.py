@@ -1,8 +1,11 @@
 """``certify check`` re-proves the filter-feasibility claim, and fails on every tampering of it.
 
-Truth by hand (problems/linear-siso-bounded.toml): mu_max = u_max + 6 x1 + 5 x2 on x1 in [0, 2],
-x2 in [-2, 2], minimum u_max - 10 at (0, -2): u_max = 12 is feasible with bound 2, u_max = 8 is
-refuted at (0, -2, *) with mu_max = -2. Each tampered file gets its claims derived again from the
+Truth by hand (problems/linear-siso-bounded.toml): mu_max = u_max + 6 x1 + 5 x2 on the cascade's safe set
+S_phi = {phi_1 = x1 >= 0, phi_2 = 2 x1 + x2 >= 0} with x1 in [0, 2], x2 in [-2, 2]. There
+mu_max - 3 phi_2 = u_max + 2 x2 >= u_max - 4 (multipliers y = (0, 3)), and (1, -2) is in S_phi (phi_2 = 0)
+with mu_max = u_max - 4: u_max = 12 is feasible with bound 8, u_max = 3 is refuted at (1, -2, *) with
+mu_max = -1. (0, -2) has mu_max = u_max - 10 but phi_2 = -2: a state of S the filter never visits.
+Each tampered file gets its claims derived again from the
 tampered data, so it is the proof check, not the claim comparison, that must catch it.
 """
 
@@ -24,7 +27,7 @@ FILE = PROBLEMS / "linear-siso-bounded.toml"
 @pytest.fixture(scope="module")
 def certificates() -> dict[float, dict]:
     return {u_max: run_problem(load_problem(FILE, {"u_max": u_max}), validation=False).certificate.to_json()
-            for u_max in (8.0, 12.0)}
+            for u_max in (3.0, 12.0)}
 
 
 def _tampered(data: dict, **changes) -> dict:
@@ -39,23 +42,28 @@ def _tampered(data: dict, **changes) -> dict:
 
 
 def test_sections_are_what_the_hand_analysis_says(certificates):
-    refuted, certified = certificates[8.0]["input_bounds"], certificates[12.0]["input_bounds"]
-    assert refuted["verdict"] == "refuted" and refuted["witness"][:2] == ["0", "-2"]
-    assert refuted["mu_max_at_witness"] == "-2"
-    assert certified["verdict"] == "certified" and certified["lower_bound"] == "2"
-    kinds = [c["kind"] for c in certificates[8.0]["claims"]]
+    refuted, certified = certificates[3.0]["input_bounds"], certificates[12.0]["input_bounds"]
+    assert refuted["verdict"] == "refuted" and refuted["witness"][:2] == ["1", "-2"] and refuted["set"] == "cascade"
+    assert refuted["mu_max_at_witness"] == "-1"
+    assert certified["verdict"] == "certified" and certified["lower_bound"] == "8"
+    assert certified["multipliers"] == ["0", "3"] and certified["set"] == "cascade"
+    kinds = [c["kind"] for c in certificates[3.0]["claims"]]
     assert kinds[-1] == "filter-feasibility"
 
 
-@pytest.mark.parametrize("u_max", [8.0, 12.0])
+@pytest.mark.parametrize("u_max", [3.0, 12.0])
 def test_untampered_files_pass(certificates, u_max):
     assert check_certificate(certificates[u_max]).passed
 
 
 @pytest.mark.parametrize("changes", [
-    {"lower_bound": "3"},                       # a larger bound than the LP allows
-    {"multiplier": "-1"},                       # a negative multiplier of h
-    {"multiplier": "100"},                      # L(100) != 2
+    {"lower_bound": "9"},                       # a larger bound than the LP allows
+    {"multipliers": ["-1", "3"]},               # a negative multiplier of phi_1
+    {"multipliers": ["0", "100"]},              # L(0, 100) != 8
+    {"multipliers": ["0", "2"]},                # L(0, 2) = 6 != 8
+    {"multipliers": ["3"]},                     # one multiplier for two phi_i
+    {"multipliers": None},                      # no multipliers at all
+    {"set": None},                              # the claim moved to S = {h >= 0}
     {"box": {"u": ["-20", "20"]}},              # the box of another problem
     {"gamma": ["4", "6"]},                      # another gamma
     {"domain": {"x1": ["0", "2"], "x2": ["-1", "1"], "x3": ["-10", "30"]}},  # a smaller domain
@@ -67,20 +75,22 @@ def test_tampered_certified_section_fails(certificates, changes):
 
 
 @pytest.mark.parametrize("changes", [
-    {"mu_max_at_witness": "-3"},                # more negative than mu_max at the witness
+    {"mu_max_at_witness": "-2"},                # more negative than mu_max at the witness
     {"mu_max_at_witness": "1"},                 # not negative
-    {"witness": ["0", "-3", "0"]},              # outside the domain box
+    {"witness": ["1", "-3", "0"]},              # outside the domain box
     {"witness": ["-1/10", "-2", "0"]},          # outside the safe set (h = x1 < 0)
-    {"witness": ["1", "-2", "0"]},              # mu_max = 8 + 6 - 10 = 4 > -2
-    {"witness": ["0", "-2"]},                   # wrong length
+    {"witness": ["0", "-2", "0"]},              # in S, mu_max = -7, but outside S_phi (phi_2 = -2)
+    {"witness": ["2", "-2", "0"]},              # mu_max = 3 + 12 - 10 = 5 > -1
+    {"witness": ["1", "-2"]},                   # wrong length
     {"verdict": "certified"},                   # relabelled certified (no multiplier)
+    {"set": None},                              # the claim moved to S = {h >= 0}
 ])
 def test_tampered_refuted_section_fails(certificates, changes):
-    assert not check_certificate(_tampered(certificates[8.0], **changes)).passed
+    assert not check_certificate(_tampered(certificates[3.0], **changes)).passed
 
 
 def test_section_cannot_be_dropped_or_added(certificates):
-    dropped = copy.deepcopy(certificates[8.0])
+    dropped = copy.deepcopy(certificates[3.0])
     dropped.pop("input_bounds")
     dropped["claims"] = derive_claims(dropped)
     assert not check_certificate(dropped).passed

@@ -1,9 +1,12 @@
 """Filter feasibility under input bounds, against truths established by hand.
 
 Double integrator p' = v, v' = u (and a stable internal state w' = p - w), h = 1 - p, gamma = [1, 2] (k: (s + 1)(s + 2) = s^2 + 3 s + 2):
-mu(x, u) = -u - 3 v + 2 (1 - p). Over |u| <= u_max, mu_max = u_max - 3 v + 2 (1 - p); on p <= 1 with
-p in [-1, 1], v in [-1, 1] its minimum is u_max - 3 at (p, v) = (1, 1). So the filter is feasible on
-the safe set iff u_max >= 3.
+mu(x, u) = -u - 3 v + 2 (1 - p). Over |u| <= u_max, mu_max = u_max - 3 v + 2 (1 - p). The cascade's
+safe set is S_phi = {phi_1 = 1 - p >= 0, phi_2 = phi_1' + phi_1 = 1 - p - v >= 0}. With p in [-1, 1],
+v in [-1, 1]: mu_max - 2 phi_2 = u_max - v >= u_max - 1, and (p, v) = (0, 1) is in S_phi (phi_1 = 1,
+phi_2 = 0) with mu_max = u_max - 1, so the minimum over S_phi is u_max - 1 and the filter is feasible
+on S_phi iff u_max >= 1 (multipliers y = (0, 2)). On the larger S = {p <= 1} the minimum would be
+u_max - 3 at (1, 1), a state outside S_phi (phi_2 = -1) that the filter never visits.
 """
 
 import sympy
@@ -41,41 +44,58 @@ def test_no_bounds_no_section():
     assert section(DOUBLE_INTEGRATOR) is None
 
 
-def test_threshold_u_max_3_is_exact():
-    at = section(bounded())
-    assert at["verdict"] == "certified" and at["method"] == "linear-lagrangian"
-    assert sympy.Rational(at["lower_bound"]) == 0
-    above = section(bounded(), u_max=4.0)
-    assert sympy.Rational(above["lower_bound"]) == 1
-    below = section(bounded(), u_max=2.9)
+def test_threshold_u_max_1_on_s_phi_is_exact():
+    at = section(bounded(), u_max=1.0)
+    assert at["verdict"] == "certified" and at["method"] == "linear-lagrangian" and at["set"] == "cascade"
+    assert sympy.Rational(at["lower_bound"]) == 0 and [sympy.Rational(y) for y in at["multipliers"]] == [0, 2]
+    assert sympy.Rational(section(bounded())["lower_bound"]) == 2  # u_max = 3: u_max - 1
+    below = section(bounded(), u_max=0.9)
     assert below["verdict"] == "refuted"
-    p, v, _ = (sympy.Rational(w) for w in below["witness"])
-    # the witness is in S and the box, and mu_max there is negative by hand: 2.9 - 3 v + 2 (1 - p)
-    assert p <= 1 and -1 <= p and -1 <= v <= 1
-    assert sympy.Rational(29, 10) - 3 * v + 2 * (1 - p) < 0
-    assert sympy.Rational(below["mu_max_at_witness"]) >= sympy.Rational(29, 10) - 3 * v + 2 * (1 - p)
+    p, v, w = (sympy.Rational(x) for x in below["witness"])
+    # the witness is in S_phi and the box, and mu_max there is negative by hand: 0.9 - 3 v + 2 (1 - p)
+    assert 1 - p >= 0 and 1 - p - v >= 0 and -1 <= p <= 1 and -1 <= v <= 1
+    assert sympy.Rational(9, 10) - 3 * v + 2 * (1 - p) < 0
+    assert sympy.Rational(below["mu_max_at_witness"]) >= sympy.Rational(9, 10) - 3 * v + 2 * (1 - p)
+    assert w == 0  # a state mu and S_phi do not involve is left at 0, not at the LP's far bound
 
 
-def test_unbounded_velocity_is_never_feasible():
-    out = section(bounded(domain="p = [-1, 1]"), u_max=100.0)
+def test_states_outside_s_phi_are_not_witnesses():
+    # u_max = 2.9: (1, 1) gives mu_max = -0.1 < 0 but is outside S_phi; on S_phi the filter is feasible
+    assert section(bounded(), u_max=2.9)["verdict"] == "certified"
+
+
+def test_unbounded_velocity_is_bounded_by_the_cascade():
+    # v free: S_phi caps v at 1 - p, so min mu_max = u_max + 2 + min (p - 3) over p in [-1, 1] = u_max - 2
+    # (v = 1 - p, p = -1; multipliers (0, 3): mu_max - 3 phi_2 = u_max - 1 + p)
+    assert section(bounded(domain="p = [-1, 1]"), u_max=2.0)["lower_bound"] == "0"
+    out = section(bounded(domain="p = [-1, 1]"), u_max=1.5)
     assert out["verdict"] == "refuted"
     p, v, _ = (sympy.Rational(w) for w in out["witness"])
-    assert 100 - 3 * v + 2 * (1 - p) < 0 and p <= 1
+    assert sympy.Rational(3, 2) - 3 * v + 2 * (1 - p) < 0 and p <= 1 and 1 - p - v >= 0
+
+
+def test_a_domain_open_where_mu_max_falls_gives_a_far_witness():
+    # p and v free: along v = 1 - p (phi_2 = 0) mu_max = u_max - 1 + p, unbounded below as p -> -oo, so
+    # no bound on u helps; the witness lies far out on that ray, a genuine state of S_phi in the domain
+    out = section(bounded(domain="w = [-1, 1]", box="[-100, 100]"))
+    assert out["verdict"] == "refuted"
+    p, v, _ = (sympy.Rational(w) for w in out["witness"])
+    assert 100 - 3 * v + 2 * (1 - p) < 0 and 1 - p >= 0 and 1 - p - v >= 0
 
 
 def test_one_sided_bounds():
-    # u >= 0 cannot push mu up (mu decreases in u): mu_max = -3 v + 2 (1 - p), min -3 at (1, 1)
+    # u >= 0 cannot push mu up (mu decreases in u): mu_max = -3 v + 2 (1 - p), min -1 on S_phi at (0, 1)
     assert section(bounded(box="[0, inf]"))["verdict"] == "refuted"
     # u <= 0 unbounded below: mu can be made as large as needed everywhere
     assert section(bounded(box="[-inf, 0]"))["verdict"] == "certified"
 
 
-def test_multiplier_of_h_is_needed_when_the_box_leaves_the_safe_set():
-    # p in [-1, 3]: the box alone allows p = 3 (outside S); L(0) = u_max - 3 + 2 (1 - 3) < 0, but
-    # t = 2 (p_j / c_j for p) removes p and gives the LP's exact value u_max - 3.
+def test_multipliers_are_needed_when_the_box_leaves_the_safe_set():
+    # p in [-1, 3]: the box alone allows p = 3 (outside S); the multiplier 2 of phi_2 removes p and v and
+    # gives the LP's exact value u_max - 1.
     out = section(bounded(domain="p = [-1, 3], v = [-1, 1]"), u_max=5.0)
     assert out["verdict"] == "certified"
-    assert sympy.Rational(out["multiplier"]) == 2 and sympy.Rational(out["lower_bound"]) == 2
+    assert [sympy.Rational(y) for y in out["multipliers"]] == [0, 2] and sympy.Rational(out["lower_bound"]) == 4
 
 
 TWO_INPUTS = """
@@ -143,4 +163,5 @@ def test_exact_value_rejects_states_outside_the_safe_set():
     from fractions import Fraction
     assert exact_witness_value(nf, [Fraction(11, 10), Fraction(0), Fraction(0)]) is None  # h < 0
     assert exact_witness_value(nf, [Fraction(0), Fraction(2), Fraction(0)]) is None  # outside the domain box
-    assert exact_witness_value(nf, [Fraction(1), Fraction(1), Fraction(0)]) == 0  # mu_max = 3 - 3 + 0
+    assert exact_witness_value(nf, [Fraction(1), Fraction(1), Fraction(0)]) is None  # phi_2 = -1: outside S_phi
+    assert exact_witness_value(nf, [Fraction(0), Fraction(1), Fraction(0)]) == 2  # mu_max = 3 - 3 + 2
