@@ -14,8 +14,9 @@ def test_run_prints_the_feasibility_claim(tmp_path, capsys):
     assert "input bounds (the verdict above ignores them): Under the input bounds u in [-3/2, 3/2], the CBF " \
            "condition cannot be met everywhere" in " ".join(out.split())
     data = json.loads((tmp_path / "linear-siso-bounded" / "certificate.json").read_text())
-    assert data["input_bounds"]["witness"] == ["0", "-2", "-10"]  # mu_max = 1.5 + 0 - 10 = -8.5 by hand
-    assert data["input_bounds"]["mu_max_at_witness"] == "-17/2"
+    # the LP's minimiser on S_phi = {x1 >= 0, 2 x1 + x2 >= 0}: mu_max = 1.5 + 6 - 10 = -2.5 by hand
+    assert data["input_bounds"]["witness"][:2] == ["1", "-2"] and data["input_bounds"]["set"] == "cascade"
+    assert data["input_bounds"]["mu_max_at_witness"] == "-5/2"
     assert check_certificate(data).passed
     report = (tmp_path / "linear-siso-bounded" / "report.md").read_text()
     assert "## Input bounds" in report and "input-bounds.png" in report

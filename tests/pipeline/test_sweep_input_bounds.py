@@ -1,7 +1,9 @@
-"""A sweep over an input bound records filter feasibility per point: the threshold by hand is u_max = 10.
+"""A sweep over an input bound records filter feasibility per point: the threshold by hand is u_max = 4.
 
-problems/linear-siso-bounded.toml: mu_max = u_max + 6 x1 + 5 x2, minimum u_max - 10 on the safe set
-within the domain (x1 in [0, 2], x2 in [-2, 2]).
+problems/linear-siso-bounded.toml: mu_max = u_max + 6 x1 + 5 x2 on the cascade's safe set S_phi =
+{x1 >= 0, phi_2 = 2 x1 + x2 >= 0} within the domain (x1 in [0, 2], x2 in [-2, 2]):
+mu_max - 3 phi_2 = u_max + 2 x2 >= u_max - 4, attained at (1, -2) (phi_2 = 0), so the minimum is u_max - 4.
+(On the larger S = {x1 >= 0} it would be u_max - 10 at (0, -2), a state outside S_phi.)
 """
 
 import csv
@@ -13,14 +15,14 @@ from helpers import PROBLEMS
 
 def test_feasibility_switches_at_the_hand_threshold(tmp_path):
     problem = load_problem(PROBLEMS / "linear-siso-bounded.toml")
-    result = run_sweep(problem, {"u_max": [9.9, 10.0]}, workers=0, csv_path=tmp_path / "s.csv",
+    result = run_sweep(problem, {"u_max": [3.9, 4.0]}, workers=0, csv_path=tmp_path / "s.csv",
                        figure_path=tmp_path / "s.png")
     assert [p.feasibility for p in result.points] == ["refuted", "certified"]
     assert [p.verdict for p in result.points] == ["certified", "certified"]  # min phase ignores the bound
     rows = list(csv.DictReader((tmp_path / "s.csv").open()))
     assert [r["feasibility"] for r in rows] == ["refuted", "certified"]
     assert (tmp_path / "s.png").stat().st_size > 0
-    again = run_sweep(problem, {"u_max": [9.9, 10.0]}, workers=0, csv_path=tmp_path / "s.csv")
+    again = run_sweep(problem, {"u_max": [3.9, 4.0]}, workers=0, csv_path=tmp_path / "s.csv")
     assert again.resumed == 2 and [p.feasibility for p in again.points] == ["refuted", "certified"]
 
 
