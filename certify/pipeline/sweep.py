@@ -454,7 +454,7 @@ def _label(name: str) -> str:
     return r"CBF rate $\gamma_{\min}$" if name == GAMMA_NAME else f"parameter ${name}$"
 
 
-FEASIBILITY_LABELS = {"certified": "filter feasible on the safe set, S_phi if nonlinear (proved)",
+FEASIBILITY_LABELS = {"certified": "filter feasible on the cascade's safe set S_phi (proved)",
                       "refuted": "filter infeasible at a witness state (proved)",
                       "inconclusive": "filter feasibility not decided"}
 
