@@ -1,7 +1,8 @@
 """``make_problem(input_bounds=...)`` is the [inputs] bounds table from Python, validated the same way.
 
-Truth by hand: x1' = x2, x2' = u, x3' = x1 - x3 with h = x1, k = [6, 5] has mu = u + 6 x1 + 5 x2; on x1 in [0, 2], x2 in [-2, 2] its minimum over {x1 >= 0} of mu_max is
-u_max - 10 (at x = (0, -2)), so |u| <= 12 is feasible with bound 2.
+Truth by hand: x1' = x2, x2' = u, x3' = x1 - x3 with h = x1, k = [6, 5] (gamma = (2, 3)) has mu = u + 6 x1 + 5 x2;
+on the cascade's safe set {x1 >= 0, phi_2 = 2 x1 + x2 >= 0} with x1 in [0, 2], x2 in [-2, 2],
+mu_max - 3 phi_2 = u_max + 2 x2 >= u_max - 4 (equality at (1, -2)), so |u| <= 12 is feasible with bound 8.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ def test_bounds_reach_the_problem_and_the_feasibility_proof():
     (u,) = problem.inputs
     assert problem.input_bounds == {u: (sympy.Integer(-12), sympy.Integer(12))}
     data = run_problem(problem, validation=False).certificate.to_json()
-    assert data["input_bounds"]["verdict"] == "certified" and data["input_bounds"]["lower_bound"] == "2"
+    assert data["input_bounds"]["verdict"] == "certified" and data["input_bounds"]["lower_bound"] == "8"
     assert check_certificate(data).passed  # certify check re-derives the bounds from the stored problem text
 
 
