@@ -165,3 +165,43 @@ def test_exact_value_rejects_states_outside_the_safe_set():
     assert exact_witness_value(nf, [Fraction(0), Fraction(2), Fraction(0)]) is None  # outside the domain box
     assert exact_witness_value(nf, [Fraction(1), Fraction(1), Fraction(0)]) is None  # phi_2 = -1: outside S_phi
     assert exact_witness_value(nf, [Fraction(0), Fraction(1), Fraction(0)]) == 2  # mu_max = 3 - 3 + 2
+
+
+TRIPLE_INTEGRATOR = """
+[problem]
+name = "triple-integrator"
+[system]
+states = ["x1", "x2", "x3", "w"]
+inputs = ["u"]
+[parameters]
+u_max = 2.0
+[dynamics]
+f = ["x2", "x3", "0", "x1 - w"]
+g = [["0"], ["0"], ["1"], ["0"]]
+[cbf]
+h = "x1"
+gamma = [1, 1, 1]
+[inputs]
+bounds = { u = ["-u_max", "u_max"] }
+[domain]
+bounds = { x1 = [0, 1], x2 = [-1, 1], x3 = [-1, 1] }
+"""
+
+
+def test_relative_degree_three_threshold_by_hand():
+    """(w' = x1 - w is the internal state.) phi_1 = x1, phi_2 = x1 + x2, phi_3 = x1 + 2 x2 + x3,
+    mu = u + x1 + 3 x2 + 3 x3. Minimise
+    x1 + 3 x2 + 3 x3 over S_phi in the box: where x3 = -x1 - 2 x2 >= -1 (phi_3 = 0) it is -(2 x1 + 3 x2)
+    with x1 + 2 x2 <= 1, x1 <= 1, largest 2 at (1, 0); where x3 = -1 (x1 + 2 x2 >= 1) it is
+    (x1 + 2 x2) + x2 - 3 >= 1 + x2 - 3 >= -2 (x2 >= 0 there since x1 <= 1). So min mu_max = u_max - 2,
+    at (1, 0, -1): feasible on S_phi iff u_max >= 2 (three multipliers, one per phi_i; e.g. y = (0, 0, 3/2):
+    mu_max - 3/2 phi_3 = u_max - x1 / 2 + 3 x3 / 2 >= u_max - 2 on the box)."""
+    at = section(TRIPLE_INTEGRATOR)
+    assert at["verdict"] == "certified" and sympy.Rational(at["lower_bound"]) == 0
+    assert len(at["multipliers"]) == 3 and all(sympy.Rational(y) >= 0 for y in at["multipliers"])
+    assert sympy.Rational(section(TRIPLE_INTEGRATOR, u_max=5.0)["lower_bound"]) == 3
+    below = section(TRIPLE_INTEGRATOR, u_max=1.9)
+    assert below["verdict"] == "refuted"
+    x1, x2, x3, _ = (sympy.Rational(w) for w in below["witness"])
+    assert x1 >= 0 and x1 + x2 >= 0 and x1 + 2 * x2 + x3 >= 0 and 0 <= x1 <= 1 and abs(x2) <= 1 and abs(x3) <= 1
+    assert sympy.Rational(19, 10) + x1 + 3 * x2 + 3 * x3 < 0
