@@ -232,6 +232,8 @@ def _project_on_kernel(prog, z_float, theta, bits):
             continue
         system.append(moving)
         rhs.append(-r)
+    if any(rhs) and not _small_float_correction(system, rhs):
+        return None, "the least-norm correction (in floating point) is not small: the numerical kernel is not the face"
     dz = _solve_least_norm(system, rhs) if any(rhs) else {}
     if dz is None:
         return None, "the identities and the kernel constraints are inconsistent in exact arithmetic"
@@ -252,6 +254,25 @@ def _project_on_kernel(prog, z_float, theta, bits):
         grams.append({"name": block.name, "basis": block.basis.tolist(),
                       "gram": [[fraction_text(v) for v in row] for row in q]})
     return _section(prog, z, th, grams, notes, bits) | {"_z": [float(v) for v in z]}, ""
+
+
+KERNEL_CORRECTION = 1e-2
+"""Largest float least-norm correction for which the exact kernel projection is attempted."""
+
+
+def _small_float_correction(system: list[dict[int, Fraction]], rhs: list[Fraction]) -> bool:
+    """The least-norm correction, solved first in floating point, moves no value by more than
+    KERNEL_CORRECTION: a true face of a near-feasible solution needs only a rounding-sized move, while a
+    numerical kernel that is not the face needs large ones (seen: successes move values by ~1e-4, failures by 1e2-1e4) that the exact solve would find
+    only after seconds of Fraction arithmetic, to be refused at the PSD or sign test anyway."""
+    columns = sorted({k for row in system for k in row})
+    where = {k: j for j, k in enumerate(columns)}
+    A = np.zeros((len(system), len(columns)))
+    for i, row in enumerate(system):
+        for k, a in row.items():
+            A[i, where[k]] = float(a)
+    dz = np.linalg.lstsq(A, np.array([float(r) for r in rhs]), rcond=None)[0]
+    return bool(np.all(np.isfinite(dz))) and float(np.max(np.abs(dz), initial=0.0)) <= KERNEL_CORRECTION
 
 
 def _round_and_project(prog, z_float, theta, tolerance, bits):

@@ -17,6 +17,8 @@ equilibrium is unique in that box, stored with the certificate and re-proved by 
 
 from __future__ import annotations
 
+import functools
+
 from dataclasses import dataclass
 from fractions import Fraction
 
@@ -109,10 +111,8 @@ def _on_curve(equations, unknowns, j: int, floats: list[float], mu_value: float,
     """(values, mu) rational with unknowns[j] snapped near floats[j] on a rational branch, or None."""
     p = unknowns[j]
     rest = [u for i, u in enumerate(unknowns) if i != j] + [MU]
-    try:
-        with _time_limit(5.0):
-            branches = sympy.solve(equations, rest, dict=True)
-    except (_SimplifyTimeout, NotImplementedError, ValueError, TypeError):
+    branches = _branches(tuple(equations), tuple(rest))
+    if branches is None:
         return None
     scale = max(1.0, max(abs(v) for v in floats))
     for branch in branches:
@@ -132,6 +132,19 @@ def _on_curve(equations, unknowns, j: int, floats: list[float], mu_value: float,
             if close and mu >= 0 and abs(float(mu) - mu_value) <= 1e-7 * max(1.0, abs(mu_value)) and accept(point, mu):
                 return point, mu
     return None
+
+
+@functools.lru_cache(maxsize=64)
+def _branches(equations: tuple, rest: tuple) -> list[dict] | None:
+    """The solution branches of equations for the unknowns rest (None if sympy gives up or times out).
+
+    Cached: they depend on the zero dynamics only, not on the candidate equilibrium being snapped, and
+    a search tries many candidates of one system (measured: 40 calls, 50 s, before the cache)."""
+    try:
+        with _time_limit(5.0):
+            return sympy.solve(list(equations), list(rest), dict=True)
+    except (_SimplifyTimeout, NotImplementedError, ValueError, TypeError):
+        return None
 
 
 def _rational_in(expr: sympy.Expr, p: sympy.Symbol) -> bool:
