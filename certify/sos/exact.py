@@ -256,15 +256,16 @@ def _project_on_kernel(prog, z_float, theta, bits):
     return _section(prog, z, th, grams, notes, bits) | {"_z": [float(v) for v in z]}, ""
 
 
-KERNEL_CORRECTION = 1e-2
+KERNEL_CORRECTION = 1e-3
 """Largest float least-norm correction for which the exact kernel projection is attempted."""
 
 
 def _small_float_correction(system: list[dict[int, Fraction]], rhs: list[Fraction]) -> bool:
     """The least-norm correction, solved first in floating point, moves no value by more than
     KERNEL_CORRECTION: a true face of a near-feasible solution needs only a rounding-sized move, while a
-    numerical kernel that is not the face needs large ones (seen: successes move values by ~1e-4, failures by 1e2-1e4) that the exact solve would find
-    only after seconds of Fraction arithmetic, to be refused at the PSD or sign test anyway."""
+    numerical kernel that is not the face needs large ones (seen: successes move values by ~1e-4,
+    failures by 2e-3 to 1e4) that the exact solve would find only after seconds of Fraction arithmetic,
+    to be refused at the PSD or sign test anyway. A skip only forgoes an exact proof, never makes one."""
     columns = sorted({k for row in system for k in row})
     where = {k: j for j, k in enumerate(columns)}
     A = np.zeros((len(system), len(columns)))
