@@ -451,7 +451,7 @@ def _cells(values: Sequence[float]) -> list[tuple[float, float]]:
 
 
 def _label(name: str) -> str:
-    return r"CBF rate $\gamma_{\min}$" if name == GAMMA_NAME else f"parameter ${name}$"
+    return r"CBF rate $\gamma_{\min}$" if name == GAMMA_NAME else f"parameter {name}"  # plain text: mathtext makes u_max "u" with subscript "m"
 
 
 FEASIBILITY_LABELS = {"certified": "filter feasible on the cascade's safe set S_phi (proved)",

@@ -13,6 +13,7 @@ exactly what the filter did at that moment, not a second simulation.
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -84,7 +85,9 @@ def standard_figure(problem: Problem, result: SimulationResult, path: str | Path
             ax.set_xlim(0, result.t_requested)
         axes[-1].set_xlabel("time t")
         blew = f" (run stopped at t = {result.t_final:.3g}: blow-up)" if result.blew_up else ""
-        figure.suptitle((title or f"{problem.name}: {result.description}") + blew, fontsize=10)
+        # wrapped: a designed equality in the description can be a few hundred characters long, and a tight
+        # bounding box would stretch the canvas to the title's width
+        figure.suptitle(textwrap.fill((title or f"{problem.name}: {result.description}") + blew, 110), fontsize=10)
         figure.savefig(path, metadata={"Software": None})
         plt.close(figure)
     return path
