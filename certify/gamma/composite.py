@@ -19,6 +19,7 @@ from certify.gamma.loop import (
     CompositeProgram,
     largest_sublevel_in_box,
     laurent_value,
+    lie_derivative,
     param_name,
 )
 from certify.gamma.recast_program import (
@@ -63,11 +64,7 @@ def build_program(loop: ClosedLoop, *, x0: bool, global_: bool, target: str | No
     tau2 = prog.parameter("tau2", 1.0) if has_region else None
     affine_basis = np.vstack([np.zeros((1, n), dtype=np.int64), linear_basis])
     for index, piece in enumerate(loop.pieces):
-        W_dot = zero
-        for i, f in enumerate(piece.flow):
-            grad = W.diff(names[i])
-            for k, p in f.items():
-                W_dot = W_dot + (theta[k] * (grad * p) if k else grad * p)
+        W_dot = lie_derivative(W, piece, names, theta)
         claim = -1.0 * W_dot - lam * W
         record = {"piece": piece.name, "taus": [], "multipliers": [], "tau2": False}
         if piece.contains_origin and not loop.box:
@@ -165,11 +162,7 @@ def build_polynomial_program(loop: ClosedLoop, target: str) -> CompositeProgram:
     prog.add_sos(W - zMz, basis=linear_basis, name="W >= z'Mz")
     identities = []
     for index, piece in enumerate(loop.pieces):
-        W_dot = zero
-        for i, f in enumerate(piece.flow):
-            grad = W.diff(names[i])
-            for k, p in f.items():
-                W_dot = W_dot + (theta[k] * (grad * p) if k else grad * p)
+        W_dot = lie_derivative(W, piece, names, theta)
         top = max(W_dot.degree, 2)
         sigma_degree = max(2, top + (top % 2) - 2)
         suffix = f"_{index}" if index else ""

@@ -167,6 +167,17 @@ def param_name(k: int) -> str:
     return f"s^{k}" if k >= 0 else f"s^m{-k}"
 
 
+def lie_derivative(W: Polynomial, piece: Piece, names: Sequence[str], theta: dict) -> Polynomial:
+    """W' = grad W . flow along one piece, flow = sum_k s^k p_k with s^k the program parameter theta[k]
+    (k = 0 enters with no parameter)."""
+    W_dot = Polynomial.zero(names)
+    for i, f in enumerate(piece.flow):
+        grad = W.diff(names[i])
+        for k, p in f.items():
+            W_dot = W_dot + (theta[k] * (grad * p) if k else grad * p)
+    return W_dot
+
+
 def largest_sublevel_in_box(P: np.ndarray, box: list[Polynomial], names) -> float:
     """Largest c with {z'Pz <= c} inside {g_i >= 0} for g_i = (l(z) - lo)(hi - l(z)), l affine (exact)."""
     best = np.inf

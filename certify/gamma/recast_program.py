@@ -12,6 +12,7 @@ from certify.gamma.loop import (
     S,
     gram_polynomial,
     largest_sublevel_in_box,
+    lie_derivative,
     param_name,
 )
 from certify.gamma.recast_loop import recast_y, recast_y_dot
@@ -41,14 +42,9 @@ def build_recast_program(loop: ClosedLoop) -> CompositeProgram:
     lam = prog.parameter("lambda", 0.01)
     linear_basis = np.eye(n, dtype=np.int64)
     W, W_handle = prog.sos_poly(linear_basis, name="W")
-    zero = Polynomial.zero(names)
     Dn = rd.denominator
     (piece,) = loop.pieces
-    W_dot = zero
-    for i, f in enumerate(piece.flow):
-        grad = W.diff(names[i])
-        for k, p in f.items():
-            W_dot = W_dot + (theta[k] * (grad * p) if k else grad * p)
+    W_dot = lie_derivative(W, piece, names, theta)
     claim = -1.0 * W_dot - lam * (Dn * W)
     top = max([p.degree + 1 for f in piece.flow for p in f.values()] + [Dn.degree + 2, 2])
     top += top % 2
