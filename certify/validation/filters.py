@@ -30,7 +30,7 @@ reports a singular-control event whenever |L_g L_f^(r-1) h| < singular_tol (defa
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
 import casadi
@@ -65,14 +65,26 @@ _NF_CACHE: dict[int, tuple[Problem, NormalForm]] = {}
 
 
 def cached_normal_form(problem: Problem) -> NormalForm:
-    """normal_form(problem), computed once per Problem object (the cart-pole takes seconds)."""
+    """normal_form(problem), computed once per Problem object (the cart-pole takes seconds).
+
+    A problem that differs from a cached one only in its [inputs] bounds reuses that normal form
+    (certify/analysis never reads the input box; tests/validation/test_qp_speed.py checks it), as the
+    report's figure of the filter with and without the bounds needs (report/input_bounds.py)."""
     hit = _NF_CACHE.get(id(problem))
     if hit is not None and hit[0] is problem:
         return hit[1]
-    nf = normal_form(problem)
+    unbounded = replace(problem, input_bounds={})
+    for cached, nf in list(_NF_CACHE.values()):
+        if replace(cached, input_bounds={}) == unbounded:
+            return remember_normal_form(replace(nf, problem=problem))
+    return remember_normal_form(normal_form(problem))
+
+
+def remember_normal_form(nf: NormalForm) -> NormalForm:
+    """Put ``nf`` in the cache of ``cached_normal_form`` (the pipeline's own, so validation does not derive it again)."""
     if len(_NF_CACHE) > 32:
         _NF_CACHE.clear()
-    _NF_CACHE[id(problem)] = (problem, nf)
+    _NF_CACHE[id(nf.problem)] = (nf.problem, nf)
     return nf
 
 
@@ -137,7 +149,8 @@ def compile_system(problem: Problem, gamma: float | None = None, nf: NormalForm 
     nf = nf or cached_normal_form(problem)
     rates = gamma_profile(nf, gamma)
     c = cascade(rates)
-    mu_expr = cbf_virtual_input(nf.lie_derivatives, nf.LgLf, c.k, problem.inputs)
+    same = tuple(rates) == tuple(nf.cascade.gamma)  # the problem's own profile: the normal form's mu, not derived again
+    mu_expr = nf.mu if same else cbf_virtual_input(nf.lie_derivatives, nf.LgLf, c.k, problem.inputs)
     phi_expr = tuple(c.T * sympy.Matrix(nf.xi))
     n, m = problem.n, problem.m
     x = casadi.SX.sym("x", n)
@@ -238,7 +251,7 @@ class Controller:
             LfV=float(part["LfV"][0]) if has_clf else None, LgV=part["LgV"] if has_clf else None)
 
     def solve_qp(self, x: np.ndarray) -> QPOutcome:
-        """Solve this state's filter QP with Clarabel (one call per control period)."""
+        """Solve this state's filter QP (active sets, else Clarabel: ``_solve_filter_qp``), one call per period."""
         assert self.qp_data is not None
         data = self.unpack(np.asarray(self.qp_data(x)).ravel())
         outcome = _solve_filter_qp(data, self.clf_rate, self.clf_relaxed, self.slack_weight)
@@ -258,7 +271,21 @@ class Controller:
 
 
 def _solve_filter_qp(data: QPData, rate: float, relaxed: bool, weight: float, box=None) -> QPOutcome:
-    """The filter QP; ``box`` = (low, high) adds the input bounds lo_i <= u_i <= hi_i (finite sides) as rows."""
+    """The filter QP; ``box`` = (low, high) adds the input bounds lo_i <= u_i <= hi_i (finite sides) as rows.
+
+    Solved exactly by active sets (certify.validation.active_set) when a candidate passes its KKT check;
+    otherwise (infeasible, degenerate, non-finite data) by Clarabel, which decides as it always did."""
+    from certify.validation.active_set import active_set_filter_qp
+
+    z, ok = active_set_filter_qp(data, rate, relaxed, weight, box)
+    if ok:
+        m = len(data.u_ref)
+        return QPOutcome(z[:m], "solved", float(z[m]) if z.size > m else 0.0)
+    return _clarabel_filter_qp(data, rate, relaxed, weight, box)
+
+
+def _clarabel_filter_qp(data: QPData, rate: float, relaxed: bool, weight: float, box=None) -> QPOutcome:
+    """The filter QP solved by Clarabel (the fallback of ``_solve_filter_qp``, and the reference its tests use)."""
     import clarabel
 
     m = len(data.u_ref)
@@ -480,7 +507,7 @@ def _qp_controller(problem: Problem, system: CompiledSystem, name: str, *, use_e
             f"{sympy.sstr(e)} = 0" for e in equalities) if designed else "of [filter]"))
     if use_clf:
         what.append(f"CLF {sympy.sstr(spec.clf)} ({'soft, slack weight %g' % slack_weight if spec.clf_relaxed else 'hard'})")
-    description = ("CLF-CBF-QP" if use_clf else "CBF-QP") + " (Clarabel) with " + " and ".join(what)
+    description = ("CLF-CBF-QP" if use_clf else "CBF-QP") + " (exact active set, Clarabel fallback) with " + " and ".join(what)
     return Controller(
         name=name, description=description, system=system, qp_data=data, qp_layout=layout,
         clf_rate=spec.clf_rate, clf_relaxed=spec.clf_relaxed, slack_weight=slack_weight,

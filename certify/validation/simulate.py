@@ -6,8 +6,9 @@ state at t_k = k dt and held over [t_k, t_k + dt). Two integrators implement exa
 - ``method="casadi"`` (default): one RK4 step per control period in a casadi graph. For
   closed-form controllers the law is in the same graph and the horizon is one
   ``Function.mapaccum`` per chunk of steps (chunks let a blow-up stop the run early and drive
-  the progress callback). QP controllers are stepped from Python: the QP data come from a
-  casadi Function of x, Clarabel solves the QP, a casadi RK4 Function advances the plant.
+  the progress callback). QP controllers too: the QP data, the filter QP's exact active-set
+  solution and RK4 are one graph (certify.validation.qp_loop); where no active set passes its KKT
+  check the period is stepped from Python with Clarabel (and the controller's fallbacks).
 - ``method="scipy"``: the reference path. ``solve_ivp`` (DOP853, rtol 1e-10, atol 1e-12) on
   every period with the controller evaluated from Python (numpy lambdified law or the QP) at the
   period start; independent of the casadi lowering, so the two paths check each other.
@@ -31,6 +32,7 @@ import sympy
 
 from certify.errors import ProblemError
 from certify.validation.bounded import bounded_controller
+from certify.validation.qp_loop import compiled_qp_step, run_compiled_qp
 from certify.validation.filters import (SINGULAR_CLAMP, SINGULAR_TOL, SLACK_WEIGHT, CompiledSystem, Controller,
                              as_kappa_expression, build_controller, compile_system, validate_x0)
 from certify.model.problem import GAMMA, Problem
@@ -318,8 +320,13 @@ def simulate(
     steps = int(round(horizon / period))
 
     statuses: list[tuple[float, str]] = []
+    rk4 = rk4_step(system, period) if method == "casadi" else None
+    qp_step = compiled_qp_step(control, rk4) if rk4 is not None and not control.closed_form else None
     if method == "casadi" and control.closed_form:
         xs, us = _run_casadi_closed_form(control, start, steps, period, blowup_bound, progress)
+    elif qp_step is not None:
+        xs, us, statuses = run_compiled_qp(control, qp_step, rk4, start, steps, period, blowup_bound, CHUNK,
+                                           progress)
     else:
         advance = _casadi_advance(system, period) if method == "casadi" else _scipy_advance(system, period, *scipy_tol)
         xs, us, statuses = _run_python_steps(control, start, steps, period, blowup_bound, advance, progress)

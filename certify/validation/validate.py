@@ -28,7 +28,7 @@ from certify.model.expressions import parse_expression
 from certify.model.problem import GAMMA
 from certify.sos.polynomial import Polynomial
 from certify.synthesis.kappa import kappa_expression
-from certify.validation.filters import gamma_profile
+from certify.validation.filters import gamma_profile, remember_normal_form
 from certify.validation.montecarlo import monte_carlo
 from certify.validation.simulate import simulate
 
@@ -282,6 +282,7 @@ def validate(certificate: Certificate, nf: NormalForm, *, progress=None, t_final
     replaces the problem's dt; either is made finer when the gamma simulated needs it.
     """
     problem = nf.problem
+    remember_normal_form(nf)  # the simulations below (and the report's) use this normal form, not a new derivation
     summary: dict[str, Any] = {}
     if problem.x0 is not None:
         designed = certificate.verdict == "certified" and "design" in (certificate.zero_dynamics or {})
