@@ -68,7 +68,7 @@ def cached_normal_form(problem: Problem) -> NormalForm:
     """normal_form(problem), computed once per Problem object (the cart-pole takes seconds).
 
     A problem that differs from a cached one only in its [inputs] bounds reuses that normal form
-    (certify/analysis never reads the input box; tests/validation/test_qp_speed.py checks it), as the
+    (certify/analysis never reads the input box; tests/validation/test_qp_loop.py checks it), as the
     report's figure of the filter with and without the bounds needs (report/input_bounds.py)."""
     hit = _NF_CACHE.get(id(problem))
     if hit is not None and hit[0] is problem:
