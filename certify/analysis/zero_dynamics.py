@@ -40,8 +40,27 @@ class ZeroDynamics:
     d_eta: sympy.ImmutableMatrix | None = None
 
 
+_CACHE: dict[int, tuple[NormalForm, ZeroDynamics]] = {}
+
+
 def zero_dynamics(nf: NormalForm) -> ZeroDynamics:
-    """Substitute phi = Gamma mu into the internal dynamics, and solve what the manifold fixes."""
+    """Substitute phi = Gamma mu into the internal dynamics, and solve what the manifold fixes.
+
+    Computed once per NormalForm object: synthesis, the gamma stage, the report and the normal form's
+    JSON all ask for it, and on the cart-pole with two inputs each derivation takes seconds."""
+    hit = _CACHE.get(id(nf))
+    if hit is not None and hit[0] is nf:
+        return hit[1]
+    if len(_CACHE) > 32:
+        _CACHE.clear()
+    result = _derive(nf)
+    _CACHE[id(nf)] = (nf, result)
+    return result
+
+
+def _derive(nf: NormalForm) -> ZeroDynamics:
+    """The derivation behind ``zero_dynamics``: the manifold, the eliminated input (several inputs), the
+    leftover states a manifold equation fixes, and for linear systems the matrices."""
     on_manifold = dict(zip(nf.phi_symbols, [g * MU for g in nf.cascade.Gamma]))
     q = [q.subs(on_manifold) for q in nf.internal]
     manifold = [tidy(e.subs(on_manifold)) for e in nf.inversion.manifold]

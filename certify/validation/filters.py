@@ -460,11 +460,22 @@ def _numpy_vector(exprs: Sequence[sympy.Expr], states: Sequence[sympy.Symbol]) -
     return evaluate
 
 
+_DESIGN_CACHE: dict[int, tuple[NormalForm, Any]] = {}
+
+
 def _designed_equalities(problem: Problem, system: CompiledSystem) -> list[sympy.Expr]:
-    """certify's designed equalities for the free input directions (error when the design does not apply)."""
+    """certify's designed equalities for the free input directions (error when the design does not apply).
+
+    The design is computed once per normal form (the designed filter and its min-phase law both ask)."""
     from certify.synthesis.mimo_policy import design_policy
 
-    design = design_policy(system.nf) if system.nf.multi_input else "the problem has one input"
+    nf = system.nf
+    hit = _DESIGN_CACHE.get(id(nf))
+    if hit is None or hit[0] is not nf:
+        if len(_DESIGN_CACHE) > 32:
+            _DESIGN_CACHE.clear()
+        hit = _DESIGN_CACHE[id(nf)] = (nf, design_policy(nf) if nf.multi_input else "the problem has one input")
+    design = hit[1]
     if isinstance(design, str):
         raise ProblemError(f"the designed filter does not apply: {design}", where=problem.source, key="system.inputs")
     return list(design.equalities)
