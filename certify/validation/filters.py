@@ -4,8 +4,9 @@ Every controller is a function of the state. Closed-form laws are built once as 
 expressions of x, then lowered twice: to a casadi graph (``to_casadi``, a tree walk, for the
 compiled simulation) and to numpy (``sympy.lambdify`` of the parsed expression, for the scipy
 reference path), so the two paths check each other. Controllers that need a QP (equality
-constraints of [filter], or a CLF) expose the QP data as a casadi Function of x and solve the
-QP with Clarabel in Python, once per control period.
+constraints of [filter], or a CLF) expose the QP data as a casadi Function of x; the QP is solved
+once per control period, exactly by active sets (certify.validation.active_set, also compiled into
+the closed loop by certify.validation.qp_loop), else by Clarabel.
 
 Controllers (paper names):
 
@@ -263,7 +264,7 @@ class Controller:
         return outcome
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        """u = pi(x) as a numpy array (Python path: numpy law or Clarabel QP)."""
+        """u = pi(x) as a numpy array (Python path: numpy law or the QP of ``solve_qp``)."""
         x = np.asarray(x, dtype=float)
         if self.law_numpy is not None:
             return np.asarray(self.law_numpy(x), dtype=float).ravel()
@@ -518,7 +519,8 @@ def _qp_controller(problem: Problem, system: CompiledSystem, name: str, *, use_e
             f"{sympy.sstr(e)} = 0" for e in equalities) if designed else "of [filter]"))
     if use_clf:
         what.append(f"CLF {sympy.sstr(spec.clf)} ({'soft, slack weight %g' % slack_weight if spec.clf_relaxed else 'hard'})")
-    description = ("CLF-CBF-QP" if use_clf else "CBF-QP") + " (exact active set, Clarabel fallback) with " + " and ".join(what)
+    solver = " (exact active set, Clarabel fallback) with "
+    description = ("CLF-CBF-QP" if use_clf else "CBF-QP") + solver + " and ".join(what)
     return Controller(
         name=name, description=description, system=system, qp_data=data, qp_layout=layout,
         clf_rate=spec.clf_rate, clf_relaxed=spec.clf_relaxed, slack_weight=slack_weight,
