@@ -6,9 +6,11 @@
 
 from __future__ import annotations
 
+import contextlib
+import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
-
 
 
 from certify.model.certificate import Certificate
@@ -30,6 +32,9 @@ class RunOutcome:
     certificate: Certificate
     runs: dict[str, Any] = field(default_factory=dict, compare=False)
     """The validation's simulations (SimulationResult by name, e.g. "filter_from_x0"), for the report's figures."""
+    timings: dict[str, tuple[float, float]] = field(default_factory=dict, compare=False)
+    """Seconds per stage of ``run_problem`` in pipeline order: (wall, CPU time of this process). On the shared
+    2-core machine the CPU time is the load-independent measure."""
 
     def run_json(self, certificate_path: str | None) -> dict[str, Any]:
         """The ``run --json`` object of problem-format.md."""
@@ -58,18 +63,48 @@ def run_problem(problem: Problem, *, validation: bool = True, progress=None,
     """The pipeline on one problem. The gamma_min bracket is refined by a fixed number of bisection steps
     (certify.gamma.settings.REFINEMENT_STEPS), so reruns agree; ``gamma_time_budget`` (seconds) also caps
     that refinement by time, and only when the caller asks for it (``certify run --gamma-time-budget``)."""
-    nf = normal_form(problem)
-    certificate = certify_problem(problem, nf=nf, progress=progress)
-    certificate = certificate.with_(input_bounds=with_bounded_zero_dynamics(feasibility_section(nf), nf, certificate))
-    certificate = gamma_stage(certificate, nf, progress=progress, time_budget=gamma_time_budget)
-    certificate = with_bounded_full_state(nf, certificate)  # the admissible gammas under [inputs] bounds
+    clock = StageClock()
+    with clock("normal form"):
+        nf = normal_form(problem)
+    with clock("synthesis"):
+        certificate = certify_problem(problem, nf=nf, progress=progress)
+    with clock("input bounds"):
+        section = with_bounded_zero_dynamics(feasibility_section(nf), nf, certificate)
+        certificate = certificate.with_(input_bounds=section)
+    with clock("gamma"):
+        certificate = gamma_stage(certificate, nf, progress=progress, time_budget=gamma_time_budget)
+    with clock("input bounds"):
+        certificate = with_bounded_full_state(nf, certificate)  # the admissible gammas under [inputs] bounds
     runs: dict[str, Any] = {}
     if validation:
         from certify.validation.validate import validate
 
-        certificate, summary = validate(certificate, nf, progress=progress, runs=runs)
-        certificate = certificate.with_(validation=summary)
-    return RunOutcome(problem, nf, certificate, runs)
+        with clock("validation"):
+            certificate, summary = validate(certificate, nf, progress=progress, runs=runs)
+            certificate = certificate.with_(validation=summary)
+    if progress is not None:
+        progress(f"{problem.name}: {clock.summary()}")
+    return RunOutcome(problem, nf, certificate, runs, clock.timings)
+
+
+class StageClock:
+    """Wall and CPU seconds per named stage, summed when a name recurs (``with clock(name): ...``)."""
+
+    def __init__(self) -> None:
+        self.timings: dict[str, tuple[float, float]] = {}
+
+    @contextlib.contextmanager
+    def __call__(self, name: str) -> Iterator[None]:
+        wall, cpu = time.perf_counter(), time.process_time()
+        try:
+            yield
+        finally:
+            before = self.timings.get(name, (0.0, 0.0))
+            self.timings[name] = (before[0] + time.perf_counter() - wall, before[1] + time.process_time() - cpu)
+
+    def summary(self) -> str:
+        """'seconds per stage (CPU): normal form 4.10, synthesis 0.80, ...'."""
+        return "seconds per stage (CPU): " + ", ".join(f"{name} {cpu:.2f}" for name, (_, cpu) in self.timings.items())
 
 
 def gamma_stage(certificate: Certificate, nf: NormalForm, *, progress=None, **options) -> Certificate:
