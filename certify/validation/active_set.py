@@ -17,7 +17,8 @@ and S is the answer when lambda_S >= 0 (dual feasibility) and G z <= g, A_eq z =
 (primal feasibility), each to KKT_TOL relative to the numbers involved. By Caratheodory's theorem
 for cones some S with at most (variables - equalities) rows, and never both sides of one input's
 box, satisfies them, so those are the candidates; they are tried by size (the inactive filter,
-S empty, first) and the first that passes is taken.
+S empty, first) and the first that passes is taken. (At most MAX_CANDIDATES sets are enumerated: QPs
+with more, e.g. four inputs with a box, go to Clarabel.)
 
 The whole enumeration is one casadi expression of the QP data (``filter_qp_function``): evaluated
 numerically at one state (``active_set_filter_qp``) or inlined into the compiled closed loop
@@ -37,6 +38,9 @@ import numpy as np
 
 KKT_TOL = 1e-9
 """Relative tolerance of the KKT check (the candidate's own residuals are round-off, ~1e-15)."""
+MAX_CANDIDATES = 128
+"""Largest enumeration built (three inputs with a two-sided box and a relaxed CLF: 100 sets, 2 s to build);
+a QP with more candidate sets (four inputs with a box, ...) is left to Clarabel at every period."""
 
 
 @dataclass(frozen=True)
@@ -156,12 +160,15 @@ def _kkt_candidate(w, r, A_eq, b_eq, G, g, active: tuple[int, ...]):
 
 
 @functools.lru_cache(maxsize=64)
-def filter_qp_function(shape: QPShape) -> casadi.Function:
-    """casadi Function data -> (z, ok): the filter QP of ``shape`` by active sets (z = [u; delta])."""
+def filter_qp_function(shape: QPShape) -> casadi.Function | None:
+    """casadi Function data -> (z, ok): the filter QP of ``shape`` by active sets (z = [u; delta]);
+    None when the enumeration would exceed MAX_CANDIDATES sets."""
     v = casadi.SX.sym("qp", shape.size)
     w, r, A_eq, b_eq, G, g, box_input = _rows(shape, v)
     nz = len(r)
     sets = candidate_sets(len(G), box_input, nz - shape.p)
+    if len(sets) > MAX_CANDIDATES:
+        return None
     z_out = casadi.SX(np.full(nz, np.nan))
     ok = casadi.SX(0)
     for active in reversed(sets):  # the first passing set wins
@@ -177,5 +184,8 @@ def active_set_filter_qp(data, rate: float, relaxed: bool, weight: float, box=No
     shape = QPShape(len(data.u_ref), len(data.e0), clf, clf and relaxed, box_pattern(box))
     values = stack_data(data.u_ref, data.mu0, data.a, data.E, data.e0, data.V, data.LfV, data.LgV, rate, weight,
                         box)
-    z, ok = filter_qp_function(shape)(np.asarray(values, dtype=float))
+    function = filter_qp_function(shape)
+    if function is None:
+        return np.full(shape.m + shape.slack, np.nan), False
+    z, ok = function(np.asarray(values, dtype=float))
     return np.asarray(z, dtype=float).ravel(), bool(float(ok))

@@ -50,7 +50,10 @@ def compiled_qp_step(controller: Controller, rk4: casadi.Function) -> casadi.Fun
     values = stack_data(entries("u_ref"), part["mu0"][0], entries("a"), entries("E"), entries("e0"),
                         part["V"][0] if clf else None, part["LfV"][0] if clf else None,
                         entries("LgV") if clf else None, controller.clf_rate, controller.slack_weight, box)
-    z, ok = filter_qp_function(shape)(casadi.vertcat(*values))
+    function = filter_qp_function(shape)
+    if function is None:  # too many active sets to enumerate: Clarabel at every period, from Python
+        return None
+    z, ok = function(casadi.vertcat(*values))
     u = z[:m]
     return casadi.Function("qp_closed_loop", [x], [rk4(x, u), u, ok])
 

@@ -144,3 +144,14 @@ def test_random_qps_pass_kkt_and_agree_with_clarabel():
         assert reference.status == "solved"
         assert np.max(np.abs(z[:len(data.u_ref)] - reference.u)) < 1e-6
     assert solved > 80
+
+
+def test_too_many_active_sets_go_to_clarabel():
+    # five inputs with a two-sided box: more candidate sets than MAX_CANDIDATES; Clarabel solves it (u = (1, .., 1)
+    # projects u_ref = 0 onto sum u >= 5 inside the box [-2, 2]^5)
+    data = qp([0.0] * 5, -5.0, [1.0] * 5)
+    box = (np.full(5, -2.0), np.full(5, 2.0))
+    _, ok = solve(data, box=box)
+    assert not ok
+    outcome = _solve_filter_qp(data, 1.0, True, 1e3, box)
+    assert outcome.status == "solved" and np.allclose(outcome.u, 1.0, atol=1e-7)
