@@ -61,4 +61,4 @@ def _zero_dynamics_claims(section: dict | None) -> list[dict]:
     statement = (f"Under the input bounds {box}, the zero-dynamics certificate's barrier input is achievable: on the "
                  f"boundary phi = Gamma kappa(eta) some admissible u gives mu = kappa(eta) exactly, {where}.")
     return [{"kind": "bounded-zero-dynamics", "statement": statement, "proof": ["input_bounds.zero_dynamics", "V",
-             "kappa", "region"], "check": ["linear-ellipsoid"]}]
+             "kappa", "region"], "check": [entry.get("method")]}]

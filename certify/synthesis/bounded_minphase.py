@@ -26,8 +26,9 @@ certificate's exact P). A saturated kappa's pieces are taken on the whole ellips
 half-space dropped), which only shrinks rho_b. The section stores rho_b; certify check recomputes
 every slack from the problem text (certify/certificate/bounded_minphase.py).
 
-Nonlinear systems and kinds other than constant / saturated-linear get no section entry yet
-(``status`` "not-attempted" with the reason).
+**Polynomial systems** (one input, a polynomial kappa): each slack of (*) is proved >= 0 on a sublevel
+set of V by an S-procedure (certify/synthesis/bounded_polynomial.py). Other systems and kinds get
+``status`` "not-attempted" with the reason.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ import sympy
 
 from certify.analysis.normal_form import NormalForm
 from certify.model.certificate import Certificate
+from certify.synthesis.bounded_polynomial import polynomial_bounded_zero_dynamics
 
 KINDS = ("constant", "saturated-linear")
 """The kappa kinds whose bounded region is computed exactly (linear systems)."""
@@ -111,6 +113,8 @@ def with_bounded_zero_dynamics(section: dict[str, Any] | None, nf: NormalForm,
 def bounded_zero_dynamics(nf: NormalForm, certificate: Certificate) -> dict[str, Any]:
     """The ``zero_dynamics`` part of the ``bounded_minimum_phase`` section (module docstring)."""
     kappa, V = certificate.kappa or {}, certificate.V or {}
+    if certificate.verdict == "certified" and not nf.problem.is_linear:
+        return polynomial_bounded_zero_dynamics(nf, certificate)
     why = _not_attempted(nf, certificate)
     if why:
         return {"status": "not-attempted", "reason": why}
