@@ -7,7 +7,8 @@ call that module: it solves phi(x) = Gamma kappa, eta(x) = eta for x with sympy 
 phi and eta, re-derived from the problem text), builds both slacks per affine piece of kappa from
 the kappa numbers, and recomputes the largest rho on which each slack is >= 0 in exact rationals
 (for s = c + g'(eta - eta_c): c^2 / (g' P^-1 g) if c >= 0, P the exact P of V). The stored rho must be the
-least of these and of the certified region's rho. A ``not-attempted`` entry claims nothing.
+least of these and of the certified region's rho. A ``not-attempted`` entry claims nothing. An
+``sos-s-procedure`` entry (polynomial systems) is re-proved by certify/certificate/bounded_polynomial.py.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from typing import Any
 
 import sympy
 
+from certify.certificate.bounded_polynomial import check_polynomial_bounded
 from certify.certificate.check_report import CheckReport
 
 
@@ -65,6 +67,9 @@ def check_bounded_zero_dynamics(section, data: dict[str, Any], derived, report: 
     if entry.get("status") != "computed":
         report.add("input bounds, zero dynamics: not attempted, claims nothing", entry.get("status") == "not-attempted"
                    and entry.get("reason") is not None, f"status {entry.get('status')!r}")
+        return
+    if entry.get("method") == "sos-s-procedure":  # polynomial systems: S-procedure proofs per slack
+        check_polynomial_bounded(entry, data, derived, report)
         return
     problem, nf = derived.problem, derived.nf
     kappa, V, region = data["kappa"], data["V"], data["region"]
