@@ -56,8 +56,10 @@ def _zero_dynamics_claims(section: dict | None) -> list[dict]:
     else:
         rho = float(Fraction(entry["rho"]))
         region = "all of eta" if entry.get("rho_region") == "oo" else f"V <= {float(Fraction(entry['rho_region'])):.6g}"
-        where = (f"for every eta with V <= {rho:.6g} (V centred at the equilibrium; certified without the bounds: "
-                 f"{region}), a sublevel set the zero dynamics never leave, so they converge from there with u in U")
+        inside = " inside the polynomial constraints the proof states" if entry.get("method") == "sos-s-procedure" else ""
+        where = (f"for every eta with V <= {rho:.6g}{inside} (V centred at the equilibrium; certified without the "
+                 f"bounds: {region}), a sublevel set the zero dynamics never leave, so they converge from there with "
+                 "u in U")
     statement = (f"Under the input bounds {box}, the zero-dynamics certificate's barrier input is achievable: on the "
                  f"boundary phi = Gamma kappa(eta) some admissible u gives mu = kappa(eta) exactly, {where}.")
     return [{"kind": "bounded-zero-dynamics", "statement": statement, "proof": ["input_bounds.zero_dynamics", "V",
