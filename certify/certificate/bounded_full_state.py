@@ -7,7 +7,10 @@ the law's input u(z) = u_0 + g'z and x0's coordinates z0 rebuilt from the proble
 rho_u = min over U's finite sides of (side - u_0)^2 / (g' P^-1 g) with lo < u_0 < hi (P = W's exact
 matrix) equals the stored rho_u, W(z0) = z0' P z0 equals the stored W_x0, and W_x0 <= rho_u. The
 interval's ends are the first and last claimed gammas, every grid gamma between them is claimed,
-and the grid is GRID times the loop's gamma_ref. Outcomes outside the interval claim nothing.
+and the grid is GRID times the loop's gamma_ref. Outcomes outside the interval claim nothing. A
+``continuum`` record (every gamma of an interval, not only grid gammas) is re-proved piece by piece
+with the exact root counts of certify/gamma/bounded_interval.py, each piece with the (re-checked) P of
+a claimed grid gamma, the pieces tiling the interval from the smallest claimed gamma.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import sympy
 from certify.certificate.check_report import CheckReport
 from certify.certificate.numbers import check_composite_system, rebuilt_loop
 from certify.gamma.bounded import GRID, input_map, slab_rho
+from certify.gamma.bounded_interval import check_pieces, exact_P
 from certify.gamma.checks import check_composite
 
 
@@ -50,6 +54,26 @@ def check_bounded_full_state(section, data: dict[str, Any], derived, report: Che
     ok = ok and (gamma_ref is None or grid == [gamma_ref * f for f in GRID]) and [s["gamma"] for s in steps] == grid
     report.add("input bounds, full state: the admissible gammas form the stated interval of the grid, each with "
                "its proof", bool(ok), f"interval {interval}, {len(claimed)} claimed gamma(s)")
+    if entry.get("continuum") is not None:
+        _check_continuum(entry["continuum"], [steps[i] for i in claimed], data, derived, report)
+
+
+def _check_continuum(record, claimed: list, data: dict[str, Any], derived, report: CheckReport) -> None:
+    """Every piece of the continuum re-proved exactly with the P of its claimed grid gamma (bounded_interval)."""
+    if not claimed:
+        report.add("input bounds, full state: the continuum starts at a claimed grid gamma", False, "no claimed gamma")
+        return
+    view = {**{k: data.get(k) for k in ("verdict", "condition", "method", "kappa", "eta_e", "mu_e", "V", "problem",
+                                        "meta")},
+            "gamma": {"composite": claimed[0]["composite"], "profile": (data.get("gamma") or {}).get("profile")}}
+    loop = rebuilt_loop(view)
+    (u,) = derived.problem.inputs
+    P_of = {step["gamma"]: exact_P(step) for step in claimed}
+    failures = check_pieces(derived.nf, loop, derived.problem.input_bounds[u], record, P_of)
+    starts = sympy.Rational(record["interval"][0]) == sympy.Rational(claimed[0]["gamma"])
+    report.add("input bounds, full state: admissible at every gamma of the continuum (one W per piece: decrease and "
+               "x0 in {W <= rho_u} for all gamma of the piece, exact Sturm root counts)", starts and not failures,
+               f"interval {record['interval']}, {len(record['pieces'])} piece(s)" + (f"; {failures}" if failures else ""))
 
 
 def _check_step(step, data: dict[str, Any], derived, report: CheckReport) -> bool:

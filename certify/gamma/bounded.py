@@ -24,8 +24,9 @@ rebuilt from the problem in rational arithmetic.
 
 The admissible set is reported over a grid of gammas (``GRID`` times the loop's gamma_ref): the
 interval [gamma_lo, gamma_hi] of the claim is the smallest and largest admissible grid gamma, with
-every grid gamma between them admissible; the claim is made at those grid gammas only (a claim over
-the continuum would need a proof over it).
+every grid gamma between them admissible. The claim over whole gamma intervals, between those grid
+gammas and beyond the largest, is certify/gamma/bounded_interval.py's (one W = z'Pz per piece of
+gamma, proved for every gamma of the piece by exact root counts; stored under ``continuum``).
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ import sympy
 
 from certify.analysis.normal_form import NormalForm, cascade
 from certify.errors import CertifyError
+from certify.gamma.bounded_interval import continuum
 from certify.gamma.closed_loop import closed_loop
 from certify.gamma.composite import CERTIFIED, build_program, solve_at
 from certify.gamma.exact_point import exact_shift
@@ -136,8 +138,12 @@ def bounded_full_state(nf: NormalForm, certificate: Certificate) -> dict[str, An
             step.pop("W_x0", None)
     reason = (f"admissible at every grid gamma in [{interval[0]:.4g}, {interval[1]:.4g}]" if interval else
               "no grid gamma is admissible: x0 is never inside a certified {W <= rho_u}")
+    whole = continuum(nf, loop, box, steps, run) if run else None
+    if whole:
+        reason += f"; admissible at every gamma in [{float(sympy.Rational(whole['interval'][0])):.4g}, " \
+                  f"{float(sympy.Rational(whole['interval'][1])):.4g}] (exact, certify/gamma/bounded_interval.py)"
     return {"status": "computed", "method": "composite-input-slab", "grid": [loop.gamma_ref * f for f in GRID],
-            "steps": steps, "gamma_interval": interval, "reason": reason}
+            "steps": steps, "gamma_interval": interval, "reason": reason} | ({"continuum": whole} if whole else {})
 
 
 def _longest_run(indices: list[int]) -> list[int]:

@@ -8,7 +8,8 @@ re-proved by certify/certificate/bounded_minphase.py).
 ``bounded-full-state``: at each grid gamma of an interval [gamma_min, gamma_max] the composite W is
 certified and x0 lies in the sublevel set of W on which the min-phase law's input stays in U, so the
 full state stays bounded from x0 with u in U (``input_bounds.full_state``, certify/gamma/bounded.py,
-re-proved by certify/certificate/bounded_full_state.py). Rendered from the numbers only.
+re-proved by certify/certificate/bounded_full_state.py); with a ``continuum`` record also at every gamma
+of a whole interval (certify/gamma/bounded_interval.py). Rendered from the numbers only.
 """
 
 from __future__ import annotations
@@ -39,8 +40,16 @@ def _full_state_claims(section: dict | None) -> list[dict]:
                  f"each of the gammas {', '.join(f'{g:.4g}' for g in gammas)} (the smallest gamma, times the "
                  f"problem's profile; admissible from {low} to gamma_max = {interval[1]:.4g} on the grid): there the "
                  "composite W is certified and x0 lies in {W <= rho_u}, the largest sublevel set of W on which that "
-                 "law's input stays in U (exact). Nothing is claimed between the grid gammas, nor at the grid gammas "
-                 "outside that range.")
+                 "law's input stays in U (exact).")
+    whole = entry.get("continuum")
+    if whole:
+        low_c, high_c = (float(Fraction(v)) for v in whole["interval"])
+        statement += (f" The same holds at every gamma in [{low_c:.4g}, {high_c:.4g}], not only at grid gammas: on each "
+                      f"of {len(whole['pieces'])} piece(s) of that interval one W = z'Pz (the P of a grid gamma) "
+                      "decreases and contains x0 inside its input slab for every gamma of the piece (exact root "
+                      "counts in gamma). Nothing is claimed at other gammas.")
+    else:
+        statement += " Nothing is claimed between the grid gammas, nor at the grid gammas outside that range."
     return [{"kind": "bounded-full-state", "statement": statement, "gamma_interval": list(interval),
              "proof": ["input_bounds.full_state"], "check": ["composite-input-slab"]}]
 
