@@ -9,8 +9,8 @@ matrix) equals the stored rho_u, W(z0) = z0' P z0 equals the stored W_x0, and W_
 interval's ends are the first and last claimed gammas, every grid gamma between them is claimed,
 and the grid is GRID times the loop's gamma_ref. Outcomes outside the interval claim nothing. A
 ``continuum`` record (every gamma of an interval, not only grid gammas) is re-proved piece by piece
-with the exact root counts of certify/gamma/bounded_interval.py, each piece with the (re-checked) P of
-a claimed grid gamma, the pieces tiling the interval from the smallest claimed gamma.
+with the exact root counts of certify/gamma/bounded_interval.py, each piece with its own stored exact P
+(P > 0 by Sylvester), the pieces tiling the interval from the smallest claimed gamma.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import sympy
 from certify.certificate.check_report import CheckReport
 from certify.certificate.numbers import check_composite_system, rebuilt_loop
 from certify.gamma.bounded import GRID, input_map, slab_rho
-from certify.gamma.bounded_interval import check_pieces, exact_P
+from certify.gamma.bounded_interval import check_pieces
 from certify.gamma.checks import check_composite
 
 
@@ -59,7 +59,7 @@ def check_bounded_full_state(section, data: dict[str, Any], derived, report: Che
 
 
 def _check_continuum(record, claimed: list, data: dict[str, Any], derived, report: CheckReport) -> None:
-    """Every piece of the continuum re-proved exactly with the P of its claimed grid gamma (bounded_interval)."""
+    """Every piece of the continuum re-proved exactly with its own P (certify/gamma/bounded_interval.py)."""
     if not claimed:
         report.add("input bounds, full state: the continuum starts at a claimed grid gamma", False, "no claimed gamma")
         return
@@ -68,8 +68,7 @@ def _check_continuum(record, claimed: list, data: dict[str, Any], derived, repor
             "gamma": {"composite": claimed[0]["composite"], "profile": (data.get("gamma") or {}).get("profile")}}
     loop = rebuilt_loop(view)
     (u,) = derived.problem.inputs
-    P_of = {step["gamma"]: exact_P(step) for step in claimed}
-    failures = check_pieces(derived.nf, loop, derived.problem.input_bounds[u], record, P_of)
+    failures = check_pieces(derived.nf, loop, derived.problem.input_bounds[u], record)
     starts = sympy.Rational(record["interval"][0]) == sympy.Rational(claimed[0]["gamma"])
     report.add("input bounds, full state: admissible at every gamma of the continuum (one W per piece: decrease and "
                "x0 in {W <= rho_u} for all gamma of the piece, exact Sturm root counts)", starts and not failures,

@@ -138,12 +138,23 @@ def bounded_full_state(nf: NormalForm, certificate: Certificate) -> dict[str, An
             step.pop("W_x0", None)
     reason = (f"admissible at every grid gamma in [{interval[0]:.4g}, {interval[1]:.4g}]" if interval else
               "no grid gamma is admissible: x0 is never inside a certified {W <= rho_u}")
-    whole = continuum(nf, loop, box, steps, run) if run else None
+    whole = continuum(nf, loop, box, steps, run, search=lambda s: _searched_P(nf, loop, certificate, box, s)) \
+        if run else None
     if whole:
         reason += f"; admissible at every gamma in [{float(sympy.Rational(whole['interval'][0])):.4g}, " \
                   f"{float(sympy.Rational(whole['interval'][1])):.4g}] (exact, certify/gamma/bounded_interval.py)"
     return {"status": "computed", "method": "composite-input-slab", "grid": [loop.gamma_ref * f for f in GRID],
             "steps": steps, "gamma_interval": interval, "reason": reason} | ({"continuum": whole} if whole else {})
+
+
+def _searched_P(nf: NormalForm, loop: ClosedLoop, certificate: Certificate, box, s) -> tuple[float, sympy.Matrix] | None:
+    """(gamma, exact P) of the steered composite W searched at gamma = gamma_ref s (a candidate for a piece of
+    the continuum, whose proof is certify/gamma/bounded_interval.py's, not this search's); None: none found."""
+    gamma = float(s) * loop.gamma_ref
+    step = _step(nf, loop, certificate, box, gamma)
+    if "composite" not in step:
+        return None
+    return gamma, sympy.Matrix([[sympy.Rational(v) for v in row] for row in step["composite"]["P_exact"]])
 
 
 def _longest_run(indices: list[int]) -> list[int]:

@@ -103,17 +103,29 @@ def piece_holds(loop_s, box, P: sympy.Matrix, lo, hi) -> list[str]:
     return [name for name, expr in conditions(loop_s, box, P) if not positive_on(expr, lo, hi)]
 
 
-def cover(loop_s, box, lo: sympy.Rational, hi: sympy.Rational, candidates: list[tuple[str, sympy.Matrix]],
+Candidate = tuple[float, sympy.Matrix]
+"""(the gamma at which a W = z'Pz was searched, its exact P)."""
+
+
+def cover(loop_s, box, lo: sympy.Rational, hi: sympy.Rational, candidates: list[Candidate], search,
           depth: int = 0) -> list[dict] | None:
-    """Pieces covering [lo, hi] in s, each {"s": [a, b], "P_from": label} proved with one candidate P (None: a gap)."""
-    for label, P in candidates:
+    """Pieces covering [lo, hi] in s, each {"s": [a, b], "found_at", "P"} proved with one P (None: a gap).
+
+    The candidates are tried on the whole piece; then (``search``, once per piece: s -> Candidate or
+    None) a P searched at its midpoint; then the two halves, down to SPLIT_DEPTH halvings."""
+    for found_at, P in candidates:
         if not piece_holds(loop_s, box, P, lo, hi):
-            return [{"s": [lo, hi], "P_from": label}]
+            return [{"s": [lo, hi], "found_at": found_at, "P": P}]
     if depth >= SPLIT_DEPTH:
         return None
     middle = (lo + hi) / 2
-    left = cover(loop_s, box, lo, middle, candidates, depth + 1)
-    right = cover(loop_s, box, middle, hi, candidates, depth + 1) if left is not None else None
+    fresh = search(middle) if search is not None and depth == 0 else None
+    if fresh is not None:
+        candidates = [fresh, *candidates]
+        if not piece_holds(loop_s, box, fresh[1], lo, hi):
+            return [{"s": [lo, hi], "found_at": fresh[0], "P": fresh[1]}]
+    left = cover(loop_s, box, lo, middle, candidates, search, depth + 1)
+    right = cover(loop_s, box, middle, hi, candidates, search, depth + 1) if left is not None else None
     return None if left is None or right is None else left + right
 
 
@@ -139,41 +151,62 @@ def exact_P(step: dict) -> sympy.Matrix:
     return sympy.Matrix([[sympy.Rational(v) for v in row] for row in step["composite"]["P_exact"]])
 
 
-def continuum(nf: NormalForm, loop: ClosedLoop, box, steps: list[dict], run: list[int]) -> dict | None:
+def continuum(nf: NormalForm, loop: ClosedLoop, box, steps: list[dict], run: list[int], search=None) -> dict | None:
     """The ``continuum`` record: contiguous pieces from the smallest claimed grid gamma on (module docstring).
 
-    Gaps between consecutive admissible grid gammas are covered with their two P's; when every gap is,
-    the largest one's P is pushed towards the next grid gamma. None when nothing beyond the grid points is proved.
+    Each gap between consecutive admissible grid gammas is covered with their P's (and one searched at
+    its midpoint by ``search``: s -> (gamma, P) or None); when every gap is, the largest one's P is
+    pushed towards the next grid gamma, then once more with the better of two P's searched beyond. None: nothing proved
+    beyond the grid points.
     """
     ref = _rational(loop.gamma_ref)
     loop_s = symbolic_loop(nf, loop)
     P = {i: exact_P(steps[i]) for i in run if positive_definite(exact_P(steps[i]))}
+    safe_search = None if search is None else lambda s: _positive(search(s))
     pieces: list[dict] = []
     reach = run[0]
     for i, j in zip(run, run[1:]):
         if i not in P or j not in P:
             break
         got = cover(loop_s, box, _rational(steps[i]["gamma"]) / ref, _rational(steps[j]["gamma"]) / ref,
-                    [(steps[i]["gamma"], P[i]), (steps[j]["gamma"], P[j])])
+                    [(steps[i]["gamma"], P[i]), (steps[j]["gamma"], P[j])], safe_search)
         if got is None:
             break
         pieces, reach = pieces + got, j
     if reach == run[-1] and reach in P:
-        last = _rational(steps[reach]["gamma"]) / ref
-        limit = _rational(steps[reach + 1]["gamma"]) / ref if reach + 1 < len(steps) else 2 * last
-        top = extend(loop_s, box, P[reach], last, limit)
-        if top > last:
-            pieces.append({"s": [last, top], "P_from": steps[reach]["gamma"]})
+        pieces += _beyond(loop_s, box, ref, steps, reach, P[reach], safe_search)
     if not pieces:
         return None
     return {"interval": [sympy.sstr(ref * pieces[0]["s"][0]), sympy.sstr(ref * pieces[-1]["s"][1])],
-            "pieces": [{"gamma": [sympy.sstr(ref * a) for a in piece["s"]], "P_from": piece["P_from"]}
+            "pieces": [{"gamma": [sympy.sstr(ref * a) for a in piece["s"]], "found_at": piece["found_at"],
+                        "P_exact": [[sympy.sstr(v) for v in row] for row in piece["P"].tolist()]}
                        for piece in pieces]}
 
 
-def check_pieces(nf: NormalForm, loop: ClosedLoop, box, record: dict, P_of: dict[float, sympy.Matrix]) -> list[str]:
-    """Every stored piece re-proved with the P of its grid gamma, contiguous over the stored interval;
-    the failures (empty: the continuum claim holds). ``P_of``: the claimed grid gammas' exact P."""
+def _positive(candidate: Candidate | None) -> Candidate | None:
+    return candidate if candidate is not None and positive_definite(candidate[1]) else None
+
+
+def _beyond(loop_s, box, ref, steps: list[dict], reach: int, P: sympy.Matrix, search) -> list[dict]:
+    """Pieces above the largest admissible grid gamma: its P pushed up, then the better of two P's searched beyond."""
+    last = _rational(steps[reach]["gamma"]) / ref
+    limit = _rational(steps[reach + 1]["gamma"]) / ref if reach + 1 < len(steps) else 2 * last
+    pieces = []
+    top = extend(loop_s, box, P, last, limit)
+    if top > last:
+        pieces.append({"s": [last, top], "found_at": steps[reach]["gamma"], "P": P})
+    best = None
+    for point in ((top + (limit - top) / 16), (top + limit) / 2) if search is not None else ():
+        fresh = search(point)  # a W steered just above top, or half way to the next grid gamma
+        higher = extend(loop_s, box, fresh[1], top, limit) if fresh is not None else top
+        if higher > top and (best is None or higher > best["s"][1]):
+            best = {"s": [top, higher], "found_at": fresh[0], "P": fresh[1]}
+    return pieces + ([best] if best else [])
+
+
+def check_pieces(nf: NormalForm, loop: ClosedLoop, box, record: dict) -> list[str]:
+    """Every stored piece re-proved with its own exact P (P > 0 and the conditions on the whole piece), the
+    pieces tiling the stored interval; the failures (empty: the continuum claim holds)."""
     ref = _rational(loop.gamma_ref)
     loop_s = symbolic_loop(nf, loop)
     failures = []
@@ -184,9 +217,9 @@ def check_pieces(nf: NormalForm, loop: ClosedLoop, box, record: dict, P_of: dict
             a[1] != b[0] for a, b in zip(ends, ends[1:])) or any(lo >= hi or lo <= 0 for lo, hi in ends):
         failures.append("the pieces do not tile the interval")
     for piece, (lo, hi) in zip(pieces, ends):
-        P = P_of.get(piece["P_from"])
-        if P is None or not positive_definite(P):
-            failures.append(f"piece {piece['gamma']}: P_from {piece['P_from']} is no claimed grid gamma with P > 0")
+        P = sympy.Matrix([[sympy.Rational(v) for v in row] for row in piece["P_exact"]])
+        if P.shape != (len(loop.variables),) * 2 or P != P.T or not positive_definite(P):
+            failures.append(f"piece {piece['gamma']}: P is not a symmetric positive definite matrix of the loop's size")
             continue
         failures += [f"piece {piece['gamma']}: {name}" for name in piece_holds(loop_s, box, P, lo / ref, hi / ref)]
     return failures

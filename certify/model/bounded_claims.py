@@ -45,7 +45,7 @@ def _full_state_claims(section: dict | None) -> list[dict]:
     if whole:
         low_c, high_c = (float(Fraction(v)) for v in whole["interval"])
         statement += (f" The same holds at every gamma in [{low_c:.4g}, {high_c:.4g}], not only at grid gammas: on each "
-                      f"of {len(whole['pieces'])} piece(s) of that interval one W = z'Pz (the P of a grid gamma) "
+                      f"of {len(whole['pieces'])} piece(s) of that interval one W = z'Pz (its exact P stored) "
                       "decreases and contains x0 inside its input slab for every gamma of the piece (exact root "
                       "counts in gamma). Nothing is claimed at other gammas.")
     else:

@@ -52,14 +52,19 @@ def _gap(record):
     record["pieces"] = record["pieces"][:1] + record["pieces"][2:]
 
 
-def _unclaimed_P(record):
-    record["pieces"][0]["P_from"] = 0.5
+def _other_P(record):  # a P that is no Lyapunov matrix of the loop
+    n = len(record["pieces"][0]["P_exact"])
+    record["pieces"][0]["P_exact"] = [["1" if i == j else "0" for j in range(n)] for i in range(n)]
+
+
+def _indefinite_P(record):
+    record["pieces"][-1]["P_exact"][0][0] = "-1"
 
 
 def _lower_start(record):
     record["interval"][0] = record["pieces"][0]["gamma"][0] = "1/16"
 
 
-@pytest.mark.parametrize("change", [_beyond_the_hand_bound, _gap, _unclaimed_P, _lower_start])
+@pytest.mark.parametrize("change", [_beyond_the_hand_bound, _gap, _other_P, _indefinite_P, _lower_start])
 def test_every_tampering_fails(certificate, change):
     assert NAME in _failed(_tampered(certificate, change))
