@@ -84,8 +84,13 @@ def _full_state_text(entry: dict | None) -> str:
     interval = entry.get("gamma_interval")
     if not interval:
         return "no grid gamma at which x0 is proved inside {W <= rho_u}"
-    return (f"admissible gamma in [{interval[0]:.4g}, {interval[1]:.4g}] on the grid (x0 proved inside a set where the "
-            "law's input stays in U, at each grid gamma of that range; nothing claimed at other gammas)")
+    text = (f"admissible gamma in [{interval[0]:.4g}, {interval[1]:.4g}] on the grid (x0 proved inside a set where the "
+            "law's input stays in U, at each grid gamma of that range")
+    whole = entry.get("continuum")
+    if not whole:
+        return text + "; nothing claimed at other gammas)"
+    low, high = (float(Fraction(v)) for v in whole["interval"])
+    return text + f"), and at every gamma in [{low:.4g}, {high:.4g}] (exact root counts in gamma)"
 
 
 def bounded_figure(problem: Problem, path: str | Path, *, t_final: float | None = None) -> Path | None:
