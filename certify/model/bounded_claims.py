@@ -8,7 +8,8 @@ re-proved by certify/certificate/bounded_minphase.py).
 ``bounded-full-state``: at each grid gamma of an interval [gamma_min, gamma_max] the composite W is
 certified and x0 lies in the sublevel set of W on which the min-phase law's input stays in U, so the
 full state stays bounded from x0 with u in U (``input_bounds.full_state``, certify/gamma/bounded.py,
-re-proved by certify/certificate/bounded_full_state.py). Rendered from the numbers only.
+re-proved by certify/certificate/bounded_full_state.py); with a ``continuum`` record also at every gamma
+of a whole interval (certify/gamma/bounded_interval.py). Rendered from the numbers only.
 """
 
 from __future__ import annotations
@@ -39,8 +40,16 @@ def _full_state_claims(section: dict | None) -> list[dict]:
                  f"each of the gammas {', '.join(f'{g:.4g}' for g in gammas)} (the smallest gamma, times the "
                  f"problem's profile; admissible from {low} to gamma_max = {interval[1]:.4g} on the grid): there the "
                  "composite W is certified and x0 lies in {W <= rho_u}, the largest sublevel set of W on which that "
-                 "law's input stays in U (exact). Nothing is claimed between the grid gammas, nor at the grid gammas "
-                 "outside that range.")
+                 "law's input stays in U (exact).")
+    whole = entry.get("continuum")
+    if whole:
+        low_c, high_c = (float(Fraction(v)) for v in whole["interval"])
+        statement += (f" The same holds at every gamma in [{low_c:.4g}, {high_c:.4g}], not only at grid gammas: on each "
+                      f"of {len(whole['pieces'])} piece(s) of that interval one W = z'Pz (its exact P stored) "
+                      "decreases and contains x0 inside its input slab for every gamma of the piece (exact root "
+                      "counts in gamma). Nothing is claimed at other gammas.")
+    else:
+        statement += " Nothing is claimed between the grid gammas, nor at the grid gammas outside that range."
     return [{"kind": "bounded-full-state", "statement": statement, "gamma_interval": list(interval),
              "proof": ["input_bounds.full_state"], "check": ["composite-input-slab"]}]
 
@@ -56,9 +65,11 @@ def _zero_dynamics_claims(section: dict | None) -> list[dict]:
     else:
         rho = float(Fraction(entry["rho"]))
         region = "all of eta" if entry.get("rho_region") == "oo" else f"V <= {float(Fraction(entry['rho_region'])):.6g}"
-        where = (f"for every eta with V <= {rho:.6g} (V centred at the equilibrium; certified without the bounds: "
-                 f"{region}), a sublevel set the zero dynamics never leave, so they converge from there with u in U")
+        inside = " inside the polynomial constraints the proof states" if entry.get("method") == "sos-s-procedure" else ""
+        where = (f"for every eta with V <= {rho:.6g}{inside} (V centred at the equilibrium; certified without the "
+                 f"bounds: {region}), a sublevel set the zero dynamics never leave, so they converge from there with "
+                 "u in U")
     statement = (f"Under the input bounds {box}, the zero-dynamics certificate's barrier input is achievable: on the "
                  f"boundary phi = Gamma kappa(eta) some admissible u gives mu = kappa(eta) exactly, {where}.")
     return [{"kind": "bounded-zero-dynamics", "statement": statement, "proof": ["input_bounds.zero_dynamics", "V",
-             "kappa", "region"], "check": ["linear-ellipsoid"]}]
+             "kappa", "region"], "check": [entry.get("method")]}]
