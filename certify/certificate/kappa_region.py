@@ -29,10 +29,16 @@ NEEDS_REGION_PROOF = ("user",)
 """kappa kinds whose nonnegativity is not by construction (a constant mu_e >= 0, a square, max(0, .))."""
 
 
+def needs_region_proof(kappa: dict[str, Any]) -> bool:
+    """Whether kappa >= 0 must be proved on the region: a user kappa, and a polynomial kappa that is not the
+    designed square (the square carries its gain K; the V <-> kappa alternation's kappa has none)."""
+    return kappa.get("kind") in NEEDS_REGION_PROOF or (kappa.get("kind") == "polynomial" and "K" not in kappa)
+
+
 def check_kappa_region(data: dict[str, Any], derived: Derived | None, report: CheckReport) -> None:
     """kappa >= 0 on {V <= rho}: the stored S-procedure proof, rebuilt and verified (module docstring)."""
     kappa, proof = data.get("kappa") or {}, data.get("proof") or {}
-    if kappa.get("kind") not in NEEDS_REGION_PROOF or data.get("verdict") != "certified":
+    if not needs_region_proof(kappa) or data.get("verdict") != "certified":
         return
     record = proof.get("kappa_nonnegative")
     if not record:

@@ -27,7 +27,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "refinement is a fixed number of bisection steps, so reruns give the same gamma_min)")
     parser.add_argument("--synthesis", action="append", default=[], metavar="KEY=VALUE",
                         help="override a [synthesis] setting: v_degree=2,4 multiplier_degree=2 cone=sos|sdsos|dsos "
-                             "time_budget=SECONDS (repeatable)")
+                             "time_budget=SECONDS alternations=N kappa_alternations=N kappa_degree=D alternation_time=SECONDS "
+                             "(repeatable)")
     return parser
 
 

@@ -11,7 +11,12 @@ Keys (all optional; docs/problem-format.md):
 * ``time_budget``: seconds for the whole zero-dynamics search (default 120); each SOS solve gets at
   most what is left, and the escalation stops when it is spent (the reason says where it stopped);
 * ``alternations``: the most V <-> multiplier alternation steps that grow a region-of-attraction
-  certificate (certify.synthesis.alternation; default 0: the linearisation's V is kept, as before).
+  certificate (certify.synthesis.alternation; default 0: the linearisation's V is kept, as before);
+* ``kappa_alternations``: the most rounds of the V <-> kappa alternation, which searches a designed
+  feedback kappa (proved >= 0 on the region) and a quadratic V in turn for zero dynamics affine in mu
+  (certify.synthesis.kappa_alternation; default 0: the designed square kappa is kept);
+* ``kappa_degree``: the degree of the kappa that alternation searches (an integer from 1 to 4; default 2);
+* ``alternation_time``: seconds for the alternations of one problem (default 20).
 
 The same keys are accepted on the command line (``certify run --synthesis KEY=VALUE``), checked by the
 same validator, so a bad value gives one line naming the key and exit code 2.
@@ -24,7 +29,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-KEYS = {"v_degree", "multiplier_degree", "cone", "time_budget", "alternations"}
+KEYS = {"v_degree", "multiplier_degree", "cone", "time_budget", "alternations", "kappa_alternations", "kappa_degree",
+        "alternation_time"}
 CONES = ("sos", "sdsos", "dsos")
 
 
@@ -37,11 +43,19 @@ class SynthesisSettings:
     cone: str = "sos"
     time_budget: float = 120.0
     alternations: int = 0
+    kappa_alternations: int = 0
+    kappa_degree: int = 2
+    alternation_time: float = 20.0
 
     def describe(self) -> str:
         """The settings in words, for reasons that say what was tried."""
         multiplier = f", multiplier degree {self.multiplier_degree}" if self.multiplier_degree else ""
         alternations = f", up to {self.alternations} alternation steps" if self.alternations else ""
+        if self.kappa_alternations:
+            alternations += (f", up to {self.kappa_alternations} V-kappa alternation rounds (kappa of degree "
+                             f"{self.kappa_degree})")
+        if self.alternations or self.kappa_alternations:
+            alternations += f" within {self.alternation_time:g} s"
         return (f"V degree {' then '.join(map(str, self.v_degrees))}, cone {self.cone}{multiplier}{alternations}, "
                 f"time budget {self.time_budget:g} s")
 
@@ -77,6 +91,22 @@ def parse_synthesis(table: Mapping[str, Any], fail: Callable[[str, str], Excepti
         if isinstance(raw, bool) or not isinstance(raw, int) or not 0 <= raw <= 100:
             raise fail("synthesis.alternations", f"must be an integer from 0 to 100, got {raw!r}")
         settings = dataclasses.replace(settings, alternations=raw)
+    return _alternation_keys(table, settings, fail)
+
+
+def _alternation_keys(table: Mapping[str, Any], settings: SynthesisSettings, fail) -> SynthesisSettings:
+    """The V <-> kappa alternation's keys (module docstring), validated like the others."""
+    for key, low, high in (("kappa_alternations", 0, 100), ("kappa_degree", 1, 4)):
+        if key in table:
+            raw = table[key]
+            if isinstance(raw, bool) or not isinstance(raw, int) or not low <= raw <= high:
+                raise fail(f"synthesis.{key}", f"must be an integer from {low} to {high}, got {raw!r}")
+            settings = dataclasses.replace(settings, **{key: raw})
+    if "alternation_time" in table:
+        raw = table["alternation_time"]
+        if isinstance(raw, bool) or not isinstance(raw, (int, float)) or not 0 < raw < float("inf"):
+            raise fail("synthesis.alternation_time", f"must be a positive finite number of seconds, got {raw!r}")
+        settings = dataclasses.replace(settings, alternation_time=float(raw))
     return settings
 
 

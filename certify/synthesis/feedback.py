@@ -173,15 +173,17 @@ def _nonnegative(kappa: sympy.Expr, eta, bounds, constraints) -> bool:
 
 
 def _certify_kappa(nf, zd, kappa, eta_e, bounds, constraints, described, say, *, kind, nonneg_reason,
-                   on_region: bool = False, search=None) -> Certificate | None:
-    """The positive-feedback certificate under ``kappa``; ``on_region``: prove kappa >= 0 on {V <= rho} too."""
+                   on_region: bool = False, search=None, shape=None, rho_cap=None) -> Certificate | None:
+    """The positive-feedback certificate under ``kappa``; ``on_region``: prove kappa >= 0 on {V <= rho} too;
+    ``shape``, ``rho_cap``: a given quadratic V and the largest level (the V <-> kappa alternation's)."""
     q_cl = [q.subs(MU, kappa) for q in zd.q]
     search = search or Search(nf.problem.synthesis)
     exact_point = tuple(eta_e) if all(isinstance(v, sympy.Rational) for v in eta_e) else None
     eta_e = np.asarray([float(v) for v in eta_e], dtype=float)
-    for degree in search.degrees(f"{kind} kappa"):
+    for degree in search.degrees(f"{kind} kappa") if shape is None else (2,):
         found = lyapunov_certificate(q_cl, zd.eta, exact_point or eta_e, bounds, constraints, degree, say,
-                                     nf.problem.name, extra=[kappa] if on_region else (), settings=search)
+                                     nf.problem.name, extra=[kappa] if on_region else (), settings=search,
+                                     shape=shape, rho_cap=rho_cap)
         if found is None:
             continue
         rho, kappa_proof = found.rho, None

@@ -61,14 +61,16 @@ class LyapunovCertificate:
 
 def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], eta_e: np.ndarray,
                          bounds: dict, constraints: Sequence[sympy.Expr], degree: int, say,
-                         label: str, extra: Sequence[sympy.Expr] = (), settings=None) -> LyapunovCertificate | None:
+                         label: str, extra: Sequence[sympy.Expr] = (), settings=None, shape: Polynomial | None = None,
+                         rho_cap: float | None = None) -> LyapunovCertificate | None:
     """Search V of ``degree`` for eta' = q(eta) around eta_e; None when not found or not verified.
 
     ``bounds``: {eta_j: (lo, hi)} for coordinates with interval bounds; ``constraints``: further
     expressions of eta that are >= 0 on the domain; ``extra``: expressions (a feedback kappa) to
     return as polynomials in the certificate's w (they must recast without a denominator); ``settings``:
-    a ``certify.synthesis.settings.Search`` (cone, multiplier degree, time left). Raises CertifyError when
-    q cannot be recast.
+    a ``certify.synthesis.settings.Search`` (cone, multiplier degree, time left); ``shape``: a quadratic V in
+    w (the V <-> kappa alternation's, certify.synthesis.kappa_alternation) whose region of attraction is
+    bisected instead of the searches, with rho at most ``rho_cap``. Raises CertifyError when q cannot be recast.
     """
     rc = recast(list(q) + list(constraints) + list(extra), eta, bounds)
     z = rc.variables
@@ -103,10 +105,10 @@ def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], e
     denominator_proof = _denominator_proof(denominators, D_poly, poly, inequalities, equalities, names)
 
     local = False
-    result = _search(names, flow, inequalities, equalities, degree, say, label, settings)
+    result = _search(names, flow, inequalities, equalities, degree, say, label, settings) if shape is None else None
     if result is None and degree == 2 and not equalities:
         result = _local_search(names, flow, D_poly, inequalities, say, label,
-                               settings.alternations if settings is not None else 0)
+                               settings.alternations if settings is not None else 0, shape, rho_cap)
         local = result is not None
     if result is None:
         return None
@@ -217,27 +219,28 @@ def _numeric_poly(value, names) -> Polynomial:
     return value if isinstance(value, Polynomial) else Polynomial.constant(float(value), names)
 
 
-def _local_search(names, flow, D: Polynomial, inequalities, say, label, alternations: int = 0):
+def _local_search(names, flow, D: Polynomial, inequalities, say, label, alternations: int = 0,
+                  shape: Polynomial | None = None, rho_cap: float | None = None):
     """Region-of-attraction certificate: V from the linearisation, largest rho with decrease on {V <= rho}.
 
-    V = w'Pw with A'P + PA = -I (A the Jacobian of F / D at 0); then for each rho the program
-    -(grad V . F) - eps|w|^2 - r (rho - V) is SOS with r SOS (vanishing at 0 is not needed:
+    V = w'Pw with A'P + PA = -I (A the Jacobian of F / D at 0), or the given ``shape``; then for each rho
+    the program -(grad V . F) - eps|w|^2 - r (rho - V) is SOS with r SOS (vanishing at 0 is not needed:
     rho - V > 0 there) — linear in r for fixed rho, so rho is bisected with a re-used program —
-    and rho is capped so that {V <= rho} stays inside the domain.
+    and rho is capped so that {V <= rho} stays inside the domain (and at most ``rho_cap``).
     """
     n = len(names)
     d0 = float(D.evaluate(np.zeros(n)))
     A = np.array([[float(f.diff(m).evaluate(np.zeros(n))) / d0 for m in names] for f in flow])
     if np.max(np.linalg.eigvals(A).real) >= 0:
         return None
-    V = linearised_lyapunov(A, names)
-    found = _roa_bisect(V, names, flow, inequalities, say, label)
+    V = linearised_lyapunov(A, names) if shape is None else shape
+    found = _roa_bisect(V, names, flow, inequalities, say, label, rho_cap)
     if found is None:
         return None
     from certify.synthesis.alternation import grow_region
 
     rho, data, sublevel = found
-    if not alternations:
+    if not alternations or shape is not None:
         return V, data, {"rho_multiplier": "r0"}, float(rho), sublevel
     V, rho, (data, sublevel), record = grow_region(
         names, flow, inequalities, V, rho, (data, sublevel),
@@ -255,9 +258,11 @@ def linearised_lyapunov(A: np.ndarray, names) -> Polynomial:
     return sum((float(P[i, j]) * w[i] * w[j] for i in range(n) for j in range(n)), Polynomial.zero(names))
 
 
-def _roa_bisect(V, names, flow, inequalities, say, label):
-    """The largest rho (bisected, capped by the domain) with -(grad V . F) - eps|w|^2 - r (rho - V) SOS: (rho, data, sublevel)."""
+def _roa_bisect(V, names, flow, inequalities, say, label, limit: float | None = None):
+    """The largest rho (bisected, capped by the domain and ``limit``) with -(grad V . F) - eps|w|^2 - r (rho - V)
+    SOS: (rho, data, sublevel)."""
     cap, sublevel = _largest_sublevel(V, inequalities, (), names, say, label) if inequalities else (float("inf"), None)
+    cap = min(cap, limit) if limit is not None else cap
     zero = Polynomial.zero(names)
     w = Polynomial.variables_of(names)
     norm2 = sum((x * x for x in w), zero)

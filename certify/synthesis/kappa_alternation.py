@@ -1,0 +1,373 @@
+"""The V <-> kappa alternation: a designed feedback kappa and a quadratic V searched in turn (bilinear search).
+
+The positive-feedback certificate of certify.synthesis.feedback keeps the designed square
+kappa = (2 mu_e - K e)^2 / (4 mu_e) and the linearisation's V, and the region-of-attraction bisection
+then finds a small {V <= rho}. kappa enters the decrease condition linearly when the zero dynamics are
+affine in mu (eta' = a(eta) + b(eta) mu), so with V fixed the search over kappa is convex, and so is the
+search over V with kappa and the multipliers fixed. The alternation (as ROA and CLF/CBF tools do:
+Topcu-Packard-Seiler, Drake) repeats, in w = eta - eta_e:
+
+1. **kappa step** (V fixed): the largest rho (bisected, capped so {V <= rho} lies in the domain) for which
+   some kappa(w) = mu_e + (terms of degree 1..``kappa_degree``), SOS multipliers r (r(0) = 0), t, s_i make
+
+       -grad V . (a + b kappa) - eps |w|^2 - r (rho - V)          SOS   (decrease on {V <= rho})
+       kappa - t (rho - V) - sum_i s_i g_i                          SOS   (kappa >= 0 on {V <= rho} in the domain)
+
+   (kappa(0) = mu_e keeps the equilibrium eta_e);
+2. **V step** (kappa, r and t fixed): a new quadratic V, normalised so that the region is {V <= 1}, with
+   V - eps|w|^2 SOS, the two conditions above at rho = 1 (multipliers r, t rho: the last V / rho is
+   feasible), minimising trace(P), so the next kappa step starts from a rounder region.
+
+Each kappa step's region volume (rho^(n/2) / sqrt(det P)) enters a monotone record: a step that does
+not grow it by ``GROWTH`` ends the loop, as does the budget (``kappa_alternations`` rounds,
+``alternation_time`` seconds of the [synthesis] settings). Progress (level, volume, seconds, whether
+the target eta(x0) is inside) is printed per round. The result is an ordinary positive-feedback
+certificate: certify.synthesis.feedback rebuilds it for the final (kappa, V) (the region-of-attraction
+identity, kappa >= 0 on the region by certify.synthesis.region_kappa, the checks on the true dynamics),
+and ``certify check`` re-proves it with the same checkers.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import sympy
+
+from certify.sos import Polynomial, SOSProgram
+from certify.synthesis.alternation import quadratic_P, volume
+
+GROWTH = 0.01
+EPSILON = 1e-3
+GRAM_MARGIN = 1e-6
+SOLVE_LIMIT = 20.0
+DOUBLINGS = 12
+BISECTIONS = 8
+
+
+@dataclass(frozen=True)
+class Plant:
+    """The zero dynamics w' = a(w) + b(w) (mu - mu_e) in w = eta - eta_e (a(0) = 0: a is the flow under mu_e
+    without the rounding residue of eta_e), with the domain inequalities g_i(w) >= 0."""
+
+    names: tuple[str, ...]
+    a: tuple[Polynomial, ...]
+    b: tuple[Polynomial, ...]
+    mu_e: float
+    inequalities: tuple[Polynomial, ...]
+
+
+@dataclass(frozen=True)
+class Step:
+    """One kappa step's result: the level, the kappa (in w) and the multipliers r, t (numeric)."""
+
+    rho: float
+    kappa: Polynomial
+    r: Polynomial
+    t: Polynomial
+
+
+def affine_plant(q, eta, mu, eta_e, mu_e: float, inequalities) -> Plant | None:
+    """``Plant`` of the polynomial zero dynamics q(eta, mu) shifted to w = eta - eta_e; None unless q is
+    polynomial in eta and affine in mu (then the kappa step is convex)."""
+    names = tuple(f"w{i + 1}" for i in range(len(eta)))
+    w = [sympy.Symbol(n, real=True) for n in names]
+    shift = {s: wi + sympy.Float(float(c)) for s, wi, c in zip(eta, w, eta_e)}
+    a, b = [], []
+    for qi in q:
+        expanded = sympy.expand(qi)
+        if sympy.diff(expanded, mu, 2) != 0 or not expanded.is_polynomial(*eta, mu):
+            return None
+        slope = sympy.diff(expanded, mu)
+        a_i = Polynomial.from_sympy(sympy.expand(expanded.subs(mu, sympy.Float(float(mu_e))).subs(shift)), w)
+        constant = float(a_i.evaluate(np.zeros(len(names))))
+        if abs(constant) > 1e-8 * max(1.0, float(np.abs(a_i.coefficients).max(initial=0.0))):
+            return None  # eta_e is not an equilibrium under mu_e
+        a.append(a_i - constant if constant else a_i)
+        b.append(Polynomial.from_sympy(sympy.expand(slope.subs(shift)), w))
+    return Plant(names, tuple(a), tuple(b), float(mu_e), tuple(inequalities))
+
+
+def closed_flow(plant: Plant, kappa: Polynomial) -> list[Polynomial]:
+    """F = a + b (kappa - mu_e): the closed loop in w (kappa(0) = mu_e, so F(0) = 0 exactly)."""
+    deviation = kappa - float(kappa.evaluate(np.zeros(len(plant.names))))
+    return [a_i + b_i * deviation for a_i, b_i in zip(plant.a, plant.b)]
+
+
+def _norm2(names) -> Polynomial:
+    return sum((x * x for x in Polynomial.variables_of(names)), Polynomial.zero(names))
+
+
+def _v_dot(V: Polynomial, flow, names) -> Polynomial:
+    return sum((V.diff(m) * f for m, f in zip(names, flow)), Polynomial.zero(names))
+
+
+def kappa_program(plant: Plant, V: Polynomial, degree: int):
+    """Step 1's program for a fixed V with the level rho as a parameter: (program, kappa, r, t)."""
+    names = plant.names
+    prog = SOSProgram(names, margin=GRAM_MARGIN, name="alternation: kappa for a fixed V")
+    rho = prog.parameter("rho", 1.0)
+    deviation = prog.free_poly(degree, min_degree=1, name="kappa")
+    kappa = plant.mu_e + deviation
+    flow = [a_i + b_i * deviation for a_i, b_i in zip(plant.a, plant.b)]
+    top = max([f.degree for f in flow] + [2]) + 1
+    top += top % 2
+    r, _ = prog.sos_poly(max(top - 2, 2), min_degree=2, name="r0")
+    prog.add_sos(-_v_dot(V, flow, names) - EPSILON * _norm2(names) - r * rho + r * V, name="V_decrease")
+    k_top = max([kappa.degree, 2] + [g.degree for g in plant.inequalities])
+    k_top += k_top % 2
+    t, _ = prog.sos_poly(max(k_top - 2, 0), name="kappa_t")
+    expr = kappa - t * rho + t * V
+    for i, g in enumerate(plant.inequalities):
+        s_i, _ = prog.sos_poly(max(k_top - g.degree, 0) // 2 * 2, name=f"kappa_s{i}")
+        expr = expr - s_i * g
+    prog.add_sos(expr, name="kappa_nonnegative")
+    return prog, kappa, r, t
+
+
+def kappa_step(plant: Plant, V: Polynomial, start: float, cap: float, degree: int, deadline: float) -> Step | None:
+    """The largest rho in [start, cap] (doubling, then bisection to 2%) with a kappa for V (step 1), or None."""
+    prog, kappa, r, t = kappa_program(plant, V, degree)
+    names = plant.names
+
+    def attempt(value: float) -> Step | None:
+        prog.set_parameters(rho=value)
+        result = prog.solve(time_limit=max(1.0, min(SOLVE_LIMIT, deadline - time.monotonic())))
+        if not result.feasible:
+            return None
+        return Step(value, _numeric(result.value(kappa), names), _numeric(result.value(r), names),
+                    _numeric(result.value(t), names))
+
+    best = attempt(min(start, cap))
+    for _ in range(DOUBLINGS if best is None else 0):  # the start is too large: quarter it until feasible
+        start /= 4
+        if time.monotonic() > deadline or (best := attempt(min(start, cap))) is not None:
+            break
+    if best is None:
+        return None
+    high = None
+    for _ in range(DOUBLINGS):
+        if best.rho >= cap or time.monotonic() > deadline:
+            return best
+        trial = attempt(min(best.rho * 2, cap))
+        if trial is None:
+            high = min(best.rho * 2, cap)
+            break
+        best = trial
+    for _ in range(BISECTIONS):
+        if high is None or high / best.rho < 1.02 or time.monotonic() > deadline:
+            break
+        middle = float(np.sqrt(best.rho * high))
+        trial = attempt(middle)
+        best, high = (trial, high) if trial is not None else (best, middle)
+    return best
+
+
+def v_step(plant: Plant, step: Step, deadline: float) -> Polynomial | None:
+    """Step 2: a quadratic V with kappa, r and t rho fixed, {V <= 1} the new region, minimising trace(P)."""
+    names = plant.names
+    prog = SOSProgram(names, margin=GRAM_MARGIN, name="alternation: V for a fixed kappa")
+    V, _ = prog.sos_poly(np.eye(len(names), dtype=np.int64), name="V")
+    prog.add_sos(V - EPSILON * _norm2(names), name="V_positive")
+    flow = closed_flow(plant, step.kappa)
+    prog.add_sos(-_v_dot(V, flow, names) - EPSILON * _norm2(names) - step.r + step.r * V, name="V_decrease")
+    t = step.t * step.rho
+    expr = step.kappa - t + t * V
+    k_top = max([step.kappa.degree, 2] + [g.degree for g in plant.inequalities])
+    k_top += k_top % 2
+    for i, g in enumerate(plant.inequalities):
+        s_i, _ = prog.sos_poly(max(k_top - g.degree, 0) // 2 * 2, name=f"kappa_s{i}")
+        expr = expr - s_i * g
+    prog.add_sos(expr, name="kappa_nonnegative")
+    trace = sum((V.diff(m).diff(m) for m in names), Polynomial.zero(names))
+    prog.minimize(trace.subs({m: 0.0 for m in names}))
+    result = prog.solve(time_limit=max(1.0, min(SOLVE_LIMIT, deadline - time.monotonic())))
+    return _numeric(result.value(V), names) if result.feasible else None
+
+
+def alternate(plant: Plant, V: Polynomial, step: Step, *, rounds: int, degree: int, seconds: float, cap_of,
+              target: np.ndarray | None, say, label: str):
+    """Alternate (module docstring) from V and its kappa step; returns (V, rho, kappa, record).
+
+    ``cap_of(V)`` is the largest level with {V <= level} in the domain; ``target`` a point w (eta(x0) - eta_e)
+    the region should contain, reported per round. The record holds the region volumes, first the given one's.
+    """
+    names = plant.names
+    started = time.monotonic()
+    deadline = started + seconds
+    record = [volume(V, step.rho, names)]
+    best = (V, step.rho, step.kappa)
+    for round_ in range(1, rounds + 1):
+        if time.monotonic() > deadline:
+            say(f"{label}: V-kappa alternation stopped before round {round_}: time budget {seconds:g} s")
+            break
+        shape = v_step(plant, step, deadline)
+        step = kappa_step(plant, shape, 1.0, cap_of(shape), degree, deadline) if shape is not None else None
+        if step is None:
+            say(f"{label}: V-kappa alternation round {round_}: no new (V, kappa); stopped")
+            break
+        grown = volume(shape, step.rho, names)
+        inside = "" if target is None else (", target eta(x0) inside" if contains(shape, step.rho, target)
+                                             else ", target eta(x0) outside")
+        say(f"{label}: V-kappa alternation round {round_}: level {step.rho:.4g}, volume {record[-1]:.4g} -> "
+            f"{grown:.4g} ({time.monotonic() - started:.1f} s{inside})")
+        if grown <= record[-1] * (1 + GROWTH):
+            break
+        record.append(grown)
+        best = (shape, step.rho, step.kappa)
+    return (*best, record)
+
+
+def contains(V: Polynomial, rho: float, target: np.ndarray | None) -> bool:
+    """Whether the point w = ``target`` lies in {V <= rho}."""
+    return target is not None and float(V.evaluate(target)) <= rho
+
+
+def _numeric(value, names) -> Polynomial:
+    return value if isinstance(value, Polynomial) else Polynomial.constant(float(value), names)
+
+
+
+
+# ----------------------------------------------------------------------------------------
+# the search in the pipeline: equilibria tried, the best region, the ordinary certificate
+
+
+CANDIDATES = 5
+"""How many equilibria (mu_e > 0, spread over the grid of mu) the alternation starts from."""
+
+
+def alternated_feedback(nf, zd, equilibria, domain, one_shot, say, search):
+    """A positive-feedback certificate from the V <-> kappa alternation, or None (not asked, not applicable,
+    or no better than ``one_shot``, the designed square's certificate or None).
+
+    Each candidate equilibrium starts from its LQR gain (V from the linearised closed loop) and is
+    alternated; the best region is the one that contains the target eta(x0), else the largest. The
+    winner is re-certified by certify.synthesis.feedback as an ordinary certificate (kind "polynomial",
+    kappa >= 0 proved on the region).
+    """
+    from certify.analysis.zero_dynamics import MU
+    from certify.synthesis.feedback import _certify_kappa
+
+    settings = search.settings
+    label = nf.problem.name
+    if not settings.kappa_alternations or (one_shot is not None and one_shot.region.get("kind") == "global"):
+        return None
+    bounds, constraints, described = domain
+    target_eta = _target(nf)
+    deadline = time.monotonic() + min(settings.alternation_time, max(search.left(), 0.0))
+    runs = []
+    for eq in _spread([e for e in equilibria if e.mu_e > 0 and np.isfinite(e.mu_e)], CANDIDATES):
+        if time.monotonic() > deadline:
+            break
+        plant = affine_plant(zd.q, zd.eta, MU, eq.eta_e, eq.mu_e, _inequalities(zd.eta, eq.eta_e, bounds, constraints))
+        if plant is None:
+            say(f"{label}: V-kappa alternation not applicable: the zero dynamics are not polynomial and affine in mu")
+            return None
+        start = _lqr_start(plant)
+        if start is None:
+            continue
+        say(f"{label}: V-kappa alternation from mu_e = {eq.mu_e:.4g}, eta_e = {np.round(eq.eta_e, 4).tolist()}")
+        V0 = start
+        target = None if target_eta is None else target_eta - eq.eta_e
+        first = kappa_step(plant, V0, 1.0, _cap(plant, V0), settings.kappa_degree, deadline)
+        if first is None:
+            continue
+        V, rho, kappa, record = alternate(plant, V0, first, rounds=settings.kappa_alternations,
+                                          degree=settings.kappa_degree, seconds=max(deadline - time.monotonic(), 0.0),
+                                          cap_of=lambda shape: _cap(plant, shape), target=target, say=say, label=label)
+        runs.append((contains(V, rho, target), record[-1], eq, V, rho, kappa, record))
+    if not runs:
+        return None
+    inside, size, eq, V, rho, kappa, record = max(runs, key=lambda run: run[:2])
+    if one_shot is not None and _score(one_shot, nf, target_eta) >= (inside, size):
+        say(f"{label}: V-kappa alternation: no larger region than the designed square's; kept")
+        return None
+    kappa_eta = _in_eta(kappa, zd.eta, eq.eta_e)
+    certificate = _certify_kappa(nf, zd, kappa_eta, eq.eta_e, bounds, constraints, described, say, kind="polynomial",
+                                 nonneg_reason="proved >= 0 on the certified region {V <= rho} by an S-procedure "
+                                               "(SOS, proof.kappa_nonnegative)",
+                                 on_region=True, search=search, shape=V, rho_cap=rho)
+    if certificate is None:
+        say(f"{label}: V-kappa alternation: the final (kappa, V) was not re-certified")
+        return None
+    log = {"rounds": len(record) - 1, "equilibria_tried": len(runs), "target_inside": bool(inside),
+           "kappa_degree": settings.kappa_degree}
+    return certificate.with_(
+        kappa=certificate.kappa | {"design": "V <-> kappa alternation (kappa >= 0 proved on the region)",
+                                   "alternation": log},
+        proof=certificate.proof | {"multipliers": certificate.proof["multipliers"] | {"alternation_volumes": record}})
+
+
+def _spread(equilibria, count: int):
+    """At most ``count`` equilibria, evenly spread over the list (which follows the grid of mu)."""
+    if len(equilibria) <= count:
+        return list(equilibria)
+    return [equilibria[int(round(i))] for i in np.linspace(0, len(equilibria) - 1, count)]
+
+
+def _inequalities(eta, eta_e, bounds, constraints) -> tuple[Polynomial, ...]:
+    """The domain's inequalities g_i(w) >= 0 in w = eta - eta_e (bounds as (v - lo)(hi - v))."""
+    names = [sympy.Symbol(f"w{i + 1}", real=True) for i in range(len(eta))]
+    shift = {s: wi + sympy.Float(float(c)) for s, wi, c in zip(eta, names, eta_e)}
+    exprs = list(constraints) + [(v - lo) * (hi - v) for v, (lo, hi) in bounds.items() if v in eta]
+    return tuple(Polynomial.from_sympy(sympy.expand(sympy.sympify(g).subs(shift)), names) for g in exprs)
+
+
+def _lqr_start(plant: Plant):
+    """V0 of the linearised closed loop A - b(0) K under the LQR gain K of (A, b(0)), or None."""
+    import scipy.linalg
+
+    from certify.synthesis.lyapunov import linearised_lyapunov
+
+    n, zero = len(plant.names), np.zeros(len(plant.names))
+    A = np.array([[float(f.diff(m).evaluate(zero)) for m in plant.names] for f in plant.a])
+    B = np.array([float(b.evaluate(zero)) for b in plant.b]).reshape(-1, 1)
+    try:
+        X = scipy.linalg.solve_continuous_are(A, B, np.eye(n), np.eye(1))
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    K = (B.T @ X).ravel()
+    closed = A - B @ K[None, :]
+    if np.max(np.linalg.eigvals(closed).real) >= 0:
+        return None
+    return linearised_lyapunov(closed, plant.names)
+
+
+def _cap(plant: Plant, V: Polynomial) -> float:
+    """The largest level with {V <= level} inside the domain (the sublevel bisection of the Lyapunov search)."""
+    from certify.synthesis.lyapunov import _largest_sublevel
+
+    if not plant.inequalities:
+        return 1e6
+    return _largest_sublevel(V, plant.inequalities, (), plant.names, lambda text: None, "alternation")[0]
+
+
+def _target(nf) -> np.ndarray | None:
+    """eta(x0) of the problem's [simulation] x0, the point the region should contain (None without x0)."""
+    x0 = nf.problem.x0
+    if x0 is None:
+        return None
+    at = dict(zip(nf.states, x0))
+    try:
+        return np.array([float(e.subs(at)) for e in nf.eta])
+    except (TypeError, ValueError):
+        return None
+
+
+def _score(certificate, nf, target_eta) -> tuple[bool, float]:
+    """(target inside, region volume) of a quadratic-V sublevel certificate, comparable with the runs'."""
+    V = Polynomial.from_dict(certificate.V["polynomial"])
+    rho = certificate.region.get("rho")
+    if V.degree != 2 or rho is None:
+        return (False, 0.0)
+    target = None if target_eta is None else target_eta - np.array(certificate.eta_e, dtype=float)
+    return contains(V, float(rho), target), volume(V, float(rho), V.variables)
+
+
+def _in_eta(kappa: Polynomial, eta, eta_e) -> sympy.Expr:
+    """kappa(w) as an expression of eta (w = eta - eta_e), expanded."""
+    w = [sympy.Symbol(n) for n in kappa.variables]
+    shift = {wi: s - sympy.Float(float(c)) for wi, s, c in zip(w, eta, eta_e)}
+    return sympy.expand(kappa.to_sympy(w).subs(shift))
