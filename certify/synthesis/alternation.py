@@ -75,19 +75,21 @@ def new_shape(names, flow, r: Polynomial, epsilon: float, margin: float, time_li
 
 
 def grow_region(names, flow, inequalities, V: Polynomial, rho: float, extra, bisect, say, label: str,
-                iterations: int = ITERATIONS, epsilon: float = 1e-3, margin: float = 1e-6):
+                iterations: int = ITERATIONS, epsilon: float = 1e-3, margin: float = 1e-6,
+                seconds: float = TIME_BUDGET):
     """Alternate (module docstring) from the certificate (V, rho, extra = (Gram data, sublevel proof)).
 
     ``bisect(V)`` is the region-of-attraction bisection of certify.synthesis.lyapunov for a fixed V:
     (rho, Gram data, sublevel proof) or None. Returns the best (V, rho, extra, record of volumes).
-    ``epsilon`` and ``margin`` are the Lyapunov search's (its decrease rate and Gram margin).
+    ``epsilon`` and ``margin`` are the Lyapunov search's (its decrease rate and Gram margin); ``seconds`` the
+    time budget ([synthesis] alternation_time).
     """
     record = [volume(V, rho, names)]
     best = (V, rho, extra)
     started = time.monotonic()
     for step in range(iterations):
-        if time.monotonic() - started > TIME_BUDGET:
-            say(f"{label}: alternation stopped after {step} step(s): time budget {TIME_BUDGET:g} s")
+        if time.monotonic() - started > seconds:
+            say(f"{label}: alternation stopped after {step} step(s): time budget {seconds:g} s")
             break
         grams = {g["name"]: g for g in best[2][0]["grams"]}
         shape = new_shape(names, flow, gram_value(grams["r0"], names), epsilon, margin, time_limit=10.0)

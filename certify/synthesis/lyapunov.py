@@ -108,7 +108,8 @@ def lyapunov_certificate(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], e
     result = _search(names, flow, inequalities, equalities, degree, say, label, settings) if shape is None else None
     if result is None and degree == 2 and not equalities:
         result = _local_search(names, flow, D_poly, inequalities, say, label,
-                               settings.alternations if settings is not None else 0, shape, rho_cap)
+                               settings.alternations if settings is not None else 0, shape, rho_cap,
+                               settings.settings.alternation_time if settings is not None else 20.0)
         local = result is not None
     if result is None:
         return None
@@ -220,7 +221,7 @@ def _numeric_poly(value, names) -> Polynomial:
 
 
 def _local_search(names, flow, D: Polynomial, inequalities, say, label, alternations: int = 0,
-                  shape: Polynomial | None = None, rho_cap: float | None = None):
+                  shape: Polynomial | None = None, rho_cap: float | None = None, seconds: float = 20.0):
     """Region-of-attraction certificate: V from the linearisation, largest rho with decrease on {V <= rho}.
 
     V = w'Pw with A'P + PA = -I (A the Jacobian of F / D at 0), or the given ``shape``; then for each rho
@@ -245,7 +246,7 @@ def _local_search(names, flow, D: Polynomial, inequalities, say, label, alternat
     V, rho, (data, sublevel), record = grow_region(
         names, flow, inequalities, V, rho, (data, sublevel),
         lambda shape: _roa_bisect(shape, names, flow, inequalities, say, label), say, label, alternations,
-        epsilon=EPSILON, margin=GRAM_MARGIN)
+        epsilon=EPSILON, margin=GRAM_MARGIN, seconds=seconds)
     return V, data, {"rho_multiplier": "r0", "alternation_volumes": record}, float(rho), sublevel
 
 
