@@ -16,15 +16,18 @@ Topcu-Packard-Seiler, Drake) repeats, in w = eta - eta_e:
    (kappa(0) = mu_e keeps the equilibrium eta_e);
 2. **V step** (kappa, r and t fixed): a new quadratic V, normalised so that the region is {V <= 1}, with
    V - eps|w|^2 SOS, the two conditions above at rho = 1 (multipliers r, t rho: the last V / rho is
-   feasible), minimising trace(P), so the next kappa step starts from a rounder region.
+   feasible when rho <= 1), minimising trace(P), so the next kappa step starts from a rounder region.
 
-Each kappa step's region volume (rho^(n/2) / sqrt(det P)) enters a monotone record: a step that does
-not grow it by ``GROWTH`` ends the loop, as does the budget (``kappa_alternations`` rounds,
-``alternation_time`` seconds of the [synthesis] settings). Progress (level, volume, seconds, whether
-the target eta(x0) is inside) is printed per round. The result is an ordinary positive-feedback
-certificate: certify.synthesis.feedback rebuilds it for the final (kappa, V) (the region-of-attraction
-identity, kappa >= 0 on the region by certify.synthesis.region_kappa, the checks on the true dynamics),
-and ``certify check`` re-proves it with the same checkers.
+The loop starts at up to ``CANDIDATES`` equilibria of the mu grid, each from the LQR gain of its
+linearisation (mu_e is not searched: it fixes eta_e, and a larger mu_e leaves more room for kappa >= 0).
+Each kappa step's region volume (rho^(n/2) / sqrt(det P)) enters a monotone record: a step that does not
+grow it by ``GROWTH`` ends the loop, as does the budget (``kappa_alternations`` rounds, ``alternation_time``
+seconds of the [synthesis] settings). Progress (level, volume, seconds, whether the target eta(x0) is
+inside) is printed per round. The region that contains eta(x0), else the largest, is kept when it beats
+the designed square's. The result is an ordinary positive-feedback certificate: certify.synthesis.feedback
+rebuilds it for the final (kappa, V) (the region-of-attraction identity, kappa >= 0 on the region by
+certify.synthesis.region_kappa, the checks on the true dynamics), and ``certify check`` re-proves it with
+the same checkers.
 """
 
 from __future__ import annotations
@@ -357,13 +360,15 @@ def _target(nf) -> np.ndarray | None:
 
 
 def _score(certificate, nf, target_eta) -> tuple[bool, float]:
-    """(target inside, region volume) of a quadratic-V sublevel certificate, comparable with the runs'."""
+    """(target inside, region volume) of a sublevel certificate, comparable with the runs'; a V of higher degree
+    counts as infinitely large (the alternation replaces it only when it reaches the target and that V does not)."""
     V = Polynomial.from_dict(certificate.V["polynomial"])
     rho = certificate.region.get("rho")
-    if V.degree != 2 or rho is None:
-        return (False, 0.0)
-    target = None if target_eta is None else target_eta - np.array(certificate.eta_e, dtype=float)
-    return contains(V, float(rho), target), volume(V, float(rho), V.variables)
+    if rho is None:
+        return (True, float("inf"))
+    z_e = np.array(certificate.V["z_e"], dtype=float)
+    target = None if target_eta is None or len(z_e) != len(target_eta) else target_eta - z_e
+    return contains(V, float(rho), target), volume(V, float(rho), V.variables) if V.degree == 2 else float("inf")
 
 
 def _in_eta(kappa: Polynomial, eta, eta_e) -> sympy.Expr:
