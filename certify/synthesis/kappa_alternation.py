@@ -239,18 +239,18 @@ def _numeric(value, names) -> Polynomial:
 
 CANDIDATES = 5
 """How many equilibria (mu_e > 0, spread over the grid of mu) the alternation starts from."""
+REFINEMENTS = 2
+"""How many times the equilibria halfway between the best one and its neighbours are tried next."""
 
 
 def alternated_feedback(nf, zd, equilibria, domain, one_shot, say, search):
     """A positive-feedback certificate from the V <-> kappa alternation, or None (not asked, not applicable,
     or no better than ``one_shot``, the designed square's certificate or None).
 
-    Each candidate equilibrium starts from its LQR gain (V from the linearised closed loop) and is
-    alternated; the best region is the one that contains the target eta(x0), else the largest. The
-    winner is re-certified by certify.synthesis.feedback as an ordinary certificate (kind "polynomial",
-    kappa >= 0 proved on the region).
+    The candidate equilibria (``_candidates``) are alternated from their LQR gains; the best region is the
+    one that contains the target eta(x0), else the largest. The winner is re-certified by
+    certify.synthesis.feedback as an ordinary certificate (kind "polynomial", kappa >= 0 proved on the region).
     """
-    from certify.analysis.zero_dynamics import MU
     from certify.synthesis.feedback import _certify_kappa
 
     settings = search.settings
@@ -260,31 +260,13 @@ def alternated_feedback(nf, zd, equilibria, domain, one_shot, say, search):
     bounds, constraints, described = domain
     target_eta = _target(nf)
     deadline = time.monotonic() + min(settings.alternation_time, max(search.left(), 0.0))
-    runs = []
-    for eq in _spread([e for e in equilibria if e.mu_e > 0 and np.isfinite(e.mu_e)], CANDIDATES):
-        if time.monotonic() > deadline:
-            break
-        plant = affine_plant(zd.q, zd.eta, MU, eq.eta_e, eq.mu_e, _inequalities(zd.eta, eq.eta_e, bounds, constraints))
-        if plant is None:
-            say(f"{label}: V-kappa alternation not applicable: the zero dynamics are not polynomial and affine in mu")
-            return None
-        start = _lqr_start(plant)
-        if start is None:
-            continue
-        say(f"{label}: V-kappa alternation from mu_e = {eq.mu_e:.4g}, eta_e = {np.round(eq.eta_e, 4).tolist()}")
-        V0 = start
-        target = None if target_eta is None else target_eta - eq.eta_e
-        first = kappa_step(plant, V0, 1.0, _cap(plant, V0), settings.kappa_degree, deadline)
-        if first is None:
-            continue
-        V, rho, kappa, record = alternate(plant, V0, first, rounds=settings.kappa_alternations,
-                                          degree=settings.kappa_degree, seconds=max(deadline - time.monotonic(), 0.0),
-                                          cap_of=lambda shape: _cap(plant, shape), target=target, say=say, label=label)
-        runs.append((contains(V, rho, target), record[-1], eq, V, rho, kappa, record))
-    if not runs:
+    runs = _candidates([e for e in equilibria if e.mu_e > 0 and np.isfinite(e.mu_e)],
+                       lambda eq: _run(nf, zd, eq, domain, settings, target_eta, deadline, say), deadline)
+    if runs is None or not runs:
         return None
     inside, size, eq, V, rho, kappa, record = max(runs, key=lambda run: run[:2])
-    if one_shot is not None and _score(one_shot, nf, target_eta) >= (inside, size):
+    before = _score(one_shot, nf, target_eta) if one_shot is not None else (False, 0.0)
+    if before >= (inside, size):
         say(f"{label}: V-kappa alternation: no larger region than the designed square's; kept")
         return None
     kappa_eta = _in_eta(kappa, zd.eta, eq.eta_e)
@@ -296,18 +278,63 @@ def alternated_feedback(nf, zd, equilibria, domain, one_shot, say, search):
         say(f"{label}: V-kappa alternation: the final (kappa, V) was not re-certified")
         return None
     log = {"rounds": len(record) - 1, "equilibria_tried": len(runs), "target_inside": bool(inside),
-           "kappa_degree": settings.kappa_degree}
+           "kappa_degree": settings.kappa_degree, "one_shot_volume": before[1] if one_shot is not None else None}
     return certificate.with_(
         kappa=certificate.kappa | {"design": "V <-> kappa alternation (kappa >= 0 proved on the region)",
                                    "alternation": log},
         proof=certificate.proof | {"multipliers": certificate.proof["multipliers"] | {"alternation_volumes": record}})
 
 
-def _spread(equilibria, count: int):
-    """At most ``count`` equilibria, evenly spread over the list (which follows the grid of mu)."""
-    if len(equilibria) <= count:
-        return list(equilibria)
-    return [equilibria[int(round(i))] for i in np.linspace(0, len(equilibria) - 1, count)]
+def _candidates(equilibria, run, deadline: float) -> list | None:
+    """The runs of ``CANDIDATES`` equilibria spread over the list (which follows the grid of mu), then of the
+    equilibria halfway between the best one and its tried neighbours, ``REFINEMENTS`` times (the region's size
+    is unimodal in mu_e on the examples: kappa >= 0 needs room below mu_e, the domain room around eta_e).
+    None when the zero dynamics do not suit the alternation."""
+    if not equilibria:
+        return []
+    tried: dict[int, tuple | None] = {}
+    last = len(equilibria) - 1
+    order = sorted({int(round(i)) for i in np.linspace(0, last, min(CANDIDATES, last + 1))})
+    for _ in range(REFINEMENTS + 1):
+        for index in order:
+            if index in tried or time.monotonic() > deadline:
+                continue
+            tried[index] = run(equilibria[index])
+            if tried[index] == "not applicable":
+                return None
+        done = sorted(i for i, r in tried.items() if r is not None)
+        if not done:
+            break
+        best = max(done, key=lambda i: tried[i][:2])
+        position = sorted(tried).index(best)
+        neighbours = [sorted(tried)[j] for j in (position - 1, position + 1) if 0 <= j < len(tried)]
+        order = [(best + n) // 2 for n in neighbours if abs(best - n) > 1]
+    return [r for r in tried.values() if r is not None]
+
+
+def _run(nf, zd, eq, domain, settings, target_eta, deadline: float, say):
+    """The alternation from one equilibrium: (target inside, volume, eq, V, rho, kappa, record), None when it
+    finds nothing, or "not applicable" (zero dynamics not polynomial and affine in mu)."""
+    from certify.analysis.zero_dynamics import MU
+
+    label = nf.problem.name
+    bounds, constraints, _ = domain
+    plant = affine_plant(zd.q, zd.eta, MU, eq.eta_e, eq.mu_e, _inequalities(zd.eta, eq.eta_e, bounds, constraints))
+    if plant is None:
+        say(f"{label}: V-kappa alternation not applicable: the zero dynamics are not polynomial and affine in mu")
+        return "not applicable"
+    V0 = _lqr_start(plant)
+    if V0 is None:
+        return None
+    say(f"{label}: V-kappa alternation from mu_e = {eq.mu_e:.4g}, eta_e = {np.round(eq.eta_e, 4).tolist()}")
+    first = kappa_step(plant, V0, 1.0, _cap(plant, V0), settings.kappa_degree, deadline)
+    if first is None:
+        return None
+    target = None if target_eta is None else target_eta - eq.eta_e
+    V, rho, kappa, record = alternate(plant, V0, first, rounds=settings.kappa_alternations,
+                                      degree=settings.kappa_degree, seconds=max(deadline - time.monotonic(), 0.0),
+                                      cap_of=lambda shape: _cap(plant, shape), target=target, say=say, label=label)
+    return contains(V, rho, target), record[-1], eq, V, rho, kappa, record
 
 
 def _inequalities(eta, eta_e, bounds, constraints) -> tuple[Polynomial, ...]:
