@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from certify.certificate import comparison, designed_policy, input_bounds, kappa_region, numbers, proofs, provenance, saturated, sector
+from certify.certificate import comparison, designed_cascade, designed_policy, input_bounds, kappa_region, numbers, proofs, provenance, saturated, sector
 from certify.certificate.check_report import CheckReport
 from certify.certificate.coverage import track, unchecked
 from certify.certificate.equilibrium import check_exact_equilibrium
@@ -109,6 +109,8 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
         designed_policy.check_design(data, derived, report)
     proofs.check_gamma_section(data, report)
     numbers.check_gamma_numbers(data, derived, report)
+    if verdict == "certified":
+        designed_cascade.check_designed_cascade(data, derived, report)
 
 
 def _check_support(verdict: str, method: str | None, condition: str | None, report: CheckReport) -> None:

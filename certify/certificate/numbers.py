@@ -159,6 +159,8 @@ def check_gamma_numbers(data: dict[str, Any], derived: Derived | None, report: C
     gamma = data.get("gamma")
     if not gamma:
         return
+    if gamma.get("cascade"):  # the designed cascade's bound: certify.certificate.designed_cascade checks it
+        return
     composite = gamma.get("composite")
     if not composite:
         report.add("gamma: no composite certificate, so no gamma_min and no full-state region",
@@ -326,6 +328,14 @@ def full_state_membership(data: dict[str, Any], derived: Derived, x: np.ndarray)
     if claim is None:
         return {"x": x.tolist(), "inside": None, "claim": None,
                 "message": "the certificate makes no full-state claim, so no state is covered"}
+    if claim["region"].get("kind") == "cascade-box":
+        from certify.gamma.cascade_bound import x0_in_box
+
+        inside = x0_in_box(derived.nf, data["gamma"]["cascade"], x)
+        return {"x": x.tolist(), "inside": inside, "claim": claim["statement"], "gamma": claim["gamma"],
+                "message": "covered for every gamma > 0: x lies in the cascade box (L_f h = 0, 0 <= h <= H, angle in "
+                           "the arc)" if inside else "NOT covered for every gamma: x is outside the cascade box at some "
+                           "gamma (it needs L_f h = 0, 0 <= h <= H and the angle in the arc)"}
     if claim["gamma"]["kind"] == "every":
         return {"x": x.tolist(), "inside": True, "claim": claim["statement"], "gamma": claim["gamma"],
                 "message": "covered: the full-state claim is global, for every gamma > 0"}

@@ -148,7 +148,8 @@ def _full_state_text(full: dict[str, Any] | None) -> str:
     if not full:
         return "-"
     if full["gamma"]["kind"] == "every":
-        return "every gamma > 0, global"
+        return "every gamma > 0, " + ("global" if (full.get("region") or {}).get("kind") == "global" else
+                                      (full.get("region") or {}).get("kind", "-"))
     gammas = ", ".join(f"{g:.4g}" for g in full["gamma"]["values"])
     return f"gamma = {gammas}, {(full.get('region') or {}).get('kind', '-')}"
 

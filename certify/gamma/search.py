@@ -52,8 +52,14 @@ class GammaResult:
     tol: float
     notes: tuple[str, ...] = ()
     timing: dict = field(default_factory=dict)
+    cascade: dict | None = None
 
     def to_json(self) -> dict[str, Any]:
+        if self.cascade is not None:  # the designed cascade's bound (certify.gamma.cascade_bound): no composite
+            return {"gamma_min": None, "gamma_min_theorem": None, "gamma_matters": False, "bracket": [None, None],
+                    "steps": [], "region": self.region, "x0_in_region": self.x0_in_region, "composite": None,
+                    "cascade": self.cascade, "reason": self.reason, "notes": list(self.notes),
+                    "timing": self.timing}
         ratio = (self.gamma_min_theorem / self.gamma_min if self.gamma_min and self.gamma_min_theorem else None)
         return {"gamma_min": self.gamma_min, "gamma_min_theorem": self.gamma_min_theorem,
                 "theorem_over_certified": ratio, "gamma_matters": self.gamma_matters,
@@ -123,6 +129,8 @@ def find_gamma_min(nf: NormalForm, certificate: Certificate, *, profile: Sequenc
     if certificate.verdict != "certified":
         raise CertifyError(f"{nf.problem.name}: no certified zero-dynamics condition ({certificate.verdict}): "
                            "gamma_min needs a kappa and V")
+    if nf.inversion.leftover and "design" in (certificate.zero_dynamics or {}):
+        return _cascade_result(nf, certificate, say)
     loop = closed_loop(nf, certificate, profile)
     x0 = np.array(nf.problem.x0, dtype=float) if nf.problem.x0 is not None else None
     fixed = loop.fixed_input
@@ -155,6 +163,31 @@ def find_gamma_min(nf: NormalForm, certificate: Certificate, *, profile: Sequenc
     return GammaResult(gamma_min, theorem["gamma_min_theorem"], not fixed, bracket, tuple(runner.steps), region, x0_in,
                        data, theorem, _clf_claim(data), reason, loop.ratios, tol, tuple(notes),
                        timing | {"solver_times": solver_times})
+
+
+def _cascade_result(nf: NormalForm, certificate: Certificate, say: Progress) -> GammaResult:
+    """The designed cascade's full-state bound for every gamma > 0 (certify.gamma.cascade_bound), when
+    x -> (phi, eta) cannot express the closed loop's state; CertifyError (with the reason) if it does not apply."""
+    from certify.gamma.cascade_bound import cascade_region, designed_cascade, x0_in_box
+
+    started = time.perf_counter()
+    try:
+        section = designed_cascade(nf, certificate)
+    except CertifyError as error:
+        raise CertifyError(f"the closed loop keeps states that x -> (phi, eta) cannot express, and the designed "
+                           f"cascade's bound does not apply: {error}") from error
+    x0_in = x0_in_box(nf, section, nf.problem.x0) if nf.problem.x0 is not None else None
+    theta, rate = section["angle"], section["rate"]
+    reason = ("x -> (phi, eta) does not express the closed loop's state (h fixes " + theta + " only up to its "
+              "branch, and L_f h loses " + rate + " where dh/d" + theta + " = 0), so no composite W is built; "
+              "instead a cascade argument: under mu = 0 and the designed equality, phi' = A_gamma phi keeps phi in the "
+              "box 0 <= phi <= (H, gamma_1 H) for every gamma > 0 (A_gamma is Metzler), so " + theta + " stays in an "
+              "arc where dh/d" + theta + " and the rows' determinant are bounded away from 0 (interval proofs), "
+              + rate + " is bounded by gamma_1 H / delta, and eta' = A_des eta does not see gamma; every gamma > 0 "
+              "is covered, from the region")
+    say(f"{nf.problem.name}: designed cascade: H = {section['H']}, arc {section['arc']}, x0 in region: {x0_in}")
+    return GammaResult(None, None, False, (None, None), (), cascade_region(section), x0_in, None, {}, {}, reason,
+                       (), 0.0, timing={"total_wall": time.perf_counter() - started}, cascade=section)
 
 
 def _fixed_input_gammas(loop: ClosedLoop, runner: _Steps, x0: np.ndarray | None):

@@ -108,6 +108,8 @@ def _full_state_claims(data: dict) -> list[dict]:
                  "region": {"kind": "global"}, "gamma": {"kind": "every", "min": 0.0},
                  "proof": ["zero_dynamics", "V"], "check": ["lmi-fixed-input", "linear-cascade"]}]
     gamma = data.get("gamma") or {}
+    if gamma.get("cascade") and data.get("method") == "lmi-designed-policy":
+        return [_cascade_claim(data, gamma["cascade"])]
     composite = gamma.get("composite")
     if not composite:
         return []
@@ -122,6 +124,31 @@ def _full_state_claims(data: dict) -> list[dict]:
     return [{"kind": "full-state", "condition": data.get("condition"), "statement": statement,
              "region": {k: region.get(k) for k in ("kind", "rho") if k in region},
              "gamma": {"kind": "at", "values": [at]}, "proof": ["gamma.composite"], "check": ["composite"]}]
+
+
+def _cascade_claim(data: dict, cascade: dict) -> dict:
+    """The designed cascade's bound (certify.gamma.cascade_bound): every gamma > 0, from a region of x."""
+    theta, rate, H = cascade.get("angle"), cascade.get("rate"), cascade.get("H")
+    arc = cascade.get("arc") or ["?", "?"]
+    bound = float(sympy_free_ratio(cascade.get("rate_bound")))
+    statement = (f"The whole state of the CBF-constrained system stays bounded under the barrier input mu = mu_e = "
+                 f"{_fmt(data.get('mu_e'))}{_policy(data)}, for every gamma = (gamma_1, gamma_2) with gamma_1, "
+                 f"gamma_2 > 0, from every initial state with {theta} in ({arc[0]}, {arc[1]}), 0 <= h <= {H} and "
+                 f"0 <= L_f h + gamma_1 h <= gamma_1 {H} (any internal state): phi' = A_gamma phi keeps phi in the box "
+                 f"0 <= phi <= ({H}, gamma_1 {H}), so {theta} stays in that arc, where the barrier and equality rows "
+                 f"are independent, |{rate}| <= {bound:.4g} gamma_1 for all t, and eta' = A_des eta converges whatever "
+                 "gamma is (a cascade argument; x -> (phi, eta) is not one-to-one, so no composite W is used).")
+    return {"kind": "full-state", "condition": data.get("condition"), "statement": statement,
+            "region": {"kind": "cascade-box"}, "gamma": {"kind": "every", "min": 0.0},
+            "proof": ["gamma.cascade", "zero_dynamics.design", "V"], "check": ["designed-cascade"]}
+
+
+def sympy_free_ratio(text: str | None) -> float:
+    """A stored rational "p/q" as a float (claims are rendered without sympy)."""
+    if not text:
+        return float("nan")
+    num, _, den = str(text).partition("/")
+    return int(num) / int(den or 1)
 
 
 def _law_at(kappa: dict, composite: dict, gamma: float) -> str:

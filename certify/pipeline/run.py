@@ -46,7 +46,7 @@ class RunOutcome:
                 "method": c.method, "gamma_min": gamma.get("gamma_min"),
                 "gamma_min_theorem": gamma.get("gamma_min_theorem"), "gamma_matters": gamma.get("gamma_matters"),
                 "region": c.region, "full_state": None if full is None else {
-                    "gamma": full["gamma"], "region": gamma.get("region") if full["gamma"]["kind"] == "at" else
+                    "gamma": full["gamma"], "region": gamma.get("region") if full["region"].get("kind") != "global" else
                     {"kind": "global", "description": "all of x"}},
                 "x0_in_region": x0_in_region(self.normal_form, c, claims), "certificate": certificate_path,
                 "feasibility": (c.input_bounds or {}).get("verdict"),  # filter feasibility under [inputs] bounds

@@ -304,6 +304,10 @@ def _gamma_blocks(c: Certificate) -> list[Block]:
     if claim is None:
         rows.append(("full-state claim", "none (no composite certificate of the closed loop)"))
         rows.append(("smallest certified gamma", "none: " + _first_clause(g.get("reason") or "no certified gamma")))
+    elif claim["gamma"]["kind"] == "every" and claim["region"].get("kind") == "cascade-box":
+        rows.append(("full-state claim", "every gamma > 0, from the cascade box (designed cascade: phi' = A_gamma phi "
+                                         "keeps the angle in an arc away from the singular set; eta' = A_des eta)"))
+        rows.append(("smallest certified gamma", "none needed: every gamma > 0 is covered"))
     elif claim["gamma"]["kind"] == "every":
         rows.append(("full-state claim", "every gamma > 0 (global linear cascade, Theorem 1)"))
         rows.append(("smallest certified gamma", "none needed: every gamma > 0 is covered"))
