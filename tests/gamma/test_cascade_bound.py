@@ -138,7 +138,7 @@ def test_outside_the_box_a_small_gamma_crosses_the_singular_set(certificate):
 
 @pytest.mark.parametrize(("path", "value"), [
     (("H",), "1/2"), (("H",), "1/3"), (("arc", 0), "1/100"), (("arc", 1), "1"), (("slope", "delta"), "1/10"),
-    (("joint", "delta"), "1/100"), (("slope", "proof"), "SFF"), (("slope", "expression"), "-cos(theta)"),
+    (("joint", "delta"), "1/100"), (("slope", "proof"), "SF"), (("joint", "proof"), "O"), (("slope", "expression"), "-cos(theta)"),
     (("rate_bound",), "7"), (("angle",), "s"), (("method",), "composite")])
 def test_a_tampered_cascade_fails_check(certificate, path, value):
     data = copy.deepcopy(certificate)
