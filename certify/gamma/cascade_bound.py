@@ -205,4 +205,5 @@ def cascade_region(section: dict) -> dict:
     return {"kind": "cascade-box",
             "description": (f"{{x : {theta} in ({section['arc'][0]}, {section['arc'][1]}), 0 <= h <= {section['H']}, "
                             f"0 <= L_f h + gamma_1 h <= gamma_1 {section['H']}}} (any internal state), for every "
-                            f"gamma_1, gamma_2 > 0; on it |{rate}| <= gamma_1 {section['rate_bound']} for all t")}
+                            f"gamma_1, gamma_2 > 0; on it |{rate}| <= {float(sympy.Rational(section['rate_bound'])):.4g} gamma_1 "
+                            "for all t")}

@@ -178,7 +178,7 @@ def _cascade_result(nf: NormalForm, certificate: Certificate, say: Progress) -> 
                            f"cascade's bound does not apply: {error}") from error
     x0_in = x0_in_box(nf, section, nf.problem.x0) if nf.problem.x0 is not None else None
     theta, rate = section["angle"], section["rate"]
-    reason = ("x -> (phi, eta) does not express the closed loop's state (h fixes " + theta + " only up to its "
+    reason = ("The map x -> (phi, eta) does not express the closed loop's state (h fixes " + theta + " only up to its "
               "branch, and L_f h loses " + rate + " where dh/d" + theta + " = 0), so no composite W is built; "
               "instead a cascade argument: under mu = 0 and the designed equality, phi' = A_gamma phi keeps phi in the "
               "box 0 <= phi <= (H, gamma_1 H) for every gamma > 0 (A_gamma is Metzler), so " + theta + " stays in an "
