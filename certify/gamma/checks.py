@@ -222,6 +222,8 @@ def _check_kappa_nonnegative(data: dict) -> tuple[str, bool, str]:
     kappa = Polynomial.from_dict(data["kappa_ref"])
     if data.get("kappa_kind") == "saturated-polynomial":
         return _check_saturated_pieces(data, kappa)
+    if data.get("recast"):
+        return _check_recast_kappa(data["recast"], kappa)
     square = data.get("kappa_square")
     if square:
         n, N = len(names), len(square["K"])
@@ -240,6 +242,35 @@ def _check_kappa_nonnegative(data: dict) -> tuple[str, bool, str]:
     low = float(kappa.evaluate(points).min())
     return ("composite: kappa >= 0 on {W <= 1} (sampled, 20000 points; the zero-dynamics certificate proves it on the "
             "domain)", low >= 0, f"min sampled kappa {low:.3g}")
+
+
+def _check_recast_kappa(recast: dict, kappa: Polynomial) -> tuple[str, bool, str]:
+    """A recast feedback kappa_ref >= 0 at every state, from its stored form (certify.gamma.closed_loop
+    .nonnegative_by_form): c a^2 with c > 0 (float coefficient identity), or affine in one angle's
+    (s, c) = (sin e, cos e - 1): a + b s + d c = (a - d) + b sin e + d cos e >= 0 on the circle iff a - d >= 0
+    and (a - d)^2 >= b^2 + d^2, decided in exact rationals of the stored coefficients."""
+    form = recast.get("kappa_nonnegative") or {}
+    if form.get("form") == "square":
+        c, root = float(form["c"]), Polynomial.from_dict(form["root"])
+        gap = float(np.abs((kappa - c * (root * root)).coefficients).max(initial=0.0))
+        ok = c > 0 and gap <= 1e-9 * max(1.0, float(np.abs(kappa.coefficients).max(initial=0.0)))
+        return ("composite (recast): kappa_ref = c a^2 with c > 0, so kappa >= 0 at every state", ok,
+                f"c = {c:.6g}, max coefficient gap {gap:.3g}")
+    if form.get("form") == "circle-affine":
+        angle = list(form["angle"])
+        ok = angle in [list(a) for a in recast["angles"]] and kappa.degree <= 1
+        names = list(kappa.variables)
+        coefficient = {}
+        for exponent, value in zip(kappa.exponents, kappa.coefficients):
+            used = [names[i] for i, k in enumerate(exponent) if k]
+            ok = ok and set(used) <= set(angle[1:])
+            coefficient[used[0] if used else "1"] = Fraction(float(value))
+        a, b, d = (coefficient.get(k, Fraction(0)) for k in ("1", angle[1], angle[2]))
+        ok = ok and a - d >= 0 and (a - d) ** 2 >= b * b + d * d
+        return ("composite (recast): kappa_ref = a + b sin e + d (cos e - 1) with a - d >= 0 and (a - d)^2 >= b^2 + "
+                "d^2 (exact), so kappa >= 0 at every state", bool(ok), f"a - d = {float(a - d):.6g}, "
+                f"b = {float(b):.6g}, d = {float(d):.6g}")
+    return ("composite (recast): a feedback kappa states why it is >= 0", False, "no kappa_nonnegative form")
 
 
 def _check_saturated_pieces(data: dict, p: Polynomial) -> tuple[str, bool, str]:

@@ -82,13 +82,61 @@ def polynomial_kappa(nf: NormalForm, certificate: Certificate) -> sympy.Expr:
     else:
         built = stored
     if not all(sympy.expand(e).is_polynomial(*eta) for e in (built, stored)):
-        raise CertifyError(f"kappa = {sympy.sstr(stored)} is not polynomial in eta: the composite certificate of a "
-                           "recast closed loop takes a constant kappa only")
+        if not (needs_recast(nf) and _trig_polynomial(built, eta) and _trig_polynomial(stored, eta)):
+            raise CertifyError(f"kappa = {sympy.sstr(stored)} is neither polynomial in eta nor polynomial in sin and "
+                               "cos of eta coordinates of a recast closed loop")
+        if sympy.simplify(sympy.expand_trig(built - stored)) != 0:
+            raise CertifyError("the certificate's kappa expression does not match the kappa rebuilt from its numbers")
+        return built
     gap = sympy.Poly(sympy.expand(built - stored), *eta) if eta else None
     scale = max([1.0] + [abs(float(c)) for c in sympy.Poly(sympy.expand(stored), *eta).coeffs()])
     if gap is not None and any(abs(float(c)) > 1e-9 * scale for c in gap.coeffs()):
         raise CertifyError("the certificate's kappa expression does not match the kappa rebuilt from its numbers")
     return built
+
+
+def _trig_polynomial(expr: sympy.Expr, eta) -> bool:
+    """Whether expr is a polynomial in eta and in sin / cos of single eta coordinates (what the recast takes)."""
+    atoms = list(expr.atoms(sympy.sin, sympy.cos))
+    if any(a.args[0] not in eta for a in atoms):
+        return False
+    placeholders = [sympy.Dummy() for _ in atoms]
+    plain = sympy.expand(expr).xreplace(dict(zip(atoms, placeholders)))
+    return plain.is_polynomial(*eta, *placeholders)
+
+
+def nonnegative_by_form(expr: sympy.Expr, eta) -> dict | None:
+    """Why kappa >= 0 at every state, from its form alone, or None. Two forms (exact sympy arithmetic):
+
+    * ``square``: expr = c a^2 with a constant c > 0 (sympy.factor_list: every factor of even multiplicity);
+    * ``circle-affine``: expr = c0 + alpha sin(eta_j) + beta cos(eta_j) for one coordinate eta_j with rational
+      c0 >= 0 and c0^2 >= alpha^2 + beta^2 (its minimum over the angle is c0 - sqrt(alpha^2 + beta^2)).
+
+    Either way no region-bound proof of kappa >= 0 is needed (the composite region may be any subset)."""
+    expr = sympy.expand(expr)
+    for x in eta:
+        s, c = sympy.sin(x), sympy.cos(x)
+        plain = expr.xreplace({s: sympy.Symbol("_s"), c: sympy.Symbol("_c")})
+        if plain.free_symbols <= {sympy.Symbol("_s"), sympy.Symbol("_c")} and plain.free_symbols and \
+                sympy.Poly(plain, sympy.Symbol("_s"), sympy.Symbol("_c")).total_degree() == 1:
+            poly = sympy.Poly(plain, sympy.Symbol("_s"), sympy.Symbol("_c"))
+            alpha, beta = poly.coeff_monomial((1, 0)), poly.coeff_monomial((0, 1))
+            c0 = poly.coeff_monomial((0, 0))
+            if all(v.is_Rational for v in (alpha, beta, c0)) and c0 >= 0 and c0**2 >= alpha**2 + beta**2:
+                return {"form": "circle-affine", "angle": x}
+            return None
+    c, factors = sympy.factor_list(expr)
+    if not factors or not (c.is_number and c > 0) or any(m % 2 for _, m in factors):
+        return None
+    return {"form": "square", "c": c, "root": sympy.Mul(*[f ** (m // 2) for f, m in factors])}
+
+
+def _form_in_e(form: dict, eta_sub: dict) -> dict:
+    """A ``nonnegative_by_form`` record moved to the closed loop's coordinates e (eta = eta_e + e)."""
+    if form["form"] == "square":
+        return form | {"root": form["root"].subs(eta_sub)}
+    (coordinate,) = eta_sub[form["angle"]].free_symbols  # eta_j = eta_e,j + e_j
+    return form | {"angle": coordinate}
 
 
 def _saturated_argument(stored: sympy.Expr, eta) -> sympy.Expr:
@@ -130,7 +178,11 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
                            "polynomial and user are supported)")
     if nf.inversion.leftover:
         raise CertifyError("the closed loop keeps states that x -> (phi, eta) cannot express")
-    if "kappa_nonnegative" in (certificate.proof or {}):
+    square_root = None
+    if kind in POLYNOMIAL_KINDS and kind != "saturated-polynomial" and needs_recast(nf):
+        square_root = nonnegative_by_form(polynomial_kappa(nf, certificate), list(nf.eta_symbols))
+    if "kappa_nonnegative" in (certificate.proof or {}) and square_root is None and not (
+            polynomial_kind and needs_recast(nf)):  # the recast route refuses such a kappa with its own reason
         raise CertifyError("kappa >= 0 is proved on the zero-dynamics region {V <= rho} only; a composite region "
                            "would need its own proof of kappa >= 0 (not implemented)")
     r, N = nf.relative_degree, len(nf.eta)
@@ -212,7 +264,7 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
         pieces.append(Piece("saturated (p <= 0)", off, (-1.0 * p_z,), False, False))
         notes.append("kappa = max(0, p): two polynomial pieces {p >= 0} (mu = p) and {p <= 0} (mu = 0), each "
                      "certified on the outer ellipsoid with an SOS multiplier of its half-set")
-    elif polynomial_kind:
+    elif polynomial_kind and not needs_recast(nf):
         kappa_e = sympy.expand(kappa_eta.subs(eta_sub))
         try:
             sympy.Poly(kappa_e, *e)
@@ -229,6 +281,18 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
         notes.append("polynomial kappa: the closed loop is polynomial in z (no recasting), so the SOS identity holds "
                      "for every z and the certificate is the region {W <= 1}, not a subset of the domain box; "
                      "whether the region lies in the domain is sampled and reported")
+    elif polynomial_kind and needs_recast(nf):
+        if square_root is None:
+            raise CertifyError(f"kappa = {sympy.sstr(kappa_eta)} on a recast closed loop: the composite needs kappa >= 0 "
+                               "at every state by its form (c a^2 with c > 0, or c0 + alpha sin + beta cos of one "
+                               "coordinate with c0 >= sqrt(alpha^2 + beta^2)); this kappa is neither")
+        kappa_e = kappa_eta.subs(eta_sub)
+        kappa_num = sympy.lambdify(list(nf.eta_symbols), kappa_eta, modules="numpy")
+        return recast_closed_loop(nf, names, w, e, raw_flows(kappa_e, expand=False),
+                                   {state: state_in_z(state, sigma * kappa_e) for state in nf.problem.bounds},
+                                   ratios=ratios, gamma_ref=gamma_ref, eta_e=eta_e, mu_e=mu_e, power=power,
+                                   notes=notes, kind=kind, kappa=(kappa_e, _form_in_e(square_root, eta_sub),
+                                                                  lambda eta0, ee: float(kappa_num(*eta0))))
     elif kind == "constant" and needs_recast(nf):
         return recast_closed_loop(nf, names, w, e, raw_flows(mu_value, expand=False),
                                    {state: state_in_z(state, sigma * mu_value) for state in nf.problem.bounds},

@@ -278,7 +278,7 @@ def solve_at(cp: CompositeProgram, gamma: float, *, zd_decay: float, x0: np.ndar
         values.update({f"z0_{i}_{j}": float(z0[i] * z0[j]) * (1.0 if i == j else 1.0)
                        for i in range(n) for j in range(i, n)})
     prog.set_parameters(**values)
-    if loop.polynomial:
+    if loop.polynomial and not loop.is_recast:
         grid, skip = _polynomial_settings(cp, s, lam, z0)
         if skip:
             return StepResult(gamma, NOT_CERTIFIED, skip, 0.0, 0.0, 0)
@@ -366,7 +366,12 @@ def _certificate_data(cp: CompositeProgram, result, gamma: float, lam: float, ta
             "sos_verification": result.verification.to_json() if result.verification else None}
     if loop.is_recast:
         data["recast"] = recast_certificate_data(cp, result)
-    if loop.polynomial:
+        if loop.recast.kappa_square is not None:  # a feedback kappa_ref = c a^2 in y (certify.gamma.recast_loop)
+            data["kappa_ref"] = loop.kappa_ref.to_dict()
+            data["kappa_power"] = loop.kappa_power
+            form = loop.recast.kappa_square
+            data["recast"]["kappa_nonnegative"] = form | ({"root": form["root"].to_dict()} if "root" in form else {})
+    if loop.polynomial and not loop.is_recast:
         data["outer"] = {"M": setting["_M"].tolist(), "scale": setting["_c"], "identity": "W >= z'Mz",
                          "meaning": "B = {z'Mz <= 1}: W - z'Mz SOS puts {W <= 1} inside B; the decrease identity holds "
                                     "with the multiplier sigma (1 - z'Mz), so W' <= -lambda W on B"}

@@ -55,6 +55,8 @@ class RecastData:
     true_flow: Callable | None  # (coords (N, n_c), s) -> d coords/dt (N, n_c), the TRUE closed loop (numpy)
     true_sympy: tuple | None  # (coordinate symbols, expressions with S) for ipopt on the true closed loop
     notes: tuple[str, ...] = ()
+    kappa_square: dict | None = None  # why a feedback kappa_ref >= 0: {"form": "square", "c", "root" (in y)} or
+    # {"form": "circle-affine", "angle": [coordinate, sin variable, cos - 1 variable]}
 
 
 @dataclass(frozen=True)

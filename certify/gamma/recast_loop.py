@@ -42,13 +42,20 @@ def _split_powers(expr: sympy.Expr) -> dict[int, sympy.Expr]:
 
 
 def recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict, *, ratios, gamma_ref, eta_e, mu_e,
-                        power, notes) -> ClosedLoop:
+                        power, notes, kind: str = "constant", kappa: tuple | None = None) -> ClosedLoop:
     """The fixed-input closed loop recast exactly (certify.synthesis.recast), in y (RecastData's docstring).
 
     w' = s A_ref w is linear; eta' = q(eta, Gamma mu_e + D w) carries the sin/cos and rational
     terms. Each component (with s kept as a symbol) is written N / D; the distinct denominators,
     normalised to 1 at the equilibrium, are multiplied into one common denominator, which the
     composite program proves positive on the region before multiplying W' + lambda W <= 0 by it.
+
+    ``kappa`` (a feedback kind): (kappa_ref(e), its form, kappa_ref as a float function of (eta, e)), the form
+    from certify.gamma.closed_loop.nonnegative_by_form (in e): c a^2, or c0 + alpha sin + beta cos of one angle.
+    The raw flows already carry mu = s^power kappa_ref(e) and its derivative along the flow, so only kappa
+    (and a square's root) is recast here too; the composite stores them in y and the check proves
+    kappa_ref >= 0 from them. A domain bound of a state becomes two inequalities x - lo >= 0, hi - x >= 0 here
+    (x(y) is then affine when kappa is, so the region's exact in-domain test applies).
 
     Long because the recasting, the denominator bookkeeping and the arc/bound constraints share the recast variables and the substitution maps built at its start; split, each part would take them all.
     """
@@ -70,13 +77,18 @@ def recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict,
     box_exprs = []
     for state, x_expr in box_states.items():
         lo, hi = nf.problem.bounds[state]
-        box_exprs.append((state, (x_expr - lo) * (hi - x_expr), f"{sympy.sstr(lo)} <= {state} <= {sympy.sstr(hi)}"))
+        if kappa is None:
+            box_exprs.append((state, (x_expr - lo) * (hi - x_expr), f"{sympy.sstr(lo)} <= {state} <= {sympy.sstr(hi)}"))
+        else:
+            box_exprs += [(state, x_expr - lo, f"{state} >= {sympy.sstr(lo)}"),
+                          (state, hi - x_expr, f"{state} <= {sympy.sstr(hi)}")]
     try:
         first = recast(list(raw), coords, bounds_e)  # which angles there are, and whether they also appear bare
         box_exprs = [(state, g, text) for state, g, text in box_exprs
                      if not (state in angle_states and angle_states[state] in first.angles
                              and angle_states[state] not in first.bare)]  # those are the arc constraints
-        rc = recast(list(raw) + [g for _, g, _ in box_exprs], coords, bounds_e)
+        extras = [kappa[0]] + ([kappa[1]["root"]] if kappa[1]["form"] == "square" else []) if kappa else []
+        rc = recast(list(raw) + [g for _, g, _ in box_exprs] + extras, coords, bounds_e)
     except CertifyError as error:
         raise CertifyError(f"the fixed-input closed loop cannot be recast exactly: {error}") from error
     angle_of = {x: pair for x, pair in rc.angles.items()}
@@ -177,20 +189,40 @@ def recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict,
         f"exact recasting (certify.synthesis.recast): y = ({', '.join(y_names)}), flow = F / D with D = "
         f"{sympy.sstr(sympy.expand(common))} proved positive on the region (no Taylor truncation"
         + (", except recast.py's sound enclosures of bare angles" if rc.bare else "") + ")",)
+    kappa_y, square = None, None
+    if kappa is not None:
+        kappa_y = _recast_polynomial(rcS, to_y, kappa[0], y_syms, "kappa")
+        form = kappa[1]
+        if form["form"] == "square":
+            square = {"form": "square", "c": float(form["c"]),
+                      "root": _recast_polynomial(rcS, to_y, form["root"], y_syms, "root of kappa")}
+        else:
+            (pair,) = [(sv, cv) for x, sv, cv in angles if x == str(form["angle"])]
+            square = {"form": "circle-affine", "angle": [str(form["angle"]), *pair]}
     data = RecastData(coord_names, tuple(angles), {str(k): v for k, v in bounds_e.items()}, equalities, denominator,
-                      true_flow, (tuple(coords), tuple(raw)), recast_notes)
-    z_plain = z_of_x_map(nf, ratios, gamma_ref, eta_e, power, lambda eta0, ee: mu_e)
+                      true_flow, (tuple(coords), tuple(raw)), recast_notes, square)
+    z_plain = z_of_x_map(nf, ratios, gamma_ref, eta_e, power, kappa[2] if kappa is not None else lambda eta0, ee: mu_e)
 
     def z_of_x(x: np.ndarray, gamma: float) -> np.ndarray:
         return recast_y(data, y_names, z_plain(x, gamma)[None, :])[0]
 
-    pieces = (Piece("fixed input (recast)", tuple(flow), (), True, False),)
+    piece_name = "fixed input (recast)" if kappa is None else f"{kind} kappa (recast)"
+    pieces = (Piece(piece_name, tuple(flow), (), True, False),)
     powers = sorted({k for f in flow for k in f} | {k for g in box for k in g})
-    notes = list(notes) + list(recast_notes) + ["fixed input, recast closed loop: W = y'Py in the recast variables y (sin/cos of the "
+    notes = list(notes) + list(recast_notes) + [("fixed input" if kappa is None else f"{kind} kappa >= 0 by its form")
+                                                 + ", recast closed loop: W = y'Py in the recast variables y (sin/cos of the "
                            "angles on the circle), W' <= -lambda W multiplied by the positive denominator and "
                            "certified on the domain (arc constraints, bounds) and the circle by the S-procedure"]
-    return ClosedLoop(y_names, r, pieces, tuple(box), tuple(texts), gamma_ref, ratios, eta_e, "constant", power, mu_e,
-                      None, nf.internal_sees_only_h, tuple(notes), z_of_x, tuple(powers), (), None, data)
+    return ClosedLoop(y_names, r, pieces, tuple(box), tuple(texts), gamma_ref, ratios, eta_e, kind, power, mu_e,
+                      None, nf.internal_sees_only_h, tuple(notes), z_of_x, tuple(powers), (), kappa_y, data)
+
+
+def _recast_polynomial(rcS, to_y, expr: sympy.Expr, y_syms, what: str) -> Polynomial:
+    """An s-free expression of the closed loop's coordinates as a polynomial in y (its recast must be polynomial)."""
+    num, den = rcS.rewrite(expr)
+    if not den.is_number:
+        raise CertifyError(f"the {what} has the denominator {sympy.sstr(den)} after recasting")
+    return Polynomial.from_sympy(to_y(num / den), y_syms)
 
 
 def recast_y(recast: RecastData | dict, y_names: Sequence[str], coords: np.ndarray) -> np.ndarray:

@@ -70,6 +70,9 @@ class GammaResult:
 
 
 def _kappa_text(loop: ClosedLoop) -> str:
+    if loop.polynomial and loop.is_recast:
+        form = (loop.recast.kappa_square or {}).get("form")
+        return f"kappa ({loop.kappa_kind}) >= 0 by its form ({form}), of degree {loop.kappa_ref.degree} in the recast y"
     if loop.polynomial:
         return f"polynomial kappa ({loop.kappa_kind}) of degree {loop.kappa_ref.degree}"
     return "kappa = max(0, mu_e - K(eta - eta_e))"
@@ -83,7 +86,7 @@ def _zero_dynamics_program(loop: ClosedLoop, certificate: Certificate) -> Compos
 
 
 def _zd_decay(certificate: Certificate, loop: ClosedLoop | None = None) -> float:
-    if loop is not None and loop.polynomial:  # the zero dynamics' linearisation (w = 0), gamma-independent here
+    if loop is not None and loop.polynomial and not loop.is_recast:  # the zero dynamics' linearisation (w = 0), gamma-independent here
         r = loop.r
         J = linearisation(loop, 1.0)[r:, r:]
         return float(max(-np.linalg.eigvals(J).real.max(), 1e-3))
@@ -216,7 +219,7 @@ def _feedback_target(loop: ClosedLoop, certificate: Certificate, runner: _Steps,
     Returns the x0 the remaining steps use (None for the zero-dynamics target); may replace
     ``runner.cp`` by the zero-dynamics-target program and adds a note saying why.
     """
-    if not loop.polynomial:
+    if not loop.polynomial or loop.is_recast:  # a recast region is the largest {W <= rho} in the domain
         return x0
     target_note, cp_zd = None, None
     if x0 is not None:
@@ -268,7 +271,7 @@ def _bracket(loop: ClosedLoop, runner: _Steps, step: Callable[[float], StepResul
     chosen, lo, hi = None, None, None
     g = loop.gamma_ref
     steps = runner.steps
-    if loop.polynomial and runner.cp.target == "x0":
+    if loop.polynomial and not loop.is_recast and runner.cp.target == "x0":
         g = max(s.gamma for s in steps)  # the first gamma with x0 certified (doublings above)
         below = [s.gamma for s in steps if s.outcome != CERTIFIED]
         chosen, hi = steps[-1], g
@@ -322,7 +325,10 @@ def _feedback_reason(loop: ClosedLoop, runner: _Steps, chosen, lo, hi, g, *, max
                   f"(bracket [{lo:.5g}, {hi:.5g}], relative tolerance {tol:g})")
     else:
         reason = f"certified down to gamma = {hi:.5g} (no failing gamma found while halving)"
-    if loop.polynomial and chosen is not None:
+    if loop.polynomial and loop.is_recast and chosen is not None:
+        reason += ("; the recast W' <= -lambda W is certified on the domain (times the positive denominator) and the "
+                   "region is the largest {W <= rho} inside it; kappa >= 0 at every state by its form")
+    elif loop.polynomial and chosen is not None:
         reason += ("; W' <= -lambda W is certified on an outer ellipsoid B containing {W <= 1}, which is therefore "
                    "forward invariant, and the region contains " + ("x0" if runner.cp.target == "x0" else
                    "the zero-dynamics target (x0 is outside, see notes)"))
