@@ -182,7 +182,7 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
     if kind in POLYNOMIAL_KINDS and kind != "saturated-polynomial" and needs_recast(nf):
         square_root = nonnegative_by_form(polynomial_kappa(nf, certificate), list(nf.eta_symbols))
     if "kappa_nonnegative" in (certificate.proof or {}) and square_root is None and not (
-            polynomial_kind and needs_recast(nf)):  # the recast route refuses such a kappa with its own reason
+            kind in POLYNOMIAL_KINDS and needs_recast(nf)):  # the recast route refuses such a kappa with its own reason
         raise CertifyError("kappa >= 0 is proved on the zero-dynamics region {V <= rho} only; a composite region "
                            "would need its own proof of kappa >= 0 (not implemented)")
     r, N = nf.relative_degree, len(nf.eta)
