@@ -163,3 +163,23 @@ def test_the_cascade_numbers_around_it_are_checked(certificate, edit):
     else:
         data["mu_e"] = 0.5
     assert not check_certificate(data).passed
+
+
+@pytest.mark.parametrize(("x", "inside"), [((0, 0.1, 0, 0), True), ((3, 0.5, -2, 0), True),
+                                           ((0, 0.3, 0, -1.5), False), ((0, 0.05, 0, 0), False)])
+def test_check_x0_places_states_in_the_cascade_box(certificate, x, inside):
+    """`certify check --x0`: in the box for every gamma iff thetadot = 0, 0 <= h <= H and theta in the arc."""
+    import contextlib
+    import io
+    import json
+
+    from certify.cli.main import main
+    from helpers import scratch_dir
+
+    path = scratch_dir("cascade-x0") / "certificate.json"
+    path.write_text(json.dumps(certificate))
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
+        code = main(["check", str(path), "--x0", *map(str, x), "--json"])
+    assert code == 0
+    assert json.loads(out.getvalue())["x0"]["inside"] is inside
