@@ -52,8 +52,14 @@ class GammaResult:
     tol: float
     notes: tuple[str, ...] = ()
     timing: dict = field(default_factory=dict)
+    cascade: dict | None = None
 
     def to_json(self) -> dict[str, Any]:
+        if self.cascade is not None:  # the designed cascade's bound (certify.gamma.cascade_bound): no composite
+            return {"gamma_min": None, "gamma_min_theorem": None, "gamma_matters": False, "bracket": [None, None],
+                    "steps": [], "region": self.region, "x0_in_region": self.x0_in_region, "composite": None,
+                    "cascade": self.cascade, "reason": self.reason, "notes": list(self.notes),
+                    "timing": self.timing}
         ratio = (self.gamma_min_theorem / self.gamma_min if self.gamma_min and self.gamma_min_theorem else None)
         return {"gamma_min": self.gamma_min, "gamma_min_theorem": self.gamma_min_theorem,
                 "theorem_over_certified": ratio, "gamma_matters": self.gamma_matters,
@@ -64,6 +70,9 @@ class GammaResult:
 
 
 def _kappa_text(loop: ClosedLoop) -> str:
+    if loop.polynomial and loop.is_recast:
+        form = (loop.recast.kappa_square or {}).get("form")
+        return f"kappa ({loop.kappa_kind}) >= 0 by its form ({form}), of degree {loop.kappa_ref.degree} in the recast y"
     if loop.polynomial:
         return f"polynomial kappa ({loop.kappa_kind}) of degree {loop.kappa_ref.degree}"
     return "kappa = max(0, mu_e - K(eta - eta_e))"
@@ -77,7 +86,7 @@ def _zero_dynamics_program(loop: ClosedLoop, certificate: Certificate) -> Compos
 
 
 def _zd_decay(certificate: Certificate, loop: ClosedLoop | None = None) -> float:
-    if loop is not None and loop.polynomial:  # the zero dynamics' linearisation (w = 0), gamma-independent here
+    if loop is not None and loop.polynomial and not loop.is_recast:  # the zero dynamics' linearisation (w = 0), gamma-independent here
         r = loop.r
         J = linearisation(loop, 1.0)[r:, r:]
         return float(max(-np.linalg.eigvals(J).real.max(), 1e-3))
@@ -123,6 +132,8 @@ def find_gamma_min(nf: NormalForm, certificate: Certificate, *, profile: Sequenc
     if certificate.verdict != "certified":
         raise CertifyError(f"{nf.problem.name}: no certified zero-dynamics condition ({certificate.verdict}): "
                            "gamma_min needs a kappa and V")
+    if nf.inversion.leftover and "design" in (certificate.zero_dynamics or {}):
+        return _cascade_result(nf, certificate, say)
     loop = closed_loop(nf, certificate, profile)
     x0 = np.array(nf.problem.x0, dtype=float) if nf.problem.x0 is not None else None
     fixed = loop.fixed_input
@@ -157,6 +168,31 @@ def find_gamma_min(nf: NormalForm, certificate: Certificate, *, profile: Sequenc
                        timing | {"solver_times": solver_times})
 
 
+def _cascade_result(nf: NormalForm, certificate: Certificate, say: Progress) -> GammaResult:
+    """The designed cascade's full-state bound for every gamma > 0 (certify.gamma.cascade_bound), when
+    x -> (phi, eta) cannot express the closed loop's state; CertifyError (with the reason) if it does not apply."""
+    from certify.gamma.cascade_bound import cascade_region, designed_cascade, x0_in_box
+
+    started = time.perf_counter()
+    try:
+        section = designed_cascade(nf, certificate)
+    except CertifyError as error:
+        raise CertifyError(f"the closed loop keeps states that x -> (phi, eta) cannot express, and the designed "
+                           f"cascade's bound does not apply: {error}") from error
+    x0_in = x0_in_box(nf, section, nf.problem.x0) if nf.problem.x0 is not None else None
+    theta, rate = section["angle"], section["rate"]
+    reason = ("The map x -> (phi, eta) does not express the closed loop's state (h fixes " + theta + " only up to its "
+              "branch, and L_f h loses " + rate + " where dh/d" + theta + " = 0), so no composite W is built; "
+              "instead a cascade argument: under mu = 0 and the designed equality, phi' = A_gamma phi keeps phi in the "
+              "box 0 <= phi <= (H, gamma_1 H) for every gamma > 0 (A_gamma is Metzler), so " + theta + " stays in an "
+              "arc where dh/d" + theta + " and the rows' determinant are bounded away from 0 (interval proofs), "
+              + rate + " is bounded by gamma_1 H / delta, and eta' = A_des eta does not see gamma; every gamma > 0 "
+              "is covered, from the region")
+    say(f"{nf.problem.name}: designed cascade: H = {section['H']}, arc {section['arc']}, x0 in region: {x0_in}")
+    return GammaResult(None, None, False, (None, None), (), cascade_region(section), x0_in, None, {}, {}, reason,
+                       (), 0.0, timing={"total_wall": time.perf_counter() - started}, cascade=section)
+
+
 def _fixed_input_gammas(loop: ClosedLoop, runner: _Steps, x0: np.ndarray | None):
     """Fixed input: the composite W is checked at FIXED_INPUT_FACTORS; the smallest certified one is the claim."""
     tried = [loop.gamma_ref * f for f in FIXED_INPUT_FACTORS]
@@ -183,7 +219,7 @@ def _feedback_target(loop: ClosedLoop, certificate: Certificate, runner: _Steps,
     Returns the x0 the remaining steps use (None for the zero-dynamics target); may replace
     ``runner.cp`` by the zero-dynamics-target program and adds a note saying why.
     """
-    if not loop.polynomial:
+    if not loop.polynomial or loop.is_recast:  # a recast region is the largest {W <= rho} in the domain
         return x0
     target_note, cp_zd = None, None
     if x0 is not None:
@@ -235,7 +271,7 @@ def _bracket(loop: ClosedLoop, runner: _Steps, step: Callable[[float], StepResul
     chosen, lo, hi = None, None, None
     g = loop.gamma_ref
     steps = runner.steps
-    if loop.polynomial and runner.cp.target == "x0":
+    if loop.polynomial and not loop.is_recast and runner.cp.target == "x0":
         g = max(s.gamma for s in steps)  # the first gamma with x0 certified (doublings above)
         below = [s.gamma for s in steps if s.outcome != CERTIFIED]
         chosen, hi = steps[-1], g
@@ -289,7 +325,10 @@ def _feedback_reason(loop: ClosedLoop, runner: _Steps, chosen, lo, hi, g, *, max
                   f"(bracket [{lo:.5g}, {hi:.5g}], relative tolerance {tol:g})")
     else:
         reason = f"certified down to gamma = {hi:.5g} (no failing gamma found while halving)"
-    if loop.polynomial and chosen is not None:
+    if loop.polynomial and loop.is_recast and chosen is not None:
+        reason += ("; the recast W' <= -lambda W is certified on the domain (times the positive denominator) and the "
+                   "region is the largest {W <= rho} inside it; kappa >= 0 at every state by its form")
+    elif loop.polynomial and chosen is not None:
         reason += ("; W' <= -lambda W is certified on an outer ellipsoid B containing {W <= 1}, which is therefore "
                    "forward invariant, and the region contains " + ("x0" if runner.cp.target == "x0" else
                    "the zero-dynamics target (x0 is outside, see notes)"))
