@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from certify.certificate import comparison, designed_policy, input_bounds, kappa_region, numbers, proofs, provenance, saturated, sector
+from certify.certificate import (comparison, designed_policy, exact_flow, input_bounds, kappa_region, numbers, proofs,
+                                 provenance, saturated, sector)
 from certify.certificate.check_report import CheckReport
 from certify.certificate.coverage import track, unchecked
 from certify.certificate.equilibrium import check_exact_equilibrium
@@ -95,15 +96,18 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
             check_exact_equilibrium(data, derived, report)
     if verdict == "inconclusive":
         return
+    link = exact_flow.rebuild_flow(data, derived) if derived is not None and verdict == "certified" else None
     checker = PROOF_CHECKERS.get(method)
-    if checker is not None and CLAIMS_BY_METHOD[method][0] == verdict:
+    if checker is proofs.check_sos and CLAIMS_BY_METHOD[method][0] == verdict:
+        proofs.check_sos(data, report, link.flow if link is not None else None)
+    elif checker is not None and CLAIMS_BY_METHOD[method][0] == verdict:
         checker(data, report)
     check_denominator(data, report)
     if method == "eigenvector-refutation":
         numbers.check_refutation_numbers(data, report)
     if derived is not None and verdict == "certified":
         numbers.check_kappa(data, derived, report)
-        numbers.check_flow(data, derived, report)
+        numbers.check_flow(data, derived, report, link)
         kappa_region.check_kappa_region(data, derived, report)
         saturated.check_saturated_numbers(data, derived, report)
         designed_policy.check_design(data, derived, report)

@@ -50,10 +50,10 @@ def _check_exact(data: dict, zd, record: dict, report: CheckReport) -> None:
     kappa_text = (data.get("kappa") or {}).get("expression") if data.get("method") == "sos-positive-feedback" else None
     if kappa_text is not None:
         names = {str(s): s for s in zd.eta}
-        kappa_at = _exact_value(parse_expression(kappa_text, names, key="kappa.expression").subs(at))
+        kappa_at = exact_value(parse_expression(kappa_text, names, key="kappa.expression").subs(at))
         report.add("equilibrium: mu_e = kappa(eta_e) exactly at the exact point", kappa_at is not None and
                    kappa_at == mu, f"kappa(eta_e) = {kappa_at}, mu = {mu}")
-    residuals = [_exact_value(q.subs(at).subs(MU, mu)) for q in zd.q]
+    residuals = [exact_value(q.subs(at).subs(MU, mu)) for q in zd.q]
     report.add("equilibrium: q(eta_e, mu_e) = 0 exactly at the stored exact point (re-derived zero dynamics)",
                len(eta) == len(zd.eta) and all(r == 0 for r in residuals),
                f"mu_e = {mu}, eta_e = ({', '.join(record['eta'])})")
@@ -63,7 +63,7 @@ def _check_exact(data: dict, zd, record: dict, report: CheckReport) -> None:
     z_ok = True
     if V.get("z_of_eta") is not None:
         names = {str(s): s for s in zd.eta}
-        z = [_exact_value(parse_expression(V["z_of_eta"][w], names, key="V.z_of_eta").subs(at))
+        z = [exact_value(parse_expression(V["z_of_eta"][w], names, key="V.z_of_eta").subs(at))
              for w in V["z_of_eta"]]
         z_ok = all(v is not None for v in z) and all(_rounds(x, v) for x, v in zip(V["z_e"], z))
     report.add("equilibrium: eta_e, mu_e and the shift z_e are the roundings of the exact point", floats_ok and z_ok,
@@ -81,7 +81,7 @@ def _check_enclosure(data: dict, zd, record: dict, report: CheckReport) -> None:
                "arithmetic) and eta_e lies in it", inside, f"radius {float(box.radius):.1e}")
 
 
-def _exact_value(expr: sympy.Expr) -> sympy.Rational | None:
+def exact_value(expr: sympy.Expr) -> sympy.Rational | None:
     """expr as an exact rational (sin/cos of 2 atan(t) expanded), or None when it is not one."""
     value = sympy.expand_trig(sympy.sympify(expr))
     value = value if value.is_Rational else sympy.simplify(value)  # exact symbolic simplification, no floats

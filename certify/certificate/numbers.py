@@ -13,6 +13,7 @@ import sympy
 
 from certify.analysis.zero_dynamics import MU
 from certify.certificate.check_report import CheckReport
+from certify.certificate.exact_flow import ROUNDING_ULPS, ExactFlow, rounding_gap
 from certify.certificate.provenance import Derived
 from certify.errors import CertifyError
 from certify.model.expressions import parse_expression
@@ -108,14 +109,23 @@ def _sample_eta(data: dict[str, Any], derived: Derived, count: int) -> np.ndarra
     return center + rng.uniform(-0.5, 0.5, size=(count, len(center)))
 
 
-def check_flow(data: dict[str, Any], derived: Derived, report: CheckReport) -> None:
-    """The SOS proof's flow F(w) is the system's: F(w(eta)) = D(w(eta)) dz/deta q(eta, kappa(eta)) (sampled).
+def check_flow(data: dict[str, Any], derived: Derived, report: CheckReport, link: ExactFlow | None = None) -> None:
+    """The SOS proof's flow F(w) is the system's: F(w(eta)) = D(w(eta)) dz/deta q(eta, kappa(eta)).
 
     w = z(eta) - z_e with z the stored (recast) coordinates; the proof is about F, so F must be the
-    re-derived zero dynamics under the certificate's kappa (or mu_e) written in w.
+    re-derived zero dynamics under the certificate's kappa (or mu_e) written in w. Exact where ``link``
+    (certify.certificate.exact_flow) holds the flow rebuilt exactly from the problem: the SOS identities
+    were proved for that flow, and the stored F must be its float rounding. Else sampled at
+    FLOW_SAMPLES points (relative FLOW_TOLERANCE), and the line says why it is not exact.
     """
     V, proof = data.get("V") or {}, data.get("proof") or {}
     if "flow" not in proof or "z_of_eta" not in V:
+        return
+    if link is not None and link.flow is not None:
+        gap = rounding_gap(proof["flow"], link.flow)
+        report.add("proof.flow is the float rounding of the re-derived zero dynamics under kappa, rebuilt exactly in "
+                   f"the proof's coordinates from {link.reason} (exact)", gap <= ROUNDING_ULPS,
+                   f"max relative coefficient gap {gap:.3g} (allowed {ROUNDING_ULPS:.2g})")
         return
     zd = derived.zd
     if zd.leftover:
@@ -140,8 +150,9 @@ def check_flow(data: dict[str, Any], derived: Derived, report: CheckReport) -> N
         expected = np.array(rhs(*point), dtype=float).ravel() * (float(D.evaluate(w)) if D is not None else 1.0)
         got = np.array([f.evaluate(w) for f in flow], dtype=float)
         worst = max(worst, float(np.max(np.abs(got - expected) / np.maximum(1.0, np.abs(expected)))))
+    why = f"; not exact: {link.reason}" if link is not None else ""
     report.add("proof.flow is the re-derived zero dynamics under kappa, in the proof's coordinates "
-               f"({FLOW_SAMPLES} points)", len(flow) == len(z_exprs) and worst <= FLOW_TOLERANCE,
+               f"(sampled, {FLOW_SAMPLES} points{why})", len(flow) == len(z_exprs) and worst <= FLOW_TOLERANCE,
                f"max relative gap {worst:.3g}")
 
 

@@ -181,12 +181,13 @@ def _check_sublevel(data, V: Polynomial, inequalities, equalities, names, report
     report.add(f"{{V <= rho}} inside the domain (SOS identities rebuilt from V, {how})", passed, detail)
 
 
-def _exact_identities(data, sos, names, rho_multiplier) -> dict:
+def _exact_identities(data, sos, names, rho_multiplier, exact_flow=None) -> dict:
     """V_positive and V_decrease rebuilt in rational arithmetic from the file's numbers (each float read
     exactly): V, the flow, eps, the free multipliers, and the Gram multipliers' exact matrices.
 
     The same polynomials as ``check_sos``'s float rebuild, without its float rounding of the products,
-    so the exact check proves the identities for V and the flow exactly as stored.
+    so the exact check proves the identities for V exactly as stored and for ``exact_flow`` (the flow
+    rebuilt exactly from the problem, certify.certificate.exact_flow) where given, else for the stored flow.
     """
     n = len(names)
     exact_grams = {g["name"]: g for g in sos["exact"]["grams"]}
@@ -199,7 +200,7 @@ def _exact_identities(data, sos, names, rho_multiplier) -> dict:
 
     proof = data["proof"]
     V = poly(data["V"]["polynomial"])
-    flow = [poly(f) for f in proof["flow"]]
+    flow = list(exact_flow) if exact_flow is not None else [poly(f) for f in proof["flow"]]
     eps = Fraction(float(proof["epsilon"]))
     inequalities = [poly(g) for g in data["region"].get("constraints", [])]
     equalities = [poly(e) for e in data["region"].get("equalities", [])]
@@ -220,8 +221,12 @@ def _exact_identities(data, sos, names, rho_multiplier) -> dict:
     return {"V_positive": positive, "V_decrease": decrease}
 
 
-def check_sos(data, report: CheckReport) -> None:
-    """Rebuild both SOS identities from V, the flow and the region in the file, then run the sound test."""
+def check_sos(data, report: CheckReport, exact_flow=None) -> None:
+    """Rebuild both SOS identities from V, the flow and the region in the file, then run the exact test.
+
+    ``exact_flow``: the flow rebuilt exactly from the problem (certify.certificate.exact_flow), which the
+    exact identities then use in place of the stored float flow; None where it cannot be rebuilt.
+    """
     V = Polynomial.from_dict(data["V"]["polynomial"])
     names = V.variables
     proof = data["proof"]
@@ -261,9 +266,11 @@ def check_sos(data, report: CheckReport) -> None:
             if identity["name"] in rebuilt]
     report.add("the stored SOS identities are the ones rebuilt from V", max(gaps, default=0.0) <= IDENTITY_TOLERANCE,
                f"max relative gap {max(gaps, default=0.0):.3g}")
-    exact_rebuilt = _exact_identities(data, sos, names, rho_multiplier) if isinstance(sos.get("exact"), dict) else rebuilt
+    has_exact = isinstance(sos.get("exact"), dict)
+    exact_rebuilt = _exact_identities(data, sos, names, rho_multiplier, exact_flow) if has_exact else rebuilt
     passed, how, detail = check_certificate(sos, exact_rebuilt)
-    report.add(f"SOS identities rebuilt from V hold with PSD Gram matrices ({how})", passed, detail)
+    flow_text = "the flow rebuilt exactly from the problem" if has_exact and exact_flow is not None else "the stored flow"
+    report.add(f"SOS identities rebuilt from V and {flow_text} hold with PSD Gram matrices ({how})", passed, detail)
     _check_sublevel(data, V, inequalities, equalities, names, report)
     multiplier_grams = [g for name, g in grams.items() if name.startswith("s") and name[1:].isdigit()]
     report.add("inequality multipliers are SOS", *multipliers_psd(sos, [g["name"] for g in multiplier_grams]))

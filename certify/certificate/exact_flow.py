@@ -1,0 +1,174 @@
+"""The SOS proof's flow rebuilt exactly from the problem, so the decrease is proved for the true zero dynamics.
+
+A zero-dynamics SOS certificate (sos-fixed-input, sos-positive-feedback, recast or not) proves
+-V'(w) . F(w) - eps |w|^2 - ... = SOS for its stored flow F, w = z(eta) - z_e. F is a float
+copy; what the claims are about is the re-derived zero dynamics eta' = q(eta, mu). Here
+
+    F_exact(w) = D(w) * (dz/deta q(eta, mu))  with  z(eta) = w + z_e
+
+is rebuilt from the file's problem text in rational arithmetic: q re-derived from the problem,
+mu = the exact mu_e of ``proof.equilibrium`` (fixed input) or the stored kappa expression parsed
+with its exact rationals (a feedback), z_e = z(eta_e) at the exact equilibrium (sin and cos of
+2 atan(t) are rationals), D the stored denominator read exactly. Every sin(eta_j), cos(eta_j) and
+bare eta_j of dz/deta q is replaced by the stored coordinate it is (w_i + z_e_i); what is left must
+be a polynomial in w after cancelling D (no variety relation is used, so the equation holds for
+every eta, not only on the circle). Then w' = F_exact / D is exactly the true zero dynamics in w,
+the exact SOS check proves the identities with F_exact in place of F (the tiny F - F_exact is
+absorbed into the Gram matrices, exactly), and the stored F must be F_exact's float rounding.
+
+Where this is not possible, ``ExactFlow.flow`` is None and ``reason`` says why: the equilibrium is
+a Krawczyk box or is not stored (no exact shift exists, the stored F is shifted at a float point),
+a coordinate is not sin/cos/the identity of an eta, or a coefficient is irrational. The check then
+compares F with the zero dynamics at sampled points and says so.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import Any
+
+import sympy
+
+from certify.analysis.zero_dynamics import MU
+from certify.certificate.equilibrium import exact_value
+from certify.certificate.exact_rebuild import sympy_rational
+from certify.model.expressions import parse_expression
+from certify.sos import RationalPolynomial
+
+ROUNDING_ULPS = 2.0 ** -52
+"""A stored flow coefficient must be its exact coefficient's float rounding (relative 2^-52: one half-ulp
+of rounding, doubled for safety; a 1e-12 relative edit is 4500 times larger)."""
+
+
+@dataclass(frozen=True)
+class ExactFlow:
+    """F_exact in the proof's variables w (None when it cannot be rebuilt exactly), and why / how."""
+
+    flow: tuple[RationalPolynomial, ...] | None
+    reason: str
+
+
+def rebuild_flow(data: dict[str, Any], derived) -> ExactFlow | None:
+    """F_exact of the module docstring, or an ExactFlow without flow (and the reason); None when the proof has
+    no flow to rebuild."""
+    V, proof = data.get("V") or {}, data.get("proof") or {}
+    if "flow" not in proof or "z_of_eta" not in V:
+        return None
+    zd = derived.zd
+    if zd.leftover:
+        return ExactFlow(None, "the zero dynamics keep manifold states")
+    point = _exact_point(proof.get("equilibrium"), len(zd.eta))
+    if isinstance(point, str):
+        return ExactFlow(None, point)
+    eta_e, mu_e = point
+    mu = _exact_mu(data, zd, mu_e)
+    if mu is None:
+        return ExactFlow(None, "kappa's expression is not a polynomial with rational coefficients")
+    names = {str(s): s for s in zd.eta}
+    w_names = list(V["z_of_eta"])
+    z = [parse_expression(V["z_of_eta"][name], names, key="V.z_of_eta") for name in w_names]
+    at = dict(zip(zd.eta, eta_e))
+    z_e = [exact_value(zi.subs(at)) for zi in z]
+    if any(v is None for v in z_e):
+        return ExactFlow(None, "z(eta_e) is not rational at the exact equilibrium")
+    w = [sympy.Symbol(name, real=True) for name in w_names]
+    rhs = sympy.Matrix(z).jacobian(list(zd.eta)) * sympy.Matrix([qi.subs(MU, mu) for qi in zd.q])
+    in_w = _coordinates_in_w(z, w, z_e, zd.eta)
+    if in_w is None:
+        return ExactFlow(None, "a coordinate of z(eta) is not an eta, sin(eta) or cos(eta)")
+    D = _stored_polynomial(proof.get("denominator"), w)
+    flow = []
+    for component in rhs:
+        F = _polynomial_in_w(sympy.expand_trig(component), in_w, D, w, zd.eta)
+        if F is None:
+            return ExactFlow(None, "D dz/deta q(eta, mu) is not a rational polynomial in the stored coordinates")
+        flow.append(F)
+    how = "the exact equilibrium" + (" and kappa's exact expression" if _is_feedback(data) else " and its exact mu_e")
+    return ExactFlow(tuple(flow), how)
+
+
+def rounding_gap(stored: list[dict], exact: tuple[RationalPolynomial, ...]) -> float:
+    """The largest |F - F_exact| of a coefficient over |F_exact| of it (inf on a monomial F_exact does not have)."""
+    if len(stored) != len(exact):
+        return float("inf")
+    worst = 0.0
+    for f, g in zip(stored, exact):
+        F = RationalPolynomial.from_dict(f, g.nvars)
+        for monomial in set(F.terms) | set(g.terms):
+            a, b = F.terms.get(monomial, Fraction(0)), g.terms.get(monomial, Fraction(0))
+            if a == b:
+                continue
+            worst = max(worst, float(abs(a - b) / abs(b)) if b else float("inf"))
+    return worst
+
+
+def _is_feedback(data: dict) -> bool:
+    return data.get("method") == "sos-positive-feedback"
+
+
+def _exact_point(record: dict | None, n: int) -> tuple[list[sympy.Expr], sympy.Rational] | str:
+    """(eta_e, mu_e) exactly from ``proof.equilibrium`` (re-proved by certify.certificate.equilibrium), or why not."""
+    if record is None:
+        return "the certificate stores no exact equilibrium, so the flow is shifted at a float point"
+    if record.get("kind") == "enclosure":
+        return "the equilibrium is a Krawczyk box (irrational), so the flow is shifted at a float point of it"
+    if record.get("kind") != "exact":
+        return f"unknown equilibrium kind {record.get('kind')!r}"
+    eta = [parse_expression(text, {}, key="proof.equilibrium.eta") for text in record["eta"]]
+    if len(eta) != n:
+        return "the exact equilibrium has the wrong number of coordinates"
+    mu = Fraction(str(record["mu"]))
+    return eta, sympy.Rational(mu.numerator, mu.denominator)
+
+
+def _exact_mu(data: dict, zd, mu_e: sympy.Rational) -> sympy.Expr | None:
+    """mu in q(eta, mu): kappa's printed expression (exact rationals) for a feedback, else the exact mu_e."""
+    if not _is_feedback(data):
+        return mu_e
+    kappa = data.get("kappa") or {}
+    expr = parse_expression(kappa.get("expression", ""), {str(s): s for s in zd.eta}, key="kappa.expression")
+    if expr.has(sympy.Float) or not expr.is_polynomial(*zd.eta) or not expr.free_symbols <= set(zd.eta):
+        return None
+    return expr
+
+
+def _coordinates_in_w(z, w, z_e, eta) -> dict | None:
+    """{sin(eta_j) or cos(eta_j): w_i + z_e_i} and {eta_j: w_i + z_e_i} for the coordinates z_i that are those."""
+    functions, bare = {}, {}
+    for zi, wi, ci in zip(z, w, z_e):
+        value = wi + ci
+        if zi in eta:
+            bare[zi] = value
+        elif isinstance(zi, (sympy.sin, sympy.cos)) and zi.args[0] in eta:
+            functions[zi] = value
+        else:
+            return None
+    return {"functions": functions, "bare": bare}
+
+
+def _polynomial_in_w(expr, in_w: dict, D, w, eta) -> RationalPolynomial | None:
+    """D(w) times expr with every coordinate replaced by w + z_e, as a rational polynomial in w (None if not one)."""
+    replaced = expr.xreplace(in_w["functions"]).xreplace(in_w["bare"])
+    if replaced.free_symbols & set(eta) or replaced.has(sympy.Float):
+        return None
+    numerator, denominator = sympy.fraction(sympy.cancel(sympy.together(D * replaced)))
+    if denominator.free_symbols or denominator == 0:
+        return None
+    return sympy_rational(numerator / denominator, w)
+
+
+def _stored_polynomial(d: dict | None, w) -> sympy.Expr:
+    """A stored polynomial (each float read as the exact rational it is) as a sympy expression in w; 1 if absent."""
+    if not d:
+        return sympy.Integer(1)
+    if d.get("variables") is not None and [str(v) for v in d["variables"]] != [str(v) for v in w]:
+        raise ValueError(f"the denominator is in the variables {d['variables']}, not {[str(v) for v in w]}")
+    total = sympy.Integer(0)
+    for exponents, c in zip(d["exponents"], d["coefficients"]):
+        value = Fraction(c)  # a float is the exact dyadic rational it holds; "p/q" is read as written
+        term = sympy.Rational(value.numerator, value.denominator)
+        for wi, e in zip(w, exponents):
+            term *= wi ** int(e)
+        total += term
+    return total
