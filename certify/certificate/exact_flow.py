@@ -16,8 +16,10 @@ every eta, not only on the circle). Then w' = F_exact / D is exactly the true ze
 the exact SOS check proves the identities with F_exact in place of F (the tiny F - F_exact is
 absorbed into the Gram matrices, exactly), and the stored F must be F_exact's float rounding.
 
+Without ``proof.equilibrium`` (a user kappa's positive feedback) the stored floats eta_e, mu_e, read as
+the exact rationals they are, are used when q(eta_e, mu) = 0 holds exactly there (eta_e = 0, say).
 Where this is not possible, ``ExactFlow.flow`` is None and ``reason`` says why: the equilibrium is
-a Krawczyk box or is not stored (no exact shift exists, the stored F is shifted at a float point),
+a Krawczyk box or irrational (no exact rational shift exists, the stored F is shifted at a float point),
 a coordinate is not sin/cos/the identity of an eta, or a coefficient is irrational. The check then
 compares F with the zero dynamics at sampled points and says so.
 """
@@ -58,13 +60,17 @@ def rebuild_flow(data: dict[str, Any], derived) -> ExactFlow | None:
     zd = derived.zd
     if zd.leftover:
         return ExactFlow(None, "the zero dynamics keep manifold states")
-    point = _exact_point(proof.get("equilibrium"), len(zd.eta))
+    record = proof.get("equilibrium")
+    point = _exact_point(record, len(zd.eta)) if record is not None else _float_point(data, zd)
     if isinstance(point, str):
         return ExactFlow(None, point)
     eta_e, mu_e = point
     mu = _exact_mu(data, zd, mu_e)
     if mu is None:
-        return ExactFlow(None, "kappa's expression is not a polynomial with rational coefficients")
+        return ExactFlow(None, "kappa's expression has float coefficients")
+    if record is None and any(qi.subs(MU, mu).subs(dict(zip(zd.eta, eta_e))) != 0 for qi in zd.q):
+        return ExactFlow(None, "the stored eta_e (no exact equilibrium stored) is not an exact zero of q, so the flow "
+                               "is shifted at a float point")
     names = {str(s): s for s in zd.eta}
     w_names = list(V["z_of_eta"])
     z = [parse_expression(V["z_of_eta"][name], names, key="V.z_of_eta") for name in w_names]
@@ -84,7 +90,8 @@ def rebuild_flow(data: dict[str, Any], derived) -> ExactFlow | None:
         if F is None:
             return ExactFlow(None, "D dz/deta q(eta, mu) is not a rational polynomial in the stored coordinates")
         flow.append(F)
-    how = "the exact equilibrium" + (" and kappa's exact expression" if _is_feedback(data) else " and its exact mu_e")
+    how = ("the exact equilibrium" if record is not None else "the stored eta_e, an exact zero of q (floats read exactly)")
+    how += " and kappa's exact expression" if _is_feedback(data) else " and its exact mu_e"
     return ExactFlow(tuple(flow), how)
 
 
@@ -122,14 +129,23 @@ def _exact_point(record: dict | None, n: int) -> tuple[list[sympy.Expr], sympy.R
     return eta, sympy.Rational(mu.numerator, mu.denominator)
 
 
+def _float_point(data: dict, zd) -> tuple[list[sympy.Expr], sympy.Rational] | str:
+    """(eta_e, mu_e) as the exact rationals their stored floats are (tested to be a zero of q by the caller)."""
+    eta_e, mu_e = data.get("eta_e"), data.get("mu_e")
+    if eta_e is None or len(eta_e) != len(zd.eta) or (mu_e is None and not _is_feedback(data)):
+        return "the certificate stores no exact equilibrium, so the flow is shifted at a float point"
+    as_rational = [sympy.Rational(*Fraction(float(x)).as_integer_ratio()) for x in eta_e]
+    return as_rational, sympy.Rational(*Fraction(float(mu_e or 0.0)).as_integer_ratio())
+
+
 def _exact_mu(data: dict, zd, mu_e: sympy.Rational) -> sympy.Expr | None:
     """mu in q(eta, mu): kappa's printed expression (exact rationals) for a feedback, else the exact mu_e."""
     if not _is_feedback(data):
         return mu_e
     kappa = data.get("kappa") or {}
     expr = parse_expression(kappa.get("expression", ""), {str(s): s for s in zd.eta}, key="kappa.expression")
-    if expr.has(sympy.Float) or not expr.is_polynomial(*zd.eta) or not expr.free_symbols <= set(zd.eta):
-        return None
+    if expr.has(sympy.Float) or not expr.free_symbols <= set(zd.eta):
+        return None  # (whether it is polynomial in the stored coordinates is decided by the substitution)
     return expr
 
 
