@@ -22,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from certify.certificate import (comparison, designed_policy, exact_flow, input_bounds, kappa_region, numbers, proofs,
-                                 provenance, saturated, sector)
+from certify.certificate import (comparison, designed_policy, exact_composite, exact_flow, input_bounds, kappa_region,
+                                 numbers, proofs, provenance, saturated, sector)
 from certify.certificate.check_report import CheckReport
 from certify.certificate.coverage import track, unchecked
 from certify.certificate.equilibrium import check_exact_equilibrium
@@ -111,8 +111,21 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
         kappa_region.check_kappa_region(data, derived, report)
         saturated.check_saturated_numbers(data, derived, report)
         designed_policy.check_design(data, derived, report)
-    proofs.check_gamma_section(data, report)
-    numbers.check_gamma_numbers(data, derived, report)
+    composite_link = _composite_link(data, derived)
+    proofs.check_gamma_section(data, report, composite_link.flows if composite_link is not None else None)
+    numbers.check_gamma_numbers(data, derived, report, composite_link)
+
+
+def _composite_link(data: dict[str, Any], derived) -> exact_composite.ExactComposite | None:
+    """The composite's flows rebuilt exactly from the problem (None: no composite, or its loop cannot be rebuilt,
+    which check_composite_system reports)."""
+    if derived is None or not (data.get("gamma") or {}).get("composite"):
+        return None
+    try:
+        loop = numbers.rebuilt_loop(data)
+    except (CertifyError, KeyError, TypeError, ValueError):
+        return None
+    return exact_composite.rebuild_composite_flows(data, loop)
 
 
 def _check_support(verdict: str, method: str | None, condition: str | None, report: CheckReport) -> None:

@@ -13,6 +13,8 @@ import sympy
 
 from certify.analysis.zero_dynamics import MU
 from certify.certificate.check_report import CheckReport
+from certify.certificate.exact_composite import ROUNDING as COMPOSITE_ROUNDING
+from certify.certificate.exact_composite import rounding_gap as composite_rounding_gap
 from certify.certificate.exact_flow import ROUNDING_ULPS, ExactFlow, rounding_gap
 from certify.certificate.provenance import Derived
 from certify.errors import CertifyError
@@ -165,8 +167,9 @@ def check_refutation_numbers(data: dict[str, Any], report: CheckReport) -> None:
                abs(vd - float(proof["v_d"])) <= 1e-9 * max(1.0, abs(vd)), f"v'b = {vb:.6g}, v'd = {vd:.6g}")
 
 
-def check_gamma_numbers(data: dict[str, Any], derived: Derived | None, report: CheckReport) -> None:
-    """gamma_min, the full-state region and x0's membership are the composite's."""
+def check_gamma_numbers(data: dict[str, Any], derived: Derived | None, report: CheckReport, link=None) -> None:
+    """gamma_min, the full-state region and x0's membership are the composite's (``link``: the composite's
+    flows rebuilt exactly, certify.certificate.exact_composite)."""
     gamma = data.get("gamma")
     if not gamma:
         return
@@ -191,7 +194,7 @@ def check_gamma_numbers(data: dict[str, Any], derived: Derived | None, report: C
         report.add("gamma: the CLF-CBF-QP corollary uses the composite's lambda",
                    clf.get("feasible_on_region") is True and clf.get("lambda") == composite.get("lambda"), "")
     if derived is not None:
-        check_composite_system(data, derived, report)
+        check_composite_system(data, derived, report, link)
         _check_x0(data, derived, report)
 
 
@@ -261,12 +264,13 @@ def _same_polynomial(stored: dict, derived: Polynomial, tolerance: float = 1e-8)
     return bool(np.all(np.abs(a - b) <= tolerance * np.maximum(1.0, np.abs(b))))
 
 
-def check_composite_system(data: dict[str, Any], derived: Derived, report: CheckReport) -> None:
+def check_composite_system(data: dict[str, Any], derived: Derived, report: CheckReport, link=None) -> None:
     """The composite's closed loop is the problem's, rebuilt from the re-derived normal form and kappa.
 
     Flows of every piece, half-spaces, domain inequalities, the recast data and the loop's
     numbers (gamma_ref, ratios, s, eta_e, mu_e, K, kappa's kind and power) are compared with
-    ``certify.gamma.closed_loop`` run on the re-derived system.
+    ``certify.gamma.closed_loop`` run on the re-derived system. The flows: exactly where ``link`` holds them
+    rebuilt from exact numbers (the stored flow must be their float form), else at 16 sampled points (1e-8).
     """
     composite = data["gamma"]["composite"]
     try:
@@ -288,18 +292,25 @@ def check_composite_system(data: dict[str, Any], derived: Derived, report: Check
                "rebuilt closed loop's", bool(numbers_ok), "")
     pieces = composite["pieces"]
     same = len(pieces) == len(loop.pieces)
-    for stored, piece in zip(pieces, loop.pieces):
+    exact = link is not None and link.flows is not None and len(link.flows) == len(pieces)
+    for k, (stored, piece) in enumerate(zip(pieces, loop.pieces)):
         flow = loop.flow_at(piece, s)
-        same = same and len(stored["flow"]) == len(flow) and all(
-            _same_polynomial(f, g) for f, g in zip(stored["flow"], flow))
+        same = same and len(stored["flow"]) == len(flow) and (exact or all(
+            _same_polynomial(f, g) for f, g in zip(stored["flow"], flow)))
         same = same and len(stored.get("halfspaces") or []) == len(piece.halfspaces) and all(
             _same_polynomial(h, g) for h, g in zip(stored.get("halfspaces") or [], piece.halfspaces))
         same = same and bool(stored.get("contains_origin")) == piece.contains_origin
     box = loop.box_at(s)
     same_box = len(composite.get("box") or []) == len(box) and all(
         _same_polynomial(g, b) for g, b in zip(composite.get("box") or [], box))
-    report.add("composite: every piece's flow and half-spaces, and the domain, rebuilt from the problem", same and
-               same_box, f"{len(loop.pieces)} piece(s)")
+    report.add("composite: every piece's " + ("" if exact else "flow and ") + "half-spaces, and the domain, rebuilt "
+               "from the problem (sampled, 16 points" + ("" if exact or link is None else f"; flow not exact: {link.reason}")
+               + ")", same and same_box, f"{len(loop.pieces)} piece(s)")
+    if exact:
+        gap = max(composite_rounding_gap(p["flow"], f) for p, f in zip(pieces, link.flows))
+        report.add(f"composite: every piece's flow is the float form of the closed loop rebuilt exactly from {link.reason} "
+                   "(exact)", gap <= COMPOSITE_ROUNDING, f"max relative coefficient gap {gap:.3g} (allowed "
+                   f"{COMPOSITE_ROUNDING:.2g})")
     if composite.get("kappa_ref") is not None:
         report.add("composite: kappa_ref is the certificate's kappa in the loop's coordinates",
                    loop.kappa_ref is not None and _same_polynomial(composite["kappa_ref"], loop.kappa_ref), "")

@@ -18,6 +18,7 @@ from certify.gamma.loop import ClosedLoop, Laurent, Piece, S, laurent, z_of_x_ma
 from certify.gamma.recast_loop import needs_recast, recast_closed_loop
 from certify.gamma.settings import POLYNOMIAL_KINDS
 from certify.model.certificate import Certificate
+from certify.model.expressions import parse_expression
 from certify.sos import Polynomial
 
 
@@ -280,7 +281,20 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
 
     z_of_x = z_of_x_map(nf, ratios, gamma_ref, eta_e, power, kappa_of)
 
+    def exact_flows() -> tuple | None:
+        """The single piece's flow from exact numbers: the exact shift and mu_e, or the stored kappa expression."""
+        if not exact_point or len(pieces) != 1 or pieces[0].halfspaces:
+            return None
+        if kind == "constant":
+            return (tuple(raw_flows(mu_value)),)
+        try:
+            stored = parse_expression(kappa["expression"], {str(v): v for v in nf.eta_symbols}, key="kappa.expression")
+        except CertifyError:  # (an expression in gamma: not the polynomial kappa at gamma_ref)
+            return None
+        return None if stored.has(sympy.Float) else (tuple(raw_flows(sympy.expand(stored.subs(eta_sub)))),)
+
     powers = sorted({k for piece in pieces for f in piece.flow for k in f} | {k for g in box for k in g})
     return ClosedLoop(names, r, tuple(pieces), tuple(box), tuple(box_text), gamma_ref, ratios, eta_e, kind, power,
                       mu_e, K, nf.internal_sees_only_h, tuple(notes), z_of_x, tuple(powers), tuple(domain),
-                      None if kappa_eta is None else laurent(sympy.expand(kappa_eta.subs(eta_sub)), symbols, names)[0])
+                      None if kappa_eta is None else laurent(sympy.expand(kappa_eta.subs(eta_sub)), symbols, names)[0],
+                      exact_flows=exact_flows)

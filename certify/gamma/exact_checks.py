@@ -16,8 +16,12 @@ from certify.sos import RationalPolynomial
 from certify.sos.rational import fraction
 
 
-def exact_identities(data: dict) -> dict[str, RationalPolynomial] | None:
-    """{identity name: p} rebuilt exactly, or None when the data carry no exact W (or are recast)."""
+def exact_identities(data: dict, flows=None) -> dict[str, RationalPolynomial] | None:
+    """{identity name: p} rebuilt exactly, or None when the data carry no exact W (or are recast).
+
+    ``flows``: per piece, the flow rebuilt exactly from the problem (certify.certificate.exact_composite), used
+    in place of the stored float flow; None: the stored flow read exactly.
+    """
     sos = data["sos"]
     P_exact = data.get("P_exact")
     if not isinstance(sos.get("exact"), dict) or P_exact is None:
@@ -45,8 +49,8 @@ def exact_identities(data: dict) -> dict[str, RationalPolynomial] | None:
         r = n - len(Y)
         on_eta = RationalPolynomial(n, {e: c for e, c in W.terms.items() if not any(e[:r])})
         out[target["identity"]] = _quadratic(Y, r, n) - on_eta
-    for piece in data["pieces"]:
-        flow = [RationalPolynomial.from_dict(f, n) for f in piece["flow"]]
+    for k, piece in enumerate(data["pieces"]):
+        flow = list(flows[k]) if flows is not None else [RationalPolynomial.from_dict(f, n) for f in piece["flow"]]
         p = -RationalPolynomial.sum((W.diff(i) * f for i, f in enumerate(flow)), n) - W * lam
         for name, hs in zip(piece["taus"], piece["halfspaces"]):
             p = p - RationalPolynomial.from_dict(hs, n) * scalars[name]

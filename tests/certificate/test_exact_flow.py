@@ -125,9 +125,18 @@ def test_an_edit_of_mu_es_stored_rational_fails(certificates):
 
 
 def test_without_an_exact_equilibrium_the_link_is_sampled_and_says_so(certificates):
+    """pendulum-internal without proof.equilibrium: sin of the float eta_e is irrational, no exact shift exists."""
+    data = copy.deepcopy(certificates["recast"])
+    del data["proof"]["equilibrium"]
+    name, ok, _ = _flow_line(data)
+    assert ok and "sampled" in name and "not exact: " in name and "(exact)" not in name
+    sos = next(c for c in _checks(data) if c[0].startswith("SOS identities rebuilt from V"))
+    assert "the stored flow" in sos[0]
+
+
+def test_a_float_equilibrium_that_is_an_exact_zero_of_q_gives_the_exact_link(certificates):
+    """duffing's eta_e = 0 and its dyadic mu_e are exact as stored: without proof.equilibrium the link stays exact."""
     data = copy.deepcopy(certificates["sos-fixed-input"])
     del data["proof"]["equilibrium"]
     name, ok, _ = _flow_line(data)
-    assert ok and "sampled" in name and "not exact: the certificate stores no exact equilibrium" in name
-    sos = next(c for c in _checks(data) if c[0].startswith("SOS identities rebuilt from V"))
-    assert "the stored flow" in sos[0]
+    assert ok and name.endswith("(exact)") and "an exact zero of q" in name

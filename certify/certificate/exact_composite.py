@@ -1,0 +1,95 @@
+"""The composite certificate's flow rebuilt exactly from the problem (the gamma stage's flow link, issue 14).
+
+The composite identities -W' - lambda W - ... = SOS are proved exactly for the flow they are given
+(certify.gamma.exact_checks). The stored piece flows are float evaluations of the closed loop at s;
+here the closed loop is rebuilt from the problem text (certify.gamma.closed_loop) with exact numbers
+only: the exact shift of the zero dynamics (certify.gamma.exact_point), mu_e as the exact rational of
+that point, or the stored kappa expression with its exact rationals, and the gains
+gamma_i = ratio_i gamma_ref s at s = gamma_min / gamma_ref exactly (gamma_min the claimed number, read as
+the exact rational it is). That flow, F_exact, replaces the stored one in the exact identities, so the
+decrease is proved for the true closed loop at the claimed gamma_min; the stored flow must agree with it to
+float rounding (ROUNDING relative per coefficient; a term below 1e-12 of its component's largest, which the
+loop's float form drops, may be missing).
+
+Not rebuilt exactly (the sampled comparison of certify.certificate.numbers stays, and says so): recast
+(trigonometric or rational) loops, pieces with half-spaces (a saturated kappa), designed kappas whose
+expression has float coefficients, and loops with no exact equilibrium shift.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import Any
+
+import sympy
+
+from certify.certificate.exact_rebuild import sympy_rational
+from certify.errors import CertifyError
+from certify.gamma.loop import S
+from certify.sos import RationalPolynomial
+
+ROUNDING = 1e-13
+"""Relative gap allowed per flow coefficient between the stored float loop and the exact one (the float form
+sums s^k p_k in float64: a few ulps; a 1e-12 relative edit is ten times larger)."""
+DROPPED = 1e-12
+"""The float loop drops terms below this fraction of a component's largest coefficient (certify.gamma.loop.laurent)."""
+
+
+@dataclass(frozen=True)
+class ExactComposite:
+    """Per piece, F_exact in the composite's variables (None when it cannot be rebuilt exactly), and why / how."""
+
+    flows: tuple[tuple[RationalPolynomial, ...], ...] | None
+    reason: str
+
+
+def rebuild_composite_flows(data: dict[str, Any], loop) -> ExactComposite:
+    """F_exact of the module docstring for the stored composite, from the rebuilt closed ``loop``."""
+    composite = data["gamma"]["composite"]
+    if loop.recast is not None:
+        return ExactComposite(None, "a recast loop (its sin/cos constants are float roundings)")
+    raw = loop.exact_flows() if loop.exact_flows is not None else None
+    if raw is None:
+        return ExactComposite(None, "the loop has half-spaces, a float kappa or no exact equilibrium shift")
+    gamma_ref = sympy.nsimplify(loop.gamma_ref)  # as the loop's gains gamma_i = ratio_i gamma_ref s are built
+    gamma = Fraction(float(composite["gamma"]))
+    s = sympy.Rational(gamma.numerator, gamma.denominator) / gamma_ref
+    symbols = [sympy.Symbol(name, real=True) for name in loop.variables]
+    flows = []
+    for piece in raw:
+        rebuilt = []
+        for component in piece:
+            value = sympy.expand(sympy.sympify(component).subs(S, s))
+            if value.has(sympy.Float) or value.free_symbols - set(symbols):
+                return ExactComposite(None, "a float or a foreign symbol enters the closed loop")
+            try:
+                p = sympy_rational(value, symbols)
+            except (sympy.PolynomialError, CertifyError, ValueError):
+                p = None
+            if p is None:
+                return ExactComposite(None, "the closed loop is not a rational polynomial in z")
+            rebuilt.append(p)
+        flows.append(tuple(rebuilt))
+    what = "the stored kappa expression" if loop.kappa_kind != "constant" else "the exact mu_e"
+    return ExactComposite(tuple(flows), f"the exact equilibrium shift, {what} and gamma_min read exactly")
+
+
+def rounding_gap(stored: list[dict], exact: tuple[RationalPolynomial, ...]) -> float:
+    """The largest relative gap of a stored coefficient to its exact one (a term missing from the stored flow
+    counts only above DROPPED of its component's largest coefficient; inf for a term F_exact lacks)."""
+    if len(stored) != len(exact):
+        return float("inf")
+    worst = 0.0
+    for f, g in zip(stored, exact):
+        F = RationalPolynomial.from_dict(f, g.nvars)
+        largest = max((abs(c) for c in g.terms.values()), default=Fraction(0))
+        for monomial in set(F.terms) | set(g.terms):
+            a, b = F.terms.get(monomial), g.terms.get(monomial, Fraction(0))
+            if a is None:
+                if abs(b) > largest * Fraction(DROPPED):
+                    worst = max(worst, 1.0)
+                continue
+            if a != b:
+                worst = max(worst, float(abs(a - b) / abs(b)) if b else float("inf"))
+    return worst

@@ -1,0 +1,70 @@
+"""The composite certificate's flow is rebuilt exactly from the problem, and gamma_min proved for it (issue 14).
+
+For composites whose closed loop has exact numbers (acc: constant kappa, linear; polynomial-duffing:
+constant kappa, cubic; nonlinear-spiral: polynomial kappa) ``certify check`` rebuilds every piece's flow at
+the claimed gamma_min in rational arithmetic and proves W' <= -lambda W for it. An edit of one stored flow
+coefficient by 1e-12 relative, which the sampled comparison (16 points at 1e-8) cannot see, fails; a recast
+or saturated composite stays sampled and its line says so.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+
+import pytest
+
+from certify.certificate import provenance
+from certify.certificate.check import check_certificate
+from certify.certificate.check_report import CheckReport
+from certify.certificate.numbers import check_composite_system
+
+from helpers import bundled_run
+
+EXACT = ("acc", "polynomial-duffing", "nonlinear-spiral")
+SAMPLED = ("pendulum-internal", "linear-complex-pair")
+
+
+@pytest.fixture(scope="module")
+def certificates() -> dict[str, dict]:
+    out, _, failures = bundled_run()
+    assert not [f for f in failures if any(p in f for p in EXACT + SAMPLED)]
+    return {p: json.loads((out / p / "certificate.json").read_text()) for p in EXACT + SAMPLED}
+
+
+def _checks(data: dict) -> list[tuple[str, bool, str]]:
+    return check_certificate(copy.deepcopy(data)).checks
+
+
+@pytest.mark.parametrize("problem", EXACT)
+def test_the_composite_flow_is_rebuilt_exactly_and_proved(certificates, problem):
+    checks = _checks(certificates[problem])
+    assert all(ok for _, ok, _ in checks), [c for c in checks if not c[1]]
+    names = [name for name, _, _ in checks]
+    assert any(n.startswith("composite: every piece's flow is the float form") and n.endswith("(exact)") for n in names)
+    assert any(n.startswith("composite: W' <= -lambda W identities rebuilt from W and the flow rebuilt exactly")
+               for n in names)
+
+
+@pytest.mark.parametrize("problem", EXACT)
+def test_a_composite_flow_edit_below_the_sampling_tolerance_fails(certificates, problem):
+    bad = copy.deepcopy(certificates[problem])
+    flow = bad["gamma"]["composite"]["pieces"][0]["flow"]
+    component = max(flow, key=lambda f: max(abs(c) for c in f["coefficients"]))
+    i = max(range(len(component["coefficients"])), key=lambda j: abs(component["coefficients"][j]))
+    component["coefficients"][i] *= 1 + 1e-12
+    failed = [name for name, ok, _ in _checks(bad) if not ok]
+    assert any(name.startswith("composite: every piece's flow is the float form") for name in failed), failed
+    derived = provenance.derive(copy.deepcopy(bad), CheckReport())
+    sampled = CheckReport()  # without the exact link, the sampled comparison passes the edit
+    check_composite_system(copy.deepcopy(bad), derived, sampled)
+    line = next(c for c in sampled.checks if c[0].startswith("composite: every piece's flow and half-spaces"))
+    assert line[1], line
+
+
+@pytest.mark.parametrize("problem", SAMPLED)
+def test_a_composite_that_cannot_be_rebuilt_exactly_says_sampled(certificates, problem):
+    checks = _checks(certificates[problem])
+    assert all(ok for _, ok, _ in checks), [c for c in checks if not c[1]]
+    line = next(n for n, _, _ in checks if n.startswith("composite: every piece's flow and half-spaces"))
+    assert "sampled" in line and "flow not exact: " in line
