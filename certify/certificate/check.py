@@ -10,7 +10,8 @@ In order:
 3. **The proof** of the method: exact rational LDL' tests, the SOS engine's sound Gram test with
    the identities rebuilt from V, the eigenvector equations; the composite certificate of gamma.
 4. **The numbers the claims use**: kappa rebuilt from its data, the proof's flow recomputed from the
-   system, v'b and v'd, gamma_min and the full-state region equal to the composite's, x0's
+   system (exactly where the equilibrium is exact, certify.certificate.exact_flow / exact_composite: the
+   proofs in 3. are then checked for that exact flow; else sampled), v'b and v'd, gamma_min and the full-state region equal to the composite's, x0's
    membership recomputed.
 5. **Coverage**: every field of the file was read by a check above or is declared informational in
    the schema; anything else is an "unchecked claim" and fails.
