@@ -73,6 +73,8 @@ def rebuild_flow(data: dict[str, Any], derived) -> ExactFlow | None:
                                "is shifted at a float point")
     names = {str(s): s for s in zd.eta}
     w_names = list(V["z_of_eta"])
+    if list((V.get("polynomial") or {}).get("variables") or w_names) != w_names:
+        raise ValueError(f"V is in the variables {V['polynomial']['variables']}, not z_of_eta's {w_names}")
     z = [parse_expression(V["z_of_eta"][name], names, key="V.z_of_eta") for name in w_names]
     at = dict(zip(zd.eta, eta_e))
     z_e = [exact_value(zi.subs(at)) for zi in z]
