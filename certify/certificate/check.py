@@ -113,7 +113,9 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
         saturated.check_saturated_numbers(data, derived, report)
         designed_policy.check_design(data, derived, report)
     composite_link = _composite_link(data, derived)
-    proofs.check_gamma_section(data, report, composite_link.flows if composite_link is not None else None)
+    exact_loop = composite_link is not None and composite_link.flows is not None
+    proofs.check_gamma_section(data, report, composite_link.flows if exact_loop else None,
+                               composite_link.box if exact_loop else None)
     numbers.check_gamma_numbers(data, derived, report, composite_link)
 
 

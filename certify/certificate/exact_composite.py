@@ -13,7 +13,9 @@ loop's float form drops, may be missing).
 
 Not rebuilt exactly (the sampled comparison of certify.certificate.numbers stays, and says so): recast
 (trigonometric or rational) loops, pieces with half-spaces (a saturated kappa), designed kappas whose
-expression has float coefficients, and loops with no exact equilibrium shift.
+expression has float coefficients, and loops with no exact equilibrium shift. The domain's box
+inequalities g(z) >= 0 of the S-procedure are rebuilt the same way (x's bounds through x(z) at gamma_min)
+and replace the stored ones in the exact identities; the stored box must agree like the flow.
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ class ExactComposite:
 
     flows: tuple[tuple[RationalPolynomial, ...], ...] | None
     reason: str
+    box: tuple[RationalPolynomial, ...] = ()  # the domain's box inequalities g(z) >= 0 at gamma_min, exactly
 
 
 def rebuild_composite_flows(data: dict[str, Any], loop) -> ExactComposite:
@@ -49,30 +52,32 @@ def rebuild_composite_flows(data: dict[str, Any], loop) -> ExactComposite:
     composite = data["gamma"]["composite"]
     if loop.recast is not None:
         return ExactComposite(None, "a recast loop (its sin/cos constants are float roundings)")
-    raw = loop.exact_flows() if loop.exact_flows is not None else None
-    if raw is None:
+    built = loop.exact_flows() if loop.exact_flows is not None else None
+    if built is None:
         return ExactComposite(None, "the loop has half-spaces, a float kappa or no exact equilibrium shift")
+    raw, raw_box = built
     gamma_ref = sympy.nsimplify(loop.gamma_ref)  # as the loop's gains gamma_i = ratio_i gamma_ref s are built
     gamma = Fraction(float(composite["gamma"]))
     s = sympy.Rational(gamma.numerator, gamma.denominator) / gamma_ref
     symbols = [sympy.Symbol(name, real=True) for name in loop.variables]
-    flows = []
-    for piece in raw:
-        rebuilt = []
-        for component in piece:
-            value = sympy.expand(sympy.sympify(component).subs(S, s))
-            if value.has(sympy.Float) or value.free_symbols - set(symbols):
-                return ExactComposite(None, "a float or a foreign symbol enters the closed loop")
-            try:
-                p = sympy_rational(value, symbols)
-            except (sympy.PolynomialError, CertifyError, ValueError):
-                p = None
-            if p is None:
-                return ExactComposite(None, "the closed loop is not a rational polynomial in z")
-            rebuilt.append(p)
-        flows.append(tuple(rebuilt))
+    exact = [[_at(component, s, symbols) for component in piece] for piece in raw]
+    box = [_at(g, s, symbols) for g in raw_box]
+    if any(p is None for piece in exact for p in piece) or any(g is None for g in box):
+        return ExactComposite(None, "the closed loop is not a polynomial with rational coefficients in z")
     what = "the stored kappa expression" if loop.kappa_kind != "constant" else "the exact mu_e"
-    return ExactComposite(tuple(flows), f"the exact equilibrium shift, {what} and gamma_min read exactly")
+    return ExactComposite(tuple(tuple(piece) for piece in exact),
+                          f"the exact equilibrium shift, {what} and gamma_min read exactly", tuple(box))
+
+
+def _at(expr, s, symbols) -> RationalPolynomial | None:
+    """A loop expression in (z, S) at S = s (exact) as a rational polynomial in z; None if it is not one."""
+    value = sympy.expand(sympy.sympify(expr).subs(S, s))
+    if value.has(sympy.Float) or value.free_symbols - set(symbols):
+        return None
+    try:
+        return sympy_rational(value, symbols)
+    except (sympy.PolynomialError, CertifyError, ValueError):
+        return None
 
 
 def rounding_gap(stored: list[dict], exact: tuple[RationalPolynomial, ...]) -> float:

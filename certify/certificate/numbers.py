@@ -301,16 +301,18 @@ def check_composite_system(data: dict[str, Any], derived: Derived, report: Check
             _same_polynomial(h, g) for h, g in zip(stored.get("halfspaces") or [], piece.halfspaces))
         same = same and bool(stored.get("contains_origin")) == piece.contains_origin
     box = loop.box_at(s)
-    same_box = len(composite.get("box") or []) == len(box) and all(
-        _same_polynomial(g, b) for g, b in zip(composite.get("box") or [], box))
-    report.add("composite: every piece's " + ("" if exact else "flow and ") + "half-spaces, and the domain, rebuilt "
-               "from the problem (sampled, 16 points" + ("" if exact or link is None else f"; flow not exact: {link.reason}")
-               + ")", same and same_box, f"{len(loop.pieces)} piece(s)")
+    same_box = len(composite.get("box") or []) == len(box) and (exact or all(
+        _same_polynomial(g, b) for g, b in zip(composite.get("box") or [], box)))
+    report.add("composite: every piece's " + ("" if exact else "flow and ") + "half-spaces" +
+               ("" if exact else ", and the domain,") + " rebuilt from the problem (sampled, 16 points" +
+               ("" if exact or link is None else f"; not exact: {link.reason}") + ")", same and same_box,
+               f"{len(loop.pieces)} piece(s)")
     if exact:
-        gap = max(composite_rounding_gap(p["flow"], f) for p, f in zip(pieces, link.flows))
-        report.add(f"composite: every piece's flow is the float form of the closed loop rebuilt exactly from {link.reason} "
-                   "(exact)", gap <= COMPOSITE_ROUNDING, f"max relative coefficient gap {gap:.3g} (allowed "
-                   f"{COMPOSITE_ROUNDING:.2g})")
+        gap = max([composite_rounding_gap(p["flow"], f) for p, f in zip(pieces, link.flows)] +
+                  [composite_rounding_gap(composite.get("box") or [], link.box)])
+        report.add("composite: every piece's flow and the domain box are the float form of the closed loop rebuilt "
+                   f"exactly from {link.reason} (exact)", gap <= COMPOSITE_ROUNDING,
+                   f"max relative coefficient gap {gap:.3g} (allowed {COMPOSITE_ROUNDING:.2g})")
     if composite.get("kappa_ref") is not None:
         report.add("composite: kappa_ref is the certificate's kappa in the loop's coordinates",
                    loop.kappa_ref is not None and _same_polynomial(composite["kappa_ref"], loop.kappa_ref), "")

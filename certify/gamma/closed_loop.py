@@ -247,7 +247,7 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
         pieces.append(Piece("unsaturated (kappa > 0)", unsat, (-1.0 * Ke,), True, True))
         pieces.append(Piece("saturated (kappa = 0)", sat, (Ke,), False, True))
 
-    box, box_text = [], []
+    box, box_text, box_exact = [], [], []
     domain = []
     if polynomial_kind:
         phi = cas.Gamma * (sigma * sympy.expand(kappa_eta.subs(eta_sub))) + D * sympy.Matrix(w)
@@ -265,6 +265,7 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
             x_expr = nf.inversion.solved[state].subs(xi_of_phi).subs(eta_sub)
             g = sympy.expand((x_expr - lo) * (hi - x_expr))
             box.append(laurent(g, symbols, names))
+            box_exact.append(g)
             box_text.append(f"{sympy.sstr(lo)} <= {state} <= {sympy.sstr(hi)}")
         if nf.problem.constraints:
             notes.append("the domain's extra constraints are not used by the composite certificate (bounds only)")
@@ -282,16 +283,19 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
     z_of_x = z_of_x_map(nf, ratios, gamma_ref, eta_e, power, kappa_of)
 
     def exact_flows() -> tuple | None:
-        """The single piece's flow from exact numbers: the exact shift and mu_e, or the stored kappa expression."""
+        """(the single piece's flow, the box) from exact numbers: the exact shift and mu_e, or the stored kappa
+        expression."""
         if not exact_point or len(pieces) != 1 or pieces[0].halfspaces:
             return None
         if kind == "constant":
-            return (tuple(raw_flows(mu_value)),)
+            return (tuple(raw_flows(mu_value)),), tuple(box_exact)
         try:
             stored = parse_expression(kappa["expression"], {str(v): v for v in nf.eta_symbols}, key="kappa.expression")
         except CertifyError:  # (an expression in gamma: not the polynomial kappa at gamma_ref)
             return None
-        return None if stored.has(sympy.Float) else (tuple(raw_flows(sympy.expand(stored.subs(eta_sub)))),)
+        if stored.has(sympy.Float):
+            return None
+        return (tuple(raw_flows(sympy.expand(stored.subs(eta_sub)))),), tuple(box_exact)
 
     powers = sorted({k for piece in pieces for f in piece.flow for k in f} | {k for g in box for k in g})
     return ClosedLoop(names, r, tuple(pieces), tuple(box), tuple(box_text), gamma_ref, ratios, eta_e, kind, power,

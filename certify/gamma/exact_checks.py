@@ -16,11 +16,12 @@ from certify.sos import RationalPolynomial
 from certify.sos.rational import fraction
 
 
-def exact_identities(data: dict, flows=None) -> dict[str, RationalPolynomial] | None:
+def exact_identities(data: dict, flows=None, box=None) -> dict[str, RationalPolynomial] | None:
     """{identity name: p} rebuilt exactly, or None when the data carry no exact W (or are recast).
 
     ``flows``: per piece, the flow rebuilt exactly from the problem (certify.certificate.exact_composite), used
-    in place of the stored float flow; None: the stored flow read exactly.
+    in place of the stored float flow; None: the stored flow read exactly. ``box`` likewise for the domain's
+    box inequalities.
     """
     sos = data["sos"]
     P_exact = data.get("P_exact")
@@ -32,7 +33,7 @@ def exact_identities(data: dict, flows=None) -> dict[str, RationalPolynomial] | 
     exact = sos["exact"]
     grams = {g["name"]: RationalPolynomial.from_gram(g["basis"], g["gram"]) for g in exact["grams"]}
     scalars = {k: fraction(v) for k, v in exact.get("scalars", {}).items()}
-    box = [RationalPolynomial.from_dict(g, n) for g in data.get("box", [])]
+    box = list(box) if box is not None else [RationalPolynomial.from_dict(g, n) for g in data.get("box", [])]
     lam = Fraction(float(data["lambda"]))
     one = RationalPolynomial(n, {(0,) * n: Fraction(1)})
     if data.get("recast"):

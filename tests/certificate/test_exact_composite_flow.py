@@ -41,8 +41,9 @@ def test_the_composite_flow_is_rebuilt_exactly_and_proved(certificates, problem)
     checks = _checks(certificates[problem])
     assert all(ok for _, ok, _ in checks), [c for c in checks if not c[1]]
     names = [name for name, _, _ in checks]
-    assert any(n.startswith("composite: every piece's flow is the float form") and n.endswith("(exact)") for n in names)
-    assert any(n.startswith("composite: W' <= -lambda W identities rebuilt from W and the flow rebuilt exactly")
+    assert any(n.startswith("composite: every piece's flow and the domain box are the float form") and
+               n.endswith("(exact)") for n in names)
+    assert any(n.startswith("composite: W' <= -lambda W identities rebuilt from W and the flow and box rebuilt exactly")
                for n in names)
 
 
@@ -54,7 +55,8 @@ def test_a_composite_flow_edit_below_the_sampling_tolerance_fails(certificates, 
     i = max(range(len(component["coefficients"])), key=lambda j: abs(component["coefficients"][j]))
     component["coefficients"][i] *= 1 + 1e-12
     failed = [name for name, ok, _ in _checks(bad) if not ok]
-    assert any(name.startswith("composite: every piece's flow is the float form") for name in failed), failed
+    assert any(name.startswith("composite: every piece's flow and the domain box are the float form")
+               for name in failed), failed
     derived = provenance.derive(copy.deepcopy(bad), CheckReport())
     sampled = CheckReport()  # without the exact link, the sampled comparison passes the edit
     check_composite_system(copy.deepcopy(bad), derived, sampled)
@@ -62,9 +64,22 @@ def test_a_composite_flow_edit_below_the_sampling_tolerance_fails(certificates, 
     assert line[1], line
 
 
+def test_a_composite_box_edit_below_the_sampling_tolerance_fails(certificates):
+    """polynomial-duffing's domain box (x's bounds through x(z) at gamma_min) is rebuilt exactly too."""
+    bad = copy.deepcopy(certificates["polynomial-duffing"])
+    box = bad["gamma"]["composite"]["box"]
+    assert box
+    g = max(box, key=lambda p: max(abs(c) for c in p["coefficients"]))
+    i = max(range(len(g["coefficients"])), key=lambda j: abs(g["coefficients"][j]))
+    g["coefficients"][i] *= 1 + 1e-12
+    failed = [name for name, ok, _ in _checks(bad) if not ok]
+    assert any(name.startswith("composite: every piece's flow and the domain box are the float form")
+               for name in failed), failed
+
+
 @pytest.mark.parametrize("problem", SAMPLED)
 def test_a_composite_that_cannot_be_rebuilt_exactly_says_sampled(certificates, problem):
     checks = _checks(certificates[problem])
     assert all(ok for _, ok, _ in checks), [c for c in checks if not c[1]]
     line = next(n for n, _, _ in checks if n.startswith("composite: every piece's flow and half-spaces"))
-    assert "sampled" in line and "flow not exact: " in line
+    assert "sampled" in line and "not exact: " in line
