@@ -123,6 +123,8 @@ def test_an_irrational_equilibrium_mu_cannot_move_gets_a_proved_box():
     assert abs(b_mid - Fraction(14142135623730950488, 10**19)) <= radius + Fraction(1, 10**19)  # sqrt(2)
     assert radius <= Fraction(1, 10**14)
     assert not _failed(copy.deepcopy(data))
+    flow = next(n for n, _, _ in check_certificate(copy.deepcopy(data)).checks if n.startswith("proof.flow is"))
+    assert "sampled" in flow and "Krawczyk box" in flow  # no exact rational shift: the link says it is sampled
     bad = copy.deepcopy(data)
     bad["proof"]["equilibrium"]["enclosure"]["midpoint"][1] = str(b_mid + Fraction(1, 10**12))  # misses sqrt(2)
     assert any("Krawczyk" in name for name in _failed(bad))
