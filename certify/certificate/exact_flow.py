@@ -92,7 +92,8 @@ def rebuild_flow(data: dict[str, Any], derived) -> ExactFlow | None:
         if F is None:
             return ExactFlow(None, "D dz/deta q(eta, mu) is not a rational polynomial in the stored coordinates")
         flow.append(F)
-    how = ("the exact equilibrium" if record is not None else "the stored eta_e, an exact zero of q (floats read exactly)")
+    how = "the exact equilibrium" if record is not None else \
+        "the stored eta_e, an exact zero of q (floats read exactly)"
     how += " and kappa's exact expression" if _is_feedback(data) else " and its exact mu_e"
     return ExactFlow(tuple(flow), how)
 

@@ -271,7 +271,8 @@ def check_sos(data, report: CheckReport, exact_flow=None) -> None:
     has_exact = isinstance(sos.get("exact"), dict)
     exact_rebuilt = _exact_identities(data, sos, names, rho_multiplier, exact_flow) if has_exact else rebuilt
     passed, how, detail = check_certificate(sos, exact_rebuilt)
-    flow_text = "the flow rebuilt exactly from the problem" if has_exact and exact_flow is not None else "the stored flow"
+    flow_text = "the flow rebuilt exactly from the problem" if has_exact and exact_flow is not None else \
+        "the stored flow"
     report.add(f"SOS identities rebuilt from V and {flow_text} hold with PSD Gram matrices ({how})", passed, detail)
     _check_sublevel(data, V, inequalities, equalities, names, report)
     multiplier_grams = [g for name, g in grams.items() if name.startswith("s") and name[1:].isdigit()]

@@ -81,12 +81,14 @@ def test_pendulum_recast_flow_is_the_hand_derived_one(certificates):
     t = Fraction(record["eta"][0].removeprefix("2*atan(").removesuffix(")"))
     mu = Fraction(record["mu"])
     s_e, c_e = 2 * t / (1 + t * t), (1 - t * t) / (1 + t * t)
-    D = dict(zip(map(tuple, data["proof"]["denominator"]["exponents"]), map(Fraction, data["proof"]["denominator"]["coefficients"])))
+    stored = data["proof"]["denominator"]
+    D = dict(zip(map(tuple, stored["exponents"]), map(Fraction, stored["coefficients"])))
     d0, d1 = D[(0, 0, 0)], D[(0, 1, 0)]
     k = -d1
     assert d0 == k * (2 - c_e)  # D is exactly k (2 - cos e1): the flow is polynomial
     D_w = _poly(3, {(0, 0, 0): d0, (0, 1, 0): d1})
-    s, c, e2 = _poly(3, {(1, 0, 0): 1, (0, 0, 0): s_e}), _poly(3, {(0, 1, 0): 1, (0, 0, 0): c_e}), _poly(3, {(0, 0, 1): 1})
+    s, c = _poly(3, {(1, 0, 0): 1, (0, 0, 0): s_e}), _poly(3, {(0, 1, 0): 1, (0, 0, 0): c_e})
+    e2 = _poly(3, {(0, 0, 1): 1})
     expected = [D_w * c * e2, D_w * s * e2 * -1,
                 (e2 * Fraction(-4, 5) + _poly(3, {(0, 0, 0): mu / 8}) - s) * k]
     link = _rebuilt(data)
