@@ -10,7 +10,8 @@ In order:
 3. **The proof** of the method: exact rational LDL' tests, the SOS engine's sound Gram test with
    the identities rebuilt from V, the eigenvector equations; the composite certificate of gamma.
 4. **The numbers the claims use**: kappa rebuilt from its data, the proof's flow recomputed from the
-   system, v'b and v'd, gamma_min and the full-state region equal to the composite's, x0's
+   system (exactly where the equilibrium is exact, certify.certificate.exact_flow / exact_composite: the
+   proofs in 3. are then checked for that exact flow; else sampled), v'b and v'd, gamma_min and the full-state region equal to the composite's, x0's
    membership recomputed.
 5. **Coverage**: every field of the file was read by a check above or is declared informational in
    the schema; anything else is an "unchecked claim" and fails.
@@ -22,7 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from certify.certificate import comparison, designed_cascade, designed_policy, input_bounds, kappa_region, numbers, proofs, provenance, saturated, sector
+from certify.certificate import (comparison, designed_cascade, designed_policy, exact_composite, exact_flow,
+                                 input_bounds, kappa_region, numbers, proofs, provenance, saturated, sector)
 from certify.certificate.check_report import CheckReport
 from certify.certificate.coverage import track, unchecked
 from certify.certificate.equilibrium import check_exact_equilibrium
@@ -95,22 +97,40 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
             check_exact_equilibrium(data, derived, report)
     if verdict == "inconclusive":
         return
+    link = exact_flow.rebuild_flow(data, derived) if derived is not None and verdict == "certified" else None
     checker = PROOF_CHECKERS.get(method)
-    if checker is not None and CLAIMS_BY_METHOD[method][0] == verdict:
+    if checker is proofs.check_sos and CLAIMS_BY_METHOD[method][0] == verdict:
+        proofs.check_sos(data, report, link.flow if link is not None else None)
+    elif checker is not None and CLAIMS_BY_METHOD[method][0] == verdict:
         checker(data, report)
     check_denominator(data, report)
     if method == "eigenvector-refutation":
         numbers.check_refutation_numbers(data, report)
     if derived is not None and verdict == "certified":
         numbers.check_kappa(data, derived, report)
-        numbers.check_flow(data, derived, report)
+        numbers.check_flow(data, derived, report, link)
         kappa_region.check_kappa_region(data, derived, report)
         saturated.check_saturated_numbers(data, derived, report)
         designed_policy.check_design(data, derived, report)
-    proofs.check_gamma_section(data, report)
-    numbers.check_gamma_numbers(data, derived, report)
+    composite_link = _composite_link(data, derived)
+    exact_loop = composite_link is not None and composite_link.flows is not None
+    proofs.check_gamma_section(data, report, composite_link.flows if exact_loop else None,
+                               composite_link.box if exact_loop else None)
+    numbers.check_gamma_numbers(data, derived, report, composite_link)
     if verdict == "certified":
         designed_cascade.check_designed_cascade(data, derived, report)
+
+
+def _composite_link(data: dict[str, Any], derived) -> exact_composite.ExactComposite | None:
+    """The composite's flows rebuilt exactly from the problem (None: no composite, or its loop cannot be rebuilt,
+    which check_composite_system reports)."""
+    if derived is None or not (data.get("gamma") or {}).get("composite"):
+        return None
+    try:
+        loop = numbers.rebuilt_loop(data)
+    except (CertifyError, KeyError, TypeError, ValueError):
+        return None
+    return exact_composite.rebuild_composite_flows(data, loop)
 
 
 def _check_support(verdict: str, method: str | None, condition: str | None, report: CheckReport) -> None:
