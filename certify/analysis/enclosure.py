@@ -175,11 +175,12 @@ def enclose(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], estimate: Sequ
 
 
 def _exact(value) -> Fraction:
-    """The exact rational an mpmath number holds."""
+    """The exact rational an mpmath number holds (``man_exp`` gives |mantissa|: the sign is read apart)."""
     if value == 0:
         return Fraction(0)
     mantissa, exponent = value.man_exp
-    return Fraction(int(mantissa)) * Fraction(2) ** int(exponent)
+    magnitude = Fraction(int(mantissa)) * Fraction(2) ** int(exponent)
+    return -magnitude if value < 0 else magnitude
 
 
 def _round(value: Fraction, bits: int) -> Fraction:

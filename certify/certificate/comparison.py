@@ -17,7 +17,7 @@ from certify.certificate.check_report import CheckReport
 from certify.certificate.exact_rebuild import comparison_identities, has_exact
 from certify.gamma.loop import IDENTITY_TOLERANCE, replace_identity
 from certify.sos import Polynomial, check_certificate
-from certify.synthesis.refutation_nonlinear import SMALLEST, comparison_polynomials
+from certify.synthesis.refutation_nonlinear import SMALLEST, comparison_polynomials, equilibrium_count
 
 
 def check_comparison(data: dict[str, Any], report: CheckReport) -> None:
@@ -61,8 +61,9 @@ def check_comparison(data: dict[str, Any], report: CheckReport) -> None:
 
 def check_unstable_equilibria(data: dict[str, Any], report: CheckReport) -> None:
     """mu does not enter q; every real root of q = 0 is re-found (sympy.solve) and enclosed in its stored box,
-    each box re-proved by the Krawczyk test to hold exactly one zero, the boxes disjoint (for one coordinate,
-    their number is the exact Sturm count of real roots), and on each box every Jacobian has an eigenvalue with
+    each box re-proved by the Krawczyk test to hold exactly one zero, the boxes disjoint and as many as the exact
+    count of distinct real zeros (Sturm for one coordinate, Hermite's trace form for several:
+    certify.analysis.real_roots), so every real equilibrium is in a box, and on each box every Jacobian has an eigenvalue with
     Re > 0 (interval characteristic polynomial and Routh-Hurwitz, certify.analysis.enclosure)."""
     from certify.synthesis.refutation_nonlinear import unstable_equilibria
 
@@ -98,10 +99,17 @@ def check_unstable_equilibria(data: dict[str, Any], report: CheckReport) -> None
     report.add("unstable equilibria: each stored box holds exactly one zero of q (Krawczyk test, interval "
                "arithmetic) and the stored point; the boxes are disjoint", proved and disjoint and bool(boxes),
                "; ".join(sizes))
-    if len(eta) == 1:
-        exact_count = _real_root_count(q[0], eta[0])
-        report.add("unstable equilibria: the number of real roots is the exact Sturm count of q's square-free part",
-                   exact_count == len(boxes), f"{exact_count} real root(s), {len(boxes)} box(es)")
+    count = equilibrium_count(list(zd["q"]), list(zd["eta"]))
+    stored_count = proof.consume("real_roots") if hasattr(proof, "consume") else proof.get("real_roots")
+    consistent = stored_count is None or (count is not None and stored_count == count.to_dict())
+    how_counted = ("the Sturm count of q's square-free part" if len(eta) == 1 else
+                   "the signature of Hermite's trace form on Q[eta]/<q>")
+    report.add(f"unstable equilibria: the boxes are as many as the distinct real zeros of q = 0, counted exactly "
+               f"({how_counted}), so every real equilibrium lies in a box",
+               count is not None and count.real == len(boxes) and consistent,
+               "no exact count (not zero-dimensional, or out of time)" if count is None else
+               f"{count.real} real root(s) of {count.complex} distinct complex, {len(boxes)} box(es)"
+               + ("" if consistent else "; the stored count differs"))
     report.add("unstable equilibria: on each box every Jacobian has an eigenvalue with Re > 0 (interval "
                "characteristic polynomial, Routh-Hurwitz or a negative coefficient)", proved and unstable,
                "; ".join(details))
@@ -116,11 +124,3 @@ def _parsed(zd: dict):
 
     names = {n: sympy.Symbol(n, real=True) for n in zd["eta"]} | {"mu": MU}
     return [parse_expression(text, names, key="zero_dynamics.q") for text in zd["q"]], [names[n] for n in zd["eta"]]
-
-
-def _real_root_count(q, x) -> int:
-    """Distinct real roots of the polynomial numerator of q (Sturm sequence, exact over the rationals)."""
-    import sympy
-
-    polynomial = sympy.Poly(sympy.numer(sympy.together(q)), x)
-    return int(polynomial.sqf_part().count_roots()) if polynomial.degree() > 0 else 0

@@ -169,7 +169,9 @@ def unstable_equilibria(q_text: list[str], eta_names: list[str]) -> list[dict] |
     """Every real equilibrium of eta' = q(eta) with its Jacobian's largest real eigenvalue part, or None.
 
     None unless q is polynomial, does not depend on mu, and sympy.solve returns a finite, isolated
-    solution set (Groebner-based for polynomial systems, so complete). Shared with ``certify check``.
+    solution set. Which roots are real is decided at 30 digits here; the completeness of the list is
+    proved separately (``equilibrium_count``: the exact number of real zeros must equal the number of
+    boxes). Shared with ``certify check``.
     """
     from certify.analysis.enclosure import enclose, right_half_plane_count
     from certify.analysis.symbolic import _SimplifyTimeout, _time_limit
@@ -206,14 +208,34 @@ def unstable_equilibria(q_text: list[str], eta_names: list[str]) -> list[dict] |
     return found
 
 
+def equilibrium_count(q_text: list[str], eta_names: list[str]):
+    """The exact number of distinct real zeros of q (certify.analysis.real_roots: Sturm for one coordinate,
+    Hermite's trace form for several), or None. Shared with ``certify check``."""
+    from certify.analysis.real_roots import real_root_count
+    from certify.model.expressions import parse_expression
+
+    names = {n: sympy.Symbol(n, real=True) for n in eta_names} | {"mu": MU}
+    q = [parse_expression(text, names, key="zero_dynamics.q") for text in q_text]
+    return real_root_count(q, [names[n] for n in eta_names])
+
+
 def unstable_certificate(zd: ZeroDynamics, say, label: str, base: dict):
-    """``refuted`` (local sense) when mu does not enter and every equilibrium has an eigenvalue with Re > 0."""
+    """``refuted`` (local sense) when mu does not enter and every equilibrium has an eigenvalue with Re > 0.
+
+    Every real equilibrium is covered by a proof: the Krawczyk boxes (one real zero each, disjoint) are as
+    many as the exact count of distinct real zeros, so no real root was taken for a complex one."""
     from certify.model.certificate import Certificate
 
     if zd.leftover or zd.manifold:
         return None
-    found = unstable_equilibria([sympy.sstr(q) for q in zd.q], [str(s) for s in zd.eta])
+    q_text, eta_names = [sympy.sstr(q) for q in zd.q], [str(s) for s in zd.eta]
+    found = unstable_equilibria(q_text, eta_names)
     if not found or any(e["unstable_eigenvalues"] < 1 for e in found):
+        return None
+    count = equilibrium_count(q_text, eta_names)
+    if count is None or count.real != len(found):
+        say(f"{label}: every equilibrium found is unstable, but the exact count of real equilibria "
+            f"({'not computed' if count is None else count.real}) is not the {len(found)} found: no refutation")
         return None
     say(f"{label}: mu does not enter the zero dynamics and all {len(found)} equilibria are unstable")
     listing = "; ".join(f"eta = {np.round(e['eta'], 6).tolist()} (max Re lambda = {e['growth']:.4g})" for e in found)
@@ -222,9 +244,11 @@ def unstable_certificate(zd: ZeroDynamics, say, label: str, base: dict):
         reason=("not minimum phase: the CBF zero dynamics do not depend on mu, so no filter changes them, and each of "
                 f"their equilibria ({listing}) has a Jacobian eigenvalue with positive real part (unstable, by "
                 "Lyapunov's indirect method): no equilibrium is asymptotically stable, whatever kappa >= 0"),
-        proof={"equilibria": found, "q": [sympy.sstr(q) for q in zd.q],
-               "statement": "sympy.solve of the polynomial q = 0 (complete, finite); every real root enclosed in a "
-                            "box proved by the Krawczyk test to hold exactly one zero; on each box, every Jacobian "
-                            "has an eigenvalue with Re > 0 (interval characteristic polynomial, Routh-Hurwitz); q "
-                            "does not contain mu"},
+        proof={"equilibria": found, "q": [sympy.sstr(q) for q in zd.q], "real_roots": count.to_dict(),
+               "statement": "the real roots of the polynomial q = 0 (found by sympy.solve) each enclosed in a box "
+                            "proved by the Krawczyk test to hold exactly one zero, the boxes disjoint and as many as "
+                            "the exact count of distinct real zeros (Sturm for one coordinate, the signature of "
+                            "Hermite's trace form on Q[eta]/<q> for several), so every real equilibrium is in a box; "
+                            "on each box, every Jacobian has an eigenvalue with Re > 0 (interval characteristic "
+                            "polynomial, Routh-Hurwitz); q does not contain mu"},
         **base)

@@ -29,6 +29,14 @@ def test_sqrt2_box_is_proved_and_a_box_that_misses_it_is_not():
     assert not krawczyk([x**2 - 2], [x], Enclosure((SQRT2 + Fraction(1, 10**10),), Fraction(1, 10**12)))
 
 
+def test_negative_zeros_keep_their_sign():
+    # -sqrt(2) near -1.4, and (-1, 1) of b = a^2, a^2 + b^2 = 2 (whose mirror (1, 1) is also a zero)
+    box = enclose([x**2 - 2], [x], [-1.4])
+    assert box is not None and abs(box.midpoint[0] + SQRT2) <= box.radius + Fraction(1, 10**20)
+    box = enclose([y - x**2, x**2 + y**2 - 2], [x, y], [-1.0, 1.0])
+    assert box is not None and box.midpoint == (Fraction(-1), Fraction(1))
+
+
 def test_transcendental_zeros_are_enclosed():
     box = enclose([sympy.sin(x)], [x], [3.0])
     assert abs(box.midpoint[0] - PI) <= box.radius + Fraction(1, 10**38)
