@@ -168,15 +168,18 @@ def exact_certificate(prog, z_float: np.ndarray, theta: np.ndarray) -> tuple[dic
                 return data, ExactReport(True, [], seconds, [f"rounded to 2^-{bits} and projected (facial reduction: "
                                                              f"{tolerance})"])
             failures.append(f"grid 2^-{bits}, facial reduction {tolerance}: {why}")
-    for bits in GRID_BITS:  # kernel directions that are not coordinates (certify.sos.facial)
-        data, why = _project_on_kernel(prog, np.asarray(z_float, dtype=float), theta, bits)
+    from .kernel_facial import KERNEL_TOLERANCES
+
+    for tolerance, bits in ((t, b) for t in KERNEL_TOLERANCES for b in GRID_BITS):  # non-coordinate kernels
+        data, why = _project_on_kernel(prog, np.asarray(z_float, dtype=float), theta, bits, tolerance)
         if data is not None:
             seconds = time.perf_counter() - start
             data["seconds"] = seconds
             projected = data.pop("_z")
             return data, ExactReport(True, [], seconds, [f"rounded to 2^-{bits} and projected with Q v = 0 on the "
-                                                         "numerical kernel (facial reduction)"], projected)
-        failures.append(f"grid 2^-{bits}, kernel facial reduction: {why}")
+                                                         f"numerical kernel (facial reduction, eigenvalues <= "
+                                                         f"{tolerance:g})"], projected)
+        failures.append(f"grid 2^-{bits}, kernel facial reduction ({tolerance:g}): {why}")
     return None, ExactReport(False, failures, time.perf_counter() - start)
 
 
@@ -184,7 +187,7 @@ KERNEL_ROWS = 400
 """Largest exact system (identity monomials plus kernel rows) the kernel projection solves."""
 
 
-def _project_on_kernel(prog, z_float, theta, bits):
+def _project_on_kernel(prog, z_float, theta, bits, tolerance=None):
     """Round z, then one exact least-norm correction of every non-zeroed decision value so that the
     identities and Q v = 0 for each rational kernel vector v (certify.sos.facial) hold exactly; (section, "")
     or (None, why). For small programs only (KERNEL_ROWS): the correction moves all Gram entries at once."""
@@ -207,7 +210,7 @@ def _project_on_kernel(prog, z_float, theta, bits):
                 index[(i, j)] = index[(j, i)] = k
                 k += 1
         keep = [i for i in range(block.size) if index[(i, i)] not in fixed]
-        vectors = kernel_vectors(block.matrix(z_float), keep)
+        vectors = kernel_vectors(block.matrix(z_float), keep, *(() if tolerance is None else (tolerance,)))
         for v in vectors:
             for i in keep:
                 rows.append(({index[(i, j)]: a for j, a in v.items()}, Fraction(0), {}))

@@ -8,18 +8,32 @@ give Q(x,x) = -2 Q(1,x2) >= 0 and Q(y,y) = -2 Q(1,y2) >= 0: all 0. The unique Gr
 p = (x^2 - 2 y^2)^2 + x^2 + 1: likewise Q(x2,x2) = 1, Q(y2,y2) = 4, Q(x2,y2) = -2, Q(xy,xy) = 0, kernel
 (2, 1) in (x^2, y^2). Every Gram is singular, so the float sound test fails; the exact certificate must
 hold (summed here by hand from the stored rationals) and an edit of one rational must break it.
+
+Kernels spanned by irrational zeros. p = (x^2 + x y - y^2)^2 + 1: the quartic coefficients force, on
+(x^2, x y, y^2), Q = [[1, 1, t], [1, -1 - 2t, -1], [t, -1, 1]]; its real zeros (1, r) with
+r = (1 +- sqrt 5) / 2 give p(s, s r) = 1 for every s, so the s^4 coefficient (1, r, r^2) Q (1, r, r^2)' = 0
+and (1, r, r^2) is in the kernel: t = -1, Q = v v' with v = (1, 1, -1) (the square root's coefficients).
+The kernel {a + b - c = 0} = span{(1, 0, 1), (0, 1, 1)} is rational although each zero direction is not.
+As in the first case, PSD then forces Q(1, .) = s v with Q(x, x) = -2 s and Q(y, y) = 2 s, so s = 0: the
+unique Gram is 1 (+) v v' (+) 0 on (x, y). p = (x^2 + x z - y^2)^2 + (y z)^2 + 1 (three variables): its
+quartic part vanishes on the real directions w = (1, 1, 0), (1, -1, 0), (1, 0, -1), (0, 0, 1) (y z = 0 and
+x^2 + x z = y^2), and p(s w) = 1 for every s, so the s^4 coefficient m2(w)' Q m2(w) is 0 (m2 the degree-2
+basis monomials) and every Gram has m2(w) in its kernel: for w = (1, 1, 0) the vector x^2 = xy = y^2 = 1,
+not a coordinate direction. The float test must fail and the exact one hold.
 """
 
 import copy
 from fractions import Fraction
+
+import sympy
 
 from certify.sos import Polynomial, RationalPolynomial, SOSProgram, verify, verify_exact
 
 x, y = Polynomial.variables_of(("x", "y"))
 
 
-def _solved(p):
-    prog = SOSProgram(("x", "y"))
+def _solved(p, variables=("x", "y")):
+    prog = SOSProgram(variables)
     prog.add_sos(p, name="p")
     r = prog.solve(time_limit=20)
     assert r.feasible, r.message
@@ -27,7 +41,7 @@ def _solved(p):
 
 
 def _total(data) -> dict:
-    total = RationalPolynomial(2)
+    total = RationalPolynomial(len(data["variables"]))
     for g in data["exact"]["grams"]:
         total = total + RationalPolynomial.from_gram(g["basis"], g["gram"])
     return total.terms
@@ -61,3 +75,34 @@ def test_an_edited_rational_breaks_the_kernel_certificate():
     block = next(g for g in bad["exact"]["grams"] if g["basis"] == [[0, 0], [2, 0], [0, 2]])
     block["gram"][1][2] = block["gram"][2][1] = str(Fraction(block["gram"][1][2]) + Fraction(1, 2**70))
     assert not verify_exact(bad).passed
+
+
+def _psd_by_sympy(data) -> bool:
+    """Every stored exact Gram PSD, decided by sympy's exact test (independent of certify's LDL')."""
+    return all(sympy.Matrix([[sympy.Rational(v) for v in row] for row in g["gram"]]).is_positive_semidefinite
+               for g in data["exact"]["grams"])
+
+
+def test_x2_plus_xy_minus_y2_squared_plus_one_has_a_rational_kernel_of_irrational_zeros():
+    data = _solved((x * x + x * y - y * y) ** 2 + 1)
+    assert not verify(data).passed and verify_exact(data).passed
+    assert _block(data, [[0, 0], [2, 0], [1, 1], [0, 2]]) == [[1, 0, 0, 0], [0, 1, 1, -1], [0, 1, 1, -1],
+                                                              [0, -1, -1, 1]]
+    assert _block(data, [[1, 0], [0, 1]]) == [[0, 0], [0, 0]]
+    assert _total(data) == {(0, 0): 1, (4, 0): 1, (3, 1): 2, (2, 2): -1, (1, 3): -2, (0, 4): 1}
+    assert _psd_by_sympy(data)
+    bad = copy.deepcopy(data)
+    block = next(g for g in bad["exact"]["grams"] if g["basis"] == [[0, 0], [2, 0], [1, 1], [0, 2]])
+    block["gram"][1][2] = block["gram"][2][1] = str(Fraction(block["gram"][1][2]) + Fraction(1, 2**60))
+    assert not verify_exact(bad).passed
+
+
+def test_a_three_variable_boundary_polynomial_with_a_tilted_kernel():
+    X, Y, Z = Polynomial.variables_of(("x", "y", "z"))
+    data = _solved((X * X + X * Z - Y * Y) ** 2 + (Y * Z) ** 2 + 1, ("x", "y", "z"))
+    assert not verify(data).passed and verify_exact(data).passed
+    expected = {(0, 0, 0): 1, (4, 0, 0): 1, (3, 0, 1): 2, (2, 0, 2): 1, (2, 2, 0): -2, (1, 2, 1): -2,
+                (0, 4, 0): 1, (0, 2, 2): 1}  # (x^2 + x z - y^2)^2 + y^2 z^2 + 1 expanded by hand
+    assert _total(data) == expected
+    assert _psd_by_sympy(data)
+    assert any("kernel direction" in note for note in data["exact"]["facial_reduction"])
