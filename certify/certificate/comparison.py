@@ -63,8 +63,8 @@ def check_unstable_equilibria(data: dict[str, Any], report: CheckReport) -> None
     """mu does not enter q; every real root of q = 0 is re-found (sympy.solve) and enclosed in its stored box,
     each box re-proved by the Krawczyk test to hold exactly one zero, the boxes disjoint and as many as the exact
     count of distinct real zeros (Sturm for one coordinate, Hermite's trace form for several:
-    certify.analysis.real_roots), so every real equilibrium is in a box, and on each box every Jacobian has an eigenvalue with
-    Re > 0 (interval characteristic polynomial and Routh-Hurwitz, certify.analysis.enclosure)."""
+    certify.analysis.real_roots), so every real equilibrium is in a box, and on each box every Jacobian has an
+    eigenvalue with Re > 0 (interval characteristic polynomial and Routh-Hurwitz, certify.analysis.enclosure)."""
     from certify.synthesis.refutation_nonlinear import unstable_equilibria
 
     proof, zd = data["proof"], data["zero_dynamics"]
