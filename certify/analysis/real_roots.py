@@ -20,6 +20,7 @@ Floats in q are read as the exact binary rationals they are (as the interval eva
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from fractions import Fraction
 from itertools import product
 from collections.abc import Sequence
@@ -87,21 +88,73 @@ def _sturm_count(p: sympy.Poly) -> RealRootCount | None:
 
 def _hermite_count(polys: list[sympy.Poly], eta: list[sympy.Symbol]) -> RealRootCount | None:
     """Several unknowns: rank and signature of Hermite's trace form on Q[eta]/I (module docstring)."""
+    quotient = _quotient(tuple(polys), tuple(eta))
+    if quotient is None:
+        return None
+    basis, multiply = quotient
+    if not basis:
+        return RealRootCount(0, 0, "hermite", 0)
+    H = _trace_form(_basis_matrices(basis, multiply))
+    positive, negative = _inertia(H)
+    return RealRootCount(positive - negative, positive + negative, "hermite", len(basis))
+
+
+def numerical_zeros(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol]) -> list[tuple[complex, ...]] | None:
+    """Every complex zero of q = 0 (several unknowns), in floating point, from the quotient algebra.
+
+    Stickelberger's theorem: the row vector e = (b_1(z), ..., b_d(z)) of each zero z is a left eigenvector of
+    every multiplication matrix, e M_f = f(z) e; the eigenvectors of a generic combination f = sum r_v eta_v
+    (fixed seed, so reruns agree) therefore list all zeros, and eta_v(z) = (e M_{eta_v})_1 / e_1 (b_1 = 1).
+    Unlike ``sympy.solve`` (which returned 2 of the 15 zeros of a^5 + b^5 = a b + 1, a^3 = b^2 + 2, and none
+    of a system of three cubics with 27), this misses none; it is only an estimate, so each real zero must
+    still be enclosed (Krawczyk) and the list checked against ``real_root_count``. None when the zeros are
+    not finitely many, on the limits of ``real_root_count``, or for one unknown.
+    """
+    import numpy as np
+    from certify.analysis.symbolic import _SimplifyTimeout, _time_limit
+
+    eta = list(eta)
+    if len(eta) < 2 or len(q) != len(eta):
+        return None
+    try:
+        polys = tuple(sympy.Poly(exact_rational(sympy.expand(e)), *eta, domain="QQ") for e in q)
+        with _time_limit(TIME_LIMIT):
+            quotient = _quotient(polys, tuple(eta))
+    except (_SimplifyTimeout, sympy.PolynomialError, sympy.CoercionFailed, NotImplementedError, ValueError,
+            TypeError):
+        return None
+    if quotient is None:
+        return None
+    basis, multiply = quotient
+    if not basis:
+        return []
+    matrices = [np.array([[float(v) for v in row] for row in M]) for M in multiply]
+    weights = np.random.default_rng(0).uniform(0.5, 1.5, len(eta))
+    generic = sum(w * M for w, M in zip(weights, matrices))
+    _, vectors = np.linalg.eig(generic.T)
+    zeros = []
+    for e in vectors.T:
+        if abs(e[0]) < 1e-8 * np.abs(e).max():
+            return None  # a degenerate eigenvector (a multiple zero): no reliable list
+        zeros.append(tuple(complex((e @ M)[0] / e[0]) for M in matrices))
+    return zeros
+
+
+@lru_cache(maxsize=32)
+def _quotient(polys: tuple, eta: tuple):
+    """(normal set, multiplication matrices by each eta_v) of Q[eta]/<polys>; ([], []) when 1 is in the ideal;
+    None when it is not zero-dimensional or larger than MAX_DIMENSION. Cached: the count and the zeros of the
+    same system share one Groebner basis."""
     G = sympy.groebner([p.as_expr() for p in polys], *eta, order="grevlex", domain="QQ")
     if G.exprs == [1] or G.exprs == [sympy.Integer(1)]:
-        return RealRootCount(0, 0, "hermite", 0)
+        return [], []
     if not G.is_zero_dimensional:
         return None
-    basis = _normal_set(G, eta)
-    d = len(basis)
-    if d > MAX_DIMENSION:
+    basis = _normal_set(G, list(eta))
+    if len(basis) > MAX_DIMENSION:
         return None
     index = {m: i for i, m in enumerate(basis)}
-    multiply = [_multiplication_matrix(G, eta, basis, index, v) for v in range(len(eta))]
-    matrices = _basis_matrices(basis, multiply)
-    H = _trace_form(matrices)
-    positive, negative = _inertia(H)
-    return RealRootCount(positive - negative, positive + negative, "hermite", d)
+    return basis, [_multiplication_matrix(G, list(eta), basis, index, v) for v in range(len(eta))]
 
 
 def _normal_set(G, eta) -> list[tuple[int, ...]]:

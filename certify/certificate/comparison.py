@@ -89,7 +89,7 @@ def check_unstable_equilibria(data: dict[str, Any], report: CheckReport) -> None
             details.append("no readable enclosure")
             continue
         boxes.append(box)
-        holds = krawczyk(q, eta, box) and box.contains(equilibrium["eta"])
+        holds = krawczyk(q, eta, box) and _rounds_to(box, equilibrium["eta"])
         count, how = right_half_plane_count(q, eta, box)
         proved, unstable = proved and holds, unstable and count >= 1
         details.append(how)
@@ -97,7 +97,7 @@ def check_unstable_equilibria(data: dict[str, Any], report: CheckReport) -> None
     disjoint = all(any(abs(a - b) > box_a.radius + box_b.radius for a, b in zip(box_a.midpoint, box_b.midpoint))
                    for i, box_a in enumerate(boxes) for box_b in boxes[i + 1:])
     report.add("unstable equilibria: each stored box holds exactly one zero of q (Krawczyk test, interval "
-               "arithmetic) and the stored point; the boxes are disjoint", proved and disjoint and bool(boxes),
+               "arithmetic) and its midpoint is the stored point (to float rounding); the boxes are disjoint", proved and disjoint and bool(boxes),
                "; ".join(sizes))
     count = equilibrium_count(list(zd["q"]), list(zd["eta"]))
     stored_count = proof.consume("real_roots") if hasattr(proof, "consume") else proof.get("real_roots")
@@ -113,6 +113,13 @@ def check_unstable_equilibria(data: dict[str, Any], report: CheckReport) -> None
     report.add("unstable equilibria: on each box every Jacobian has an eigenvalue with Re > 0 (interval "
                "characteristic polynomial, Routh-Hurwitz or a negative coefficient)", proved and unstable,
                "; ".join(details))
+
+
+def _rounds_to(box: Enclosure, point) -> bool:
+    """Whether the stored float point is the box's midpoint up to float rounding (1e-12 relative): the float is
+    the display of an irrational root, so it lies outside a box of radius 1e-30 around it."""
+    return len(point) == len(box.midpoint) and all(
+        abs(float(m) - float(x)) <= 1e-12 * max(1.0, abs(float(x))) for m, x in zip(box.midpoint, point))
 
 
 def _parsed(zd: dict):

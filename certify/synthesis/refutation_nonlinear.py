@@ -168,13 +168,12 @@ def comparison_certificate(zd: ZeroDynamics, say, label: str, base: dict):
 def unstable_equilibria(q_text: list[str], eta_names: list[str]) -> list[dict] | None:
     """Every real equilibrium of eta' = q(eta) with its Jacobian's largest real eigenvalue part, or None.
 
-    None unless q is polynomial, does not depend on mu, and sympy.solve returns a finite, isolated
-    solution set. Which roots are real is decided at 30 digits here; the completeness of the list is
-    proved separately (``equilibrium_count``: the exact number of real zeros must equal the number of
-    boxes). Shared with ``certify check``.
+    None unless q is polynomial, does not depend on mu, and its zeros are finitely many and found
+    (``_real_estimates``), each real one in a proved Krawczyk box. Which estimates are real is decided in
+    floating point here; the completeness of the list is proved separately (``equilibrium_count``: the
+    exact number of real zeros must equal the number of boxes). Shared with ``certify check``.
     """
     from certify.analysis.enclosure import enclose, right_half_plane_count
-    from certify.analysis.symbolic import _SimplifyTimeout, _time_limit
     from certify.model.expressions import parse_expression
 
     names = {n: sympy.Symbol(n, real=True) for n in eta_names} | {"mu": MU}
@@ -182,6 +181,40 @@ def unstable_equilibria(q_text: list[str], eta_names: list[str]) -> list[dict] |
     eta = [names[n] for n in eta_names]
     if any(qi.has(MU) for qi in q) or not all(qi.is_polynomial(*eta) for qi in q):
         return None
+    estimates = _real_estimates(q, eta, eta_names)
+    if estimates is None:
+        return None
+    J = sympy.Matrix(q).jacobian(eta)
+    found, midpoints = [], set()
+    for estimate in estimates:
+        box = enclose(q, eta, estimate)
+        if box is None:
+            return None  # no proved enclosure (a singular Jacobian): the roots are not isolated provably
+        if box.midpoint in midpoints:
+            continue  # two estimates of one zero
+        midpoints.add(box.midpoint)
+        point = [float(m) for m in box.midpoint]
+        eigenvalues = np.linalg.eigvals(np.array(J.subs(dict(zip(eta, point))).evalf(30), dtype=float))
+        count, how = right_half_plane_count(q, eta, box)
+        found.append({"eta": point, "growth": float(eigenvalues.real.max()),
+                      "enclosure": box.to_dict(), "unstable_eigenvalues": count, "eigenvalue_proof": how})
+    return sorted(found, key=lambda e: e["eta"])
+
+
+def _real_estimates(q, eta, eta_names) -> list[list] | None:
+    """Estimates of the real zeros of q: one unknown, sympy.solve of the polynomial (its roots, complete);
+    several, the eigenvectors of the quotient algebra's multiplication matrices (certify.analysis.real_roots.
+    numerical_zeros; sympy.solve of a polynomial system can silently return only some of its zeros). None
+    when the zeros are not finitely many or not found in time."""
+    from certify.analysis.real_roots import numerical_zeros
+    from certify.analysis.symbolic import _SimplifyTimeout, _time_limit
+
+    if len(eta) >= 2:
+        zeros = numerical_zeros(q, eta)
+        if zeros is None:
+            return None
+        return [[z.real for z in zero] for zero in zeros
+                if max(abs(z.imag) for z in zero) <= 1e-6 * max([1.0] + [abs(z) for z in zero])]
     complex_eta = [sympy.Symbol(n) for n in eta_names]  # complex unknowns: solve must not drop roots by assumption
     system = [qi.subs(dict(zip(eta, complex_eta))) for qi in q]
     try:
@@ -189,23 +222,14 @@ def unstable_equilibria(q_text: list[str], eta_names: list[str]) -> list[dict] |
             solutions = sympy.solve(system, complex_eta, dict=True)
     except (_SimplifyTimeout, NotImplementedError, ValueError, TypeError):
         return None
-    J = sympy.Matrix(q).jacobian(eta)
-    found = []
+    estimates = []
     for solution in solutions:
         if set(solution) != set(complex_eta) or any(v.free_symbols for v in solution.values()):
             return None  # a continuum of equilibria: not isolated
         values = [sympy.N(solution[s], 30) for s in complex_eta]
-        if any(abs(sympy.im(v)) > 1e-20 for v in values):
-            continue
-        point = {s: sympy.re(v) for s, v in zip(eta, values)}
-        eigenvalues = np.linalg.eigvals(np.array(J.subs(point).evalf(30), dtype=float))
-        box = enclose(q, eta, [sympy.re(v) for v in values])
-        if box is None:
-            return None  # no proved enclosure (a singular Jacobian): the roots are not isolated provably
-        count, how = right_half_plane_count(q, eta, box)
-        found.append({"eta": [float(sympy.re(v)) for v in values], "growth": float(eigenvalues.real.max()),
-                      "enclosure": box.to_dict(), "unstable_eigenvalues": count, "eigenvalue_proof": how})
-    return found
+        if all(abs(sympy.im(v)) <= 1e-20 for v in values):
+            estimates.append([sympy.re(v) for v in values])
+    return estimates
 
 
 def equilibrium_count(q_text: list[str], eta_names: list[str]):
@@ -245,8 +269,10 @@ def unstable_certificate(zd: ZeroDynamics, say, label: str, base: dict):
                 f"their equilibria ({listing}) has a Jacobian eigenvalue with positive real part (unstable, by "
                 "Lyapunov's indirect method): no equilibrium is asymptotically stable, whatever kappa >= 0"),
         proof={"equilibria": found, "q": [sympy.sstr(q) for q in zd.q], "real_roots": count.to_dict(),
-               "statement": "the real roots of the polynomial q = 0 (found by sympy.solve) each enclosed in a box "
-                            "proved by the Krawczyk test to hold exactly one zero, the boxes disjoint and as many as "
+               "statement": "the real roots of the polynomial q = 0 (estimated by sympy.solve for one coordinate, "
+                            "from the eigenvectors of the quotient algebra's multiplication matrices for several) "
+                            "each enclosed in a box proved by the Krawczyk test to hold exactly one zero, the boxes "
+                            "disjoint and as many as "
                             "the exact count of distinct real zeros (Sturm for one coordinate, the signature of "
                             "Hermite's trace form on Q[eta]/<q> for several), so every real equilibrium is in a box; "
                             "on each box, every Jacobian has an eigenvalue with Re > 0 (interval characteristic "

@@ -8,7 +8,9 @@ pair must never be counted as real.
 import pytest
 import sympy
 
-from certify.analysis.real_roots import real_root_count
+import numpy as np
+
+from certify.analysis.real_roots import numerical_zeros, real_root_count
 
 a, b, c = sympy.symbols("a b c", real=True)
 
@@ -48,3 +50,17 @@ def test_a_curve_of_zeros_has_no_count():
     # no zeros at all (1 is in the ideal)
     count = real_root_count([a * b - 1, a], [a, b])
     assert (count.real, count.complex) == (0, 0)
+
+
+def test_numerical_zeros_list_every_zero_where_sympy_solve_lists_two():
+    """a^5 + b^5 = a b + 1, a^3 = b^2 + 2: at most 5 * 3 = 15 zeros (Bezout); sympy.solve returned 2 of them."""
+    q = [a**5 + b**5 - a * b - 1, a**3 - b**2 - 2]
+    count = real_root_count(q, [a, b])
+    zeros = numerical_zeros(q, [a, b])
+    assert count.complex == 15 and len(zeros) == 15  # the Bezout bound, attained with distinct zeros
+    for za, zb in zeros:  # residuals in the test's own complex arithmetic
+        assert abs(za**5 + zb**5 - za * zb - 1) < 1e-9 and abs(za**3 - zb**2 - 2) < 1e-9
+    assert len({(round(za.real, 6), round(za.imag, 6), round(zb.real, 6), round(zb.imag, 6))
+                for za, zb in zeros}) == 15
+    real = [z for z in zeros if max(abs(np.imag(v)) for v in z) < 1e-6]
+    assert len(real) == count.real

@@ -10,11 +10,16 @@ b^2 + b - 2 = 0, so b = 1, a = +-1 (real) or b = -2, a = +-i sqrt 2 (complex). T
 [[-2a, 1], [2a, 2b]]: at (1, 1) [[-2, 1], [2, 2]], trace 0 and det -6, a saddle (eigenvalues +-sqrt 6);
 at (-1, 1) [[2, 1], [-2, 2]], s^2 - 4 s + 6, eigenvalues 2 +- i sqrt 2. Both real equilibria are unstable,
 the exact count of real zeros is 2, and dropping one box must fail the count.
+
+Irrational equilibria: a' = b, b' = a^2 - 2 + b has b = 0, a = +-sqrt 2 (and no others); the Jacobian
+[[0, 1], [2a, 1]] has trace 1, so each has an eigenvalue with Re > 0: at sqrt 2 the largest is
+(1 + sqrt(1 + 8 sqrt 2)) / 2, at -sqrt 2 the pair 1/2 +- i sqrt(8 sqrt 2 - 1) / 2.
 """
 
 from __future__ import annotations
 
 import copy
+from fractions import Fraction
 
 from certify.certificate.check_report import CheckReport
 from certify.certificate.comparison import check_unstable_equilibria
@@ -98,3 +103,17 @@ def test_a_lost_real_root_means_no_refutation(monkeypatch):
     said = []
     assert refutation_nonlinear.unstable_certificate(zd, said.append, "test", {}) is None
     assert said and "exact count of real equilibria (2)" in said[0]
+
+
+def test_irrational_equilibria_are_enclosed_and_rechecked():
+    q, eta = ["b", "a**2 - 2 + b"], ["a", "b"]
+    data = _data(q, eta)
+    low, high = data["proof"]["equilibria"]
+    sqrt2 = Fraction(141421356237309504880, 10**20)
+    for equilibrium, sign in ((low, -1), (high, 1)):
+        box = equilibrium["enclosure"]
+        assert abs(Fraction(box["midpoint"][0]) - sign * sqrt2) < Fraction(1, 10**19)
+        assert Fraction(box["midpoint"][1]) == 0
+    assert abs(low["growth"] - 0.5) < 1e-9
+    assert abs(high["growth"] - (1 + math.sqrt(1 + 8 * math.sqrt(2))) / 2) < 1e-9
+    assert _failed(copy.deepcopy(data)) == []  # the float eta is the display of the box, not inside it
