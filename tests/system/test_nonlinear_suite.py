@@ -243,6 +243,24 @@ def test_a_tampered_unstable_equilibria_refutation_breaks_the_check(certificates
     assert not check_certificate(data).passed
 
 
+def test_two_real_and_two_complex_equilibria_are_all_accounted_for(certificates):
+    """parabola-repeller (header): real equilibria (+-1, 1), complex (+-i sqrt 2, -2); saddle +-sqrt 6 and 2 +- i sqrt 2."""
+    data = certificates["parabola-repeller"]
+    _checked(data)
+    assert data["verdict"] == "refuted" and data["method"] == "unstable-equilibria-refutation"
+    assert data["proof"]["real_roots"] == {"real": 2, "complex": 4, "method": "hermite", "dimension": 4}
+    growth = {tuple(e["eta"]): e["growth"] for e in data["proof"]["equilibria"]}
+    assert set(growth) == {(-1.0, 1.0), (1.0, 1.0)}
+    assert abs(growth[(1.0, 1.0)] - math.sqrt(6)) < 1e-9 and abs(growth[(-1.0, 1.0)] - 2.0) < 1e-9
+    f = lambda y: np.array([y[1] - y[0] ** 2, y[0] ** 2 + y[1] ** 2 - 2])  # our RK4: along the saddle's unstable
+    start = np.array([1.0, 1.0]) + 1e-3 * np.array([1.0, 2 + math.sqrt(6)])  # eigenvector (1, 2 + sqrt 6), it leaves
+    assert np.linalg.norm(_rk4_vector(f, start, 2.0) - np.array([1.0, 1.0])) > 0.1
+    dropped = copy.deepcopy(data)
+    del dropped["proof"]["equilibria"][0]  # one real equilibrium left without its box
+    report = check_certificate(dropped)
+    assert not report.passed and any("counted exactly" in name for name, ok, _ in report.checks if not ok)
+
+
 def test_saturated_user_kappa_is_certified_on_a_region_that_crosses_its_zero_set(certificates):
     """eta1' = eta1/5 + eta2 + mu/25, eta2' = -eta1 - eta1^3/10 + eta2/5 under mu = max(0, 2 - 20 eta1 + 4 eta2).
 
