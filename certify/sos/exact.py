@@ -180,6 +180,16 @@ def exact_certificate(prog, z_float: np.ndarray, theta: np.ndarray) -> tuple[dic
                                                          f"numerical kernel (facial reduction, eigenvalues <= "
                                                          f"{tolerance:g})"], projected)
         failures.append(f"grid 2^-{bits}, kernel facial reduction ({tolerance:g}): {why}")
+    for bits in GRID_BITS:  # an irrational kernel: its rational closure (certify.sos.kernel_facial)
+        data, why = _project_on_kernel(prog, np.asarray(z_float, dtype=float), theta, bits, closure=True)
+        if data is not None:
+            seconds = time.perf_counter() - start
+            data["seconds"] = seconds
+            projected = data.pop("_z")
+            return data, ExactReport(True, [], seconds, [f"rounded to 2^-{bits} and projected with Q u = 0 on the "
+                                                         "rational closure of an irrational kernel (facial "
+                                                         "reduction)"], projected)
+        failures.append(f"grid 2^-{bits}, rational closure of the kernel: {why}")
     return None, ExactReport(False, failures, time.perf_counter() - start)
 
 
@@ -187,11 +197,11 @@ KERNEL_ROWS = 400
 """Largest exact system (identity monomials plus kernel rows) the kernel projection solves."""
 
 
-def _project_on_kernel(prog, z_float, theta, bits, tolerance=None):
+def _project_on_kernel(prog, z_float, theta, bits, tolerance=None, closure=False):
     """Round z, then one exact least-norm correction of every non-zeroed decision value so that the
     identities and Q v = 0 for each rational kernel vector v (certify.sos.facial) hold exactly; (section, "")
     or (None, why). For small programs only (KERNEL_ROWS): the correction moves all Gram entries at once."""
-    from .kernel_facial import kernel_vectors
+    from .kernel_facial import closure_vectors, kernel_vectors
 
     z = [round_rational(v, bits) for v in z_float[: prog.kinds.size]]
     th = [Fraction(1)] + [Fraction(float(t)) for t in theta]
@@ -210,7 +220,8 @@ def _project_on_kernel(prog, z_float, theta, bits, tolerance=None):
                 index[(i, j)] = index[(j, i)] = k
                 k += 1
         keep = [i for i in range(block.size) if index[(i, i)] not in fixed]
-        vectors = kernel_vectors(block.matrix(z_float), keep, *(() if tolerance is None else (tolerance,)))
+        find = closure_vectors if closure else kernel_vectors
+        vectors = find(block.matrix(z_float), keep, *(() if tolerance is None else (tolerance,)))
         for v in vectors:
             for i in keep:
                 rows.append(({index[(i, j)]: a for j, a in v.items()}, Fraction(0), {}))
@@ -235,7 +246,7 @@ def _project_on_kernel(prog, z_float, theta, bits, tolerance=None):
             continue
         system.append(moving)
         rhs.append(-r)
-    if any(rhs) and not _small_float_correction(system, rhs):
+    if any(rhs) and not _small_float_correction(system, rhs, CLOSURE_CORRECTION if closure else KERNEL_CORRECTION):
         return None, "the least-norm correction (in floating point) is not small: the numerical kernel is not the face"
     dz = _solve_least_norm(system, rhs) if any(rhs) else {}
     if dz is None:
@@ -263,7 +274,12 @@ KERNEL_CORRECTION = 1e-3
 """Largest float least-norm correction for which the exact kernel projection is attempted."""
 
 
-def _small_float_correction(system: list[dict[int, Fraction]], rhs: list[Fraction]) -> bool:
+CLOSURE_CORRECTION = 1.0
+"""The same bound for a rational closure: its face is smaller than the solver's (seen: a 2 x 2 block with
+eigenvalue 0.79 that the closure makes 0), so the move is an eigenvalue, not a rounding; the LDL' decides."""
+
+
+def _small_float_correction(system: list[dict[int, Fraction]], rhs: list[Fraction], limit: float) -> bool:
     """The least-norm correction, solved first in floating point, moves no value by more than
     KERNEL_CORRECTION: a true face of a near-feasible solution needs only a rounding-sized move, while a
     numerical kernel that is not the face needs large ones (seen: successes move values by ~1e-4,
@@ -276,7 +292,7 @@ def _small_float_correction(system: list[dict[int, Fraction]], rhs: list[Fractio
         for k, a in row.items():
             A[i, where[k]] = float(a)
     dz = np.linalg.lstsq(A, np.array([float(r) for r in rhs]), rcond=None)[0]
-    return bool(np.all(np.isfinite(dz))) and float(np.max(np.abs(dz), initial=0.0)) <= KERNEL_CORRECTION
+    return bool(np.all(np.isfinite(dz))) and float(np.max(np.abs(dz), initial=0.0)) <= limit
 
 
 def _round_and_project(prog, z_float, theta, tolerance, bits):

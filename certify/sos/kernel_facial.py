@@ -80,3 +80,73 @@ def _row_echelon(rows: np.ndarray) -> np.ndarray:
                 A[i] -= A[i, col] * A[r]
         r += 1
     return A[:r]
+
+
+CLOSURE_TOLERANCE = 1e-3
+"""Integer relations among a kernel vector's entries are accepted to this residual (the solver's ~1e-4)."""
+CLOSURE_COEFFICIENT = 12
+"""Largest relation coefficient: the true relations of a polynomial's zero vectors are small integers, while
+spurious ones at CLOSURE_TOLERANCE need coefficients of ~(1/tolerance)^(1/(n-1))."""
+
+
+def closure_vectors(q: np.ndarray, keep: list[int], tolerance: float = KERNEL_TOLERANCE) -> list[dict[int, Fraction]]:
+    """The smallest rational subspace containing a one-dimensional irrational numerical kernel, as kernel rows.
+
+    A rational Gram's kernel is a rational subspace; when the solver's kernel vector v (a real zero's monomial
+    vector such as (1, a, 1, a + 3), a = (sqrt 13 - 3)/2) is irrational, every rational Gram on the face also
+    annihilates v's conjugates, i.e. the rational span of v: the vectors u with c'u = 0 for every integer
+    relation c'v = 0 among v's entries (found by PSLQ, one coordinate eliminated per relation). The face is
+    then smaller than the solver's, so the exact projection moves further (and may fail); a spurious relation
+    can only make it fail. [] unless the numerical kernel is one-dimensional and not rational.
+    """
+    import mpmath
+
+    if not keep:
+        return []
+    sub = q[np.ix_(keep, keep)]
+    scale = max(1.0, float(np.abs(np.diag(sub)).max()))
+    values, vectors = np.linalg.eigh(sub)
+    null = vectors[:, values <= tolerance * scale]
+    if null.shape[1] != 1:
+        return []
+    v = null[:, 0] / np.abs(null[:, 0]).max()
+    v[np.abs(v) < SUPPORT_TOLERANCE] = 0.0
+    relations = [[Fraction(int(i == j)) for j in range(len(v))] for i in range(len(v)) if v[i] == 0.0]
+    active = [i for i in range(len(v)) if v[i] != 0.0]
+    while len(active) >= 2:
+        with mpmath.workdps(20):
+            found = mpmath.pslq([mpmath.mpf(float(v[i])) for i in active], tol=CLOSURE_TOLERANCE,
+                                maxcoeff=CLOSURE_COEFFICIENT, maxsteps=2000)
+        if found is None:
+            break
+        row = [Fraction(0)] * len(v)
+        for i, c in zip(active, found):
+            row[i] = Fraction(int(c))
+        relations.append(row)
+        active.remove(max(i for i, c in zip(active, found) if c))
+    return [{keep[i]: x for i, x in enumerate(u) if x} for u in _rational_nullspace(relations, len(v))]
+
+
+def _rational_nullspace(rows: list[list[Fraction]], n: int) -> list[list[Fraction]]:
+    """A basis of {u : r'u = 0 for every row r} in exact arithmetic (all of Q^n when there are no rows)."""
+    A = [row[:] for row in rows]
+    pivots, r = [], 0
+    for col in range(n):
+        pivot = next((i for i in range(r, len(A)) if A[i][col] != 0), None)
+        if pivot is None:
+            continue
+        A[r], A[pivot] = A[pivot], A[r]
+        A[r] = [a / A[r][col] for a in A[r]]
+        for i in range(len(A)):
+            if i != r and A[i][col] != 0:
+                A[i] = [a - A[i][col] * b for a, b in zip(A[i], A[r])]
+        pivots.append(col)
+        r += 1
+    basis = []
+    for free in (c for c in range(n) if c not in pivots):
+        u = [Fraction(0)] * n
+        u[free] = Fraction(1)
+        for i, col in enumerate(pivots):
+            u[col] = -A[i][free]
+        basis.append(u)
+    return basis

@@ -20,6 +20,14 @@ quartic part vanishes on the real directions w = (1, 1, 0), (1, -1, 0), (1, 0, -
 x^2 + x z = y^2), and p(s w) = 1 for every s, so the s^4 coefficient m2(w)' Q m2(w) is 0 (m2 the degree-2
 basis monomials) and every Gram has m2(w) in its kernel: for w = (1, 1, 0) the vector x^2 = xy = y^2 = 1,
 not a coordinate direction. The float test must fail and the exact one hold.
+
+An irrational minimal face. p = (x^2 + 3 x y - y^2)^2 + (x y - 1)^2 vanishes at x^2 = a = (sqrt 13 - 3)/2,
+y = 1/x (x y = 1 and y^2 - x^2 = 3), so every Gram annihilates (1, a, 1, a + 3) on (1, x^2, x y, y^2) and
+(x, y) = (sqrt a, 1/sqrt a) on the odd block. A rational Gram annihilates the rational span of these too:
+span{(1, -3, 1, 0), (0, 1, 0, 1)} (1 and a are independent over Q) and all of Q^2 (y/x = 1/a is
+irrational). So the odd block is 0 and the even block is R on the complement, spanned by the square roots'
+coefficients u1 = (-1, 0, 1, 0) (x y - 1) and u2 = (0, 1, 3, -1); p = u1^2 + u2^2 and the cross term
+u1 u2 would bring an x^2 term p lacks, so R = I: Q = u1 u1' + u2 u2', the unique rational Gram.
 """
 
 import copy
@@ -106,3 +114,14 @@ def test_a_three_variable_boundary_polynomial_with_a_tilted_kernel():
     assert _total(data) == expected
     assert _psd_by_sympy(data)
     assert any("kernel direction" in note for note in data["exact"]["facial_reduction"])
+
+
+def test_an_irrational_kernel_is_replaced_by_its_rational_closure():
+    data = _solved((x * x + 3 * x * y - y * y) ** 2 + (x * y - 1) ** 2)
+    assert not verify(data).passed and verify_exact(data).passed
+    u1, u2 = (-1, 0, 1, 0), (0, 1, 3, -1)
+    expected = [[u1[i] * u1[j] + u2[i] * u2[j] for j in range(4)] for i in range(4)]
+    assert _block(data, [[0, 0], [2, 0], [1, 1], [0, 2]]) == expected
+    assert _block(data, [[1, 0], [0, 1]]) == [[0, 0], [0, 0]]
+    assert _total(data) == {(0, 0): 1, (1, 1): -2, (4, 0): 1, (3, 1): 6, (2, 2): 8, (1, 3): -6, (0, 4): 1}
+    assert _psd_by_sympy(data)
