@@ -126,19 +126,20 @@ def newton_basis(support: np.ndarray, *, diagonal_pruning: bool = True) -> np.nd
 
 
 def _prune_diagonal(basis: np.ndarray, support: np.ndarray) -> np.ndarray:
+    """Drop basis rows whose square is neither in the support nor a cross product (to a fixed point).
+
+    Vectorised over monomial keys (one int64 per exponent row): the cross products of an N-row
+    basis are N(N-1)/2 keys, tested against the squares with one ``np.isin``.
+    """
     base = int(max(support.max(initial=0), 2 * basis.max(initial=0))) + 1
     sup_keys = monomial_keys(support, base)
     if sup_keys is None:
         return basis
-    sup = set(sup_keys.tolist())
     while True:
         keys = monomial_keys(basis, base)
         sq = 2 * keys
         i, j = triu(basis.shape[0], 1)
-        cross = {}
-        for k in (keys[i] + keys[j]).tolist():
-            cross[k] = cross.get(k, 0) + 1
-        drop = np.array([(s not in sup) and (s not in cross) for s in sq.tolist()], dtype=bool)
+        drop = ~np.isin(sq, sup_keys) & ~np.isin(sq, keys[i] + keys[j])
         if not np.any(drop):
             return basis
         basis = basis[~drop]

@@ -152,9 +152,11 @@ class Polynomial:
         try:
             if not isinstance(expr, sympy.Basic):  # numbers only: strings are never parsed here
                 expr = sympy.Float(float(expr))
-            # dict_from_expr: the monomial -> coefficient map without constructing a coefficient domain
-            # (sympy.Poly would build a RealField, i.e. a fresh mpmath context, for every float input).
-            terms, _ = dict_from_expr(expr, gens=tuple(syms))
+            terms = _expanded_terms(expr, syms)
+            if terms is None:
+                # dict_from_expr: the monomial -> coefficient map without constructing a coefficient domain
+                # (sympy.Poly would build a RealField, i.e. a fresh mpmath context, for every float input).
+                terms, _ = dict_from_expr(expr, gens=tuple(syms))
         except sympy.PolynomialError as exc:
             raise CertifyError(f"expression {expr} is not a polynomial in {syms}: {exc}") from exc
         exps = [list(m) for m in terms]
@@ -577,3 +579,39 @@ def _canonicalize_by_key(entry_exps, params, dvars, values):
     np.not_equal(mono[1:], mono[:-1], out=first[1:])
     rows = np.cumsum(first) - 1
     return entry_exps[src[first]], rows, params[src], dvars[src], vals
+
+
+def _expanded_terms(expr, syms) -> dict | None:
+    """The monomial -> coefficient map of an already expanded sympy polynomial, or None (not expanded).
+
+    A sum of terms ``number * x_i**k * ...`` (numbers and nonnegative integer powers of ``syms`` only)
+    is read term by term in one pass; anything else (a product of sums, a power of a sum, another
+    symbol, a function) returns None and :func:`sympy.polys.polyutils.dict_from_expr` handles it.
+    Why: ``dict_from_expr`` expands its input first, and expanding an already expanded 455-term sum
+    costs sympy 0.2 s on first sight (the dense 84x84 benchmark's whole build was that call).
+    """
+    import sympy
+
+    index = {s: k for k, s in enumerate(syms)}
+    number, power_type, integer = sympy.Number, sympy.Pow, sympy.Integer
+    out: dict = {}
+    for term in sympy.Add.make_args(expr):
+        coef, exps = sympy.S.One, [0] * len(syms)
+        for factor in (term.args if term.is_Mul else (term,)):
+            if isinstance(factor, number):
+                coef = factor if coef is sympy.S.One else coef * factor
+                continue
+            base, power = factor.args if isinstance(factor, power_type) else (factor, None)
+            k = index.get(base)
+            if k is None:
+                return None
+            if power is None:
+                exps[k] += 1
+            elif isinstance(power, integer) and int(power) >= 0:
+                exps[k] += int(power)
+            else:
+                return None
+        key = tuple(exps)
+        out[key] = out[key] + coef if key in out else coef
+    return out
+

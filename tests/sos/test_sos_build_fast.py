@@ -1,0 +1,98 @@
+"""The fast build paths of certify.sos equal the general ones (issue 17: build / solve on large programs).
+
+* ``Polynomial.from_sympy`` reads an already expanded sum term by term; the result must be the one of
+  sympy's own ``Poly`` (an independent reading of the same expression), and anything not expanded
+  (a product of sums, a power of a sum, a radical, another symbol) must take the general path.
+* the diagonal pruning of the Newton basis is vectorised; it must keep exactly the monomials the
+  rule (Löfberg 2009) keeps, here re-implemented by hand with Python sets.
+"""
+
+import itertools
+
+import numpy as np
+import pytest
+import sympy
+
+from certify.errors import CertifyError
+from certify.sos import Polynomial
+from certify.sos.basis import newton_basis
+from certify.sos.polynomial import _expanded_terms
+
+X, Y, Z = sympy.symbols("x y z")
+
+
+def _by_poly(expr, syms):
+    """{exponent tuple: float} from sympy.Poly (independent of certify's reader)."""
+    poly = sympy.Poly(expr, *syms)
+    return {m: float(c) for m, c in poly.terms() if c != 0}
+
+
+def _by_certify(expr, syms):
+    p = Polynomial.from_sympy(expr, syms)
+    return {tuple(int(a) for a in e): float(c) for e, c in zip(p.exponents, p.coefficients)}
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_expanded_sums_read_term_by_term_equal_sympy_poly(seed):
+    rng = np.random.default_rng(seed)
+    terms = [sympy.Float(rng.normal()) * X**int(a) * Y**int(b) * Z**int(c)
+             for a, b, c in rng.integers(0, 5, size=(30, 3))]
+    expr = sympy.Add(*terms) + sympy.Rational(3, 7) - 2 * X * Y
+    assert _expanded_terms(expr, [X, Y, Z]) is not None  # the fast path ran
+    got, want = _by_certify(expr, [X, Y, Z]), _by_poly(expr, [X, Y, Z])
+    assert got.keys() == want.keys()
+    assert all(abs(got[k] - want[k]) <= 1e-12 * max(1.0, abs(want[k])) for k in want)
+
+
+@pytest.mark.parametrize("expr", [(X + Y) ** 2, X * (X + 1) - Y, (1 + X**2 + Y**2) ** 3 + 0.5 * X])
+def test_unexpanded_input_takes_the_general_path_with_the_same_result(expr):
+    assert _expanded_terms(expr, [X, Y]) is None
+    got, want = _by_certify(expr, [X, Y]), _by_poly(expr, [X, Y])
+    assert got.keys() == want.keys()
+    assert all(abs(got[k] - want[k]) <= 1e-12 * max(1.0, abs(want[k])) for k in want)
+
+
+@pytest.mark.parametrize("expr", [sympy.sqrt(X) + 1, X / Y, sympy.sqrt(2) * X, X + Z, sympy.sin(X)])
+def test_non_polynomial_or_foreign_symbols_are_not_read_by_the_fast_path(expr):
+    assert _expanded_terms(expr, [X, Y]) is None
+
+
+def test_numbers_and_zero():
+    assert _by_certify(sympy.Float(2.5), [X, Y]) == {(0, 0): 2.5}
+    assert Polynomial.from_sympy(sympy.Integer(0), [X, Y]).nterms == 0
+    assert Polynomial.from_sympy(X - X, [X, Y]).nterms == 0
+    with pytest.raises(CertifyError):
+        Polynomial.from_sympy(sympy.sin(X) + X, [X])
+
+
+def _pruned_by_hand(basis, support):
+    """Löfberg's diagonal-inconsistency rule to a fixed point, with Python sets."""
+    sup = {tuple(r) for r in support}
+    rows = [tuple(r) for r in basis]
+    while True:
+        cross = {tuple(a + b for a, b in zip(rows[i], rows[j]))
+                 for i, j in itertools.combinations(range(len(rows)), 2)}
+        keep = [r for r in rows if tuple(2 * a for a in r) in sup or tuple(2 * a for a in r) in cross]
+        if len(keep) == len(rows):
+            return keep
+        rows = keep
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_vectorised_diagonal_pruning_equals_the_rule(seed):
+    rng = np.random.default_rng(seed)
+    support = np.unique(rng.integers(0, 7, size=(25, 3)), axis=0)
+    support = support[support.sum(axis=1) <= 8]
+    full = newton_basis(support, diagonal_pruning=False)
+    pruned = newton_basis(support)
+    assert sorted(tuple(int(a) for a in r) for r in pruned) == sorted(_pruned_by_hand(full.tolist(), support.tolist()))
+
+
+def test_pruning_drops_the_diagonally_inconsistent_monomial():
+    # x^4 y^2 + x^2 y^4 + 1 (Motzkin without the cross term): the basis monomial x y has square
+    # x^2 y^2, not in the support, and x y is the only way to reach it from {1, x y, x^2 y, x y^2}
+    # except 1 * x^2 y^2 (not in the basis): so x y goes
+    support = np.array([[4, 2], [2, 4], [0, 0]])
+    pruned = {tuple(int(a) for a in r) for r in newton_basis(support)}
+    assert (1, 1) not in pruned
+    assert {(2, 1), (1, 2), (0, 0)} <= pruned
