@@ -347,7 +347,7 @@ def _identity_system(prog, comp, theta):
     a, b = comp.form.identity_system(theta)
     if a.shape[1] != prog.kinds.size:
         a = a[:, : prog.kinds.size]
-    if a.shape[0] * a.shape[1] <= _DENSE_PROJECTION:
+    if _dense_projection(a.shape):
         a = a.toarray()  # small system: every projection below is dense
     return a, b
 
@@ -440,7 +440,17 @@ def _postprocess(prog, comp, z: np.ndarray, theta: np.ndarray, drop_tol: float =
     return _project(a, b, z, weights)
 
 
-_DENSE_PROJECTION = 4_000_000  # rows x movable columns up to which the projection is done densely
+_DENSE_PROJECTION = 20_000_000
+"""Largest rows^2 x columns (the flops of the dense normal equations A_J A_J') of a projection done densely.
+Above it the sparse path: an identity system has about one entry per Gram column, so A_J A_J' is nearly
+diagonal; the dense product cost the dense 84x84 program (455 x 3571) 0.4-2.7 s, the sparse path 2 ms
+(the same z to the last bit). It was rows x columns <= 4e6, which admitted that program."""
+
+
+def _dense_projection(shape: tuple[int, int]) -> bool:
+    """True when a projection with a system of this shape is done densely (:data:`_DENSE_PROJECTION`)."""
+    rows, cols = shape
+    return rows * rows * cols <= _DENSE_PROJECTION
 
 
 def _keep_polynomial(basis: np.ndarray, before: np.ndarray, q: np.ndarray, kept: np.ndarray) -> np.ndarray:
@@ -456,7 +466,7 @@ def _keep_polynomial(basis: np.ndarray, before: np.ndarray, q: np.ndarray, kept:
     if np.abs(p @ q[i, j] - target).max(initial=0.0) == 0.0:  # zeroing removed nothing that mattered
         return q
     movable = (kept[i] & kept[j]).astype(float)
-    if p.shape[0] * p.shape[1] <= _DENSE_PROJECTION:
+    if _dense_projection(p.shape):
         p = p.toarray()
     entries = _project(p, -target, q[i, j].copy(), movable)
     out = np.zeros_like(q)
