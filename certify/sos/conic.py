@@ -22,6 +22,7 @@ Clarabel and cvxpy back ends (:mod:`certify.sos.lowering`) read this form.
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 
@@ -146,18 +147,25 @@ class _Rows:
         return cat(self.lin, 4), cat(self.const, 3)
 
 
+@functools.lru_cache(maxsize=256)
 def _upper_index(n: int) -> np.ndarray:
-    """(n, n) int array: position of Q_ij's variable in the row-major upper triangle (i <= j)."""
+    """(n, n) int array: position of Q_ij's variable in the row-major upper triangle (i <= j).
+    Cached and read-only (every compile asks for the same few sizes)."""
     out = np.zeros((n, n), dtype=np.int64)
     i, j = triu(n)
     out[i, j] = np.arange(i.size)
     out[j, i] = out[i, j]
+    out.setflags(write=False)
     return out
 
 
+@functools.lru_cache(maxsize=256)
 def _svec_order(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """(i, j) of the upper triangle in column-major order: (0,0), (0,1), (1,1), (0,2), ..."""
+    """(i, j) of the upper triangle in column-major order: (0,0), (0,1), (1,1), (0,2), ...
+    Cached and read-only."""
     j, i = np.tril_indices(n)  # row-major lower triangle (j >= i) == column-major upper triangle
+    i.setflags(write=False)
+    j.setflags(write=False)
     return i, j
 
 

@@ -110,7 +110,11 @@ class Polynomial:
     def constant(cls, c: float, variables: Sequence[str]) -> Polynomial:
         """The constant polynomial ``c`` in ``variables``."""
         variables = _as_variables(variables)
-        return cls._from_entries(variables, np.zeros((1, len(variables)), dtype=np.int64), [0], [0], [float(c)])
+        c = float(c)
+        if c == 0.0:
+            return cls.zero(variables)
+        z = np.zeros(1, dtype=np.int64)  # one monomial, one entry: canonical as it stands
+        return cls(variables, np.zeros((1, len(variables)), dtype=np.int64), z, z, z, np.array([c]), _canonical=True)
 
     @classmethod
     def variable(cls, name: str, variables: Sequence[str]) -> Polynomial:
@@ -120,7 +124,8 @@ class Polynomial:
             raise CertifyError(f"variable {name!r} is not one of {variables}")
         e = np.zeros((1, len(variables)), dtype=np.int64)
         e[0, variables.index(name)] = 1
-        return cls._from_entries(variables, e, [0], [0], [1.0])
+        z = np.zeros(1, dtype=np.int64)
+        return cls(variables, e, z, z, z, np.ones(1), _canonical=True)
 
     @classmethod
     def variables_of(cls, variables: Sequence[str]) -> tuple[Polynomial, ...]:
@@ -303,11 +308,12 @@ class Polynomial:
             raise CertifyError("power >= 2 of a polynomial with decision-variable coefficients is not affine")
         if k >= 2 and self.has_parameters:
             raise CertifyError("power >= 2 of a parameter-dependent polynomial is not affine in the parameters")
-        result = Polynomial.constant(1.0, self.variables)
-        base = self
+        if k == 0:
+            return Polynomial.constant(1.0, self.variables)
+        result, base = None, self
         while k:
             if k & 1:
-                result = result * base
+                result = base if result is None else result * base
             k >>= 1
             if k:
                 base = base * base
@@ -330,11 +336,16 @@ class Polynomial:
     def diff(self, var) -> Polynomial:
         """Partial derivative d/d``var`` (name, index, or coordinate Polynomial)."""
         i = self._var_index(var)
-        a = self.exponents[self._r, i]
-        keep = a > 0
-        exps = self.exponents[self._r[keep]].copy()
+        # Canonical without re-sorting: lowering e_i by one on every monomial with e_i > 0 is injective and
+        # keeps their lexicographic order, the entries of a monomial stay as they were, and a * c != 0.
+        a = self.exponents[:, i]
+        kept = a > 0
+        keep = kept[self._r]
+        exps = self.exponents[kept]
         exps[:, i] -= 1
-        return Polynomial._from_entries(self.variables, exps, self._p[keep], self._v[keep], self._c[keep] * a[keep], self._owner)
+        rows = (np.cumsum(kept) - 1)[self._r[keep]]
+        return Polynomial(self.variables, exps, rows, self._p[keep], self._v[keep], self._c[keep] * a[self._r[keep]],
+                          self._owner, _canonical=True)
 
     def gradient(self) -> tuple[Polynomial, ...]:
         """(dp/dx_1, ..., dp/dx_n)."""

@@ -96,3 +96,44 @@ def test_pruning_drops_the_diagonally_inconsistent_monomial():
     pruned = {tuple(int(a) for a in r) for r in newton_basis(support)}
     assert (1, 1) not in pruned
     assert {(2, 1), (1, 2), (0, 0)} <= pruned
+
+
+def _random_program_polynomial(seed):
+    """A polynomial with numeric, decision and parameter coefficients (entries in every combination)."""
+    from certify.sos import SOSProgram
+
+    rng = np.random.default_rng(seed)
+    names = ("x", "y", "z")
+    prog = SOSProgram(names)
+    theta = prog.parameter("theta", 1.0)
+    free = prog.free_poly(3)
+    data = Polynomial.from_terms(rng.integers(0, 4, size=(12, 3)), rng.normal(size=12), names)
+    return free * data + theta * data + data * data, names
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_derivative_without_resorting_equals_the_canonicalised_one(seed):
+    p, names = _random_program_polynomial(seed)
+    for var in names:
+        fast = p.diff(var)
+        i = names.index(var)
+        a = p.exponents[p._r, i]  # the derivative entry by entry, canonicalised from scratch
+        keep = a > 0
+        exps = p.exponents[p._r[keep]].copy()
+        exps[:, i] -= 1
+        slow = Polynomial._from_entries(names, exps, p._p[keep], p._v[keep], p._c[keep] * a[keep], p._owner)
+        for got, want in zip((fast.exponents, fast._r, fast._p, fast._v, fast._c),
+                             (slow.exponents, slow._r, slow._p, slow._v, slow._c)):
+            assert np.array_equal(got, want)
+        assert fast._owner is slow._owner
+
+
+def test_constants_and_variables_are_canonical():
+    names = ("x", "y")
+    assert Polynomial.constant(0.0, names).nterms == 0
+    c = Polynomial.constant(2.5, names)
+    assert c.exponents.tolist() == [[0, 0]] and c.coefficients.tolist() == [2.5]
+    y = Polynomial.variable("y", names)
+    assert y.exponents.tolist() == [[0, 1]] and y.coefficients.tolist() == [1.0]
+    assert ((c + y) - y - c).nterms == 0
+    assert (y * y).diff("y").diff("y").coefficients.tolist() == [2.0]
