@@ -54,24 +54,54 @@ class ProgramFamily:
     options: dict = field(default_factory=dict)
     history: list[FamilySolve] = field(default_factory=list)
 
+    @classmethod
+    def attach(cls, prog, **settings) -> ProgramFamily:
+        """A family that every later ``prog.solve(...)`` belongs to, whoever makes the call.
+
+        For code that already re-solves one parameterised program through ``prog.solve`` (a bisection
+        that passes its own time limit and solver options per call): each such solve is recorded in
+        ``history`` and starts SCS warm, exactly as :meth:`solve` would. ``settings`` are the dataclass
+        fields (``warm_start``; ``solver``, ``time_limit``, ``options`` only matter for :meth:`solve`).
+        """
+        family = cls(prog, **settings)
+        prog.family = family
+        return family
+
+    @classmethod
+    def of(cls, prog, **settings) -> ProgramFamily:
+        """The family ``prog`` is attached to, attaching a new one (:meth:`attach`) the first time."""
+        family = getattr(prog, "family", None)
+        return family if family is not None else cls.attach(prog, **settings)
+
     def solve(self, **values):
         """Set the parameters ``values`` (names of ``prog.parameter``) and solve; returns the SOSResult."""
         t0 = time.perf_counter()
         if values:
             self.prog.set_parameters(**values)
-        comp = self.prog._compiled
-        warm = bool(self.warm_start and comp is not None and comp.version == self.prog._version
-                    and "scs_last" in comp.cache)
-        if comp is not None:
-            comp.warm_start = self.warm_start
+        attached = getattr(self.prog, "family", None) is self
+        warm = False if attached else self.before_solve(self.prog._compiled)
         result = self.prog.solve(time_limit=self.time_limit, solver=self.solver, **self.options)
+        if not attached:  # an attached program records its solves itself (SOSProgram.solve)
+            self.record(result, t0, warm)
+        return result
+
+    def before_solve(self, comp) -> bool:
+        """Mark the compiled program ``comp`` (or None) warm-startable; True when SCS will start warm."""
+        if comp is None or comp.version != self.prog._version:
+            return False
+        comp.warm_start = self.warm_start
+        return bool(self.warm_start and "scs_last" in comp.cache)
+
+    def record(self, result, t0: float, warm: bool) -> None:
+        """Append one solve (started at ``t0``, perf_counter seconds) to ``history``."""
         comp = self.prog._compiled
-        comp.warm_start = self.warm_start  # the first solve compiled it: later ones start warm
+        if comp is not None:
+            comp.warm_start = self.warm_start  # the first solve compiled it: later ones start warm
         choice = result.solver_choice
         used = choice.solver if choice is not None else self.solver
-        self.history.append(FamilySolve(dict(values), result.status, used, result.objective,
+        values = {k: v for k, v in self.prog.parameter_values.items()}
+        self.history.append(FamilySolve(values, result.status, used, result.objective,
                                         time.perf_counter() - t0, result.solve_time, warm and used == "scs"))
-        return result
 
     def timings(self) -> dict:
         """First solve and re-solves: wall and solver seconds, and re-solve wall / first wall."""

@@ -95,6 +95,7 @@ class SOSProgram:
         self._compiled = None
         self._version = 0
         self.last_result = None
+        self.family = None  # a ProgramFamily every solve belongs to (ProgramFamily.attach)
 
     # ------------------------------------------------------------------ decision variables
     def _alloc(self, count: int, kind: int) -> int:
@@ -391,8 +392,11 @@ class SOSProgram:
             comp.solver = comp.backend = ""
         choice = choose_solver(comp.form, solver, backend, solver_options)
         self.check_size(choice)
+        warm = self.family.before_solve(comp) if self.family is not None else False
         result = solve_with_portfolio(self, comp, choice, theta, time_limit=time_limit, verbose=verbose,
                                       options=solver_options, t0=t0)
+        if self.family is not None:
+            self.family.record(result, t0, warm)
         self.last_result = result
         return result
 

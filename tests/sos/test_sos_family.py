@@ -56,3 +56,37 @@ def test_a_parameter_in_the_matrix_rebuilds_scs_and_stays_correct():
     fam = ProgramFamily(prog, solver="scs", time_limit=30)
     assert [fam.solve(t=v).status for v in (1.0, 2.0, 0.5)] == ["feasible"] * 3
     assert "scs_solver" not in prog._compiled.cache
+
+
+@pytest.mark.parametrize("solver", ["scs", "clarabel"])
+def test_an_attached_program_records_every_solve_whoever_calls_it(solver):
+    # a caller that re-solves through prog.solve with its own settings (as certify.gamma's bisection does)
+    prog = level_program()
+    fam = ProgramFamily.attach(prog)
+    assert ProgramFamily.of(prog) is fam  # attached once, found again
+    statuses = []
+    for v in LEVELS:
+        prog.set_parameters(gamma=v)
+        statuses.append(prog.solve(time_limit=30, solver=solver).status)
+    assert statuses == EXPECTED
+    assert [h.values["gamma"] for h in fam.history] == LEVELS
+    assert [h.status for h in fam.history] == EXPECTED
+    if solver == "scs":
+        assert all(h.warm for h in fam.history[1:4])
+    else:  # Clarabel has no warm start
+        assert not any(h.warm for h in fam.history)
+    fam.solve(gamma=-2.0)  # the family's own solve is recorded once, not twice
+    assert len(fam.history) == len(LEVELS) + 1
+
+
+def test_attaching_changes_no_clarabel_result():
+    plain, attached = level_program(), level_program()
+    ProgramFamily.attach(attached)
+    for v in LEVELS:
+        plain.set_parameters(gamma=v)
+        attached.set_parameters(gamma=v)
+        a, b = plain.solve(solver="clarabel"), attached.solve(solver="clarabel")
+        assert a.status == b.status and a.solver_status == b.solver_status
+        assert (a.objective is None) == (b.objective is None)
+        if a.objective is not None:
+            assert abs(a.objective - b.objective) <= 1e-12
