@@ -31,6 +31,7 @@ from certify.gamma.settings import (
 )
 from certify.gamma.theorem import theorem_bound, zero_dynamics_V
 from certify.model.certificate import Certificate
+from certify.sos import ProgramFamily
 
 
 @dataclass(frozen=True)
@@ -102,6 +103,7 @@ class _Steps:
         self.steps: list[StepResult] = []
 
     def solve(self, gamma: float, x0: np.ndarray | None, label: str = "") -> StepResult:
+        ProgramFamily.of(self.cp.prog)  # the steps re-solve one structure: SCS warm starts, per-solve history
         result = solve_at(self.cp, gamma, zd_decay=self.decay, x0=x0, check=self.check)
         self.steps.append(result)
         self.say(f"{self.name}: gamma = {gamma:.5g}{label}: {result.outcome} ({result.solves} solve(s), solver "
