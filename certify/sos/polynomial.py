@@ -18,6 +18,7 @@ Polynomials are immutable; all operations are vectorised numpy on the COO arrays
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterable, Mapping, Sequence
 from numbers import Number
 from typing import Any
@@ -40,10 +41,17 @@ def monomial_keys(exps: np.ndarray, base: int | None = None) -> np.ndarray | Non
         return np.zeros(m, dtype=np.int64)
     if base is None:
         base = int(exps.max()) + 1 if m else 1
-    if n * np.log2(max(base, 2)) >= 62:
+    if max(base, 2) ** n >= 2**62:  # exact (Python ints)
         return None
+    return exps @ _radix_weights(base, n)
+
+
+@functools.lru_cache(maxsize=1024)
+def _radix_weights(base: int, n: int) -> np.ndarray:
+    """(base^0, ..., base^(n-1)) as int64, cached read-only (every polynomial operation asks for a few)."""
     weights = base ** np.arange(n, dtype=np.int64)
-    return exps @ weights
+    weights.setflags(write=False)
+    return weights
 
 
 def unique_rows(exps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -245,6 +253,10 @@ class Polynomial:
 
     def __add__(self, other) -> Polynomial:
         other = self._coerce(other)
+        if other._c.size == 0:  # adding the zero polynomial (add_equal(p, 0), sums that start at 0)
+            return self
+        if self._c.size == 0:
+            return other
         owner = self._owner or other._owner
         exps = np.vstack([self.exponents[self._r], other.exponents[other._r]])
         return Polynomial._from_entries(
@@ -567,9 +579,9 @@ def _canonicalize_by_key(entry_exps, params, dvars, values):
         return None
     np_, nv = int(params.max()) + 1, int(dvars.max()) + 1
     top = int(mk.max()) + 1
-    if np.log2(float(top)) + np.log2(float(np_)) + np.log2(float(nv)) >= 62:
+    if top * np_ * nv >= 2**62:  # exact (Python ints)
         return None
-    key = (mk * np_ + params) * nv + dvars
+    key = mk if np_ == nv == 1 else (mk * np_ + params) * nv + dvars  # numeric polynomials: the monomial key
     order = np.argsort(key, kind="stable")
     key = key[order]
     new = np.empty(key.size, dtype=bool)
