@@ -6,17 +6,27 @@ the solver's own time; the re-solve proper (applying the new parameters to the a
 conic data + the solver call); certify.sos's post-processing and sound verification; and the
 wall time of ``prog.solve()``. Target: re-solve <= 1.5 x solver for every step after the first
 (structure reused, no rebuild).
+
+A second table per problem is the bisection itself (``find_gamma_min``): its composite program is a
+``certify.sos.ProgramFamily`` (``ProgramFamily.of`` in certify.gamma.search), whose history gives every
+solve's wall and solver time and whether SCS started warm; beside it, what the shared structure saves
+per step: rebuilding the program (``build_program``) and assembling its conic form, as a bisection that
+built a fresh program per gamma would.
 """
 
 from __future__ import annotations
 
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 from benchmarks._report import machine_line, write_section
+import certify.gamma.search as search
 from certify.gamma.closed_loop import closed_loop
 from certify.gamma.composite import build_program, decay_rate
+from certify.gamma.search import find_gamma_min
 from certify.gamma.loop import param_name
 from certify.gamma.settings import TAU2_GRID
 from certify.analysis.normal_form import normal_form
@@ -56,7 +66,87 @@ def measure(name: str, gammas, global_: bool, x0: bool):
 REPEATS = 5
 
 
-def main() -> None:
+def rebuild_cost(loop, global_: bool, x0: bool) -> tuple[float, float]:
+    """(build_program seconds, conic assembly seconds) of a fresh composite program: the per-step cost
+    a bisection without a shared structure would add (best of REPEATS)."""
+    from certify.sos.lowering import compile_program
+
+    best = (float("inf"), float("inf"))
+    for _ in range(REPEATS):
+        t0 = time.perf_counter()
+        cp = build_program(loop, x0=x0, global_=global_)
+        built = time.perf_counter() - t0
+        comp = compile_program(cp.prog)
+        best = min(best, (built, comp.assemble_time))
+    return best
+
+
+def bisection_family(name: str):
+    """find_gamma_min on ``name``; returns (the ProgramFamily of each composite program it solved, GammaResult).
+
+    The search builds its programs inside; they are captured by wrapping build_program (instrumentation
+    of this benchmark only)."""
+    problem = load_problem(f"problems/{name}.toml")
+    nf = normal_form(problem)
+    certificate = certify_problem(problem, nf=nf)
+    built, original = [], search.build_program
+    search.build_program = lambda *args, **kwargs: built.append(original(*args, **kwargs)) or built[-1]
+    try:
+        result = find_gamma_min(nf, certificate)
+    finally:
+        search.build_program = original
+    loop = closed_loop(nf, certificate)
+    return [cp.prog.family for cp in built if cp.prog.family is not None], result, loop
+
+
+def _gamma_of(values: dict, loop) -> float:
+    """gamma from the program parameters s^k = (gamma / gamma_ref)^k (certify.gamma.composite.solve_at)."""
+    k = next(k for k in loop.powers if k and param_name(k) in values)
+    return loop.gamma_ref * values[param_name(k)] ** (1.0 / k)
+
+
+def family_lines(name: str, global_: bool, x0: bool) -> list[str]:
+    """The bisection's solves from its ProgramFamily history (one row per gamma step: a step solves the
+    program once per setting of its grid, e.g. the x0 target's doublings or the S-procedure's tau2 values),
+    and the rebuild each solve avoids."""
+    families, result, loop = bisection_family(name)
+    build_s, assemble_s = rebuild_cost(loop, global_, x0)
+    history = [h for fam in families for h in fam.history]
+    steps: list[list] = []
+    for h in history:
+        gamma = _gamma_of(h.values, loop)
+        if not steps or abs(steps[-1][0] - gamma) > 1e-12 * max(1.0, gamma):
+            steps.append([gamma, []])
+        steps[-1][1].append(h)
+    lines = [f"#### {name}: the bisection itself (find_gamma_min: gamma_min = {result.gamma_min:.4g}), from its "
+             "ProgramFamily's history", "",
+             "| step | gamma | solves | feasible | solver | solver (ms, sum) | wall (ms, sum) | wall / solver (median solve) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for i, (gamma, hs) in enumerate(steps):
+        ratios = sorted(h.wall / max(h.solver_time, 1e-9) for h in hs)
+        lines.append(f"| {i} | {gamma:.4g} | {len(hs)} | {sum(h.status == 'feasible' for h in hs)} | "
+                     f"{', '.join(sorted({h.solver for h in hs}))} | {sum(h.solver_time for h in hs) * 1e3:.2f} | "
+                     f"{sum(h.wall for h in hs) * 1e3:.2f} | {ratios[len(ratios) // 2]:.2f} |")
+    rest = history[1:]
+    if rest:
+        walls = sorted(h.wall for h in rest)
+        solvers = sorted(h.solver_time for h in rest)
+        ratios = sorted(h.wall / max(h.solver_time, 1e-9) for h in rest)
+        median_wall = walls[len(walls) // 2]
+        lines += ["", f"{len(history)} solves of one structure ({', '.join(sorted({h.solver for h in history}))}); after "
+                  f"the first: median wall {median_wall * 1e3:.2f} ms, median solver {solvers[len(solvers) // 2] * 1e3:.2f} "
+                  f"ms, median wall / solver {ratios[len(ratios) // 2]:.2f} (wall: prog.solve, post-processing and sound "
+                  f"verification included). A fresh program per solve would add {build_s * 1e3:.1f} ms (build_program) + "
+                  f"{assemble_s * 1e3:.1f} ms (conic assembly), {(build_s + assemble_s) / median_wall:.1f}x the median "
+                  f"re-solve's wall: what the shared structure saves. SCS warm starts: {sum(h.warm for h in rest)} of "
+                  f"{len(rest)} (Clarabel, the solver here, has no warm start)."]
+    return lines + [""]
+
+
+def main(argv=None) -> None:
+    """``--out PATH``: write the section to PATH (a scratch copy) instead of results/benchmarks.md."""
+    argv = sys.argv[1:] if argv is None else argv
+    out = Path(argv[argv.index("--out") + 1]) if "--out" in argv else None
     lines = ["## gamma: bisection re-solves of the compiled composite program", "", machine_line(), ""]
     worst = 0.0
     worst_wall = {"feasible": 0.0, "other": 0.0}
@@ -77,6 +167,7 @@ def main() -> None:
             lines.append(f"| {i} | {gamma:g} | {status} | {solver * 1e3:.2f} | {resolve * 1e3:.2f} | {ratio:.2f} | "
                          f"{post * 1e3:.2f} | {wall * 1e3:.2f} | {wall / solver:.2f} |")
         lines += ["", f"first solve (assembly included): wall {first_wall * 1e3:.1f} ms, solver {first_solver * 1e3:.2f} ms", ""]
+        lines += family_lines(name, global_, x0)
     lines += [f"Worst re-solve / solver ratio after the first step: {worst:.2f} (target <= 1.5).", "",
               f"Worst wall / solver ratio: {worst_wall['other']:.2f} on infeasible steps, {worst_wall['feasible']:.2f} on "
               "feasible ones, where certify.sos post-processes the solution (projection onto the identities) and "
@@ -85,7 +176,7 @@ def main() -> None:
               "a fixed sparsity pattern) + the Clarabel call; every step is the best of "
               f"{REPEATS} identical solves (the 2 cores are shared). The independent sampling + ipopt check of "
               "certify.gamma.search runs only after a feasible solve and is not part of these figures."]
-    write_section("gamma", "\n".join(lines))
+    write_section("gamma", "\n".join(lines), **({"path": out} if out else {}))
     print("\n".join(lines))
 
 

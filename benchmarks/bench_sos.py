@@ -1,7 +1,8 @@
 """Benchmark of certify.sos (every solver of its portfolio) against SumOfSquares.py (picos) and a naive
 sympy + cvxpy formulation.
 
-Run from the repository root:  python -m benchmarks.bench_sos  [--quick]
+Run from the repository root:  python -m benchmarks.bench_sos  [--quick] [--out PATH]
+(``--out``: write the section to PATH instead of results/benchmarks.md, e.g. a run on a loaded machine)
 
 Same programs for every engine. Times in seconds: build = from symbolic data to a solver-ready
 problem (for cvxpy engines including cvxpy compilation), solve = solver's own time, total =
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 import sys
 import time
+from pathlib import Path
 
 import cvxpy as cp
 import numpy as np
@@ -377,6 +379,7 @@ def rel(a, b):
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     quick = "--quick" in argv
+    out = Path(argv[argv.index("--out") + 1]) if "--out" in argv else None  # a scratch copy (loaded runs)
     cases = [case_lyapunov(), case_motzkin(), case_roa(), case_roa_top()] + (
         [] if quick else [case_large_even(), case_large(), case_large126()])
     for fn in (run_certify, run_sumofsquares, run_naive):  # warm-up: imports, BLAS threads, caches
@@ -483,7 +486,7 @@ def main(argv=None):
                   + ", ".join(f"{sv}: wall {w:.3f} s / solver {s:.3f} s = {w / s:.2f}x (parameter application "
                               f"{c * 1e3:.1f} ms, {st})" for w, s, c, sv, st in rr)]
     text = "\n".join(lines)
-    write_section("sos", text)
+    write_section("sos", text, **({"path": out} if out else {}))
     print(text)
 
 
