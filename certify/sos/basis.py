@@ -26,7 +26,14 @@ __all__ = [
 
 
 def monomials(nvars: int, max_degree: int, min_degree: int = 0) -> np.ndarray:
-    """All exponents with min_degree <= |alpha| <= max_degree, shape (N, nvars), graded order."""
+    """All exponents with min_degree <= |alpha| <= max_degree, shape (N, nvars), graded order.
+
+    A fresh copy of a cached table (bases, Newton candidates and multipliers ask for the same few)."""
+    return _monomials(int(nvars), int(max_degree), int(min_degree)).copy()
+
+
+@functools.lru_cache(maxsize=256)
+def _monomials(nvars: int, max_degree: int, min_degree: int) -> np.ndarray:
     if max_degree < 0 or max_degree < min_degree:
         return np.zeros((0, nvars), dtype=np.int64)
     rows: list[tuple[int, ...]] = []
@@ -114,8 +121,7 @@ def newton_basis(support: np.ndarray, *, diagonal_pruning: bool = True) -> np.nd
         return cand
     # 2*alpha equal to a support point is trivially in the hull: only the rest needs the hull test
     # (one LP each in high dimension: 219 LPs, 6 s, for a 9-variable Lyapunov condition)
-    rows = {tuple(r) for r in support.tolist()}
-    inside = np.fromiter((tuple(r) in rows for r in (2 * cand).tolist()), dtype=bool, count=cand.shape[0])
+    inside = _rows_in(2 * cand, support)
     if not np.all(inside):
         rest = np.flatnonzero(~inside)
         inside[rest] = _in_hull(support, 2 * cand[rest])
@@ -123,6 +129,16 @@ def newton_basis(support: np.ndarray, *, diagonal_pruning: bool = True) -> np.nd
     if diagonal_pruning and cand.shape[0]:
         cand = _prune_diagonal(cand, support)
     return cand
+
+
+def _rows_in(rows: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """Boolean mask (shape (R,)): which exponent rows (R, n) are rows of ``table`` (M, n)."""
+    base = int(max(rows.max(initial=0), table.max(initial=0))) + 1
+    keys, table_keys = monomial_keys(rows, base), monomial_keys(table, base)
+    if keys is None or table_keys is None:  # keys would overflow: compare rows as tuples
+        known = {tuple(r) for r in table.tolist()}
+        return np.fromiter((tuple(r) in known for r in rows.tolist()), dtype=bool, count=rows.shape[0])
+    return np.isin(keys, table_keys)
 
 
 def _prune_diagonal(basis: np.ndarray, support: np.ndarray) -> np.ndarray:

@@ -137,3 +137,14 @@ def test_constants_and_variables_are_canonical():
     assert y.exponents.tolist() == [[0, 1]] and y.coefficients.tolist() == [1.0]
     assert ((c + y) - y - c).nterms == 0
     assert (y * y).diff("y").diff("y").coefficients.tolist() == [2.0]
+
+
+def test_newton_basis_of_known_polynomials():
+    # Motzkin's polynomial x^4 y^2 + x^2 y^4 - 3 x^2 y^2 + 1: half its Newton polytope is the triangle
+    # conv{(0,0), (2,1), (1,2)}, whose lattice points are 1, x y, x^2 y, x y^2 (hand count)
+    motzkin = np.array([[4, 2], [2, 4], [2, 2], [0, 0]])
+    assert {tuple(int(a) for a in r) for r in newton_basis(motzkin)} == {(0, 0), (1, 1), (2, 1), (1, 2)}
+    # (1 + x^2 + y^2)^2: support 1, x^2, y^2, x^4, y^4, x^2 y^2; half its Newton polytope is the simplex
+    # conv{(0,0), (2,0), (0,2)}: every monomial of degree <= 2, each square in the support (none pruned)
+    square = np.array([[0, 0], [2, 0], [0, 2], [4, 0], [0, 4], [2, 2]])
+    assert {tuple(int(a) for a in r) for r in newton_basis(square)} == {(0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2)}
