@@ -143,6 +143,11 @@ def family_lines(name: str, global_: bool, x0: bool) -> list[str]:
     return lines + [""]
 
 
+def _ratio(value: float) -> str:
+    """A worst ratio, or "- (no such step)" when no step of that kind ran (the worst starts at 0)."""
+    return f"{value:.2f}" if value > 0 else "- (no such step)"
+
+
 def main(argv=None) -> None:
     """``--out PATH``: write the section to PATH (a scratch copy) instead of results/benchmarks.md."""
     argv = sys.argv[1:] if argv is None else argv
@@ -169,7 +174,7 @@ def main(argv=None) -> None:
         lines += ["", f"first solve (assembly included): wall {first_wall * 1e3:.1f} ms, solver {first_solver * 1e3:.2f} ms", ""]
         lines += family_lines(name, global_, x0)
     lines += [f"Worst re-solve / solver ratio after the first step: {worst:.2f} (target <= 1.5).", "",
-              f"Worst wall / solver ratio: {worst_wall['other']:.2f} on infeasible steps, {worst_wall['feasible']:.2f} on "
+              f"Worst wall / solver ratio: {_ratio(worst_wall['other'])} on infeasible steps, {_ratio(worst_wall['feasible'])} on "
               "feasible ones, where certify.sos post-processes the solution (projection onto the identities) and "
               "re-verifies it soundly from plain numbers (Gram eigenvalues, residuals absorbed) before saying feasible.", "",
               "Re-solve = applying the new parameters to the assembled conic data (A(theta) = A_0 + sum theta_k A_k on "
