@@ -97,7 +97,7 @@ class Polynomial:
             exponents, rows, params, dvars, values = _canonicalize(exponents[rows], params, dvars, values)
         self.exponents = exponents
         self._r, self._p, self._v, self._c = rows, params, dvars, values
-        self._owner = owner if (params.any() or dvars.any()) else None
+        self._owner = owner if (np.count_nonzero(params) or np.count_nonzero(dvars)) else None
         for a in (self.exponents, self._r, self._p, self._v, self._c):
             a.setflags(write=False)
 
@@ -208,11 +208,11 @@ class Polynomial:
     @property
     def has_decision(self) -> bool:
         """True when some coefficient depends on a decision variable."""
-        return bool(self._v.any())
+        return np.count_nonzero(self._v) > 0
 
     @property
     def has_parameters(self) -> bool:
-        return bool(self._p.any())
+        return np.count_nonzero(self._p) > 0
 
     @property
     def is_numeric(self) -> bool:
@@ -481,12 +481,12 @@ class Polynomial:
     def numeric(self, decision_values: np.ndarray | None = None, parameter_values: np.ndarray | None = None) -> Polynomial:
         """Numeric polynomial after fixing decision values z (shape (D,)) and parameters theta (shape (K,))."""
         v = self._c.copy()
-        if self._v.any():
+        if np.count_nonzero(self._v):
             if decision_values is None:
                 raise CertifyError("polynomial has decision-variable coefficients; pass decision values")
             z = np.concatenate([[1.0], np.asarray(decision_values, dtype=float)])
             v = v * z[self._v]
-        if self._p.any():
+        if np.count_nonzero(self._p):
             if parameter_values is None:
                 raise CertifyError("polynomial has parameter coefficients; pass parameter values")
             th = np.concatenate([[1.0], np.asarray(parameter_values, dtype=float)])
