@@ -16,6 +16,7 @@ thresholds (certify/sos/portfolio.py).
 
 from __future__ import annotations
 
+import gc
 import sys
 import time
 from pathlib import Path
@@ -93,8 +94,14 @@ def case_roa_top():
 
 
 def best_of(fn, case, repeats, **kwargs):
-    """Run ``fn(case)`` ``repeats`` times and keep the fastest (warm caches for every engine alike)."""
-    runs = [fn(case, **kwargs) for _ in range(repeats)]
+    """Run ``fn(case)`` ``repeats`` times and keep the fastest (warm caches for every engine alike).
+
+    Garbage is collected before each run, for every engine alike: otherwise a collection of what earlier
+    runs left (picos and sympy objects by the million) can land in the next engine's timed build."""
+    runs = []
+    for _ in range(repeats):
+        gc.collect()
+        runs.append(fn(case, **kwargs))
     return min(runs, key=lambda r: r["total"])
 
 
