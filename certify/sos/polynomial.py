@@ -18,6 +18,7 @@ Polynomials are immutable; all operations are vectorised numpy on the COO arrays
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterable, Mapping, Sequence
 from numbers import Number
 from typing import Any
@@ -40,10 +41,17 @@ def monomial_keys(exps: np.ndarray, base: int | None = None) -> np.ndarray | Non
         return np.zeros(m, dtype=np.int64)
     if base is None:
         base = int(exps.max()) + 1 if m else 1
-    if n * np.log2(max(base, 2)) >= 62:
+    if max(base, 2) ** n >= 2**62:  # exact (Python ints)
         return None
+    return exps @ _radix_weights(base, n)
+
+
+@functools.lru_cache(maxsize=1024)
+def _radix_weights(base: int, n: int) -> np.ndarray:
+    """(base^0, ..., base^(n-1)) as int64, cached read-only (every polynomial operation asks for a few)."""
     weights = base ** np.arange(n, dtype=np.int64)
-    return exps @ weights
+    weights.setflags(write=False)
+    return weights
 
 
 def unique_rows(exps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -89,7 +97,7 @@ class Polynomial:
             exponents, rows, params, dvars, values = _canonicalize(exponents[rows], params, dvars, values)
         self.exponents = exponents
         self._r, self._p, self._v, self._c = rows, params, dvars, values
-        self._owner = owner if (params.any() or dvars.any()) else None
+        self._owner = owner if (np.count_nonzero(params) or np.count_nonzero(dvars)) else None
         for a in (self.exponents, self._r, self._p, self._v, self._c):
             a.setflags(write=False)
 
@@ -110,7 +118,11 @@ class Polynomial:
     def constant(cls, c: float, variables: Sequence[str]) -> Polynomial:
         """The constant polynomial ``c`` in ``variables``."""
         variables = _as_variables(variables)
-        return cls._from_entries(variables, np.zeros((1, len(variables)), dtype=np.int64), [0], [0], [float(c)])
+        c = float(c)
+        if c == 0.0:
+            return cls.zero(variables)
+        z = np.zeros(1, dtype=np.int64)  # one monomial, one entry: canonical as it stands
+        return cls(variables, np.zeros((1, len(variables)), dtype=np.int64), z, z, z, np.array([c]), _canonical=True)
 
     @classmethod
     def variable(cls, name: str, variables: Sequence[str]) -> Polynomial:
@@ -120,7 +132,8 @@ class Polynomial:
             raise CertifyError(f"variable {name!r} is not one of {variables}")
         e = np.zeros((1, len(variables)), dtype=np.int64)
         e[0, variables.index(name)] = 1
-        return cls._from_entries(variables, e, [0], [0], [1.0])
+        z = np.zeros(1, dtype=np.int64)
+        return cls(variables, e, z, z, z, np.ones(1), _canonical=True)
 
     @classmethod
     def variables_of(cls, variables: Sequence[str]) -> tuple[Polynomial, ...]:
@@ -152,9 +165,11 @@ class Polynomial:
         try:
             if not isinstance(expr, sympy.Basic):  # numbers only: strings are never parsed here
                 expr = sympy.Float(float(expr))
-            # dict_from_expr: the monomial -> coefficient map without constructing a coefficient domain
-            # (sympy.Poly would build a RealField, i.e. a fresh mpmath context, for every float input).
-            terms, _ = dict_from_expr(expr, gens=tuple(syms))
+            terms = _expanded_terms(expr, syms)
+            if terms is None:
+                # dict_from_expr: the monomial -> coefficient map without constructing a coefficient domain
+                # (sympy.Poly would build a RealField, i.e. a fresh mpmath context, for every float input).
+                terms, _ = dict_from_expr(expr, gens=tuple(syms))
         except sympy.PolynomialError as exc:
             raise CertifyError(f"expression {expr} is not a polynomial in {syms}: {exc}") from exc
         exps = [list(m) for m in terms]
@@ -193,11 +208,11 @@ class Polynomial:
     @property
     def has_decision(self) -> bool:
         """True when some coefficient depends on a decision variable."""
-        return bool(self._v.any())
+        return np.count_nonzero(self._v) > 0
 
     @property
     def has_parameters(self) -> bool:
-        return bool(self._p.any())
+        return np.count_nonzero(self._p) > 0
 
     @property
     def is_numeric(self) -> bool:
@@ -238,6 +253,10 @@ class Polynomial:
 
     def __add__(self, other) -> Polynomial:
         other = self._coerce(other)
+        if other._c.size == 0:  # adding the zero polynomial (add_equal(p, 0), sums that start at 0)
+            return self
+        if self._c.size == 0:
+            return other
         owner = self._owner or other._owner
         exps = np.vstack([self.exponents[self._r], other.exponents[other._r]])
         return Polynomial._from_entries(
@@ -301,11 +320,12 @@ class Polynomial:
             raise CertifyError("power >= 2 of a polynomial with decision-variable coefficients is not affine")
         if k >= 2 and self.has_parameters:
             raise CertifyError("power >= 2 of a parameter-dependent polynomial is not affine in the parameters")
-        result = Polynomial.constant(1.0, self.variables)
-        base = self
+        if k == 0:
+            return Polynomial.constant(1.0, self.variables)
+        result, base = None, self
         while k:
             if k & 1:
-                result = result * base
+                result = base if result is None else result * base
             k >>= 1
             if k:
                 base = base * base
@@ -328,11 +348,16 @@ class Polynomial:
     def diff(self, var) -> Polynomial:
         """Partial derivative d/d``var`` (name, index, or coordinate Polynomial)."""
         i = self._var_index(var)
-        a = self.exponents[self._r, i]
-        keep = a > 0
-        exps = self.exponents[self._r[keep]].copy()
+        # Canonical without re-sorting: lowering e_i by one on every monomial with e_i > 0 is injective and
+        # keeps their lexicographic order, the entries of a monomial stay as they were, and a * c != 0.
+        a = self.exponents[:, i]
+        kept = a > 0
+        keep = kept[self._r]
+        exps = self.exponents[kept]
         exps[:, i] -= 1
-        return Polynomial._from_entries(self.variables, exps, self._p[keep], self._v[keep], self._c[keep] * a[keep], self._owner)
+        rows = (np.cumsum(kept) - 1)[self._r[keep]]
+        return Polynomial(self.variables, exps, rows, self._p[keep], self._v[keep], self._c[keep] * a[self._r[keep]],
+                          self._owner, _canonical=True)
 
     def gradient(self) -> tuple[Polynomial, ...]:
         """(dp/dx_1, ..., dp/dx_n)."""
@@ -456,12 +481,12 @@ class Polynomial:
     def numeric(self, decision_values: np.ndarray | None = None, parameter_values: np.ndarray | None = None) -> Polynomial:
         """Numeric polynomial after fixing decision values z (shape (D,)) and parameters theta (shape (K,))."""
         v = self._c.copy()
-        if self._v.any():
+        if np.count_nonzero(self._v):
             if decision_values is None:
                 raise CertifyError("polynomial has decision-variable coefficients; pass decision values")
             z = np.concatenate([[1.0], np.asarray(decision_values, dtype=float)])
             v = v * z[self._v]
-        if self._p.any():
+        if np.count_nonzero(self._p):
             if parameter_values is None:
                 raise CertifyError("polynomial has parameter coefficients; pass parameter values")
             th = np.concatenate([[1.0], np.asarray(parameter_values, dtype=float)])
@@ -554,9 +579,9 @@ def _canonicalize_by_key(entry_exps, params, dvars, values):
         return None
     np_, nv = int(params.max()) + 1, int(dvars.max()) + 1
     top = int(mk.max()) + 1
-    if np.log2(float(top)) + np.log2(float(np_)) + np.log2(float(nv)) >= 62:
+    if top * np_ * nv >= 2**62:  # exact (Python ints)
         return None
-    key = (mk * np_ + params) * nv + dvars
+    key = mk if np_ == nv == 1 else (mk * np_ + params) * nv + dvars  # numeric polynomials: the monomial key
     order = np.argsort(key, kind="stable")
     key = key[order]
     new = np.empty(key.size, dtype=bool)
@@ -577,3 +602,39 @@ def _canonicalize_by_key(entry_exps, params, dvars, values):
     np.not_equal(mono[1:], mono[:-1], out=first[1:])
     rows = np.cumsum(first) - 1
     return entry_exps[src[first]], rows, params[src], dvars[src], vals
+
+
+def _expanded_terms(expr, syms) -> dict | None:
+    """The monomial -> coefficient map of an already expanded sympy polynomial, or None (not expanded).
+
+    A sum of terms ``number * x_i**k * ...`` (numbers and nonnegative integer powers of ``syms`` only)
+    is read term by term in one pass; anything else (a product of sums, a power of a sum, another
+    symbol, a function) returns None and :func:`sympy.polys.polyutils.dict_from_expr` handles it.
+    Why: ``dict_from_expr`` expands its input first, and expanding an already expanded 455-term sum
+    costs sympy 0.2 s on first sight (the dense 84x84 benchmark's whole build was that call).
+    """
+    import sympy
+
+    index = {s: k for k, s in enumerate(syms)}
+    number, power_type, integer = sympy.Number, sympy.Pow, sympy.Integer
+    out: dict = {}
+    for term in sympy.Add.make_args(expr):
+        coef, exps = sympy.S.One, [0] * len(syms)
+        for factor in (term.args if term.is_Mul else (term,)):
+            if isinstance(factor, number):
+                coef = factor if coef is sympy.S.One else coef * factor
+                continue
+            base, power = factor.args if isinstance(factor, power_type) else (factor, None)
+            k = index.get(base)
+            if k is None:
+                return None
+            if power is None:
+                exps[k] += 1
+            elif isinstance(power, integer) and int(power) >= 0:
+                exps[k] += int(power)
+            else:
+                return None
+        key = tuple(exps)
+        out[key] = out[key] + coef if key in out else coef
+    return out
+
