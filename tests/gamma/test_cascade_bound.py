@@ -95,12 +95,24 @@ def test_cartpole_mimo_claims_every_gamma_from_x0(certificate):
     assert check_certificate(certificate).passed
 
 
-@pytest.mark.parametrize(("g1", "g2"), [(0.5, 0.5), (2, 2), (10, 10), (40, 40), (1, 20)])
-@pytest.mark.parametrize("x0", [(0, 0.1, 0, 0), (2, 0.5, -1, 0), (-1, 0.9, 3, 0.2)])
-def test_the_stated_bounds_hold_on_the_plant(certificate, g1, g2, x0):
+GAMMAS = [(0.5, 0.5), (2, 2), (10, 10), (40, 40), (1, 20)]
+STARTS = [(0, 0.1, 0, 0), (2, 0.5, -1, 0), (-1, 0.9, 3, 0.2)]
+# (-1, 0.9, 3, 0.2) has phi_2 = -sin(0.9) 0.2 + g1 (cos(0.9) - 1/2) >= 0 only for g1 >= 1.29 (by hand): it is in the
+# box from gamma_1 = 2 on, and outside it at gamma_1 = 0.5 and 1.
+IN_BOX = [(g, x0) for g in GAMMAS for x0 in STARTS if not (x0 == STARTS[2] and g[0] < 1.29)]
+
+
+def test_the_hand_box_membership_matches_the_certificate(certificate):
+    _, H, arc, _ = _numbers(certificate)
+    assert all(_in_box(x0, g[0], H, arc) for g, x0 in IN_BOX)
+    assert not any(_in_box(STARTS[2], g1, H, arc) for g1 in (0.5, 1.0, 1.28))
+
+
+@pytest.mark.parametrize(("gammas", "x0"), IN_BOX)
+def test_the_stated_bounds_hold_on_the_plant(certificate, gammas, x0):
+    g1, g2 = gammas
     _, H, arc, rate = _numbers(certificate)
-    if not _in_box(x0, g1, H, arc):
-        pytest.skip("outside the cascade box at this gamma")
+    assert _in_box(x0, g1, H, arc)
     path, smallest = _rk4(list(x0), g1, g2, t_final=12.0 if min(g1, g2) >= 1 else 30.0)
     P = certificate["V"]["P"]
     V = [sum(P[i][j] * x[2 * i] * x[2 * j] for i in range(2) for j in range(2)) for x in path]  # eta = (s, sdot)
