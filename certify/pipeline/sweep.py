@@ -14,6 +14,8 @@ At the end the CSV is rewritten in grid order (atomically) and the phase diagram
 
 from __future__ import annotations
 
+from fractions import Fraction
+
 import csv
 import io
 import itertools
@@ -255,8 +257,16 @@ def evaluate_point(problem: Problem, values: dict[str, float], validate: bool = 
     return SweepPoint(values, c.verdict, c.condition, c.method, _number(gamma.get("gamma_min")),
                       _number(gamma.get("gamma_min_theorem")), time.perf_counter() - started, note=note,
                       feasibility=(c.input_bounds or {}).get("verdict", ""),
-                      gamma_max_bounded=_number((((c.input_bounds or {}).get("full_state") or {}).get("gamma_interval")
-                                                 or [None, None])[1]))
+                      gamma_max_bounded=_gamma_max_bounded((c.input_bounds or {}).get("full_state") or {}))
+
+
+def _gamma_max_bounded(full_state: dict[str, Any]) -> float | None:
+    """The largest gamma proved admissible under the input bounds: the top of the exact continuum where there is one
+    (certify/gamma/bounded_interval.py), else the largest admissible grid gamma."""
+    top = ((full_state.get("continuum") or {}).get("interval") or [None, None])[1]
+    if top is not None:
+        return float(Fraction(top))
+    return _number((full_state.get("gamma_interval") or [None, None])[1])
 
 
 def _number(value: Any) -> float | None:

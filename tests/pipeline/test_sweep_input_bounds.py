@@ -7,6 +7,7 @@ mu_max - 3 phi_2 = u_max + 2 x2 >= u_max - 4, attained at (1, -2) (phi_2 = 0), s
 """
 
 import csv
+import math
 
 from certify.model.problem import load_problem
 from certify.pipeline.sweep import run_sweep
@@ -27,13 +28,17 @@ def test_feasibility_switches_at_the_hand_threshold(tmp_path):
 
 
 def test_the_admissible_gamma_max_follows_the_hand_threshold(tmp_path):
-    """From x0 the law mu = kappa needs u(x0) = 0.375 g^2 + 5 g (tests/gamma/test_bounded_full_state.py), so on the grid
-    0.125 * 2^k the largest admissible gamma is the last grid point below (-5 + sqrt(25 + 1.5 u_max)) / 0.75:
-    0.25 for u_max = 2 (threshold 0.389), 1 for 6 (1.108), 2 for 12 (2.077)."""
+    """From x0 the law mu = kappa needs u(x0) = 0.375 g^2 + 5 g (tests/gamma/test_bounded_full_state.py), so no gamma
+    above (-5 + sqrt(25 + 1.5 u_max)) / 0.75 is admissible: 0.389 for u_max = 2, 1.108 for 6, 2.077 for 12. The sweep
+    reports the top of the exact continuum, which lies above the last admissible grid gamma 0.125 * 2^k (0.25, 1, 2)
+    and below the hand threshold."""
     problem = load_problem(PROBLEMS / "linear-siso-bounded.toml")
     result = run_sweep(problem, {"u_max": [2.0, 6.0, 12.0]}, workers=0, csv_path=tmp_path / "s.csv")
-    assert [p.gamma_max_bounded for p in result.points] == [0.25, 1.0, 2.0]
+    thresholds = [(-5 + math.sqrt(25 + 1.5 * u)) / 0.75 for u in (2.0, 6.0, 12.0)]
+    tops = [p.gamma_max_bounded for p in result.points]
+    assert all(grid < top < threshold and top > 0.84 * threshold
+               for grid, top, threshold in zip([0.25, 1.0, 2.0], tops, thresholds)), (tops, thresholds)
     rows = list(csv.DictReader((tmp_path / "s.csv").open()))
-    assert [float(r["gamma_max_bounded"]) for r in rows] == [0.25, 1.0, 2.0]
+    assert [float(r["gamma_max_bounded"]) for r in rows] == tops
     again = run_sweep(problem, {"u_max": [2.0, 6.0, 12.0]}, workers=0, csv_path=tmp_path / "s.csv")
-    assert [p.gamma_max_bounded for p in again.points] == [0.25, 1.0, 2.0]
+    assert [p.gamma_max_bounded for p in again.points] == tops
