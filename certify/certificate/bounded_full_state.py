@@ -20,6 +20,7 @@ from typing import Any
 import sympy
 
 from certify.certificate.check_report import CheckReport
+from certify.certificate.exact_composite import rebuild_composite_flows
 from certify.certificate.numbers import check_composite_system, rebuilt_loop
 from certify.gamma.bounded import GRID, input_map, slab_rho
 from certify.gamma.bounded_interval import check_pieces
@@ -82,14 +83,16 @@ def _check_step(step, data: dict[str, Any], derived, report: CheckReport) -> boo
     if step["outcome"] != "admissible" or float(composite["gamma"]) != float(gamma):
         report.add(f"input bounds, full state at gamma = {gamma}: claimed admissible", False, step["outcome"])
         return False
-    checks = check_composite(composite)
-    for name, passed, detail in checks:
-        report.add(f"input bounds, full state at gamma = {gamma}: {name}", passed, detail)
     view = {**{k: data.get(k) for k in ("verdict", "condition", "method", "kappa", "eta_e", "mu_e", "V", "problem",
                                         "meta")},
             "gamma": {"composite": composite, "profile": (data.get("gamma") or {}).get("profile")}}
-    check_composite_system(view, derived, report)
     loop = rebuilt_loop(view)
+    link = rebuild_composite_flows(view, loop)  # the step's flows, half-spaces and box from exact numbers
+    exact = link.flows is not None
+    checks = check_composite(composite, *((link.flows, link.box, link.halfspaces) if exact else ()))
+    for name, passed, detail in checks:
+        report.add(f"input bounds, full state at gamma = {gamma}: {name}", passed, detail)
+    check_composite_system(view, derived, report, link)
     u0, g, z0 = input_map(derived.nf, loop, float(gamma))
     (u,) = derived.problem.inputs
     P = sympy.Matrix([[sympy.Rational(v) for v in row] for row in composite["P_exact"]])

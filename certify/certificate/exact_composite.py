@@ -11,9 +11,11 @@ decrease is proved for the true closed loop at the claimed gamma_min; the stored
 float rounding (ROUNDING relative per coefficient; a term below 1e-12 of its component's largest, which the
 loop's float form drops, may be missing).
 
-Not rebuilt exactly (the sampled comparison of certify.certificate.numbers stays, and says so): recast
-(trigonometric or rational) loops, pieces with half-spaces (a saturated kappa), designed kappas whose
-expression has float coefficients, and loops with no exact equilibrium shift. The domain's box
+The pieces' half-spaces (a saturated kappa: mu_e - K e >= 0 and its complement, K read exactly; or p >= 0
+for max(0, p)) are rebuilt the same way (certify.gamma.exact_loop) and replace the stored ones in the exact
+identities. Not rebuilt exactly (the sampled comparison of certify.certificate.numbers stays, and says so):
+recast (trigonometric or rational) loops, designed kappas whose expression has float coefficients, and loops
+with neither an exact equilibrium shift nor stored floats that are an exact rest point. The domain's box
 inequalities g(z) >= 0 of the S-procedure are rebuilt the same way (x's bounds through x(z) at gamma_min)
 and replace the stored ones in the exact identities; the stored box must agree like the flow.
 """
@@ -45,6 +47,7 @@ class ExactComposite:
     flows: tuple[tuple[RationalPolynomial, ...], ...] | None
     reason: str
     box: tuple[RationalPolynomial, ...] = ()  # the domain's box inequalities g(z) >= 0 at gamma_min, exactly
+    halfspaces: tuple[tuple[RationalPolynomial, ...], ...] = ()  # per piece its half-spaces h(z) >= 0, exactly
 
 
 def rebuild_composite_flows(data: dict[str, Any], loop) -> ExactComposite:
@@ -54,19 +57,20 @@ def rebuild_composite_flows(data: dict[str, Any], loop) -> ExactComposite:
         return ExactComposite(None, "a recast loop (its sin/cos constants are float roundings)")
     built = loop.exact_flows() if loop.exact_flows is not None else None
     if built is None:
-        return ExactComposite(None, "the loop has half-spaces, a float kappa or no exact equilibrium shift")
-    raw, raw_box = built
+        return ExactComposite(None, "kappa's expression has float coefficients, or the loop has no exact "
+                                    "equilibrium shift")
+    raw, raw_box, raw_halfspaces, how = built
     gamma_ref = sympy.nsimplify(loop.gamma_ref)  # as the loop's gains gamma_i = ratio_i gamma_ref s are built
     gamma = Fraction(float(composite["gamma"]))
     s = sympy.Rational(gamma.numerator, gamma.denominator) / gamma_ref
     symbols = [sympy.Symbol(name, real=True) for name in loop.variables]
     exact = [[_at(component, s, symbols) for component in piece] for piece in raw]
     box = [_at(g, s, symbols) for g in raw_box]
-    if any(p is None for piece in exact for p in piece) or any(g is None for g in box):
+    halfspaces = [[_at(h, s, symbols) for h in piece] for piece in raw_halfspaces]
+    if any(p is None for piece in exact + halfspaces for p in piece) or any(g is None for g in box):
         return ExactComposite(None, "the closed loop is not a polynomial with rational coefficients in z")
-    what = "the stored kappa expression" if loop.kappa_kind != "constant" else "the exact mu_e"
-    return ExactComposite(tuple(tuple(piece) for piece in exact),
-                          f"the exact equilibrium shift, {what} and gamma_min read exactly", tuple(box))
+    return ExactComposite(tuple(tuple(piece) for piece in exact), f"{how} and gamma_min read exactly", tuple(box),
+                          tuple(tuple(piece) for piece in halfspaces))
 
 
 def _at(expr, s, symbols) -> RationalPolynomial | None:

@@ -293,28 +293,11 @@ def check_composite_system(data: dict[str, Any], derived: Derived, report: Check
     report.add("composite: variables, gamma_ref, ratios, s, eta_e, mu_e, K and kappa's kind/power are the "
                "rebuilt closed loop's", bool(numbers_ok), "")
     pieces = composite["pieces"]
-    same = len(pieces) == len(loop.pieces)
-    exact = link is not None and link.flows is not None and len(link.flows) == len(pieces)
-    for k, (stored, piece) in enumerate(zip(pieces, loop.pieces)):
-        flow = loop.flow_at(piece, s)
-        same = same and len(stored["flow"]) == len(flow) and (exact or all(
-            _same_polynomial(f, g) for f, g in zip(stored["flow"], flow)))
-        same = same and len(stored.get("halfspaces") or []) == len(piece.halfspaces) and all(
-            _same_polynomial(h, g) for h, g in zip(stored.get("halfspaces") or [], piece.halfspaces))
-        same = same and bool(stored.get("contains_origin")) == piece.contains_origin
-    box = loop.box_at(s)
-    same_box = len(composite.get("box") or []) == len(box) and (exact or all(
-        _same_polynomial(g, b) for g, b in zip(composite.get("box") or [], box)))
-    report.add("composite: every piece's " + ("" if exact else "flow and ") + "half-spaces" +
-               ("" if exact else ", and the domain,") + " rebuilt from the problem (sampled, 16 points" +
-               ("" if exact or link is None else f"; not exact: {link.reason}") + ")", same and same_box,
-               f"{len(loop.pieces)} piece(s)")
+    exact = link is not None and link.flows is not None and len(link.flows) == len(pieces) == len(link.halfspaces)
     if exact:
-        gap = max([composite_rounding_gap(p["flow"], f) for p, f in zip(pieces, link.flows)] +
-                  [composite_rounding_gap(composite.get("box") or [], link.box)])
-        report.add("composite: every piece's flow and the domain box are the float form of the closed loop rebuilt "
-                   f"exactly from {link.reason} (exact)", gap <= COMPOSITE_ROUNDING,
-                   f"max relative coefficient gap {gap:.3g} (allowed {COMPOSITE_ROUNDING:.2g})")
+        _exact_pieces(composite, loop, link, report)
+    else:
+        _sampled_pieces(composite, loop, s, link, report)
     if composite.get("kappa_ref") is not None:
         report.add("composite: kappa_ref is the certificate's kappa in the loop's coordinates",
                    loop.kappa_ref is not None and _same_polynomial(composite["kappa_ref"], loop.kappa_ref), "")
@@ -339,6 +322,41 @@ def check_composite_system(data: dict[str, Any], derived: Derived, report: Check
                not unused and same_flag, f"set but unused: {', '.join(unused)}" if unused else "")
     report.add("gamma: the profile is the composite's ratios",
                np.allclose(data["gamma"].get("profile") or [], composite["ratios"], rtol=1e-12), "")
+
+
+def _sampled_pieces(composite: dict[str, Any], loop, s: float, link, report: CheckReport) -> None:
+    """Every piece's flow and half-spaces, and the domain box, equal the rebuilt float loop's at 16 points."""
+    pieces = composite["pieces"]
+    same = len(pieces) == len(loop.pieces)
+    for stored, piece in zip(pieces, loop.pieces):
+        flow = loop.flow_at(piece, s)
+        same = same and len(stored["flow"]) == len(flow) and all(
+            _same_polynomial(f, g) for f, g in zip(stored["flow"], flow))
+        same = same and len(stored.get("halfspaces") or []) == len(piece.halfspaces) and all(
+            _same_polynomial(h, g) for h, g in zip(stored.get("halfspaces") or [], piece.halfspaces))
+        same = same and bool(stored.get("contains_origin")) == piece.contains_origin
+    box = loop.box_at(s)
+    same_box = len(composite.get("box") or []) == len(box) and all(
+        _same_polynomial(g, b) for g, b in zip(composite.get("box") or [], box))
+    why = "" if link is None else f"; not exact: {link.reason}"
+    report.add("composite: every piece's flow and half-spaces, and the domain, rebuilt from the problem (sampled, "
+               f"16 points{why})", same and same_box, f"{len(loop.pieces)} piece(s)")
+
+
+def _exact_pieces(composite: dict[str, Any], loop, link, report: CheckReport) -> None:
+    """The stored pieces (flows, half-spaces, which contains the origin) and box are the float form of the loop
+    rebuilt exactly (``link``); the exact identities were proved for the exact ones."""
+    pieces = composite["pieces"]
+    same = len(pieces) == len(loop.pieces) and all(
+        bool(stored.get("contains_origin")) == piece.contains_origin for stored, piece in zip(pieces, loop.pieces))
+    report.add("composite: the pieces (their number, and which contains the origin) are the rebuilt closed loop's",
+               same, f"{len(loop.pieces)} piece(s)")
+    gap = max([composite_rounding_gap(p["flow"], f) for p, f in zip(pieces, link.flows)] +
+              [composite_rounding_gap(p.get("halfspaces") or [], h) for p, h in zip(pieces, link.halfspaces)] +
+              [composite_rounding_gap(composite.get("box") or [], link.box)])
+    report.add("composite: every piece's flow and half-spaces and the domain box are the float form of the closed loop "
+               f"rebuilt exactly from {link.reason} (exact)", gap <= COMPOSITE_ROUNDING,
+               f"max relative coefficient gap {gap:.3g} (allowed {COMPOSITE_ROUNDING:.2g})")
 
 
 def full_state_membership(data: dict[str, Any], derived: Derived, x: np.ndarray) -> dict[str, Any]:

@@ -13,12 +13,12 @@ import sympy
 
 from certify.analysis.normal_form import NormalForm, cascade
 from certify.errors import CertifyError
+from certify.gamma.exact_loop import exact_loop_data
 from certify.gamma.exact_point import exact_shift
 from certify.gamma.loop import ClosedLoop, Laurent, Piece, S, laurent, z_of_x_map
 from certify.gamma.recast_loop import needs_recast, recast_closed_loop
 from certify.gamma.settings import POLYNOMIAL_KINDS
 from certify.model.certificate import Certificate
-from certify.model.expressions import parse_expression
 from certify.sos import Polynomial
 
 
@@ -222,8 +222,9 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
     eta_sub = dict(zip(nf.eta_symbols, eta))
     sigma = S**power
 
-    def raw_flows(kappa_ref: sympy.Expr, expand: bool = True) -> list[sympy.Expr]:
+    def raw_flows(kappa_ref: sympy.Expr, expand: bool = True, at: dict | None = None) -> list[sympy.Expr]:
         mu = sigma * kappa_ref
+        shift = eta_sub if at is None else at  # (exact_flows: the stored floats read exactly)
         phi = cas.Gamma * mu + D * sympy.Matrix(w)
         xi_of_phi = dict(zip(nf.xi_symbols, cas.T.inv() * phi))
         tidy = sympy.expand if expand else (lambda x: x)
@@ -231,11 +232,11 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
             inputs = _policy_inputs(nf, nf_mu_symbol, certificate)
             q_x = [expr.subs(inputs) for expr in nf.internal_x]
             q_x = [expr.subs(nf_mu_symbol, mu) for expr in q_x]
-            q = [tidy(expr.subs(nf.inversion.solved).subs(xi_of_phi).subs(eta_sub)) for expr in q_x]
+            q = [tidy(expr.subs(nf.inversion.solved).subs(xi_of_phi).subs(shift)) for expr in q_x]
             if "design" in (certificate.zero_dynamics or {}):  # the designed equalities cancel exactly
                 q = [tidy(sympy.simplify(expr)) for expr in q]
         else:
-            q = [tidy(expr.subs(xi_of_phi).subs(eta_sub)) for expr in nf.internal_xi]
+            q = [tidy(expr.subs(xi_of_phi).subs(shift)) for expr in nf.internal_xi]
         dkappa = [sympy.diff(sigma * kappa_ref, ej) for ej in e]
         kappa_dot = sum((dk * qj for dk, qj in zip(dkappa, q)), sympy.Integer(0))
         A_ref = cascade([sympy.nsimplify(c) * sympy.nsimplify(gamma_ref) for c in ratios]).A_gamma
@@ -249,6 +250,16 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
         phi = cas.Gamma * mu + D * sympy.Matrix(w)
         xi_of_phi = dict(zip(nf.xi_symbols, cas.T.inv() * phi))
         return nf.inversion.solved[state].subs(xi_of_phi).subs(eta_sub)
+
+    def box_inequalities(mu_ref: sympy.Expr, shift: dict) -> list[sympy.Expr]:
+        """(x - lo)(hi - x) >= 0 per bounded state, in z under the constant kappa_ref = mu_ref, shifted by ``shift``."""
+        phi = cas.Gamma * (sigma * mu_ref) + D * sympy.Matrix(w)
+        xi_of_phi = dict(zip(nf.xi_symbols, cas.T.inv() * phi))
+        out = []
+        for state, (lo, hi) in nf.problem.bounds.items():
+            x_expr = nf.inversion.solved[state].subs(xi_of_phi).subs(shift)
+            out.append(sympy.expand((x_expr - lo) * (hi - x_expr)))
+        return out
 
     from certify.analysis.zero_dynamics import MU as nf_mu_symbol
 
@@ -322,15 +333,10 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
                            laurent(sympy.expand(hi - x_expr), symbols, names), f"{sympy.sstr(lo)} <= {state} <= "
                            f"{sympy.sstr(hi)}"))
     elif nf.linear is None and nf.problem.bounds:
-        mu = sigma * mu_value
-        phi = cas.Gamma * mu + D * sympy.Matrix(w)
-        xi_of_phi = dict(zip(nf.xi_symbols, cas.T.inv() * phi))
-        for state, (lo, hi) in nf.problem.bounds.items():
-            x_expr = nf.inversion.solved[state].subs(xi_of_phi).subs(eta_sub)
-            g = sympy.expand((x_expr - lo) * (hi - x_expr))
-            box.append(laurent(g, symbols, names))
-            box_exact.append(g)
-            box_text.append(f"{sympy.sstr(lo)} <= {state} <= {sympy.sstr(hi)}")
+        box_exact = box_inequalities(mu_value, eta_sub)
+        box.extend(laurent(g, symbols, names) for g in box_exact)
+        box_text.extend(f"{sympy.sstr(lo)} <= {state} <= {sympy.sstr(hi)}" for state, (lo, hi) in
+                        nf.problem.bounds.items())
         if nf.problem.constraints:
             notes.append("the domain's extra constraints are not used by the composite certificate (bounds only)")
     elif nf.problem.bounds:
@@ -347,19 +353,9 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
     z_of_x = z_of_x_map(nf, ratios, gamma_ref, eta_e, power, kappa_of)
 
     def exact_flows() -> tuple | None:
-        """(the single piece's flow, the box) from exact numbers: the exact shift and mu_e, or the stored kappa
-        expression."""
-        if not exact_point or len(pieces) != 1 or pieces[0].halfspaces:
-            return None
-        if kind == "constant":
-            return (tuple(raw_flows(mu_value)),), tuple(box_exact)
-        try:
-            stored = parse_expression(kappa["expression"], {str(v): v for v in nf.eta_symbols}, key="kappa.expression")
-        except CertifyError:  # (an expression in gamma: not the polynomial kappa at gamma_ref)
-            return None
-        if stored.has(sympy.Float):
-            return None
-        return (tuple(raw_flows(sympy.expand(stored.subs(eta_sub)))),), tuple(box_exact)
+        """(per piece its flow, the box, per piece its half-spaces) from exact numbers only: see exact_loop_data."""
+        return exact_loop_data(kind, kappa, nf, e, eta_e, mu_e, K, pieces, raw_flows, box_inequalities,
+                               (eta_sub, mu_value) if exact_point else None, bool(box_exact))
 
     powers = sorted({k for piece in pieces for f in piece.flow for k in f} | {k for g in box for k in g})
     return ClosedLoop(names, r, tuple(pieces), tuple(box), tuple(box_text), gamma_ref, ratios, eta_e, kind, power,

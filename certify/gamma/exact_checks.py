@@ -16,12 +16,12 @@ from certify.sos import RationalPolynomial
 from certify.sos.rational import fraction
 
 
-def exact_identities(data: dict, flows=None, box=None) -> dict[str, RationalPolynomial] | None:
+def exact_identities(data: dict, flows=None, box=None, halfspaces=None) -> dict[str, RationalPolynomial] | None:
     """{identity name: p} rebuilt exactly, or None when the data carry no exact W (or are recast).
 
     ``flows``: per piece, the flow rebuilt exactly from the problem (certify.certificate.exact_composite), used
     in place of the stored float flow; None: the stored flow read exactly. ``box`` likewise for the domain's
-    box inequalities.
+    box inequalities, ``halfspaces`` (per piece) for the pieces' half-spaces.
     """
     sos = data["sos"]
     P_exact = data.get("P_exact")
@@ -52,9 +52,11 @@ def exact_identities(data: dict, flows=None, box=None) -> dict[str, RationalPoly
         out[target["identity"]] = _quadratic(Y, r, n) - on_eta
     for k, piece in enumerate(data["pieces"]):
         flow = list(flows[k]) if flows is not None else [RationalPolynomial.from_dict(f, n) for f in piece["flow"]]
+        hss = list(halfspaces[k]) if halfspaces is not None else [RationalPolynomial.from_dict(h, n)
+                                                                  for h in piece["halfspaces"]]
         p = -RationalPolynomial.sum((W.diff(i) * f for i, f in enumerate(flow)), n) - W * lam
-        for name, hs in zip(piece["taus"], piece["halfspaces"]):
-            p = p - RationalPolynomial.from_dict(hs, n) * scalars[name]
+        for name, hs in zip(piece["taus"], hss):
+            p = p - hs * scalars[name]
         for name, g in zip(piece["multipliers"], box):
             p = p - grams[name] * g
         if piece["tau2"]:
@@ -62,18 +64,18 @@ def exact_identities(data: dict, flows=None, box=None) -> dict[str, RationalPoly
         if piece.get("outer_multiplier"):
             p = p - grams[piece["outer_multiplier"]] * (one - zMz)
         if piece.get("band"):
-            p = p - _band(W, piece, scalars, one, n, out)
+            p = p - _band(W, piece, hss[0], scalars, one, n, out)
         if piece.get("halfspace_multipliers"):  # the polynomial pieces of kappa = max(0, p)
-            for name, hs in zip(piece["halfspace_multipliers"], piece["halfspaces"], strict=True):
-                p = p - grams[name] * RationalPolynomial.from_dict(hs, n)
+            for name, hs in zip(piece["halfspace_multipliers"], hss, strict=True):
+                p = p - grams[name] * hs
         out[piece["identity"]] = p
     return out
 
 
-def _band(W: RationalPolynomial, piece: dict, scalars: dict, one: RationalPolynomial, n: int, out: dict):
+def _band(W: RationalPolynomial, piece: dict, hs: RationalPolynomial, scalars: dict, one: RationalPolynomial, n: int,
+          out: dict):
     """The band identity W - (a'z)^2 / (H + 1)^2 exactly into ``out`` (g = h/|h(0)| = a'z - 1, h(0) < 0);
     returns tau3 g (H - g) (as checks.py)."""
-    hs = RationalPolynomial.from_dict(piece["halfspaces"][0], n)
     b = hs.terms.get((0,) * n, Fraction(0))
     if not b < 0:
         raise ValueError("a band needs h(0) < 0")

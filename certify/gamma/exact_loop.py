@@ -1,0 +1,87 @@
+"""The closed loop's pieces, half-spaces and box from exact numbers only (``ClosedLoop.exact_flows``, issue 14).
+
+The float loop of certify.gamma.closed_loop evaluates kappa's numbers (mu_e, K, eta_e) as floats; certify
+check's exact flow link needs the same loop with every number exact, so that the composite identities can be
+proved for the true closed loop. The shift is the exact equilibrium (certify.gamma.exact_point) where there is
+one; else the stored eta_e and mu_e read as the exact rationals their floats are, used only when z = 0 is then
+an exact rest point of the loop for every s (a multi-input loop, whose second input comes from the policy, has
+no exact equilibrium search of its own; its eta_e = 0, mu_e = 0 is one). kappa's data are read exactly:
+
+* constant: mu = mu_e;
+* saturated-linear: kappa = max(0, mu_e - K e) with K's floats read exactly: the pieces mu = mu_e - K e on
+  {mu_e - K e >= 0} and mu = 0 on {K e - mu_e >= 0};
+* saturated-polynomial: kappa = max(0, p) with p the stored expression's (no floats): mu = p on {p >= 0} and
+  mu = 0 on {-p >= 0};
+* any other single-piece polynomial kappa: the stored expression (no floats).
+"""
+
+from __future__ import annotations
+
+import sympy
+
+from certify.errors import CertifyError
+from certify.gamma.loop import S
+from certify.model.expressions import parse_expression
+
+
+def exact_loop_data(kind, kappa, nf, e, eta_e, mu_e, K, pieces, raw_flows, box_inequalities, exact, has_box):
+    """(per piece its flow, the box, per piece its half-spaces, how the numbers were read), sympy in (z, S), or
+    None where a float must enter the loop. ``exact``: (shift, mu) of the exact equilibrium, or None."""
+    if exact is not None:
+        shift, mu = exact
+        how = "the exact equilibrium shift"
+    else:
+        point = [sympy.Rational(float(x)) for x in eta_e]
+        shift = dict(zip(nf.eta_symbols, [v + ej for v, ej in zip(point, e)]))
+        mu = sympy.Rational(float(mu_e))
+        how = "the stored eta_e and mu_e read exactly (an exact rest point of the loop)"
+    built = _pieces(kind, kappa, nf, e, K, pieces, raw_flows, shift, mu)
+    if built is None:
+        return None
+    flows, halfspaces, what = built
+    if exact is None and not _at_rest(flows[0]):
+        return None
+    box = tuple(box_inequalities(mu, shift)) if has_box else ()
+    return flows, box, halfspaces, f"{how}, {what}"
+
+
+def _pieces(kind, kappa, nf, e, K, pieces, raw_flows, shift, mu):
+    """(flows, half-spaces, what) per piece for kappa's kind, or None (a float in kappa's expression)."""
+    zero = sympy.Integer(0)
+    if kind == "constant":
+        return (tuple(raw_flows(mu, at=shift)),), ((),), "the exact mu_e"
+    if kind == "saturated-linear":
+        linear = mu - sum((sympy.Rational(float(k)) * ej for k, ej in zip(K, e)), zero)
+        return ((tuple(raw_flows(linear, at=shift)), tuple(raw_flows(zero, at=shift))), ((linear,), (-linear,)),
+                "mu_e and K read exactly")
+    stored = _stored_kappa(kappa, nf)
+    if stored is None:
+        return None
+    if kind == "saturated-polynomial":
+        if not (isinstance(stored, sympy.Max) and len(stored.args) == 2 and 0 in stored.args):
+            return None
+        (p,) = [a for a in stored.args if a != 0]
+        p = sympy.expand(p.subs(shift))
+        return ((tuple(raw_flows(p, at=shift)), tuple(raw_flows(zero, at=shift))), ((p,), (-p,)),
+                "the stored kappa expression max(0, p)")
+    if len(pieces) != 1 or pieces[0].halfspaces:
+        return None
+    return (tuple(raw_flows(sympy.expand(stored.subs(shift)), at=shift)),), ((),), "the stored kappa expression"
+
+
+def _stored_kappa(kappa: dict, nf) -> sympy.Expr | None:
+    """The certificate's kappa expression over eta with its exact rationals; None if it has floats or gamma."""
+    try:
+        stored = parse_expression(kappa["expression"], {str(v): v for v in nf.eta_symbols}, key="kappa.expression")
+    except (CertifyError, KeyError):  # (an expression in gamma: not the polynomial kappa at gamma_ref)
+        return None
+    return None if stored.has(sympy.Float) else stored
+
+
+def _at_rest(flow) -> bool:
+    """Every component of the flow vanishes exactly at z = 0 for every s."""
+    for component in flow:
+        at_zero = component.subs({x: 0 for x in component.free_symbols if x != S})
+        if sympy.simplify(at_zero) != 0:
+            return False
+    return True
