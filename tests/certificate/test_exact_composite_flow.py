@@ -1,10 +1,12 @@
 """The composite certificate's flow is rebuilt exactly from the problem, and gamma_min proved for it (issue 14).
 
 For composites whose closed loop has exact numbers (acc: constant kappa, linear; polynomial-duffing:
-constant kappa, cubic; nonlinear-spiral: polynomial kappa) ``certify check`` rebuilds every piece's flow at
-the claimed gamma_min in rational arithmetic and proves W' <= -lambda W for it. An edit of one stored flow
-coefficient by 1e-12 relative, which the sampled comparison (16 points at 1e-8) cannot see, fails; a recast
-or saturated composite stays sampled and its line says so.
+constant kappa, cubic; nonlinear-spiral: polynomial kappa; linear-complex-pair: saturated-linear kappa, two
+pieces with half-spaces; linear-mimo: two inputs, the policy's, shifted at its stored eta_e = 0, mu_e = 0)
+``certify check`` rebuilds every piece's flow and half-spaces at the claimed gamma_min in rational
+arithmetic and proves W' <= -lambda W for them. An edit of one stored flow or half-space coefficient by
+1e-12 relative, which the sampled comparison (16 points at 1e-8) cannot see, fails; so does one of an
+input-bounds step's composite (linear-siso-bounded). A recast composite stays sampled and its line says so.
 """
 
 from __future__ import annotations
@@ -21,15 +23,17 @@ from certify.certificate.numbers import check_composite_system
 
 from helpers import bundled_run
 
-EXACT = ("acc", "polynomial-duffing", "nonlinear-spiral")
-SAMPLED = ("pendulum-internal", "linear-complex-pair")
+EXACT = ("acc", "polynomial-duffing", "nonlinear-spiral", "linear-complex-pair", "linear-mimo")
+SAMPLED = ("pendulum-internal",)
+BOUNDED = "linear-siso-bounded"
+EXACT_LINE = "composite: every piece's flow and half-spaces and the domain box are the float form"
 
 
 @pytest.fixture(scope="module")
 def certificates() -> dict[str, dict]:
     out, _, failures = bundled_run()
     assert not [f for f in failures if any(p in f for p in EXACT + SAMPLED)]
-    return {p: json.loads((out / p / "certificate.json").read_text()) for p in EXACT + SAMPLED}
+    return {p: json.loads((out / p / "certificate.json").read_text()) for p in (*EXACT, *SAMPLED, BOUNDED)}
 
 
 def _checks(data: dict) -> list[tuple[str, bool, str]]:
@@ -41,10 +45,10 @@ def test_the_composite_flow_is_rebuilt_exactly_and_proved(certificates, problem)
     checks = _checks(certificates[problem])
     assert all(ok for _, ok, _ in checks), [c for c in checks if not c[1]]
     names = [name for name, _, _ in checks]
-    assert any(n.startswith("composite: every piece's flow and the domain box are the float form") and
-               n.endswith("(exact)") for n in names)
-    assert any(n.startswith("composite: W' <= -lambda W identities rebuilt from W and the flow and box rebuilt exactly")
-               for n in names)
+    assert any(n.startswith(EXACT_LINE) and n.endswith("(exact)") for n in names)
+    assert any(n.startswith("composite: W' <= -lambda W identities rebuilt from W and the flow, half-spaces and box "
+                            "rebuilt exactly") for n in names)
+    assert not any("sampled, 16 points" in n for n in names)
 
 
 @pytest.mark.parametrize("problem", EXACT)
@@ -55,8 +59,7 @@ def test_a_composite_flow_edit_below_the_sampling_tolerance_fails(certificates, 
     i = max(range(len(component["coefficients"])), key=lambda j: abs(component["coefficients"][j]))
     component["coefficients"][i] *= 1 + 1e-12
     failed = [name for name, ok, _ in _checks(bad) if not ok]
-    assert any(name.startswith("composite: every piece's flow and the domain box are the float form")
-               for name in failed), failed
+    assert any(name.startswith(EXACT_LINE) for name in failed), failed
     derived = provenance.derive(copy.deepcopy(bad), CheckReport())
     sampled = CheckReport()  # without the exact link, the sampled comparison passes the edit
     check_composite_system(copy.deepcopy(bad), derived, sampled)
@@ -73,8 +76,7 @@ def test_a_composite_box_edit_below_the_sampling_tolerance_fails(certificates):
     i = max(range(len(g["coefficients"])), key=lambda j: abs(g["coefficients"][j]))
     g["coefficients"][i] *= 1 + 1e-12
     failed = [name for name, ok, _ in _checks(bad) if not ok]
-    assert any(name.startswith("composite: every piece's flow and the domain box are the float form")
-               for name in failed), failed
+    assert any(name.startswith(EXACT_LINE) for name in failed), failed
 
 
 @pytest.mark.parametrize("problem", SAMPLED)
@@ -83,3 +85,37 @@ def test_a_composite_that_cannot_be_rebuilt_exactly_says_sampled(certificates, p
     assert all(ok for _, ok, _ in checks), [c for c in checks if not c[1]]
     line = next(n for n, _, _ in checks if n.startswith("composite: every piece's flow and half-spaces"))
     assert "sampled" in line and "not exact: " in line
+
+
+def _largest(polynomials: list[dict]) -> tuple[dict, int]:
+    """The stored polynomial and index of the largest coefficient among ``polynomials``."""
+    p = max(polynomials, key=lambda f: max(abs(c) for c in f["coefficients"]))
+    return p, max(range(len(p["coefficients"])), key=lambda j: abs(p["coefficients"][j]))
+
+
+@pytest.mark.parametrize("piece", [0, 1])
+def test_a_half_space_edit_below_the_sampling_tolerance_fails(certificates, piece):
+    """linear-complex-pair's half-spaces mu_e - K e >= 0 (unsaturated) and K e - mu_e >= 0 (saturated) are
+    rebuilt exactly (K read as the exact rationals its floats are) and used in the exact identities."""
+    bad = copy.deepcopy(certificates["linear-complex-pair"])
+    halfspaces = bad["gamma"]["composite"]["pieces"][piece]["halfspaces"]
+    assert halfspaces
+    h, i = _largest(halfspaces)
+    h["coefficients"][i] *= 1 + 1e-12
+    failed = [name for name, ok, _ in _checks(bad) if not ok]
+    assert any(name.startswith(EXACT_LINE) for name in failed), failed
+
+
+def test_an_input_bounds_step_composite_is_rebuilt_exactly(certificates):
+    """Each admissible grid gamma's composite under input bounds: exact lines, and a 1e-12 flow edit fails."""
+    data = certificates[BOUNDED]
+    checks = _checks(data)
+    assert all(ok for _, ok, _ in checks), [c for c in checks if not c[1]]
+    assert sum(1 for n, _, _ in checks if n.startswith(EXACT_LINE) and n.endswith("(exact)")) >= 3
+    assert not any("sampled, 16 points" in n for n, _, _ in checks)
+    bad = copy.deepcopy(data)
+    step = next(s for s in bad["input_bounds"]["full_state"]["steps"] if s["outcome"] == "admissible")
+    f, i = _largest(step["composite"]["pieces"][0]["flow"])
+    f["coefficients"][i] *= 1 + 1e-12
+    failed = [name for name, ok, _ in _checks(bad) if not ok]
+    assert any(name.startswith(EXACT_LINE) for name in failed), failed
