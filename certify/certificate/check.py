@@ -109,7 +109,7 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
     if derived is not None and verdict == "certified":
         numbers.check_kappa(data, derived, report)
         numbers.check_flow(data, derived, report, link)
-        kappa_region.check_kappa_region(data, derived, report)
+        kappa_region.check_kappa_region(data, derived, report, link)
         saturated.check_saturated_numbers(data, derived, report)
         designed_policy.check_design(data, derived, report)
     composite_link = _composite_link(data, derived)

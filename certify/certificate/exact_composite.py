@@ -55,10 +55,9 @@ def rebuild_composite_flows(data: dict[str, Any], loop) -> ExactComposite:
     composite = data["gamma"]["composite"]
     if loop.recast is not None:
         return ExactComposite(None, "a recast loop (its sin/cos constants are float roundings)")
-    built = loop.exact_flows() if loop.exact_flows is not None else None
-    if built is None:
-        return ExactComposite(None, "kappa's expression has float coefficients, or the loop has no exact "
-                                    "equilibrium shift")
+    built = loop.exact_flows() if loop.exact_flows is not None else "the loop has no exact rebuild"
+    if isinstance(built, str):
+        return ExactComposite(None, built)
     raw, raw_box, raw_halfspaces, how = built
     gamma_ref = sympy.nsimplify(loop.gamma_ref)  # as the loop's gains gamma_i = ratio_i gamma_ref s are built
     gamma = Fraction(float(composite["gamma"]))

@@ -49,6 +49,7 @@ class ExactFlow:
 
     flow: tuple[RationalPolynomial, ...] | None
     reason: str
+    kappa: RationalPolynomial | None = None  # a feedback's kappa(eta) in w (proof.kappa_nonnegative's kappa(w))
 
 
 def rebuild_flow(data: dict[str, Any], derived) -> ExactFlow | None:
@@ -95,7 +96,10 @@ def rebuild_flow(data: dict[str, Any], derived) -> ExactFlow | None:
     how = "the exact equilibrium" if record is not None else \
         "the stored eta_e, an exact zero of q (floats read exactly)"
     how += " and kappa's exact expression" if _is_feedback(data) else " and its exact mu_e"
-    return ExactFlow(tuple(flow), how)
+    kappa_w = None
+    if _is_feedback(data) and "kappa_nonnegative" in proof:  # kappa(w) = kappa(eta) in the stored coordinates
+        kappa_w = _polynomial_in_w(sympy.expand_trig(mu), in_w, sympy.Integer(1), w, zd.eta)
+    return ExactFlow(tuple(flow), how, kappa_w)
 
 
 def rounding_gap(stored: list[dict], exact: tuple[RationalPolynomial, ...]) -> float:

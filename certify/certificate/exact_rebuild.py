@@ -62,13 +62,15 @@ def multipliers_psd(sos: dict, names) -> tuple[bool, str]:
         f"{len(blocks)} by float eigenvalues"
 
 
-def kappa_region_identity(data: dict, record: dict) -> dict[str, RationalPolynomial]:
-    """kappa(w) - t (rho - V) - sum s_i g_i - sum l_k e_k, exactly (certify.certificate.kappa_region)."""
+def kappa_region_identity(data: dict, record: dict, kappa=None) -> dict[str, RationalPolynomial]:
+    """kappa(w) - t (rho - V) - sum s_i g_i - sum l_k e_k, exactly (certify.certificate.kappa_region); ``kappa``:
+    kappa(w) rebuilt exactly from the problem (certify.certificate.exact_flow) in place of the stored float copy."""
     names = tuple(data["V"]["polynomial"]["variables"])
     n = len(names)
     sos = record["sos"]
     V = _poly(data["V"]["polynomial"], names)
-    expr = _poly(record["polynomial"], names) - _gram(sos, "kappa_t") * (_constant(float(record["rho"]), n) - V)
+    kappa_w = kappa if kappa is not None else _poly(record["polynomial"], names)
+    expr = kappa_w - _gram(sos, "kappa_t") * (_constant(float(record["rho"]), n) - V)
     for i, g in enumerate(data["region"].get("constraints", [])):
         expr = expr - _gram(sos, f"kappa_s{i}") * _poly(g, names)
     for k, e in enumerate(data["region"].get("equalities", [])):

@@ -3,7 +3,9 @@
 A user's [feedback] kappa is claimed nonnegative only on {V <= rho}: the file stores kappa as a
 polynomial in the proof's coordinates w, the S-procedure's Gram matrices and free multipliers.
 The check (1) compares that polynomial with kappa(eta) rebuilt from the kappa data, in
-w = z(eta) - z_e (sampled: an identity between analytic functions, as for the flow), (2) requires
+w = z(eta) - z_e (exactly where certify.certificate.exact_flow rebuilds the flow: kappa's expression with its
+exact rationals in the stored coordinates, the stored one its float rounding, and the identity of (3) then
+uses the exact kappa(w); else sampled: an identity between analytic functions, as for the flow), (2) requires
 the region's rho to be at most the proof's, (3) rebuilds kappa - t (rho - V) - sum s_i g_i - sum l_k e_k
 from V, the region's inequalities and equalities and the stored multipliers, and (4) proves it with the
 SOS engine's exact check (the same identity rebuilt in rational arithmetic from the exact Gram
@@ -18,6 +20,7 @@ import numpy as np
 import sympy
 
 from certify.certificate.check_report import CheckReport
+from certify.certificate.exact_flow import ROUNDING_ULPS, rounding_gap
 from certify.certificate.exact_rebuild import has_exact, kappa_region_identity, multipliers_psd
 from certify.certificate.numbers import _eta_names, _sample_eta, kappa_of
 from certify.certificate.provenance import Derived
@@ -35,8 +38,9 @@ def needs_region_proof(kappa: dict[str, Any]) -> bool:
     return kappa.get("kind") in NEEDS_REGION_PROOF or (kappa.get("kind") == "polynomial" and "K" not in kappa)
 
 
-def check_kappa_region(data: dict[str, Any], derived: Derived | None, report: CheckReport) -> None:
-    """kappa >= 0 on {V <= rho}: the stored S-procedure proof, rebuilt and verified (module docstring)."""
+def check_kappa_region(data: dict[str, Any], derived: Derived | None, report: CheckReport, link=None) -> None:
+    """kappa >= 0 on {V <= rho}: the stored S-procedure proof, rebuilt and verified (module docstring; ``link``:
+    certify.certificate.exact_flow's rebuild, whose ``kappa`` is kappa(w) exactly where it exists)."""
     kappa, proof = data.get("kappa") or {}, data.get("proof") or {}
     if not needs_region_proof(kappa) or data.get("verdict") != "certified":
         return
@@ -47,8 +51,14 @@ def check_kappa_region(data: dict[str, Any], derived: Derived | None, report: Ch
     V = Polynomial.from_dict(data["V"]["polynomial"])
     names = V.variables
     kappa_w = Polynomial.from_dict(record["polynomial"])
-    if derived is not None:
-        _check_same_kappa(data, derived, kappa_w, report)
+    exact_kappa = link.kappa if link is not None and link.flow is not None else None
+    if exact_kappa is not None:
+        gap = rounding_gap([record["polynomial"]], (exact_kappa,))
+        report.add("kappa >= 0: the proof's kappa(w) is the float rounding of the certificate's kappa, rebuilt exactly "
+                   f"in the proof's coordinates from {link.reason} (exact)", gap <= ROUNDING_ULPS,
+                   f"max relative coefficient gap {gap:.3g} (allowed {ROUNDING_ULPS:.2g})")
+    elif derived is not None:
+        _check_same_kappa(data, derived, kappa_w, report, link)
     rho, rho_proved = data["region"].get("rho"), float(record["rho"])
     report.add("kappa >= 0: the region's rho is within the proved one", rho is not None and
                0 < float(rho) <= rho_proved * (1 + 1e-12), f"rho = {rho}, kappa >= 0 proved on V <= {rho_proved:.6g}")
@@ -65,14 +75,15 @@ def check_kappa_region(data: dict[str, Any], derived: Derived | None, report: Ch
     gaps = [replace_identity(identity, expr) for identity in sos["identities"] if identity["name"] == "kappa_nonnegative"]
     report.add("kappa >= 0 on the region: the stored identity is the one rebuilt from kappa, V and the region",
                len(gaps) == 1 and gaps[0] <= IDENTITY_TOLERANCE, f"relative gap {max(gaps, default=float('inf')):.3g}")
-    passed, how, detail = check_certificate(sos, kappa_region_identity(data, record) if has_exact(sos) else
+    passed, how, detail = check_certificate(sos, kappa_region_identity(data, record, exact_kappa) if has_exact(sos) else
                                             {"kappa_nonnegative": expr})
     report.add(f"kappa >= 0 on {{V <= rho}} (S-procedure identity with PSD Gram matrices, {how})", passed, detail)
     multiplier_grams = [g for name, g in grams.items() if name.startswith("kappa_")]
     report.add("kappa >= 0: the multipliers t, s_i are SOS", *multipliers_psd(sos, [g["name"] for g in multiplier_grams]))
 
 
-def _check_same_kappa(data: dict[str, Any], derived: Derived, kappa_w: Polynomial, report: CheckReport) -> None:
+def _check_same_kappa(data: dict[str, Any], derived: Derived, kappa_w: Polynomial, report: CheckReport,
+                      link=None) -> None:
     """The proof's kappa(w) is kappa(eta) of the certificate's data, in w = z(eta) - z_e (sampled)."""
     V = data["V"]
     names = _eta_names(derived)
@@ -87,5 +98,7 @@ def _check_same_kappa(data: dict[str, Any], derived: Derived, kappa_w: Polynomia
         w = np.array(z_fun(*point), dtype=float) - z_e
         want = float(kappa(*point))
         worst = max(worst, abs(float(kappa_w.evaluate(w)) - want) / max(1.0, abs(want)))
-    report.add("kappa >= 0: the proof's kappa(w) is the certificate's kappa in the proof's coordinates (64 points)",
+    why = f"; not exact: {link.reason}" if link is not None and link.flow is None else ""
+    report.add(f"kappa >= 0: the proof's kappa(w) is the certificate's kappa in the proof's coordinates (sampled, 64 "
+               f"points{why})",
                list(kappa_w.variables) == w_names and worst <= 1e-6, f"max relative gap {worst:.3g}")

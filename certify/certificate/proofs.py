@@ -19,7 +19,8 @@ from certify.sos import Polynomial, RationalPolynomial, check_certificate
 from certify.synthesis import lmi
 
 
-def check_gamma_section(data, report: CheckReport, exact_flows=None, exact_box=None, exact_halfspaces=None) -> None:
+def check_gamma_section(data, report: CheckReport, exact_flows=None, exact_box=None,
+                        exact_halfspaces=None) -> None:
     """The composite certificate of gamma_min (certify.gamma.search), re-checked from its stored numbers
     (``exact_flows``, ``exact_box``, ``exact_halfspaces``: the pieces' flows, the domain box and the pieces'
     half-spaces rebuilt exactly from the problem,

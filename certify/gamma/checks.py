@@ -110,7 +110,8 @@ def _W_positive(data: dict) -> tuple[str, bool, str]:
         f"lambda_min(P) = {eig:.3g}"
 
 
-def check_composite(data: dict, exact_flows=None, exact_box=None, exact_halfspaces=None) -> list[tuple[str, bool, str]]:
+def check_composite(data: dict, exact_flows=None, exact_box=None,
+                    exact_halfspaces=None) -> list[tuple[str, bool, str]]:
     """Re-verify a stored composite certificate from its numbers alone (no solver).
 
     ``exact_flows``: per piece, the flow rebuilt exactly from the problem (certify check's exact link), which
@@ -146,9 +147,7 @@ def check_composite(data: dict, exact_flows=None, exact_box=None, exact_halfspac
     passed, how, detail = check_certificate(sos, exact if exact is not None else claims)
     detail += _exact_note(exact is not None, isinstance(sos.get("exact"), dict), bool(data.get("recast")))
     flow_text = "the flow, half-spaces and box rebuilt exactly from the problem" if exact is not None and \
-        exact_flows is not None and exact_halfspaces is not None else \
-        "the flow and box rebuilt exactly from the problem" if exact is not None and exact_flows is not None \
-        else "the flow"
+        exact_flows is not None else "the flow"
     checks.append((f"composite: W' <= -lambda W identities rebuilt from W and {flow_text}, PSD Gram matrices ({how})",
                    passed, detail))
     scalars = data["sos"].get("scalars", {})

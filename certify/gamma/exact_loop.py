@@ -26,7 +26,9 @@ from certify.model.expressions import parse_expression
 
 def exact_loop_data(kind, kappa, nf, e, eta_e, mu_e, K, pieces, raw_flows, box_inequalities, exact, has_box):
     """(per piece its flow, the box, per piece its half-spaces, how the numbers were read), sympy in (z, S), or
-    None where a float must enter the loop. ``exact``: (shift, mu) of the exact equilibrium, or None."""
+    why not (a str) where a float must enter the loop. ``exact``: (shift, mu) of the exact equilibrium, or None.
+    The piece containing the origin must vanish exactly at z = 0 (a printed kappa whose decimals are not exactly
+    mu_e at the shift moves the rest point by a rounding: such a loop is not rebuilt exactly)."""
     if exact is not None:
         shift, mu = exact
         how = "the exact equilibrium shift"
@@ -37,10 +39,11 @@ def exact_loop_data(kind, kappa, nf, e, eta_e, mu_e, K, pieces, raw_flows, box_i
         how = "the stored eta_e and mu_e read exactly (an exact rest point of the loop)"
     built = _pieces(kind, kappa, nf, e, K, pieces, raw_flows, shift, mu)
     if built is None:
-        return None
+        return "kappa's stored expression has float coefficients or another form"
     flows, halfspaces, what = built
-    if exact is None and not _at_rest(flows[0]):
-        return None
+    if not _at_rest(flows[0]):
+        return ("the loop rebuilt from " + ("the stored eta_e and mu_e read exactly" if exact is None else
+                f"the exact equilibrium shift and {what}") + " does not vanish exactly at z = 0 (no exact rest point)")
     box = tuple(box_inequalities(mu, shift)) if has_box else ()
     return flows, box, halfspaces, f"{how}, {what}"
 

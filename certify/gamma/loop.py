@@ -82,8 +82,9 @@ class ClosedLoop:
     domain: tuple = ()  # polynomial kappa: (x - lo, hi - x, text) per bound, Laurent in s (reported, not used)
     kappa_ref: Polynomial | None = None  # polynomial kappa at gamma_ref, in e = eta - eta_e
     recast: RecastData | None = None  # a recast (trig / rational) closed loop: z are the recast variables
-    exact_flows: Callable[[], tuple | None] | None = None  # (per piece its flow, the box) as sympy expressions in
-    # (z, S) built from exact numbers only (for certify check's exact link; None where a float enters the loop)
+    exact_flows: Callable[[], tuple | str] | None = None  # (per piece its flow, the box, per piece its half-spaces,
+    # how) as sympy expressions in (z, S) from exact numbers only (certify check's exact link,
+    # certify.gamma.exact_loop), or why not (a str) where a float enters the loop
 
     @property
     def is_recast(self) -> bool:
