@@ -109,13 +109,14 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
     if derived is not None and verdict == "certified":
         numbers.check_kappa(data, derived, report)
         numbers.check_flow(data, derived, report, link)
-        kappa_region.check_kappa_region(data, derived, report)
+        kappa_region.check_kappa_region(data, derived, report, link)
         saturated.check_saturated_numbers(data, derived, report)
         designed_policy.check_design(data, derived, report)
     composite_link = _composite_link(data, derived)
     exact_loop = composite_link is not None and composite_link.flows is not None
     proofs.check_gamma_section(data, report, composite_link.flows if exact_loop else None,
-                               composite_link.box if exact_loop else None)
+                               composite_link.box if exact_loop else None,
+                               composite_link.halfspaces if exact_loop else None)
     numbers.check_gamma_numbers(data, derived, report, composite_link)
     if verdict == "certified":
         designed_cascade.check_designed_cascade(data, derived, report)
