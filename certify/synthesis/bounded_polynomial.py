@@ -35,6 +35,7 @@ from certify.analysis.normal_form import NormalForm
 from certify.model.certificate import Certificate
 from certify.model.expressions import parse_expression
 from certify.sos import Polynomial, SOSProgram
+from certify.synthesis.region_kappa import s_procedure
 
 GRAM_MARGIN = 1e-6
 TIME_LIMIT = 30.0
@@ -95,19 +96,7 @@ def in_proof_coordinates(slack: sympy.Expr, eta, V: dict) -> Polynomial:
 def _program(slack: Polynomial, V: Polynomial, inequalities, equalities) -> tuple[SOSProgram, dict]:
     """s - t (rho_b - V) - sum s_i g_i - sum l_k e_k SOS, with rho_b a parameter (re-used across the bisection)."""
     prog = SOSProgram(V.variables, margin=GRAM_MARGIN, name="bounded barrier input on the region")
-    rho = prog.parameter("rho_b", 1.0)
-    top = max([slack.degree, V.degree] + [g.degree for g in inequalities] + [e.degree for e in equalities])
-    top += top % 2
-    t, _ = prog.sos_poly(max(top - V.degree, 0) // 2 * 2, name="slack_t")
-    expr = slack - t * rho + t * V
-    for i, g in enumerate(inequalities):
-        s_i, _ = prog.sos_poly(max(top - g.degree, 0) // 2 * 2, name=f"slack_s{i}")
-        expr = expr - s_i * g
-    free = {}
-    for k, e in enumerate(equalities):
-        free[f"slack_l{k}"] = prog.free_poly(max(top - e.degree, 0), name=f"slack_l{k}")
-        expr = expr - free[f"slack_l{k}"] * e
-    prog.add_sos(expr, name="bounded_slack")
+    free = s_procedure(prog, slack, V, prog.parameter("rho_b", 1.0), inequalities, equalities, "slack", "bounded_slack")
     return prog, free
 
 

@@ -74,21 +74,29 @@ def kappa_nonnegative_on_region(kappa: Polynomial, V: Polynomial, rho: float, in
 def _program(kappa: Polynomial, V: Polynomial, inequalities, equalities, names):
     """The S-procedure program with rho as a parameter (re-used across the bisection)."""
     prog = SOSProgram(names, margin=GRAM_MARGIN, name="kappa >= 0 on the region")
-    rho = prog.parameter("rho_kappa", 1.0)
-    top = max([kappa.degree, V.degree] + [g.degree for g in inequalities] + [e.degree for e in equalities])
+    free = s_procedure(prog, kappa, V, prog.parameter("rho_kappa", 1.0), inequalities, equalities, "kappa",
+                       "kappa_nonnegative")
+    return prog, free
+
+
+def s_procedure(prog: SOSProgram, p: Polynomial, V: Polynomial, rho, inequalities, equalities, prefix: str,
+                name: str) -> dict[str, Polynomial]:
+    """Adds ``p - t (rho - V) - sum s_i g_i - sum l_k e_k`` SOS to ``prog`` (p >= 0 on {V <= rho, g_i >= 0, e_k = 0}):
+    t and s_i SOS, l_k free, every multiplier of the even degree that matches the highest term, named
+    ``{prefix}_t``, ``{prefix}_s{i}``, ``{prefix}_l{k}`` (the names the certificates store). Returns the free l_k."""
+    top = max([p.degree, V.degree] + [g.degree for g in inequalities] + [e.degree for e in equalities])
     top += top % 2
-    t, _ = prog.sos_poly(max(top - V.degree, 0) // 2 * 2, name="kappa_t")
-    expr = kappa - t * rho + t * V
+    t, _ = prog.sos_poly(max(top - V.degree, 0) // 2 * 2, name=f"{prefix}_t")
+    expr = p - t * rho + t * V
     for i, g in enumerate(inequalities):
-        s_i, _ = prog.sos_poly(max(top - g.degree, 0) // 2 * 2, name=f"kappa_s{i}")
+        s_i, _ = prog.sos_poly(max(top - g.degree, 0) // 2 * 2, name=f"{prefix}_s{i}")
         expr = expr - s_i * g
     free = {}
     for k, e in enumerate(equalities):
-        l_k = prog.free_poly(max(top - e.degree, 0), name=f"kappa_l{k}")
-        free[f"kappa_l{k}"] = l_k
-        expr = expr - l_k * e
-    prog.add_sos(expr, name="kappa_nonnegative")
-    return prog, free
+        free[f"{prefix}_l{k}"] = prog.free_poly(max(top - e.degree, 0), name=f"{prefix}_l{k}")
+        expr = expr - free[f"{prefix}_l{k}"] * e
+    prog.add_sos(expr, name=name)
+    return free
 
 
 def _numeric(value, names) -> Polynomial:
