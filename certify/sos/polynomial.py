@@ -27,6 +27,8 @@ import numpy as np
 
 from certify.errors import CertifyError
 
+from .small_canon import SMALL_ENTRIES, canonicalize_small
+
 __all__ = ["Polynomial", "unique_rows", "monomial_keys"]
 
 
@@ -547,6 +549,8 @@ def _canonicalize(entry_exps, params, dvars, values):
     if values.size == 0:
         z = np.zeros(0, dtype=np.int64)
         return np.zeros((0, n), dtype=np.int64), z, z, z, np.zeros(0)
+    if values.size <= SMALL_ENTRIES:  # numpy's per-call overhead dominates at this size
+        return canonicalize_small(entry_exps, params, dvars, values)
     fast = _canonicalize_by_key(entry_exps, params, dvars, values)
     if fast is not None:
         return fast
