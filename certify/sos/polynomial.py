@@ -183,7 +183,8 @@ class Polynomial:
                 f"expression {expr} has non-numeric coefficients (symbols {free or 'other than the variables'}); "
                 "substitute numbers or use program parameters"
             ) from exc
-        return cls.from_terms(np.array(exps, dtype=np.int64).reshape(-1, len(syms)), coefs, [str(s) for s in syms])
+        names = [s.name if type(s) is sympy.Symbol else str(s) for s in syms]  # str() runs sympy's printer: 13 us each
+        return cls.from_terms(np.array(exps, dtype=np.int64).reshape(-1, len(syms)), coefs, names)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], variables: Sequence[str] | None = None) -> Polynomial:
