@@ -483,6 +483,8 @@ class Polynomial:
 
     def numeric(self, decision_values: np.ndarray | None = None, parameter_values: np.ndarray | None = None) -> Polynomial:
         """Numeric polynomial after fixing decision values z (shape (D,)) and parameters theta (shape (K,))."""
+        if self.is_numeric:  # no decision, no parameter entry: canonical as it stands, and immutable
+            return self
         v = self._c.copy()
         if np.count_nonzero(self._v):
             if decision_values is None:
