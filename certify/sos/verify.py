@@ -96,6 +96,11 @@ class VerificationReport:
         return cls(**d)
 
 
+def _empty(d: dict[str, Any]) -> bool:
+    """True for the zero polynomial written with no terms at all (what :func:`_poly` would read as 0)."""
+    return len(d["exponents"]) == 0 and len(d["coefficients"]) == 0
+
+
 def _poly(d: dict[str, Any], variables) -> Polynomial:
     return Polynomial.from_terms(np.array(d["exponents"], dtype=np.int64).reshape(-1, len(variables)), d["coefficients"], variables)
 
@@ -150,6 +155,9 @@ def verify(data: dict[str, Any], *, level: str = "sound", equal_tol: float = 1e-
     for ident in data["identities"]:
         name = ident["name"]
         if ident["kind"] == "equal":
+            if _empty(ident["lhs"]) and _empty(ident["rhs"]):  # 0 == 0 (rows facial reduction emptied): no parse
+                residuals[name], scales[name] = 0.0, 1.0
+                continue
             lhs, rhs = _poly(ident["lhs"], variables), _poly(ident["rhs"], variables)
             r = lhs - rhs
             scale = max(1.0, lhs.max_abs_coefficient(), rhs.max_abs_coefficient())
