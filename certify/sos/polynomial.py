@@ -27,6 +27,8 @@ import numpy as np
 
 from certify.errors import CertifyError
 
+from .small_canon import SMALL_ENTRIES, canonicalize_small
+
 __all__ = ["Polynomial", "unique_rows", "monomial_keys"]
 
 
@@ -181,7 +183,8 @@ class Polynomial:
                 f"expression {expr} has non-numeric coefficients (symbols {free or 'other than the variables'}); "
                 "substitute numbers or use program parameters"
             ) from exc
-        return cls.from_terms(np.array(exps, dtype=np.int64).reshape(-1, len(syms)), coefs, [str(s) for s in syms])
+        names = [s.name if type(s) is sympy.Symbol else str(s) for s in syms]  # str() runs sympy's printer: 13 us each
+        return cls.from_terms(np.array(exps, dtype=np.int64).reshape(-1, len(syms)), coefs, names)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], variables: Sequence[str] | None = None) -> Polynomial:
@@ -480,6 +483,8 @@ class Polynomial:
 
     def numeric(self, decision_values: np.ndarray | None = None, parameter_values: np.ndarray | None = None) -> Polynomial:
         """Numeric polynomial after fixing decision values z (shape (D,)) and parameters theta (shape (K,))."""
+        if self.is_numeric:  # no decision, no parameter entry: canonical as it stands, and immutable
+            return self
         v = self._c.copy()
         if np.count_nonzero(self._v):
             if decision_values is None:
@@ -547,6 +552,8 @@ def _canonicalize(entry_exps, params, dvars, values):
     if values.size == 0:
         z = np.zeros(0, dtype=np.int64)
         return np.zeros((0, n), dtype=np.int64), z, z, z, np.zeros(0)
+    if values.size <= SMALL_ENTRIES:  # numpy's per-call overhead dominates at this size
+        return canonicalize_small(entry_exps, params, dvars, values)
     fast = _canonicalize_by_key(entry_exps, params, dvars, values)
     if fast is not None:
         return fast
