@@ -116,7 +116,8 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
     exact_loop = composite_link is not None and composite_link.flows is not None
     proofs.check_gamma_section(data, report, composite_link.flows if exact_loop else None,
                                composite_link.box if exact_loop else None,
-                               composite_link.halfspaces if exact_loop else None)
+                               composite_link.halfspaces if exact_loop else None,
+                               composite_link.denominator if exact_loop else None)
     numbers.check_gamma_numbers(data, derived, report, composite_link)
     if verdict == "certified":
         designed_cascade.check_designed_cascade(data, derived, report)

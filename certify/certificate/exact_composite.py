@@ -48,28 +48,55 @@ class ExactComposite:
     reason: str
     box: tuple[RationalPolynomial, ...] = ()  # the domain's box inequalities g(z) >= 0 at gamma_min, exactly
     halfspaces: tuple[tuple[RationalPolynomial, ...], ...] = ()  # per piece its half-spaces h(z) >= 0, exactly
+    denominator: RationalPolynomial | None = None  # a recast loop's common denominator D, exactly
+    box_gap: float = 0.0  # a recast arc constraint with a transcendental cos(w): the stored one's gap to it
 
 
 def rebuild_composite_flows(data: dict[str, Any], loop) -> ExactComposite:
     """F_exact of the module docstring for the stored composite, from the rebuilt closed ``loop``."""
     composite = data["gamma"]["composite"]
-    if loop.recast is not None:
-        return ExactComposite(None, "a recast loop (its sin/cos constants are float roundings)")
     built = loop.exact_flows() if loop.exact_flows is not None else "the loop has no exact rebuild"
     if isinstance(built, str):
-        return ExactComposite(None, built)
-    raw, raw_box, raw_halfspaces, how = built
+        return ExactComposite(None, ("a recast loop: " if loop.recast is not None else "") + built)
+    raw, raw_box, raw_halfspaces, how = built[:4]
     gamma_ref = sympy.nsimplify(loop.gamma_ref)  # as the loop's gains gamma_i = ratio_i gamma_ref s are built
     gamma = Fraction(float(composite["gamma"]))
     s = sympy.Rational(gamma.numerator, gamma.denominator) / gamma_ref
     symbols = [sympy.Symbol(name, real=True) for name in loop.variables]
     exact = [[_at(component, s, symbols) for component in piece] for piece in raw]
     box = [_at(g, s, symbols) for g in raw_box]
+    box, box_gap = _transcendental_arcs(box, raw_box, composite.get("box") or [], symbols) if loop.recast is not None \
+        else (box, 0.0)
     halfspaces = [[_at(h, s, symbols) for h in piece] for piece in raw_halfspaces]
-    if any(p is None for piece in exact + halfspaces for p in piece) or any(g is None for g in box):
+    denominator = _at(built[4], s, symbols) if len(built) > 4 else None
+    if any(p is None for piece in exact + halfspaces for p in piece) or any(g is None for g in box) or (
+            len(built) > 4 and denominator is None):
         return ExactComposite(None, "the closed loop is not a polynomial with rational coefficients in z")
     return ExactComposite(tuple(tuple(piece) for piece in exact), f"{how} and gamma_min read exactly", tuple(box),
-                          tuple(tuple(piece) for piece in halfspaces))
+                          tuple(tuple(piece) for piece in halfspaces), denominator, box_gap)
+
+
+def _transcendental_arcs(box, raw_box, stored, symbols):
+    """A recast loop's box with each arc constraint whose cos(w) (or sin/cos of m) is transcendental replaced by the
+    stored one read exactly, and the stored ones' largest relative gap to the true coefficients (40 digits).
+
+    The S-procedure identity holds for whatever g it is given and the region {W <= rho} is proved to lie in the
+    stored g >= 0 (exactly), so the stored arc is sound in the decrease proof; the gap ties it to the domain's arc."""
+    out, worst = [], 0.0
+    for k, (g, raw) in enumerate(zip(box, raw_box)):
+        if g is not None:
+            out.append(g)
+            continue
+        if k >= len(stored):
+            return box, float("inf")
+        exact = sympy.Poly(sympy.expand(sympy.sympify(raw)), *symbols)
+        kept = {tuple(int(v) for v in e): float(c) for e, c in zip(stored[k]["exponents"], stored[k]["coefficients"])}
+        true = {tuple(m): float(c.evalf(40)) for m, c in exact.terms()}
+        for monomial in set(kept) | set(true):
+            a, b = kept.get(monomial, 0.0), true.get(monomial, 0.0)
+            worst = max(worst, abs(a - b) / abs(b) if b else (float("inf") if a else 0.0))
+        out.append(RationalPolynomial.from_dict(stored[k], len(symbols)))
+    return out, worst
 
 
 def _at(expr, s, symbols) -> RationalPolynomial | None:

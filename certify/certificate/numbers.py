@@ -353,7 +353,9 @@ def _exact_pieces(composite: dict[str, Any], loop, link, report: CheckReport) ->
                same, f"{len(loop.pieces)} piece(s)")
     gap = max([composite_rounding_gap(p["flow"], f) for p, f in zip(pieces, link.flows)] +
               [composite_rounding_gap(p.get("halfspaces") or [], h) for p, h in zip(pieces, link.halfspaces)] +
-              [composite_rounding_gap(composite.get("box") or [], link.box)])
+              [composite_rounding_gap(composite.get("box") or [], link.box), link.box_gap] +
+              ([composite_rounding_gap([composite["recast"]["denominator"]], (link.denominator,))]
+               if link.denominator is not None else []))
     report.add("composite: every piece's flow and half-spaces and the domain box are the float form of the closed loop "
                f"rebuilt exactly from {link.reason} (exact)", gap <= COMPOSITE_ROUNDING,
                f"max relative coefficient gap {gap:.3g} (allowed {COMPOSITE_ROUNDING:.2g})")

@@ -20,10 +20,10 @@ from certify.synthesis import lmi
 
 
 def check_gamma_section(data, report: CheckReport, exact_flows=None, exact_box=None,
-                        exact_halfspaces=None) -> None:
+                        exact_halfspaces=None, exact_denominator=None) -> None:
     """The composite certificate of gamma_min (certify.gamma.search), re-checked from its stored numbers
     (``exact_flows``, ``exact_box``, ``exact_halfspaces``: the pieces' flows, the domain box and the pieces'
-    half-spaces rebuilt exactly from the problem,
+    half-spaces rebuilt exactly from the problem, ``exact_denominator`` a recast loop's D,
     certify.certificate.exact_composite)."""
     composite = (data.get("gamma") or {}).get("composite")
     if not composite:
@@ -31,7 +31,7 @@ def check_gamma_section(data, report: CheckReport, exact_flows=None, exact_box=N
     from certify.gamma.checks import check_composite
 
     try:
-        for name, ok, detail in check_composite(composite, exact_flows, exact_box, exact_halfspaces):
+        for name, ok, detail in check_composite(composite, exact_flows, exact_box, exact_halfspaces, exact_denominator):
             report.add(name, ok, detail)
     except (KeyError, TypeError, ValueError, IndexError, StopIteration, np.linalg.LinAlgError) as error:
         report.add("composite: structure", False, f"the gamma section is malformed ({type(error).__name__}: {error})")

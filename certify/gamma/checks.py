@@ -111,12 +111,12 @@ def _W_positive(data: dict) -> tuple[str, bool, str]:
 
 
 def check_composite(data: dict, exact_flows=None, exact_box=None,
-                    exact_halfspaces=None) -> list[tuple[str, bool, str]]:
+                    exact_halfspaces=None, exact_denominator=None) -> list[tuple[str, bool, str]]:
     """Re-verify a stored composite certificate from its numbers alone (no solver).
 
     ``exact_flows``: per piece, the flow rebuilt exactly from the problem (certify check's exact link), which
     the exact identities then use in place of the stored flow; ``exact_box`` likewise for the domain's box and
-    ``exact_halfspaces`` (per piece) for the pieces' half-spaces.
+    ``exact_halfspaces`` (per piece) for the pieces' half-spaces, ``exact_denominator`` for a recast loop's D.
     """
     checks = []
     names = tuple(data["variables"])
@@ -134,7 +134,7 @@ def check_composite(data: dict, exact_flows=None, exact_box=None,
     if target and not target.get("identity"):
         checks.append(("composite: a target without an identity (x0 in {W <= 1}) states no matrix Y",
                        target.get("Y") is None, ""))
-    exact = exact_identities(data, exact_flows, exact_box, exact_halfspaces)
+    exact = exact_identities(data, exact_flows, exact_box, exact_halfspaces, exact_denominator)
     if data.get("P_exact") is not None:
         copy = float(np.abs(np.array([[float(Fraction(v)) for v in row] for row in data["P_exact"]]) -
                             np.array(data["P"], dtype=float)).max())
@@ -145,7 +145,8 @@ def check_composite(data: dict, exact_flows=None, exact_box=None,
             [[Fraction(v) for v in row] for row in data["P_exact"]]
         checks.append(("composite: P_exact is W's exact Gram matrix (exact rational arithmetic)", same, ""))
     passed, how, detail = check_certificate(sos, exact if exact is not None else claims)
-    detail += _exact_note(exact is not None, isinstance(sos.get("exact"), dict), bool(data.get("recast")))
+    detail += _exact_note(exact is not None, isinstance(sos.get("exact"), dict),
+                          bool(data.get("recast")) and exact_flows is None)
     flow_text = "the flow, half-spaces and box rebuilt exactly from the problem" if exact is not None and \
         exact_flows is not None else "the flow"
     checks.append((f"composite: W' <= -lambda W identities rebuilt from W and {flow_text}, PSD Gram matrices ({how})",

@@ -309,7 +309,7 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
         return recast_closed_loop(nf, names, w, e, raw_flows(mu_value, expand=False),
                                    {state: state_in_z(state, sigma * mu_value) for state in nf.problem.bounds},
                                    ratios=ratios, gamma_ref=gamma_ref, eta_e=eta_e, mu_e=mu_e, power=power,
-                                   notes=notes)
+                                   notes=notes, exact_point=eta_point if exact_point else None)
     elif kind == "constant":
         flow = flows(mu_value, False)
         linear = all(p.degree <= 1 for f in flow for p in f.values())

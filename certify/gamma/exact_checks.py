@@ -16,12 +16,13 @@ from certify.sos import RationalPolynomial
 from certify.sos.rational import fraction
 
 
-def exact_identities(data: dict, flows=None, box=None, halfspaces=None) -> dict[str, RationalPolynomial] | None:
+def exact_identities(data: dict, flows=None, box=None, halfspaces=None,
+                     denominator=None) -> dict[str, RationalPolynomial] | None:
     """{identity name: p} rebuilt exactly, or None when the data carry no exact W (or are recast).
 
     ``flows``: per piece, the flow rebuilt exactly from the problem (certify.certificate.exact_composite), used
     in place of the stored float flow; None: the stored flow read exactly. ``box`` likewise for the domain's
-    box inequalities, ``halfspaces`` (per piece) for the pieces' half-spaces.
+    box inequalities, ``halfspaces`` (per piece) for the pieces' half-spaces, ``denominator`` for a recast loop's D.
     """
     sos = data["sos"]
     P_exact = data.get("P_exact")
@@ -37,7 +38,7 @@ def exact_identities(data: dict, flows=None, box=None, halfspaces=None) -> dict[
     lam = Fraction(float(data["lambda"]))
     one = RationalPolynomial(n, {(0,) * n: Fraction(1)})
     if data.get("recast"):
-        return _recast_identities(data, W, grams, box, lam)
+        return _recast_identities(data, W, grams, box, lam, flows, denominator)
     out: dict[str, RationalPolynomial] = {}
     zMz = None
     outer = data.get("outer")
@@ -86,14 +87,17 @@ def _band(W: RationalPolynomial, piece: dict, hs: RationalPolynomial, scalars: d
     return g * (one * H - g) * scalars[piece["band"]["tau"]]
 
 
-def _recast_identities(data: dict, W: RationalPolynomial, grams: dict, box: list, lam: Fraction) -> dict:
+def _recast_identities(data: dict, W: RationalPolynomial, grams: dict, box: list, lam: Fraction, flows=None,
+                       denominator=None) -> dict:
     """The recast composite's identities exactly (as ``certify.gamma.recast_program.rebuild_recast``):
     -W' - lambda D W - sum sigma_i g_i - sum l_k e_k per piece and D - sum tau_i g_i - sum m_k e_k, with the
     circles e_k = s^2 + c^2 + 2 c rebuilt from the angles (integer coefficients), W from P_exact, the Gram
     multipliers exact, and the stored flow, D and free multipliers read as the exact rationals they are.
 
-    The flow's trigonometric constants (sin/cos of eta_e) are float roundings in the file: the identity
-    is exact for the stored flow; that flow is the true closed loop is the sampled ``recast_check``.
+    The flow's trigonometric constants (sin/cos of eta_e) are float roundings in the file; ``flows`` and
+    ``denominator``, when given (certify check's exact link: sin/cos of the exact eta_e = 2 atan(t) are rational),
+    are the loop rebuilt exactly and replace the stored F and D; without them the identity is exact for the stored
+    flow, tied to the true closed loop by the sampled ``recast_check``.
     """
     names = tuple(data["variables"])
     n = len(names)
@@ -104,11 +108,11 @@ def _recast_identities(data: dict, W: RationalPolynomial, grams: dict, box: list
         s, c = (tuple(2 * int(j == index[v]) for j in range(n)) for v in (sv, cv))
         equalities.append(RationalPolynomial(n, {s: Fraction(1), c: Fraction(1), tuple(int(j == index[cv]) for j in
                                                                                         range(n)): Fraction(2)}))
-    D = RationalPolynomial.from_dict(rc["denominator"], n)
+    D = denominator if denominator is not None else RationalPolynomial.from_dict(rc["denominator"], n)
     free = {k: RationalPolynomial.from_dict(v, n) for k, v in rc["equality_multipliers"].items()}
     out: dict[str, RationalPolynomial] = {}
-    for piece in data["pieces"]:
-        flow = [RationalPolynomial.from_dict(f, n) for f in piece["flow"]]
+    for k, piece in enumerate(data["pieces"]):
+        flow = list(flows[k]) if flows is not None else [RationalPolynomial.from_dict(f, n) for f in piece["flow"]]
         p = -RationalPolynomial.sum((W.diff(i) * f for i, f in enumerate(flow)), n) - D * W * lam
         for name, g in zip(piece["multipliers"], box, strict=True):
             p = p - grams[name] * g

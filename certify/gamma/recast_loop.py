@@ -42,7 +42,8 @@ def _split_powers(expr: sympy.Expr) -> dict[int, sympy.Expr]:
 
 
 def recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict, *, ratios, gamma_ref, eta_e, mu_e,
-                        power, notes, kind: str = "constant", kappa: tuple | None = None) -> ClosedLoop:
+                        power, notes, kind: str = "constant", kappa: tuple | None = None,
+                        exact_point: list | None = None) -> ClosedLoop:
     """The fixed-input closed loop recast exactly (certify.synthesis.recast), in y (RecastData's docstring).
 
     w' = s A_ref w is linear; eta' = q(eta, Gamma mu_e + D w) carries the sin/cos and rational
@@ -56,6 +57,9 @@ def recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict,
     (and a square's root) is recast here too; the composite stores them in y and the check proves
     kappa_ref >= 0 from them. A domain bound of a state becomes two inequalities x - lo >= 0, hi - x >= 0 here
     (x(y) is then affine when kappa is, so the region's exact in-domain test applies).
+
+    ``exact_point``: the exact equilibrium eta_e (sympy numbers) the raw flows are shifted by, or None; with it
+    the loop carries ``exact_flows`` (certify check's exact flow link, ``exact_recast_loop``).
 
     Long because the recasting, the denominator bookkeeping and the arc/bound constraints share the recast variables and the substitution maps built at its start; split, each part would take them all.
     """
@@ -158,7 +162,11 @@ def recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict,
             offset = max(offset, abs(constant))
             cleaned[k] = poly - constant if constant else poly
         flow.append(cleaned)
-    denominator = Polynomial.from_sympy(sympy.expand(common), y_syms)
+    exact = exact_recast_loop(rcS, derivatives, to_y, y_syms, y_names, box_exprs, nf, angle_states, exact_point,
+                              len(rc.inequalities), bool(rc.bare), kappa is None)
+    if not isinstance(exact, str):  # store the exact loop's rounding (the float sums above cancel to ~1e-13 relative)
+        back = {sympy.Symbol(name, real=True): y for y, name in zip(y_syms, y_names)}
+        flow, offset = [laurent(F.xreplace(back), y_syms, y_names) for F in exact[0][0]], 0.0
     equalities = tuple(Polynomial.from_sympy(to_y(g), y_syms) for g in rc.equalities)
     for g in equalities:
         if abs(float(g.evaluate(np.zeros(len(y_names))))) > 0:
@@ -213,8 +221,82 @@ def recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict,
                                                  + ", recast closed loop: W = y'Py in the recast variables y (sin/cos of the "
                            "angles on the circle), W' <= -lambda W multiplied by the positive denominator and "
                            "certified on the domain (arc constraints, bounds) and the circle by the S-procedure"]
+    def exact_flows():
+        return exact
+
     return ClosedLoop(y_names, r, pieces, tuple(box), tuple(texts), gamma_ref, ratios, eta_e, kind, power, mu_e,
-                      None, nf.internal_sees_only_h, tuple(notes), z_of_x, tuple(powers), (), kappa_y, data)
+                      None, nf.internal_sees_only_h, tuple(notes), z_of_x, tuple(powers), (), kappa_y, data,
+                      exact_flows=exact_flows)
+
+
+def exact_recast_loop(rcS, derivatives, to_y, y_syms, y_names, box_exprs, nf, angle_states, exact_point,
+                      n_arcs: int, bare: bool, fixed_input: bool):
+    """The recast loop of ``recast_closed_loop`` with every number exact (issue 14's flow link), or why not (a str):
+    (flows (one piece), box, half-spaces ((),), how, denominator), sympy in (y, S) with y as real Symbols named
+    ``y_names``. The same steps as the float loop, but each N / D is normalised by D's exact value at the
+    equilibrium (a rational: sin/cos of the exact eta_e = 2 atan(t) are rational), equal denominators are matched
+    exactly, the flow must vanish exactly at y = 0 (no dropped constants), and each arc constraint
+    sin(m) s + cos(m) c >= cos(w) is rebuilt with m, w from the problem's bounds and the exact eta_e
+    (cos(w) is transcendental in general: such a box entry keeps sympy's exact sin/cos, compared by the check)."""
+    if exact_point is None:
+        return "no exact equilibrium shift (a float eta_e)"
+    if bare:
+        return "a bare angle (its Taylor enclosure has a float remainder)"
+    if not fixed_input:
+        return "a feedback kappa on a recast loop (not rebuilt exactly)"
+    named = {y: sympy.Symbol(name, real=True) for y, name in zip(y_syms, y_names)}
+
+    def exact_y(expr):
+        return sympy.expand(to_y(expr)).xreplace(named)
+
+    parts = []
+    for v in rcS.variables[:-1]:
+        num, den = rcS.rewrite(derivatives[v])
+        den_poly = sympy.Poly(den, S)
+        if den_poly.degree() > 0:
+            (k,), coefficient = den_poly.terms()[0]
+            num, den = num * S ** (-k), coefficient
+        num, den = exact_y(num), exact_y(den)
+        at0 = den.subs({y: 0 for y in named.values()})
+        if not at0.is_Rational or at0 == 0:
+            return f"a denominator's value at the equilibrium is not a non-zero rational ({sympy.sstr(at0)})"
+        parts.append((sympy.expand(num / at0), sympy.expand(den / at0)))
+    denominators: list[sympy.Expr] = []
+    for _, den in parts:
+        if not den.is_number and not any(sympy.expand(den - d) == 0 for d in denominators):
+            denominators.append(den)
+    flow = []
+    for num, den in parts:
+        others = [d for d in denominators if den.is_number or sympy.expand(d - den) != 0]
+        F = sympy.expand(num * sympy.Mul(*others) / (den if den.is_number else 1))
+        if sympy.expand(F.subs({y: 0 for y in named.values()})) != 0:
+            return "the exactly recast flow does not vanish at the equilibrium"
+        flow.append(F)
+    order = list(rcS.angles)
+    box = [_exact_arc(nf, state, e_j, exact_point, named)
+           for state, e_j in sorted(angle_states.items(), key=lambda item: order.index(item[1]) if item[1] in order else -1)
+           if e_j in rcS.angles and sympy.Rational(nf.problem.bounds[state][1]) -
+           sympy.Rational(nf.problem.bounds[state][0]) < 2 * sympy.pi]
+    if len(box) != n_arcs:
+        return "the arc constraints do not match the recast's inequalities"
+    for _, g, _ in box_exprs:
+        num, den = rcS.rewrite(g)
+        box.append(exact_y(num / den))
+    denominator = sympy.expand(sympy.Mul(*denominators)) if denominators else sympy.Integer(1)
+    return ((tuple(flow),), tuple(box), ((),), "the exact equilibrium shift (sin/cos of eta_e exact), the exact mu_e",
+            denominator)
+
+
+def _exact_arc(nf, state, e_j, exact_point, named) -> sympy.Expr:
+    """sin(m) s + cos(m) c - cos(w) of synthesis.recast with m, w from the problem's bounds shifted by the exact
+    eta_e (c = (cos - 1) + 1), trigonometric constants exact (sympy; cos(w) transcendental in general)."""
+    lo, hi = (sympy.Rational(v) for v in nf.problem.bounds[state])
+    j = list(nf.eta_symbols).index(nf.inversion.solved[state])
+    m, w = (lo + hi) / 2 - exact_point[j], (hi - lo) / 2
+    s_var, c_var = (sympy.Symbol(f"{p}_{e_j}", real=True) for p in ("s", "c"))
+    s_y, cm1 = named.get(s_var, s_var), sympy.Symbol(f"c_{e_j}m1", real=True)
+    return sympy.expand(sympy.expand_trig(sympy.sin(m)) * s_y + sympy.expand_trig(sympy.cos(m)) * (cm1 + 1)
+                        - sympy.cos(w))
 
 
 def _recast_polynomial(rcS, to_y, expr: sympy.Expr, y_syms, what: str) -> Polynomial:
