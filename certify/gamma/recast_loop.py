@@ -167,6 +167,7 @@ def recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict,
     if not isinstance(exact, str):  # store the exact loop's rounding (the float sums above cancel to ~1e-13 relative)
         back = {sympy.Symbol(name, real=True): y for y, name in zip(y_syms, y_names)}
         flow, offset = [laurent(F.xreplace(back), y_syms, y_names) for F in exact[0][0]], 0.0
+    denominator = Polynomial.from_sympy(sympy.expand(common), y_syms)
     equalities = tuple(Polynomial.from_sympy(to_y(g), y_syms) for g in rc.equalities)
     for g in equalities:
         if abs(float(g.evaluate(np.zeros(len(y_names))))) > 0:
