@@ -2,11 +2,14 @@
 
 For composites whose closed loop has exact numbers (acc: constant kappa, linear; polynomial-duffing:
 constant kappa, cubic; nonlinear-spiral: polynomial kappa; linear-complex-pair: saturated-linear kappa, two
-pieces with half-spaces; linear-mimo: two inputs, the policy's, shifted at its stored eta_e = 0, mu_e = 0)
+pieces with half-spaces; linear-mimo: two inputs, the policy's, shifted at its stored eta_e = 0, mu_e = 0;
+pendulum-internal: a recast loop in (w, sin e1, cos e1 - 1, e2), whose sin/cos of the exact eta_e = 2 atan(t)
+are rational)
 ``certify check`` rebuilds every piece's flow and half-spaces at the claimed gamma_min in rational
 arithmetic and proves W' <= -lambda W for them. An edit of one stored flow or half-space coefficient by
 1e-12 relative, which the sampled comparison (16 points at 1e-8) cannot see, fails; so does one of an
-input-bounds step's composite (linear-siso-bounded). A recast composite stays sampled and its line says so.
+input-bounds step's composite (linear-siso-bounded). A recast composite's denominator D and its arc
+constraint (cos(w) transcendental: compared with the true coefficients to 40 digits) fail a 1e-12 edit too.
 """
 
 from __future__ import annotations
@@ -23,8 +26,8 @@ from certify.certificate.numbers import check_composite_system
 
 from helpers import bundled_run
 
-EXACT = ("acc", "polynomial-duffing", "nonlinear-spiral", "linear-complex-pair", "linear-mimo")
-SAMPLED = ("pendulum-internal",)
+EXACT = ("acc", "polynomial-duffing", "nonlinear-spiral", "linear-complex-pair", "linear-mimo", "pendulum-internal")
+RECAST = "pendulum-internal"
 BOUNDED = "linear-siso-bounded"
 EXACT_LINE = "composite: every piece's flow and half-spaces and the domain box are the float form"
 
@@ -32,8 +35,8 @@ EXACT_LINE = "composite: every piece's flow and half-spaces and the domain box a
 @pytest.fixture(scope="module")
 def certificates() -> dict[str, dict]:
     out, _, failures = bundled_run()
-    assert not [f for f in failures if any(p in f for p in EXACT + SAMPLED)]
-    return {p: json.loads((out / p / "certificate.json").read_text()) for p in (*EXACT, *SAMPLED, BOUNDED)}
+    assert not [f for f in failures if any(p in f for p in EXACT)]
+    return {p: json.loads((out / p / "certificate.json").read_text()) for p in (*EXACT, BOUNDED)}
 
 
 def _checks(data: dict) -> list[tuple[str, bool, str]]:
@@ -79,12 +82,43 @@ def test_a_composite_box_edit_below_the_sampling_tolerance_fails(certificates):
     assert any(name.startswith(EXACT_LINE) for name in failed), failed
 
 
-@pytest.mark.parametrize("problem", SAMPLED)
-def test_a_composite_that_cannot_be_rebuilt_exactly_says_sampled(certificates, problem):
-    checks = _checks(certificates[problem])
-    assert all(ok for _, ok, _ in checks), [c for c in checks if not c[1]]
-    line = next(n for n, _, _ in checks if n.startswith("composite: every piece's flow and half-spaces"))
-    assert "sampled" in line and "not exact: " in line
+def test_the_recast_flow_is_the_hand_derived_pendulum_loop(certificates):
+    """pendulum-internal's d/dt s_e1 = cos(eta_e + e1)... in y: e1' = e2 gives (sin e1)' = cos e1 e2 = (c + 1) e2
+    times the denominator D = 2 - cos(eta_e + e1) normalised by its value 2 - cos(eta_e) at the equilibrium, with
+    cos(eta_e), sin(eta_e) = (1 - t^2, 2t) / (1 + t^2) at eta_e = 2 atan(t) (proof.equilibrium's t)."""
+    from fractions import Fraction
+
+    data = certificates[RECAST]
+    t = Fraction(data["proof"]["equilibrium"]["eta"][0].removeprefix("2*atan(").removesuffix(")"))
+    cos_e, sin_e = (1 - t * t) / (1 + t * t), 2 * t / (1 + t * t)
+    D0 = 2 - cos_e  # D = 2 - cos_e (c + 1) + sin_e s = D0 - cos_e c + sin_e s, divided by D0
+    composite = data["gamma"]["composite"]
+    names = composite["variables"]
+    stored = composite["recast"]["denominator"]
+    want = {"c_e1m1": -cos_e / D0, "s_e1": sin_e / D0}
+    for exponent, c in zip(stored["exponents"], stored["coefficients"]):
+        (name,) = [n for n, k in zip(names, exponent) if k] or ["1"]
+        assert c == float(want.get(name, Fraction(1))), (name, c)
+
+
+def _edit_fails(data: dict, polynomial: dict) -> list[str]:
+    i = max(range(len(polynomial["coefficients"])), key=lambda j: abs(polynomial["coefficients"][j]))
+    polynomial["coefficients"][i] *= 1 + 1e-12
+    return [name for name, ok, _ in _checks(data) if not ok]
+
+
+def test_a_recast_denominator_edit_fails(certificates):
+    bad = copy.deepcopy(certificates[RECAST])
+    failed = _edit_fails(bad, bad["gamma"]["composite"]["recast"]["denominator"])
+    assert any(name.startswith(EXACT_LINE) for name in failed), failed
+
+
+def test_a_recast_arc_constraint_edit_fails(certificates):
+    """The arc constraint sin(m) s + cos(m) c >= cos(3/2) (transcendental) is compared to 40 digits."""
+    bad = copy.deepcopy(certificates[RECAST])
+    arc = next(g for g in bad["gamma"]["composite"]["box"] if any(e[2] for e in g["exponents"]))
+    failed = _edit_fails(bad, arc)
+    assert any(name.startswith(EXACT_LINE) for name in failed), failed
 
 
 def _largest(polynomials: list[dict]) -> tuple[dict, int]:
