@@ -89,7 +89,7 @@ def _check_step(step, data: dict[str, Any], derived, report: CheckReport) -> boo
     loop = rebuilt_loop(view)
     link = rebuild_composite_flows(view, loop)  # the step's flows, half-spaces and box from exact numbers
     exact = link.flows is not None
-    checks = check_composite(composite, *((link.flows, link.box, link.halfspaces) if exact else ()))
+    checks = check_composite(composite, *((link.flows, link.box, link.halfspaces, link.denominator) if exact else ()))
     for name, passed, detail in checks:
         report.add(f"input bounds, full state at gamma = {gamma}: {name}", passed, detail)
     check_composite_system(view, derived, report, link)

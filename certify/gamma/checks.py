@@ -89,10 +89,13 @@ def _band_identities(W: Polynomial, piece: dict, scalars: dict, out: dict) -> Po
     return float(scalars[piece["band"]["tau"]]) * (g * (H - g))
 
 
-def _exact_note(rebuilt_exactly: bool, has_exact: bool, recast: bool) -> str:
-    """What the exact check's p rests on, for its detail."""
+def _exact_note(rebuilt_exactly: bool, has_exact: bool, recast: bool, exact_flows=None) -> str:
+    """What the exact check's p rests on, for its detail (``exact_flows``: the loop was rebuilt exactly)."""
     if not rebuilt_exactly:
         return " (p rebuilt in float64 and read exactly: no exact W stored)" if has_exact else ""
+    if recast and exact_flows is not None:
+        return (" (p rebuilt exactly from W = z' P_exact z and the recast loop rebuilt exactly from the problem: flow, "
+                "denominator and box, sin/cos of the exact eta_e rational)")
     return (" (p rebuilt exactly from W = z' P_exact z and the stored flow read exactly; the flow's sin/cos "
             "constants are float roundings, tied to the true loop by the sampled check)") if recast else ""
 
@@ -145,8 +148,7 @@ def check_composite(data: dict, exact_flows=None, exact_box=None,
             [[Fraction(v) for v in row] for row in data["P_exact"]]
         checks.append(("composite: P_exact is W's exact Gram matrix (exact rational arithmetic)", same, ""))
     passed, how, detail = check_certificate(sos, exact if exact is not None else claims)
-    detail += _exact_note(exact is not None, isinstance(sos.get("exact"), dict),
-                          bool(data.get("recast")) and exact_flows is None)
+    detail += _exact_note(exact is not None, isinstance(sos.get("exact"), dict), bool(data.get("recast")), exact_flows)
     flow_text = "the flow, half-spaces and box rebuilt exactly from the problem" if exact is not None and \
         exact_flows is not None else "the flow"
     checks.append((f"composite: W' <= -lambda W identities rebuilt from W and {flow_text}, PSD Gram matrices ({how})",

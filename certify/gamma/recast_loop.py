@@ -273,11 +273,10 @@ def exact_recast_loop(rcS, derivatives, to_y, y_syms, y_names, box_exprs, nf, an
         if sympy.expand(F.subs({y: 0 for y in named.values()})) != 0:
             return "the exactly recast flow does not vanish at the equilibrium"
         flow.append(F)
-    order = list(rcS.angles)
-    box = [_exact_arc(nf, state, e_j, exact_point, named)
-           for state, e_j in sorted(angle_states.items(), key=lambda item: order.index(item[1]) if item[1] in order else -1)
-           if e_j in rcS.angles and sympy.Rational(nf.problem.bounds[state][1]) -
-           sympy.Rational(nf.problem.bounds[state][0]) < 2 * sympy.pi]
+    order = list(rcS.angles)  # the arcs in the recast's order of its angles
+    arcs = sorted((order.index(e_j), state, e_j) for state, e_j in angle_states.items() if e_j in rcS.angles)
+    box = [_exact_arc(nf, state, e_j, exact_point, named) for _, state, e_j in arcs
+           if sympy.Rational(nf.problem.bounds[state][1]) - sympy.Rational(nf.problem.bounds[state][0]) < 2 * sympy.pi]
     if len(box) != n_arcs:
         return "the arc constraints do not match the recast's inequalities"
     for _, g, _ in box_exprs:
