@@ -89,10 +89,13 @@ def _band_identities(W: Polynomial, piece: dict, scalars: dict, out: dict) -> Po
     return float(scalars[piece["band"]["tau"]]) * (g * (H - g))
 
 
-def _exact_note(rebuilt_exactly: bool, has_exact: bool, recast: bool) -> str:
-    """What the exact check's p rests on, for its detail."""
+def _exact_note(rebuilt_exactly: bool, has_exact: bool, recast: bool, exact_flows=None) -> str:
+    """What the exact check's p rests on, for its detail (``exact_flows``: the loop was rebuilt exactly)."""
     if not rebuilt_exactly:
         return " (p rebuilt in float64 and read exactly: no exact W stored)" if has_exact else ""
+    if recast and exact_flows is not None:
+        return (" (p rebuilt exactly from W = z' P_exact z and the recast loop rebuilt exactly from the problem: flow, "
+                "denominator and box, sin/cos of the exact eta_e rational)")
     return (" (p rebuilt exactly from W = z' P_exact z and the stored flow read exactly; the flow's sin/cos "
             "constants are float roundings, tied to the true loop by the sampled check)") if recast else ""
 
@@ -111,12 +114,12 @@ def _W_positive(data: dict) -> tuple[str, bool, str]:
 
 
 def check_composite(data: dict, exact_flows=None, exact_box=None,
-                    exact_halfspaces=None) -> list[tuple[str, bool, str]]:
+                    exact_halfspaces=None, exact_denominator=None) -> list[tuple[str, bool, str]]:
     """Re-verify a stored composite certificate from its numbers alone (no solver).
 
     ``exact_flows``: per piece, the flow rebuilt exactly from the problem (certify check's exact link), which
     the exact identities then use in place of the stored flow; ``exact_box`` likewise for the domain's box and
-    ``exact_halfspaces`` (per piece) for the pieces' half-spaces.
+    ``exact_halfspaces`` (per piece) for the pieces' half-spaces, ``exact_denominator`` for a recast loop's D.
     """
     checks = []
     names = tuple(data["variables"])
@@ -134,7 +137,7 @@ def check_composite(data: dict, exact_flows=None, exact_box=None,
     if target and not target.get("identity"):
         checks.append(("composite: a target without an identity (x0 in {W <= 1}) states no matrix Y",
                        target.get("Y") is None, ""))
-    exact = exact_identities(data, exact_flows, exact_box, exact_halfspaces)
+    exact = exact_identities(data, exact_flows, exact_box, exact_halfspaces, exact_denominator)
     if data.get("P_exact") is not None:
         copy = float(np.abs(np.array([[float(Fraction(v)) for v in row] for row in data["P_exact"]]) -
                             np.array(data["P"], dtype=float)).max())
@@ -145,7 +148,7 @@ def check_composite(data: dict, exact_flows=None, exact_box=None,
             [[Fraction(v) for v in row] for row in data["P_exact"]]
         checks.append(("composite: P_exact is W's exact Gram matrix (exact rational arithmetic)", same, ""))
     passed, how, detail = check_certificate(sos, exact if exact is not None else claims)
-    detail += _exact_note(exact is not None, isinstance(sos.get("exact"), dict), bool(data.get("recast")))
+    detail += _exact_note(exact is not None, isinstance(sos.get("exact"), dict), bool(data.get("recast")), exact_flows)
     flow_text = "the flow, half-spaces and box rebuilt exactly from the problem" if exact is not None and \
         exact_flows is not None else "the flow"
     checks.append((f"composite: W' <= -lambda W identities rebuilt from W and {flow_text}, PSD Gram matrices ({how})",
