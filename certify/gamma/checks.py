@@ -50,6 +50,10 @@ def rebuild_identities(data: dict) -> tuple[Polynomial, dict[str, Polynomial]]:
     if data.get("recast"):
         rebuild_recast(data, W, out)
         return W, out
+    region = data.get("kappa_on_region")
+    if region and zMz is not None:  # kappa_ref - t (1 - z'Mz) SOS (certify.gamma.composite._kappa_on_outer_set)
+        t = gram_polynomial(grams[region["multiplier"]], names)
+        out[region["identity"]] = Polynomial.from_dict(data["kappa_ref"]) - t * (1.0 - zMz)
     for piece in data["pieces"]:
         flow = [Polynomial.from_dict(f) for f in piece["flow"]]
         W_dot = sum((W.diff(names[i]) * f for i, f in enumerate(flow)), zero)
@@ -165,6 +169,8 @@ def check_composite(data: dict, exact_flows=None, exact_box=None,
     if data.get("outer"):
         rebuilt = {identity["name"] for identity in sos["identities"]} & set(claims)
         needed = {data["outer"]["identity"], *[p["identity"] for p in data["pieces"]]}
+        if data.get("kappa_on_region"):
+            needed.add(data["kappa_on_region"]["identity"])
         if (data.get("target") or {}).get("identity"):
             needed.add(data["target"]["identity"])
         checks.append(("composite: outer-set, decrease and target identities all rebuilt from the stored numbers",
@@ -185,7 +191,8 @@ def check_composite(data: dict, exact_flows=None, exact_box=None,
         box = [Polynomial.from_dict(g) for g in data.get("box", [])]
         checks.append(_recast_region_in_domain(data, box, names))
     if data.get("kappa_ref") is not None:
-        checks.append(_check_kappa_nonnegative(data))
+        proved = ({identity["name"] for identity in sos["identities"]} & set(claims)) if passed else set()
+        checks.append(_check_kappa_nonnegative(data, proved))
     independent = independent_check_data(data, samples=4000, falsify=False)
     checks.append(("composite: sampled W' + lambda W <= 0 on the region", independent["passed"],
                    f"{independent['samples']} samples, max {independent['max_sampled']:.3g}"))
@@ -224,14 +231,31 @@ def _band_checks(data: dict, sos: dict, claims: dict) -> list[tuple[str, bool, s
     return out
 
 
-def _check_kappa_nonnegative(data: dict) -> tuple[str, bool, str]:
-    """kappa >= 0 on the region: exactly for the designed square (rebuilt from mu_e, K), else sampled."""
+def _check_kappa_on_region(data: dict, proved: set) -> tuple[str, bool, str]:
+    """A kappa >= 0 on a region only: the identity kappa_ref - t (1 - z'Mz) was rebuilt from the stored kappa_ref,
+    the multiplier t and the outer set's M and proved SOS with the others (t a Gram form, so t >= 0), and the
+    outer-set identity W - z'Mz puts {W <= 1} inside B = {z'Mz <= 1}: kappa >= 0 on {W <= 1}."""
+    region = data["kappa_on_region"]
+    outer = (data.get("outer") or {}).get("identity")
+    ok = region.get("identity") in proved and outer in proved and region.get("multiplier") in {
+        g["name"] for g in data["sos"]["grams"]}
+    return ("composite: kappa >= 0 on {W <= 1} (kappa - t (1 - z'Mz) SOS with t SOS, and {W <= 1} inside "
+            "{z'Mz <= 1}; the zero-dynamics proof covers {V <= rho} only)", bool(ok),
+            f"identities {region.get('identity')!r} and {outer!r}" + ("" if ok else " not both rebuilt and proved"))
+
+
+def _check_kappa_nonnegative(data: dict, proved: set = frozenset()) -> tuple[str, bool, str]:
+    """kappa >= 0 on the region: exactly for the designed square (rebuilt from mu_e, K), by the composite's own
+    S-procedure identity for a kappa >= 0 on a region only (``proved``: the identities rebuilt and proved), else
+    sampled."""
     names = tuple(data["variables"])
     kappa = Polynomial.from_dict(data["kappa_ref"])
     if data.get("kappa_kind") == "saturated-polynomial":
         return _check_saturated_pieces(data, kappa)
     if data.get("recast"):
         return _check_recast_kappa(data["recast"], kappa)
+    if data.get("kappa_on_region") is not None:
+        return _check_kappa_on_region(data, proved)
     square = data.get("kappa_square")
     if square:
         n, N = len(names), len(square["K"])

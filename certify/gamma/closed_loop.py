@@ -182,10 +182,13 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
     square_root = None
     if kind in POLYNOMIAL_KINDS and kind != "saturated-polynomial" and needs_recast(nf):
         square_root = nonnegative_by_form(polynomial_kappa(nf, certificate), list(nf.eta_symbols))
-    if "kappa_nonnegative" in (certificate.proof or {}) and square_root is None and not (
-            kind in POLYNOMIAL_KINDS and needs_recast(nf)):  # the recast route refuses such a kappa with its own reason
-        raise CertifyError("kappa >= 0 is proved on the zero-dynamics region {V <= rho} only; a composite region "
-                           "would need its own proof of kappa >= 0 (not implemented)")
+    # kappa >= 0 proved on {V <= rho} only: the polynomial composite proves it again on its own outer set B
+    # (certify.gamma.composite: kappa - t (1 - z'Mz) SOS); the recast route refuses such a kappa with its own reason
+    kappa_on_region = "kappa_nonnegative" in (certificate.proof or {}) and square_root is None and \
+        kind != "saturated-polynomial"  # max(0, p) >= 0 everywhere by construction
+    if kappa_on_region and kind not in POLYNOMIAL_KINDS:
+        raise CertifyError(f"kappa >= 0 is proved on the zero-dynamics region {{V <= rho}} only; a composite region "
+                           f"with its own proof of kappa >= 0 exists for polynomial kappas, not for kind {kind!r}")
     r, N = nf.relative_degree, len(nf.eta)
     ratios = _ratios(nf, profile)
     gamma_ref = float(min(nf.cascade.gamma))
@@ -362,4 +365,4 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
     return ClosedLoop(names, r, tuple(pieces), tuple(box), tuple(box_text), gamma_ref, ratios, eta_e, kind, power,
                       mu_e, K, nf.internal_sees_only_h, tuple(notes), z_of_x, tuple(powers), tuple(domain),
                       None if kappa_eta is None else laurent(sympy.expand(kappa_eta.subs(eta_sub)), symbols, names)[0],
-                      exact_flows=exact_flows)
+                      exact_flows=exact_flows, kappa_on_region=kappa_on_region)

@@ -179,6 +179,8 @@ def build_polynomial_program(loop: ClosedLoop, target: str) -> CompositeProgram:
             record.setdefault("halfspace_multipliers", []).append(f"tau_{index}_{j}")
         prog.add_sos(claim, name=f"piece{index}")
         identities.append(record)
+    if loop.kappa_on_region:
+        _kappa_on_outer_set(prog, loop.kappa_ref, zMz)
     if target == "x0":
         value = zero
         for i in range(n):
@@ -191,6 +193,22 @@ def build_polynomial_program(loop: ClosedLoop, target: str) -> CompositeProgram:
         eYe = _symmetric_parameters(prog, "Y", range(r, n), names, z)
         prog.add_sos(eYe - W_e, basis=linear_basis[r:], name="target in {W <= 1}")
     return CompositeProgram(loop, prog, W, W_handle, identities, False, target == "x0", target=target)
+
+
+KAPPA_ON_OUTER = "kappa >= 0 on B"
+"""The identity kappa_ref - t (1 - z'Mz) SOS of a composite whose kappa is >= 0 on a region only."""
+
+
+def _kappa_on_outer_set(prog: SOSProgram, kappa_ref: Polynomial, zMz: Polynomial) -> None:
+    """kappa_ref - t(z) (1 - z'Mz) SOS with t SOS: kappa_ref >= 0 on B = {z'Mz <= 1}, hence on {W <= 1} (inside B).
+
+    For a kappa proved >= 0 on the zero-dynamics region {V <= rho} only (certify.synthesis.kappa_alternation,
+    a regional user kappa): the barrier input mu = s^power kappa_ref(e) must be >= 0 wherever the closed loop
+    goes, and {W <= 1} is forward invariant, so the S-procedure on B covers every trajectory the composite
+    certifies. Linear in the decisions (M is a parameter, kappa_ref fixed numbers)."""
+    top = max(kappa_ref.degree, 2)
+    t, _ = prog.sos_poly(max(0, top + (top % 2) - 2), name="kappa_t")
+    prog.add_sos(kappa_ref - t + t * zMz, name=KAPPA_ON_OUTER)
 
 
 @dataclass(frozen=True)
@@ -380,6 +398,8 @@ def _certificate_data(cp: CompositeProgram, result, gamma: float, lam: float, ta
         data["kappa_ref"] = loop.kappa_ref.to_dict()
         data["kappa_power"] = loop.kappa_power
         data["domain"] = _domain_report(loop, P, s)
+        if loop.kappa_on_region:
+            data["kappa_on_region"] = {"identity": KAPPA_ON_OUTER, "multiplier": "kappa_t"}
     return data
 
 

@@ -50,6 +50,10 @@ def exact_identities(data: dict, flows=None, box=None, halfspaces=None) -> dict[
         r = n - len(Y)
         on_eta = RationalPolynomial(n, {e: c for e, c in W.terms.items() if not any(e[:r])})
         out[target["identity"]] = _quadratic(Y, r, n) - on_eta
+    region = data.get("kappa_on_region")
+    if region and zMz is not None:  # kappa_ref - t (1 - z'Mz) SOS, the stored kappa_ref read exactly
+        out[region["identity"]] = RationalPolynomial.from_dict(data["kappa_ref"], n) - grams[region["multiplier"]] * (
+            one - zMz)
     for k, piece in enumerate(data["pieces"]):
         flow = list(flows[k]) if flows is not None else [RationalPolynomial.from_dict(f, n) for f in piece["flow"]]
         hss = list(halfspaces[k]) if halfspaces is not None else [RationalPolynomial.from_dict(h, n)

@@ -85,6 +85,7 @@ class ClosedLoop:
     exact_flows: Callable[[], tuple | str] | None = None  # (per piece its flow, the box, per piece its half-spaces,
     # how) as sympy expressions in (z, S) from exact numbers only (certify check's exact link,
     # certify.gamma.exact_loop), or why not (a str) where a float enters the loop
+    kappa_on_region: bool = False  # kappa >= 0 is proved on a region only: the composite proves it on its own region
 
     @property
     def is_recast(self) -> bool:
