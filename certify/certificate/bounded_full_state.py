@@ -22,6 +22,7 @@ import sympy
 from certify.certificate.check_report import CheckReport
 from certify.certificate.exact_composite import rebuild_composite_flows
 from certify.certificate.numbers import check_composite_system, rebuilt_loop
+from certify.certificate.proofs import check_regional_kappa
 from certify.gamma.bounded import GRID, input_map, slab_rho
 from certify.gamma.bounded_interval import check_pieces
 from certify.gamma.checks import check_composite
@@ -92,6 +93,7 @@ def _check_step(step, data: dict[str, Any], derived, report: CheckReport) -> boo
     checks = check_composite(composite, *((link.flows, link.box, link.halfspaces) if exact else ()))
     for name, passed, detail in checks:
         report.add(f"input bounds, full state at gamma = {gamma}: {name}", passed, detail)
+    check_regional_kappa(data, composite, report, f"input bounds, full state at gamma = {gamma}: ")
     check_composite_system(view, derived, report, link)
     u0, g, z0 = input_map(derived.nf, loop, float(gamma))
     (u,) = derived.problem.inputs

@@ -35,10 +35,16 @@ def check_gamma_section(data, report: CheckReport, exact_flows=None, exact_box=N
             report.add(name, ok, detail)
     except (KeyError, TypeError, ValueError, IndexError, StopIteration, np.linalg.LinAlgError) as error:
         report.add("composite: structure", False, f"the gamma section is malformed ({type(error).__name__}: {error})")
+    check_regional_kappa(data, composite, report)
+
+
+def check_regional_kappa(data, composite: dict, report: CheckReport, prefix: str = "") -> None:
+    """A zero-dynamics proof of kappa >= 0 on {V <= rho} only does not cover the composite's region: the
+    composite must then carry its own proof (``kappa_on_region``, re-proved by check_composite)."""
     if "kappa_nonnegative" in (data.get("proof") or {}) and composite.get("kappa_kind") != "saturated-polynomial" \
             and not composite.get("recast"):  # (the recast loop accepts only a kappa >= 0 by its form)
-        report.add("composite: kappa is proved >= 0 on {V <= rho} only, so the composite proves kappa >= 0 on its own "
-                   "region (certify.gamma.composite._kappa_on_outer_set)",
+        report.add(f"{prefix}composite: kappa is proved >= 0 on {{V <= rho}} only, so the composite proves kappa >= 0 "
+                   "on its own region (certify.gamma.composite._kappa_on_outer_set)",
                    isinstance(composite.get("kappa_on_region"), dict), "")
 
 

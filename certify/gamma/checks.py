@@ -167,14 +167,7 @@ def check_composite(data: dict, exact_flows=None, exact_box=None,
         value = float(W.evaluate(z0))
         checks.append(("composite: x0 in {W <= 1}", value <= 1 + 1e-9, f"W(z0) = {value:.6g}"))
     if data.get("outer"):
-        rebuilt = {identity["name"] for identity in sos["identities"]} & set(claims)
-        needed = {data["outer"]["identity"], *[p["identity"] for p in data["pieces"]]}
-        if data.get("kappa_on_region"):
-            needed.add(data["kappa_on_region"]["identity"])
-        if (data.get("target") or {}).get("identity"):
-            needed.add(data["target"]["identity"])
-        checks.append(("composite: outer-set, decrease and target identities all rebuilt from the stored numbers",
-                       needed <= rebuilt, f"missing {sorted(needed - rebuilt)}" if needed - rebuilt else ""))
+        checks.append(_outer_identities_rebuilt(data, sos, claims))
     if data.get("recast"):
         rebuilt = {identity["name"] for identity in sos["identities"]} & set(claims)
         needed = {data["recast"]["denominator_identity"], *[p["identity"] for p in data["pieces"]]}
@@ -197,6 +190,18 @@ def check_composite(data: dict, exact_flows=None, exact_box=None,
     checks.append(("composite: sampled W' + lambda W <= 0 on the region", independent["passed"],
                    f"{independent['samples']} samples, max {independent['max_sampled']:.3g}"))
     return checks
+
+
+def _outer_identities_rebuilt(data: dict, sos: dict, claims: dict) -> tuple[str, bool, str]:
+    """Every identity of the outer-ellipsoid program (outer set, decrease, target, kappa >= 0 on B) was rebuilt."""
+    rebuilt = {identity["name"] for identity in sos["identities"]} & set(claims)
+    needed = {data["outer"]["identity"], *[p["identity"] for p in data["pieces"]]}
+    if data.get("kappa_on_region"):
+        needed.add(data["kappa_on_region"]["identity"])
+    if (data.get("target") or {}).get("identity"):
+        needed.add(data["target"]["identity"])
+    return ("composite: outer-set, decrease and target identities all rebuilt from the stored numbers",
+            needed <= rebuilt, f"missing {sorted(needed - rebuilt)}" if needed - rebuilt else "")
 
 
 def _recast_region_in_domain(data: dict, box: list[Polynomial], names) -> tuple[str, bool, str]:
