@@ -29,6 +29,17 @@ SUPPORT_TOLERANCE = 1e-3
 is below this is not in the kernel's support: its entries are solver noise, not a direction."""
 
 
+def _numerical_kernel(q: np.ndarray, keep: list[int], tolerance: float) -> tuple[np.ndarray, float, np.ndarray]:
+    """(q restricted to ``keep``, its scale max(1, largest diagonal entry), an orthonormal basis of the eigenvectors
+    whose eigenvalues are <= tolerance * scale, as columns: no columns when ``keep`` is empty or q is definite)."""
+    if not keep:
+        return np.zeros((0, 0)), 1.0, np.zeros((0, 0))
+    sub = q[np.ix_(keep, keep)]
+    scale = max(1.0, float(np.abs(np.diag(sub)).max()))
+    values, vectors = np.linalg.eigh(sub)
+    return sub, scale, vectors[:, values <= tolerance * scale]
+
+
 def kernel_vectors(q: np.ndarray, keep: list[int], tolerance: float = KERNEL_TOLERANCE) -> list[dict[int, Fraction]]:
     """A rational basis of the numerical kernel of q restricted to the rows and columns ``keep``.
 
@@ -40,12 +51,7 @@ def kernel_vectors(q: np.ndarray, keep: list[int], tolerance: float = KERNEL_TOL
     other entries up (the miss of (x^2 + x y - y^2)^2 + 1, whose kernel {a + b - c = 0} in
     (x^2, x y, y^2) is rational although its real zeros (1, r, r^2), r = (1 +- sqrt 5)/2, are not).
     """
-    if not keep:
-        return []
-    sub = q[np.ix_(keep, keep)]
-    scale = max(1.0, float(np.abs(np.diag(sub)).max()))
-    values, vectors = np.linalg.eigh(sub)
-    null = vectors[:, values <= tolerance * scale]
+    sub, scale, null = _numerical_kernel(q, keep, tolerance)
     if not null.shape[1]:
         return []
     null[np.linalg.norm(null, axis=1) < SUPPORT_TOLERANCE] = 0.0  # coordinates outside the kernel's support
@@ -101,12 +107,7 @@ def closure_vectors(q: np.ndarray, keep: list[int], tolerance: float = KERNEL_TO
     """
     import mpmath
 
-    if not keep:
-        return []
-    sub = q[np.ix_(keep, keep)]
-    scale = max(1.0, float(np.abs(np.diag(sub)).max()))
-    values, vectors = np.linalg.eigh(sub)
-    null = vectors[:, values <= tolerance * scale]
+    _, _, null = _numerical_kernel(q, keep, tolerance)
     if null.shape[1] != 1:
         return []
     v = null[:, 0] / np.abs(null[:, 0]).max()
