@@ -19,6 +19,7 @@ from typing import Any
 
 import sympy
 
+from certify.certificate.bounded_minphase import computed_entry
 from certify.certificate.check_report import CheckReport
 from certify.certificate.exact_composite import rebuild_composite_flows
 from certify.certificate.numbers import check_composite_system, rebuilt_loop
@@ -30,12 +31,8 @@ from certify.gamma.checks import check_composite
 
 def check_bounded_full_state(section, data: dict[str, Any], derived, report: CheckReport) -> None:
     """The ``full_state`` entry of the input_bounds section (module docstring)."""
-    entry = section.get("full_state")
+    entry = computed_entry(section, "full_state", "full state", report)
     if entry is None:
-        return
-    if entry.get("status") != "computed":
-        report.add("input bounds, full state: not attempted, claims nothing", entry.get("status") == "not-attempted"
-                   and entry.get("reason") is not None, f"status {entry.get('status')!r}")
         return
     problem, nf = derived.problem, derived.nf
     steps, interval = entry["steps"], entry.consume("gamma_interval")

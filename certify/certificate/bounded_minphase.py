@@ -59,14 +59,23 @@ def _largest_rho(slack: sympy.Expr, eta, center, P_inv) -> sympy.Expr:
     return sympy.oo if spread == 0 else c**2 / spread
 
 
+def computed_entry(section, key: str, label: str, report: CheckReport) -> dict[str, Any] | None:
+    """The input_bounds section's ``key`` entry when it claims something (status "computed"); None when it is
+    absent or "not attempted", which must name its reason (the report line says so: it claims nothing)."""
+    entry = section.get(key)
+    if entry is None:
+        return None
+    if entry.get("status") != "computed":
+        report.add(f"input bounds, {label}: not attempted, claims nothing", entry.get("status") == "not-attempted"
+                   and entry.get("reason") is not None, f"status {entry.get('status')!r}")
+        return None
+    return entry
+
+
 def check_bounded_zero_dynamics(section, data: dict[str, Any], derived, report: CheckReport) -> None:
     """The ``zero_dynamics`` entry of the input_bounds section (module docstring)."""
-    entry = section.get("zero_dynamics")
+    entry = computed_entry(section, "zero_dynamics", "zero dynamics", report)
     if entry is None:
-        return
-    if entry.get("status") != "computed":
-        report.add("input bounds, zero dynamics: not attempted, claims nothing", entry.get("status") == "not-attempted"
-                   and entry.get("reason") is not None, f"status {entry.get('status')!r}")
         return
     if entry.get("method") == "sos-s-procedure":  # polynomial systems: S-procedure proofs per slack
         check_polynomial_bounded(entry, data, derived, report)
