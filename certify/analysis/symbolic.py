@@ -26,18 +26,20 @@ def lie_derivative(expr: sympy.Expr, field: sympy.Matrix, states: Sequence[sympy
 
 @contextmanager
 def _time_limit(seconds: float):
-    """Interrupt a runaway simplification (main thread only; elsewhere no limit)."""
+    """Interrupt a runaway simplification after ``seconds`` of this process's CPU time (main thread only;
+    elsewhere no limit). CPU time, not wall time: a busy machine slows the work and the clock alike, so
+    whether a symbolic step finishes in its budget, and so the certificate, does not depend on the load."""
     try:
-        previous = signal.signal(signal.SIGALRM, _raise_timeout)
+        previous = signal.signal(signal.SIGPROF, _raise_timeout)
     except ValueError:  # not in the main thread
         yield
         return
-    signal.setitimer(signal.ITIMER_REAL, seconds)
+    signal.setitimer(signal.ITIMER_PROF, seconds)
     try:
         yield
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
+        signal.setitimer(signal.ITIMER_PROF, 0)
+        signal.signal(signal.SIGPROF, previous)
 
 
 class _SimplifyTimeout(Exception):
@@ -49,7 +51,7 @@ def _raise_timeout(signum, frame):  # pragma: no cover - timing dependent
 
 
 TIDY_BUDGET = 4.0
-"""Seconds a rewrite may take: a guard against runaway simplification, set well above the slowest bundled
+"""CPU seconds a rewrite may take: a guard against runaway simplification, set well above the slowest bundled
 expression (cartpole, ~0.7 s) so that the chosen form, and so the committed results, do not depend on load."""
 
 
