@@ -18,9 +18,13 @@ absorbed into the Gram matrices, exactly), and the stored F must be F_exact's fl
 
 Without ``proof.equilibrium`` (a user kappa's positive feedback) the stored floats eta_e, mu_e, read as
 the exact rationals they are, are used when q(eta_e, mu) = 0 holds exactly there (eta_e = 0, say).
-Where this is not possible, ``ExactFlow.flow`` is None and ``reason`` says why: the equilibrium is
-a Krawczyk box or irrational (no exact rational shift exists, the stored F is shifted at a float point),
-a coordinate is not sin/cos/the identity of an eta, or a coefficient is irrational. The check then
+For a Krawczyk box (an irrational equilibrium e*, certify.certificate.equilibrium) the shift is the stored z_e
+read as the exact rationals its floats are: the rewriting of D dz/deta q in the coordinates holds whatever the
+shift, so F_exact(w) is still exactly the true flow in w, but F_exact(0) != 0 (z_e is not z(e*)). That offset
+is kept apart (``ExactFlow.offset``), ``flow`` is F_exact - F_exact(0), and certify.certificate.robust_equilibrium
+proves the identities about the true equilibrium for every point the box allows. Where none of this is
+possible, ``ExactFlow.flow`` is None and ``reason`` says why: no exact rational shift exists (the stored F
+is shifted at a float point), a coordinate is not sin/cos/the identity of an eta, or a coefficient is irrational. The check then
 compares F with the zero dynamics at sampled points and says so.
 """
 
@@ -50,6 +54,7 @@ class ExactFlow:
     flow: tuple[RationalPolynomial, ...] | None
     reason: str
     kappa: RationalPolynomial | None = None  # a feedback's kappa(eta) in w (proof.kappa_nonnegative's kappa(w))
+    offset: tuple[Fraction, ...] | None = None  # an enclosure's F_exact(0) != 0, removed from ``flow``
 
 
 def rebuild_flow(data: dict[str, Any], derived) -> ExactFlow | None:
@@ -62,7 +67,9 @@ def rebuild_flow(data: dict[str, Any], derived) -> ExactFlow | None:
     if zd.leftover:
         return ExactFlow(None, "the zero dynamics keep manifold states")
     record = proof.get("equilibrium")
-    point = _exact_point(record, len(zd.eta)) if record is not None else _float_point(data, zd)
+    boxed = record is not None and record.get("kind") == "enclosure"
+    point = _box_point(record, len(zd.eta)) if boxed else \
+        _exact_point(record, len(zd.eta)) if record is not None else _float_point(data, zd)
     if isinstance(point, str):
         return ExactFlow(None, point)
     eta_e, mu_e = point
@@ -78,7 +85,8 @@ def rebuild_flow(data: dict[str, Any], derived) -> ExactFlow | None:
         raise ValueError(f"V is in the variables {V['polynomial']['variables']}, not z_of_eta's {w_names}")
     z = [parse_expression(V["z_of_eta"][name], names, key="V.z_of_eta") for name in w_names]
     at = dict(zip(zd.eta, eta_e))
-    z_e = [exact_value(zi.subs(at)) for zi in z]
+    z_e = [sympy.Rational(*Fraction(float(x)).as_integer_ratio()) for x in V["z_e"]] if boxed else \
+        [exact_value(zi.subs(at)) for zi in z]
     if any(v is None for v in z_e):
         return ExactFlow(None, "z(eta_e) is not rational at the exact equilibrium")
     w = [sympy.Symbol(name, real=True) for name in w_names]
@@ -93,6 +101,12 @@ def rebuild_flow(data: dict[str, Any], derived) -> ExactFlow | None:
         if F is None:
             return ExactFlow(None, "D dz/deta q(eta, mu) is not a rational polynomial in the stored coordinates")
         flow.append(F)
+    if boxed:  # the shift is not an equilibrium: F(0) = F_exact(0) is the offset, kept apart
+        offset = tuple(F.terms.get((0,) * len(w), Fraction(0)) for F in flow)
+        flow = [RationalPolynomial(F.nvars, {m: c for m, c in F.terms.items() if any(m)}) for F in flow]
+        size = max((float(abs(c)) for c in offset), default=0.0)
+        return ExactFlow(tuple(flow), "the Krawczyk box's rational shift z_e (the stored floats read exactly) and its "
+                         f"exact mu_e, the offset F(0) (max |.| = {size:.2g}) kept apart", offset=offset)
     how = "the exact equilibrium" if record is not None else \
         "the stored eta_e, an exact zero of q (floats read exactly)"
     how += " and kappa's exact expression" if _is_feedback(data) else " and its exact mu_e"
@@ -125,8 +139,6 @@ def _exact_point(record: dict | None, n: int) -> tuple[list[sympy.Expr], sympy.R
     """(eta_e, mu_e) exactly from ``proof.equilibrium`` (re-proved by certify.certificate.equilibrium), or why not."""
     if record is None:
         return "the certificate stores no exact equilibrium, so the flow is shifted at a float point"
-    if record.get("kind") == "enclosure":
-        return "the equilibrium is a Krawczyk box (irrational), so the flow is shifted at a float point of it"
     if record.get("kind") != "exact":
         return f"unknown equilibrium kind {record.get('kind')!r}"
     eta = [parse_expression(text, {}, key="proof.equilibrium.eta") for text in record["eta"]]
@@ -134,6 +146,15 @@ def _exact_point(record: dict | None, n: int) -> tuple[list[sympy.Expr], sympy.R
         return "the exact equilibrium has the wrong number of coordinates"
     mu = Fraction(str(record["mu"]))
     return eta, sympy.Rational(mu.numerator, mu.denominator)
+
+
+def _box_point(record: dict, n: int) -> tuple[list[sympy.Expr], sympy.Rational] | str:
+    """(the box's rational midpoint, mu_e exactly) of an enclosure record (only mu_e is used: the shift is z_e)."""
+    midpoint = record["enclosure"]["midpoint"]
+    if len(midpoint) != n:
+        return "the enclosure has the wrong number of coordinates"
+    mu = Fraction(str(record["mu"]))
+    return [sympy.Rational(str(Fraction(str(m)))) for m in midpoint], sympy.Rational(mu.numerator, mu.denominator)
 
 
 def _float_point(data: dict, zd) -> tuple[list[sympy.Expr], sympy.Rational] | str:
