@@ -95,8 +95,23 @@ def interval_value(expr: sympy.Expr, values: dict):
     raise ValueError(f"no interval evaluation for {sympy.sstr(expr)}")
 
 
+def box_intervals(box: Enclosure, eta: Sequence[sympy.Symbol]) -> dict:
+    """{eta_i: the box's side m_i + [-r, r]} as mpmath.iv intervals (call inside ``interval_precision``)."""
+    return {s: _interval(m, box.radius) for s, m in zip(eta, box.midpoint)}
+
+
+def exact_of(value) -> Fraction:
+    """The exact rational an mpmath number, or a point interval (an ``iv`` endpoint such as x.a), holds."""
+    if hasattr(value, "_mpi_"):
+        lo, hi = value._mpi_
+        if lo != hi:
+            raise ValueError("exact_of takes a point, not an interval")
+        value = mpmath.mp.make_mpf(lo)
+    return _exact(value)
+
+
 @contextmanager
-def _interval_precision(bits: int):
+def interval_precision(bits: int):
     """mpmath.iv at ``bits`` of precision for the block (iv has no workprec of its own)."""
     saved = mpmath.iv.prec
     mpmath.iv.prec = bits
@@ -120,7 +135,7 @@ def krawczyk(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol], box: Enclosur
     if n == 0 or len(q) != n or box.radius <= 0:
         return False
     J = sympy.Matrix(q).jacobian(list(eta))
-    with _interval_precision(PRECISION_BITS):
+    with interval_precision(PRECISION_BITS):
         at_m = {s: _interval(m) for s, m in zip(eta, box.midpoint)}
         on_X = {s: _interval(m, box.radius) for s, m in zip(eta, box.midpoint)}
         try:
@@ -201,7 +216,7 @@ def right_half_plane_count(q: Sequence[sympy.Expr], eta: Sequence[sympy.Symbol],
     """
     n = len(eta)
     J = sympy.Matrix(q).jacobian(list(eta))
-    with _interval_precision(PRECISION_BITS):
+    with interval_precision(PRECISION_BITS):
         on_X = {s: _interval(m, box.radius) for s, m in zip(eta, box.midpoint)}
         try:
             A = [[interval_value(J[i, j], on_X) for j in range(n)] for i in range(n)]

@@ -24,7 +24,8 @@ from typing import Any
 import numpy as np
 
 from certify.certificate import (comparison, designed_cascade, designed_policy, exact_composite, exact_flow,
-                                 input_bounds, kappa_region, numbers, proofs, provenance, saturated, sector)
+                                 input_bounds, kappa_region, numbers, proofs, provenance, robust_equilibrium, saturated,
+                                 sector)
 from certify.certificate.check_report import CheckReport
 from certify.certificate.coverage import track, unchecked
 from certify.certificate.equilibrium import check_exact_equilibrium
@@ -101,6 +102,8 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
     checker = PROOF_CHECKERS.get(method)
     if checker is proofs.check_sos and CLAIMS_BY_METHOD[method][0] == verdict:
         proofs.check_sos(data, report, link.flow if link is not None else None)
+        if link is not None and link.offset is not None:  # a Krawczyk box: the proof about the true equilibrium
+            robust_equilibrium.check_robust_sos(data, derived, link, report)
     elif checker is not None and CLAIMS_BY_METHOD[method][0] == verdict:
         checker(data, report)
     check_denominator(data, report)

@@ -1,0 +1,245 @@
+"""An SOS proof about an irrational equilibrium, proved for the true one over its Krawczyk box (issue 14, item 1).
+
+When the equilibrium e* of eta' = q(eta, mu_e) is irrational (sqrt(2), a Cardano root, asin(3/10)), the
+certificate carries a box B proved to hold exactly one zero of q (certify.certificate.equilibrium), and the
+SOS proof (paper eq. min-phase-lyap, via -V'(w) . F(w) - eps |w|^2 - ... = SOS) is in w = z(eta) - c with c
+the stored shift z_e read as the exact rationals its floats are. F_exact(w) (certify.certificate.exact_flow)
+is exactly the true flow in w, but c is not z(e*): F_exact(0) != 0, so V(w) itself cannot decrease to 0.
+
+What is proved here, from the file alone: let w* = z(e*) - c. It lies in the interval box W = z(B) - c
+(outward-rounded interval arithmetic on the stored box). In u = z(eta) - z(e*) = w - w* the true flow is
+
+    G(u) = F_exact(u + w*) - F_exact(w*)        (F_exact(w*) = 0: e* is an equilibrium; G(0) = 0 exactly)
+
+the domain constraints are g_i(u + w*) >= 0 (the same states), and a circle relation s^2 + c^2 = 1 of a
+recast angle is u_s^2 + u_c^2 + 2 z_s* u_s + 2 z_c* u_c = 0 (z* on the circle). Each identity of the proof
+(V_positive, V_decrease, sublevel_i) is rebuilt with these in place of the float-shift data: a polynomial
+in u whose coefficients are intervals over every w* in W. Its difference to the stored exact p = m'Qm is
+written as m' dQ m, each coefficient spread evenly over its Gram slots, so ||dQ||_2 <= ||dQ||_F <= tau with
+tau^2 = sum_g e_g^2 / N_g (e_g the coefficient's interval magnitude, N_g its slots). An exact LDL' of Q - tau I
+(on the rows that are not facially reduced) proves Q + dQ PSD for every such w*, in particular the true one.
+So V(z(eta) - z(e*)), the certificate's V centred at the TRUE equilibrium, satisfies the alpha conditions
+with the stored eps for the true zero dynamics, on the stated domain: the claim "the zero dynamics converge
+to e* (the equilibrium in the box)" holds exactly, and no float shift enters it.
+"""
+
+from __future__ import annotations
+
+import math
+from fractions import Fraction
+from typing import Any
+
+import mpmath
+import sympy
+
+from certify.analysis.enclosure import PRECISION_BITS, Enclosure, box_intervals, exact_of, interval_precision, \
+    interval_value
+from certify.certificate.check_report import CheckReport
+from certify.model.expressions import parse_expression
+from certify.sos import RationalPolynomial
+from certify.sos.exact import verify_exact
+from certify.sos.rational import fraction, psd_by_ldl
+
+
+class IntervalPolynomial:
+    """A polynomial in u whose coefficients are mpmath.iv intervals (``terms``: exponent tuple -> interval)."""
+
+    def __init__(self, nvars: int, terms: dict | None = None) -> None:
+        self.nvars, self.terms = nvars, dict(terms or {})
+
+    @classmethod
+    def exact(cls, p: RationalPolynomial) -> IntervalPolynomial:
+        return cls(p.nvars, {m: _point(c) for m, c in p.terms.items()})
+
+    def __add__(self, other: IntervalPolynomial) -> IntervalPolynomial:
+        terms = dict(self.terms)
+        for m, c in other.terms.items():
+            terms[m] = terms[m] + c if m in terms else c
+        return IntervalPolynomial(self.nvars, terms)
+
+    def __neg__(self) -> IntervalPolynomial:
+        return IntervalPolynomial(self.nvars, {m: -c for m, c in self.terms.items()})
+
+    def __sub__(self, other: IntervalPolynomial) -> IntervalPolynomial:
+        return self + (-other)
+
+    def __mul__(self, other: IntervalPolynomial) -> IntervalPolynomial:
+        terms: dict = {}
+        for m1, c1 in self.terms.items():
+            for m2, c2 in other.terms.items():
+                m = tuple(a + b for a, b in zip(m1, m2))
+                terms[m] = terms[m] + c1 * c2 if m in terms else c1 * c2
+        return IntervalPolynomial(self.nvars, terms)
+
+    def shifted(self, shift: list, keep_constant: bool = True) -> IntervalPolynomial:
+        """p(u + s) for the interval vector s (binomial expansion); ``keep_constant=False`` drops p(s)."""
+        terms: dict = {}
+        for m, c in self.terms.items():
+            parts = [{(0,) * self.nvars: c}]
+            for i, k in enumerate(m):
+                factor = {tuple(j if l == i else 0 for l in range(self.nvars)): math.comb(k, j) * shift[i] ** (k - j)
+                          for j in range(k + 1)}
+                parts = [{tuple(a + b for a, b in zip(e1, e2)): v1 * v2 for e1, v1 in p.items() for e2, v2 in
+                          factor.items()} for p in parts]
+            for e, v in parts[0].items():
+                terms[e] = terms[e] + v if e in terms else v
+        if not keep_constant:
+            terms.pop((0,) * self.nvars, None)
+        return IntervalPolynomial(self.nvars, terms)
+
+    def magnitudes(self) -> dict[tuple[int, ...], Fraction]:
+        """Each coefficient's largest |value| over its interval, as an exact rational upper bound."""
+        return {m: max(abs(exact_of(c.a)), abs(exact_of(c.b))) for m, c in self.terms.items()}
+
+
+def _point(value: Fraction):
+    """The narrowest mpmath.iv interval holding the rational value (outward-rounded division)."""
+    return mpmath.iv.mpf(value.numerator) / value.denominator
+
+
+def robust_absorb(difference: IntervalPolynomial, absorbing: list[dict]) -> str:
+    """'' when m'(Q + dQ)m = p + d is SOS for every d in ``difference`` (module docstring), else why not."""
+    matrices = [[[fraction(v) for v in row] for row in g["gram"]] for g in absorbing]
+    slots: dict[tuple[int, ...], int] = {}
+    for b, g in enumerate(absorbing):
+        basis = [tuple(int(e) for e in m) for m in g["basis"]]
+        for i, mi in enumerate(basis):
+            for j, mj in enumerate(basis):
+                if matrices[b][i][i] != 0 and matrices[b][j][j] != 0:  # a facially reduced row stays zero
+                    key = tuple(x + y for x, y in zip(mi, mj))
+                    slots[key] = slots.get(key, 0) + 1
+    tau2 = Fraction(0)
+    for monomial, bound in difference.magnitudes().items():
+        if bound == 0:
+            continue
+        if monomial not in slots:
+            return f"the monomial {list(monomial)} moves by up to {float(bound):.3g} and no Gram entry can absorb it"
+        tau2 += bound * bound / slots[monomial]
+    tau = Fraction(math.sqrt(float(tau2))) * Fraction(1 + 2**-30) + Fraction(1, 2**1074)
+    while tau * tau < tau2:  # float sqrt rounded down: make tau an exact upper bound
+        tau *= 2
+    for g, q in zip(absorbing, matrices):
+        active = [i for i in range(len(q)) if q[i][i] != 0]
+        shifted = [[q[i][j] - (tau if i == j else 0) for j in active] for i in active]
+        ok, why = psd_by_ldl(shifted) if active else (True, "")
+        if not ok:
+            return f"Gram {g['name']} minus tau = {float(tau):.3g} times I: not PSD ({why})"
+    return ""
+
+
+def _rational(d: dict, n: int) -> IntervalPolynomial:
+    return IntervalPolynomial.exact(RationalPolynomial.from_dict(d, n))
+
+
+def _gram(sos: dict, name: str) -> IntervalPolynomial:
+    block = next(g for g in sos["exact"]["grams"] if g["name"] == name)
+    return IntervalPolynomial.exact(RationalPolynomial.from_gram(block["basis"], block["gram"]))
+
+
+def _true_equalities(data: dict, z_star: list, n: int) -> list[IntervalPolynomial] | str:
+    """Each stored equality as the circle relation of its sin/cos pair in u (zero at u = 0), or why not."""
+    names = list(data["V"]["z_of_eta"])
+    texts = [str(data["V"]["z_of_eta"][w]).replace(" ", "") for w in names]
+    out = []
+    for e in data["region"].get("equalities", []):
+        squares = [i for i in range(n) if any(int(x[i]) == 2 and sum(map(int, x)) == 2 for x in e["exponents"])]
+        pair = sorted(texts[i][:4] for i in squares)
+        if len(squares) != 2 or pair != ["cos(", "sin("] or texts[squares[0]][3:] != texts[squares[1]][3:]:
+            return "an equality is not the circle relation of a sin/cos pair of one eta"
+        unit = [tuple(int(i == j) for j in range(n)) for i in squares]
+        terms = {tuple(2 * x for x in m): mpmath.iv.mpf(1) for m in unit}
+        terms.update({m: 2 * z_star[i] for m, i in zip(unit, squares)})
+        out.append(IntervalPolynomial(n, terms))
+    return out
+
+
+def robust_identities(data: dict, derived, flow: tuple[RationalPolynomial, ...], box: Enclosure
+                      ) -> tuple[dict[str, tuple[IntervalPolynomial, str]], str]:
+    """{identity name: (its p rebuilt in u over every w* of the box, the proof section)} and the box W's size."""
+    V_data, proof, region = data["V"], data["proof"], data["region"]
+    names = list(V_data["z_of_eta"])
+    n = len(names)
+    eta = {str(s): s for s in derived.zd.eta}
+    z = [parse_expression(V_data["z_of_eta"][w], eta, key="V.z_of_eta") for w in names]
+    c = [Fraction(float(x)) for x in V_data["z_e"]]
+    iv = mpmath.iv
+    z_star = [interval_value(zi, box_intervals(box, derived.zd.eta)) for zi in z]
+    shift = [zs - iv.mpf(ci.numerator) / ci.denominator for zs, ci in zip(z_star, c)]
+    V = _rational(V_data["polynomial"], n)
+    epsilon = _point(Fraction(float(proof["epsilon"])))
+    eps = IntervalPolynomial(n, {tuple(2 * int(i == j) for j in range(n)): epsilon for i in range(n)})
+    G = [IntervalPolynomial.exact(f).shifted(shift, keep_constant=False) for f in flow]
+    g_u = [_rational(g, n).shifted(shift) for g in region.get("constraints", [])]
+    e_u = _true_equalities(data, z_star, n)
+    if isinstance(e_u, str):
+        raise ValueError(e_u)
+    multipliers = {k: _rational(v, n) for k, v in proof.get("multipliers", {}).items() if isinstance(v, dict)}
+    sos = proof["sos"]
+    positive = V - eps
+    for k, e in enumerate(e_u):
+        positive = positive - multipliers[f"l{k}"] * e
+    decrease = IntervalPolynomial(n) - eps
+    for i, Gi in enumerate(G):
+        decrease = decrease - _diff(V_data["polynomial"], n, i) * Gi
+    rho_multiplier = proof.get("multipliers", {}).get("rho_multiplier")
+    if rho_multiplier:
+        rho = IntervalPolynomial(n, {(0,) * n: _point(Fraction(float(region["rho"])))})
+        decrease = decrease - _gram(sos, rho_multiplier) * (rho - V)
+    else:
+        for i, g in enumerate(g_u):
+            decrease = decrease - _gram(sos, f"s{i}") * g
+        for k, e in enumerate(e_u):
+            decrease = decrease - multipliers[f"m{k}"] * e
+    out = {"V_positive": (positive, "proof.sos"), "V_decrease": (decrease, "proof.sos")}
+    sub = proof.get("sublevel")
+    if sub:
+        rho_box = IntervalPolynomial(n, {(0,) * n: _point(Fraction(float(sub["rho"])))})
+        sub_multipliers = {k: _rational(v, n) for k, v in sub.get("multipliers", {}).items()}
+        for i, g in enumerate(g_u):
+            expr = V - rho_box + _gram(sub["sos"], f"t{i}") * g
+            for k, e in enumerate(e_u):
+                expr = expr - sub_multipliers[f"l{i}_{k}"] * e
+            out[f"sublevel{i}"] = (expr, "proof.sublevel.sos")
+    width = max(max(abs(exact_of(s.a)), abs(exact_of(s.b))) for s in shift)
+    return out, f"|z(e*) - z_e| <= {float(width):.2g}"
+
+
+def _diff(d: dict, n: int, i: int) -> IntervalPolynomial:
+    return IntervalPolynomial.exact(RationalPolynomial.from_dict(d, n).diff(i))
+
+
+def check_robust_sos(data: dict[str, Any], derived, link, report: CheckReport) -> None:
+    """The module docstring's proof, for a certificate whose ``proof.equilibrium`` is a Krawczyk box."""
+    record = (data.get("proof") or {}).get("equilibrium") or {}
+    if record.get("kind") != "enclosure" or link is None or link.flow is None or link.offset is None:
+        return
+    box = Enclosure.from_dict(record["enclosure"])
+    with interval_precision(PRECISION_BITS):
+        try:
+            identities, size = robust_identities(data, derived, link.flow, box)
+        except (ValueError, KeyError, StopIteration) as error:
+            report.add("SOS identities hold for the true flow about the true equilibrium in the Krawczyk box "
+                       "(robust exact test)", False, str(error))
+            return
+        sections = {"proof.sos": data["proof"]["sos"], "proof.sublevel.sos": (data["proof"].get("sublevel") or {}).get("sos")}
+        failures, done = [], []
+        for section, sos in sections.items():
+            if sos is None:
+                continue
+            stored = verify_exact(sos)  # p = m'Qm exactly, Q PSD, for the stored data
+            failures += [f"{section}: {why}" for why in stored.failures]
+            exact = {i["name"]: i for i in sos["exact"]["identities"]}
+            grams = {g["name"]: g for g in sos["exact"]["grams"]}
+            for identity in sos["identities"]:
+                name = identity["name"]
+                if identity["kind"] != "sos" or name not in identities or identities[name][1] != section:
+                    continue
+                p = IntervalPolynomial.exact(RationalPolynomial.from_dict(exact[name]["p"], len(sos["variables"])))
+                why = robust_absorb(identities[name][0] - p, [grams[b] for b in identity["grams"]])
+                failures += [f"{name}: {why}"] if why else []
+                done += [] if why else [name]
+        missing = [name for name in identities if name not in done and not any(name in f for f in failures)]
+        failures += [f"{name}: no such identity in the proof" for name in missing]
+    report.add("SOS identities hold for the true flow about the true equilibrium e* in the Krawczyk box, for every "
+               "shift the box allows (V centred at e*; interval coefficients, exact LDL' of Q - tau I)",
+               not failures, "; ".join(failures) if failures else f"{', '.join(done)}; {size}")
