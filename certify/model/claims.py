@@ -27,6 +27,8 @@ The levels are kept apart (DESIGN.md, "Verdicts and claims"):
 
 from __future__ import annotations
 
+from fractions import Fraction
+
 from typing import Any
 
 from certify.model.bounded_claims import bounded_claims
@@ -86,7 +88,13 @@ def _zero_dynamics_claim(data: dict) -> dict:
         law = f"the nonnegative feedback mu = kappa(eta) = {kappa.get('expression')}" + (
             " (at the problem's gamma)" if "gamma" in str(kappa.get("expression")) else "")
         definition = "Def. 4, positive feedback" if condition != "closed-loop" else "Def. 6, closed loop"
-    statement = (f"The CBF zero dynamics{_policy(data)} converge to eta_e = {_fmt(eta_e)} under {law} "
+    target = f"eta_e = {_fmt(eta_e)}"
+    boxed = ((data.get("proof") or {}).get("equilibrium") or {}).get("kind") == "enclosure"
+    if boxed:  # irrational: certify.certificate.robust_equilibrium proves V about the true one, over the box
+        radius = float(Fraction(str(data["proof"]["equilibrium"]["enclosure"]["radius"])))
+        target = (f"the equilibrium e* ~ {_fmt(eta_e)} (the one zero of q(., mu_e) in the proved box of radius "
+                  f"{radius:.1e} about eta_e; V centred at e*)")
+    statement = (f"The CBF zero dynamics{_policy(data)} converge to {target} under {law} "
                  f"{_region_text(region, 'internal state', '{{V(eta) <= {rho}}} (V of this certificate)')} ({definition}).")
     return {"kind": "zero-dynamics", "condition": condition, "statement": statement,
             "region": {k: region.get(k) for k in ("kind", "rho") if k in region},

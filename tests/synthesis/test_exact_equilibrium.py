@@ -6,7 +6,8 @@ exact equilibrium. eta' = -sin(eta) + mu/2: eta = asin(mu/2), pi/6 at mu = 1; wi
 sin(eta) = 2t/(1+t^2) and mu = 4t/(1+t^2) is an exact equilibrium. eta' = cos(eta) - eta + mu: eta is bare
 as well as inside cos, so no such curve. e1' = -e1 + mu, e2' = 2 - e2^2: e2 = sqrt(2) whatever mu, so no
 rational point exists; the equilibrium (mu, sqrt(2)) at mu = 0 gets a box proved by the Krawczyk test, and a
-box moved off sqrt(2) must fail ``certify check``. Every exact point is re-verified here in Fraction arithmetic.
+box moved off sqrt(2) must fail ``certify check``; the flow is rebuilt exactly at the
+rational shift (certify.certificate.robust_equilibrium proves the identities about sqrt(2) itself). Every exact point is re-verified here in Fraction arithmetic.
 """
 
 from __future__ import annotations
@@ -124,7 +125,7 @@ def test_an_irrational_equilibrium_mu_cannot_move_gets_a_proved_box():
     assert radius <= Fraction(1, 10**14)
     assert not _failed(copy.deepcopy(data))
     flow = next(n for n, _, _ in check_certificate(copy.deepcopy(data)).checks if n.startswith("proof.flow is"))
-    assert "sampled" in flow and "Krawczyk box" in flow  # no exact rational shift: the link says it is sampled
+    assert "(exact)" in flow and "Krawczyk box" in flow and "sampled" not in flow  # rebuilt at the rational shift
     bad = copy.deepcopy(data)
     bad["proof"]["equilibrium"]["enclosure"]["midpoint"][1] = str(b_mid + Fraction(1, 10**12))  # misses sqrt(2)
     assert any("Krawczyk" in name for name in _failed(bad))
