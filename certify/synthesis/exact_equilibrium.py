@@ -191,7 +191,8 @@ def equilibrium_record(zd: ZeroDynamics, point, mu_exact, eta_e, mu_e: float, ka
     "exact": mu and every coordinate as text ("p/q", or "2*atan(p/q)" for an angle), with q(eta, mu) = 0
     exactly (``kappa``: mu is kappa(eta), the positive-feedback case). "enclosure": mu read as the
     rational its float is, and a box proved to hold exactly one zero of q(., mu) (the float point's
-    shift is then not exact; the limitation is stated in docs/limitations.md). None when neither exists.
+    shift is then not an equilibrium; certify.certificate.robust_equilibrium re-proves the SOS identities
+    about the true zero for every point of the box). None when neither exists.
     """
     def readable(v) -> bool:
         return v.is_Rational or (v.func == sympy.Mul and len(v.args) == 2 and v.args[0] == 2
