@@ -59,35 +59,50 @@ def rational(value: float) -> sympy.Rational:
     return sympy.Rational(Fraction(float(value)))
 
 
-def input_map(nf: NormalForm, loop: ClosedLoop, gamma: float) -> tuple[sympy.Expr, list[sympy.Expr], list | None]:
-    """(u_0, g, z(x0)) exactly: the law's input u(z) = u_0 + g'z at gamma and x0's coordinates (None: no x0).
+def law_in_z(nf: NormalForm, loop: ClosedLoop, gamma: float, kappa_eta: sympy.Expr | None = None):
+    """(N, b, z, z0) exactly: the law's input u = N(z) / b(z) at gamma, the loop's symbols z and x0's z0 (None: no x0).
 
-    z = (w, e): phi = Gamma kappa_gamma + D w, eta = eta_e + e (eq. error-dynamics, the loop's
-    coordinates), kappa_gamma = s^power mu_e, s = gamma / gamma_ref, all in rationals; mu uses the k of
-    this gamma (mu = L_f^r h + L_g L_f^(r-1) h u + k(gamma)' xi).
+    z = (w, e): phi = Gamma kappa_gamma(eta) + D w, eta = eta_e + e (eq. error-dynamics, the loop's
+    coordinates), kappa_gamma = s^power kappa(eta), s = gamma / gamma_ref, all in rationals (every float read as
+    the exact rational it is); kappa(eta) is ``kappa_eta`` (over the problem's eta symbols; None: the constant
+    mu_e of the loop). mu = L_f^r h + L_g L_f^(r-1) h u + k(gamma)' xi = a(x) + b(x) u, so mu = kappa_gamma needs
+    N = kappa_gamma - a(x(z)) and b = L_g L_f^(r-1) h (x(z)).
     """
-    (u,) = nf.problem.inputs
     r = nf.relative_degree
     s = rational(gamma) / rational(loop.gamma_ref)
     cas = cascade([rational(c) * rational(loop.gamma_ref) * s for c in loop.ratios])
     D = sympy.diag(*[s**i for i in range(r)])
     eta_point, mu_value, _ = exact_shift(nf, loop.eta_e, loop.mu_e)
     eta_point = [rational(v) if isinstance(v, sympy.Float) else v for v in eta_point]
-    kappa = s**loop.kappa_power * (rational(mu_value) if isinstance(mu_value, sympy.Float) else mu_value)
+    if kappa_eta is None:
+        kappa_eta = rational(mu_value) if isinstance(mu_value, sympy.Float) else mu_value
+    kappa_eta = sympy.sympify(kappa_eta).xreplace({f: rational(f) for f in sympy.sympify(kappa_eta).atoms(sympy.Float)})
     z = [sympy.Symbol(name, real=True) for name in loop.variables]
     w, e = sympy.Matrix(z[:r]), z[r:]
+    eta_sub = dict(zip(nf.eta_symbols, [p + ej for p, ej in zip(eta_point, e)]))
+    kappa = s**loop.kappa_power * sympy.expand(kappa_eta.subs(eta_sub))
     xi = dict(zip(nf.xi_symbols, cas.T.inv() * (cas.Gamma * kappa + D * w)))
-    eta = dict(zip(nf.eta_symbols, [p + ej for p, ej in zip(eta_point, e)]))
+    eta = {symbol: p + ej for symbol, p, ej in zip(nf.eta_symbols, eta_point, e)}
     x = {state: expr.subs(xi).subs(eta) for state, expr in nf.inversion.solved.items()}
     a = nf.lie_derivatives[r] + sum((k * xi_x for k, xi_x in zip(cas.k, nf.xi)), sympy.Integer(0))
-    law = sympy.expand((kappa - a.subs(x)) / nf.LgLf[0].subs(x))  # mu(x, u) = a(x) + LgLf u at this gamma
-    u0, g = law.subs({v: 0 for v in z}), [sympy.diff(law, v) for v in z]
+    numerator, denominator = sympy.expand(kappa - a.subs(x)), sympy.expand(nf.LgLf[0].subs(x))
     z0 = None
     if nf.problem.x0 is not None:
         x0 = {state: rational(v) for state, v in zip(nf.problem.states, nf.problem.x0)}
         xi0 = sympy.Matrix([sympy.expand(v.subs(x0)) for v in nf.xi])
-        w0 = D.inv() * (cas.T * xi0 - cas.Gamma * kappa)
-        z0 = [*list(w0), *[sympy.expand(v.subs(x0)) - p for v, p in zip(nf.eta, eta_point)]]
+        eta0 = [sympy.expand(v.subs(x0)) for v in nf.eta]
+        kappa0 = s**loop.kappa_power * kappa_eta.subs(dict(zip(nf.eta_symbols, eta0)))
+        w0 = D.inv() * (cas.T * xi0 - cas.Gamma * kappa0)
+        z0 = [*[sympy.expand(v) for v in w0], *[v - p for v, p in zip(eta0, eta_point)]]
+    return numerator, denominator, z, z0, x
+
+
+def input_map(nf: NormalForm, loop: ClosedLoop, gamma: float) -> tuple[sympy.Expr, list[sympy.Expr], list | None]:
+    """(u_0, g, z(x0)) exactly: the law's input u(z) = u_0 + g'z at gamma (linear system, constant kappa; law_in_z)
+    and x0's coordinates (None: no x0)."""
+    numerator, denominator, z, z0, _ = law_in_z(nf, loop, gamma)
+    law = sympy.expand(numerator / denominator)
+    u0, g = law.subs({v: 0 for v in z}), [sympy.diff(law, v) for v in z]
     return u0, g, z0
 
 
@@ -107,10 +122,13 @@ def _not_attempted(nf: NormalForm, certificate: Certificate) -> str | None:
     kappa = certificate.kappa or {}
     if certificate.verdict != "certified" or not nf.problem.input_bounds:
         return "no zero-dynamics certificate or no input bounds"
-    if not nf.problem.is_linear or nf.multi_input or kappa.get("kind") != "constant":
-        return ("the bounded full-state region is implemented for linear single-input systems with a constant "
-                f"kappa (here: {'linear' if nf.problem.is_linear else 'nonlinear'}, {len(nf.problem.inputs)} "
-                f"input(s), kappa {kappa.get('kind')!r})")
+    if not nf.problem.is_linear:
+        from certify.gamma.bounded_nonlinear import not_supported
+
+        return not_supported(nf, certificate)
+    if nf.multi_input or kappa.get("kind") != "constant":
+        return ("the bounded full-state region of a linear system is implemented for one input and a constant "
+                f"kappa (here: {len(nf.problem.inputs)} input(s), kappa {kappa.get('kind')!r})")
     if nf.problem.x0 is None:
         return "the admissible gammas are decided for the problem's x0, and the problem has none"
     return None
@@ -125,17 +143,12 @@ def bounded_full_state(nf: NormalForm, certificate: Certificate) -> dict[str, An
         loop = closed_loop(nf, certificate)
     except CertifyError as error:
         return {"status": "not-attempted", "reason": f"no closed loop: {error}"}
+    if not nf.problem.is_linear:
+        return _nonlinear_full_state(nf, loop, certificate)
     (u,) = nf.problem.inputs
     box = nf.problem.input_bounds[u]
     steps = [_step(nf, loop, certificate, box, loop.gamma_ref * factor) for factor in GRID]
-    admissible = [i for i, step in enumerate(steps) if step["outcome"] == "admissible"]
-    run = _longest_run(admissible)
-    interval = [steps[run[0]]["gamma"], steps[run[-1]]["gamma"]] if run else None
-    for i, step in enumerate(steps):
-        if i not in run:
-            step.pop("composite", None)  # only the claimed gammas keep their proof
-            step.pop("rho_u", None)
-            step.pop("W_x0", None)
+    run, interval = _claimed_run(steps)
     reason = (f"admissible at every grid gamma in [{interval[0]:.4g}, {interval[1]:.4g}]" if interval else
               "no grid gamma is admissible: x0 is never inside a certified {W <= rho_u}")
     whole = continuum(nf, loop, box, steps, run, search=lambda s: _searched_P(nf, loop, certificate, box, s)) \
@@ -145,6 +158,32 @@ def bounded_full_state(nf: NormalForm, certificate: Certificate) -> dict[str, An
                   f"{float(sympy.Rational(whole['interval'][1])):.4g}] (exact, certify/gamma/bounded_interval.py)"
     return {"status": "computed", "method": "composite-input-slab", "grid": [loop.gamma_ref * f for f in GRID],
             "steps": steps, "gamma_interval": interval, "reason": reason} | ({"continuum": whole} if whole else {})
+
+
+def _claimed_run(steps: list[dict]) -> tuple[list[int], list[float] | None]:
+    """The longest run of admissible grid gammas and its interval; the other steps lose their proofs."""
+    run = _longest_run([i for i, step in enumerate(steps) if step["outcome"] == "admissible"])
+    for i, step in enumerate(steps):
+        if i not in run:
+            for key in ("composite", "rho_u", "W_x0", "input_proof"):
+                step.pop(key, None)  # only the claimed gammas keep their proof
+    return run, ([steps[run[0]]["gamma"], steps[run[-1]]["gamma"]] if run else None)
+
+
+def _nonlinear_full_state(nf: NormalForm, loop: ClosedLoop, certificate: Certificate) -> dict[str, Any]:
+    """A polynomial system's admissible grid gammas (certify/gamma/bounded_nonlinear.py; no continuum)."""
+    from certify.gamma.bounded_nonlinear import METHOD, nonlinear_step, not_supported
+
+    why = not_supported(nf, certificate, loop)
+    if why:
+        return {"status": "not-attempted", "reason": why}
+    steps = [nonlinear_step(nf, loop, certificate, loop.gamma_ref * factor) for factor in GRID]
+    run, interval = _claimed_run(steps)
+    reason = (f"admissible at every grid gamma in [{interval[0]:.4g}, {interval[1]:.4g}] (S-procedure on "
+              "{W <= rho_u}; nothing is claimed between grid gammas)" if interval else
+              "no grid gamma is admissible: " + "; ".join(f"gamma = {s['gamma']:.4g}: {s['detail']}" for s in steps))
+    return {"status": "computed", "method": METHOD, "grid": [loop.gamma_ref * f for f in GRID], "steps": steps,
+            "gamma_interval": interval, "reason": reason}
 
 
 def _searched_P(nf: NormalForm, loop: ClosedLoop, certificate: Certificate, box, s) -> tuple[float, sympy.Matrix] | None:
