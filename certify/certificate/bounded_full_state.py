@@ -10,7 +10,9 @@ interval's ends are the first and last claimed gammas, every grid gamma between 
 and the grid is GRID times the loop's gamma_ref. Outcomes outside the interval claim nothing. A
 ``continuum`` record (every gamma of an interval, not only grid gammas) is re-proved piece by piece
 with the exact root counts of certify/gamma/bounded_interval.py, each piece with its own stored exact P
-(P > 0 by Sylvester), the pieces tiling the interval from the smallest claimed gamma.
+(P > 0 by Sylvester), the pieces tiling the interval from the smallest claimed gamma. A polynomial system's
+entry (method ``composite-input-sprocedure``, certify/gamma/bounded_nonlinear.py) has the same frame; its
+steps' S-procedure proofs are re-proved by certify/certificate/bounded_nonlinear.py (no continuum).
 """
 
 from __future__ import annotations
@@ -20,11 +22,13 @@ from typing import Any
 import sympy
 
 from certify.certificate.bounded_minphase import computed_entry
+from certify.certificate.bounded_nonlinear import check_nonlinear_step
 from certify.certificate.check_report import CheckReport
 from certify.certificate.exact_composite import rebuild_composite_flows
 from certify.certificate.numbers import check_composite_system, rebuilt_loop
 from certify.certificate.proofs import check_regional_kappa
 from certify.gamma.bounded import GRID, input_map, slab_rho
+from certify.gamma.bounded_nonlinear import KINDS, METHOD
 from certify.gamma.bounded_interval import check_pieces
 from certify.gamma.checks import check_composite
 
@@ -34,18 +38,22 @@ def check_bounded_full_state(section, data: dict[str, Any], derived, report: Che
     entry = computed_entry(section, "full_state", "full state", report)
     if entry is None:
         return
-    problem, nf = derived.problem, derived.nf
+    problem = derived.problem
     steps, interval = entry["steps"], entry.consume("gamma_interval")
     claimed = [i for i, step in enumerate(steps) if interval and interval[0] <= step["gamma"] <= interval[1]]
-    ok = (problem.is_linear and len(problem.inputs) == 1 and entry.get("method") == "composite-input-slab"
-          and problem.x0 is not None and (data.get("kappa") or {}).get("kind") == "constant")
+    kind = (data.get("kappa") or {}).get("kind")
+    linear = entry.get("method") == "composite-input-slab"
+    ok = len(problem.inputs) == 1 and problem.x0 is not None and (
+        problem.is_linear and kind == "constant" if linear else
+        entry.get("method") == METHOD and not problem.is_linear and kind in KINDS)
     ok = ok and (not interval or (bool(claimed) and steps[claimed[0]]["gamma"] == interval[0]
                                   and steps[claimed[-1]]["gamma"] == interval[1]))
     for step in steps:
         step.consume("outcome")
         step.consume("detail")
     for i in claimed:
-        ok = _check_step(steps[i], data, derived, report) and ok
+        ok = (_check_step(steps[i], data, derived, report) if linear else
+              _check_nonlinear_step(steps[i], data, derived, report)) and ok
     gamma_ref = None
     if claimed:
         gamma_ref = float(steps[claimed[0]]["composite"]["gamma_ref"])
@@ -54,6 +62,9 @@ def check_bounded_full_state(section, data: dict[str, Any], derived, report: Che
     report.add("input bounds, full state: the admissible gammas form the stated interval of the grid, each with "
                "its proof", bool(ok), f"interval {interval}, {len(claimed)} claimed gamma(s)")
     if entry.get("continuum") is not None:
+        if not linear:
+            report.add("input bounds, full state: a continuum is claimed for linear systems only", False, "")
+            return
         _check_continuum(entry["continuum"], [steps[i] for i in claimed], data, derived, report)
 
 
@@ -62,10 +73,7 @@ def _check_continuum(record, claimed: list, data: dict[str, Any], derived, repor
     if not claimed:
         report.add("input bounds, full state: the continuum starts at a claimed grid gamma", False, "no claimed gamma")
         return
-    view = {**{k: data.get(k) for k in ("verdict", "condition", "method", "kappa", "eta_e", "mu_e", "V", "problem",
-                                        "meta")},
-            "gamma": {"composite": claimed[0]["composite"], "profile": (data.get("gamma") or {}).get("profile")}}
-    loop = rebuilt_loop(view)
+    loop = rebuilt_loop(composite_view(claimed[0], data))
     (u,) = derived.problem.inputs
     failures = check_pieces(derived.nf, loop, derived.problem.input_bounds[u], record)
     starts = sympy.Rational(record["interval"][0]) == sympy.Rational(claimed[0]["gamma"])
@@ -74,16 +82,22 @@ def _check_continuum(record, claimed: list, data: dict[str, Any], derived, repor
                f"interval {record['interval']}, {len(record['pieces'])} piece(s)" + (f"; {failures}" if failures else ""))
 
 
-def _check_step(step, data: dict[str, Any], derived, report: CheckReport) -> bool:
-    """One claimed gamma: its composite re-checked, rho_u and W(z0) recomputed exactly."""
+def composite_view(step, data: dict[str, Any]) -> dict[str, Any]:
+    """The certificate as the gamma section's checks read it, with this step's composite in place of its own."""
+    return {**{k: data.get(k) for k in ("verdict", "condition", "method", "kappa", "eta_e", "mu_e", "V", "problem",
+                                        "meta")},
+            "gamma": {"composite": step["composite"], "profile": (data.get("gamma") or {}).get("profile")}}
+
+
+def check_step_composite(step, data: dict[str, Any], derived, report: CheckReport):
+    """One claimed gamma's composite re-checked like the gamma section's: (the rebuilt loop, all passed?), or
+    (None, False) when the step is not an admissible one at its own gamma."""
     composite = step["composite"]
     gamma = step["gamma"]
     if step["outcome"] != "admissible" or float(composite["gamma"]) != float(gamma):
         report.add(f"input bounds, full state at gamma = {gamma}: claimed admissible", False, step["outcome"])
-        return False
-    view = {**{k: data.get(k) for k in ("verdict", "condition", "method", "kappa", "eta_e", "mu_e", "V", "problem",
-                                        "meta")},
-            "gamma": {"composite": composite, "profile": (data.get("gamma") or {}).get("profile")}}
+        return None, False
+    view = composite_view(step, data)
     loop = rebuilt_loop(view)
     link = rebuild_composite_flows(view, loop)  # the step's flows, half-spaces and box from exact numbers
     exact = link.flows is not None
@@ -92,6 +106,21 @@ def _check_step(step, data: dict[str, Any], derived, report: CheckReport) -> boo
         report.add(f"input bounds, full state at gamma = {gamma}: {name}", passed, detail)
     check_regional_kappa(data, composite, report, f"input bounds, full state at gamma = {gamma}: ")
     check_composite_system(view, derived, report, link)
+    return loop, all(passed for _, passed, _ in checks)
+
+
+def _check_nonlinear_step(step, data: dict[str, Any], derived, report: CheckReport) -> bool:
+    """One claimed gamma (polynomial system): its composite re-checked, then its S-procedures re-proved."""
+    loop, ok = check_step_composite(step, data, derived, report)
+    return loop is not None and check_nonlinear_step(step, loop, data, derived, report) and ok
+
+
+def _check_step(step, data: dict[str, Any], derived, report: CheckReport) -> bool:
+    """One claimed gamma (linear system): its composite re-checked, rho_u and W(z0) recomputed exactly."""
+    loop, ok = check_step_composite(step, data, derived, report)
+    if loop is None:
+        return False
+    gamma, composite = step["gamma"], step["composite"]
     u0, g, z0 = input_map(derived.nf, loop, float(gamma))
     (u,) = derived.problem.inputs
     P = sympy.Matrix([[sympy.Rational(v) for v in row] for row in composite["P_exact"]])
@@ -99,7 +128,7 @@ def _check_step(step, data: dict[str, Any], derived, report: CheckReport) -> boo
     Z0 = sympy.Matrix(z0)
     W_x0 = (Z0.T * P * Z0)[0, 0]
     ok = (step.consume("rho_u") == sympy.sstr(rho_u) and step.consume("W_x0") == sympy.sstr(W_x0)
-          and bool(W_x0 <= rho_u) and all(passed for _, passed, _ in checks))
+          and bool(W_x0 <= rho_u) and ok)
     report.add(f"input bounds, full state at gamma = {gamma}: x0 in {{W <= rho_u}}, where the law's input stays in U "
                "(exact)", ok, f"u = {sympy.sstr(u0)} + g'z, rho_u = {float(rho_u):.6g}, W(z0) = {float(W_x0):.6g}")
     return ok
