@@ -43,12 +43,12 @@ from certify.gamma.bounded import U_MARGIN, law_in_z, rational
 from certify.gamma.composite import CERTIFIED, build_program, solve_at
 from certify.gamma.loop import ClosedLoop
 from certify.gamma.search import _kappa_square, _zd_decay
+from certify.model.bounded_claims import METHOD
 from certify.model.certificate import Certificate
 from certify.sos import Polynomial, SOSProgram
 from certify.synthesis.bounded_polynomial import kappa_polynomial
 from certify.synthesis.region_kappa import s_procedure
 
-METHOD = "composite-input-sprocedure"
 GRAM_MARGIN = 1e-7
 TIME_LIMIT = 30.0
 RHO_STEPS = 6

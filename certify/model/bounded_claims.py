@@ -9,12 +9,19 @@ re-proved by certify/certificate/bounded_minphase.py).
 certified and x0 lies in the sublevel set of W on which the min-phase law's input stays in U, so the
 full state stays bounded from x0 with u in U (``input_bounds.full_state``, certify/gamma/bounded.py,
 re-proved by certify/certificate/bounded_full_state.py); with a ``continuum`` record also at every gamma
-of a whole interval (certify/gamma/bounded_interval.py). Rendered from the numbers only.
+of a whole interval (certify/gamma/bounded_interval.py). For a polynomial system (method
+composite-input-sprocedure, certify/gamma/bounded_nonlinear.py, re-proved by
+certify/certificate/bounded_nonlinear.py) the sublevel set is proved by S-procedures. Rendered from the
+numbers only.
 """
 
 from __future__ import annotations
 
 from fractions import Fraction
+
+METHOD = "composite-input-sprocedure"
+"""The polynomial systems' full-state method (certify/gamma/bounded_nonlinear.py; the model layer names it, it
+does not import the gamma stage)."""
 
 
 def _box_text(section: dict) -> str:
@@ -39,8 +46,11 @@ def _full_state_claims(section: dict | None) -> list[dict]:
                  "bounded and converges from x0 under the barrier input mu = kappa(eta) with every input in U, at "
                  f"each of the gammas {', '.join(f'{g:.4g}' for g in gammas)} (the smallest gamma, times the "
                  f"problem's profile; admissible from {low} to gamma_max = {interval[1]:.4g} on the grid): there the "
-                 "composite W is certified and x0 lies in {W <= rho_u}, the largest sublevel set of W on which that "
-                 "law's input stays in U (exact).")
+                 "composite W is certified and x0 lies in {W <= rho_u}, " + (
+                     "a sublevel set of W that the state never leaves and on which that law's input stays in U (one "
+                     "S-procedure per side of U, and per side of the domain box where the composite's decrease is "
+                     "proved on that box; each proved in exact arithmetic)." if entry.get("method") == METHOD else
+                     "the largest sublevel set of W on which that law's input stays in U (exact)."))
     whole = entry.get("continuum")
     if whole:
         low_c, high_c = (float(Fraction(v)) for v in whole["interval"])
@@ -51,7 +61,7 @@ def _full_state_claims(section: dict | None) -> list[dict]:
     else:
         statement += " Nothing is claimed between the grid gammas, nor at the grid gammas outside that range."
     return [{"kind": "bounded-full-state", "statement": statement, "gamma_interval": list(interval),
-             "proof": ["input_bounds.full_state"], "check": ["composite-input-slab"]}]
+             "proof": ["input_bounds.full_state"], "check": [entry.get("method") or "composite-input-slab"]}]
 
 
 def _zero_dynamics_claims(section: dict | None) -> list[dict]:
