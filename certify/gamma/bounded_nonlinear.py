@@ -39,7 +39,7 @@ import sympy
 
 from certify.analysis.normal_form import NormalForm
 from certify.errors import CertifyError
-from certify.gamma.bounded import U_MARGIN, law_in_z, rational
+from certify.gamma.bounded_law import U_MARGIN, law_in_z
 from certify.gamma.composite import CERTIFIED, build_program, solve_at
 from certify.gamma.loop import ClosedLoop
 from certify.gamma.search import _kappa_square, _zd_decay
