@@ -132,9 +132,17 @@ def _nonlinear_full_state(nf: NormalForm, loop: ClosedLoop, certificate: Certifi
     run, interval = _claimed_run(steps)
     reason = (f"admissible at every grid gamma in [{interval[0]:.4g}, {interval[1]:.4g}] (S-procedure on "
               "{W <= rho_u}; nothing is claimed between grid gammas)" if interval else
-              "no grid gamma is admissible: " + "; ".join(f"gamma = {s['gamma']:.4g}: {s['detail']}" for s in steps))
+              "no grid gamma is admissible: " + _details(steps))
     return {"status": "computed", "method": METHOD, "grid": [loop.gamma_ref * f for f in GRID], "steps": steps,
             "gamma_interval": interval, "reason": reason}
+
+
+def _details(steps: list[dict]) -> str:
+    """The steps' details, once when every grid gamma failed for the same reason."""
+    details = {step["detail"] for step in steps}
+    if len(details) == 1:
+        return f"at every grid gamma, {details.pop()}"
+    return "; ".join(f"gamma = {step['gamma']:.4g}: {step['detail']}" for step in steps)
 
 
 def _searched_P(nf: NormalForm, loop: ClosedLoop, certificate: Certificate, box, s) -> tuple[float, sympy.Matrix] | None:
