@@ -63,12 +63,24 @@ class IntervalPolynomial:
     def __sub__(self, other: IntervalPolynomial) -> IntervalPolynomial:
         return self + (-other)
 
-    def __mul__(self, other: IntervalPolynomial) -> IntervalPolynomial:
+    def __mul__(self, other: IntervalPolynomial | Fraction | int) -> IntervalPolynomial:
+        if not isinstance(other, IntervalPolynomial):  # a rational scalar
+            factor = _point(Fraction(other))
+            return IntervalPolynomial(self.nvars, {m: c * factor for m, c in self.terms.items()})
         terms: dict = {}
         for m1, c1 in self.terms.items():
             for m2, c2 in other.terms.items():
                 m = tuple(a + b for a, b in zip(m1, m2))
                 terms[m] = terms[m] + c1 * c2 if m in terms else c1 * c2
+        return IntervalPolynomial(self.nvars, terms)
+
+    def diff(self, index: int) -> IntervalPolynomial:
+        """d/du_index (exact: integer multiples of the intervals)."""
+        terms: dict = {}
+        for m, c in self.terms.items():
+            if m[index]:
+                key = m[:index] + (m[index] - 1,) + m[index + 1:]
+                terms[key] = terms[key] + c * m[index] if key in terms else c * m[index]
         return IntervalPolynomial(self.nvars, terms)
 
     def shifted(self, shift: list, keep_constant: bool = True) -> IntervalPolynomial:
@@ -125,6 +137,24 @@ def robust_absorb(difference: IntervalPolynomial, absorbing: list[dict]) -> str:
         if not ok:
             return f"Gram {g['name']} minus tau = {float(tau):.3g} times I: not PSD ({why})"
     return ""
+
+
+def absorb_identities(identities: dict[str, IntervalPolynomial], sos: dict, section: str) -> tuple[list[str], list[str]]:
+    """(failures, proved names): each SOS identity of ``sos`` named in ``identities`` holds for every polynomial its
+    interval p allows (``robust_absorb`` against the stored exact p = m'Qm, which ``verify_exact`` re-proves first)."""
+    stored = verify_exact(sos)  # p = m'Qm exactly, Q PSD, for the stored data
+    failures, done = [f"{section}: {why}" for why in stored.failures], []
+    exact = {i["name"]: i for i in sos["exact"]["identities"]}
+    grams = {g["name"]: g for g in sos["exact"]["grams"]}
+    for identity in sos["identities"]:
+        name = identity["name"]
+        if identity["kind"] != "sos" or name not in identities:
+            continue
+        p = IntervalPolynomial.exact(RationalPolynomial.from_dict(exact[name]["p"], len(sos["variables"])))
+        why = robust_absorb(identities[name] - p, [grams[b] for b in identity["grams"]])
+        failures += [f"{name}: {why}"] if why else []
+        done += [] if why else [name]
+    return failures, done
 
 
 def _rational(d: dict, n: int) -> IntervalPolynomial:
@@ -224,20 +254,10 @@ def check_robust_sos(data: dict[str, Any], derived, link, report: CheckReport) -
         sections = {"proof.sos": data["proof"]["sos"], "proof.sublevel.sos": (data["proof"].get("sublevel") or {}).get("sos")}
         failures, done = [], []
         for section, sos in sections.items():
-            if sos is None:
-                continue
-            stored = verify_exact(sos)  # p = m'Qm exactly, Q PSD, for the stored data
-            failures += [f"{section}: {why}" for why in stored.failures]
-            exact = {i["name"]: i for i in sos["exact"]["identities"]}
-            grams = {g["name"]: g for g in sos["exact"]["grams"]}
-            for identity in sos["identities"]:
-                name = identity["name"]
-                if identity["kind"] != "sos" or name not in identities or identities[name][1] != section:
-                    continue
-                p = IntervalPolynomial.exact(RationalPolynomial.from_dict(exact[name]["p"], len(sos["variables"])))
-                why = robust_absorb(identities[name][0] - p, [grams[b] for b in identity["grams"]])
-                failures += [f"{name}: {why}"] if why else []
-                done += [] if why else [name]
+            if sos is not None:
+                more, proved = absorb_identities({k: p for k, (p, where) in identities.items() if where == section},
+                                                 sos, section)
+                failures, done = failures + more, done + proved
         missing = [name for name in identities if name not in done and not any(name in f for f in failures)]
         failures += [f"{name}: no such identity in the proof" for name in missing]
     report.add("SOS identities hold for the true flow about the true equilibrium e* in the Krawczyk box, for every "
