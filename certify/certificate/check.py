@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 
 from certify.certificate import (comparison, designed_cascade, designed_policy, exact_composite, exact_flow,
-                                 input_bounds, kappa_region, numbers, proofs, provenance, robust_equilibrium, saturated,
-                                 sector)
+                                 input_bounds, kappa_region, numbers, proofs, provenance, robust_composite, robust_equilibrium,
+                                 saturated, sector)
 from certify.certificate.check_report import CheckReport
 from certify.certificate.coverage import track, unchecked
 from certify.certificate.equilibrium import check_exact_equilibrium
@@ -121,6 +121,8 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
                                composite_link.box if exact_loop else None,
                                composite_link.halfspaces if exact_loop else None,
                                composite_link.denominator if exact_loop else None)
+    if exact_loop and composite_link.offsets is not None:  # a Krawczyk box: the proof about the true rest point
+        robust_composite.check_robust_composite(data, composite_link, report)
     numbers.check_gamma_numbers(data, derived, report, composite_link)
     if verdict == "certified":
         designed_cascade.check_designed_cascade(data, derived, report)

@@ -15,7 +15,10 @@ The pieces' half-spaces (a saturated kappa: mu_e - K e >= 0 and its complement, 
 for max(0, p)) are rebuilt the same way (certify.gamma.exact_loop) and replace the stored ones in the exact
 identities. Not rebuilt exactly (the sampled comparison of certify.certificate.numbers stays, and says so):
 recast (trigonometric or rational) loops, designed kappas whose expression has float coefficients, and loops
-with neither an exact equilibrium shift nor stored floats that are an exact rest point. The domain's box
+with neither an exact equilibrium shift nor stored floats that are an exact rest point. A Krawczyk-boxed (irrational)
+equilibrium is the exception to the last: the loop is rebuilt exactly at the stored floats read exactly, its
+offset F(0) != 0 kept apart (``offsets``), and certify.certificate.robust_composite proves the identities about
+the loop's true rest point. The domain's box
 inequalities g(z) >= 0 of the S-procedure are rebuilt the same way (x's bounds through x(z) at gamma_min)
 and replace the stored ones in the exact identities; the stored box must agree like the flow.
 """
@@ -50,12 +53,16 @@ class ExactComposite:
     halfspaces: tuple[tuple[RationalPolynomial, ...], ...] = ()  # per piece its half-spaces h(z) >= 0, exactly
     denominator: RationalPolynomial | None = None  # a recast loop's common denominator D, exactly
     box_gap: float = 0.0  # a recast arc constraint with a transcendental cos(w): the stored one's gap to it
+    offsets: tuple[tuple[Fraction, ...], ...] | None = None  # a Krawczyk-boxed equilibrium: per piece F_exact(0) != 0,
+    # removed from ``flows`` (certify.certificate.robust_composite proves the identities about the true rest point)
 
 
 def rebuild_composite_flows(data: dict[str, Any], loop) -> ExactComposite:
     """F_exact of the module docstring for the stored composite, from the rebuilt closed ``loop``."""
     composite = data["gamma"]["composite"]
-    built = loop.exact_flows() if loop.exact_flows is not None else "the loop has no exact rebuild"
+    boxed = ((data.get("proof") or {}).get("equilibrium") or {}).get("kind") == "enclosure" and loop.recast is None
+    built = "the loop has no exact rebuild" if loop.exact_flows is None else \
+        loop.exact_flows(require_rest=False) if boxed else loop.exact_flows()
     if isinstance(built, str):
         return ExactComposite(None, ("a recast loop: " if loop.recast is not None else "") + built)
     raw, raw_box, raw_halfspaces, how = built[:4]
@@ -72,8 +79,16 @@ def rebuild_composite_flows(data: dict[str, Any], loop) -> ExactComposite:
     if any(p is None for piece in exact + halfspaces for p in piece) or any(g is None for g in box) or (
             len(built) > 4 and denominator is None):
         return ExactComposite(None, "the closed loop is not a polynomial with rational coefficients in z")
+    offsets = None
+    if boxed:  # the float shift is no rest point: F(0) is the offset, kept apart as for the zero dynamics' flow
+        origin = (0,) * len(symbols)
+        offsets = tuple(tuple(F.terms.get(origin, Fraction(0)) for F in piece) for piece in exact)
+        exact = [[RationalPolynomial(F.nvars, {m: c for m, c in F.terms.items() if any(m)}) for F in piece]
+                 for piece in exact]
+        size = max((float(abs(c)) for piece in offsets for c in piece), default=0.0)
+        how += f", the offset F(0) (max |.| = {size:.2g}) kept apart"
     return ExactComposite(tuple(tuple(piece) for piece in exact), f"{how} and gamma_min read exactly", tuple(box),
-                          tuple(tuple(piece) for piece in halfspaces), denominator, box_gap)
+                          tuple(tuple(piece) for piece in halfspaces), denominator, box_gap, offsets)
 
 
 def _transcendental_arcs(box, raw_box, stored, symbols):

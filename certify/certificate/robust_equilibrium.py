@@ -49,7 +49,7 @@ class IntervalPolynomial:
 
     @classmethod
     def exact(cls, p: RationalPolynomial) -> IntervalPolynomial:
-        return cls(p.nvars, {m: _point(c) for m, c in p.terms.items()})
+        return cls(p.nvars, {m: point_interval(c) for m, c in p.terms.items()})
 
     def __add__(self, other: IntervalPolynomial) -> IntervalPolynomial:
         terms = dict(self.terms)
@@ -65,7 +65,7 @@ class IntervalPolynomial:
 
     def __mul__(self, other: IntervalPolynomial | Fraction | int) -> IntervalPolynomial:
         if not isinstance(other, IntervalPolynomial):  # a rational scalar
-            factor = _point(Fraction(other))
+            factor = point_interval(Fraction(other))
             return IntervalPolynomial(self.nvars, {m: c * factor for m, c in self.terms.items()})
         terms: dict = {}
         for m1, c1 in self.terms.items():
@@ -104,7 +104,7 @@ class IntervalPolynomial:
         return {m: max(abs(exact_of(c.a)), abs(exact_of(c.b))) for m, c in self.terms.items()}
 
 
-def _point(value: Fraction):
+def point_interval(value: Fraction):
     """The narrowest mpmath.iv interval holding the rational value (outward-rounded division)."""
     return mpmath.iv.mpf(value.numerator) / value.denominator
 
@@ -196,7 +196,7 @@ def robust_identities(data: dict, derived, flow: tuple[RationalPolynomial, ...],
     z_star = [interval_value(zi, box_intervals(box, derived.zd.eta)) for zi in z]
     shift = [zs - iv.mpf(ci.numerator) / ci.denominator for zs, ci in zip(z_star, c)]
     V = _rational(V_data["polynomial"], n)
-    epsilon = _point(Fraction(float(proof["epsilon"])))
+    epsilon = point_interval(Fraction(float(proof["epsilon"])))
     eps = IntervalPolynomial(n, {tuple(2 * int(i == j) for j in range(n)): epsilon for i in range(n)})
     G = [IntervalPolynomial.exact(f).shifted(shift, keep_constant=False) for f in flow]
     g_u = [_rational(g, n).shifted(shift) for g in region.get("constraints", [])]
@@ -213,7 +213,7 @@ def robust_identities(data: dict, derived, flow: tuple[RationalPolynomial, ...],
         decrease = decrease - _diff(V_data["polynomial"], n, i) * Gi
     rho_multiplier = proof.get("multipliers", {}).get("rho_multiplier")
     if rho_multiplier:
-        rho = IntervalPolynomial(n, {(0,) * n: _point(Fraction(float(region["rho"])))})
+        rho = IntervalPolynomial(n, {(0,) * n: point_interval(Fraction(float(region["rho"])))})
         decrease = decrease - _gram(sos, rho_multiplier) * (rho - V)
     else:
         for i, g in enumerate(g_u):
@@ -223,7 +223,7 @@ def robust_identities(data: dict, derived, flow: tuple[RationalPolynomial, ...],
     out = {"V_positive": (positive, "proof.sos"), "V_decrease": (decrease, "proof.sos")}
     sub = proof.get("sublevel")
     if sub:
-        rho_box = IntervalPolynomial(n, {(0,) * n: _point(Fraction(float(sub["rho"])))})
+        rho_box = IntervalPolynomial(n, {(0,) * n: point_interval(Fraction(float(sub["rho"])))})
         sub_multipliers = {k: _rational(v, n) for k, v in sub.get("multipliers", {}).items()}
         for i, g in enumerate(g_u):
             expr = V - rho_box + _gram(sub["sos"], f"t{i}") * g

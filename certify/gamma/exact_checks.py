@@ -17,49 +17,57 @@ from certify.sos.rational import fraction
 
 
 def exact_identities(data: dict, flows=None, box=None, halfspaces=None,
-                     denominator=None) -> dict[str, RationalPolynomial] | None:
+                     denominator=None, lift=None, kappa_ref=None) -> dict[str, RationalPolynomial] | None:
     """{identity name: p} rebuilt exactly, or None when the data carry no exact W (or are recast).
 
     ``flows``: per piece, the flow rebuilt exactly from the problem (certify.certificate.exact_composite), used
     in place of the stored float flow; None: the stored flow read exactly. ``box`` likewise for the domain's
     box inequalities, ``halfspaces`` (per piece) for the pieces' half-spaces, ``denominator`` for a recast loop's D.
+    ``lift`` (with ``flows``, ``box``, ``halfspaces`` and ``kappa_ref`` given as interval polynomials in u = z - z*):
+    W, the multipliers and the outer/target forms read exactly and lifted to interval polynomials
+    (certify.certificate.robust_composite: the identities about the true rest point z* of a Krawczyk box).
     """
     sos = data["sos"]
     P_exact = data.get("P_exact")
     if not isinstance(sos.get("exact"), dict) or P_exact is None:
         return None
     n = len(data["variables"])
+    L = lift or (lambda p: p)
     P = [[fraction(v) for v in row] for row in P_exact]
-    W = _quadratic(P, 0, n)
+    W = L(_quadratic(P, 0, n))
     exact = sos["exact"]
-    grams = {g["name"]: RationalPolynomial.from_gram(g["basis"], g["gram"]) for g in exact["grams"]}
+    grams = {g["name"]: L(RationalPolynomial.from_gram(g["basis"], g["gram"])) for g in exact["grams"]}
     scalars = {k: fraction(v) for k, v in exact.get("scalars", {}).items()}
     box = list(box) if box is not None else [RationalPolynomial.from_dict(g, n) for g in data.get("box", [])]
     lam = Fraction(float(data["lambda"]))
-    one = RationalPolynomial(n, {(0,) * n: Fraction(1)})
+    one = L(RationalPolynomial(n, {(0,) * n: Fraction(1)}))
     if data.get("recast"):
+        if lift is not None:
+            raise ValueError("a recast composite is not rebuilt about an interval rest point")
         return _recast_identities(data, W, grams, box, lam, flows, denominator)
     out: dict[str, RationalPolynomial] = {}
     zMz = None
     outer = data.get("outer")
     if outer:
-        zMz = _quadratic([[Fraction(float(v)) for v in row] for row in outer["M"]], 0, n)
+        zMz = L(_quadratic([[Fraction(float(v)) for v in row] for row in outer["M"]], 0, n))
         out[outer["identity"]] = W - zMz
     target = data.get("target") or {}
     if target.get("identity"):
         Y = [[Fraction(float(v)) for v in row] for row in target["Y"]]
         r = n - len(Y)
-        on_eta = RationalPolynomial(n, {e: c for e, c in W.terms.items() if not any(e[:r])})
-        out[target["identity"]] = _quadratic(Y, r, n) - on_eta
+        on_eta = type(W)(n, {e: c for e, c in W.terms.items() if not any(e[:r])})
+        out[target["identity"]] = L(_quadratic(Y, r, n)) - on_eta
     region = data.get("kappa_on_region")
     if region and zMz is not None:  # kappa_ref - t (1 - z'Mz) SOS, the stored kappa_ref read exactly
-        out[region["identity"]] = RationalPolynomial.from_dict(data["kappa_ref"], n) - grams[region["multiplier"]] * (
-            one - zMz)
+        kappa = kappa_ref if kappa_ref is not None else RationalPolynomial.from_dict(data["kappa_ref"], n)
+        out[region["identity"]] = kappa - grams[region["multiplier"]] * (one - zMz)
     for k, piece in enumerate(data["pieces"]):
         flow = list(flows[k]) if flows is not None else [RationalPolynomial.from_dict(f, n) for f in piece["flow"]]
         hss = list(halfspaces[k]) if halfspaces is not None else [RationalPolynomial.from_dict(h, n)
                                                                   for h in piece["halfspaces"]]
-        p = -RationalPolynomial.sum((W.diff(i) * f for i, f in enumerate(flow)), n) - W * lam
+        p = W * (-lam)
+        for i, f in enumerate(flow):
+            p = p - W.diff(i) * f
         for name, hs in zip(piece["taus"], hss):
             p = p - hs * scalars[name]
         for name, g in zip(piece["multipliers"], box):
@@ -69,6 +77,8 @@ def exact_identities(data: dict, flows=None, box=None, halfspaces=None,
         if piece.get("outer_multiplier"):
             p = p - grams[piece["outer_multiplier"]] * (one - zMz)
         if piece.get("band"):
+            if lift is not None:
+                raise ValueError("a band piece is not rebuilt about an interval rest point")
             p = p - _band(W, piece, hss[0], scalars, one, n, out)
         if piece.get("halfspace_multipliers"):  # the polynomial pieces of kappa = max(0, p)
             for name, hs in zip(piece["halfspace_multipliers"], hss, strict=True):
