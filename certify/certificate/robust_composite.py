@@ -67,7 +67,8 @@ def robust_composite_identities(data: dict[str, Any], link, box: Enclosure, z: l
     origin = (0,) * n
     flows = []
     for k, (piece, offset) in enumerate(zip(link.flows, link.offsets)):
-        full = [IntervalPolynomial.exact(F) + IntervalPolynomial(n, {origin: point_interval(c)}) for F, c in zip(piece, offset)]
+        full = [IntervalPolynomial.exact(F) + IntervalPolynomial(n, {origin: point_interval(c)})
+                for F, c in zip(piece, offset)]
         flows.append([F.shifted(shift, keep_constant=k != 0) for F in full])  # F_0(z*) = 0: step 2
     box_u = [IntervalPolynomial.exact(g).shifted(shift) for g in link.box]
     halfspaces = [[IntervalPolynomial.exact(h).shifted(shift) for h in piece] for piece in link.halfspaces]

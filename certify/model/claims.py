@@ -124,9 +124,13 @@ def _full_state_claims(data: dict) -> list[dict]:
     region = gamma.get("region") or {}
     at = float(composite["gamma"])
     law = _law_at(data.get("kappa") or {}, composite, at)
+    boxed = ((data.get("proof") or {}).get("equilibrium") or {}).get("kind") == "enclosure" and \
+        not composite.get("recast")  # certify.certificate.robust_composite proves W about the loop's true rest point
+    sublevel = "{{x : W(z(x) - z*) <= {rho}}} (W of the composite certificate, centred at the closed loop's one rest " \
+        "point z* in a Krawczyk box about z = 0)" if boxed else "{{x : W(z(x)) <= {rho}}} (W of the composite certificate)"
     statement = (f"The whole state of the CBF-constrained system stays bounded under the min-phase law {law}"
                  f"{_policy(data)} at gamma = {at:.5g} (gamma_i = c_i gamma, c = {_fmt(composite.get('ratios'))}), "
-                 f"{_region_text(region, 'initial state', '{{x : W(z(x)) <= {rho}}} (W of the composite certificate)')} "
+                 f"{_region_text(region, 'initial state', sublevel)} "
                  "(the composite certificate of the full closed loop, "
                  "Theorem 2's proof; other gammas are not covered by this claim).")
     return [{"kind": "full-state", "condition": data.get("condition"), "statement": statement,
