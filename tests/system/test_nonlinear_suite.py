@@ -404,3 +404,44 @@ def test_two_inputs_designed_policy_gets_a_global_composite_checked_against_an_r
         x = x + dt / 6 * (k1 + 2 * k2_ + 2 * k3 + k4)
         assert np.max(np.abs(x)) < 10
     assert np.max(np.abs(x)) < 1e-4
+
+
+BOXED = {  # name: (b' of the internal b, its one equilibrium in the domain, by hand: sqrt 2; Cardano's real root)
+    "sqrt2-internal": (lambda b: 2 - b**2, math.sqrt(2), (-1, 1), (0.5, 3)),
+    "cardano-internal": (lambda b: 1 - b - b**3, math.cbrt(0.5 + math.sqrt(31 / 108)) - math.cbrt(math.sqrt(31 / 108) - 0.5),
+                         (-1, 1), (-1, 2)),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BOXED))
+def test_an_irrational_equilibrium_is_certified_about_the_true_point_in_its_box(certificates, name):
+    """a' = -a + mu_e, b' = drift(b) (header): e* = (mu_e, b*) with b* irrational. The certificate carries a Krawczyk
+    box holding e*; V centred at e* (the robust claim) decreases along the hand vector field, dV/deta . q <= -eps
+    |eta - e*|^2, on the domain inside {V <= rho}, and our RK4 takes b from both ends of the domain to b*."""
+    from certify.analysis.enclosure import Enclosure
+    from certify.sos import Polynomial
+
+    drift, b_star, a_range, b_range = BOXED[name]
+    data = certificates[name]
+    assert data["verdict"] == "certified" and data["method"] == "sos-fixed-input"
+    record = data["proof"]["equilibrium"]
+    assert record["kind"] == "enclosure"
+    box = Enclosure.from_dict(record["enclosure"])
+    mu_e = float(data["mu_e"])
+    assert box.contains([mu_e, b_star]) and float(box.radius) < 1e-12
+    report = check_certificate(copy.deepcopy(data))
+    assert report.passed, [c for c in report.checks if not c.ok]
+    assert any("about the true equilibrium e*" in n and ok for n, ok, _ in report.checks)
+    assert not any("sampled" in n for n, _, _ in report.checks if "flow" in n)
+    V = Polynomial.from_dict(data["V"]["polynomial"])
+    grad = V.gradient()
+    a, b = np.meshgrid(np.linspace(*a_range, 81), np.linspace(*b_range, 81))
+    eta = np.stack([a.ravel(), b.ravel()], axis=1)
+    u = eta - np.array([mu_e, b_star])
+    inside = (V.evaluate(u) <= data["region"]["rho"]) & (np.linalg.norm(u, axis=1) > 1e-3)
+    assert inside.sum() > 100
+    q = np.stack([-eta[:, 0] + mu_e, drift(eta[:, 1])], axis=1)[inside]
+    V_dot = sum(g.evaluate(u[inside]) * q[:, i] for i, g in enumerate(grad))
+    assert np.all(V_dot <= -float(data["proof"]["epsilon"]) * np.sum(u[inside] ** 2, axis=1) + 1e-12)
+    for start in b_range:
+        assert abs(_rk4(drift, float(start), 20.0)[-1] - b_star) < 1e-9
