@@ -101,7 +101,8 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
     link = exact_flow.rebuild_flow(data, derived) if derived is not None and verdict == "certified" else None
     checker = PROOF_CHECKERS.get(method)
     if checker is proofs.check_sos and CLAIMS_BY_METHOD[method][0] == verdict:
-        proofs.check_sos(data, report, link.flow if link is not None else None)
+        proofs.check_sos(data, report, link.flow if link is not None else None,
+                         less_offset=link is not None and link.offset is not None)
         if link is not None and link.offset is not None:  # a Krawczyk box: the proof about the true equilibrium
             robust_equilibrium.check_robust_sos(data, derived, link, report)
     elif checker is not None and CLAIMS_BY_METHOD[method][0] == verdict:
@@ -120,7 +121,8 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
     proofs.check_gamma_section(data, report, composite_link.flows if exact_loop else None,
                                composite_link.box if exact_loop else None,
                                composite_link.halfspaces if exact_loop else None,
-                               composite_link.denominator if exact_loop else None)
+                               composite_link.denominator if exact_loop else None,
+                               less_offset=exact_loop and composite_link.offsets is not None)
     if exact_loop and composite_link.offsets is not None:  # a Krawczyk box: the proof about the true rest point
         robust_composite.check_robust_composite(data, composite_link, report)
     numbers.check_gamma_numbers(data, derived, report, composite_link)

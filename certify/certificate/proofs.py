@@ -13,6 +13,7 @@ import numpy as np
 import sympy
 
 from certify.certificate.check_report import CheckReport
+from certify.gamma.checks import LESS_OFFSET
 from certify.certificate.exact_rebuild import multipliers_psd
 from certify.gamma.loop import IDENTITY_TOLERANCE, gram_polynomial, replace_identity
 from certify.sos import Polynomial, RationalPolynomial, check_certificate
@@ -20,18 +21,20 @@ from certify.synthesis import lmi
 
 
 def check_gamma_section(data, report: CheckReport, exact_flows=None, exact_box=None,
-                        exact_halfspaces=None, exact_denominator=None) -> None:
+                        exact_halfspaces=None, exact_denominator=None, less_offset: bool = False) -> None:
     """The composite certificate of gamma_min (certify.gamma.search), re-checked from its stored numbers
     (``exact_flows``, ``exact_box``, ``exact_halfspaces``: the pieces' flows, the domain box and the pieces'
     half-spaces rebuilt exactly from the problem, ``exact_denominator`` a recast loop's D,
-    certify.certificate.exact_composite)."""
+    certify.certificate.exact_composite; ``less_offset``: the flows are the loop's less its constant at a boxed
+    rest point, which certify.certificate.robust_composite then absorbs)."""
     composite = (data.get("gamma") or {}).get("composite")
     if not composite:
         return
     from certify.gamma.checks import check_composite
 
     try:
-        for name, ok, detail in check_composite(composite, exact_flows, exact_box, exact_halfspaces, exact_denominator):
+        for name, ok, detail in check_composite(composite, exact_flows, exact_box, exact_halfspaces, exact_denominator,
+                                              less_offset):
             report.add(name, ok, detail)
     except (KeyError, TypeError, ValueError, IndexError, StopIteration, np.linalg.LinAlgError) as error:
         report.add("composite: structure", False, f"the gamma section is malformed ({type(error).__name__}: {error})")
@@ -236,11 +239,13 @@ def _exact_identities(data, sos, names, rho_multiplier, exact_flow=None) -> dict
     return {"V_positive": positive, "V_decrease": decrease}
 
 
-def check_sos(data, report: CheckReport, exact_flow=None) -> None:
+def check_sos(data, report: CheckReport, exact_flow=None, less_offset: bool = False) -> None:
     """Rebuild both SOS identities from V, the flow and the region in the file, then run the exact test.
 
     ``exact_flow``: the flow rebuilt exactly from the problem (certify.certificate.exact_flow), which the
     exact identities then use in place of the stored float flow; None where it cannot be rebuilt.
+    ``less_offset``: that flow is the true one less its constant F(0) at a Krawczyk-boxed equilibrium's rational
+    shift (certify.certificate.robust_equilibrium proves the true flow), and the line says so.
     """
     V = Polynomial.from_dict(data["V"]["polynomial"])
     names = V.variables
@@ -284,7 +289,8 @@ def check_sos(data, report: CheckReport, exact_flow=None) -> None:
     has_exact = isinstance(sos.get("exact"), dict)
     exact_rebuilt = _exact_identities(data, sos, names, rho_multiplier, exact_flow) if has_exact else rebuilt
     passed, how, detail = check_certificate(sos, exact_rebuilt)
-    flow_text = "the flow rebuilt exactly from the problem" if has_exact and exact_flow is not None else \
+    offset = LESS_OFFSET.replace("their", "its") if less_offset else ""
+    flow_text = f"the flow rebuilt exactly from the problem{offset}" if has_exact and exact_flow is not None else \
         "the stored flow"
     report.add(f"SOS identities rebuilt from V and {flow_text} hold with PSD Gram matrices ({how})", passed, detail)
     _check_sublevel(data, V, inequalities, equalities, names, report)

@@ -93,6 +93,11 @@ def _band_identities(W: Polynomial, piece: dict, scalars: dict, out: dict) -> Po
     return float(scalars[piece["band"]["tau"]]) * (g * (H - g))
 
 
+LESS_OFFSET = (" less their constant F(0) at the stored rational shift (a Krawczyk box: the robust line proves the "
+               "true flow about the true equilibrium)")
+"""Said of an exact flow from which the constant at a boxed equilibrium was taken apart."""
+
+
 def _exact_note(rebuilt_exactly: bool, has_exact: bool, recast: bool, exact_flows=None) -> str:
     """What the exact check's p rests on, for its detail (``exact_flows``: the loop was rebuilt exactly)."""
     if not rebuilt_exactly:
@@ -117,13 +122,14 @@ def _W_positive(data: dict) -> tuple[str, bool, str]:
         f"lambda_min(P) = {eig:.3g}"
 
 
-def check_composite(data: dict, exact_flows=None, exact_box=None,
-                    exact_halfspaces=None, exact_denominator=None) -> list[tuple[str, bool, str]]:
+def check_composite(data: dict, exact_flows=None, exact_box=None, exact_halfspaces=None, exact_denominator=None,
+                    less_offset: bool = False) -> list[tuple[str, bool, str]]:
     """Re-verify a stored composite certificate from its numbers alone (no solver).
 
     ``exact_flows``: per piece, the flow rebuilt exactly from the problem (certify check's exact link), which
     the exact identities then use in place of the stored flow; ``exact_box`` likewise for the domain's box and
-    ``exact_halfspaces`` (per piece) for the pieces' half-spaces, ``exact_denominator`` for a recast loop's D.
+    ``exact_halfspaces`` (per piece) for the pieces' half-spaces, ``exact_denominator`` for a recast loop's D;
+    ``less_offset``: those flows are the loop's less its constant at a Krawczyk-boxed rest point (the line says so).
     """
     checks = []
     names = tuple(data["variables"])
@@ -155,6 +161,8 @@ def check_composite(data: dict, exact_flows=None, exact_box=None,
     detail += _exact_note(exact is not None, isinstance(sos.get("exact"), dict), bool(data.get("recast")), exact_flows)
     flow_text = "the flow, half-spaces and box rebuilt exactly from the problem" if exact is not None and \
         exact_flows is not None else "the flow"
+    if less_offset and exact is not None and exact_flows is not None:
+        flow_text += f" (the flows{LESS_OFFSET})"
     checks.append((f"composite: W' <= -lambda W identities rebuilt from W and {flow_text}, PSD Gram matrices ({how})",
                    passed, detail))
     scalars = data["sos"].get("scalars", {})
