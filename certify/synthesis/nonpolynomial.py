@@ -45,30 +45,44 @@ def decompose(q: sympy.Expr, eta: sympy.Symbol):
     The numbers are exact sympy numbers (rationals as parsed, pi/2 for a cosine's shift), so the interval
     bounds below start from the problem's own values, not from their float rounding.
     """
-    p0, p1, terms = sympy.Integer(0), sympy.Integer(0), []
-    for term in sympy.Add.make_args(sympy.expand(q)):
-        if not term.has(eta):
-            p0 += term
+    parts = decompose_row(q, (eta,))
+    if parts is None:
+        return None
+    p0, (p1,), terms = parts
+    return p0, p1, [(kind, c, a, b) for kind, c, (a,), b in terms]
+
+
+def decompose_row(q: sympy.Expr, etas: tuple[sympy.Symbol, ...]):
+    """(c0, (a_1, .., a_n), [(kind, c, (l_1, .., l_n), b), ...]) with q = c0 + sum_i a_i eta_i + sum c g(l'eta + b),
+    g in {sin, exp} (a cosine is the sine of its argument + pi/2), or None if q has another form.
+
+    Exact sympy numbers throughout; an exponential's argument is kept whole (exp(eta - 1) has l = 1, b = -1).
+    """
+    c0, linear, terms = sympy.Integer(0), [sympy.Integer(0)] * len(etas), []
+    for term in sympy.Add.make_args(sympy.expand(q, power_exp=False)):
+        if not term.has(*etas):
+            c0 += term
             continue
-        if term.is_polynomial(eta):
-            poly = sympy.Poly(term, eta)
-            if poly.degree() != 1:
+        if term.is_polynomial(*etas):
+            poly = sympy.Poly(term, *etas)
+            if poly.total_degree() != 1:
                 return None
-            p1 += poly.coeff_monomial(eta)
+            linear = [a + poly.coeff_monomial(e) for a, e in zip(linear, etas)]
             continue
-        coefficient, rest = term.as_independent(eta, as_Add=False)
+        coefficient, rest = term.as_independent(*etas, as_Add=False)
         if not isinstance(rest, (sympy.sin, sympy.cos, sympy.exp)):
             return None
         argument = rest.args[0]
-        if not argument.is_polynomial(eta) or sympy.Poly(argument, eta).degree() != 1:
+        if not argument.is_polynomial(*etas) or sympy.Poly(argument, *etas).total_degree() != 1:
             return None
-        a = sympy.Poly(argument, eta).coeff_monomial(eta)
-        b = argument.subs(eta, 0)
+        poly = sympy.Poly(argument, *etas)
+        l = tuple(poly.coeff_monomial(e) for e in etas)
+        b = argument.subs({e: 0 for e in etas})
         kind = type(rest).__name__
         if kind == "cos":
             kind, b = "sin", b + sympy.pi / 2
-        terms.append((kind, coefficient, a, b))
-    return p0, p1, terms
+        terms.append((kind, coefficient, l, b))
+    return c0, tuple(linear), terms
 
 
 def sin_secant_range(u_e, slack) -> tuple:
