@@ -193,10 +193,14 @@ def equilibrium_residual(q_fixed: sympy.Expr, eta: sympy.Symbol, eta_e: float) -
 
 
 def sector_certificate(nf, zd, eq, say, base: dict):
-    """The global fixed-input certificate of the module docstring for one equilibrium, or None."""
+    """The global fixed-input certificate of the module docstring for one equilibrium, or None; several
+    internal states: the circle criterion (certify.synthesis.sector_lmi)."""
     from certify.model.certificate import Certificate
-    from certify.synthesis.kappa import gamma_scaling
 
+    if len(zd.eta) > 1:
+        from certify.synthesis.sector_lmi import sector_lmi_certificate
+
+        return sector_lmi_certificate(nf, zd, eq, say, base)
     if len(zd.eta) != 1 or zd.leftover or zd.manifold:
         return None
     eta = zd.eta[0]
@@ -225,7 +229,7 @@ def sector_certificate(nf, zd, eq, say, base: dict):
                 f"re-computed by certify check), so V = (eta - eta_e)^2 decreases at rate {2 * rate:.4g} V from every "
                 "internal state (Def. 3, global)"),
         mu_e=eq.mu_e, eta_e=[eta_e],
-        kappa={"kind": "constant", "expression": f"{eq.mu_e:.12g}", "mu_e": eq.mu_e, "gamma_scaling": gamma_scaling(nf)},
+        kappa=constant_kappa(nf, eq.mu_e),
         V={"kind": "polynomial", "variables": list(names), "z_of_eta": {"w1": str(eta)}, "z_e": [eta_e],
            "shift": {"w1": eta_e}, "expression": "w1**2", "polynomial": V.to_dict(), "degree": 2},
         constants={"alpha1": 1.0, "alpha2": 1.0, "alpha3": 2.0, "alpha4": 2 * rate,
@@ -235,3 +239,10 @@ def sector_certificate(nf, zd, eq, say, base: dict):
                "statement": "(q(eta) - q(eta_e)) / (eta - eta_e) <= -rate for every eta, from the affine part and an "
                             "interval bound of each exp / sin / cos term's secant"},
         **{k: v for k, v in base.items() if k != "problem"})
+
+
+def constant_kappa(nf, mu_e: float) -> dict:
+    """The certificate's kappa for the constant virtual input mu = mu_e."""
+    from certify.synthesis.kappa import gamma_scaling
+
+    return {"kind": "constant", "expression": f"{mu_e:.12g}", "mu_e": mu_e, "gamma_scaling": gamma_scaling(nf)}
