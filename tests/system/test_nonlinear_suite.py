@@ -9,6 +9,7 @@ the comparison refutation) must make the check fail.
 from __future__ import annotations
 
 import copy
+from fractions import Fraction
 import json
 import math
 from pathlib import Path
@@ -404,3 +405,89 @@ def test_two_inputs_designed_policy_gets_a_global_composite_checked_against_an_r
         x = x + dt / 6 * (k1 + 2 * k2_ + 2 * k3 + k4)
         assert np.max(np.abs(x)) < 10
     assert np.max(np.abs(x)) < 1e-4
+
+
+TWO_STATE = {  # the flows of the three files' headers, written here, with the hand rate bounds (low, high)
+    "two-state-shifted-sine": (lambda z, mu: np.array([-z[0] + z[1], -z[0] - 2 * z[1] + math.sin(z[0] - 1) + mu]),
+                               1.0, 3.0),
+    "two-state-exp-damping": (lambda z, mu: np.array([-z[0] + z[1], -z[0] - z[1] - (math.exp(z[1]) - 1) + mu]),
+                              2.0 * 0.99, 2.0),
+    "two-state-trig-exp": (lambda z, mu: np.array([-2 * z[0] + z[1] + math.cos(z[0] - z[1]) / 2,
+                                                   -z[0] - 2 * z[1] - math.cos(z[0] - z[1]) / 2 + math.exp(-z[1]) - 1
+                                                   + mu]), 2.0, 4.0),
+}
+
+
+def _newton(f, z0: np.ndarray) -> np.ndarray:
+    """A zero of f near z0 by Newton's method with a finite-difference Jacobian (our own)."""
+    z = np.array(z0, dtype=float)
+    for _ in range(50):
+        J = np.column_stack([(f(z + 1e-7 * e) - f(z - 1e-7 * e)) / 2e-7 for e in np.eye(len(z))])
+        z = z - np.linalg.solve(J, f(z))
+    assert np.abs(f(z)).max() < 1e-12
+    return z
+
+
+@pytest.mark.parametrize("name", sorted(TWO_STATE))
+def test_two_internal_states_with_sin_or_exp_are_certified_globally(certificates, name):
+    """The circle-criterion certificate (V = w'Pw, w = eta - e*) against the headers' hand truths.
+
+    The equilibrium (Newton, here) lies in the stored Krawczyk box; the certified rate eps / alpha2 lies between the
+    hand V = |w|^2's rate and the bound no global quadratic V can beat (the flow where the secants vanish); our RK4
+    converges to e* from far states, with the stored V decreasing along every step; and V' <= -eps |w|^2 holds at
+    random states of the true flow.
+    """
+    data = certificates[name]
+    _checked(data)
+    assert data["verdict"] == "certified" and data["method"] == "sector-fixed-input"
+    assert data["region"]["kind"] == "global" and data["proof"]["kind"] == "circle-criterion-lmi"
+    flow, low, high = TWO_STATE[name]
+    mu_e = data["mu_e"]
+    f = lambda z: flow(z, mu_e)
+    e_star = _newton(f, np.array(data["eta_e"]))
+    box = data["proof"]["equilibrium"]["enclosure"]
+    radius = float(Fraction(box["radius"]))
+    assert all(abs(float(Fraction(m)) - e) <= radius + 1e-15 for m, e in zip(box["midpoint"], e_star))
+    P = np.array([[float(Fraction(v)) for v in row] for row in data["proof"]["P"]])
+    eps = float(Fraction(data["proof"]["epsilon"]))
+    rate = eps / float(np.linalg.eigvalsh(P).max())
+    assert low <= rate <= high
+    V = lambda z: float((z - e_star) @ P @ (z - e_star))
+    rng = np.random.default_rng(7)
+    for z in rng.uniform(-6, 6, size=(400, 2)) + e_star:
+        assert 2 * (z - e_star) @ P @ f(z) <= -eps * float((z - e_star) @ (z - e_star)) + 1e-9
+    for start in ([5.0, 4.0], [-6.0, -5.0], [6.0, -6.0], [-4.0, 3.0]):
+        y, dt, last = np.array(start), 1e-3, math.inf
+        for _ in range(20000):
+            k1 = f(y)
+            k2 = f(y + dt / 2 * k1)
+            k3 = f(y + dt / 2 * k2)
+            k4 = f(y + dt * k3)
+            y = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            assert V(y) <= last * (1 + 1e-12) + 1e-18
+            last = V(y)
+        assert np.linalg.norm(y - e_star) < 1e-6
+
+
+@pytest.mark.parametrize("edit", ["P", "tau", "epsilon", "lower", "B", "alpha2", "box"])
+def test_a_tampered_circle_criterion_certificate_breaks_the_check(certificates, edit):
+    """One number changed in the stored proof: the exact re-proof (or the recomputed sectors, or Krawczyk) fails."""
+    data = copy.deepcopy(certificates["two-state-trig-exp"])
+    proof = data["proof"]
+    if edit == "P":
+        proof["P"][0][1] = str(Fraction(proof["P"][0][1]) + Fraction(1, 10))
+        proof["P"][1][0] = proof["P"][0][1]
+    elif edit == "tau":
+        proof["tau"][0] = str(Fraction(proof["tau"][0]) * 2)
+    elif edit == "epsilon":
+        proof["epsilon"] = str(Fraction(proof["epsilon"]) * 2)
+    elif edit == "lower":
+        proof["sectors"][0]["lower"] = -0.5  # a tighter sector than the enclosure proves
+    elif edit == "B":
+        proof["sectors"][0]["B"][0] = "1/4"
+    elif edit == "alpha2":
+        proof["alpha2"] = str(Fraction(proof["alpha2"]) / 2)
+    else:
+        proof["equilibrium"]["enclosure"]["midpoint"][0] = str(Fraction(proof["equilibrium"]["enclosure"]["midpoint"][0])
+                                                               + Fraction(1, 1000))
+    assert not check_certificate(data).passed
