@@ -130,8 +130,9 @@ def _check_quadratic_V(data: dict[str, Any], zd: dict, P: sympy.Matrix, report: 
     polynomial = Polynomial.from_dict(V["polynomial"])
     same = list(polynomial.variables) == list(names) and float(
         np.abs((polynomial - expected).coefficients).max(initial=0.0)) <= 1e-12 * float(np.abs(np.array(P, dtype=float)).max())
-    report.add("circle criterion: V = (eta - eta_e)' P (eta - eta_e) with the proved P", same and
-               dict(_whole(V, "z_of_eta")) == dict(zip(names, zd["eta"])) and list(V["z_e"]) == list(data["eta_e"]), "")
+    coordinates = dict(_whole(V, "z_of_eta")) == dict(zip(names, zd["eta"]))
+    report.add("circle criterion: V = (eta - eta_e)' P (eta - eta_e) with the proved P", same and coordinates and
+               list(V["z_e"]) == list(data["eta_e"]), "")
 
 
 def _whole(data: dict, key: str):
