@@ -33,7 +33,7 @@ from certify.synthesis.lipschitz import lipschitz_phi
 from certify.synthesis.feedback import designed_feedback, user_feedback
 from certify.synthesis.kappa_alternation import alternated_feedback
 from certify.synthesis.refutation_nonlinear import comparison_certificate, unstable_certificate
-from certify.synthesis.nonpolynomial import sector_certificate
+from certify.synthesis.sector_lmi import global_sector_certificate
 from certify.synthesis.exact_equilibrium import equilibrium_record, rational_equilibrium
 from certify.synthesis.settings import Search
 from certify.analysis.zero_dynamics import MU, ZeroDynamics
@@ -113,7 +113,7 @@ def _search(nf: NormalForm, zd: ZeroDynamics, say, refusal: list[str]) -> Certif
     if candidates:
         found, tried = _fixed_input_choice(nf, zd, candidates, say, search)
         if found is None:
-            found = sector_certificate(nf, zd, max(candidates, key=lambda e: e.decay), say, base)
+            found = global_sector_certificate(nf, zd, max(candidates, key=lambda e: e.decay), say, base)
             if found is not None:
                 return _guard_singular(nf, found, say)
         if found is not None:

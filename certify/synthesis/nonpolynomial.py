@@ -193,14 +193,10 @@ def equilibrium_residual(q_fixed: sympy.Expr, eta: sympy.Symbol, eta_e: float) -
 
 
 def sector_certificate(nf, zd, eq, say, base: dict):
-    """The global fixed-input certificate of the module docstring for one equilibrium, or None; several
-    internal states: the circle criterion (certify.synthesis.sector_lmi)."""
+    """The global fixed-input certificate of the module docstring for one equilibrium, or None (several internal
+    states: certify.synthesis.sector_lmi)."""
     from certify.model.certificate import Certificate
 
-    if len(zd.eta) > 1:
-        from certify.synthesis.sector_lmi import sector_lmi_certificate
-
-        return sector_lmi_certificate(nf, zd, eq, say, base)
     if len(zd.eta) != 1 or zd.leftover or zd.manifold:
         return None
     eta = zd.eta[0]

@@ -43,7 +43,8 @@ from mpmath import iv
 from certify.analysis.enclosure import Enclosure, box_intervals
 from certify.sos import Polynomial, SOSProgram
 from certify.synthesis.lmi import GRAM_MARGIN, TIME_LIMIT, exact_positive_definite, quadratic_matrix, rational
-from certify.synthesis.nonpolynomial import _float_down, _float_up, _interval, decompose_row, sin_secant_range
+from certify.synthesis.nonpolynomial import (CELLS, TAIL, _float_down, _float_up, _interval, constant_kappa,
+                                             decompose_row, sector_certificate, sin_secant_range)
 
 EPSILON_FACTORS = (sympy.Rational(999, 1000), sympy.Rational(1, 2), sympy.Rational(1, 10))
 """Fractions of the float eps tried for the exact proof (the optimum sits on the boundary of the cone)."""
@@ -250,12 +251,19 @@ def up(x: sympy.Rational) -> float:
     return value if Fraction(value) >= Fraction(int(x.p), int(x.q)) else float(np.nextafter(value, np.inf))
 
 
+def global_sector_certificate(nf, zd, eq, say, base: dict):
+    """The global fixed-input sector certificate about the equilibrium of ``eq``, or None: one internal state,
+    the scalar secant bound (certify.synthesis.nonpolynomial); several, the circle criterion of the module docstring."""
+    if len(zd.eta) == 1:
+        return sector_certificate(nf, zd, eq, say, base)
+    return sector_lmi_certificate(nf, zd, eq, say, base)
+
+
 def sector_lmi_certificate(nf, zd, eq, say, base: dict):
     """The global fixed-input certificate of the module docstring about the equilibrium of ``eq``, or None."""
     from certify.analysis.zero_dynamics import MU
     from certify.model.certificate import Certificate
     from certify.synthesis.exact_equilibrium import equilibrium_record
-    from certify.synthesis.nonpolynomial import CELLS, TAIL, constant_kappa
 
     if len(zd.eta) < 2 or zd.leftover or zd.manifold or zd.free_inputs:
         return None
