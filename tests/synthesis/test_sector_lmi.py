@@ -83,3 +83,15 @@ def test_two_stable_equilibria_get_no_circle_certificate():
     assert abs(-root + 2 * math.sin(root)) < 1e-8 and np.max(np.linalg.eigvals([[-1, 1], [2 * math.cos(root), -1]]).real) < 0
     box = Enclosure((Fraction(root), Fraction(root)), Fraction(1, 10**9))
     assert circle_lmi(A, terms, [sector_of(t, box) for t in terms]) is None
+
+
+def test_a_finite_sector_certificate_holds_exactly_on_the_hand_interval_of_tau():
+    """A = [[-1, 1], [-1, -2]], B = (0, 1), l = (1, 0), sector [-1, 1], P = I, eps = 1 (by hand):
+    N = [[1 - tau, 0, 0], [0, 3, -1], [0, -1, tau]] is positive definite iff 1/3 < tau < 1."""
+    A = sympy.Matrix([[-1, 1], [-1, -2]])
+    terms = [SectorTerm("sin", (sympy.Integer(1), sympy.Integer(0)), sympy.Integer(-1),
+                        (sympy.Integer(0), sympy.Integer(1)))]
+    sectors = [(-1.0, 1.0)]
+    for tau, expected in ((sympy.Rational(1, 2), True), (sympy.Rational(9, 10), True), (sympy.Rational(1, 3), False),
+                          (sympy.Integer(1), False), (sympy.Rational(1, 4), False)):
+        assert proved(A, terms, sectors, sympy.eye(2), [tau], sympy.Integer(1))[0] is expected
