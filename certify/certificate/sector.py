@@ -82,7 +82,8 @@ def check_circle_criterion(data: dict[str, Any], report: CheckReport) -> None:
     record = proof["equilibrium"]
     mu = Fraction(str(record["mu"]))
     report.add("circle criterion: the equilibrium is a Krawczyk box under mu_e, no manifold equations",
-               record["kind"] == "enclosure" and mu == Fraction(float(data["mu_e"])) and not zd.get("manifold"), "")
+               proof["kind"] == "circle-criterion-lmi" and record["kind"] == "enclosure" and
+               mu == Fraction(float(data["mu_e"])) and not zd.get("manifold"), "")
     box = Enclosure.from_dict(record["enclosure"])
     q = [parse_expression(text, names, key=f"zero_dynamics.q[{i}]").subs(MU, sympy.Rational(mu.numerator,
                                                                                                mu.denominator))
