@@ -75,14 +75,13 @@ def circle_form(q_rows, etas) -> tuple[sympy.Matrix, list[SectorTerm]] | None:
     """(A, terms) with q = A eta + c + sum_k B_k phi_k(l_k' eta + b_k) (module docstring), or None when a row has
     another form or A, B, l hold an irrational number."""
     n = len(etas)
-    A, groups = sympy.zeros(n, n), {}
+    rows, groups = [], {}
     for i, q in enumerate(q_rows):
         parts = decompose_row(q, tuple(etas))
         if parts is None:
             return None
         _, linear, terms = parts
-        for j, a in enumerate(linear):
-            A[i, j] = _rational(a)
+        rows.append([_rational(a) for a in linear])
         for kind, c, l, b in terms:
             key = (kind, tuple(_rational(x) for x in l), b)
             column = groups.setdefault(key, [sympy.Integer(0)] * n)
@@ -90,9 +89,9 @@ def circle_form(q_rows, etas) -> tuple[sympy.Matrix, list[SectorTerm]] | None:
             if c is None or None in key[1]:
                 return None
             column[i] += c
-    if any(a is None for a in A):
+    if any(a is None for row in rows for a in row):
         return None
-    return A, [SectorTerm(kind, l, b, tuple(column)) for (kind, l, b), column in groups.items() if any(column)]
+    return sympy.Matrix(rows), [SectorTerm(kind, l, b, tuple(column)) for (kind, l, b), column in groups.items() if any(column)]
 
 
 def sector_of(term: SectorTerm, box: Enclosure) -> tuple[float, float | None]:

@@ -36,6 +36,10 @@ def test_circle_form_refuses_other_forms_and_irrational_gains():
     assert circle_form([-E1 + E2, -E2 + E1 * sympy.sin(E2)], (E1, E2)) is None  # a product with a state
     assert circle_form([-E1 + E2, -E2 + sympy.sin(E1 * E2)], (E1, E2)) is None  # a nonlinear argument
     assert circle_form([-E1 + E2, -E2 + sympy.pi * sympy.sin(E1)], (E1, E2)) is None  # no exact rational LDL'
+    assert circle_form([-sympy.pi * E1 + E2, -E2 + sympy.sin(E1)], (E1, E2)) is None
+    assert circle_form([-E1 + E2, -E2 + sympy.sin(sympy.pi * E1)], (E1, E2)) is None
+    A, (term,) = circle_form([-E1 + E2, -E2 + sympy.Float(0.5) * sympy.sin(E1)], (E1, E2))
+    assert term.B == (0, sympy.Rational(1, 2))  # a float is the exact binary number it holds
 
 
 def _exp_damping():
