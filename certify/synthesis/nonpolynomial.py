@@ -45,30 +45,44 @@ def decompose(q: sympy.Expr, eta: sympy.Symbol):
     The numbers are exact sympy numbers (rationals as parsed, pi/2 for a cosine's shift), so the interval
     bounds below start from the problem's own values, not from their float rounding.
     """
-    p0, p1, terms = sympy.Integer(0), sympy.Integer(0), []
-    for term in sympy.Add.make_args(sympy.expand(q)):
-        if not term.has(eta):
-            p0 += term
+    parts = decompose_row(q, (eta,))
+    if parts is None:
+        return None
+    p0, (p1,), terms = parts
+    return p0, p1, [(kind, c, a, b) for kind, c, (a,), b in terms]
+
+
+def decompose_row(q: sympy.Expr, etas: tuple[sympy.Symbol, ...]):
+    """(c0, (a_1, .., a_n), [(kind, c, (l_1, .., l_n), b), ...]) with q = c0 + sum_i a_i eta_i + sum c g(l'eta + b),
+    g in {sin, exp} (a cosine is the sine of its argument + pi/2), or None if q has another form.
+
+    Exact sympy numbers throughout; an exponential's argument is kept whole (exp(eta - 1) has l = 1, b = -1).
+    """
+    c0, linear, terms = sympy.Integer(0), [sympy.Integer(0)] * len(etas), []
+    for term in sympy.Add.make_args(sympy.expand(q, power_exp=False)):
+        if not term.has(*etas):
+            c0 += term
             continue
-        if term.is_polynomial(eta):
-            poly = sympy.Poly(term, eta)
-            if poly.degree() != 1:
+        if term.is_polynomial(*etas):
+            poly = sympy.Poly(term, *etas)
+            if poly.total_degree() != 1:
                 return None
-            p1 += poly.coeff_monomial(eta)
+            linear = [a + poly.coeff_monomial(e) for a, e in zip(linear, etas)]
             continue
-        coefficient, rest = term.as_independent(eta, as_Add=False)
+        coefficient, rest = term.as_independent(*etas, as_Add=False)
         if not isinstance(rest, (sympy.sin, sympy.cos, sympy.exp)):
             return None
         argument = rest.args[0]
-        if not argument.is_polynomial(eta) or sympy.Poly(argument, eta).degree() != 1:
+        if not argument.is_polynomial(*etas) or sympy.Poly(argument, *etas).total_degree() != 1:
             return None
-        a = sympy.Poly(argument, eta).coeff_monomial(eta)
-        b = argument.subs(eta, 0)
+        poly = sympy.Poly(argument, *etas)
+        l = tuple(poly.coeff_monomial(e) for e in etas)
+        b = argument.subs({e: 0 for e in etas})
         kind = type(rest).__name__
         if kind == "cos":
             kind, b = "sin", b + sympy.pi / 2
-        terms.append((kind, coefficient, a, b))
-    return p0, p1, terms
+        terms.append((kind, coefficient, l, b))
+    return c0, tuple(linear), terms
 
 
 def sin_secant_range(u_e, slack) -> tuple:
@@ -179,9 +193,9 @@ def equilibrium_residual(q_fixed: sympy.Expr, eta: sympy.Symbol, eta_e: float) -
 
 
 def sector_certificate(nf, zd, eq, say, base: dict):
-    """The global fixed-input certificate of the module docstring for one equilibrium, or None."""
+    """The global fixed-input certificate of the module docstring for one equilibrium, or None (several internal
+    states: certify.synthesis.sector_lmi)."""
     from certify.model.certificate import Certificate
-    from certify.synthesis.kappa import gamma_scaling
 
     if len(zd.eta) != 1 or zd.leftover or zd.manifold:
         return None
@@ -211,7 +225,7 @@ def sector_certificate(nf, zd, eq, say, base: dict):
                 f"re-computed by certify check), so V = (eta - eta_e)^2 decreases at rate {2 * rate:.4g} V from every "
                 "internal state (Def. 3, global)"),
         mu_e=eq.mu_e, eta_e=[eta_e],
-        kappa={"kind": "constant", "expression": f"{eq.mu_e:.12g}", "mu_e": eq.mu_e, "gamma_scaling": gamma_scaling(nf)},
+        kappa=constant_kappa(nf, eq.mu_e),
         V={"kind": "polynomial", "variables": list(names), "z_of_eta": {"w1": str(eta)}, "z_e": [eta_e],
            "shift": {"w1": eta_e}, "expression": "w1**2", "polynomial": V.to_dict(), "degree": 2},
         constants={"alpha1": 1.0, "alpha2": 1.0, "alpha3": 2.0, "alpha4": 2 * rate,
@@ -221,3 +235,10 @@ def sector_certificate(nf, zd, eq, say, base: dict):
                "statement": "(q(eta) - q(eta_e)) / (eta - eta_e) <= -rate for every eta, from the affine part and an "
                             "interval bound of each exp / sin / cos term's secant"},
         **{k: v for k, v in base.items() if k != "problem"})
+
+
+def constant_kappa(nf, mu_e: float) -> dict:
+    """The certificate's kappa for the constant virtual input mu = mu_e."""
+    from certify.synthesis.kappa import gamma_scaling
+
+    return {"kind": "constant", "expression": f"{mu_e:.12g}", "mu_e": mu_e, "gamma_scaling": gamma_scaling(nf)}
