@@ -16,9 +16,10 @@ for max(0, p)) are rebuilt the same way (certify.gamma.exact_loop) and replace t
 identities. Not rebuilt exactly (the sampled comparison of certify.certificate.numbers stays, and says so):
 recast (trigonometric or rational) loops, designed kappas whose expression has float coefficients, and loops
 with neither an exact equilibrium shift nor stored floats that are an exact rest point. A Krawczyk-boxed (irrational)
-equilibrium is the exception to the last: the loop is rebuilt exactly at the stored floats read exactly, its
-offset F(0) != 0 kept apart (``offsets``), and certify.certificate.robust_composite proves the identities about
-the loop's true rest point. The domain's box
+equilibrium is the exception to the last: the loop is rebuilt exactly at the stored floats read exactly (a recast
+loop: at a rational point on the circle near them, certify.gamma.exact_point.circle_point, as sin/cos of a float
+are not rational), its offset F(0) != 0 kept apart (``offsets``), and certify.certificate.robust_composite proves
+the identities about the loop's true rest point. The domain's box
 inequalities g(z) >= 0 of the S-procedure are rebuilt the same way (x's bounds through x(z) at gamma_min)
 and replace the stored ones in the exact identities; the stored box must agree like the flow.
 """
@@ -60,7 +61,7 @@ class ExactComposite:
 def rebuild_composite_flows(data: dict[str, Any], loop) -> ExactComposite:
     """F_exact of the module docstring for the stored composite, from the rebuilt closed ``loop``."""
     composite = data["gamma"]["composite"]
-    boxed = ((data.get("proof") or {}).get("equilibrium") or {}).get("kind") == "enclosure" and loop.recast is None
+    boxed = ((data.get("proof") or {}).get("equilibrium") or {}).get("kind") == "enclosure"
     built = "the loop has no exact rebuild" if loop.exact_flows is None else \
         loop.exact_flows(require_rest=False) if boxed else loop.exact_flows()
     if isinstance(built, str):

@@ -14,7 +14,7 @@ import sympy
 from certify.analysis.normal_form import NormalForm, cascade
 from certify.errors import CertifyError
 from certify.gamma.exact_loop import exact_loop_data
-from certify.gamma.exact_point import exact_shift
+from certify.gamma.exact_point import circle_point, exact_shift
 from certify.gamma.loop import ClosedLoop, Laurent, Piece, S, laurent, z_of_x_map
 from certify.gamma.recast_loop import needs_recast, recast_closed_loop
 from certify.gamma.settings import POLYNOMIAL_KINDS
@@ -249,10 +249,10 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
     def flows(kappa_ref: sympy.Expr, saturated: bool) -> tuple[Laurent, ...]:
         return tuple(laurent(x, symbols, names) for x in raw_flows(kappa_ref))
 
-    def state_in_z(state, mu: sympy.Expr) -> sympy.Expr:
+    def state_in_z(state, mu: sympy.Expr, at: dict | None = None) -> sympy.Expr:
         phi = cas.Gamma * mu + D * sympy.Matrix(w)
         xi_of_phi = dict(zip(nf.xi_symbols, cas.T.inv() * phi))
-        return nf.inversion.solved[state].subs(xi_of_phi).subs(eta_sub)
+        return nf.inversion.solved[state].subs(xi_of_phi).subs(eta_sub if at is None else at)
 
     def box_inequalities(mu_ref: sympy.Expr, shift: dict) -> list[sympy.Expr]:
         """(x - lo)(hi - x) >= 0 per bounded state, in z under the constant kappa_ref = mu_ref, shifted by ``shift``."""
@@ -309,10 +309,17 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
                                    notes=notes, kind=kind, kappa=(kappa_e, _form_in_e(square_root, eta_sub),
                                                                   lambda eta0, ee: float(kappa_num(*eta0))))
     elif kind == "constant" and needs_recast(nf):
+        near = None
+        if not exact_point:  # a Krawczyk-boxed equilibrium: the loop rebuilt exactly at a rational circle point
+            point = circle_point(nf, eta_e)
+            at = dict(zip(nf.eta_symbols, [v + ej for v, ej in zip(point, e)]))
+            mu_near = sympy.Rational(float(mu_e))
+            near = (point, raw_flows(mu_near, expand=False, at=at),
+                    {state: state_in_z(state, sigma * mu_near, at) for state in nf.problem.bounds})
         return recast_closed_loop(nf, names, w, e, raw_flows(mu_value, expand=False),
                                    {state: state_in_z(state, sigma * mu_value) for state in nf.problem.bounds},
                                    ratios=ratios, gamma_ref=gamma_ref, eta_e=eta_e, mu_e=mu_e, power=power,
-                                   notes=notes, exact_point=eta_point if exact_point else None)
+                                   notes=notes, exact_point=eta_point if exact_point else None, near=near)
     elif kind == "constant":
         flow = flows(mu_value, False)
         linear = all(p.degree <= 1 for f in flow for p in f.values())

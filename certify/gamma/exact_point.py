@@ -58,3 +58,30 @@ def _rational_point(nf: NormalForm, eta_e: np.ndarray, mu_e: float):
     if on_curve is not None:
         return on_curve.eta, on_curve.mu
     return None
+
+
+def circle_point(nf: NormalForm, eta_e) -> list[sympy.Expr]:
+    """A point near the float eta_e at which a recast loop has exact rational coefficients (issue 14): each angle
+    (an eta coordinate inside a sin or cos of the internal dynamics) as 2 atan(t), t the 64-bit rational nearest
+    tan(eta_e / 2) (so sin and cos of it, 2t / (1 + t^2) and (1 - t^2) / (1 + t^2), are rational: a rational
+    point on the circle), every other coordinate the exact rational its float is. It is no rest point: the
+    loop rebuilt there keeps its offset F(0) apart (certify.certificate.robust_composite)."""
+    import mpmath
+
+    from certify.analysis.enclosure import exact_of
+
+    solved = {state: value for state, value in nf.inversion.solved.items() if value in nf.eta_symbols}
+    angles: set = set()
+    for expr in [*(nf.internal_xi or ()), *(nf.internal_x or ())]:
+        expr = sympy.sympify(expr)
+        for atom in expr.atoms(sympy.sin, sympy.cos, sympy.tan):
+            angles |= {solved.get(v, v) for v in atom.args[0].free_symbols}
+    out = []
+    for symbol, value in zip(nf.eta_symbols, eta_e):
+        exact = sympy.Rational(float(value))
+        if symbol in angles:
+            with mpmath.workprec(64):
+                t = exact_of(mpmath.tan(mpmath.mpf(float(value)) / 2))
+            exact = 2 * sympy.atan(sympy.Rational(t.numerator, t.denominator))
+        out.append(exact)
+    return out

@@ -43,7 +43,7 @@ def _split_powers(expr: sympy.Expr) -> dict[int, sympy.Expr]:
 
 def recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict, *, ratios, gamma_ref, eta_e, mu_e,
                         power, notes, kind: str = "constant", kappa: tuple | None = None,
-                        exact_point: list | None = None) -> ClosedLoop:
+                        exact_point: list | None = None, near: tuple | None = None) -> ClosedLoop:
     """The fixed-input closed loop recast exactly (certify.synthesis.recast), in y (RecastData's docstring).
 
     w' = s A_ref w is linear; eta' = q(eta, Gamma mu_e + D w) carries the sin/cos and rational
@@ -59,7 +59,10 @@ def recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict,
     (x(y) is then affine when kappa is, so the region's exact in-domain test applies).
 
     ``exact_point``: the exact equilibrium eta_e (sympy numbers) the raw flows are shifted by, or None; with it
-    the loop carries ``exact_flows`` (certify check's exact flow link, ``exact_recast_loop``).
+    the loop carries ``exact_flows`` (certify check's exact flow link, ``exact_recast_loop``). ``near``: without
+    one, (a point near eta_e with exact sin/cos, certify.gamma.exact_point.circle_point; the raw flows and the
+    states in z shifted by it): ``exact_flows(require_rest=False)`` is then the loop rebuilt exactly there, not at
+    rest (a Krawczyk-boxed equilibrium; its offset is kept apart by certify.certificate.exact_composite).
 
     Long because the recasting, the denominator bookkeeping and the arc/bound constraints share the recast variables and the substitution maps built at its start; split, each part would take them all.
     """
@@ -78,14 +81,7 @@ def recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict,
             j = list(nf.eta_symbols).index(solved)
             bounds_e[e[j]] = (float(lo) - float(eta_e[j]), float(hi) - float(eta_e[j]))
             angle_states[state] = e[j]
-    box_exprs = []
-    for state, x_expr in box_states.items():
-        lo, hi = nf.problem.bounds[state]
-        if kappa is None:
-            box_exprs.append((state, (x_expr - lo) * (hi - x_expr), f"{sympy.sstr(lo)} <= {state} <= {sympy.sstr(hi)}"))
-        else:
-            box_exprs += [(state, x_expr - lo, f"{state} >= {sympy.sstr(lo)}"),
-                          (state, hi - x_expr, f"{state} <= {sympy.sstr(hi)}")]
+    box_exprs = _box_expressions(nf, box_states, kappa is None)
     try:
         first = recast(list(raw), coords, bounds_e)  # which angles there are, and whether they also appear bare
         box_exprs = [(state, g, text) for state, g, text in box_exprs
@@ -164,9 +160,16 @@ def recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict,
         flow.append(cleaned)
     exact = exact_recast_loop(rcS, derivatives, to_y, y_syms, y_names, box_exprs, nf, angle_states, exact_point,
                               len(rc.inequalities), bool(rc.bare), kappa is None)
+    moved = "no point near eta_e with exact sin/cos" if near is None else exact_recast_loop(
+        rcS, rc.time_derivatives(dict(zip(coords, near[1]))), to_y, y_syms, y_names,
+        [b for b in _box_expressions(nf, near[2], kappa is None) if (b[0], b[2]) in {(a, t) for a, _, t in box_exprs}],
+        nf, angle_states, near[0], len(rc.inequalities), bool(rc.bare), kappa is None, rest=False)
+    back = {sympy.Symbol(name, real=True): y for y, name in zip(y_syms, y_names)}
     if not isinstance(exact, str):  # store the exact loop's rounding (the float sums above cancel to ~1e-13 relative)
-        back = {sympy.Symbol(name, real=True): y for y, name in zip(y_syms, y_names)}
         flow, offset = [laurent(F.xreplace(back), y_syms, y_names) for F in exact[0][0]], 0.0
+    elif not isinstance(moved, str):  # likewise, less its constant at the circle point (kept apart by the check)
+        flow = [{k: poly - float(poly.evaluate(np.zeros(len(y_names)))) for k, poly in
+                 laurent(F.xreplace(back), y_syms, y_names).items()} for F in moved[0][0]]
     denominator = Polynomial.from_sympy(sympy.expand(common), y_syms)
     equalities = tuple(Polynomial.from_sympy(to_y(g), y_syms) for g in rc.equalities)
     for g in equalities:
@@ -222,8 +225,8 @@ def recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict,
                                                  + ", recast closed loop: W = y'Py in the recast variables y (sin/cos of the "
                            "angles on the circle), W' <= -lambda W multiplied by the positive denominator and "
                            "certified on the domain (arc constraints, bounds) and the circle by the S-procedure"]
-    def exact_flows():
-        return exact
+    def exact_flows(require_rest: bool = True):
+        return exact if require_rest or not isinstance(exact, str) else moved
 
     return ClosedLoop(y_names, r, pieces, tuple(box), tuple(texts), gamma_ref, ratios, eta_e, kind, power, mu_e,
                       None, nf.internal_sees_only_h, tuple(notes), z_of_x, tuple(powers), (), kappa_y, data,
@@ -231,14 +234,15 @@ def recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict,
 
 
 def exact_recast_loop(rcS, derivatives, to_y, y_syms, y_names, box_exprs, nf, angle_states, exact_point,
-                      n_arcs: int, bare: bool, fixed_input: bool):
+                      n_arcs: int, bare: bool, fixed_input: bool, rest: bool = True):
     """The recast loop of ``recast_closed_loop`` with every number exact (issue 14's flow link), or why not (a str):
     (flows (one piece), box, half-spaces ((),), how, denominator), sympy in (y, S) with y as real Symbols named
     ``y_names``. The same steps as the float loop, but each N / D is normalised by D's exact value at the
     equilibrium (a rational: sin/cos of the exact eta_e = 2 atan(t) are rational), equal denominators are matched
     exactly, the flow must vanish exactly at y = 0 (no dropped constants), and each arc constraint
     sin(m) s + cos(m) c >= cos(w) is rebuilt with m, w from the problem's bounds and the exact eta_e
-    (cos(w) is transcendental in general: such a box entry keeps sympy's exact sin/cos, compared by the check)."""
+    (cos(w) is transcendental in general: such a box entry keeps sympy's exact sin/cos, compared by the check).
+    ``rest=False``: ``exact_point`` is a point near the equilibrium (no rest point), so the flow need not vanish."""
     if exact_point is None:
         return "no exact equilibrium shift (a float eta_e)"
     if bare:
@@ -270,7 +274,7 @@ def exact_recast_loop(rcS, derivatives, to_y, y_syms, y_names, box_exprs, nf, an
     for num, den in parts:
         others = [d for d in denominators if den.is_number or sympy.expand(d - den) != 0]
         F = sympy.expand(num * sympy.Mul(*others) / (den if den.is_number else 1))
-        if sympy.expand(F.subs({y: 0 for y in named.values()})) != 0:
+        if rest and sympy.expand(F.subs({y: 0 for y in named.values()})) != 0:
             return "the exactly recast flow does not vanish at the equilibrium"
         flow.append(F)
     order = list(rcS.angles)  # the arcs in the recast's order of its angles
@@ -283,8 +287,22 @@ def exact_recast_loop(rcS, derivatives, to_y, y_syms, y_names, box_exprs, nf, an
         num, den = rcS.rewrite(g)
         box.append(exact_y(num / den))
     denominator = sympy.expand(sympy.Mul(*denominators)) if denominators else sympy.Integer(1)
-    return ((tuple(flow),), tuple(box), ((),), "the exact equilibrium shift (sin/cos of eta_e exact), the exact mu_e",
-            denominator)
+    how = "the exact equilibrium shift (sin/cos of eta_e exact), the exact mu_e" if rest else \
+        "a rational point on the circle near the float eta_e (angles 2 atan(t), t rational), mu_e read exactly"
+    return (tuple(flow),), tuple(box), ((),), how, denominator
+
+
+def _box_expressions(nf, box_states: dict, fixed_input: bool) -> list:
+    """(state, g, text) per domain bound: (x - lo)(hi - x) >= 0 for a fixed input, else x - lo >= 0 and hi - x >= 0."""
+    out = []
+    for state, x_expr in box_states.items():
+        lo, hi = nf.problem.bounds[state]
+        if fixed_input:
+            out.append((state, (x_expr - lo) * (hi - x_expr), f"{sympy.sstr(lo)} <= {state} <= {sympy.sstr(hi)}"))
+        else:
+            out += [(state, x_expr - lo, f"{state} >= {sympy.sstr(lo)}"),
+                    (state, hi - x_expr, f"{state} <= {sympy.sstr(hi)}")]
+    return out
 
 
 def _exact_arc(nf, state, e_j, exact_point, named) -> sympy.Expr:
