@@ -98,10 +98,13 @@ LESS_OFFSET = (" less their constant F(0) at the stored rational shift (a Krawcz
 """Said of an exact flow from which the constant at a boxed equilibrium was taken apart."""
 
 
-def _exact_note(rebuilt_exactly: bool, has_exact: bool, recast: bool, exact_flows=None) -> str:
+def _exact_note(rebuilt_exactly: bool, has_exact: bool, recast: bool, exact_flows=None, less_offset=False) -> str:
     """What the exact check's p rests on, for its detail (``exact_flows``: the loop was rebuilt exactly)."""
     if not rebuilt_exactly:
         return " (p rebuilt in float64 and read exactly: no exact W stored)" if has_exact else ""
+    if recast and exact_flows is not None and less_offset:
+        return (" (p rebuilt exactly from W = z' P_exact z and the recast loop rebuilt exactly from the problem at a "
+                "rational point on the circle near the float eta_e: flow less its offset, denominator and box)")
     if recast and exact_flows is not None:
         return (" (p rebuilt exactly from W = z' P_exact z and the recast loop rebuilt exactly from the problem: flow, "
                 "denominator and box, sin/cos of the exact eta_e rational)")
@@ -158,7 +161,8 @@ def check_composite(data: dict, exact_flows=None, exact_box=None, exact_halfspac
             [[Fraction(v) for v in row] for row in data["P_exact"]]
         checks.append(("composite: P_exact is W's exact Gram matrix (exact rational arithmetic)", same, ""))
     passed, how, detail = check_certificate(sos, exact if exact is not None else claims)
-    detail += _exact_note(exact is not None, isinstance(sos.get("exact"), dict), bool(data.get("recast")), exact_flows)
+    detail += _exact_note(exact is not None, isinstance(sos.get("exact"), dict), bool(data.get("recast")), exact_flows,
+                          less_offset)
     flow_text = "the flow, half-spaces and box rebuilt exactly from the problem" if exact is not None and \
         exact_flows is not None else "the flow"
     if less_offset and exact is not None and exact_flows is not None:

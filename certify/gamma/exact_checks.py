@@ -17,7 +17,7 @@ from certify.sos.rational import fraction
 
 
 def exact_identities(data: dict, flows=None, box=None, halfspaces=None,
-                     denominator=None, lift=None, kappa_ref=None) -> dict[str, RationalPolynomial] | None:
+                     denominator=None, lift=None, kappa_ref=None, equalities=None) -> dict[str, RationalPolynomial] | None:
     """{identity name: p} rebuilt exactly, or None when the data carry no exact W (or are recast).
 
     ``flows``: per piece, the flow rebuilt exactly from the problem (certify.certificate.exact_composite), used
@@ -25,7 +25,8 @@ def exact_identities(data: dict, flows=None, box=None, halfspaces=None,
     box inequalities, ``halfspaces`` (per piece) for the pieces' half-spaces, ``denominator`` for a recast loop's D.
     ``lift`` (with ``flows``, ``box``, ``halfspaces`` and ``kappa_ref`` given as interval polynomials in u = z - z*):
     W, the multipliers and the outer/target forms read exactly and lifted to interval polynomials
-    (certify.certificate.robust_composite: the identities about the true rest point z* of a Krawczyk box).
+    (certify.certificate.robust_composite: the identities about the true rest point z* of a Krawczyk box); a recast
+    composite then also takes ``denominator`` and its circle ``equalities`` so (each zero at u = 0: z* on the circle).
     """
     sos = data["sos"]
     P_exact = data.get("P_exact")
@@ -42,9 +43,9 @@ def exact_identities(data: dict, flows=None, box=None, halfspaces=None,
     lam = Fraction(float(data["lambda"]))
     one = L(RationalPolynomial(n, {(0,) * n: Fraction(1)}))
     if data.get("recast"):
-        if lift is not None:
-            raise ValueError("a recast composite is not rebuilt about an interval rest point")
-        return _recast_identities(data, W, grams, box, lam, flows, denominator)
+        if lift is not None and (equalities is None or denominator is None):
+            raise ValueError("a recast composite about an interval rest point needs its shifted circles and D")
+        return _recast_identities(data, W, grams, box, lam, flows, denominator, L, equalities)
     out: dict[str, RationalPolynomial] = {}
     zMz = None
     outer = data.get("outer")
@@ -102,7 +103,7 @@ def _band(W: RationalPolynomial, piece: dict, hs: RationalPolynomial, scalars: d
 
 
 def _recast_identities(data: dict, W: RationalPolynomial, grams: dict, box: list, lam: Fraction, flows=None,
-                       denominator=None) -> dict:
+                       denominator=None, lift=None, equalities=None) -> dict:
     """The recast composite's identities exactly (as ``certify.gamma.recast_program.rebuild_recast``):
     -W' - lambda D W - sum sigma_i g_i - sum l_k e_k per piece and D - sum tau_i g_i - sum m_k e_k, with the
     circles e_k = s^2 + c^2 + 2 c rebuilt from the angles (integer coefficients), W from P_exact, the Gram
@@ -111,23 +112,22 @@ def _recast_identities(data: dict, W: RationalPolynomial, grams: dict, box: list
     The flow's trigonometric constants (sin/cos of eta_e) are float roundings in the file; ``flows`` and
     ``denominator``, when given (certify check's exact link: sin/cos of the exact eta_e = 2 atan(t) are rational),
     are the loop rebuilt exactly and replace the stored F and D; without them the identity is exact for the stored
-    flow, tied to the true closed loop by the sampled ``recast_check``.
+    flow, tied to the true closed loop by the sampled ``recast_check``. ``lift`` and ``equalities``: as for
+    ``exact_identities`` (interval polynomials in u = z - z*, the circles given shifted).
     """
     names = tuple(data["variables"])
     n = len(names)
     rc = data["recast"]
-    index = {name: i for i, name in enumerate(names)}
-    equalities = []
-    for _, sv, cv in rc["angles"]:
-        s, c = (tuple(2 * int(j == index[v]) for j in range(n)) for v in (sv, cv))
-        equalities.append(RationalPolynomial(n, {s: Fraction(1), c: Fraction(1), tuple(int(j == index[cv]) for j in
-                                                                                        range(n)): Fraction(2)}))
+    L = lift or (lambda p: p)
+    equalities = list(equalities) if equalities is not None else circles(rc["angles"], names)
     D = denominator if denominator is not None else RationalPolynomial.from_dict(rc["denominator"], n)
-    free = {k: RationalPolynomial.from_dict(v, n) for k, v in rc["equality_multipliers"].items()}
+    free = {k: L(RationalPolynomial.from_dict(v, n)) for k, v in rc["equality_multipliers"].items()}
     out: dict[str, RationalPolynomial] = {}
     for k, piece in enumerate(data["pieces"]):
         flow = list(flows[k]) if flows is not None else [RationalPolynomial.from_dict(f, n) for f in piece["flow"]]
-        p = -RationalPolynomial.sum((W.diff(i) * f for i, f in enumerate(flow)), n) - D * W * lam
+        p = D * W * (-lam)
+        for i, f in enumerate(flow):
+            p = p - W.diff(i) * f
         for name, g in zip(piece["multipliers"], box, strict=True):
             p = p - grams[name] * g
         for name, e in zip(piece["equality_multipliers"], equalities, strict=True):
@@ -137,8 +137,20 @@ def _recast_identities(data: dict, W: RationalPolynomial, grams: dict, box: list
     for name, g in zip(rc["denominator_multipliers"], box, strict=True):
         positive = positive - grams[name] * g
     for m, e in zip(rc["denominator_equality_multipliers"].values(), equalities, strict=True):
-        positive = positive - RationalPolynomial.from_dict(m, n) * e
+        positive = positive - L(RationalPolynomial.from_dict(m, n)) * e
     out[rc["denominator_identity"]] = positive
+    return out
+
+
+def circles(angles: list, names: tuple) -> list[RationalPolynomial]:
+    """The circle s^2 + c^2 + 2c = 0 (c = cos - 1) of each recast angle (x, s, c), in the variables ``names``."""
+    n = len(names)
+    index = {name: i for i, name in enumerate(names)}
+    out = []
+    for _, sv, cv in angles:
+        s, c = (tuple(2 * int(j == index[v]) for j in range(n)) for v in (sv, cv))
+        out.append(RationalPolynomial(n, {s: Fraction(1), c: Fraction(1), tuple(int(j == index[cv]) for j in
+                                                                                 range(n)): Fraction(2)}))
     return out
 
 

@@ -124,8 +124,8 @@ def _full_state_claims(data: dict) -> list[dict]:
     region = gamma.get("region") or {}
     at = float(composite["gamma"])
     law = _law_at(data.get("kappa") or {}, composite, at)
-    boxed = ((data.get("proof") or {}).get("equilibrium") or {}).get("kind") == "enclosure" and \
-        not composite.get("recast")  # certify.certificate.robust_composite proves W about the loop's true rest point
+    boxed = ((data.get("proof") or {}).get("equilibrium") or {}).get("kind") == "enclosure"
+    # certify.certificate.robust_composite proves W about the loop's true rest point (recast or not)
     sublevel = "{{x : W(z(x) - z*) <= {rho}}} (W of the composite certificate, centred at the closed loop's one rest " \
         "point z* in a Krawczyk box about z = 0)" if boxed else "{{x : W(z(x)) <= {rho}}} (W of the composite certificate)"
     statement = (f"The whole state of the CBF-constrained system stays bounded under the min-phase law {law}"
