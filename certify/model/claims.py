@@ -127,7 +127,10 @@ def _full_state_claims(data: dict) -> list[dict]:
     boxed = ((data.get("proof") or {}).get("equilibrium") or {}).get("kind") == "enclosure"
     # certify.certificate.robust_composite proves W about the loop's true rest point (recast or not)
     sublevel = "{{x : W(z(x) - z*) <= {rho}}} (W of the composite certificate, centred at the closed loop's one rest " \
-        "point z* in a Krawczyk box about z = 0)" if boxed else "{{x : W(z(x)) <= {rho}}} (W of the composite certificate)"
+        "point z* in a Krawczyk box about z = 0" + (
+            "; z's angles measured from 2 atan(t), t the 64-bit rational nearest tan(eta_e / 2), where sin and cos "
+            "are rational" if composite.get("recast") else "") + ")" if boxed else \
+        "{{x : W(z(x)) <= {rho}}} (W of the composite certificate)"
     statement = (f"The whole state of the CBF-constrained system stays bounded under the min-phase law {law}"
                  f"{_policy(data)} at gamma = {at:.5g} (gamma_i = c_i gamma, c = {_fmt(composite.get('ratios'))}), "
                  f"{_region_text(region, 'initial state', sublevel)} "
