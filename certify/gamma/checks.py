@@ -66,8 +66,8 @@ def rebuild_identities(data: dict) -> tuple[Polynomial, dict[str, Polynomial]]:
             p = p - float(data["tau2"]) * (1.0 - W)
         if piece.get("outer_multiplier"):
             p = p - gram_polynomial(grams[piece["outer_multiplier"]], names) * (1.0 - zMz)
-        if piece.get("band"):
-            p = p - _band_identities(W, piece, scalars, out)
+        if piece.get("product"):
+            p = p - _product_identities(W, piece, scalars, out)
         if piece.get("halfspace_multipliers"):  # the polynomial pieces of kappa = max(0, p)
             for name, hs in zip(piece["halfspace_multipliers"], piece["halfspaces"], strict=True):
                 p = p - gram_polynomial(grams[name], names) * Polynomial.from_dict(hs)
@@ -77,20 +77,25 @@ def rebuild_identities(data: dict) -> tuple[Polynomial, dict[str, Polynomial]]:
 
 def band_direction(hs: Polynomial) -> Polynomial:
     """a'z = (h - h(0)) / |h(0)| of a saturated half-space h >= 0 with h(0) < 0, so that g = h / |h(0)| = a'z - 1
-    (no constant term left by rounding); refused when h(0) >= 0."""
+    (no constant term left by rounding; the half-space product's g); refused when h(0) >= 0."""
     b = float(hs.evaluate(np.zeros(hs.nvars)))
     if not b < 0:
-        raise CertifyError(f"a band needs h(0) < 0 (the equilibrium unsaturated), got h(0) = {b:.6g}")
+        raise CertifyError(f"a half-space product needs h(0) < 0 (the equilibrium unsaturated), got h(0) = {b:.6g}")
     return (1.0 / abs(b)) * (hs - b)
 
 
-def _band_identities(W: Polynomial, piece: dict, scalars: dict, out: dict) -> Polynomial:
-    """Rebuild the band's identity W - (a'z)^2 / (H + 1)^2 into ``out``; return tau3 g (H - g) (composite._band)."""
-    az = band_direction(Polynomial.from_dict(piece["halfspaces"][0]))
-    g = az - 1.0
-    H = float(piece["band"]["H"])
-    out[piece["band"]["identity"]] = W - (1.0 / (H + 1.0) ** 2) * (az * az)
-    return float(scalars[piece["band"]["tau"]]) * (g * (H - g))
+def _product_identities(W: Polynomial, piece: dict, scalars: dict, out: dict) -> Polynomial:
+    """Rebuild the identity L - c (1 - W) into ``out`` (L = l_0 + l'z from the stored scalars); return g L
+    (certify.gamma.composite._halfspace_product)."""
+    g = band_direction(Polynomial.from_dict(piece["halfspaces"][0])) - 1.0
+    names = W.variables
+    z = Polynomial.variables_of(names)
+    l0, *l = (float(scalars[name]) for name in piece["product"]["L"])
+    if len(l) != len(names):
+        raise ValueError(f"the half-space product's L needs {len(names) + 1} coefficients, got {len(l) + 1}")
+    L = sum((c * zk for c, zk in zip(l, z)), Polynomial.constant(l0, names))
+    out[piece["product"]["identity"]] = L - float(piece["product"]["c"]) * (1.0 - W)
+    return g * L
 
 
 def _exact_note(rebuilt_exactly: bool, has_exact: bool, recast: bool, exact_flows=None) -> str:
@@ -163,7 +168,7 @@ def check_composite(data: dict, exact_flows=None, exact_box=None,
                    all(tau >= 0 for tau in taus), f"taus = {taus}"))
     if any(piece.get("tau2") for piece in data["pieces"]):
         checks.append(("composite: tau2 >= 0", float(data["tau2"]) >= 0, f"tau2 = {data['tau2']}"))
-    checks.extend(_band_checks(data, sos, claims))
+    checks.extend(_product_checks(data, sos, claims))
     checks.append(_W_positive(data))
     if data.get("z0") is not None:
         z0 = np.array(data["z0"], dtype=float)
@@ -219,23 +224,21 @@ def _recast_region_in_domain(data: dict, box: list[Polynomial], names) -> tuple[
             "W = z' P_exact z)", float(rho) > 0 and inside, f"rho = {rho}; {detail}")
 
 
-def _band_checks(data: dict, sos: dict, claims: dict) -> list[tuple[str, bool, str]]:
-    """A band {g <= H} is used soundly: H > -1 (so W >= (a'z)^2 / (H + 1)^2 puts {W <= 1} in {g <= H}),
-    tau3 >= 0 (the value the identity uses), and the band identity was rebuilt and proved."""
+def _product_checks(data: dict, sos: dict, claims: dict) -> list[tuple[str, bool, str]]:
+    """A half-space product g L is used soundly: c >= 0 (so L - c (1 - W) SOS gives L >= 0 on {W <= 1}, and g L >= 0
+    on the piece) and the identity was rebuilt and proved."""
     out = []
-    scalars = sos.get("scalars", {})
     proved = {identity["name"] for identity in sos["identities"]} & set(claims)
     for piece in data["pieces"]:
-        if not piece.get("band"):
+        if not piece.get("product"):
             continue
         if len(piece.get("halfspaces") or []) != 1:
-            out.append((f"composite: {piece['name']}: a band needs exactly one half-space", False, ""))
+            out.append((f"composite: {piece['name']}: a half-space product needs exactly one half-space", False, ""))
             continue
-        H = float(piece["band"]["H"])
-        tau3 = float(scalars[piece["band"]["tau"]])
-        out.append((f"composite: {piece['name']}: the band {{g <= H}} (g = h/|h(0)| = a'z - 1) contains the region "
-                    "(H > -1, W - (a'z)^2/(H + 1)^2 SOS rebuilt and proved) and its multiplier tau3 >= 0",
-                    H > -1 and tau3 >= 0 and piece["band"]["identity"] in proved, f"H = {H:.6g}, tau3 = {tau3:.3g}"))
+        c = float(piece["product"]["c"])
+        out.append((f"composite: {piece['name']}: the product g L (g = h/|h(0)|) is >= 0 on the piece: L - c (1 - W) "
+                    "SOS rebuilt and proved with c >= 0, so L >= 0 on {W <= 1}", c >= 0 and
+                    piece["product"]["identity"] in proved, f"c = {c:.6g}"))
     return out
 
 

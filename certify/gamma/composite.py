@@ -31,8 +31,8 @@ from certify.gamma.settings import (
     CERTIFIED,
     GRAM_MARGIN,
     NOT_CERTIFIED,
-    BAND_GRID,
     OUTER_GRID,
+    PRODUCT_GRID,
     SATURATED_DECAY_FRACTION,
     TAU2_GRID,
     TIGHT_OPTIONS,
@@ -85,7 +85,7 @@ def build_program(loop: ClosedLoop, *, x0: bool, global_: bool, target: str | No
                 p = p - tau2 + tau2 * W
                 record["tau2"] = True
                 if len(piece.halfspaces) == 1 and float(piece.halfspaces[0].evaluate(np.zeros(n))) < 0:
-                    p = p - _band(prog, W, piece.halfspaces[0], index, record)
+                    p = p - _halfspace_product(prog, W, piece.halfspaces[0], index, record)
             handle_name = f"piece{index}"
             if p.degree <= 2:
                 prog.add_sos(p, basis=affine_basis if not piece.contains_origin else linear_basis,
@@ -106,25 +106,30 @@ def build_program(loop: ClosedLoop, *, x0: bool, global_: bool, target: str | No
     return CompositeProgram(loop, prog, W, W_handle, identities, has_region, x0)
 
 
-def _band(prog: SOSProgram, W: Polynomial, hs: Polynomial, index: int, record: dict) -> Polynomial:
-    """The band {h <= H |h(0)|} around the region, for the S-procedure on the saturated piece {h >= 0} ∩ {W <= 1}.
+def _halfspace_product(prog: SOSProgram, W: Polynomial, hs: Polynomial, index: int, record: dict) -> Polynomial:
+    """The product g L >= 0 on the saturated piece {h >= 0} ∩ {W <= 1}, for its S-procedure (issue 15 item 6).
 
-    With g = h / |h(0)| = a'z - 1 (h(0) < 0: the equilibrium is unsaturated), W - (a'z)^2 / (H + 1)^2 SOS
-    (1/(H + 1)^2 a parameter, H > -1) is P >= a a' / (H + 1)^2, i.e. a' P^-1 a <= (H + 1)^2: {W <= 1} lies in
-    {|a'z| <= H + 1}, so H - g >= 0 on the region. The product tau3 g (H - g) >= 0 on {h >= 0} ∩ {W <= 1} is
-    one more quadratic S-procedure term (tau3 >= 0 a decision, H a parameter): the product of the half-space
-    with the band, which the constant multipliers tau1, tau2 alone cannot express. Returns tau3 g (H - g).
+    With g = h / |h(0)| = a'z - 1 (h(0) < 0: the equilibrium is unsaturated) and L = l_0 + l'z an affine function
+    with free decisions l, the identity L - c (1 - W) SOS (basis (1, z); c >= 0 a parameter swept over
+    ``PRODUCT_GRID``, since c W would be bilinear) is the S-lemma's proof that L >= c (1 - W) >= 0 on {W <= 1}, so
+    g L >= 0 on the piece: the product of the half-space with any affine function nonnegative on the region (the
+    SOC-RLT product of an ellipsoid cut by one half-space, cf. Sturm and Zhang 2003), which the constant
+    multipliers tau1, tau2 alone cannot express. The direction l is free (the earlier band fixed it to a, the
+    half-space's own normal: r2-complex-pair-spread's gamma_min 7.66 -> 6.16 with it free). Returns g L.
     """
-    az = band_direction(hs)
-    g = az - 1.0
-    c2 = prog.parameter(f"band_c2_{index}", 0.0)
-    H = prog.parameter(f"band_H_{index}", 0.0)
-    identity = f"region in {{h_{index} <= H |h_{index}(0)|}}"
-    prog.add_sos(W - c2 * (az * az), basis=np.eye(len(hs.variables), dtype=np.int64), name=identity)
-    tau3 = prog.scalar(f"tau3_{index}", nonneg=True)
-    record["band"] = {"tau": f"tau3_{index}", "identity": identity, "H_parameter": f"band_H_{index}",
-                      "c2_parameter": f"band_c2_{index}"}
-    return tau3 * (H * g) - tau3 * (g * g)
+    g = band_direction(hs) - 1.0
+    names = hs.variables
+    z = Polynomial.variables_of(names)
+    scalars = [f"product_l_{index}_{k}" for k in range(len(names) + 1)]
+    L = prog.scalar(scalars[0])
+    for k, name in enumerate(scalars[1:]):
+        L = L + prog.scalar(name) * z[k]
+    c = prog.parameter(f"product_c_{index}", 1.0)
+    identity = f"L_{index} >= 0 on {{W <= 1}}"
+    affine_basis = np.vstack([np.zeros((1, len(names)), dtype=np.int64), np.eye(len(names), dtype=np.int64)])
+    prog.add_sos(L - c + c * W, basis=affine_basis, name=identity, symmetry=False)
+    record["product"] = {"L": scalars, "identity": identity, "c_parameter": f"product_c_{index}"}
+    return g * L
 
 
 def _symmetric_parameters(prog: SOSProgram, prefix: str, indices: Sequence[int], names, z) -> Polynomial:
@@ -268,16 +273,15 @@ def _polynomial_settings(cp: CompositeProgram, s: float, lam: float, z0) -> tupl
 
 
 def _region_settings(cp: CompositeProgram, tau2_grid: Sequence[float]) -> list[dict]:
-    """The S-procedure settings of a saturated composite: tau2 times, per band, H in BAND_GRID."""
-    bands = [record["band"] for record in cp.identities if record.get("band")]
+    """The S-procedure settings of a saturated composite: tau2 times, per half-space product, c in PRODUCT_GRID."""
+    products = [record["product"] for record in cp.identities if record.get("product")]
     out = []
-    for f in (BAND_GRID if bands else (None,)):
+    for c in (PRODUCT_GRID if products else (None,)):
         for t in tau2_grid:
-            setting = {"tau2": t, "_label": f"tau2 = {t}" + (f", band H = {f:g} |h(0)|" if f else "")}
-            for band in bands:
-                setting[band["H_parameter"]] = f
-                setting[band["c2_parameter"]] = 1.0 / (f + 1.0) ** 2
-            out.append(setting | {"_band": f})
+            setting = {"tau2": t, "_label": f"tau2 = {t}" + (f", product c = {c:g}" if c else "")}
+            for product in products:
+                setting[product["c_parameter"]] = c
+            out.append(setting)
     return out
 
 
@@ -364,10 +368,10 @@ def _certificate_data(cp: CompositeProgram, result, gamma: float, lam: float, ta
                        "tau2": record["tau2"], "outer_multiplier": record.get("outer_multiplier")})
         if record.get("halfspace_multipliers"):
             pieces[-1]["halfspace_multipliers"] = record["halfspace_multipliers"]
-        if record.get("band"):
-            band = record["band"]
-            pieces[-1]["band"] = {"H": float(setting[band["H_parameter"]]), "tau": band["tau"],
-                                  "identity": band["identity"]}
+        if record.get("product"):
+            product = record["product"]
+            pieces[-1]["product"] = {"c": float(setting[product["c_parameter"]]), "L": product["L"],
+                                     "identity": product["identity"]}
     rho = 1.0 if cp.has_region or loop.polynomial else None
     box = [g.to_dict() for g in loop.box_at(s)]
     if loop.is_recast:

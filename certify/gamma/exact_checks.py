@@ -68,8 +68,8 @@ def exact_identities(data: dict, flows=None, box=None, halfspaces=None,
             p = p - (one - W) * Fraction(float(data["tau2"]))
         if piece.get("outer_multiplier"):
             p = p - grams[piece["outer_multiplier"]] * (one - zMz)
-        if piece.get("band"):
-            p = p - _band(W, piece, hss[0], scalars, one, n, out)
+        if piece.get("product"):
+            p = p - _product(W, piece, hss[0], scalars, one, n, out)
         if piece.get("halfspace_multipliers"):  # the polynomial pieces of kappa = max(0, p)
             for name, hs in zip(piece["halfspace_multipliers"], hss, strict=True):
                 p = p - grams[name] * hs
@@ -77,18 +77,20 @@ def exact_identities(data: dict, flows=None, box=None, halfspaces=None,
     return out
 
 
-def _band(W: RationalPolynomial, piece: dict, hs: RationalPolynomial, scalars: dict, one: RationalPolynomial, n: int,
-          out: dict):
-    """The band identity W - (a'z)^2 / (H + 1)^2 exactly into ``out`` (g = h/|h(0)| = a'z - 1, h(0) < 0);
-    returns tau3 g (H - g) (as checks.py)."""
+def _product(W: RationalPolynomial, piece: dict, hs: RationalPolynomial, scalars: dict, one: RationalPolynomial, n: int,
+             out: dict):
+    """The identity L - c (1 - W) exactly into ``out`` (L = l_0 + l'z from the exact scalars, c read exactly);
+    returns g L with g = h/|h(0)| = a'z - 1, h(0) < 0 (as checks.py)."""
     b = hs.terms.get((0,) * n, Fraction(0))
     if not b < 0:
-        raise ValueError("a band needs h(0) < 0")
-    az = (hs - one * b) * (1 / abs(b))
-    g = az - one
-    H = Fraction(float(piece["band"]["H"]))
-    out[piece["band"]["identity"]] = W - az * az * (1 / (H + 1) ** 2)
-    return g * (one * H - g) * scalars[piece["band"]["tau"]]
+        raise ValueError("a half-space product needs h(0) < 0")
+    g = (hs - one * b) * (1 / abs(b)) - one
+    l0, *l = (scalars[name] for name in piece["product"]["L"])
+    if len(l) != n:
+        raise ValueError(f"the half-space product's L needs {n + 1} coefficients, got {len(l) + 1}")
+    L = one * l0 + RationalPolynomial(n, {tuple(int(j == k) for j in range(n)): c for k, c in enumerate(l) if c})
+    out[piece["product"]["identity"]] = L - (one - W) * Fraction(float(piece["product"]["c"]))
+    return g * L
 
 
 def _recast_identities(data: dict, W: RationalPolynomial, grams: dict, box: list, lam: Fraction, flows=None,

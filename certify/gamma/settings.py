@@ -29,11 +29,13 @@ gives exponential convergence on the region; a small one leaves the S-procedure 
 moved r2-complex-pair-spread's certified gamma_min 8.26 -> 8.0)."""
 
 
-BAND_GRID = (0.18, 0.1, 0.32, 0.56, 0.056, 1.0, 3.0, 30.0)
+PRODUCT_GRID = (0.59, 0.55, 0.66, 0.78, 0.53, 1.0, 2.0, 15.5)
 
 
-"""saturated kappa: the band {h <= H} around the region, H = f |h(0)| for f in this grid (h the saturated
-half-space's function, h(0) < 0 at the unsaturated equilibrium); see ``certify.gamma.composite._band``."""
+"""saturated kappa: the S-lemma multiplier c of the affine L >= 0 on {W <= 1} whose product with the saturated
+half-space joins its S-procedure (``certify.gamma.composite._halfspace_product``; c W would be bilinear, so c is
+swept times the tau2 grid). Measured on the tight suite (tests/gamma/test_gamma_tight.py): a single c = 0.5 loses
+1-2 % of gamma_min on linear-complex-pair and r3-complex-pair-fast; the grid doubled or halved changes nothing."""
 
 
 OUTER_GRID = (2.0, 1.25, 5.0)
