@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import json
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -40,7 +41,7 @@ def test_saturated_feedback_has_finite_nontrivial_gamma_min(complex_pair_result)
     lo, hi = r.bracket
     assert r.gamma_min == hi and lo < hi <= lo * 1.05 + 1e-12
     # the unsaturated closed loop is Hurwitz exactly for gamma > 2.686 (docs/gamma.md), a lower bound of every
-    # certificate; the band S-procedure certifies the problem's gamma = 5 and halving to 2.5 fails
+    # certificate; the S-procedure with the half-space product certifies the problem's gamma = 5 and halving to 2.5 fails
     assert 2.686 < r.gamma_min <= 5.0
     assert r.x0_in_region is True
     outcomes = {s.gamma: s.outcome for s in r.steps}
@@ -92,20 +93,31 @@ def _failing(composite: dict) -> list[str]:
         return [repr(error)]
 
 
-def test_band_of_the_saturated_piece_is_rechecked(complex_pair, complex_pair_result):
-    """The band {g <= H} (g = h/|h(0)|) and its product multiplier tau3 g (H - g): every stored number is used."""
+def test_halfspace_product_of_the_saturated_piece_is_rechecked(complex_pair, complex_pair_result):
+    """The product g L (g = h/|h(0)|, L = l_0 + l'z >= 0 on {W <= 1} by L - c (1 - W) SOS): every stored number is
+    used, float and exact."""
     composite = json.loads(json.dumps(complex_pair_result.to_json()["composite"]))
     assert not _failing(composite)
-    (band,) = [p["band"] for p in composite["pieces"] if p.get("band")]
-    assert band["H"] > -1 and band["tau"] in composite["sos"]["scalars"]
+    (product,) = [p["product"] for p in composite["pieces"] if p.get("product")]
+    assert product["c"] > 0 and len(product["L"]) == len(composite["variables"]) + 1
+    assert all(name in composite["sos"]["scalars"] for name in product["L"])
+
+    def edit_l(c, k, factor):
+        name = product["L"][k]
+        value = c["sos"]["scalars"][name] * factor + (1e-3 if factor == 1 else 0)
+        c["sos"]["scalars"][name] = value
+        c["sos"]["exact"]["scalars"][name] = str(Fraction(value))
+
     tampers = {
-        "a smaller band": lambda c: c["pieces"][1]["band"].__setitem__("H", c["pieces"][1]["band"]["H"] * 0.5),
-        "a larger band": lambda c: c["pieces"][1]["band"].__setitem__("H", c["pieces"][1]["band"]["H"] * 2 + 1),
-        "H <= -1": lambda c: c["pieces"][1]["band"].__setitem__("H", -1.5),
-        "tau3 < 0": lambda c: c["sos"]["scalars"].__setitem__(band["tau"], -abs(c["sos"]["scalars"][band["tau"]]) - 1),
-        "band identity dropped": lambda c: c["sos"]["identities"].__setitem__(
-            slice(None), [i for i in c["sos"]["identities"] if i["name"] != band["identity"]]),
-        "band removed from the piece": lambda c: c["pieces"][1].pop("band"),
+        "a larger c": lambda c: c["pieces"][1]["product"].__setitem__("c", product["c"] * 1.01),
+        "a smaller c": lambda c: c["pieces"][1]["product"].__setitem__("c", product["c"] * 0.99),
+        "c < 0": lambda c: c["pieces"][1]["product"].__setitem__("c", -product["c"]),
+        "l_0 edited": lambda c: edit_l(c, 0, 1.0),
+        "l_1 edited": lambda c: edit_l(c, 1, 1.01),
+        "L cut short": lambda c: c["pieces"][1]["product"].__setitem__("L", product["L"][:-1]),
+        "product identity dropped": lambda c: c["sos"]["identities"].__setitem__(
+            slice(None), [i for i in c["sos"]["identities"] if i["name"] != product["identity"]]),
+        "product removed from the piece": lambda c: c["pieces"][1].pop("product"),
     }
     for label, tamper in tampers.items():
         bad = copy.deepcopy(composite)

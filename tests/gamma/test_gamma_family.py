@@ -1,6 +1,6 @@
 """The gamma bisection re-solves one composite program as a certify.sos ProgramFamily (issue 17 item 4).
 
-Facts from outside the code (tests/gamma/test_gamma.py, docs/gamma.md): on linear-complex-pair the band
+Facts from outside the code (tests/gamma/test_gamma.py, docs/gamma.md): on linear-complex-pair the composite
 S-procedure certifies gamma = 5 and fails at gamma = 2.5. Attaching the family must not change that, and
 its history must hold every solve the steps made.
 """

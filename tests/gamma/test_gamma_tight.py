@@ -145,12 +145,13 @@ def test_certified_gamma_min_is_sound_and_within_two_of_the_true_threshold(certi
     print(f"{name}: certified gamma_min {certified:.4g}, true threshold {threshold:.4g}, "
           f"ratio {certified / threshold:.3f}")
     assert certified >= threshold * (1 - 0.011), "certified below the true threshold: unsound"
-    assert certified / threshold <= RATIO_BOUND.get(name, 2.0)
+    assert certified / threshold <= RATIO_BOUND
 
 
-RATIO_BOUND = {"r2-complex-pair-spread": 2.1}
-"""Measured ratios (band S-procedure, lambda = 0.01 min(rates)): linear-complex-pair 1.31, r3-complex-pair 1.34,
-r3-complex-pair-fast 1.35, r2-complex-pair-spread 2.05 (the issue's goal of 2 is missed there: one quadratic W)."""
+RATIO_BOUND = 1.75
+"""The issue's goal is 2; measured ratios (the half-space product g L with L free, lambda = 0.01 min(rates)):
+linear-complex-pair 1.27, r3-complex-pair 1.30, r3-complex-pair-fast 1.23, r2-complex-pair-spread 1.65 (with the
+earlier fixed-direction band: 1.31, 1.34, 1.35, 2.05)."""
 
 
 def _spiral_field(gamma: float, kappa_ref, eta_e):
