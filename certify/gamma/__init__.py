@@ -39,8 +39,9 @@ the special case the proof uses), with W' <= -lambda W:
 * two pieces for the saturated kappa = max(0, mu_e - K(eta - eta_e)): the unsaturated piece is
   linear through the origin (an LMI, global on that piece); the saturated half-space
   {K e >= mu_e} is certified on the region {W <= 1} by an S-procedure
-  -W' - lambda W - tau1 (K e - mu_e) - tau2 (1 - W) SOS in the basis (1, z), tau1 >= 0 a decision,
-  tau2 > 0 a parameter swept on a grid (tau2 * W would be bilinear). A quadratic W cannot work on
+  -W' - lambda W - tau1 (K e - mu_e) - tau2 (1 - W) - g L SOS in the basis (1, z), tau1 >= 0 a decision,
+  tau2 > 0 a parameter swept on a grid (tau2 * W would be bilinear), g L the half-space's product with an
+  affine L proved >= 0 on {W <= 1} (``composite._halfspace_product``). A quadratic W cannot work on
   a half-space through the equilibrium for unstable A (certify/lmi.py's docstring), hence the
   offset mu_e > 0 and the regional claim. W is continuous in x (dphi is a Lipschitz function of
   x) and the flow is continuous, so decrease on each closed piece gives decrease of W's Dini

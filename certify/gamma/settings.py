@@ -35,7 +35,8 @@ PRODUCT_GRID = (0.59, 0.55, 0.66, 0.78, 0.53, 1.0, 2.0, 15.5)
 """saturated kappa: the S-lemma multiplier c of the affine L >= 0 on {W <= 1} whose product with the saturated
 half-space joins its S-procedure (``certify.gamma.composite._halfspace_product``; c W would be bilinear, so c is
 swept times the tau2 grid). Measured on the tight suite (tests/gamma/test_gamma_tight.py): a single c = 0.5 loses
-1-2 % of gamma_min on linear-complex-pair and r3-complex-pair-fast; the grid doubled or halved changes nothing."""
+1-2 % of gamma_min on linear-complex-pair and r3-complex-pair-fast; on r2-complex-pair-spread every c halved or
+doubled moves gamma_min by < 0.1 %."""
 
 
 OUTER_GRID = (2.0, 1.25, 5.0)

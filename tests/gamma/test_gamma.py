@@ -41,7 +41,8 @@ def test_saturated_feedback_has_finite_nontrivial_gamma_min(complex_pair_result)
     lo, hi = r.bracket
     assert r.gamma_min == hi and lo < hi <= lo * 1.05 + 1e-12
     # the unsaturated closed loop is Hurwitz exactly for gamma > 2.686 (docs/gamma.md), a lower bound of every
-    # certificate; the S-procedure with the half-space product certifies the problem's gamma = 5 and halving to 2.5 fails
+    # certificate; the S-procedure (with the half-space product) certifies the problem's gamma = 5 and halving to
+    # 2.5 fails
     assert 2.686 < r.gamma_min <= 5.0
     assert r.x0_in_region is True
     outcomes = {s.gamma: s.outcome for s in r.steps}
