@@ -168,7 +168,7 @@ def check_composite(data: dict, exact_flows=None, exact_box=None,
                    all(tau >= 0 for tau in taus), f"taus = {taus}"))
     if any(piece.get("tau2") for piece in data["pieces"]):
         checks.append(("composite: tau2 >= 0", float(data["tau2"]) >= 0, f"tau2 = {data['tau2']}"))
-    checks.extend(_product_checks(data, sos, claims))
+    checks.extend(_product_checks(data, sos, claims if passed else {}))
     checks.append(_W_positive(data))
     if data.get("z0") is not None:
         z0 = np.array(data["z0"], dtype=float)
@@ -226,7 +226,8 @@ def _recast_region_in_domain(data: dict, box: list[Polynomial], names) -> tuple[
 
 def _product_checks(data: dict, sos: dict, claims: dict) -> list[tuple[str, bool, str]]:
     """A half-space product g L is used soundly: c >= 0 (so L - c (1 - W) SOS gives L >= 0 on {W <= 1}, and g L >= 0
-    on the piece) and the identity was rebuilt and proved."""
+    on the piece) and the identity was rebuilt and proved (``claims``: the rebuilt identities, empty when the SOS
+    check of them failed)."""
     out = []
     proved = {identity["name"] for identity in sos["identities"]} & set(claims)
     for piece in data["pieces"]:
