@@ -115,7 +115,7 @@ def _halfspace_product(prog: SOSProgram, W: Polynomial, hs: Polynomial, index: i
     g L >= 0 on the piece: the product of the half-space with any affine function nonnegative on the region (the
     SOC-RLT product of an ellipsoid cut by one half-space, cf. Sturm and Zhang 2003), which the constant
     multipliers tau1, tau2 alone cannot express. The direction l is free (the earlier band fixed it to a, the
-    half-space's own normal: r2-complex-pair-spread's gamma_min 7.66 -> 6.16 with it free). Returns g L.
+    half-space's own normal: r2-complex-pair-spread's gamma_min 7.66 -> 6.17 with it free). Returns g L.
     """
     g = band_direction(hs) - 1.0
     names = hs.variables
