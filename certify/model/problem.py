@@ -23,7 +23,7 @@ import sympy
 from certify.model.synthesis_settings import KEYS, SynthesisSettings, parse_synthesis
 from certify.errors import ProblemError
 from certify.model.expressions import check_sympy_expression, parse_expression, validate_name
-from certify.model.input_bounds import InputBox, input_box
+from certify.model.input_bounds import InputBox, InputPolytope, admissible_inputs
 from certify.model.toml_hints import toml_quote_hint
 
 NAME_RE = r"[a-z0-9-]+"
@@ -31,7 +31,7 @@ NAME_RE = r"[a-z0-9-]+"
 _SCHEMA: dict[str, set[str]] = {
     "problem": {"name", "title", "description"},
     "system": {"states", "inputs"},
-    "inputs": {"bounds"},  # input bounds, certify/model/input_bounds.py
+    "inputs": {"bounds", "polytope"},  # input bounds, certify/model/input_bounds.py
     "parameters": set(),  # any declared name
     "dynamics": {"xdot", "f", "g"},
     "cbf": {"h", "gamma", "k"},
@@ -92,6 +92,7 @@ class Problem:
     bounds: Mapping[sympy.Symbol, tuple[sympy.Expr, sympy.Expr]] = field(default_factory=dict)
     constraints: tuple[sympy.Expr, ...] = ()
     input_bounds: InputBox = field(default_factory=dict)  # the box U per input; empty: U = R^m
+    input_polytope: InputPolytope = ()  # rows a'u <= b of [inputs] polytope that U adds to the box
     kappa: sympy.Expr | None = None
     filter: FilterSpec = field(default_factory=FilterSpec)
     reference_u: tuple[sympy.Expr, ...] | None = None
@@ -196,13 +197,15 @@ def make_problem(
     parameters: Mapping[str, float | str] | None = None,
     title: str = "",
     input_bounds: Mapping[str, Sequence[float | str]] | None = None,
+    input_polytope: Mapping[str, Sequence[Any]] | None = None,
     **sections: Mapping[str, Any],
 ) -> Problem:
     """Build a Problem from Python: strings are parsed safely, sympy expressions are checked.
 
     Extra sections (``internal=``, ``domain=``, ``feedback=``, ``filter=``, ``reference=``,
     ``simulation=``) take the same dicts as the TOML tables; ``input_bounds={"u": [-10, 10]}`` is the
-    ``[inputs] bounds`` table (float("inf") for an open side). Sympy expressions must use
+    ``[inputs] bounds`` table (float("inf") for an open side), ``input_polytope={"A": [[1, 1]], "b": [2]}`` the
+    ``[inputs] polytope`` table. Sympy expressions must use
     ``sympy.Symbol(name, real=True)`` for states and inputs, or plain Symbols of the same names.
     """
     data: dict[str, Any] = {
@@ -224,6 +227,8 @@ def make_problem(
     if input_bounds is not None:
         data["inputs"] = {"bounds": {str(u): list(pair) if isinstance(pair, (list, tuple)) else pair
                                      for u, pair in input_bounds.items()}}
+    if input_polytope is not None:
+        data.setdefault("inputs", {})["polytope"] = {key: list(value) for key, value in input_polytope.items()}
     return problem_from_data(data, source="<python>", source_text=_json_text(data))
 
 
@@ -391,13 +396,14 @@ def problem_from_data(
         raise read.fail("reference.lqr", "an LQR reference needs linear dynamics (f affine in x, g constant); "
                                          "give reference.u expressions instead")
     x0, t_final, dt = _simulation(read, data, expr, parameters, n)
+    box, polytope = admissible_inputs(data, expr, inputs, parameters, source)
 
     return Problem(
         name=name, title=title, states=states, inputs=inputs, parameters=parameters,
         f=sympy.ImmutableMatrix(f), g=sympy.ImmutableMatrix(g), h=h, gamma=gamma, k=k,
         internal=internal, internal_style=style, bounds=bounds, constraints=constraints, kappa=kappa,
         filter=filt, reference_u=reference_u, reference_lqr=lqr, x0=x0, t_final=t_final, dt=dt,
-        source=source, source_text=source_text, data=dict(data), input_bounds=input_box(data, expr, inputs, parameters, source),
+        source=source, source_text=source_text, data=dict(data), input_bounds=box, input_polytope=polytope,
         overrides={key: float(value) for key, value in (overrides or {}).items()},
         synthesis=parse_synthesis(read.table(data, "synthesis"), read.fail),
     )
