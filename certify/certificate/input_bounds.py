@@ -1,23 +1,26 @@
 """Re-prove the ``input_bounds`` section (filter feasibility under input bounds) from the file alone.
 
-The section says that under the box U the CBF condition mu(x, u) >= 0 is satisfiable on the
+The section says that under the admissible set U (the box, and the rows A u <= b of a polytope) the CBF condition mu(x, u) >= 0 is satisfiable on the
 cascade's safe set S_phi = {phi_1, .., phi_r >= 0} within the domain box (linear systems:
 multipliers y_i >= 0 of the affine phi_i with an exact lower bound L(y) >= 0; other systems: an
 interval subdivision) or is not, at a witness state. Everything is recomputed from the problem text the file
 carries, exactly (sympy rationals), with code that does not call the synthesis module:
 
-* the box, the domain box and the gamma profile equal the problem's;
-* certified: the system is linear; a(x), b and the bound are rebuilt from the normal form's mu;
-  for the stored y >= 0 (one per phi_i), L(y) = min over the domain box of
+* the box, the polytope, the domain box and the gamma profile equal the problem's;
+* sigma_U(c) = max over U of c'u (certify/model/polytope.py) is used only with its proof re-checked here:
+  a point of U (every row exactly) with c'u* = sigma and multipliers z >= 0 of U's rows with A'z = c and
+  b'z = sigma (so no u in U does better); sigma = oo only when no such z exists (U open along c);
+* certified: the system is linear; a(x), b and the bound are rebuilt from the normal form's mu, with
+  beta = sigma_U(b) reached at the stored ``input_point`` (a point of U); for the stored y >= 0 (one per phi_i), L(y) = min over the domain box of
   mu_max(x) - sum_i y_i phi_i(x) is evaluated coordinate by coordinate and equals the stored lower
   bound, which is >= 0;
 * refuted: the witness is a rational state with phi_1 = h, .., phi_r >= 0, inside the domain box and its
-  constraints, and mu(witness, u) at every vertex of U (an affine function's maximum over a box is
-  at a vertex) is at most the stored mu_max_at_witness < 0; an open side of U that mu could use
-  makes it no witness.
+  constraints, and a(witness) + sigma_U(b(witness)) (re-proved as above: no u in U does better) is at most
+  the stored mu_max_at_witness < 0; an open side of U that mu could use makes it no witness.
 
 * certified by an interval cover (nonlinear systems, on S_phi = {phi_1, .., phi_r >= 0} within the
-  domain box): mu_max is rebuilt as a(x) + sum_i Max(b_i lo_i, b_i hi_i) from the normal form's mu,
+  domain box): mu_max is rebuilt as a(x) + Max over the vertices v of U of b(x)'v from the normal form's mu
+  (each v re-checked to lie in U, so the Max is a lower bound of mu_max whatever the enumeration did),
   and every leaf of the stored subdivision is re-evaluated by interval arithmetic
   (certify.analysis.interval_cover.walk): outside S_phi, or mu_max >= 0 on the whole cell.
 
@@ -26,10 +29,12 @@ A problem with input bounds must carry the section, and a file without them must
 
 from __future__ import annotations
 
-import itertools
 from typing import Any
 
 import sympy
+
+from certify.model import polytope as poly
+from certify.model.input_bounds import input_rows, polytope_json
 
 from certify.certificate.bounded_full_state import check_bounded_full_state
 from certify.certificate.bounded_minphase import check_bounded_zero_dynamics
@@ -54,7 +59,7 @@ def check_input_bounds(data: dict[str, Any], derived, report: CheckReport) -> No
             report.add("input bounds: the problem is re-derived", False, "the problem text could not be re-derived")
         return
     problem, nf = derived.problem, derived.nf
-    if not problem.input_bounds:
+    if not problem.has_input_bounds:
         report.add("input bounds: none in the problem, none claimed", section is None,
                    "the file has an input_bounds section but its problem has no [inputs] bounds")
         return
@@ -63,9 +68,11 @@ def check_input_bounds(data: dict[str, Any], derived, report: CheckReport) -> No
                    "the problem has [inputs] bounds but the file says nothing about filter feasibility")
         return
     same = (section.consume("box") == _box_strings(problem.input_bounds)
+            and section.consume("polytope") == (polytope_json(problem.input_polytope) if problem.input_polytope
+                                                else None)
             and section.consume("domain") == _box_strings(problem.bounds)
             and section.consume("gamma") == [sympy.sstr(g) for g in nf.cascade.gamma])
-    report.add("input bounds: box, domain and gamma are the problem's", same,
+    report.add("input bounds: box, polytope, domain and gamma are the problem's", same,
                f"box {section.get('box')}, domain {section.get('domain')}, gamma {section.get('gamma')}")
     check_bounded_zero_dynamics(section, data, derived, report)
     check_bounded_full_state(section, data, derived, report)
@@ -96,11 +103,14 @@ def _check_multiplier(section: dict[str, Any], derived, report: CheckReport) -> 
     y = [_exact(v) for v in stored_y] if ok_method else []
     stored = _exact(section["lower_bound"])
     a = sympy.expand(nf.mu.subs({u: 0 for u in inputs}))
-    beta = sympy.Integer(0)
-    for u in inputs:
-        b_u = sympy.diff(nf.mu, u)
-        low, high = problem.input_bounds.get(u, (-sympy.oo, sympy.oo))
-        beta += 0 if b_u == 0 else max(b_u * low, b_u * high)
+    rows, b = input_rows(problem), [sympy.diff(nf.mu, u) for u in inputs]
+    beta, proof = proved_support(rows, b)
+    stored_point = section.get("input_point")
+    point = [_exact(v) for v in stored_point] if isinstance(stored_point, list) else None
+    reached = (point is None and beta == sympy.oo) or (
+        point is not None and len(point) == len(inputs) and poly.contains(rows, point)
+        and sum((b_i * v for b_i, v in zip(b, point)), sympy.Integer(0)) == beta)
+    ok_method = ok_method and proof is None and bool(reached)
     # mu_max(x) - sum_i y_i phi_i(x), affine in x
     remainder = sympy.expand(a + beta - sum((y_i * phi for y_i, phi in zip(y, nf.phi)), sympy.Integer(0)))
     bound = remainder.subs({x: 0 for x in states})
@@ -110,7 +120,25 @@ def _check_multiplier(section: dict[str, Any], derived, report: CheckReport) -> 
         bound += 0 if slope == 0 else min(slope * low, slope * high)
     ok = ok_method and all(y_i >= 0 for y_i in y) and bound == stored and stored >= 0
     report.add("input bounds: mu_max >= L(y) >= 0 on S_phi within the domain (exact)", bool(ok),
-               f"y = {stored_y}, L(y) = {bound} (stored {stored})")
+               f"y = {stored_y}, L(y) = {bound} (stored {stored}), beta = max over U of b'u = {beta} at "
+               f"{stored_point}")
+
+
+def proved_support(rows: list[poly.Row], c) -> tuple[sympy.Expr, str | None]:
+    """(sigma_U(c), None) with its proof re-checked (module docstring), or (value, what failed)."""
+    try:
+        found = poly.support(rows, c)
+    except ValueError as error:
+        return sympy.oo, str(error)
+    if found.value == sympy.oo:
+        return found.value, None
+    z, u = found.multipliers, found.point
+    residual = [sum((z_k * a[i] for z_k, (a, _) in zip(z, rows)), sympy.Integer(0)) - c_i for i, c_i in enumerate(c)]
+    dual = (all(sympy.sympify(z_k).is_nonnegative for z_k in z) and all(sympy.simplify(e) == 0 for e in residual)
+            and sympy.simplify(sum((z_k * b for z_k, (_, b) in zip(z, rows)), sympy.Integer(0)) - found.value) == 0)
+    primal = poly.contains(rows, u) and sympy.simplify(
+        sum((c_i * u_i for c_i, u_i in zip(c, u)), sympy.Integer(0)) - found.value) == 0
+    return found.value, None if dual and primal else f"the support value {found.value} of U failed its proof"
 
 
 def _check_cover(section: dict[str, Any], derived, report: CheckReport) -> None:
@@ -118,11 +146,11 @@ def _check_cover(section: dict[str, Any], derived, report: CheckReport) -> None:
     from certify.analysis.interval_cover import walk
 
     problem, nf = derived.problem, derived.nf
-    mu_max = nf.mu.subs({u: 0 for u in problem.inputs})
-    for u in problem.inputs:  # the largest barrier input over the box, per input (mu is affine in u)
-        b_u = sympy.diff(nf.mu, u)
-        low, high = problem.input_bounds.get(u, (-sympy.oo, sympy.oo))
-        mu_max += 0 if b_u == 0 else sympy.Max(b_u * low, b_u * high)
+    b = [sympy.diff(nf.mu, u) for u in problem.inputs]
+    rows = input_rows(problem)
+    points = [v for v in poly.basic_points(rows, len(b)) if poly.contains(rows, v)]  # points of U: a lower bound
+    terms = [sympy.expand(sum((b_i * v_i for b_i, v_i in zip(b, v)), sympy.Integer(0))) for v in points]
+    mu_max = nf.mu.subs({u: 0 for u in problem.inputs}) + (sympy.Max(*terms) if len(terms) > 1 else terms[0])
     inequalities = [*nf.phi, *problem.constraints]
     used = [x for x in problem.states if any(x in e.free_symbols for e in (mu_max, *inequalities))]
     box = [problem.bounds.get(x, (-sympy.oo, sympy.oo)) for x in used]
@@ -148,14 +176,9 @@ def _check_witness(section: dict[str, Any], derived, report: CheckReport) -> Non
     for g in (problem.h, *problem.constraints, *nf.phi):
         ok = ok and sympy.sympify(g.subs(point)).is_nonnegative is True
     mu = nf.mu.subs(point)
-    sides = []
-    for u in problem.inputs:
-        low, high = problem.input_bounds.get(u, (-sympy.oo, sympy.oo))
-        slope = sympy.simplify(sympy.diff(mu, u))
-        ok = ok and not (slope > 0 and high == sympy.oo or slope < 0 and low == -sympy.oo)
-        sides.append([side for side in (low, high) if side.is_finite] or [sympy.Integer(0)])
-    values = [sympy.simplify(mu.subs(dict(zip(problem.inputs, vertex)))) for vertex in itertools.product(*sides)]
-    ok = ok and all((value - claimed).is_nonpositive is True for value in values)
+    b = [sympy.simplify(sympy.diff(mu, u)) for u in problem.inputs]
+    top, failed = proved_support(input_rows(problem), b)
+    value = sympy.simplify(mu.subs({u: 0 for u in problem.inputs}) + top)
+    ok = ok and failed is None and top != sympy.oo and (value - claimed).is_nonpositive is True
     report.add("input bounds: no admissible u meets the CBF condition at the witness (exact)", bool(ok),
-               f"witness {section['witness']}, max over the vertices of U of mu = "
-               f"{max(values, key=float) if values else '?'} (stored {claimed})")
+               f"witness {section['witness']}, max over U of mu = {value} (stored {claimed}){failed or ''}")

@@ -108,6 +108,11 @@ class Problem:
     synthesis: SynthesisSettings = field(default_factory=SynthesisSettings, compare=False)
 
     @property
+    def has_input_bounds(self) -> bool:
+        """U is not R^m: a box side or a polytope row ([inputs] bounds / polytope)."""
+        return bool(self.input_bounds) or bool(self.input_polytope)
+
+    @property
     def n(self) -> int:
         return len(self.states)
 

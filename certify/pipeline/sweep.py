@@ -363,7 +363,7 @@ def run_sweep(problem: Problem, grid: Mapping[str, Sequence[float]], *, validate
     check_grid(problem, grids)
     names = tuple(grids)
     todo_all = [dict(zip(names, combo)) for combo in itertools.product(*grids.values())]
-    journal = _Journal(Path(csv_path) if csv_path is not None else None, names, bool(problem.input_bounds))
+    journal = _Journal(Path(csv_path) if csv_path is not None else None, names, problem.has_input_bounds)
     done = journal.read()
     journal.start()
     resumed = sum(point_key(names, v) in done for v in todo_all)

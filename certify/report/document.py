@@ -589,7 +589,7 @@ def write_report(outcome, out_dir: str | Path = "results") -> tuple[Path, Path]:
 
         standard_figure(outcome.problem, run, folder / STANDARD_FIGURE,
                         f"{outcome.problem.name}: {run.description}, gamma = {min(run.gamma):.4g}")
-    if outcome.problem.input_bounds:
+    if outcome.problem.has_input_bounds:
         from certify.report.input_bounds import FIGURE, bounded_figure
 
         bounded_figure(outcome.problem, folder / FIGURE)  # before build_report, which embeds the folder's figures

@@ -97,9 +97,9 @@ def bounded_figure(problem: Problem, path: str | Path, *, t_final: float | None 
     """Simulate the filter from x0 without and with the input bounds and plot both (None: no bounds or no x0)."""
     from certify.validation.simulate import simulate
 
-    if not problem.input_bounds or problem.x0 is None:
+    if not problem.has_input_bounds or problem.x0 is None:
         return None
-    unbounded = replace(problem, input_bounds={})
+    unbounded = replace(problem, input_bounds={}, input_polytope=())
     runs = [simulate(unbounded, "filter", t_final=t_final, blowup_bound=1e3),
             simulate(problem, "filter", t_final=t_final, blowup_bound=1e3)]
     box = box_json(problem.input_bounds)

@@ -1,9 +1,13 @@
 """Filter feasibility under input bounds: is the CBF condition satisfiable with u in U on the safe set?
 
 The barrier input is affine in u (paper eq. barrier-constraint, the normal form's mu):
-mu(x, u) = a(x) + b(x) u. Over a box U = prod_i [lo_i, hi_i] its largest value is
+mu(x, u) = a(x) + b(x) u. Over the admissible set U (the box of ``[inputs] bounds`` and the rows
+A u <= b of ``[inputs] polytope``) its largest value is
 
-    mu_max(x) = a(x) + sum_i max(b_i(x) lo_i, b_i(x) hi_i),
+    mu_max(x) = a(x) + sigma_U(b(x)),   sigma_U(c) = max over u in U of c'u
+
+(for a box: sum_i max(b_i lo_i, b_i hi_i); certify/model/polytope.py computes sigma_U exactly, by the
+vertices of U and the dual multipliers of its rows, one path for boxes and polytopes),
 
 so the safety filter's QP (min |u - u_ref|^2 s.t. mu(x, u) >= 0, u in U) is feasible at x iff
 mu_max(x) >= 0. This module decides "mu_max >= 0 on the cascade's safe set S_phi = {phi_1, .., phi_r >= 0}
@@ -11,7 +15,7 @@ within the domain box" (phi_1 = h; the set a filter that keeps mu >= 0 never lea
 S = {h >= 0}; ``"set": "cascade"``) at the problem's gamma:
 
 * **linear systems, exactly**: a is affine in x and b constant, so mu_max(x) = p'x + p0 + beta
-  with beta = sum_i max(b_i lo_i, b_i hi_i), and each phi_i(x) = c_i'x + d_i is affine. For any
+  with beta = sigma_U(b) (a vertex u* of U reaches it), and each phi_i(x) = c_i'x + d_i is affine. For any
   y >= 0, on S_phi mu_max(x) >= mu_max(x) - sum_i y_i phi_i(x) >= L(y) := p0 + beta - y'd + sum_j min
   over the box of (p - C'y)_j x_j (Lagrangian duality for the LP min mu_max over S_phi, the box kept
   as it is). L is concave and piecewise linear in y; its maximum over y >= 0 is at a vertex of the
@@ -20,7 +24,8 @@ S = {h >= 0}; ``"set": "cascade"``) at the problem's gamma:
   Otherwise the LP's minimiser (HiGHS, a small margin inside S_phi and the box, rounded to
   rationals) is a witness state where no admissible u meets the CBF condition, re-checked exactly.
   Domain constraints only shrink the set: the certificate ignores them (sound), a witness meets them.
-* **other systems**: a witness search (multi-start SLSQP of mu_max over S_phi), re-checked with exact rational states
+* **other systems**: mu_max(x) = a(x) + Max over the vertices v of U of b(x)'v (exact for a bounded U, every
+  polytope and every finite box; a lower bound where a box side is open, sound for a proof); a witness search (multi-start SLSQP of mu_max over S_phi), re-checked with exact rational states
   and sympy's certified evaluation (**refuted**); otherwise an interval subdivision proof that
   mu_max >= 0 on every cell of S_phi (certify/analysis/interval_cover.py, outward-rounded interval
   enclosures of the exact expressions: **certified**); otherwise ``inconclusive``.
@@ -40,7 +45,8 @@ import numpy as np
 import sympy
 
 from certify.analysis.normal_form import NormalForm
-from certify.model.input_bounds import box_json, mu_max_terms
+from certify.model import polytope as poly
+from certify.model.input_bounds import box_json, input_rows, polytope_json
 
 WITNESS_MARGIN = 1e-6
 """How far inside S (in h and in the domain box) a witness is placed before rounding to rationals."""
@@ -61,16 +67,17 @@ def mu_parts(nf: NormalForm) -> tuple[sympy.Expr, tuple[sympy.Expr, ...]]:
 
 
 def mu_max_expression(nf: NormalForm) -> sympy.Expr:
-    """mu_max(x) = a(x) + sum_i max(b_i lo_i, b_i hi_i): the largest barrier input some u in U gives."""
+    """mu_max(x) = a(x) + sigma_U(b(x)): the largest barrier input some u in U gives (module docstring).
+
+    Constant b: the exact support value (oo where U is open in a direction b uses). State-dependent b:
+    Max over the vertices v of U of b(x)'v, exact for a bounded U, a lower bound otherwise."""
     a, b = mu_parts(nf)
-    box = nf.problem.input_bounds
-    total = a
-    for b_i, u in zip(b, nf.problem.inputs):
-        low, high = box.get(u, (-sympy.oo, sympy.oo))
-        if b_i == 0:
-            continue
-        total += sympy.Max(b_i * low, b_i * high) if b_i.free_symbols else max(b_i * low, b_i * high)
-    return total
+    rows = input_rows(nf.problem)
+    if not any(b_i.free_symbols for b_i in b):
+        return a + poly.support(rows, b).value
+    terms = [sympy.expand(sum((b_i * v_i for b_i, v_i in zip(b, v)), sympy.Integer(0)))
+             for v in poly.basic_points(rows, len(b))]
+    return a + (sympy.Max(*terms) if len(terms) > 1 else terms[0])
 
 
 def state_box(nf: NormalForm) -> list[tuple[sympy.Expr, sympy.Expr]]:
@@ -127,10 +134,12 @@ def affine_coefficients(expr: sympy.Expr, states) -> tuple[list[sympy.Expr], sym
 def feasibility_section(nf: NormalForm) -> dict[str, Any] | None:
     """The certificate's ``input_bounds`` section, or None when the problem has no input bounds."""
     problem = nf.problem
-    if not problem.input_bounds:
+    if not problem.has_input_bounds:
         return None
     section: dict[str, Any] = {"box": box_json(problem.input_bounds), "domain": box_json(problem.bounds),
                                "gamma": _gamma_text(nf)}
+    if problem.input_polytope:
+        section["polytope"] = polytope_json(problem.input_polytope)
     if problem.is_linear:
         section.update(_linear_feasibility(nf))
     else:
@@ -148,7 +157,8 @@ def _linear_feasibility(nf: NormalForm) -> dict[str, Any]:
     y >= 0 of phi_1 .. phi_r with L(y) >= 0, or a witness state."""
     states = nf.problem.states
     a, b = mu_parts(nf)
-    beta = mu_max_terms(b, nf.problem.input_bounds, nf.problem.inputs)
+    support = poly.support(input_rows(nf.problem), b)
+    beta = support.value
     p, p0 = affine_coefficients(a, states)
     rows = [affine_coefficients(sympy.expand(phi), states) for phi in nf.phi]
     box = state_box(nf)
@@ -159,7 +169,8 @@ def _linear_feasibility(nf: NormalForm) -> dict[str, Any]:
     bound, y = best
     shown = ", ".join(sympy.sstr(y_i) for y_i in y)
     if bound >= 0:
-        return {"set": "cascade", "verdict": "certified", "method": "linear-lagrangian",
+        reached = {} if support.point is None else {"input_point": [sympy.sstr(v) for v in support.point]}
+        return {"set": "cascade", "verdict": "certified", "method": "linear-lagrangian", **reached,
                 "multipliers": [sympy.sstr(y_i) for y_i in y], "lower_bound": sympy.sstr(bound),
                 "reason": f"mu_max(x) >= L(y) = {sympy.sstr(bound)} >= 0 on S_phi with the multipliers y = ({shown}) "
                           "of phi_1 .. phi_r"}
@@ -281,5 +292,10 @@ def exact_witness_value(nf: NormalForm, witness: list[Fraction]) -> sympy.Expr |
     for g in cascade_set(nf):
         if sympy.sympify(g.subs(point)).is_nonnegative is not True:
             return None
-    value = sympy.simplify(mu_max_expression(nf).subs(point))
+    a, b = mu_parts(nf)
+    try:  # the exact support value at the point (not the vertex Max: a lower bound where U is open)
+        value = sympy.simplify(a.subs(point) + poly.support(input_rows(nf.problem),
+                                                            [sympy.simplify(b_i.subs(point)) for b_i in b]).value)
+    except ValueError:  # a sign sympy cannot decide: no witness
+        return None
     return value if value.is_real else None

@@ -74,9 +74,9 @@ def cached_normal_form(problem: Problem) -> NormalForm:
     hit = _NF_CACHE.get(id(problem))
     if hit is not None and hit[0] is problem:
         return hit[1]
-    unbounded = replace(problem, input_bounds={})
+    unbounded = replace(problem, input_bounds={}, input_polytope=())
     for cached, nf in list(_NF_CACHE.values()):
-        if replace(cached, input_bounds={}) == unbounded:
+        if replace(cached, input_bounds={}, input_polytope=()) == unbounded:
             return remember_normal_form(replace(nf, problem=problem))
     return remember_normal_form(normal_form(problem))
 
