@@ -2,7 +2,8 @@
 
 The section says that on the zero-dynamics boundary phi = Gamma kappa(eta), for every eta with
 (eta - eta_c)' P (eta - eta_c) <= rho, some u in U gives mu(x, u) = kappa(eta) exactly, i.e.
-mu_min(x) <= kappa(eta) <= mu_max(x) (certify/synthesis/bounded_minphase.py). This check does not
+mu_min(x) <= kappa(eta) <= mu_max(x) (certify/synthesis/bounded_minphase.py; mu_max = m0 + max over U of b u,
+mu_min = m0 - max over U of -b u, each support value re-proved by certify/certificate/input_support.py). This check does not
 call that module: it solves phi(x) = Gamma kappa, eta(x) = eta for x with sympy (the problem's own
 phi and eta, re-derived from the problem text), builds both slacks per affine piece of kappa from
 the kappa numbers, and recomputes the largest rho on which each slack is >= 0 in exact rationals
@@ -20,6 +21,8 @@ import sympy
 
 from certify.certificate.bounded_polynomial import check_polynomial_bounded
 from certify.certificate.check_report import CheckReport
+from certify.certificate.input_support import proved_support
+from certify.model.input_bounds import input_rows
 
 
 def _rational(value) -> sympy.Rational:
@@ -87,8 +90,7 @@ def check_bounded_zero_dynamics(section, data: dict[str, Any], derived, report: 
     center = [_rational(v) for v in (data["eta_e"] if data["method"] == "lmi-fixed-input" else V["center"])]
     rho = sympy.oo if entry["rho"] == "oo" else sympy.Rational(entry["rho"])
     rho_region = _rational(region["rho"]) if region.get("kind") == "sublevel" else sympy.oo
-    (u,), box = problem.inputs, problem.input_bounds
-    low, high = box.get(u, (-sympy.oo, sympy.oo))
+    (u,) = problem.inputs
     ok = (problem.is_linear and entry.get("method") == "linear-ellipsoid" and len(problem.inputs) == 1
           and kappa.get("kind") in ("constant", "saturated-linear") and rho >= 0 and rho <= rho_region
           and entry.consume("rho_region") == sympy.sstr(rho_region))
@@ -98,7 +100,10 @@ def check_bounded_zero_dynamics(section, data: dict[str, Any], derived, report: 
     for piece, record in zip(_pieces(kappa, eta), stored):
         mu = sympy.expand(nf.mu.subs(_boundary(nf, piece, eta)))  # m0(eta) + b u, b a nonzero number
         m0, b = mu.subs(u, 0), sympy.diff(mu, u)
-        top, bottom = m0 + max(b * low, b * high), m0 + min(b * low, b * high)
+        (largest_bu, failed_top), (least_bu, failed_bottom) = proved_support(input_rows(problem), [b]), \
+            proved_support(input_rows(problem), [-b])
+        ok = ok and failed_top is None and failed_bottom is None
+        top, bottom = m0 + largest_bu, m0 - least_bu
         rhos = [_largest_rho(sympy.expand(slack), eta, center, P.inv()) for slack in (top - piece, piece - bottom)]
         ok = ok and [record.consume("rho_upper"), record.consume("rho_lower")] == [sympy.sstr(r) for r in rhos]
         record.consume("piece")

@@ -39,6 +39,7 @@ from certify.model.input_bounds import input_rows, polytope_json
 from certify.certificate.bounded_full_state import check_bounded_full_state
 from certify.certificate.bounded_minphase import check_bounded_zero_dynamics
 from certify.certificate.check_report import CheckReport
+from certify.certificate.input_support import proved_support
 
 
 def _exact(text: str) -> sympy.Expr:
@@ -122,23 +123,6 @@ def _check_multiplier(section: dict[str, Any], derived, report: CheckReport) -> 
     report.add("input bounds: mu_max >= L(y) >= 0 on S_phi within the domain (exact)", bool(ok),
                f"y = {stored_y}, L(y) = {bound} (stored {stored}), beta = max over U of b'u = {beta} at "
                f"{stored_point}")
-
-
-def proved_support(rows: list[poly.Row], c) -> tuple[sympy.Expr, str | None]:
-    """(sigma_U(c), None) with its proof re-checked (module docstring), or (value, what failed)."""
-    try:
-        found = poly.support(rows, c)
-    except ValueError as error:
-        return sympy.oo, str(error)
-    if found.value == sympy.oo:
-        return found.value, None
-    z, u = found.multipliers, found.point
-    residual = [sum((z_k * a[i] for z_k, (a, _) in zip(z, rows)), sympy.Integer(0)) - c_i for i, c_i in enumerate(c)]
-    dual = (all(sympy.sympify(z_k).is_nonnegative for z_k in z) and all(sympy.simplify(e) == 0 for e in residual)
-            and sympy.simplify(sum((z_k * b for z_k, (_, b) in zip(z, rows)), sympy.Integer(0)) - found.value) == 0)
-    primal = poly.contains(rows, u) and sympy.simplify(
-        sum((c_i * u_i for c_i, u_i in zip(c, u)), sympy.Integer(0)) - found.value) == 0
-    return found.value, None if dual and primal else f"the support value {found.value} of U failed its proof"
 
 
 def _check_cover(section: dict[str, Any], derived, report: CheckReport) -> None:

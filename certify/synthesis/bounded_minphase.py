@@ -5,8 +5,10 @@ The zero-dynamics certificate proves that eta' = q(eta, Gamma kappa(eta)) conver
 phi = Gamma kappa(eta), whatever input that takes. Under input bounds the barrier input is limited
 (paper, conclusion): at a state x the inputs u in U give exactly the mu in [mu_min(x), mu_max(x)],
 
-    mu_max(x) = a(x) + sum_i max(b_i lo_i, b_i hi_i),   mu_min(x) = a(x) + sum_i min(b_i lo_i, b_i hi_i)
+    mu_max(x) = a(x) + max over u in U of b u,   mu_min(x) = a(x) + min over u in U of b u
 
+(U the box and the polytope A u <= b; for a box sum_i max(b_i lo_i, b_i hi_i) and sum_i min(..), by the same
+exact support function, certify/model/polytope.py)
 (mu(x, u) = a(x) + b u, affine in u). The zero dynamics run with mu = kappa(eta) at the state
 x(Gamma kappa(eta), eta) on the boundary, so the certificate holds under the bounds on every
 sublevel set {V <= rho_b} of the region on which
@@ -40,6 +42,7 @@ import sympy
 
 from certify.analysis.normal_form import NormalForm
 from certify.model.certificate import Certificate
+from certify.model.input_bounds import mu_range_terms
 from certify.synthesis.bounded_polynomial import polynomial_bounded_zero_dynamics
 
 KINDS = ("constant", "saturated-linear")
@@ -71,17 +74,12 @@ def boundary_state(nf: NormalForm, kappa: sympy.Expr) -> dict[sympy.Symbol, symp
 
 
 def mu_range(nf: NormalForm) -> tuple[sympy.Expr, sympy.Expr]:
-    """(mu_min(x), mu_max(x)) over the box U for constant b (linear systems); +-oo on an open side."""
-    inputs, box = nf.problem.inputs, nf.problem.input_bounds
+    """(mu_min(x), mu_max(x)) = a(x) + (min, max) over U of b u for constant b (linear systems; U the box and
+    polytope, certify/model/polytope.py's exact support value); +-oo where U is open in b's direction."""
+    inputs = nf.problem.inputs
     a = sympy.expand(nf.mu.subs({u: 0 for u in inputs}))
-    low, high = a, a
-    for u in inputs:
-        b_u = sympy.diff(nf.mu, u)
-        if b_u == 0:
-            continue
-        lo, hi = box.get(u, (-sympy.oo, sympy.oo))
-        low, high = low + min(b_u * lo, b_u * hi), high + max(b_u * lo, b_u * hi)
-    return low, high
+    least, largest = mu_range_terms([sympy.diff(nf.mu, u) for u in inputs], nf.problem)
+    return a + least, a + largest
 
 
 def largest_rho(slack: sympy.Expr, eta, center, P_inv: sympy.Matrix) -> sympy.Expr:

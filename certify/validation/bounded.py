@@ -16,6 +16,8 @@ through the saturation u_i -> min(hi_i, max(lo_i, u_i)), as a real actuator woul
 * QP laws ([filter] equalities, a CLF): the box is added to their QP as constraints
   (``SaturatedController``); where the box makes it infeasible the CLF is dropped first, then the
   unbounded solution is saturated and the period counts as infeasible.
+* a polytope ([inputs] polytope): ``PolytopeController``: the min-norm filter solves its QP with every row
+  of U (infeasible: U's vertex where mu is largest); every other law is projected onto U.
 * several inputs: ``filter`` / ``plain`` without [filter] terms solve the box QP with Clarabel at
   each control period (``BoxQPController``; when it is infeasible the vertex of U that maximises
   mu is applied and the period is counted as infeasible); every other law is saturated input by
@@ -91,11 +93,8 @@ class BoxQPController(Controller):
 
 def box_qp(u_ref: np.ndarray, mu0: float, a: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray | None:
     """Clarabel's solution of min |u - u_ref|^2 s.t. mu0 + a u >= 0, low <= u <= high (None if infeasible)."""
-    import clarabel
-    import scipy.sparse
-
     m = len(u_ref)
-    rows, rhs = [-a], [mu0]
+    rows, rhs = [], []
     for i in range(m):
         unit = np.eye(m)[i]
         if np.isfinite(high[i]):
@@ -104,14 +103,78 @@ def box_qp(u_ref: np.ndarray, mu0: float, a: np.ndarray, low: np.ndarray, high: 
         if np.isfinite(low[i]):
             rows.append(-unit)
             rhs.append(-low[i])
+    return polytope_qp(u_ref, mu0, a, np.array(rows).reshape(-1, m), np.array(rhs, dtype=float))
+
+
+def polytope_qp(u_ref: np.ndarray, mu0: float | None, a: np.ndarray | None, rows: np.ndarray,
+                sides: np.ndarray) -> np.ndarray | None:
+    """Clarabel's solution of min |u - u_ref|^2 s.t. mu0 + a u >= 0 (left out when a is None), rows u <= sides
+    (None if infeasible). Without the barrier row it is the projection of u_ref onto U."""
+    import clarabel
+    import scipy.sparse
+
+    m = len(u_ref)
+    matrix = np.vstack([[-np.asarray(a, dtype=float)], rows]) if a is not None else rows
+    rhs = np.concatenate([[mu0], sides]) if a is not None else sides
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-10  # as the filter QPs (filters.py)
-    solver = clarabel.DefaultSolver(scipy.sparse.csc_matrix(2.0 * np.eye(m)), -2.0 * u_ref,
-                                    scipy.sparse.csc_matrix(np.array(rows)), np.array(rhs, dtype=float),
-                                    [clarabel.NonnegativeConeT(len(rows))], settings)
+    solver = clarabel.DefaultSolver(scipy.sparse.csc_matrix(2.0 * np.eye(m)), -2.0 * np.asarray(u_ref, dtype=float),
+                                    scipy.sparse.csc_matrix(matrix), np.asarray(rhs, dtype=float),
+                                    [clarabel.NonnegativeConeT(len(rhs))], settings)
     solution = solver.solve()
     return np.array(solution.x[:m], dtype=float) if str(solution.status) in ("Solved", "AlmostSolved") else None
+
+
+@dataclass(frozen=True)
+class PolytopeController(Controller):
+    """A law under a polytope U = {A u <= b} ([inputs] polytope with the box's sides as rows).
+
+    ``parts`` given (the min-norm ``filter`` / ``plain``): the QP min |u - u_ref|^2 s.t. mu(x, u) >= 0, u in U;
+    infeasible: the vertex of U where mu is largest (the period counts as infeasible). Otherwise ``inner``'s u
+    projected onto U (the coupled actuator limit's least change), reported as saturated when it moved."""
+
+    rows: tuple[tuple[float, ...], ...] = ()
+    sides: tuple[float, ...] = ()
+    vertices: tuple[tuple[float, ...], ...] = ()
+    parts: casadi.Function | None = None
+    inner: Controller | None = None
+
+    def solve_qp(self, x: np.ndarray) -> QPOutcome:
+        m = self.system.problem.m
+        rows, sides = np.array(self.rows, dtype=float), np.array(self.sides, dtype=float)
+        if self.parts is not None:
+            values = np.asarray(self.parts(x), dtype=float).ravel()
+            u_ref, mu0, a = values[:m], values[m], values[m + 1:]
+            solution = polytope_qp(u_ref, mu0, a, rows, sides)
+            if solution is not None:
+                return QPOutcome(solution, "solved")
+            vertices = np.array(self.vertices, dtype=float)
+            return QPOutcome(vertices[int(np.argmax(vertices @ a))], "infeasible")
+        u = self.inner(x)
+        if np.all(rows @ u <= sides + 1e-12):
+            return QPOutcome(u, "solved")
+        projected = polytope_qp(u, None, None, rows, sides)
+        return QPOutcome(projected if projected is not None else u, "solved" if projected is not None else "failed")
+
+
+def _polytope_controller(problem: Problem, control: Controller) -> PolytopeController:
+    """``control`` under the problem's polytope U (``PolytopeController``)."""
+    from certify.model import polytope as poly
+    from certify.model.input_bounds import input_rows
+
+    exact = input_rows(problem)
+    fields = {name: getattr(control, name) for name in Controller.__dataclass_fields__}
+    fields.update(law=None, law_numpy=None, law_expr=None, qp_data=None)
+    parts = None
+    if control.name in ("filter", "plain") and control.closed_form:
+        parts = _filter_parts(problem, control)
+        fields["description"] = control.description.replace("(closed form)", "") + " as the QP with the input polytope"
+    else:
+        fields["description"] = control.description + ", projected onto the input polytope U (coupled limits)"
+    return PolytopeController(**fields, rows=tuple(tuple(float(v) for v in a) for a, _ in exact),
+                              sides=tuple(float(b) for _, b in exact), parts=parts, inner=None if parts else control,
+                              vertices=tuple(tuple(float(v) for v in p) for p in poly.basic_points(exact, problem.m)))
 
 
 def input_limits(problem: Problem) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -132,8 +195,10 @@ def saturate_expression(expr: sympy.Expr, low: sympy.Expr, high: sympy.Expr) -> 
 
 def bounded_controller(problem: Problem, control: Controller) -> Controller:
     """``control`` applied through the input saturation of the problem's box (module docstring)."""
-    if not problem.input_bounds:
+    if not problem.has_input_bounds:
         return control
+    if problem.input_polytope:
+        return _polytope_controller(problem, control)
     low, high = input_limits(problem)
     note = (", saturated to the input bounds (for one input: the box QP's solution)" if problem.m == 1
             else ", each input saturated to its bounds (not the box QP's solution for several inputs)")
@@ -163,11 +228,16 @@ def _saturated_qp(control: Controller, low, high, description: str) -> Saturated
 
 def _box_qp_controller(problem: Problem, control: Controller, low, high) -> BoxQPController:
     """The min-norm filter of several inputs as the box QP (module docstring)."""
-    system = control.system
-    reference = build_controller(problem, "reference", system=system)
-    x = system.x_sx
-    parts = casadi.vertcat(reference.law(x), system.mu(x, casadi.DM.zeros(problem.m)), system.LgLf(x).T)
     fields = {name: getattr(control, name) for name in Controller.__dataclass_fields__}
     fields.update(description=control.description.replace("(closed form)", "") + " as the QP with the input box",
                   law=None, law_numpy=None, law_expr=None)
-    return BoxQPController(**fields, low=low, high=high, parts=casadi.Function("box_qp_parts", [x], [parts]))
+    return BoxQPController(**fields, low=low, high=high, parts=_filter_parts(problem, control))
+
+
+def _filter_parts(problem: Problem, control: Controller) -> casadi.Function:
+    """x -> [u_ref; mu(x, 0); L_g L_f^(r-1) h(x)'], the min-norm filter QP's data (mu is affine in u)."""
+    system = control.system
+    reference = build_controller(problem, "reference", system=system)
+    x = system.x_sx
+    return casadi.Function("filter_qp_parts", [x], [casadi.vertcat(
+        reference.law(x), system.mu(x, casadi.DM.zeros(problem.m)), system.LgLf(x).T)])
