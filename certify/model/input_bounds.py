@@ -65,12 +65,15 @@ def _polytope_rows(raw: Any, expr, inputs, parameters, source: str) -> list[poly
         raise ProblemError(f"must be a table with exactly the keys A and b: {_FIX_POLYTOPE}", where=source, key=key)
     A, b = raw["A"], raw["b"]
     m = len(inputs)
-    if not isinstance(A, list) or not A or not all(isinstance(row, list) and len(row) == m for row in A):
-        raise ProblemError(f"A must be a non-empty list of rows with {m} entries each (one per input: "
-                           f"{', '.join(map(str, inputs))}): {_FIX_POLYTOPE}", where=source, key=f"{key}.A")
+    if not isinstance(A, list) or not A:
+        raise ProblemError(f"must be a non-empty list of rows: {_FIX_POLYTOPE}", where=source, key=f"{key}.A")
+    for i, row in enumerate(A):
+        if not isinstance(row, list) or len(row) != m:
+            raise ProblemError(f"must be a row of {m} numbers, one per input ({', '.join(map(str, inputs))}), got "
+                               f"{row!r}", where=source, key=f"{key}.A[{i}]")
     if not isinstance(b, list) or len(b) != len(A):
-        raise ProblemError(f"b must be a list of {len(A)} numbers (one per row of A): {_FIX_POLYTOPE}",
-                           where=source, key=f"{key}.b")
+        raise ProblemError(f"must be a list of {len(A)} numbers, one per row of A, got {b!r}", where=source,
+                           key=f"{key}.b")
     rows = []
     for i, (row, side) in enumerate(zip(A, b)):
         coefficients = tuple(_number(v, f"{key}.A[{i}][{j}]", expr, parameters, source) for j, v in enumerate(row))
