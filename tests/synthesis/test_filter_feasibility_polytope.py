@@ -26,27 +26,9 @@ from certify.model.problem import problem_from_text
 from certify.synthesis.filter_feasibility import feasibility_section
 from certify.validation.bounded import bounded_controller
 from certify.validation.filters import build_controller
+from helpers import TESTS
 
-TWO_INPUTS = """
-[problem]
-name = "two-input-polytope"
-[system]
-states = ["p", "v", "w"]
-inputs = ["u1", "u2"]
-[parameters]
-c = 1.0
-[dynamics]
-f = ["v", "0", "p - w"]
-g = [["0", "0"], ["1", "2"], ["0", "0"]]
-[cbf]
-h = "1 - p"
-gamma = [1, 2]
-[domain]
-bounds = { p = [-1, 1], v = [-1, 1] }
-[inputs]
-bounds = { u2 = [-1, 1] }
-polytope = { A = [[1, 1], [1, -1], [-1, 1], [-1, -1]], b = ["c", "c", "c", "c"] }
-"""
+TWO_INPUTS = (TESTS / "certificate" / "problems" / "two-input-polytope.toml").read_text()
 
 
 def _problem(c: float, reference: str = ""):
