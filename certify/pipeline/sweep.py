@@ -33,6 +33,8 @@ from certify.model.problem import Problem, problem_from_data
 GAMMA_NAME = "gamma"
 """The grid name that scales the [cbf] gamma profile instead of a [parameters] value."""
 VERDICT_ORDER = ("certified", "inconclusive", "refuted", "error")
+BOUNDED_COLUMNS = ("feasibility", "gamma_max_bounded", "gamma_lo_bounded", "gamma_grid_low", "gamma_matters")
+"""The columns a sweep of a problem with [inputs] bounds adds (certify/gamma/bounded.py's admissible gammas)."""
 COLUMNS_AFTER = ("verdict", "condition", "method", "gamma_min", "gamma_min_theorem", "seconds", "error", "note")
 
 Progress = Callable[[int, int, "SweepPoint"], None]
@@ -56,7 +58,13 @@ class SweepPoint:
     feasibility: str = ""
     """Filter feasibility under [inputs] bounds (the input_bounds section's verdict); "" without bounds."""
     gamma_max_bounded: float | None = None
-    """Under [inputs] bounds: the largest admissible grid gamma from x0 (input_bounds.full_state); None: none."""
+    """Under [inputs] bounds: the largest gamma proved admissible from x0 (input_bounds.full_state); None: none."""
+    gamma_lo_bounded: float | None = None
+    """Under [inputs] bounds: the admissible interval's lower end (its smallest claimed grid gamma)."""
+    gamma_grid_low: float | None = None
+    """Under [inputs] bounds: the lowest gamma of the admissible-gamma grid (nothing below it is searched)."""
+    gamma_matters: bool | None = None
+    """Whether the unbounded gamma_min is a threshold (False: fixed input, every gamma tried is certified)."""
 
     def key(self, names: Sequence[str]) -> tuple[str, ...]:
         return point_key(names, self.values)
@@ -78,7 +86,10 @@ class SweepPoint:
                    condition=row["condition"] or None, method=row["method"], gamma_min=number(row["gamma_min"]),
                    gamma_min_theorem=number(row["gamma_min_theorem"]), seconds=float(row["seconds"] or 0.0),
                    error=row["error"], note=row.get("note") or "", feasibility=row.get("feasibility") or "",
-                   gamma_max_bounded=number(row.get("gamma_max_bounded") or ""))
+                   gamma_max_bounded=number(row.get("gamma_max_bounded") or ""),
+                   gamma_lo_bounded=number(row.get("gamma_lo_bounded") or ""),
+                   gamma_grid_low=number(row.get("gamma_grid_low") or ""),
+                   gamma_matters={"True": True, "False": False}.get(row.get("gamma_matters") or ""))
 
 
 def point_key(names: Sequence[str], values: Mapping[str, float]) -> tuple[str, ...]:
@@ -254,19 +265,21 @@ def evaluate_point(problem: Problem, values: dict[str, float], validate: bool = 
     note = ""
     if c.verdict == "certified" and gamma.get("gamma_min") is None:
         note = "gamma_min blank: " + (str(gamma.get("reason") or "").split("; ")[0] or "the gamma stage did not run")
+    low, top, grid_low = _bounded_interval((c.input_bounds or {}).get("full_state") or {})
     return SweepPoint(values, c.verdict, c.condition, c.method, _number(gamma.get("gamma_min")),
                       _number(gamma.get("gamma_min_theorem")), time.perf_counter() - started, note=note,
-                      feasibility=(c.input_bounds or {}).get("verdict", ""),
-                      gamma_max_bounded=_gamma_max_bounded((c.input_bounds or {}).get("full_state") or {}))
+                      feasibility=(c.input_bounds or {}).get("verdict", ""), gamma_max_bounded=top,
+                      gamma_lo_bounded=low, gamma_grid_low=grid_low,
+                      gamma_matters=gamma.get("gamma_matters") if c.gamma else None)
 
 
-def _gamma_max_bounded(full_state: dict[str, Any]) -> float | None:
-    """The largest gamma proved admissible under the input bounds: the top of the exact continuum where there is one
-    (certify/gamma/bounded_interval.py), else the largest admissible grid gamma."""
-    top = ((full_state.get("continuum") or {}).get("interval") or [None, None])[1]
-    if top is not None:
-        return float(Fraction(top))
-    return _number((full_state.get("gamma_interval") or [None, None])[1])
+def _bounded_interval(full_state: dict[str, Any]) -> tuple[float | None, float | None, float | None]:
+    """(lower end, top, the grid's lowest gamma) of the gammas proved admissible under the input bounds: the exact
+    continuum where there is one (certify/gamma/bounded_interval.py), else the admissible grid gammas."""
+    grid = full_state.get("grid") or [None]
+    interval = (full_state.get("continuum") or {}).get("interval") or full_state.get("gamma_interval") or [None, None]
+    low, top = (None if v is None else float(Fraction(str(v))) for v in interval)
+    return low, top, _number(grid[0])
 
 
 def _number(value: Any) -> float | None:
@@ -285,10 +298,12 @@ class _Journal:
 
     def __init__(self, path: Path | None, names: Sequence[str], feasibility: bool = False):
         self.path, self.names, self.feasibility = path, list(names), feasibility
-        self.header = self.names + list(COLUMNS_AFTER) + (["feasibility", "gamma_max_bounded"] if feasibility else [])
+        self.header = self.names + list(COLUMNS_AFTER) + (list(BOUNDED_COLUMNS) if feasibility else [])
 
     def _row(self, point: SweepPoint) -> list[str]:
-        bounded = [point.feasibility, "" if point.gamma_max_bounded is None else repr(point.gamma_max_bounded)]
+        bounded = [point.feasibility] + ["" if v is None else repr(v) for v in (
+            point.gamma_max_bounded, point.gamma_lo_bounded, point.gamma_grid_low)] + [
+            "" if point.gamma_matters is None else str(point.gamma_matters)]
         return point.row(self.names) + (bounded if self.feasibility else [])
 
     def read(self) -> dict[tuple[str, ...], SweepPoint]:
@@ -496,7 +511,7 @@ def plot_sweep(result: SweepResult, path: str | Path) -> Path:
     import matplotlib.pyplot as plt
     from matplotlib.patches import Patch
 
-    from certify.report.figures import RC
+    from certify.report.figures import RC, bounded_gamma_panel, gamma_panel
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -538,20 +553,10 @@ def plot_sweep(result: SweepResult, path: str | Path) -> Path:
                             else 6)
             if has_gamma:
                 ax = axes[1][0]
-                gx = [p.values[name] for p in result.points if p.gamma_min is not None]
-                ax.plot(gx, [p.gamma_min for p in result.points if p.gamma_min is not None], "o-", color="#1f4e9c",
-                        label=r"certified $\gamma_{\min}$")
-                theorem = [(p.values[name], p.gamma_min_theorem) for p in result.points
-                           if p.gamma_min_theorem is not None]
-                if theorem:
-                    ax.plot(*zip(*theorem), "s--", color="0.4", label="Theorem 2 bound")
-                    ax.set_yscale("log")
-                capped = [(p.values[name], p.gamma_max_bounded) for p in result.points if p.gamma_max_bounded]
-                if capped:  # [inputs] bounds: the largest gamma at which x0 is proved to need only inputs in U
-                    ax.plot(*zip(*capped), "v-", color="#b5651d", label=r"admissible $\gamma_{\max}$ under the bounds")
-                    ax.set_yscale("log")
-                ax.set_ylabel(r"$\gamma_{\min}$")
-                ax.legend(frameon=False)
+                if any(p.gamma_max_bounded for p in result.points):  # [inputs] bounds: the admissible gammas
+                    bounded_gamma_panel(ax, xs, result.points)
+                else:
+                    gamma_panel(ax, xs, result.points)
             axes[-1][0].set_xlabel(_label(name))
             figure.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 4), frameon=False)
         else:

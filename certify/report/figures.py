@@ -246,3 +246,61 @@ def paper_figures(problem, out_dir: str | Path = "results", *, t_final: float | 
         return simulate(problem, controller, t_final=t_final, blowup_bound=1e3, **options)
 
     return PAPER_FIGURES[problem.name](problem, run, out)
+
+
+def gamma_panel(ax, xs: Sequence[float], points) -> None:
+    """A 1-D sweep's gamma panel without input bounds: the certified gamma_min and Theorem 2's bound per point."""
+    known = [(x, p.gamma_min) for x, p in zip(xs, points) if p.gamma_min is not None]
+    if known:
+        ax.plot(*zip(*known), "o-", color="#1f4e9c", label=r"certified $\gamma_{\min}$")
+    theorem = [(x, p.gamma_min_theorem) for x, p in zip(xs, points) if p.gamma_min_theorem is not None]
+    if theorem:
+        ax.plot(*zip(*theorem), "s--", color="0.4", label="Theorem 2 bound")
+        ax.set_yscale("log")
+    ax.set_ylabel(r"$\gamma_{\min}$")
+    ax.legend(frameon=False)
+
+
+def bounded_gamma_panel(ax, xs: Sequence[float], points) -> None:
+    """A 1-D sweep's gamma panel under input bounds: the admissible gamma interval [gamma_lo, gamma_max] as a bar per
+    parameter value (docs/input-bounds.md, certify/gamma/bounded.py: x0 needs only inputs in U along the certified
+    composite W), its top joined across the sweep.
+
+    The bars' lower end is the smallest admissible gamma of the search grid (2^-4 .. 2^2 gamma_ref), so it is where
+    the search starts, not a limit: the legend says so. The unbounded gamma_min is drawn as a reference line only
+    when it is a threshold (``gamma_matters``); for a fixed input every gamma tried is certified without bounds, and
+    its "gamma_min" (the smallest gamma tried) would read as a lower limit that the bounded bars undercut."""
+    from matplotlib.lines import Line2D
+
+    step = min((b - a for a, b in zip(xs, xs[1:])), default=1.0)
+    bars = [(x, p.gamma_lo_bounded, p.gamma_max_bounded) for x, p in zip(xs, points)
+            if p.gamma_lo_bounded is not None and p.gamma_max_bounded is not None]
+    ax.bar([x for x, _, _ in bars], [hi - lo for _, lo, hi in bars], bottom=[lo for _, lo, _ in bars],
+           width=0.6 * step, color="#b5651d", alpha=0.45, edgecolor="#b5651d",
+           label=r"admissible $\gamma$ under the bounds: proved for every $\gamma$ in the bar (x0 needs only u in U)")
+    ax.plot([x for x, _, _ in bars], [hi for _, _, hi in bars], "v-", color="#b5651d",
+            label=r"its top $\gamma_{\max}$: the input bounds cap $\gamma$")
+    missing = [x for x, p in zip(xs, points) if p.gamma_max_bounded is None]
+    lows = {p.gamma_grid_low for p in points if p.gamma_grid_low is not None}
+    handles_extra = []
+    if len(lows) == 1:
+        (low,) = lows
+        ax.axhline(low, color="0.25", linestyle=":", linewidth=1.4,
+                   label=rf"lowest $\gamma$ searched, {low:g} (the first point of the search grid, factor 2 apart): the "
+                         "bars' lower end, not a limit")
+        if missing:
+            ax.plot(missing, [low] * len(missing), "x", color="0.25", label=r"no admissible $\gamma$ on the grid")
+    threshold = [(x, p.gamma_min) for x, p in zip(xs, points) if p.gamma_matters and p.gamma_min is not None]
+    if threshold:
+        ax.plot(*zip(*threshold), "o--", color="#1f4e9c",
+                label=r"without bounds: certified $\gamma_{\min}$ (a threshold: smaller $\gamma$ not certified)")
+    elif any(p.gamma_matters is False for p in points):
+        handles_extra.append(Line2D([], [], linestyle="none", label=r"without bounds every $\gamma$ tried is "
+                                    r"certified (fixed input: $\gamma$ does not matter): no unbounded $\gamma_{\min}$"))
+    values = [v for _, lo, hi in bars for v in (lo, hi)] + list(lows)
+    if values:  # room below the lowest gamma (the dotted line shows) and above the bars for the legend
+        ax.set_ylim(min(values) / 1.6, max(values) * 9)
+    ax.set_yscale("log")
+    ax.set_ylabel(r"CBF rate $\gamma$ (min $\gamma_i$)")
+    handles, _ = ax.get_legend_handles_labels()
+    ax.legend(handles=handles + handles_extra, frameon=False, fontsize=7.5, loc="upper left")
