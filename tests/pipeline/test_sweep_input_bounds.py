@@ -40,5 +40,11 @@ def test_the_admissible_gamma_max_follows_the_hand_threshold(tmp_path):
                for grid, top, threshold in zip([0.25, 1.0, 2.0], tops, thresholds)), (tops, thresholds)
     rows = list(csv.DictReader((tmp_path / "s.csv").open()))
     assert [float(r["gamma_max_bounded"]) for r in rows] == tops
+    # the interval's lower end is the grid's first gamma, 2^-4 gamma_ref with gamma_ref = 2 (k = [6, 5]: gamma = (2, 3))
+    # and without bounds gamma does not matter (fixed input): the figure must not draw a threshold
+    assert [p.gamma_lo_bounded for p in result.points] == [0.125] * 3
+    assert [p.gamma_grid_low for p in result.points] == [0.125] * 3
+    assert [r["gamma_matters"] for r in rows] == ["False"] * 3
     again = run_sweep(problem, {"u_max": [2.0, 6.0, 12.0]}, workers=0, csv_path=tmp_path / "s.csv")
     assert [p.gamma_max_bounded for p in again.points] == tops
+    assert [(p.gamma_lo_bounded, p.gamma_matters) for p in again.points] == [(0.125, False)] * 3

@@ -35,3 +35,37 @@ def test_blank_gamma_min_reason_round_trips_through_the_csv_row():
                             "note"]
     again = SweepPoint.from_row(names, dict(zip(header, point.row(names))))
     assert again.note == point.note and again.gamma_min is None
+
+
+def _bounded_panel_labels(points):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from certify.report.figures import bounded_gamma_panel
+
+    figure, ax = plt.subplots()
+    bounded_gamma_panel(ax, [p.values["u_max"] for p in points], points)
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    low, _ = ax.get_ylim()
+    plt.close(figure)
+    return labels, low
+
+
+def test_bounded_panel_names_the_grid_floor_and_draws_gamma_min_only_as_a_threshold():
+    def point(u_max, top, matters, gamma_min=0.25):
+        return SweepPoint({"u_max": u_max}, "certified", "fixed-input", gamma_min=gamma_min,
+                          gamma_max_bounded=top, gamma_lo_bounded=None if top is None else 0.125,
+                          gamma_grid_low=0.125, gamma_matters=matters)
+
+    fixed = [point(1.0, None, False), point(2.0, 0.37, False), point(3.0, 0.55, False)]
+    labels, low = _bounded_panel_labels(fixed)
+    assert any("lowest" in t and "0.125" in t and "not a limit" in t for t in labels)
+    assert any("no admissible" in t for t in labels)  # u_max = 1 has no bar: marked on the floor
+    assert not any("certified $\\gamma_{\\min}$" in t for t in labels)  # gamma does not matter: no unbounded line
+    assert any("does not matter" in t for t in labels)
+    assert low < 0.125  # the floor line is inside the axes, not on its edge
+    threshold = [point(2.0, 0.37, True, 0.2), point(3.0, 0.55, True, 0.3)]
+    labels, _ = _bounded_panel_labels(threshold)
+    assert any("without bounds: certified" in t for t in labels) and not any("does not matter" in t for t in labels)
