@@ -69,7 +69,7 @@ def check_input_bounds(data: dict[str, Any], derived, report: CheckReport) -> No
                    "the problem has [inputs] bounds but the file says nothing about filter feasibility")
         return
     same = (section.consume("box") == _box_strings(problem.input_bounds)
-            and section.consume("polytope") == (polytope_json(problem.input_polytope) if problem.input_polytope
+            and section.consume("polytope") == (polytope_json(problem.input_polytope, problem.inputs) if problem.input_polytope
                                                 else None)
             and section.consume("domain") == _box_strings(problem.bounds)
             and section.consume("gamma") == [sympy.sstr(g) for g in nf.cascade.gamma])

@@ -17,8 +17,15 @@ from __future__ import annotations
 from fractions import Fraction
 
 
-def _box_text(section: dict) -> str:
-    return ", ".join(f"{u} in [{lo}, {hi}]" for u, (lo, hi) in (section.get("box") or {}).items())
+def input_set_text(section: dict) -> str:
+    """U as the section stores it: the box per input, then the polytope's rows a'u <= b (e.g. "u1 + 2*u2 <= 3")."""
+    parts = [f"{u} in [{lo}, {hi}]" for u, (lo, hi) in (section.get("box") or {}).items()]
+    polytope = section.get("polytope") or {}
+    for row, side in zip(polytope.get("A") or [], polytope.get("b") or []):
+        terms = [(a, u) for a, u in zip(row, polytope.get("inputs") or []) if a != "0"]
+        text = " + ".join(u if a == "1" else f"-{u}" if a == "-1" else f"{a}*{u}" for a, u in terms)
+        parts.append(text.replace("+ -", "- ") + f" <= {side}")
+    return ", ".join(parts)
 
 
 def bounded_claims(section: dict | None) -> list[dict]:
@@ -35,7 +42,7 @@ def _full_state_claims(section: dict | None) -> list[dict]:
     gammas = [step["gamma"] for step in entry.get("steps") or [] if interval[0] <= step["gamma"] <= interval[1]]
     grid = entry.get("grid") or []
     low = f"{interval[0]:.4g}" + (" (the grid's smallest)" if grid and interval[0] == grid[0] else "")
-    statement = (f"Under the input bounds {_box_text(section)}, the whole state of the CBF-constrained system stays "
+    statement = (f"Under the input bounds {input_set_text(section)}, the whole state of the CBF-constrained system stays "
                  "bounded and converges from x0 under the barrier input mu = kappa(eta) with every input in U, at "
                  f"each of the gammas {', '.join(f'{g:.4g}' for g in gammas)} (the smallest gamma, times the "
                  f"problem's profile; admissible from {low} to gamma_max = {interval[1]:.4g} on the grid): there the "
@@ -59,7 +66,7 @@ def _zero_dynamics_claims(section: dict | None) -> list[dict]:
     entry = (section or {}).get("zero_dynamics") or {}
     if entry.get("status") != "computed" or entry.get("rho") in (None, "0"):
         return []
-    box = _box_text(section)
+    box = input_set_text(section)
     if entry["rho"] == "oo":
         where = "at every eta: the bounds never restrict the zero dynamics"
     else:

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from certify.model.bounded_claims import bounded_claims
+from certify.model.bounded_claims import bounded_claims, input_set_text
 
 CLAIM_KINDS = ("zero-dynamics", "full-state", "not-minimum-phase", "filter-feasibility", "bounded-zero-dynamics",
                "bounded-full-state")
@@ -268,7 +268,7 @@ def _feasibility_claims(section: dict | None) -> list[dict]:
     """The filter-feasibility claim of an ``input_bounds`` section (certify/synthesis/filter_feasibility.py)."""
     if not section or section.get("verdict") not in ("certified", "refuted"):
         return []
-    box = ", ".join(f"{u} in [{lo}, {hi}]" for u, (lo, hi) in (section.get("box") or {}).items())
+    box = input_set_text(section)
     domain = ", ".join(f"{x} in [{lo}, {hi}]" for x, (lo, hi) in (section.get("domain") or {}).items())
     where = f"the safe set {{h >= 0}} within the domain ({domain})" if domain else "the safe set {h >= 0}"
     if section.get("set") == "cascade":
@@ -279,16 +279,18 @@ def _feasibility_claims(section: dict | None) -> list[dict]:
         statement = (f"Under the input bounds {box}, some admissible u meets the CBF condition mu(x, u) >= 0 at "
                      f"every state of {where}, {at}: mu_max(x) >= 0 on each of the {section.get('leaves')} cells of "
                      "an interval subdivision that covers that set (outward-rounded interval arithmetic), so a CBF "
-                     "filter's QP with the box (the barrier constraint and the box only) never becomes infeasible "
+                     "filter's QP with U (the barrier constraint and u in U only) never becomes infeasible "
                      "on that set.")
         proof, check = ["input_bounds.proof", "input_bounds.variables"], ["interval-cover"]
     elif section["verdict"] == "certified":
         statement = (f"Under the input bounds {box}, some admissible u meets the CBF condition mu(x, u) >= 0 at "
                      f"every state of {where}, {at}: mu_max(x) >= {section.get('lower_bound')} there (exact linear "
                      f"bound, multipliers y = ({', '.join(section.get('multipliers') or [])}) of phi_1 .. phi_r), "
-                     "so a CBF filter's QP with the box (the barrier constraint and the box only) never becomes "
+                     "so a CBF filter's QP with U (the barrier constraint and u in U only) never becomes "
                      "infeasible on that set.")
-        proof, check = ["input_bounds.multipliers", "input_bounds.lower_bound"], ["linear-lagrangian"]
+        proof = ["input_bounds.multipliers", "input_bounds.lower_bound"] + (
+            ["input_bounds.input_point"] if "input_point" in section else [])
+        check = ["linear-lagrangian"]
     else:
         statement = (f"Under the input bounds {box}, the CBF condition cannot be met everywhere: at the state x = "
                      f"({', '.join(section.get('witness') or [])}) of {where}, every admissible u gives "

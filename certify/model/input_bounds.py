@@ -189,6 +189,7 @@ def box_json(box: InputBox) -> dict[str, list[str]]:
     return {str(u): [sympy.sstr(low), sympy.sstr(high)] for u, (low, high) in box.items()}
 
 
-def polytope_json(polytope: InputPolytope) -> dict[str, list]:
-    """The polytope rows as exact strings {A: rows, b: sides} (empty lists: none), for certificates and reports."""
-    return {"A": [[sympy.sstr(a_i) for a_i in a] for a, _ in polytope], "b": [sympy.sstr(b) for _, b in polytope]}
+def polytope_json(polytope: InputPolytope, inputs: tuple[sympy.Symbol, ...]) -> dict[str, list]:
+    """The polytope rows as exact strings {inputs: the columns, A: rows, b: sides}, for certificates and reports."""
+    return {"inputs": [str(u) for u in inputs], "A": [[sympy.sstr(a_i) for a_i in a] for a, _ in polytope],
+            "b": [sympy.sstr(b) for _, b in polytope]}

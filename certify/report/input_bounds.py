@@ -20,7 +20,8 @@ from fractions import Fraction
 from pathlib import Path
 
 from certify.model.certificate import Certificate
-from certify.model.input_bounds import box_json
+from certify.model.bounded_claims import input_set_text
+from certify.model.input_bounds import box_json, polytope_json
 from certify.model.problem import Problem
 from certify.report.figures import Signal, _tex, plot_comparison
 
@@ -35,7 +36,7 @@ def input_bounds_blocks(c: Certificate) -> list[dict]:
     section = c.input_bounds
     if not section:
         return []
-    box = ", ".join(f"{u} in [{lo}, {hi}]" for u, (lo, hi) in section["box"].items())
+    box = input_set_text(section)
     certified = (f"yes at every state of S_phi (proved by an interval subdivision, {section.get('leaves')} cells)"
                  if section.get("method") == "interval-cover" else
                  "yes at every state of S_phi (proved: " + f"mu_max >= {section.get('lower_bound')})")
@@ -102,8 +103,8 @@ def bounded_figure(problem: Problem, path: str | Path, *, t_final: float | None 
     unbounded = replace(problem, input_bounds={}, input_polytope=())
     runs = [simulate(unbounded, "filter", t_final=t_final, blowup_bound=1e3),
             simulate(problem, "filter", t_final=t_final, blowup_bound=1e3)]
-    box = box_json(problem.input_bounds)
-    limits = ", ".join(f"{u} in [{lo}, {hi}]" for u, (lo, hi) in box.items())
+    limits = input_set_text({"box": box_json(problem.input_bounds),
+                             "polytope": polytope_json(problem.input_polytope, problem.inputs)})
     signals = [Signal("h", None, "$h(x)$", lines=((0.0, "h = 0"),))]
     signals += [Signal("state", str(s), f"${_tex(str(s))}$") for s in problem.states]
     for u in problem.inputs:

@@ -139,7 +139,7 @@ def feasibility_section(nf: NormalForm) -> dict[str, Any] | None:
     section: dict[str, Any] = {"box": box_json(problem.input_bounds), "domain": box_json(problem.bounds),
                                "gamma": _gamma_text(nf)}
     if problem.input_polytope:
-        section["polytope"] = polytope_json(problem.input_polytope)
+        section["polytope"] = polytope_json(problem.input_polytope, problem.inputs)
     if problem.is_linear:
         section.update(_linear_feasibility(nf))
     else:
