@@ -75,7 +75,7 @@ def slab_rho(box: tuple[sympy.Expr, sympy.Expr], u0: sympy.Expr, g: list, P: sym
 
 def _not_attempted(nf: NormalForm, certificate: Certificate) -> str | None:
     kappa = certificate.kappa or {}
-    if certificate.verdict != "certified" or not nf.problem.input_bounds:
+    if certificate.verdict != "certified" or not nf.problem.has_input_bounds:
         return "no zero-dynamics certificate or no input bounds"
     if not nf.problem.is_linear:
         return not_supported(nf, certificate)
