@@ -71,3 +71,24 @@ def test_tampered_certified_section_fails(certificates, changes):
 def test_tampered_refuted_section_fails(certificates, changes):
     assert not check_certificate(_tampered(certificates[0.45], **changes)).passed
 
+
+
+NONLINEAR = (TESTS / "certificate" / "problems" / "two-input-polytope-nonlinear.toml").read_text()
+
+
+@pytest.fixture(scope="module")
+def nonlinear() -> dict[float, dict]:
+    """b(x) = -(1, p) under the diamond |u1| + |u2| <= c: feasible on S_phi iff c >= 1 (hand analysis in
+    tests/synthesis/test_filter_feasibility_polytope.py); c = 1.5 is proved by an interval cover, 0.9 refuted."""
+    return {c: run_problem(problem_from_text(NONLINEAR, source="nl.toml", overrides={"c": c}),
+                           validation=False).certificate.to_json() for c in (1.5, 0.9)}
+
+
+def test_the_cover_under_a_polytope_passes_and_its_tampering_fails(nonlinear):
+    assert nonlinear[1.5]["input_bounds"]["method"] == "interval-cover"
+    assert check_certificate(nonlinear[1.5]).passed and check_certificate(nonlinear[0.9]).passed
+    proof = nonlinear[1.5]["input_bounds"]["proof"]
+    assert not check_certificate(_tampered(nonlinear[1.5], proof=proof.replace("O", "F", 1))).passed
+    assert not check_certificate(_tampered(nonlinear[1.5], leaves=1)).passed
+    # the refuted file with the bound of the truth at c = 0.9 passes; a bound below mu_max at the witness fails
+    assert not check_certificate(_tampered(nonlinear[0.9], mu_max_at_witness="-1/5")).passed

@@ -78,3 +78,21 @@ def test_other_laws_are_projected_onto_the_polytope():
     inside = _problem(1.0, '[reference]\nu = ["0.25", "-0.5"]\n')
     law = bounded_controller(inside, build_controller(inside, "reference"))
     assert np.allclose(law(np.zeros(3)), (0.25, -0.5))  # already in U: unchanged
+
+
+NONLINEAR = (TESTS / "certificate" / "problems" / "two-input-polytope-nonlinear.toml").read_text()
+
+
+def test_a_state_dependent_input_direction_uses_the_vertices_of_the_polytope():
+    """v' = u1 + p u2 (b(x) = -(1, p)) under the diamond |u1| + |u2| <= c, p in [-2, 1], v in [-1, 1]. The diamond's
+    vertices (+-c, 0), (0, +-c) give sigma_U(-(1, p)) = c max(1, |p|), so mu_max = c max(1, |p|) + 2 (1 - p) - 3 v.
+    On S_phi (v <= 1 - p): for p in [0, 1] at v = 1 - p it is c - 1 + p, for p in [-1, 0] at v = 1 it is c - 1 - 2 p,
+    for p < -1 it is c |p| - 1 - 2 p > 0; the minimum is c - 1 at (0, 1): feasible iff c >= 1."""
+    certified = feasibility_section(normal_form(problem_from_text(NONLINEAR, source="t.toml", overrides={"c": 1.5})))
+    assert certified["verdict"] == "certified" and certified["method"] == "interval-cover"
+    refuted = feasibility_section(normal_form(problem_from_text(NONLINEAR, source="t.toml", overrides={"c": 0.9})))
+    assert refuted["verdict"] == "refuted"
+    p, v, _ = (sympy.Rational(x) for x in refuted["witness"])
+    hand = sympy.Rational(9, 10) * max(1, abs(p)) + 2 * (1 - p) - 3 * v
+    assert 1 - p >= 0 and 1 - p - v >= 0 and hand < 0
+    assert sympy.Rational(refuted["mu_max_at_witness"]) >= hand
