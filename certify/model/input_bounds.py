@@ -45,7 +45,11 @@ def admissible_inputs(data: Mapping[str, Any], expr: Callable[..., sympy.Expr], 
         return box, ()
     rows = _polytope_rows(raw, expr, inputs, parameters, source)
     everything = half_spaces(box, rows, inputs)
-    points = poly.basic_points(everything, len(inputs))
+    try:
+        points = poly.basic_points(everything, len(inputs))
+    except ValueError as error:  # more row subsets than the exact enumeration tries
+        raise ProblemError(f"{error}: use fewer rows (at most {poly.MAX_SUBSETS} subsets are enumerated)",
+                           where=source, key="inputs.polytope") from None
     if not points:
         raise ProblemError("the box and A u <= b leave no admissible input (U is empty): loosen b or the box",
                            where=source, key="inputs.polytope")
