@@ -2,9 +2,9 @@
 
 The section says that on the zero-dynamics boundary phi = Gamma kappa(eta), for every eta with
 (eta - eta_c)' P (eta - eta_c) <= rho, some u in U gives mu(x, u) = kappa(eta) exactly, i.e.
-mu_min(x) <= kappa(eta) <= mu_max(x) (certify/synthesis/bounded_minphase.py; mu_max = m0 + max over U of b u,
-mu_min = m0 - max over U of -b u, each support value re-proved by certify/certificate/input_support.py). This check does not
-call that module: it solves phi(x) = Gamma kappa, eta(x) = eta for x with sympy (the problem's own
+mu_min(x) <= kappa(eta) <= mu_max(x) (certify/synthesis/bounded_minphase.py; mu_max = m0 + max over U of
+b u, mu_min = m0 - max over U of -b u, each support value re-proved by certify/certificate/input_support.py).
+This check does not call that module: it solves phi(x) = Gamma kappa, eta(x) = eta for x with sympy (the problem's own
 phi and eta, re-derived from the problem text), builds both slacks per affine piece of kappa from
 the kappa numbers, and recomputes the largest rho on which each slack is >= 0 in exact rationals
 (for s = c + g'(eta - eta_c): c^2 / (g' P^-1 g) if c >= 0, P the exact P of V). The stored rho must be the

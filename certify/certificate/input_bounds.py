@@ -1,7 +1,7 @@
 """Re-prove the ``input_bounds`` section (filter feasibility under input bounds) from the file alone.
 
-The section says that under the admissible set U (the box, and the rows A u <= b of a polytope) the CBF condition mu(x, u) >= 0 is satisfiable on the
-cascade's safe set S_phi = {phi_1, .., phi_r >= 0} within the domain box (linear systems:
+The section says that under the admissible set U (the box, and the rows A u <= b of a polytope) the CBF
+condition mu(x, u) >= 0 is satisfiable on the cascade's safe set S_phi = {phi_1, .., phi_r >= 0} within the domain box (linear systems:
 multipliers y_i >= 0 of the affine phi_i with an exact lower bound L(y) >= 0; other systems: an
 interval subdivision) or is not, at a witness state. Everything is recomputed from the problem text the file
 carries, exactly (sympy rationals), with code that does not call the synthesis module:
@@ -11,7 +11,8 @@ carries, exactly (sympy rationals), with code that does not call the synthesis m
   a point of U (every row exactly) with c'u* = sigma and multipliers z >= 0 of U's rows with A'z = c and
   b'z = sigma (so no u in U does better); sigma = oo only when no such z exists (U open along c);
 * certified: the system is linear; a(x), b and the bound are rebuilt from the normal form's mu, with
-  beta = sigma_U(b) reached at the stored ``input_point`` (a point of U); for the stored y >= 0 (one per phi_i), L(y) = min over the domain box of
+  beta = sigma_U(b) reached at the stored ``input_point`` (a point of U); for the stored y >= 0 (one per
+  phi_i), L(y) = min over the domain box of
   mu_max(x) - sum_i y_i phi_i(x) is evaluated coordinate by coordinate and equals the stored lower
   bound, which is >= 0;
 * refuted: the witness is a rational state with phi_1 = h, .., phi_r >= 0, inside the domain box and its
@@ -33,13 +34,12 @@ from typing import Any
 
 import sympy
 
-from certify.model import polytope as poly
-from certify.model.input_bounds import input_rows, polytope_json
-
 from certify.certificate.bounded_full_state import check_bounded_full_state
 from certify.certificate.bounded_minphase import check_bounded_zero_dynamics
 from certify.certificate.check_report import CheckReport
 from certify.certificate.input_support import proved_support
+from certify.model import polytope as poly
+from certify.model.input_bounds import input_rows, polytope_json
 
 
 def _exact(text: str) -> sympy.Expr:
@@ -69,8 +69,8 @@ def check_input_bounds(data: dict[str, Any], derived, report: CheckReport) -> No
                    "the problem has [inputs] bounds but the file says nothing about filter feasibility")
         return
     same = (section.consume("box") == _box_strings(problem.input_bounds)
-            and section.consume("polytope") == (polytope_json(problem.input_polytope, problem.inputs) if problem.input_polytope
-                                                else None)
+            and section.consume("polytope") == (polytope_json(problem.input_polytope, problem.inputs)
+                                                if problem.input_polytope else None)
             and section.consume("domain") == _box_strings(problem.bounds)
             and section.consume("gamma") == [sympy.sstr(g) for g in nf.cascade.gamma])
     report.add("input bounds: box, polytope, domain and gamma are the problem's", same,

@@ -286,8 +286,8 @@ def bounded_gamma_panel(ax, xs: Sequence[float], points) -> None:
     if len(lows) == 1:
         (low,) = lows
         ax.axhline(low, color="0.25", linestyle=":", linewidth=1.4,
-                   label=rf"lowest $\gamma$ searched, {low:g} (the first point of the search grid, factor 2 apart): the "
-                         "bars' lower end, not a limit")
+                   label=rf"lowest $\gamma$ searched, {low:g} (the first point of the search grid, factor 2 "
+                         "apart): the bars' lower end, not a limit")
         if missing:
             ax.plot(missing, [low] * len(missing), "x", color="0.25", label=r"no admissible $\gamma$ on the grid")
     threshold = [(x, p.gamma_min) for x, p in zip(xs, points) if p.gamma_matters and p.gamma_min is not None]

@@ -25,7 +25,8 @@ S = {h >= 0}; ``"set": "cascade"``) at the problem's gamma:
   rationals) is a witness state where no admissible u meets the CBF condition, re-checked exactly.
   Domain constraints only shrink the set: the certificate ignores them (sound), a witness meets them.
 * **other systems**: mu_max(x) = a(x) + Max over the vertices v of U of b(x)'v (exact for a bounded U, every
-  polytope and every finite box; a lower bound where a box side is open, sound for a proof); a witness search (multi-start SLSQP of mu_max over S_phi), re-checked with exact rational states
+  polytope and every finite box; a lower bound where a box side is open, sound for a proof); a witness
+  search (multi-start SLSQP of mu_max over S_phi), re-checked with exact rational states
   and sympy's certified evaluation (**refuted**); otherwise an interval subdivision proof that
   mu_max >= 0 on every cell of S_phi (certify/analysis/interval_cover.py, outward-rounded interval
   enclosures of the exact expressions: **certified**); otherwise ``inconclusive``.
