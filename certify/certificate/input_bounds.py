@@ -1,9 +1,9 @@
 """Re-prove the ``input_bounds`` section (filter feasibility under input bounds) from the file alone.
 
 The section says that under the admissible set U (the box, and the rows A u <= b of a polytope) the CBF
-condition mu(x, u) >= 0 is satisfiable on the cascade's safe set S_phi = {phi_1, .., phi_r >= 0} within the domain box (linear systems:
-multipliers y_i >= 0 of the affine phi_i with an exact lower bound L(y) >= 0; other systems: an
-interval subdivision) or is not, at a witness state. Everything is recomputed from the problem text the file
+condition mu(x, u) >= 0 is satisfiable on the cascade's safe set S_phi = {phi_1, .., phi_r >= 0} within the
+domain box (linear systems: multipliers y_i >= 0 of the affine phi_i with an exact lower bound L(y) >= 0;
+other systems: an interval subdivision) or is not, at a witness state. Everything is recomputed from the problem text the file
 carries, exactly (sympy rationals), with code that does not call the synthesis module:
 
 * the box, the polytope, the domain box and the gamma profile equal the problem's;
