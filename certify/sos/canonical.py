@@ -63,14 +63,14 @@ def canonicalize(entry_exps, params, dvars, values):
     params = np.asarray(params, dtype=np.int64).reshape(-1)
     dvars = np.asarray(dvars, dtype=np.int64).reshape(-1)
     values = np.asarray(values, dtype=float).reshape(-1)
+    if 0 < values.size <= SMALL_ENTRIES and n:  # numpy's per-call overhead dominates at this size
+        return canonicalize_small(entry_exps, params, dvars, values)  # (it drops zero entries itself)
     keep = values != 0.0
     if not keep.all():
         entry_exps, params, dvars, values = entry_exps[keep], params[keep], dvars[keep], values[keep]
     if values.size == 0:
         z = np.zeros(0, dtype=np.int64)
         return np.zeros((0, n), dtype=np.int64), z, z, z, np.zeros(0)
-    if values.size <= SMALL_ENTRIES:  # numpy's per-call overhead dominates at this size
-        return canonicalize_small(entry_exps, params, dvars, values)
     fast = _canonicalize_by_key(entry_exps, params, dvars, values)
     if fast is not None:
         return fast

@@ -28,6 +28,7 @@ from certify.errors import CertifyError
 
 from .canonical import _canonicalize_by_key, monomial_keys, unique_rows  # noqa: F401 (re-exported)
 from .canonical import canonicalize as _canonicalize
+from .sympy_terms import _expanded_terms, number_to_float, product_terms  # noqa: F401 (_expanded_terms re-exported)
 
 __all__ = ["Polynomial", "unique_rows", "monomial_keys"]
 
@@ -48,11 +49,11 @@ class Polynomial:
     division by numbers, :meth:`diff`, :meth:`gradient`, :meth:`subs`, :meth:`evaluate`.
     """
 
-    __slots__ = ("variables", "exponents", "_r", "_p", "_v", "_c", "_owner")
+    __slots__ = ("variables", "exponents", "_r", "_p", "_v", "_c", "_owner", "_decision", "_parameters")
 
     def __init__(self, variables, exponents, rows, params, dvars, values, owner=None, *, _canonical=False):
-        self.variables: tuple[str, ...] = tuple(variables)
-        n = len(self.variables)
+        variables = tuple(variables)
+        n = len(variables)
         exponents = np.asarray(exponents, dtype=np.int64).reshape(-1, n)
         rows = np.asarray(rows, dtype=np.int64).reshape(-1)
         params = np.asarray(params, dtype=np.int64).reshape(-1)
@@ -60,24 +61,39 @@ class Polynomial:
         values = np.asarray(values, dtype=float).reshape(-1)
         if not _canonical:
             exponents, rows, params, dvars, values = _canonicalize(exponents[rows], params, dvars, values)
+        self._set(variables, exponents, rows, params, dvars, values, owner)
+
+    def _set(self, variables, exponents, rows, params, dvars, values, owner) -> None:
+        self.variables: tuple[str, ...] = variables
         self.exponents = exponents
         self._r, self._p, self._v, self._c = rows, params, dvars, values
-        self._owner = owner if (np.count_nonzero(params) or np.count_nonzero(dvars)) else None
-        for a in (self.exponents, self._r, self._p, self._v, self._c):
+        self._decision = np.count_nonzero(dvars) > 0
+        self._parameters = np.count_nonzero(params) > 0
+        self._owner = owner if (self._decision or self._parameters) else None
+        for a in (exponents, rows, params, dvars, values):
             a.setflags(write=False)
 
     # ------------------------------------------------------------------ construction
     @classmethod
+    def _make(cls, variables: tuple[str, ...], exponents, rows, params, dvars, values, owner=None) -> Polynomial:
+        """From canonical arrays that already have their dtypes and shapes (int64 (M, n), (E,) x 3, float (E,)):
+        no conversion, no sort. Why: a small program builds dozens of polynomials and __init__'s ten array
+        conversions were a third of each one's cost."""
+        self = object.__new__(cls)
+        self._set(variables, exponents, rows, params, dvars, values, owner)
+        return self
+
+    @classmethod
     def _from_entries(cls, variables, entry_exps, params, dvars, values, owner=None) -> Polynomial:
         """Build from per-entry exponents (shape (E, n)) and entry arrays (shape (E,))."""
         e, r, p, v, c = _canonicalize(entry_exps, params, dvars, values)
-        return cls(variables, e, r, p, v, c, owner, _canonical=True)
+        return cls._make(tuple(variables), e, r, p, v, c, owner)
 
     @classmethod
     def zero(cls, variables: Sequence[str]) -> Polynomial:
         variables = _as_variables(variables)
         z = np.zeros(0, dtype=np.int64)
-        return cls(variables, np.zeros((0, len(variables)), dtype=np.int64), z, z, z, np.zeros(0), _canonical=True)
+        return cls._make(variables, np.zeros((0, len(variables)), dtype=np.int64), z, z, z, np.zeros(0))
 
     @classmethod
     def constant(cls, c: float, variables: Sequence[str]) -> Polynomial:
@@ -87,7 +103,7 @@ class Polynomial:
         if c == 0.0:
             return cls.zero(variables)
         z = np.zeros(1, dtype=np.int64)  # one monomial, one entry: canonical as it stands
-        return cls(variables, np.zeros((1, len(variables)), dtype=np.int64), z, z, z, np.array([c]), _canonical=True)
+        return cls._make(variables, np.zeros((1, len(variables)), dtype=np.int64), z, z, z, np.array([c]))
 
     @classmethod
     def variable(cls, name: str, variables: Sequence[str]) -> Polynomial:
@@ -98,7 +114,7 @@ class Polynomial:
         e = np.zeros((1, len(variables)), dtype=np.int64)
         e[0, variables.index(name)] = 1
         z = np.zeros(1, dtype=np.int64)
-        return cls(variables, e, z, z, z, np.ones(1), _canonical=True)
+        return cls._make(variables, e, z, z, z, np.ones(1))
 
     @classmethod
     def variables_of(cls, variables: Sequence[str]) -> tuple[Polynomial, ...]:
@@ -132,6 +148,8 @@ class Polynomial:
                 expr = sympy.Float(float(expr))
             terms = _expanded_terms(expr, syms)
             if terms is None:
+                terms = product_terms(expr, syms)
+            if terms is None:
                 # dict_from_expr: the monomial -> coefficient map without constructing a coefficient domain
                 # (sympy.Poly would build a RealField, i.e. a fresh mpmath context, for every float input).
                 terms, _ = dict_from_expr(expr, gens=tuple(syms))
@@ -139,7 +157,7 @@ class Polynomial:
             raise CertifyError(f"expression {expr} is not a polynomial in {syms}: {exc}") from exc
         exps = [list(m) for m in terms]
         try:
-            coefs = [float(c) for c in terms.values()]
+            coefs = [number_to_float(c) for c in terms.values()]
         except TypeError as exc:
             free = sorted({str(s) for c in terms.values() for s in getattr(c, "free_symbols", ())})
             raise CertifyError(
@@ -174,11 +192,11 @@ class Polynomial:
     @property
     def has_decision(self) -> bool:
         """True when some coefficient depends on a decision variable."""
-        return np.count_nonzero(self._v) > 0
+        return self._decision
 
     @property
     def has_parameters(self) -> bool:
-        return np.count_nonzero(self._p) > 0
+        return self._parameters
 
     @property
     def is_numeric(self) -> bool:
@@ -233,7 +251,7 @@ class Polynomial:
     __radd__ = __add__
 
     def __neg__(self) -> Polynomial:
-        return Polynomial(self.variables, self.exponents, self._r, self._p, self._v, -self._c, self._owner, _canonical=True)
+        return Polynomial._make(self.variables, self.exponents, self._r, self._p, self._v, -self._c, self._owner)
 
     def __pos__(self) -> Polynomial:
         return self
@@ -249,7 +267,7 @@ class Polynomial:
             s = float(other)
             if s == 0.0:
                 return Polynomial.zero(self.variables)
-            return Polynomial(self.variables, self.exponents, self._r, self._p, self._v, self._c * s, self._owner, _canonical=True)
+            return Polynomial._make(self.variables, self.exponents, self._r, self._p, self._v, self._c * s, self._owner)
         other = self._coerce(other)
         if self.has_decision and other.has_decision:
             raise CertifyError(
@@ -321,9 +339,9 @@ class Polynomial:
         keep = kept[self._r]
         exps = self.exponents[kept]
         exps[:, i] -= 1
-        rows = (np.cumsum(kept) - 1)[self._r[keep]]
-        return Polynomial(self.variables, exps, rows, self._p[keep], self._v[keep], self._c[keep] * a[self._r[keep]],
-                          self._owner, _canonical=True)
+        r = self._r[keep]
+        return Polynomial._make(self.variables, exps, (np.cumsum(kept) - 1)[r], self._p[keep], self._v[keep],
+                                self._c[keep] * a[r], self._owner)
 
     def gradient(self) -> tuple[Polynomial, ...]:
         """(dp/dx_1, ..., dp/dx_n)."""
@@ -382,6 +400,8 @@ class Polynomial:
     def _subs_numbers(self, idx_map: dict[int, Any]) -> Polynomial:
         """:meth:`subs` with numbers only: every entry scaled by prod_i value_i ** e_i, those exponents set to 0
         (one canonicalisation, where the general path multiplies polynomials monomial by monomial)."""
+        if not self.exponents[:, list(idx_map)].any():  # no monomial has those variables: p itself (x**0 = 1)
+            return self
         exps = self.exponents[self._r].copy()
         scale = np.ones(exps.shape[0])
         for i, value in idx_map.items():
@@ -500,39 +520,3 @@ class Polynomial:
                 return "Polynomial(0)"
             return f"Polynomial({self.to_sympy()})"
         return f"Polynomial(<{self.nterms} monomials in {self.variables}, decision={self.has_decision}, parameters={self.has_parameters}>)"
-
-
-def _expanded_terms(expr, syms) -> dict | None:
-    """The monomial -> coefficient map of an already expanded sympy polynomial, or None (not expanded).
-
-    A sum of terms ``number * x_i**k * ...`` (numbers and nonnegative integer powers of ``syms`` only)
-    is read term by term in one pass; anything else (a product of sums, a power of a sum, another
-    symbol, a function) returns None and :func:`sympy.polys.polyutils.dict_from_expr` handles it.
-    Why: ``dict_from_expr`` expands its input first, and expanding an already expanded 455-term sum
-    costs sympy 0.2 s on first sight (the dense 84x84 benchmark's whole build was that call).
-    """
-    import sympy
-
-    index = {s: k for k, s in enumerate(syms)}
-    number, power_type, integer = sympy.Number, sympy.Pow, sympy.Integer
-    out: dict = {}
-    for term in sympy.Add.make_args(expr):
-        coef, exps = sympy.S.One, [0] * len(syms)
-        for factor in (term.args if term.is_Mul else (term,)):
-            if isinstance(factor, number):
-                coef = factor if coef is sympy.S.One else coef * factor
-                continue
-            base, power = factor.args if isinstance(factor, power_type) else (factor, None)
-            k = index.get(base)
-            if k is None:
-                return None
-            if power is None:
-                exps[k] += 1
-            elif isinstance(power, integer) and int(power) >= 0:
-                exps[k] += int(power)
-            else:
-                return None
-        key = tuple(exps)
-        out[key] = out[key] + coef if key in out else coef
-    return out
-

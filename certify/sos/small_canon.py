@@ -21,11 +21,13 @@ def canonicalize_small(entry_exps: np.ndarray, params: np.ndarray, dvars: np.nda
     Monomials in increasing mixed-radix key order (lexicographic on the reversed exponent row, as
     :func:`certify.sos.polynomial.monomial_keys` orders them), entries sorted by (row, param, var),
     duplicates summed in their input order, zero sums dropped. Inputs: int64 (E, n), (E,), (E,) and
-    float (E,) arrays with no zero values.
+    float (E,) arrays; zero values are dropped first.
     """
     n = entry_exps.shape[1]
     groups: dict = {}
     for row, p, v, c in zip(entry_exps.tolist(), params.tolist(), dvars.tolist(), values.tolist()):
+        if c == 0.0:  # dropped before summing, as the numpy path does (a zero would shift numpy's pairwise sum)
+            continue
         key = (tuple(row[::-1]), p, v)
         if key in groups:
             groups[key].append(c)

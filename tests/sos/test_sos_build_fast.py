@@ -148,3 +148,30 @@ def test_newton_basis_of_known_polynomials():
     # conv{(0,0), (2,0), (0,2)}: every monomial of degree <= 2, each square in the support (none pruned)
     square = np.array([[0, 0], [2, 0], [0, 2], [4, 0], [0, 4], [2, 2]])
     assert {tuple(int(a) for a in r) for r in newton_basis(square)} == {(0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2)}
+
+
+@pytest.mark.parametrize("expr", [X + Y * (X**2 - 1), (X + Y) ** 3 - sympy.Rational(1, 3) * X * (Y - 2) ** 2,
+                                  sympy.Rational(2, 7) * (1 + X**2 + Y**2) ** 3 + 0.5 * X, (X - Y) * (X + Y) - X**2 + Y**2])
+def test_products_of_sums_are_multiplied_out_exactly_as_sympy_expands_them(expr):
+    """The middle reader (no sympy expand): every coefficient equals the float of sympy.Poly's exact one,
+    cancelled terms vanish."""
+    from certify.sos.sympy_terms import product_terms
+
+    assert _expanded_terms(expr, [X, Y]) is None and product_terms(expr, [X, Y]) is not None
+    got = _by_certify(expr, [X, Y])
+    want = {m: float(c) for m, c in sympy.Poly(expr, X, Y).terms() if c != 0}
+    assert got == want  # bit for bit: Integer and Rational products are exact, then rounded once
+
+
+@pytest.mark.parametrize("expr", [X * sympy.sqrt(Y + 1), (X + 1) ** -1 * X, sympy.sin(X) * (X + 1), (X + Z) * Y])
+def test_the_product_reader_refuses_what_is_not_a_polynomial_in_the_variables(expr):
+    from certify.sos.sympy_terms import product_terms
+
+    assert product_terms(expr, [X, Y]) is None
+
+
+def test_rational_coefficients_convert_as_sympy_converts_them():
+    from certify.sos.sympy_terms import number_to_float
+
+    for c in (sympy.Rational(1, 3), sympy.Rational(-22, 7), sympy.Integer(10) ** 30 + 1, sympy.Rational(10**400, 3)):
+        assert number_to_float(c) == float(c)  # p / q overflows for the last: sympy's own conversion then
