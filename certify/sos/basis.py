@@ -138,7 +138,19 @@ def _rows_in(rows: np.ndarray, table: np.ndarray) -> np.ndarray:
     if keys is None or table_keys is None:  # keys would overflow: compare rows as tuples
         known = {tuple(r) for r in table.tolist()}
         return np.fromiter((tuple(r) in known for r in rows.tolist()), dtype=bool, count=rows.shape[0])
-    return np.isin(keys, table_keys)
+    return _isin(keys, table_keys)
+
+
+SET_LOOKUP = 2000
+"""Below this many keys in all, membership is tested with a Python set (np.isin costs ~10 us a call)."""
+
+
+def _isin(keys: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """np.isin(keys, table) for int64 key arrays."""
+    if keys.size + table.size > SET_LOOKUP:
+        return np.isin(keys, table)
+    known = set(table.tolist())
+    return np.fromiter((k in known for k in keys.tolist()), dtype=bool, count=keys.size)
 
 
 def _prune_diagonal(basis: np.ndarray, support: np.ndarray) -> np.ndarray:
@@ -155,7 +167,7 @@ def _prune_diagonal(basis: np.ndarray, support: np.ndarray) -> np.ndarray:
         keys = monomial_keys(basis, base)
         sq = 2 * keys
         i, j = triu(basis.shape[0], 1)
-        drop = ~np.isin(sq, sup_keys) & ~np.isin(sq, keys[i] + keys[j])
+        drop = ~_isin(sq, sup_keys) & ~_isin(sq, keys[i] + keys[j])
         if not np.any(drop):
             return basis
         basis = basis[~drop]
@@ -181,33 +193,37 @@ def sign_symmetry_classes(support: np.ndarray, basis: np.ndarray) -> list[np.nda
 
 
 def _gf2_nullspace(a: np.ndarray, n: int) -> np.ndarray:
-    """Basis (shape (k, n)) of {s in GF(2)^n : a s = 0}, a of shape (M, n) with 0/1 entries."""
-    rows = np.unique(a % 2, axis=0) if a.shape[0] else np.zeros((0, n), dtype=np.int64)
-    m = rows.copy().astype(np.int64)
-    pivots = []
-    r = 0
-    for c in range(n):
-        piv = next((i for i in range(r, m.shape[0]) if m[i, c]), None)
+    """Basis (shape (k, n)) of {s in GF(2)^n : a s = 0}, a of shape (M, n) with 0/1 entries.
+
+    Gauss-Jordan elimination on the rows as Python int bit masks (bit c: column c): the reduced row
+    echelon form is unique, so the basis (one vector per free column f: e_f plus the pivot columns
+    whose reduced rows hold f) does not depend on the rows' order. Why ints: the elimination of
+    numpy rows element by element cost 40-90 us on a two-variable program.
+    """
+    bits = [1 << c for c in range(n)]
+    if n <= 62 and a.size:  # bit masks as one int64 product, else row by row
+        rows = set(((a % 2) @ (np.int64(1) << np.arange(n, dtype=np.int64))).tolist()) - {0}
+    else:
+        rows = {sum(b for b, x in zip(bits, row) if x % 2) for row in a.tolist()} - {0}
+    pending, reduced, pivots = list(rows), [], []
+    for c, bit in enumerate(bits):
+        piv = next((r for r in pending if r & bit), None)
         if piv is None:
             continue
-        m[[r, piv]] = m[[piv, r]]
-        for i in range(m.shape[0]):
-            if i != r and m[i, c]:
-                m[i] ^= m[r]
+        pending.remove(piv)
+        pending = [r ^ piv if r & bit else r for r in pending]
+        reduced = [r ^ piv if r & bit else r for r in reduced]
+        reduced.append(piv)
         pivots.append(c)
-        r += 1
-        if r == m.shape[0]:
+        if not pending:
             break
-    free = [c for c in range(n) if c not in pivots]
-    out = []
-    for f in free:
-        s = np.zeros(n, dtype=np.int64)
-        s[f] = 1
-        for i, pc in enumerate(pivots):
-            if m[i, f]:
-                s[pc] = 1
-        out.append(s)
-    return np.array(out, dtype=np.int64).reshape(-1, n)
+    out = np.zeros((n - len(pivots), n), dtype=np.int64)
+    for k, f in enumerate(c for c in range(n) if c not in pivots):
+        out[k, f] = 1
+        for row, pc in zip(reduced, pivots):
+            if row & bits[f]:
+                out[k, pc] = 1
+    return out
 
 
 @functools.lru_cache(maxsize=512)

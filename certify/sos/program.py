@@ -210,9 +210,12 @@ class SOSProgram:
             self._blocks.append(block)
             blocks.append(block)
             i, j, exps = gram_pairs(basis)
-            vals = np.where(i == j, 1.0, 2.0)
-            pieces.append(Polynomial._from_entries(self.variables, exps, np.zeros(i.size, dtype=np.int64), off + 1 + np.arange(i.size), vals, self))
-        poly = Polynomial.sum(pieces, self.variables) if pieces else Polynomial.zero(self.variables)
+            pieces.append((exps, off + 1 + np.arange(i.size), np.where(i == j, 1.0, 2.0)))
+        if not pieces:
+            return GramHandle(name, (), Polynomial.zero(self.variables))
+        # m'Qm of every block in one canonicalisation (the entries of distinct Gram variables never merge)
+        exps, dvars, vals = (np.concatenate([piece[k] for piece in pieces]) for k in range(3))
+        poly = Polynomial._from_entries(self.variables, exps, np.zeros(dvars.size, dtype=np.int64), dvars, vals, self)
         return GramHandle(name, tuple(blocks), poly)
 
     # ------------------------------------------------------------------ constraints

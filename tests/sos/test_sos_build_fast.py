@@ -175,3 +175,40 @@ def test_rational_coefficients_convert_as_sympy_converts_them():
 
     for c in (sympy.Rational(1, 3), sympy.Rational(-22, 7), sympy.Integer(10) ** 30 + 1, sympy.Rational(10**400, 3)):
         assert number_to_float(c) == float(c)  # p / q overflows for the last: sympy's own conversion then
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_sign_symmetries_are_the_null_space_of_the_support_mod_2(seed):
+    """_gf2_nullspace (bit-mask elimination) against brute force over every s in GF(2)^n: its rows are
+    independent, solve a s = 0 (mod 2), and span all 2^k solutions."""
+    from certify.sos.basis import _gf2_nullspace
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 8))
+    a = rng.integers(0, 5, size=(int(rng.integers(0, 9)), n))
+    basis = _gf2_nullspace(a % 2, n)
+    solutions = {s for s in itertools.product((0, 1), repeat=n) if not np.any((a @ np.array(s)) % 2)}
+    spanned = {tuple(np.array(c) @ basis % 2) if basis.shape[0] else (0,) * n
+               for c in itertools.product((0, 1), repeat=basis.shape[0])}
+    assert spanned == solutions and len(spanned) == 2 ** basis.shape[0]
+
+
+def _gf2_rank(rows) -> int:
+    """Rank over GF(2) of 0/1 rows, by elimination on a list of Python sets of column indices."""
+    rows, rank = [frozenset(np.flatnonzero(np.asarray(r) % 2).tolist()) for r in rows], 0
+    while rows:
+        pivot = rows.pop()
+        if pivot:
+            rank += 1
+            c = min(pivot)
+            rows = [r ^ pivot if c in r else r for r in rows]
+    return rank
+
+
+def test_sign_symmetries_beyond_62_variables_use_the_row_by_row_masks():
+    from certify.sos.basis import _gf2_nullspace
+
+    a = np.random.default_rng(3).integers(0, 3, size=(12, 70))
+    basis = _gf2_nullspace(a % 2, 70)
+    assert basis.shape == (70 - _gf2_rank(a), 70) and _gf2_rank(basis) == basis.shape[0]
+    assert not np.any((a % 2) @ basis.T % 2)
