@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from .basis import triu
-from .conic import ConicForm, _pattern, _svec_order
+from .conic import ConicForm, _svec_order
 
 __all__ = ["Reduction", "reduce_form"]
 
@@ -148,9 +148,10 @@ def _restrict(prog, form: ConicForm, kept: dict[int, np.ndarray]) -> tuple[Conic
     live &= keep_row[form.indices]
     new_of = np.cumsum(keep_row) - 1
     nrows = int(keep_row.sum())
-    k = form.a_data.shape[0]
-    indptr, indices, a_data = _pattern(np.tile(new_of[form.indices[live]], k), np.repeat(np.arange(k), int(live.sum())),
-                                       np.tile(cols[live], k), form.a_data[:, live].ravel(), nrows, form.nx, k - 1)
+    # Deleting entries and renumbering rows monotonically keeps the CSC pattern sorted and duplicate-free.
+    indices = new_of[form.indices[live]]
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(cols[live], minlength=form.nx))]).astype(np.int64)
+    a_data = form.a_data[:, live]
     if zero:
         cones[0] = ("zero", zero - int(np.count_nonzero(empty[:zero])))
         if cones[0][1] == 0:
