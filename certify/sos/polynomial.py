@@ -479,8 +479,21 @@ class Polynomial:
                 raise CertifyError("polynomial has parameter coefficients; pass parameter values")
             th = np.concatenate([[1.0], np.asarray(parameter_values, dtype=float)])
             v = v * th[self._p]
-        z0 = np.zeros_like(self._r)
-        return Polynomial._from_entries(self.variables, self.exponents[self._r], z0, z0, v)
+        # The entries are sorted by monomial already: sum each monomial's run (np.add.reduceat, after dropping
+        # zeros, as the canonicalisation does), with no re-sort of what is canonical.
+        keep = v != 0.0
+        rows, v = (self._r, v) if keep.all() else (self._r[keep], v[keep])
+        if v.size == 0:
+            return Polynomial.zero(self.variables)
+        new = np.empty(rows.size, dtype=bool)
+        new[0] = True
+        np.not_equal(rows[1:], rows[:-1], out=new[1:])
+        starts = np.flatnonzero(new)
+        sums = np.add.reduceat(v, starts)
+        nz = sums != 0.0
+        used, sums = rows[starts][nz], sums[nz]
+        z0 = np.zeros(sums.size, dtype=np.int64)
+        return Polynomial._make(self.variables, self.exponents[used], np.arange(sums.size), z0, z0, sums)
 
     def value(self, result) -> Polynomial | float:
         """Numeric value in a solved program: ``result.value(self)``."""

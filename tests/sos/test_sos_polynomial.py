@@ -142,3 +142,31 @@ def test_numeric_subs_matches_the_general_substitution():
     assert np.allclose(fast.numeric(z).coefficients, general.numeric(z).coefficients, rtol=1e-14, atol=1e-14)
     assert np.allclose(p.subs({"y": 3.0}).numeric(z).evaluate(np.array([[0.7, 0.0]])),
                        p.numeric(z).evaluate(np.array([[0.7, 3.0]])))
+
+
+def test_numeric_values_sum_each_monomials_entries_and_stay_canonical():
+    """p.numeric(z, theta) (a run-sum over the sorted entries, no re-sort): every coefficient is the hand sum
+    of value * z_var * theta_param over that monomial's entries, zero sums are gone, monomials stay in
+    increasing key order (lexicographic on the reversed exponent row) with one entry each."""
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        names = ("x", "y")
+        prog = SOSProgram(names)
+        s, _ = prog.sos_poly(int(rng.integers(0, 3)) * 2)
+        th = prog.parameter("th", 1.0)
+        q = Polynomial.from_terms(rng.integers(0, 3, size=(3, 2)), rng.normal(size=3), names)
+        p = s * q + th * q
+        z = rng.choice([0.0, 1.0, -1.0, 0.25], size=prog.num_decision_variables)
+        theta = np.array([rng.choice([0.0, 2.0])])
+        want: dict = {}
+        for row, par, var, val in zip(*p.entries()):
+            zv = 1.0 if var == 0 else z[var - 1]
+            tv = 1.0 if par == 0 else theta[par - 1]
+            key = tuple(int(e) for e in p.exponents[row])
+            want[key] = want.get(key, 0.0) + val * zv * tv
+        got = p.numeric(z, theta)
+        got_terms = {tuple(int(e) for e in ex): c for ex, c in zip(got.exponents, got.coefficients)}
+        assert got_terms.keys() == {k for k, c in want.items() if c != 0.0}
+        assert all(abs(got_terms[k] - want[k]) <= 1e-12 * max(1.0, abs(want[k])) for k in got_terms)
+        rev = [tuple(e[::-1]) for e in got.exponents.tolist()]
+        assert rev == sorted(set(rev)) and np.array_equal(got._r, np.arange(got.nterms)) and np.all(got._c != 0)
