@@ -33,12 +33,20 @@ from .moment import moment_form
 __all__ = ["run_cvxopt", "run_scs", "captured_output"]
 
 
+_SPARE_FILES: list = []
+"""(process id, temporary file) of finished captures, emptied, for the next one in the same process (creating
+the file was most of a capture's cost on a millisecond solve). A capture inside a capture takes its own; a forked
+child (SDPA) never takes its parent's, whose file position it would share."""
+
+
 @contextlib.contextmanager
 def captured_output(sink: list[str]):
     """Send Python- and C-level stdout/stderr to a temporary file; append its text to ``sink``."""
     sys.stdout.flush()
     sys.stderr.flush()
-    with tempfile.TemporaryFile(mode="w+b") as tmp:
+    pid = os.getpid()
+    tmp = _SPARE_FILES.pop()[1] if _SPARE_FILES and _SPARE_FILES[-1][0] == pid else tempfile.TemporaryFile(mode="w+b")
+    try:
         saved = []
         try:
             for fd in (1, 2):
@@ -58,6 +66,10 @@ def captured_output(sink: list[str]):
             text = tmp.read().decode(errors="replace") + buf.getvalue()
             if text.strip():
                 sink.append(text.strip())
+    finally:
+        tmp.seek(0)
+        tmp.truncate()
+        _SPARE_FILES.append((pid, tmp))
 
 
 def _outcome(status, raw, x, q, c0, solver_time, compile_time, comp, wall0, time_limit, iterations, error=None, **extra):

@@ -57,3 +57,26 @@ def test_log_summary_keeps_the_panic_message_not_the_backtrace():
     assert solver_log_summary(PANIC) == ("thread '<unnamed>' panicked at src/solver/core/cones/psdtrianglecone.rs:"
                                          "301:14: | Eigval error: Eigen(1)")
     assert solver_log_summary("iter 1\niter 2\niter 3\niter 4") == "iter 2 | iter 3 | iter 4"
+
+
+def test_a_reused_capture_file_holds_only_the_new_output():
+    """captured_output keeps its emptied temporary file for the next capture: each capture must read exactly
+    what was written during it (C-level fd writes included), nothing left over from the one before, also nested."""
+    import os
+
+    from certify.sos.backends import captured_output
+
+    first, second, outer, inner = [], [], [], []
+    with captured_output(first):
+        os.write(1, b"a long first line of solver output\n")
+    with captured_output(second):
+        os.write(2, b"short\n")
+    with captured_output(outer):
+        os.write(1, b"outer before\n")
+        with captured_output(inner):
+            print("inner")
+        os.write(1, b"outer after\n")
+    with captured_output(second):
+        pass
+    assert first == ["a long first line of solver output"] and second == ["short"]
+    assert inner == ["inner"] and outer == ["outer before\nouter after"]
