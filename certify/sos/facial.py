@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from .basis import triu
-from .conic import ConicForm, _svec_order
+from .conic import ConicForm, _svec_order, _upper_index
 
 __all__ = ["Reduction", "reduce_form"]
 
@@ -74,14 +74,10 @@ def _forced_zero(form: ConicForm, blocks) -> dict[int, np.ndarray]:
     rows, cols, vals, nrows = _identity_terms_without_parameters(form)
     col_block = np.full(form.nz, -1, dtype=np.int64)  # column -> position in ``blocks`` (diagonal entries only)
     col_row = np.full(form.nz, -1, dtype=np.int64)  # column -> basis row of that diagonal entry
-    entry_rows = {}
     for pos, b in enumerate(blocks):
-        i, j = triu(b.size)
-        bcols = b.offset + np.arange(i.size)
-        diag = i == j
-        col_block[bcols[diag]] = pos
-        col_row[bcols[diag]] = i[diag]
-        entry_rows[pos] = (bcols, i, j)
+        diag = b.offset + np.diagonal(_upper_index(b.size))
+        col_block[diag] = pos
+        col_row[diag] = np.arange(b.size)
     dropped = {b.index: np.zeros(b.size, dtype=bool) for b in blocks}
     zero_col = np.zeros(form.nz, dtype=bool)
     while rows.size:
@@ -93,11 +89,12 @@ def _forced_zero(form: ConicForm, blocks) -> dict[int, np.ndarray]:
         hit = alive & forcing[rows]
         if not hit.any():
             break
-        for c in np.unique(cols[hit]):
-            at, r = int(col_block[c]), int(col_row[c])
-            dropped[blocks[at].index][r] = True
-            bcols, i, j = entry_rows[at]
-            zero_col[bcols[(i == r) | (j == r)]] = True
+        hit_cols = cols[hit]
+        for at in np.unique(col_block[hit_cols]).tolist():  # per block: its forced rows, their whole rows and columns
+            b = blocks[at]
+            r = col_row[hit_cols[col_block[hit_cols] == at]]
+            dropped[b.index][r] = True
+            zero_col[b.offset + _upper_index(b.size)[r]] = True
     return dropped
 
 
