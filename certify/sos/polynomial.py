@@ -242,7 +242,7 @@ class Polynomial:
         if self._c.size == 0:
             return other
         owner = self._owner or other._owner
-        exps = np.vstack([self.exponents[self._r], other.exponents[other._r]])
+        exps = np.concatenate([self.exponents[self._r], other.exponents[other._r]])
         return Polynomial._from_entries(
             self.variables, exps, np.concatenate([self._p, other._p]), np.concatenate([self._v, other._v]),
             np.concatenate([self._c, other._c]), owner,
@@ -282,12 +282,12 @@ class Polynomial:
         na, nb = self._c.size, other._c.size
         if na == 0 or nb == 0:
             return Polynomial.zero(self.variables)
-        ia = np.repeat(np.arange(na), nb)
-        ib = np.tile(np.arange(nb), na)
-        exps = self.exponents[self._r[ia]] + other.exponents[other._r[ib]]
+        # Every entry of self times every entry of other (self's entry outer, other's inner), by broadcasting.
+        ea, eb = self.exponents[self._r], other.exponents[other._r]
+        exps = (ea[:, None, :] + eb[None, :, :]).reshape(na * nb, -1)
         return Polynomial._from_entries(
-            self.variables, exps, self._p[ia] + other._p[ib], self._v[ia] + other._v[ib],
-            self._c[ia] * other._c[ib], self._owner or other._owner,
+            self.variables, exps, np.add.outer(self._p, other._p).ravel(), np.add.outer(self._v, other._v).ravel(),
+            np.multiply.outer(self._c, other._c).ravel(), self._owner or other._owner,
         )
 
     __rmul__ = __mul__
@@ -438,7 +438,7 @@ class Polynomial:
                 raise CertifyError(f"polynomials in different variables {p.variables} and {variables}")
         return Polynomial._from_entries(
             variables,
-            np.vstack([p.exponents[p._r] for p in polys]),
+            np.concatenate([p.exponents[p._r] for p in polys]),
             np.concatenate([p._p for p in polys]),
             np.concatenate([p._v for p in polys]),
             np.concatenate([p._c for p in polys]),
