@@ -34,10 +34,20 @@ __all__ = ["Polynomial", "unique_rows", "monomial_keys"]
 
 
 def _as_variables(variables: Iterable[Any]) -> tuple[str, ...]:
+    """The variable names as a tuple of distinct strings (CertifyError otherwise)."""
+    hit = _CHECKED.get(variables) if type(variables) is tuple else None  # only tuples of str are stored
+    if hit is not None:
+        return hit
     names = tuple(str(v) for v in variables)
     if len(set(names)) != len(names):
         raise CertifyError(f"polynomial variables must be distinct, got {names}")
+    if names == variables and len(_CHECKED) < 1024:
+        _CHECKED[names] = names
     return names
+
+
+_CHECKED: dict[tuple[str, ...], tuple[str, ...]] = {}
+"""Variable tuples already checked (every polynomial operation of a program passes the same one)."""
 
 
 class Polynomial:
