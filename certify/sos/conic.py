@@ -136,6 +136,21 @@ class _Rows:
         self.constant(r[~lin], c[~lin], k[~lin])
         self.count += p.nterms
 
+    def polys(self, polys) -> None:
+        """:meth:`poly` of each polynomial in turn, split into linear and constant parts once for all."""
+        if len(polys) < 2:
+            for p in polys:
+                self.poly(p)
+            return
+        starts = np.cumsum([self.count] + [p.nterms for p in polys[:-1]])
+        r, k, v, c = (np.concatenate(parts) for parts in zip(*(
+            (p._r + start, p._p, p._v, p._c) for p, start in zip(polys, starts.tolist()))))
+        lin = v > 0
+        self.linear(r[lin], v[lin] - 1, c[lin], k[lin])
+        const = ~lin
+        self.constant(r[const], c[const], k[const])
+        self.count += sum(p.nterms for p in polys)
+
     def grow(self, count: int) -> None:
         self.count += count
 
@@ -201,8 +216,7 @@ def conic_form(prog) -> ConicForm:
     cones: list[tuple[str, int]] = []
 
     # ---- zero cone
-    for ident in prog._identities:
-        rows.poly(ident.expr)
+    rows.polys([ident.expr for ident in prog._identities])
     n_ident = rows.count
     for block in blocks:
         if block.index not in sdsos_cols:
