@@ -267,7 +267,8 @@ class Polynomial:
         return self
 
     def __sub__(self, other) -> Polynomial:
-        return self + (-self._coerce(other))
+        other = self._coerce(other)
+        return self if other._c.size == 0 else self + (-other)
 
     def __rsub__(self, other) -> Polynomial:
         return self._coerce(other) + (-self)
