@@ -25,29 +25,32 @@ def canonicalize_small(entry_exps: np.ndarray, params: np.ndarray, dvars: np.nda
     """
     n = entry_exps.shape[1]
     groups: dict = {}
-    for row, p, v, c in zip(entry_exps.tolist(), params.tolist(), dvars.tolist(), values.tolist()):
+    # keys: (reversed exponent row, param, var), so that sorting them sorts monomials by key, then entries
+    for key, c in zip(zip(map(tuple, entry_exps[:, ::-1].tolist()), params.tolist(), dvars.tolist()), values.tolist()):
         if c == 0.0:  # dropped before summing, as the numpy path does (a zero would shift numpy's pairwise sum)
             continue
-        key = (tuple(row[::-1]), p, v)
-        if key in groups:
-            groups[key].append(c)
-        else:
+        cs = groups.get(key)
+        if cs is None:
             groups[key] = [c]
-    sums = ((key, cs[0] if len(cs) == 1 else cs[0] + _numpy_sum(cs[1:])) for key, cs in groups.items())
-    items = sorted((key, c) for key, c in sums if c != 0.0)
+        else:
+            cs.append(c)
+    items = sorted((key, cs[0] if len(cs) == 1 else cs[0] + _numpy_sum(cs[1:])) for key, cs in groups.items())
     monos: list = []
     rows, ps, vs, cs = [], [], [], []
     last = None
     for (mono, p, v), c in items:
+        if c == 0.0:
+            continue
         if mono != last:
-            monos.append(mono[::-1])
+            monos.append(mono)
             last = mono
         rows.append(len(monos) - 1)
         ps.append(p)
         vs.append(v)
         cs.append(c)
-    return (np.array(monos, dtype=np.int64).reshape(-1, n), np.array(rows, dtype=np.int64),
-            np.array(ps, dtype=np.int64), np.array(vs, dtype=np.int64), np.array(cs, dtype=float))
+    exps = np.array(monos, dtype=np.int64).reshape(-1, n)[:, ::-1].copy()  # back to the exponents' own order
+    return (exps, np.array(rows, dtype=np.int64), np.array(ps, dtype=np.int64), np.array(vs, dtype=np.int64),
+            np.array(cs, dtype=float))
 
 
 def _numpy_sum(xs: list[float]) -> float:
