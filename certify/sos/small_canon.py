@@ -1,6 +1,6 @@
 """Canonical form of a polynomial's few coefficient entries, in plain Python.
 
-:func:`certify.sos.polynomial._canonicalize` sorts and merges entries with numpy; each of its
+:func:`certify.sos.canonical.canonicalize` sorts and merges entries with numpy; each of its
 dozen array operations costs a microsecond or two of call overhead whatever the size, which is
 most of a small program's model build (a Van der Pol region-of-attraction program canonicalises
 a few dozen polynomials, most with fewer than ten entries). Below :data:`SMALL_ENTRIES` entries a
@@ -19,7 +19,7 @@ def canonicalize_small(entry_exps: np.ndarray, params: np.ndarray, dvars: np.nda
     """Same result as the numpy path: (exponents, rows, params, dvars, values), canonical.
 
     Monomials in increasing mixed-radix key order (lexicographic on the reversed exponent row, as
-    :func:`certify.sos.polynomial.monomial_keys` orders them), entries sorted by (row, param, var),
+    :func:`certify.sos.canonical.monomial_keys` orders them), entries sorted by (row, param, var),
     duplicates summed in their input order, zero sums dropped. Inputs: int64 (E, n), (E,), (E,) and
     float (E,) arrays; zero values are dropped first.
     """
