@@ -18,7 +18,6 @@ Polynomials are immutable; all operations are vectorised numpy on the COO arrays
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Iterable, Mapping, Sequence
 from numbers import Number
 from typing import Any
@@ -27,53 +26,28 @@ import numpy as np
 
 from certify.errors import CertifyError
 
-from .small_canon import SMALL_ENTRIES, canonicalize_small
+from .canonical import _canonicalize_by_key, monomial_keys, unique_rows  # noqa: F401 (re-exported)
+from .canonical import canonicalize as _canonicalize
+from .sympy_terms import _expanded_terms, number_to_float, product_terms  # noqa: F401 (_expanded_terms re-exported)
 
 __all__ = ["Polynomial", "unique_rows", "monomial_keys"]
 
 
-def monomial_keys(exps: np.ndarray, base: int | None = None) -> np.ndarray | None:
-    """Integer keys (shape (M,)) encoding exponent rows (shape (M, n)) in mixed radix ``base``.
-
-    Returns ``None`` when the keys would overflow int64 (callers fall back to ``np.unique``).
-    """
-    exps = np.asarray(exps, dtype=np.int64)
-    m, n = exps.shape
-    if n == 0:
-        return np.zeros(m, dtype=np.int64)
-    if base is None:
-        base = int(exps.max()) + 1 if m else 1
-    if max(base, 2) ** n >= 2**62:  # exact (Python ints)
-        return None
-    return exps @ _radix_weights(base, n)
-
-
-@functools.lru_cache(maxsize=1024)
-def _radix_weights(base: int, n: int) -> np.ndarray:
-    """(base^0, ..., base^(n-1)) as int64, cached read-only (every polynomial operation asks for a few)."""
-    weights = base ** np.arange(n, dtype=np.int64)
-    weights.setflags(write=False)
-    return weights
-
-
-def unique_rows(exps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unique rows of ``exps`` (shape (E, n)) and the inverse map (shape (E,))."""
-    exps = np.asarray(exps, dtype=np.int64)
-    if exps.shape[0] == 0:
-        return exps.reshape(0, exps.shape[1]), np.zeros(0, dtype=np.int64)
-    keys = monomial_keys(exps)
-    if keys is None:
-        uniq, inv = np.unique(exps, axis=0, return_inverse=True)
-        return uniq, inv.reshape(-1)
-    _, first, inv = np.unique(keys, return_index=True, return_inverse=True)
-    return exps[first], inv.reshape(-1)
-
-
 def _as_variables(variables: Iterable[Any]) -> tuple[str, ...]:
+    """The variable names as a tuple of distinct strings (CertifyError otherwise)."""
+    hit = _CHECKED.get(variables) if type(variables) is tuple else None  # only tuples of str are stored
+    if hit is not None:
+        return hit
     names = tuple(str(v) for v in variables)
     if len(set(names)) != len(names):
         raise CertifyError(f"polynomial variables must be distinct, got {names}")
+    if names == variables and len(_CHECKED) < 1024:
+        _CHECKED[names] = names
     return names
+
+
+_CHECKED: dict[tuple[str, ...], tuple[str, ...]] = {}
+"""Variable tuples already checked (every polynomial operation of a program passes the same one)."""
 
 
 class Polynomial:
@@ -85,11 +59,11 @@ class Polynomial:
     division by numbers, :meth:`diff`, :meth:`gradient`, :meth:`subs`, :meth:`evaluate`.
     """
 
-    __slots__ = ("variables", "exponents", "_r", "_p", "_v", "_c", "_owner")
+    __slots__ = ("variables", "exponents", "_r", "_p", "_v", "_c", "_owner", "_decision", "_parameters")
 
     def __init__(self, variables, exponents, rows, params, dvars, values, owner=None, *, _canonical=False):
-        self.variables: tuple[str, ...] = tuple(variables)
-        n = len(self.variables)
+        variables = tuple(variables)
+        n = len(variables)
         exponents = np.asarray(exponents, dtype=np.int64).reshape(-1, n)
         rows = np.asarray(rows, dtype=np.int64).reshape(-1)
         params = np.asarray(params, dtype=np.int64).reshape(-1)
@@ -97,24 +71,39 @@ class Polynomial:
         values = np.asarray(values, dtype=float).reshape(-1)
         if not _canonical:
             exponents, rows, params, dvars, values = _canonicalize(exponents[rows], params, dvars, values)
+        self._set(variables, exponents, rows, params, dvars, values, owner)
+
+    def _set(self, variables, exponents, rows, params, dvars, values, owner) -> None:
+        self.variables: tuple[str, ...] = variables
         self.exponents = exponents
         self._r, self._p, self._v, self._c = rows, params, dvars, values
-        self._owner = owner if (np.count_nonzero(params) or np.count_nonzero(dvars)) else None
-        for a in (self.exponents, self._r, self._p, self._v, self._c):
+        self._decision = np.count_nonzero(dvars) > 0
+        self._parameters = np.count_nonzero(params) > 0
+        self._owner = owner if (self._decision or self._parameters) else None
+        for a in (exponents, rows, params, dvars, values):
             a.setflags(write=False)
 
     # ------------------------------------------------------------------ construction
     @classmethod
+    def _make(cls, variables: tuple[str, ...], exponents, rows, params, dvars, values, owner=None) -> Polynomial:
+        """From canonical arrays that already have their dtypes and shapes (int64 (M, n), (E,) x 3, float (E,)):
+        no conversion, no sort. Why: a small program builds dozens of polynomials and __init__'s ten array
+        conversions were a third of each one's cost."""
+        self = object.__new__(cls)
+        self._set(variables, exponents, rows, params, dvars, values, owner)
+        return self
+
+    @classmethod
     def _from_entries(cls, variables, entry_exps, params, dvars, values, owner=None) -> Polynomial:
         """Build from per-entry exponents (shape (E, n)) and entry arrays (shape (E,))."""
         e, r, p, v, c = _canonicalize(entry_exps, params, dvars, values)
-        return cls(variables, e, r, p, v, c, owner, _canonical=True)
+        return cls._make(tuple(variables), e, r, p, v, c, owner)
 
     @classmethod
     def zero(cls, variables: Sequence[str]) -> Polynomial:
         variables = _as_variables(variables)
         z = np.zeros(0, dtype=np.int64)
-        return cls(variables, np.zeros((0, len(variables)), dtype=np.int64), z, z, z, np.zeros(0), _canonical=True)
+        return cls._make(variables, np.zeros((0, len(variables)), dtype=np.int64), z, z, z, np.zeros(0))
 
     @classmethod
     def constant(cls, c: float, variables: Sequence[str]) -> Polynomial:
@@ -124,7 +113,7 @@ class Polynomial:
         if c == 0.0:
             return cls.zero(variables)
         z = np.zeros(1, dtype=np.int64)  # one monomial, one entry: canonical as it stands
-        return cls(variables, np.zeros((1, len(variables)), dtype=np.int64), z, z, z, np.array([c]), _canonical=True)
+        return cls._make(variables, np.zeros((1, len(variables)), dtype=np.int64), z, z, z, np.array([c]))
 
     @classmethod
     def variable(cls, name: str, variables: Sequence[str]) -> Polynomial:
@@ -135,7 +124,7 @@ class Polynomial:
         e = np.zeros((1, len(variables)), dtype=np.int64)
         e[0, variables.index(name)] = 1
         z = np.zeros(1, dtype=np.int64)
-        return cls(variables, e, z, z, z, np.ones(1), _canonical=True)
+        return cls._make(variables, e, z, z, z, np.ones(1))
 
     @classmethod
     def variables_of(cls, variables: Sequence[str]) -> tuple[Polynomial, ...]:
@@ -169,6 +158,8 @@ class Polynomial:
                 expr = sympy.Float(float(expr))
             terms = _expanded_terms(expr, syms)
             if terms is None:
+                terms = product_terms(expr, syms)
+            if terms is None:
                 # dict_from_expr: the monomial -> coefficient map without constructing a coefficient domain
                 # (sympy.Poly would build a RealField, i.e. a fresh mpmath context, for every float input).
                 terms, _ = dict_from_expr(expr, gens=tuple(syms))
@@ -176,7 +167,7 @@ class Polynomial:
             raise CertifyError(f"expression {expr} is not a polynomial in {syms}: {exc}") from exc
         exps = [list(m) for m in terms]
         try:
-            coefs = [float(c) for c in terms.values()]
+            coefs = [number_to_float(c) for c in terms.values()]
         except TypeError as exc:
             free = sorted({str(s) for c in terms.values() for s in getattr(c, "free_symbols", ())})
             raise CertifyError(
@@ -211,11 +202,11 @@ class Polynomial:
     @property
     def has_decision(self) -> bool:
         """True when some coefficient depends on a decision variable."""
-        return np.count_nonzero(self._v) > 0
+        return self._decision
 
     @property
     def has_parameters(self) -> bool:
-        return np.count_nonzero(self._p) > 0
+        return self._parameters
 
     @property
     def is_numeric(self) -> bool:
@@ -261,7 +252,7 @@ class Polynomial:
         if self._c.size == 0:
             return other
         owner = self._owner or other._owner
-        exps = np.vstack([self.exponents[self._r], other.exponents[other._r]])
+        exps = np.concatenate([self.exponents[self._r], other.exponents[other._r]])
         return Polynomial._from_entries(
             self.variables, exps, np.concatenate([self._p, other._p]), np.concatenate([self._v, other._v]),
             np.concatenate([self._c, other._c]), owner,
@@ -270,13 +261,14 @@ class Polynomial:
     __radd__ = __add__
 
     def __neg__(self) -> Polynomial:
-        return Polynomial(self.variables, self.exponents, self._r, self._p, self._v, -self._c, self._owner, _canonical=True)
+        return Polynomial._make(self.variables, self.exponents, self._r, self._p, self._v, -self._c, self._owner)
 
     def __pos__(self) -> Polynomial:
         return self
 
     def __sub__(self, other) -> Polynomial:
-        return self + (-self._coerce(other))
+        other = self._coerce(other)
+        return self if other._c.size == 0 else self + (-other)
 
     def __rsub__(self, other) -> Polynomial:
         return self._coerce(other) + (-self)
@@ -286,7 +278,7 @@ class Polynomial:
             s = float(other)
             if s == 0.0:
                 return Polynomial.zero(self.variables)
-            return Polynomial(self.variables, self.exponents, self._r, self._p, self._v, self._c * s, self._owner, _canonical=True)
+            return Polynomial._make(self.variables, self.exponents, self._r, self._p, self._v, self._c * s, self._owner)
         other = self._coerce(other)
         if self.has_decision and other.has_decision:
             raise CertifyError(
@@ -301,12 +293,12 @@ class Polynomial:
         na, nb = self._c.size, other._c.size
         if na == 0 or nb == 0:
             return Polynomial.zero(self.variables)
-        ia = np.repeat(np.arange(na), nb)
-        ib = np.tile(np.arange(nb), na)
-        exps = self.exponents[self._r[ia]] + other.exponents[other._r[ib]]
+        # Every entry of self times every entry of other (self's entry outer, other's inner), by broadcasting.
+        ea, eb = self.exponents[self._r], other.exponents[other._r]
+        exps = (ea[:, None, :] + eb[None, :, :]).reshape(na * nb, -1)
         return Polynomial._from_entries(
-            self.variables, exps, self._p[ia] + other._p[ib], self._v[ia] + other._v[ib],
-            self._c[ia] * other._c[ib], self._owner or other._owner,
+            self.variables, exps, np.add.outer(self._p, other._p).ravel(), np.add.outer(self._v, other._v).ravel(),
+            np.multiply.outer(self._c, other._c).ravel(), self._owner or other._owner,
         )
 
     __rmul__ = __mul__
@@ -358,9 +350,9 @@ class Polynomial:
         keep = kept[self._r]
         exps = self.exponents[kept]
         exps[:, i] -= 1
-        rows = (np.cumsum(kept) - 1)[self._r[keep]]
-        return Polynomial(self.variables, exps, rows, self._p[keep], self._v[keep], self._c[keep] * a[self._r[keep]],
-                          self._owner, _canonical=True)
+        r = self._r[keep]
+        return Polynomial._make(self.variables, exps, (np.cumsum(kept) - 1)[r], self._p[keep], self._v[keep],
+                                self._c[keep] * a[r], self._owner)
 
     def gradient(self) -> tuple[Polynomial, ...]:
         """(dp/dx_1, ..., dp/dx_n)."""
@@ -419,6 +411,8 @@ class Polynomial:
     def _subs_numbers(self, idx_map: dict[int, Any]) -> Polynomial:
         """:meth:`subs` with numbers only: every entry scaled by prod_i value_i ** e_i, those exponents set to 0
         (one canonicalisation, where the general path multiplies polynomials monomial by monomial)."""
+        if not self.exponents[:, list(idx_map)].any():  # no monomial has those variables: p itself (x**0 = 1)
+            return self
         exps = self.exponents[self._r].copy()
         scale = np.ones(exps.shape[0])
         for i, value in idx_map.items():
@@ -455,7 +449,7 @@ class Polynomial:
                 raise CertifyError(f"polynomials in different variables {p.variables} and {variables}")
         return Polynomial._from_entries(
             variables,
-            np.vstack([p.exponents[p._r] for p in polys]),
+            np.concatenate([p.exponents[p._r] for p in polys]),
             np.concatenate([p._p for p in polys]),
             np.concatenate([p._v for p in polys]),
             np.concatenate([p._c for p in polys]),
@@ -496,8 +490,21 @@ class Polynomial:
                 raise CertifyError("polynomial has parameter coefficients; pass parameter values")
             th = np.concatenate([[1.0], np.asarray(parameter_values, dtype=float)])
             v = v * th[self._p]
-        z0 = np.zeros_like(self._r)
-        return Polynomial._from_entries(self.variables, self.exponents[self._r], z0, z0, v)
+        # The entries are sorted by monomial already: sum each monomial's run (np.add.reduceat, after dropping
+        # zeros, as the canonicalisation does), with no re-sort of what is canonical.
+        keep = v != 0.0
+        rows, v = (self._r, v) if keep.all() else (self._r[keep], v[keep])
+        if v.size == 0:
+            return Polynomial.zero(self.variables)
+        new = np.empty(rows.size, dtype=bool)
+        new[0] = True
+        np.not_equal(rows[1:], rows[:-1], out=new[1:])
+        starts = np.flatnonzero(new)
+        sums = np.add.reduceat(v, starts)
+        nz = sums != 0.0
+        used, sums = rows[starts][nz], sums[nz]
+        z0 = np.zeros(sums.size, dtype=np.int64)
+        return Polynomial._make(self.variables, self.exponents[used], np.arange(sums.size), z0, z0, sums)
 
     def value(self, result) -> Polynomial | float:
         """Numeric value in a solved program: ``result.value(self)``."""
@@ -537,111 +544,3 @@ class Polynomial:
                 return "Polynomial(0)"
             return f"Polynomial({self.to_sympy()})"
         return f"Polynomial(<{self.nterms} monomials in {self.variables}, decision={self.has_decision}, parameters={self.has_parameters}>)"
-
-
-def _canonicalize(entry_exps, params, dvars, values):
-    """Merge duplicate (monomial, param, var) entries, drop zeros, drop empty monomials."""
-    entry_exps = np.asarray(entry_exps, dtype=np.int64)
-    n = entry_exps.shape[1] if entry_exps.ndim == 2 else 0
-    params = np.asarray(params, dtype=np.int64).reshape(-1)
-    dvars = np.asarray(dvars, dtype=np.int64).reshape(-1)
-    values = np.asarray(values, dtype=float).reshape(-1)
-    keep = values != 0.0
-    if not keep.all():
-        entry_exps, params, dvars, values = entry_exps[keep], params[keep], dvars[keep], values[keep]
-    if values.size == 0:
-        z = np.zeros(0, dtype=np.int64)
-        return np.zeros((0, n), dtype=np.int64), z, z, z, np.zeros(0)
-    if values.size <= SMALL_ENTRIES:  # numpy's per-call overhead dominates at this size
-        return canonicalize_small(entry_exps, params, dvars, values)
-    fast = _canonicalize_by_key(entry_exps, params, dvars, values)
-    if fast is not None:
-        return fast
-    uniq, rows = unique_rows(entry_exps)
-    order = np.lexsort((dvars, params, rows))
-    rows, params, dvars, values = rows[order], params[order], dvars[order], values[order]
-    new = np.ones(rows.size, dtype=bool)
-    new[1:] = (rows[1:] != rows[:-1]) | (params[1:] != params[:-1]) | (dvars[1:] != dvars[:-1])
-    starts = np.flatnonzero(new)
-    vals = np.add.reduceat(values, starts)
-    rows, params, dvars = rows[starts], params[starts], dvars[starts]
-    nz = vals != 0.0
-    rows, params, dvars, vals = rows[nz], params[nz], dvars[nz], vals[nz]
-    used = np.unique(rows)
-    if used.size != uniq.shape[0]:
-        remap = np.full(uniq.shape[0], -1, dtype=np.int64)
-        remap[used] = np.arange(used.size)
-        uniq, rows = uniq[used], remap[rows]
-    return uniq, rows, params, dvars, vals
-
-
-def _canonicalize_by_key(entry_exps, params, dvars, values):
-    """:func:`_canonicalize` with one int64 key per (monomial, param, var) and one sort (None on overflow).
-
-    Same result as the general path: monomials in increasing key order, entries sorted by
-    (row, param, var), duplicates summed, zeros dropped.
-    """
-    mk = monomial_keys(entry_exps)
-    if mk is None:
-        return None
-    np_, nv = int(params.max()) + 1, int(dvars.max()) + 1
-    top = int(mk.max()) + 1
-    if top * np_ * nv >= 2**62:  # exact (Python ints)
-        return None
-    key = mk if np_ == nv == 1 else (mk * np_ + params) * nv + dvars  # numeric polynomials: the monomial key
-    order = np.argsort(key, kind="stable")
-    key = key[order]
-    new = np.empty(key.size, dtype=bool)
-    new[0] = True
-    np.not_equal(key[1:], key[:-1], out=new[1:])
-    starts = np.flatnonzero(new)
-    vals = np.add.reduceat(values[order], starts)
-    nz = vals != 0.0
-    starts, vals = starts[nz], vals[nz]
-    if vals.size == 0:
-        z = np.zeros(0, dtype=np.int64)
-        return np.zeros((0, entry_exps.shape[1]), dtype=np.int64), z, z, z, np.zeros(0)
-    src = order[starts]
-    ks = key[starts]
-    mono = ks // (np_ * nv)
-    first = np.empty(mono.size, dtype=bool)
-    first[0] = True
-    np.not_equal(mono[1:], mono[:-1], out=first[1:])
-    rows = np.cumsum(first) - 1
-    return entry_exps[src[first]], rows, params[src], dvars[src], vals
-
-
-def _expanded_terms(expr, syms) -> dict | None:
-    """The monomial -> coefficient map of an already expanded sympy polynomial, or None (not expanded).
-
-    A sum of terms ``number * x_i**k * ...`` (numbers and nonnegative integer powers of ``syms`` only)
-    is read term by term in one pass; anything else (a product of sums, a power of a sum, another
-    symbol, a function) returns None and :func:`sympy.polys.polyutils.dict_from_expr` handles it.
-    Why: ``dict_from_expr`` expands its input first, and expanding an already expanded 455-term sum
-    costs sympy 0.2 s on first sight (the dense 84x84 benchmark's whole build was that call).
-    """
-    import sympy
-
-    index = {s: k for k, s in enumerate(syms)}
-    number, power_type, integer = sympy.Number, sympy.Pow, sympy.Integer
-    out: dict = {}
-    for term in sympy.Add.make_args(expr):
-        coef, exps = sympy.S.One, [0] * len(syms)
-        for factor in (term.args if term.is_Mul else (term,)):
-            if isinstance(factor, number):
-                coef = factor if coef is sympy.S.One else coef * factor
-                continue
-            base, power = factor.args if isinstance(factor, power_type) else (factor, None)
-            k = index.get(base)
-            if k is None:
-                return None
-            if power is None:
-                exps[k] += 1
-            elif isinstance(power, integer) and int(power) >= 0:
-                exps[k] += int(power)
-            else:
-                return None
-        key = tuple(exps)
-        out[key] = out[key] + coef if key in out else coef
-    return out
-

@@ -1,6 +1,6 @@
 """Canonical form of a polynomial's few coefficient entries, in plain Python.
 
-:func:`certify.sos.polynomial._canonicalize` sorts and merges entries with numpy; each of its
+:func:`certify.sos.canonical.canonicalize` sorts and merges entries with numpy; each of its
 dozen array operations costs a microsecond or two of call overhead whatever the size, which is
 most of a small program's model build (a Van der Pol region-of-attraction program canonicalises
 a few dozen polynomials, most with fewer than ten entries). Below :data:`SMALL_ENTRIES` entries a
@@ -19,33 +19,38 @@ def canonicalize_small(entry_exps: np.ndarray, params: np.ndarray, dvars: np.nda
     """Same result as the numpy path: (exponents, rows, params, dvars, values), canonical.
 
     Monomials in increasing mixed-radix key order (lexicographic on the reversed exponent row, as
-    :func:`certify.sos.polynomial.monomial_keys` orders them), entries sorted by (row, param, var),
+    :func:`certify.sos.canonical.monomial_keys` orders them), entries sorted by (row, param, var),
     duplicates summed in their input order, zero sums dropped. Inputs: int64 (E, n), (E,), (E,) and
-    float (E,) arrays with no zero values.
+    float (E,) arrays; zero values are dropped first.
     """
     n = entry_exps.shape[1]
     groups: dict = {}
-    for row, p, v, c in zip(entry_exps.tolist(), params.tolist(), dvars.tolist(), values.tolist()):
-        key = (tuple(row[::-1]), p, v)
-        if key in groups:
-            groups[key].append(c)
-        else:
+    # keys: (reversed exponent row, param, var), so that sorting them sorts monomials by key, then entries
+    for key, c in zip(zip(map(tuple, entry_exps[:, ::-1].tolist()), params.tolist(), dvars.tolist()), values.tolist()):
+        if c == 0.0:  # dropped before summing, as the numpy path does (a zero would shift numpy's pairwise sum)
+            continue
+        cs = groups.get(key)
+        if cs is None:
             groups[key] = [c]
-    sums = ((key, cs[0] if len(cs) == 1 else cs[0] + _numpy_sum(cs[1:])) for key, cs in groups.items())
-    items = sorted((key, c) for key, c in sums if c != 0.0)
+        else:
+            cs.append(c)
+    items = sorted((key, cs[0] if len(cs) == 1 else cs[0] + _numpy_sum(cs[1:])) for key, cs in groups.items())
     monos: list = []
     rows, ps, vs, cs = [], [], [], []
     last = None
     for (mono, p, v), c in items:
+        if c == 0.0:
+            continue
         if mono != last:
-            monos.append(mono[::-1])
+            monos.append(mono)
             last = mono
         rows.append(len(monos) - 1)
         ps.append(p)
         vs.append(v)
         cs.append(c)
-    return (np.array(monos, dtype=np.int64).reshape(-1, n), np.array(rows, dtype=np.int64),
-            np.array(ps, dtype=np.int64), np.array(vs, dtype=np.int64), np.array(cs, dtype=float))
+    exps = np.array(monos, dtype=np.int64).reshape(-1, n)[:, ::-1].copy()  # back to the exponents' own order
+    return (exps, np.array(rows, dtype=np.int64), np.array(ps, dtype=np.int64), np.array(vs, dtype=np.int64),
+            np.array(cs, dtype=float))
 
 
 def _numpy_sum(xs: list[float]) -> float:

@@ -148,3 +148,67 @@ def test_newton_basis_of_known_polynomials():
     # conv{(0,0), (2,0), (0,2)}: every monomial of degree <= 2, each square in the support (none pruned)
     square = np.array([[0, 0], [2, 0], [0, 2], [4, 0], [0, 4], [2, 2]])
     assert {tuple(int(a) for a in r) for r in newton_basis(square)} == {(0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2)}
+
+
+@pytest.mark.parametrize("expr", [X + Y * (X**2 - 1), (X + Y) ** 3 - sympy.Rational(1, 3) * X * (Y - 2) ** 2,
+                                  sympy.Rational(2, 7) * (1 + X**2 + Y**2) ** 3 + 0.5 * X, (X - Y) * (X + Y) - X**2 + Y**2])
+def test_products_of_sums_are_multiplied_out_exactly_as_sympy_expands_them(expr):
+    """The middle reader (no sympy expand): every coefficient equals the float of sympy.Poly's exact one,
+    cancelled terms vanish."""
+    from certify.sos.sympy_terms import product_terms
+
+    assert _expanded_terms(expr, [X, Y]) is None and product_terms(expr, [X, Y]) is not None
+    got = _by_certify(expr, [X, Y])
+    want = {m: float(c) for m, c in sympy.Poly(expr, X, Y).terms() if c != 0}
+    assert got == want  # bit for bit: Integer and Rational products are exact, then rounded once
+
+
+@pytest.mark.parametrize("expr", [X * sympy.sqrt(Y + 1), (X + 1) ** -1 * X, sympy.sin(X) * (X + 1), (X + Z) * Y])
+def test_the_product_reader_refuses_what_is_not_a_polynomial_in_the_variables(expr):
+    from certify.sos.sympy_terms import product_terms
+
+    assert product_terms(expr, [X, Y]) is None
+
+
+def test_rational_coefficients_convert_as_sympy_converts_them():
+    from certify.sos.sympy_terms import number_to_float
+
+    for c in (sympy.Rational(1, 3), sympy.Rational(-22, 7), sympy.Integer(10) ** 30 + 1, sympy.Rational(10**400, 3)):
+        assert number_to_float(c) == float(c)  # p / q overflows for the last: sympy's own conversion then
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_sign_symmetries_are_the_null_space_of_the_support_mod_2(seed):
+    """_gf2_nullspace (bit-mask elimination) against brute force over every s in GF(2)^n: its rows are
+    independent, solve a s = 0 (mod 2), and span all 2^k solutions."""
+    from certify.sos.basis import _gf2_nullspace
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 8))
+    a = rng.integers(0, 5, size=(int(rng.integers(0, 9)), n))
+    basis = _gf2_nullspace(a % 2, n)
+    solutions = {s for s in itertools.product((0, 1), repeat=n) if not np.any((a @ np.array(s)) % 2)}
+    spanned = {tuple(np.array(c) @ basis % 2) if basis.shape[0] else (0,) * n
+               for c in itertools.product((0, 1), repeat=basis.shape[0])}
+    assert spanned == solutions and len(spanned) == 2 ** basis.shape[0]
+
+
+def _gf2_rank(rows) -> int:
+    """Rank over GF(2) of 0/1 rows, by elimination on a list of Python sets of column indices."""
+    rows, rank = [frozenset(np.flatnonzero(np.asarray(r) % 2).tolist()) for r in rows], 0
+    while rows:
+        pivot = rows.pop()
+        if pivot:
+            rank += 1
+            c = min(pivot)
+            rows = [r ^ pivot if c in r else r for r in rows]
+    return rank
+
+
+def test_sign_symmetries_beyond_62_variables_use_the_row_by_row_masks():
+    from certify.sos.basis import _gf2_nullspace
+
+    a = np.random.default_rng(3).integers(0, 3, size=(12, 70))
+    basis = _gf2_nullspace(a % 2, 70)
+    assert basis.shape == (70 - _gf2_rank(a), 70) and _gf2_rank(basis) == basis.shape[0]
+    assert not np.any((a % 2) @ basis.T % 2)
