@@ -14,7 +14,9 @@ Keys (all optional; docs/problem-format.md):
   certificate (certify.synthesis.alternation; default 0: the linearisation's V is kept, as before);
 * ``kappa_alternations``: the most rounds of the V <-> kappa alternation, which searches a designed
   feedback kappa (proved >= 0 on the region) and a quadratic V in turn for zero dynamics affine in mu
-  (certify.synthesis.kappa_alternation; default 0: the designed square kappa is kept);
+  (certify.synthesis.kappa_alternation). Unset (None): automatic, up to ``AUTO_KAPPA_ALTERNATIONS`` rounds,
+  run only when the designed square's certificate does not contain eta(x0) or none was found; an explicit
+  0 keeps the designed square kappa (the behaviour before the escalation), N > 0 always runs N rounds;
 * ``kappa_degree``: the degree of the kappa that alternation searches (an integer from 1 to 4; default 2);
 * ``alternation_time``: seconds for the alternations of one problem (default 20).
 
@@ -32,6 +34,8 @@ from typing import Any
 KEYS = {"v_degree", "multiplier_degree", "cone", "time_budget", "alternations", "kappa_alternations", "kappa_degree",
         "alternation_time"}
 CONES = ("sos", "sdsos", "dsos")
+AUTO_KAPPA_ALTERNATIONS = 8
+"""The V <-> kappa rounds of the automatic escalation (``kappa_alternations`` unset)."""
 
 
 @dataclass(frozen=True)
@@ -43,7 +47,7 @@ class SynthesisSettings:
     cone: str = "sos"
     time_budget: float = 120.0
     alternations: int = 0
-    kappa_alternations: int = 0
+    kappa_alternations: int | None = None  # None: automatic (module docstring)
     kappa_degree: int = 2
     alternation_time: float = 20.0
 
@@ -51,10 +55,13 @@ class SynthesisSettings:
         """The settings in words, for reasons that say what was tried."""
         multiplier = f", multiplier degree {self.multiplier_degree}" if self.multiplier_degree else ""
         alternations = f", up to {self.alternations} alternation steps" if self.alternations else ""
-        if self.kappa_alternations:
+        if self.kappa_alternations is None:
+            alternations += (f", up to {AUTO_KAPPA_ALTERNATIONS} V-kappa alternation rounds (kappa of degree "
+                             f"{self.kappa_degree}) when the designed square's region misses eta(x0)")
+        elif self.kappa_alternations:
             alternations += (f", up to {self.kappa_alternations} V-kappa alternation rounds (kappa of degree "
                              f"{self.kappa_degree})")
-        if self.alternations or self.kappa_alternations:
+        if self.alternations or self.kappa_alternations != 0:
             alternations += f" within {self.alternation_time:g} s"
         return (f"V degree {' then '.join(map(str, self.v_degrees))}, cone {self.cone}{multiplier}{alternations}, "
                 f"time budget {self.time_budget:g} s")

@@ -28,6 +28,11 @@ the designed square's. The result is an ordinary positive-feedback certificate: 
 rebuilds it for the final (kappa, V) (the region-of-attraction identity, kappa >= 0 on the region by
 certify.synthesis.region_kappa, the checks on the true dynamics), and ``certify check`` re-proves it with
 the same checkers.
+
+The default escalates by itself (issue 15 items 2 and 7): with ``kappa_alternations`` unset, the alternation
+runs (``AUTO_KAPPA_ALTERNATIONS`` rounds within ``alternation_time``) only when the designed square's
+certificate does not contain eta(x0) or none was found, and the certificate's notes say why and what it gave;
+an explicit 0 keeps the designed square, as before (``escalated_feedback``).
 """
 
 from __future__ import annotations
@@ -243,46 +248,89 @@ REFINEMENTS = 2
 """How many times the equilibria halfway between the best one and its neighbours are tried next."""
 
 
-def alternated_feedback(nf, zd, equilibria, domain, one_shot, say, search):
-    """A positive-feedback certificate from the V <-> kappa alternation, or None (not asked, not applicable,
-    or no better than ``one_shot``, the designed square's certificate or None).
+def escalated_feedback(nf, zd, equilibria, domain, one_shot, say, search):
+    """The positive-feedback certificate to keep: ``one_shot`` (the designed square's, or None) or the V <-> kappa
+    alternation's when its region scores higher (``_score``: contains eta(x0) first, then volume), so never worse.
 
-    The candidate equilibria (``_candidates``) are alternated from their LQR gains; the best region is the
-    one that contains the target eta(x0), else the largest. The winner is re-certified by
-    certify.synthesis.feedback as an ordinary certificate (kind "polynomial", kappa >= 0 proved on the region).
+    ``kappa_alternations`` = N > 0 always alternates, 0 keeps ``one_shot``; unset (automatic) alternates only when
+    ``one_shot`` is None or its region does not contain eta(x0) (``_trigger``), and the certificate's notes, its
+    ``kappa.alternation`` log and ``search.tried`` say why and what was tried. The candidate equilibria
+    (``_candidates``) are alternated from their LQR gains; the best region is the one that contains eta(x0), else
+    the largest; it is re-certified by certify.synthesis.feedback as an ordinary certificate (kind "polynomial",
+    kappa >= 0 proved on the region).
     """
     from certify.synthesis.feedback import _certify_kappa
 
-    settings = search.settings
-    label = nf.problem.name
-    if not settings.kappa_alternations or (one_shot is not None and one_shot.region.get("kind") == "global"):
-        return None
-    bounds, constraints, described = domain
+    settings, label = search.settings, nf.problem.name
+    if not search.kappa_rounds or (one_shot is not None and one_shot.region.get("kind") == "global"):
+        return one_shot
     target_eta = _target(nf)
-    deadline = time.monotonic() + min(settings.alternation_time, max(search.left(), 0.0))
-    runs = _candidates([e for e in equilibria if e.mu_e > 0 and np.isfinite(e.mu_e)],
-                       lambda eq: _run(nf, zd, eq, domain, settings, target_eta, deadline, say), deadline)
-    if runs is None or not runs:
-        return None
-    inside, size, eq, V, rho, kappa, record = max(runs, key=lambda run: run[:2])
     before = _score(one_shot, nf, target_eta) if one_shot is not None else (False, 0.0)
+    trigger = _trigger(one_shot, before, target_eta)
+    if search.kappa_automatic:
+        if trigger is None:
+            return one_shot
+        say(f"{label}: {trigger}: escalating to the V-kappa alternation (kappa_alternations unset; 0 keeps the first)")
+    budget = min(settings.alternation_time, max(search.left(), 0.0))
+    deadline = time.monotonic() + budget
+    runs = _candidates([e for e in equilibria if e.mu_e > 0 and np.isfinite(e.mu_e)],
+                       lambda eq: _run(nf, zd, eq, domain, settings, search.kappa_rounds, target_eta, deadline, say),
+                       deadline)
+    tried = f"V-kappa alternation (up to {search.kappa_rounds} rounds, {budget:.3g} s)"
+    if not runs:
+        why = "not applicable (zero dynamics not polynomial and affine in mu)" if runs is None else "no (V, kappa) found"
+        return _kept(one_shot, search, trigger, f"{tried}: {why}", say, label)
+    inside, size, eq, V, rho, kappa, record = max(runs, key=lambda run: run[:2])
     if before >= (inside, size):
-        say(f"{label}: V-kappa alternation: no larger region than the designed square's; kept")
-        return None
-    kappa_eta = _in_eta(kappa, zd.eta, eq.eta_e)
-    certificate = _certify_kappa(nf, zd, kappa_eta, eq.eta_e, bounds, constraints, described, say, kind="polynomial",
+        return _kept(one_shot, search, trigger, f"{tried}: no larger region than the designed square's", say, label)
+    bounds, constraints, described = domain
+    certificate = _certify_kappa(nf, zd, _in_eta(kappa, zd.eta, eq.eta_e), eq.eta_e, bounds, constraints, described,
+                                 say, kind="polynomial",
                                  nonneg_reason="proved >= 0 on the certified region {V <= rho} by an S-procedure "
                                                "(SOS, proof.kappa_nonnegative)",
                                  on_region=True, search=search, shape=V, rho_cap=rho)
     if certificate is None:
-        say(f"{label}: V-kappa alternation: the final (kappa, V) was not re-certified")
-        return None
-    log = {"rounds": len(record) - 1, "equilibria_tried": len(runs), "target_inside": bool(inside),
-           "kappa_degree": settings.kappa_degree, "one_shot_volume": before[1] if one_shot is not None else None}
+        return _kept(one_shot, search, trigger, f"{tried}: the final (kappa, V) was not re-certified", say, label)
+    final = _score(certificate, nf, target_eta)
+    first = None if one_shot is None else {"rho": one_shot.region.get("rho"), "volume": before[1],
+                                           "target_inside": bool(before[0])}
+    log = {"rounds": len(record) - 1, "equilibria_tried": len(runs), "target_inside": bool(final[0]),
+           "kappa_degree": settings.kappa_degree, "one_shot_volume": before[1] if one_shot is not None else None,
+           "automatic": search.kappa_automatic, "trigger": trigger, "first": first,
+           "final": {"rho": certificate.region.get("rho"), "volume": final[1], "mu_e": eq.mu_e}}
+    note = (f"synthesis escalation: {trigger or 'kappa_alternations set'}; {tried}: {len(runs)} equilibria, best "
+            f"mu_e = {eq.mu_e:.4g} after {len(record) - 1} round(s), region volume "
+            f"{(before[1] if one_shot is not None else 0.0):.4g} -> {final[1]:.4g}, eta(x0) "
+            f"{'inside' if final[0] else 'outside' if target_eta is not None else 'not given'}. Every claim of this "
+            "certificate is about the alternation's kappa" +
+            ("; the designed square's certificate (whose region misses eta(x0)) is not kept (kappa_alternations = 0 "
+             "keeps it)" if one_shot is not None else ""))
+    search.tried.append(f"{tried}: kept (volume {final[1]:.4g})")
     return certificate.with_(
         kappa=certificate.kappa | {"design": "V <-> kappa alternation (kappa >= 0 proved on the region)",
                                    "alternation": log},
-        proof=certificate.proof | {"multipliers": certificate.proof["multipliers"] | {"alternation_volumes": record}})
+        proof=certificate.proof | {"multipliers": certificate.proof["multipliers"] | {"alternation_volumes": record}},
+        notes=[*certificate.notes, note])
+
+
+def _trigger(one_shot, before, target_eta) -> str | None:
+    """Why the automatic escalation runs: no first certificate, or eta(x0) outside its region; None: it does not."""
+    if one_shot is None:
+        return "no certificate from the designed square kappa"
+    if target_eta is None or before[0]:
+        return None
+    return (f"eta(x0) = {np.round(target_eta, 4).tolist()} outside the region of the first V (designed square kappa, "
+            f"V <= {float(one_shot.region['rho']):.4g})")
+
+
+def _kept(one_shot, search, trigger, tried: str, say, label: str):
+    """``one_shot`` unchanged but for a note saying the alternation was tried and why (monotone record)."""
+    say(f"{label}: {tried}; the first certificate is kept")
+    search.tried.append(tried)
+    if one_shot is None:
+        return None
+    return one_shot.with_(notes=[*one_shot.notes, f"synthesis escalation: {trigger or 'kappa_alternations set'}; "
+                                                  f"{tried}; the designed square's certificate is kept"])
 
 
 def _candidates(equilibria, run, deadline: float) -> list | None:
@@ -312,7 +360,7 @@ def _candidates(equilibria, run, deadline: float) -> list | None:
     return [r for r in tried.values() if r is not None]
 
 
-def _run(nf, zd, eq, domain, settings, target_eta, deadline: float, say):
+def _run(nf, zd, eq, domain, settings, rounds: int, target_eta, deadline: float, say):
     """The alternation from one equilibrium: (target inside, volume, eq, V, rho, kappa, record), None when it
     finds nothing, or "not applicable" (zero dynamics not polynomial and affine in mu)."""
     from certify.analysis.zero_dynamics import MU
@@ -331,7 +379,7 @@ def _run(nf, zd, eq, domain, settings, target_eta, deadline: float, say):
     if first is None:
         return None
     target = None if target_eta is None else target_eta - eq.eta_e
-    V, rho, kappa, record = alternate(plant, V0, first, rounds=settings.kappa_alternations,
+    V, rho, kappa, record = alternate(plant, V0, first, rounds=rounds,
                                       degree=settings.kappa_degree, seconds=max(deadline - time.monotonic(), 0.0),
                                       cap_of=lambda shape: _cap(plant, shape), target=target, say=say, label=label)
     return contains(V, rho, target), record[-1], eq, V, rho, kappa, record

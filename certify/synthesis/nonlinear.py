@@ -31,7 +31,7 @@ from certify.model.problem import GAMMA as GAMMA_SYMBOL
 from certify.synthesis.kappa import gamma_scaling, kappa_expression, with_kappa_origin
 from certify.synthesis.lipschitz import lipschitz_phi
 from certify.synthesis.feedback import designed_feedback, user_feedback
-from certify.synthesis.kappa_alternation import alternated_feedback
+from certify.synthesis.kappa_alternation import escalated_feedback
 from certify.synthesis.refutation_nonlinear import comparison_certificate, unstable_certificate
 from certify.synthesis.nonpolynomial import sector_certificate
 from certify.synthesis.exact_equilibrium import equilibrium_record, rational_equilibrium
@@ -131,7 +131,7 @@ def _search(nf: NormalForm, zd: ZeroDynamics, say, refusal: list[str]) -> Certif
         attempts.append(f"the given [feedback] kappa: {why}")
         refusal.append(why)
     found = designed_feedback(nf, zd, equilibria, domain, say, search)
-    found = alternated_feedback(nf, zd, equilibria, domain, found, say, search) or found  # [synthesis] kappa_alternations
+    found = escalated_feedback(nf, zd, equilibria, domain, found, say, search)  # [synthesis] kappa_alternations
     if found is not None:
         return _guard_singular(nf, found.with_(**{k: v for k, v in base.items() if k != "problem"}), say)
     attempts.append("a designed polynomial kappa (square of the linearised LQR feedback): no certificate")

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 
-from certify.model.synthesis_settings import SynthesisSettings
+from certify.model.synthesis_settings import AUTO_KAPPA_ALTERNATIONS, SynthesisSettings
 
 SOLVE_LIMIT = 60.0
 MIN_SOLVE = 1.0
@@ -34,6 +34,18 @@ class Search:
     @property
     def alternations(self) -> int:
         return self.settings.alternations
+
+    @property
+    def kappa_rounds(self) -> int:
+        """The V <-> kappa rounds to run when the alternation runs (automatic: ``AUTO_KAPPA_ALTERNATIONS``)."""
+        rounds = self.settings.kappa_alternations
+        return AUTO_KAPPA_ALTERNATIONS if rounds is None else rounds
+
+    @property
+    def kappa_automatic(self) -> bool:
+        """Whether ``kappa_alternations`` was left unset: the alternation runs only when the first region misses
+        eta(x0) (certify.synthesis.kappa_alternation.escalated_feedback)."""
+        return self.settings.kappa_alternations is None
 
     @property
     def multiplier_degree(self) -> int | None:
