@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 
 import numpy as np
@@ -137,12 +138,14 @@ def test_pipeline_stage_fills_the_gamma_section(complex_pair):
 
 
 # ----------------------------------------------------------------------------------------
-# polynomial kappa (nonlinear-spiral: the square of an LQR-linearised feedback)
+# polynomial kappa (nonlinear-spiral with kappa_alternations = 0: the square of an LQR-linearised feedback; the
+# default escalates to the V <-> kappa alternation, tests/synthesis/test_kappa_alternation.py)
 
 
 @pytest.fixture(scope="module")
 def spiral():
     problem = load_problem("problems/nonlinear-spiral.toml")
+    problem = dataclasses.replace(problem, synthesis=dataclasses.replace(problem.synthesis, kappa_alternations=0))
     nf = normal_form(problem)
     certificate = certify_problem(problem, nf=nf)
     assert certificate.kappa["kind"] == "polynomial"

@@ -36,7 +36,7 @@ def _rk4_grid(f, points: np.ndarray, t_final: float, dt: float = 0.01) -> np.nda
 
 
 def test_alternation_grows_the_spiral_region_inside_the_simulated_basin():
-    text = SPIRAL.read_text() + "\n[synthesis]\nalternations = 8\n"
+    text = SPIRAL.read_text() + "\n[synthesis]\nalternations = 8\nkappa_alternations = 0\n"  # the square kept
     data = json.loads(certify_problem(problem_from_text(text, source="nonlinear-spiral + alternations")).dumps())
     assert data["verdict"] == "certified" and check_certificate(json.loads(json.dumps(data))).passed
     record = data["proof"]["multipliers"]["alternation_volumes"]

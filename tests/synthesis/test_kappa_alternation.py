@@ -7,7 +7,12 @@
 * nonlinear-spiral: our own RK4 of eta1' = eta1/5 + eta2 + kappa/25, eta2' = -eta1 - eta1^3/10 + eta2/5 under
   the certified kappa: sampled states of the certified ellipse converge with kappa >= 0 along the way; the
   basin estimate is the grid of the domain box whose trajectories do so. The region (V <= 0.00485 before)
-  grows by two orders of magnitude and contains eta(x0) = (0.1, 0.1).
+  grows by two orders of magnitude and contains eta(x0) = (0.1, 0.1). This is the default: the bundled file has
+  no [synthesis] table, and ``kappa_alternations = 0`` gives the designed square's certificate.
+* the default escalates by itself (``kappa_alternations`` unset): on both problems it runs the alternation
+  because eta(x0) lies outside the designed square's region (the sign analysis / the ellipse test above say
+  so), and the certificate says why; with eta(x0) inside the square's interval it keeps the square; when the
+  alternation finds nothing in its budget the square's certificate stands unchanged but for a note (monotone).
 * tampering with the result (kappa, rho, the kappa >= 0 proof) breaks ``certify check``; the settings are
   validated like the other [synthesis] keys.
 """
@@ -48,9 +53,11 @@ def cubic() -> tuple[dict, dict]:
 
 @pytest.fixture(scope="module")
 def spiral() -> tuple[dict, dict]:
+    """(kappa_alternations = 0, the default): the bundled file has no [synthesis] table."""
     text = SPIRAL.read_text()
-    return (_certificate(text, SPIRAL.name),
-            _certificate(text + "\n[synthesis]\nkappa_alternations = 8\n", "nonlinear-spiral + kappa_alternations"))
+    assert "[synthesis]" not in text
+    return (_certificate(text + "\n[synthesis]\nkappa_alternations = 0\n", "nonlinear-spiral, kappa_alternations = 0"),
+            _certificate(text, SPIRAL.name))
 
 
 def _kappa_coefficients(data: dict) -> np.ndarray:
@@ -169,6 +176,53 @@ def test_spiral_alternation_grows_the_region_to_contain_x0_inside_the_simulated_
     print(f"spiral: certified area {before:.4g} (one-shot) -> {after:.4g} (alternation); simulated basin of the "
           f"alternation's kappa (kappa >= 0 along the way) in the box {basin:.4g} ({after / basin:.1%})")
     assert after <= basin
+
+
+def _escalated(data: dict) -> dict:
+    """The alternation log of a certificate the default escalated, after checking that it says why."""
+    log = data["kappa"]["alternation"]
+    assert log["automatic"] is True and "outside the region of the first V" in log["trigger"]
+    assert log["first"]["target_inside"] is False and log["final"]["volume"] > log["first"]["volume"]
+    assert any(n.startswith("synthesis escalation: eta(x0)") and "eta(x0) inside" in n for n in data["notes"])
+    return log
+
+
+def test_spiral_default_escalates_and_says_why(spiral):
+    one_shot, default = spiral
+    assert "K" in one_shot["kappa"] and "alternation" not in one_shot["kappa"]
+    assert not any("escalation" in n for n in one_shot["notes"])
+    log = _escalated(default)
+    assert log["first"]["rho"] == pytest.approx(one_shot["region"]["rho"])
+
+
+def test_cubic_default_escalates_like_the_explicit_setting():
+    text = CUBIC.read_text().replace("kappa_alternations = 8\n", "")
+    data = _certificate(text, "cubic, kappa_alternations unset")
+    assert data["verdict"] == "certified" and check_certificate(copy.deepcopy(data)).passed
+    _escalated(data)
+    low, high = _sign_analysis(data)
+    assert low <= -0.6 <= high
+
+
+def test_cubic_default_keeps_the_square_when_it_contains_x0():
+    """x0 = (0.25, -0.05): eta(x0) = -0.05 lies in the square's interval [-0.0997, 0] (the first test's sign
+    analysis), so the default does not escalate and gives the explicit 0's certificate."""
+    text = CUBIC.read_text().replace("kappa_alternations = 8\n", "").replace("x0 = [0.25, -0.6]", "x0 = [0.25, -0.05]")
+    data = _certificate(text, "cubic, x0 inside the square's interval")
+    assert data["verdict"] == "certified" and "K" in data["kappa"] and "alternation" not in data["kappa"]
+    assert not any("escalation" in n for n in data["notes"])
+    low, high = _sign_analysis(data)
+    assert low <= -0.05 <= high
+
+
+def test_the_first_certificate_stands_when_the_alternation_finds_nothing(cubic):
+    """A budget spent before the first equilibrium: the escalation is tried and recorded, the square kept."""
+    text = CUBIC.read_text().replace("kappa_alternations = 8", "alternation_time = 1e-9")
+    data = _certificate(text, "cubic, no alternation time")
+    one_shot = cubic[0]
+    assert data["verdict"] == "certified" and data["kappa"]["K"] == one_shot["kappa"]["K"]
+    assert data["region"]["rho"] == one_shot["region"]["rho"] and _interval(data) == _interval(one_shot)
+    assert any("escalation" in n and "the designed square's certificate is kept" in n for n in data["notes"])
 
 
 def _fails(data: dict, mutate) -> bool:

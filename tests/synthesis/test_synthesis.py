@@ -8,7 +8,7 @@ import sympy
 from certify.model.problem import make_problem
 from certify.synthesis.verdict import certify_problem
 
-from helpers import bundled
+from helpers import bundled, variant
 
 
 @pytest.fixture(scope="module")
@@ -143,7 +143,8 @@ def test_trig_problem_certified_through_recasting():
 
 
 def test_nonlinear_positive_feedback_designed_kappa():
-    c = certify_problem(bundled("nonlinear-spiral"))
+    # kappa_alternations = 0: the designed square, no escalation (tests/synthesis/test_kappa_alternation.py)
+    c = certify_problem(variant("nonlinear-spiral", synthesis={"kappa_alternations": 0}))
     assert (c.verdict, c.condition, c.method) == ("certified", "positive-feedback", "sos-positive-feedback")
     assert c.kappa["kind"] == "polynomial" and "square" in c.kappa["nonnegative"]
     assert c.region["rho"] > 0
