@@ -284,8 +284,10 @@ def escalated_feedback(nf, zd, equilibria, domain, one_shot, say, search):
     if before >= (inside, size):
         return _kept(one_shot, search, trigger, f"{tried}: no larger region than the designed square's", say, label)
     bounds, constraints, described = domain
-    certificate = _certify_kappa(nf, zd, _in_eta(kappa, zd.eta, eq.eta_e), eq.eta_e, bounds, constraints, described,
-                                 say, kind="polynomial",
+    exact = eq.eta_exact is not None and all(isinstance(v, sympy.Rational) for v in eq.eta_exact)
+    centre = eq.eta_exact if exact else eq.eta_e
+    certificate = _certify_kappa(nf, zd, _in_eta(kappa, zd.eta, centre, eq.mu_value if exact else None), centre,
+                                 bounds, constraints, described, say, kind="polynomial",
                                  nonneg_reason="proved >= 0 on the certified region {V <= rho} by an S-procedure "
                                                "(SOS, proof.kappa_nonnegative)",
                                  on_region=True, search=search, shape=V, rho_cap=rho)
@@ -446,8 +448,24 @@ def _score(certificate, nf, target_eta) -> tuple[bool, float]:
     return contains(V, float(rho), target), volume(V, float(rho), V.variables) if V.degree == 2 else float("inf")
 
 
-def _in_eta(kappa: Polynomial, eta, eta_e) -> sympy.Expr:
-    """kappa(w) as an expression of eta (w = eta - eta_e), expanded."""
+def _in_eta(kappa: Polynomial, eta, eta_e, mu_exact=None) -> sympy.Expr:
+    """kappa(w) as an expression of eta (w = eta - eta_e), expanded. With an exact rational eta_e and ``mu_exact``
+    the coefficients are rationals within 1e-6 relative of the floats (re-certified as they are) and the constant is
+    mu_exact, so kappa(eta_e) = mu_e exactly and the flow is shifted exactly (as the designed square's rational gain
+    is, certify.synthesis.feedback)."""
     w = [sympy.Symbol(n) for n in kappa.variables]
-    shift = {wi: s - sympy.Float(float(c)) for wi, s, c in zip(w, eta, eta_e)}
-    return sympy.expand(kappa.to_sympy(w).subs(shift))
+    shift = {wi: s - (c if mu_exact is not None else sympy.Float(float(c))) for wi, s, c in zip(w, eta, eta_e)}
+    if mu_exact is None:
+        return sympy.expand(kappa.to_sympy(w).subs(shift))
+    terms = [_rational(float(c)) * sympy.Mul(*(wi**int(k) for wi, k in zip(w, e)))
+             for e, c in zip(kappa.exponents, kappa.coefficients) if any(e)]
+    return sympy.expand((mu_exact + sympy.Add(*terms)).subs(shift))
+
+
+def _rational(value: float) -> sympy.Rational:
+    """A rational within 1e-6 relative of ``value`` (a short decimal-like fraction for the printed kappa)."""
+    from fractions import Fraction
+
+    scale = Fraction(10) ** (6 - int(np.floor(np.log10(abs(value))))) if value else Fraction(1)
+    fraction = Fraction(round(Fraction(value) * scale)) / scale
+    return sympy.Rational(fraction.numerator, fraction.denominator)
