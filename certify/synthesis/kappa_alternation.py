@@ -271,12 +271,11 @@ def escalated_feedback(nf, zd, equilibria, domain, one_shot, say, search):
         if trigger is None:
             return one_shot
         say(f"{label}: {trigger}: escalating to the V-kappa alternation (kappa_alternations unset; 0 keeps the first)")
-    budget = min(settings.alternation_time, max(search.left(), 0.0))
-    deadline = time.monotonic() + budget
+    deadline = time.monotonic() + min(settings.alternation_time, max(search.left(), 0.0))
     runs = _candidates([e for e in equilibria if e.mu_e > 0 and np.isfinite(e.mu_e)],
                        lambda eq: _run(nf, zd, eq, domain, settings, search.kappa_rounds, target_eta, deadline, say),
                        deadline)
-    tried = f"V-kappa alternation (up to {search.kappa_rounds} rounds, {budget:.3g} s)"
+    tried = f"V-kappa alternation (up to {search.kappa_rounds} rounds, {settings.alternation_time:g} s)"  # no clock
     if not runs:
         why = "not applicable (zero dynamics not polynomial and affine in mu)" if runs is None else "no (V, kappa) found"
         return _kept(one_shot, search, trigger, f"{tried}: {why}", say, label)
