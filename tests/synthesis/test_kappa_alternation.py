@@ -30,9 +30,10 @@ import pytest
 from certify.certificate.check import check_certificate
 from certify.errors import ProblemError
 from certify.model.problem import problem_from_text
-from certify.model.synthesis_settings import parse_synthesis
+from certify.model.synthesis_settings import AUTO_KAPPA_ALTERNATIONS, parse_synthesis
 from certify.sos import Polynomial
 from certify.synthesis.alternation import quadratic_P
+from certify.synthesis.settings import Search
 from certify.synthesis.verdict import certify_problem
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -245,6 +246,12 @@ def test_alternation_settings_are_validated():
     def fail(key: str, message: str) -> Exception:
         return ProblemError(message, where="test", key=key)
 
+    unset, zero = parse_synthesis({}, fail), parse_synthesis({"kappa_alternations": 0}, fail)
+    assert unset.kappa_alternations is None and zero.kappa_alternations == 0  # automatic vs never
+    assert (Search(unset).kappa_automatic, Search(unset).kappa_rounds) == (True, AUTO_KAPPA_ALTERNATIONS)
+    assert (Search(zero).kappa_automatic, Search(zero).kappa_rounds) == (False, 0)
+    assert "when the designed square's region misses eta(x0)" in unset.describe()
+    assert "V-kappa" not in zero.describe()
     settings = parse_synthesis({"kappa_alternations": 3, "kappa_degree": 3, "alternation_time": 5}, fail)
     assert (settings.kappa_alternations, settings.kappa_degree, settings.alternation_time) == (3, 3, 5.0)
     assert "3 V-kappa alternation rounds" in settings.describe()
