@@ -290,9 +290,9 @@ def escalated_feedback(nf, zd, equilibria, domain, one_shot, say, search):
                                  nonneg_reason="proved >= 0 on the certified region {V <= rho} by an S-procedure "
                                                "(SOS, proof.kappa_nonnegative)",
                                  on_region=True, search=search, shape=V, rho_cap=rho)
-    if certificate is None:
-        return _kept(one_shot, search, trigger, f"{tried}: the final (kappa, V) was not re-certified", say, label)
-    final = _score(certificate, nf, target_eta)
+    final = _score(certificate, nf, target_eta) if certificate is not None else None
+    if final is None or before >= final:  # the re-certified region may be smaller than the run's: still monotone
+        return _kept(one_shot, search, trigger, f"{tried}: the final (kappa, V) was not re-certified larger", say, label)
     first = None if one_shot is None else {"rho": one_shot.region.get("rho"), "volume": before[1],
                                            "target_inside": bool(before[0])}
     log = {"rounds": len(record) - 1, "equilibria_tried": len(runs), "target_inside": bool(final[0]),
