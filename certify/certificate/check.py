@@ -98,9 +98,12 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
     if verdict == "inconclusive":
         return
     link = exact_flow.rebuild_flow(data, derived) if derived is not None and verdict == "certified" else None
+    pieces = saturated.rebuild_pieces(data, derived)
     checker = PROOF_CHECKERS.get(method)
     if checker is proofs.check_sos and CLAIMS_BY_METHOD[method][0] == verdict:
         proofs.check_sos(data, report, link.flow if link is not None else None)
+    elif checker is saturated.check_saturated_polynomial and CLAIMS_BY_METHOD[method][0] == verdict:
+        saturated.check_saturated_polynomial(data, report, pieces)
     elif checker is not None and CLAIMS_BY_METHOD[method][0] == verdict:
         checker(data, report)
     check_denominator(data, report)
@@ -110,7 +113,7 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
         numbers.check_kappa(data, derived, report)
         numbers.check_flow(data, derived, report, link)
         kappa_region.check_kappa_region(data, derived, report, link)
-        saturated.check_saturated_numbers(data, derived, report)
+        saturated.check_saturated_numbers(data, derived, report, pieces)
         designed_policy.check_design(data, derived, report)
     composite_link = _composite_link(data, derived)
     exact_loop = composite_link is not None and composite_link.flows is not None

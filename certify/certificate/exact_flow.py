@@ -42,6 +42,10 @@ ROUNDING_ULPS = 2.0 ** -52
 """A stored flow coefficient must be its exact coefficient's float rounding (relative 2^-52: one half-ulp
 of rounding, doubled for safety; a 1e-12 relative edit is 4500 times larger)."""
 
+STORED_SHIFT_ROUNDING = 1e-13
+"""Relative gap allowed per coefficient of a polynomial the synthesis expanded in float arithmetic at the stored z_e
+(a few ulps per product; kappa printed with 15 digits: 5e-15; a 1e-12 relative edit is ten times larger)."""
+
 
 @dataclass(frozen=True)
 class ExactFlow:
@@ -50,6 +54,8 @@ class ExactFlow:
     flow: tuple[RationalPolynomial, ...] | None
     reason: str
     kappa: RationalPolynomial | None = None  # a feedback's kappa(eta) in w (proof.kappa_nonnegative's kappa(w))
+    shift: str = "exact"  # "exact": at the exact equilibrium; "stored": at the stored z_e read exactly
+    stored_flow: tuple[RationalPolynomial, ...] | None = None  # without flow: D dz/deta q at the stored z_e, exactly
 
 
 def rebuild_flow(data: dict[str, Any], derived) -> ExactFlow | None:
@@ -70,36 +76,90 @@ def rebuild_flow(data: dict[str, Any], derived) -> ExactFlow | None:
     if mu is None:
         return ExactFlow(None, "kappa's expression has float coefficients")
     if record is None and any(qi.subs(MU, mu).subs(dict(zip(zd.eta, eta_e))) != 0 for qi in zd.q):
-        return ExactFlow(None, "the stored eta_e (no exact equilibrium stored) is not an exact zero of q, so the flow "
-                               "is shifted at a float point")
-    names = {str(s): s for s in zd.eta}
-    w_names = list(V["z_of_eta"])
-    if list((V.get("polynomial") or {}).get("variables") or w_names) != w_names:
-        raise ValueError(f"V is in the variables {V['polynomial']['variables']}, not z_of_eta's {w_names}")
-    z = [parse_expression(V["z_of_eta"][name], names, key="V.z_of_eta") for name in w_names]
+        return _at_stored_shift(data, zd, mu)
     at = dict(zip(zd.eta, eta_e))
-    z_e = [exact_value(zi.subs(at)) for zi in z]
-    if any(v is None for v in z_e):
-        return ExactFlow(None, "z(eta_e) is not rational at the exact equilibrium")
-    w = [sympy.Symbol(name, real=True) for name in w_names]
-    rhs = sympy.Matrix(z).jacobian(list(zd.eta)) * sympy.Matrix([qi.subs(MU, mu) for qi in zd.q])
-    in_w = _coordinates_in_w(z, w, z_e, zd.eta)
-    if in_w is None:
-        return ExactFlow(None, "a coordinate of z(eta) is not an eta, sin(eta) or cos(eta)")
-    D = _stored_polynomial(proof.get("denominator"), w)
-    flow = []
-    for component in rhs:
-        F = _polynomial_in_w(sympy.expand_trig(component), in_w, D, w, zd.eta)
-        if F is None:
-            return ExactFlow(None, "D dz/deta q(eta, mu) is not a rational polynomial in the stored coordinates")
-        flow.append(F)
+    coordinates = stored_coordinates(data, zd, lambda zi: exact_value(zi.subs(at)))
+    if isinstance(coordinates, str):
+        return ExactFlow(None, coordinates)
+    D = _stored_polynomial(proof.get("denominator"), coordinates.w)
+    flow = coordinates.flow([qi.subs(MU, mu) for qi in zd.q], D)
+    if flow is None:
+        return ExactFlow(None, "D dz/deta q(eta, mu) is not a rational polynomial in the stored coordinates")
     how = "the exact equilibrium" if record is not None else \
         "the stored eta_e, an exact zero of q (floats read exactly)"
     how += " and kappa's exact expression" if _is_feedback(data) else " and its exact mu_e"
     kappa_w = None
     if _is_feedback(data) and "kappa_nonnegative" in proof:  # kappa(w) = kappa(eta) in the stored coordinates
-        kappa_w = _polynomial_in_w(sympy.expand_trig(mu), in_w, sympy.Integer(1), w, zd.eta)
-    return ExactFlow(tuple(flow), how, kappa_w)
+        kappa_w = coordinates.polynomial(mu)
+    return ExactFlow(flow, how, kappa_w)
+
+
+def _at_stored_shift(data: dict, zd, mu) -> ExactFlow:
+    """The flow and kappa(w) in the stored coordinates (V.z_e read exactly) where eta_e is no exact zero of q.
+
+    kappa >= 0 on the region is about kappa as a function, so kappa(w) needs no rest point. The flow is exact there
+    but for its constant term F(0); where F(0) = 0 exactly (sin(eta_e) = 1/2 read from z_e = (1/2, ...), say) it is
+    the exact flow the identities are proved for, else the stored flow (the float equilibrium's residual dropped)
+    stays, compared per coefficient (``stored_flow``)."""
+    reason = "the stored eta_e (no exact equilibrium stored) is not an exact zero of q, so the flow is shifted at a " \
+             "float point"
+    coordinates = stored_coordinates(data, zd)
+    if isinstance(coordinates, str):
+        return ExactFlow(None, reason)
+    proof = data.get("proof") or {}
+    flow = coordinates.flow([qi.subs(MU, mu) for qi in zd.q], _stored_polynomial(proof.get("denominator"),
+                                                                                coordinates.w))
+    kappa = coordinates.polynomial(mu) if _is_feedback(data) and "kappa_nonnegative" in proof else None
+    if flow is not None and all((0,) * f.nvars not in f.terms or f.terms[(0,) * f.nvars] == 0 for f in flow):
+        return ExactFlow(flow, "the stored z_e read exactly, where the flow vanishes exactly", kappa, "stored")
+    return ExactFlow(None, reason, kappa, "stored", flow)
+
+
+@dataclass(frozen=True)
+class Coordinates:
+    """The proof's coordinates w = z(eta) - z_e with z_e exact rationals (z: the stored z_of_eta)."""
+
+    w: tuple[sympy.Symbol, ...]
+    z: tuple[sympy.Expr, ...]
+    eta: tuple[sympy.Symbol, ...]
+    in_w: dict
+
+    def polynomial(self, expr, D=sympy.Integer(1)) -> RationalPolynomial | None:
+        """D(w) expr(eta) as a rational polynomial in w; None if it is not one (an irrational or float coefficient,
+        an eta left over)."""
+        return _polynomial_in_w(sympy.expand_trig(expr), self.in_w, D, list(self.w), list(self.eta))
+
+    def flow(self, q, D=sympy.Integer(1)) -> tuple[RationalPolynomial, ...] | None:
+        """D(w) dz/deta q(eta): the zero dynamics eta' = q written in w (w' = flow / D); None if not polynomial."""
+        rhs = sympy.Matrix(self.z).jacobian(list(self.eta)) * sympy.Matrix(list(q))
+        out = [self.polynomial(component, D) for component in rhs]
+        return None if any(f is None for f in out) else tuple(out)
+
+
+def stored_coordinates(data: dict[str, Any], zd, shift=None) -> Coordinates | str:
+    """The proof's coordinates exactly: z_e_i = shift(z_i) (an exact equilibrium's z(eta_e)), or without ``shift``
+    the stored V.z_e, each float read as the exact rational it is (the coordinates the float proof was built in,
+    whether or not w = 0 is a rest point); a str says why they cannot be had."""
+    V = data.get("V") or {}
+    names = {str(s): s for s in zd.eta}
+    w_names = list(V["z_of_eta"])
+    if list((V.get("polynomial") or {}).get("variables") or w_names) != w_names:
+        raise ValueError(f"V is in the variables {V['polynomial']['variables']}, not z_of_eta's {w_names}")
+    z = [parse_expression(V["z_of_eta"][name], names, key="V.z_of_eta") for name in w_names]
+    if shift is not None:
+        z_e = [shift(zi) for zi in z]
+        if any(v is None for v in z_e):
+            return "z(eta_e) is not rational at the exact equilibrium"
+    else:
+        stored = V.get("z_e") or []
+        if len(stored) != len(z):
+            return "V.z_e does not have one number per coordinate"
+        z_e = [sympy.Rational(*Fraction(float(c)).as_integer_ratio()) for c in stored]
+    w = [sympy.Symbol(name, real=True) for name in w_names]
+    in_w = _coordinates_in_w(z, w, z_e, zd.eta)
+    if in_w is None:
+        return "a coordinate of z(eta) is not an eta, sin(eta) or cos(eta)"
+    return Coordinates(tuple(w), tuple(z), tuple(zd.eta), in_w)
 
 
 def rounding_gap(stored: list[dict], exact: tuple[RationalPolynomial, ...]) -> float:
@@ -115,6 +175,34 @@ def rounding_gap(stored: list[dict], exact: tuple[RationalPolynomial, ...]) -> f
                 continue
             worst = max(worst, float(abs(a - b) / abs(b)) if b else float("inf"))
     return worst
+
+
+def stored_shift_gap(stored: list[dict], exact: tuple[RationalPolynomial, ...], drop_constant: bool = True
+                     ) -> tuple[float, float]:
+    """(gap, residual) of stored polynomials to the exact ones at the stored z_e: gap, the largest |F - F_exact| of a
+    coefficient over its component's largest |F_exact| coefficient (the synthesis expanded the shift in floats, so a
+    sum with cancellation carries the error of its largest term; inf on a monomial F_exact does not have); with
+    ``drop_constant`` the constant terms are left out of gap and residual is the largest |F_exact(0)| where the
+    stored one is dropped (the float equilibrium's residual, certify.synthesis.lyapunov._drop_equilibrium_residual),
+    over the same scale; without, residual is that of F_exact(0) alone, all coefficients in gap."""
+    if len(stored) != len(exact):
+        return float("inf"), float("inf")
+    gap = residual = 0.0
+    for f, g in zip(stored, exact):
+        F = RationalPolynomial.from_dict(f, g.nvars)
+        scale = max([abs(c) for c in g.terms.values()] + [Fraction(1, 10**300)])
+        zero = (0,) * g.nvars
+        residual = max(residual, float(abs(g.terms.get(zero, Fraction(0))) / scale))
+        for monomial in set(F.terms) | set(g.terms):
+            a, b = F.terms.get(monomial, Fraction(0)), g.terms.get(monomial, Fraction(0))
+            if monomial == zero and drop_constant:
+                if a != 0:
+                    gap = max(gap, float(abs(a - b) / scale))
+            elif b == 0 and a != 0:
+                gap = float("inf")
+            else:
+                gap = max(gap, float(abs(a - b) / scale))
+    return gap, residual
 
 
 def _is_feedback(data: dict) -> bool:

@@ -78,14 +78,17 @@ def kappa_region_identity(data: dict, record: dict, kappa=None) -> dict[str, Rat
     return {"kappa_nonnegative": expr}
 
 
-def saturated_identities(data: dict) -> dict[str, RationalPolynomial]:
-    """V_positive (domain-wide form) and V_decrease_on/off of max(0, p), exactly (certify.certificate.saturated)."""
+def saturated_identities(data: dict, exact: dict | None = None) -> dict[str, RationalPolynomial]:
+    """V_positive (domain-wide form) and V_decrease_on/off of max(0, p), exactly (certify.certificate.saturated);
+    ``exact``: p, flow_on, flow_off rebuilt exactly from the problem (None where one is not), in place of the
+    stored float copies."""
+    exact = exact or {}
     names = tuple(data["V"]["polynomial"]["variables"])
     n = len(names)
     proof = data["proof"]
     sos = proof["sos"]
     V = _poly(data["V"]["polynomial"], names)
-    p = _poly(proof["p"], names)
+    p = exact["p"] if exact.get("p") is not None else _poly(proof["p"], names)
     eps = Fraction(float(proof["epsilon"]))
     inequalities = [_poly(g, names) for g in data["region"].get("constraints", [])]
     equalities = [_poly(e, names) for e in data["region"].get("equalities", [])]
@@ -98,7 +101,8 @@ def saturated_identities(data: dict) -> dict[str, RationalPolynomial]:
             positive = positive - multipliers[f"l{k}"] * e
         out["V_positive"] = positive
     for piece, sign in (("on", 1), ("off", -1)):
-        flow = [_poly(f, names) for f in proof[f"flow_{piece}"]]
+        flow = exact.get(f"flow_{piece}")
+        flow = list(flow) if flow is not None else [_poly(f, names) for f in proof[f"flow_{piece}"]]
         expr = -RationalPolynomial.sum((V.diff(i) * f for i, f in enumerate(flow)), n) - _norm2(n) * eps
         expr = expr - _gram(sos, f"{piece}_p") * p * sign
         if roa:

@@ -3,9 +3,11 @@
 A user's [feedback] kappa is claimed nonnegative only on {V <= rho}: the file stores kappa as a
 polynomial in the proof's coordinates w, the S-procedure's Gram matrices and free multipliers.
 The check (1) compares that polynomial with kappa(eta) rebuilt from the kappa data, in
-w = z(eta) - z_e (exactly where certify.certificate.exact_flow rebuilds the flow: kappa's expression with its
-exact rationals in the stored coordinates, the stored one its float rounding, and the identity of (3) then
-uses the exact kappa(w); else sampled: an identity between analytic functions, as for the flow), (2) requires
+w = z(eta) - z_e (exactly wherever kappa's expression has exact rationals and is a polynomial in the stored
+coordinates, certify.certificate.exact_flow: at the exact equilibrium where the flow is rebuilt, else at the stored
+z_e read exactly, since kappa >= 0 is a property of kappa as a function and needs no rest point at w = 0; the stored
+kappa(w) must be its float rounding and the identity of (3) then uses the exact kappa(w); else sampled: an
+identity between analytic functions, as for the flow), (2) requires
 the region's rho to be at most the proof's, (3) rebuilds kappa - t (rho - V) - sum s_i g_i - sum l_k e_k
 from V, the region's inequalities and equalities and the stored multipliers, and (4) proves it with the
 SOS engine's exact check (the same identity rebuilt in rational arithmetic from the exact Gram
@@ -20,7 +22,7 @@ import numpy as np
 import sympy
 
 from certify.certificate.check_report import CheckReport
-from certify.certificate.exact_flow import ROUNDING_ULPS, rounding_gap
+from certify.certificate.exact_flow import ROUNDING_ULPS, STORED_SHIFT_ROUNDING, rounding_gap
 from certify.certificate.exact_rebuild import has_exact, kappa_region_identity, multipliers_psd
 from certify.certificate.numbers import _eta_names, _sample_eta, kappa_of
 from certify.certificate.provenance import Derived
@@ -51,12 +53,16 @@ def check_kappa_region(data: dict[str, Any], derived: Derived | None, report: Ch
     V = Polynomial.from_dict(data["V"]["polynomial"])
     names = V.variables
     kappa_w = Polynomial.from_dict(record["polynomial"])
-    exact_kappa = link.kappa if link is not None and link.flow is not None else None
+    exact_kappa = link.kappa if link is not None else None
     if exact_kappa is not None:
         gap = rounding_gap([record["polynomial"]], (exact_kappa,))
+        allowed = ROUNDING_ULPS if link.shift == "exact" else STORED_SHIFT_ROUNDING
+        where = (f"from {link.reason}" if link.shift == "exact" else "from kappa's exact expression at the stored "
+                 "z_e read exactly (kappa >= 0 needs no rest point at w = 0" +
+                 ("" if link.flow is not None else f"; the flow is not exact: {link.reason}") + ")")
         report.add("kappa >= 0: the proof's kappa(w) is the float rounding of the certificate's kappa, rebuilt exactly "
-                   f"in the proof's coordinates from {link.reason} (exact)", gap <= ROUNDING_ULPS,
-                   f"max relative coefficient gap {gap:.3g} (allowed {ROUNDING_ULPS:.2g})")
+                   f"in the proof's coordinates {where} (exact)", gap <= allowed,
+                   f"max relative coefficient gap {gap:.3g} (allowed {allowed:.2g})")
     elif derived is not None:
         _check_same_kappa(data, derived, kappa_w, report, link)
     rho, rho_proved = data["region"].get("rho"), float(record["rho"])

@@ -15,7 +15,8 @@ from certify.analysis.zero_dynamics import MU
 from certify.certificate.check_report import CheckReport
 from certify.certificate.exact_composite import ROUNDING as COMPOSITE_ROUNDING
 from certify.certificate.exact_composite import rounding_gap as composite_rounding_gap
-from certify.certificate.exact_flow import ROUNDING_ULPS, ExactFlow, rounding_gap
+from certify.certificate.exact_flow import (ROUNDING_ULPS, STORED_SHIFT_ROUNDING, ExactFlow, rounding_gap,
+                                           stored_shift_gap)
 from certify.certificate.provenance import Derived
 from certify.errors import CertifyError
 from certify.model.expressions import parse_expression
@@ -25,6 +26,9 @@ from certify.synthesis.kappa import gamma_scaling
 
 FLOW_SAMPLES = 64
 FLOW_TOLERANCE = 1e-6
+EQUILIBRIUM_RESIDUAL = 1e-10
+"""|F(0)| allowed at a float equilibrium, of its component's largest coefficient (the synthesis's own bound,
+certify.synthesis.lyapunov._drop_equilibrium_residual)."""
 
 
 def _eta_names(derived: Derived) -> dict[str, sympy.Symbol]:
@@ -123,11 +127,26 @@ def check_flow(data: dict[str, Any], derived: Derived, report: CheckReport, link
     V, proof = data.get("V") or {}, data.get("proof") or {}
     if "flow" not in proof or "z_of_eta" not in V:
         return
+    if link is not None and link.flow is not None and link.shift == "stored":
+        gap, residual = stored_shift_gap(proof["flow"], link.flow)
+        report.add("proof.flow is the float form of the re-derived zero dynamics under kappa, rebuilt exactly in the "
+                   f"proof's coordinates from {link.reason} (exact)", gap <= STORED_SHIFT_ROUNDING and residual == 0,
+                   f"max coefficient gap {gap:.3g} of its component's largest (allowed {STORED_SHIFT_ROUNDING:.2g})")
+        return
     if link is not None and link.flow is not None:
         gap = rounding_gap(proof["flow"], link.flow)
         report.add("proof.flow is the float rounding of the re-derived zero dynamics under kappa, rebuilt exactly in "
                    f"the proof's coordinates from {link.reason} (exact)", gap <= ROUNDING_ULPS,
                    f"max relative coefficient gap {gap:.3g} (allowed {ROUNDING_ULPS:.2g})")
+        return
+    if link is not None and link.stored_flow is not None:
+        gap, residual = stored_shift_gap(proof["flow"], link.stored_flow)
+        report.add("proof.flow is the re-derived zero dynamics under kappa, rebuilt exactly in the proof's coordinates at "
+                   "the stored z_e read exactly (exact, per coefficient; its constant term, the float equilibrium's "
+                   "residual, is dropped, so the SOS identities are proved for the stored flow: not exact: "
+                   f"{link.reason})", gap <= STORED_SHIFT_ROUNDING and residual <= EQUILIBRIUM_RESIDUAL,
+                   f"max coefficient gap {gap:.3g} of its component's largest (allowed {STORED_SHIFT_ROUNDING:.2g}), "
+                   f"residual {residual:.3g} (allowed {EQUILIBRIUM_RESIDUAL:.2g})")
         return
     zd = derived.zd
     if zd.leftover:
