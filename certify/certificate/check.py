@@ -117,9 +117,10 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
         designed_policy.check_design(data, derived, report)
     composite_link = _composite_link(data, derived)
     exact_loop = composite_link is not None and composite_link.flows is not None
+    exact_sets = exact_loop or (composite_link is not None and composite_link.stored_flows is not None)
     proofs.check_gamma_section(data, report, composite_link.flows if exact_loop else None,
-                               composite_link.box if exact_loop else None,
-                               composite_link.halfspaces if exact_loop else None,
+                               composite_link.box if exact_sets else None,
+                               composite_link.halfspaces if exact_sets else None,
                                composite_link.denominator if exact_loop else None)
     numbers.check_gamma_numbers(data, derived, report, composite_link)
     if verdict == "certified":

@@ -50,12 +50,18 @@ class ExactComposite:
     halfspaces: tuple[tuple[RationalPolynomial, ...], ...] = ()  # per piece its half-spaces h(z) >= 0, exactly
     denominator: RationalPolynomial | None = None  # a recast loop's common denominator D, exactly
     box_gap: float = 0.0  # a recast arc constraint with a transcendental cos(w): the stored one's gap to it
+    stored_flows: tuple[tuple[RationalPolynomial, ...], ...] | None = None  # without flows: the loop at its float
+    # rest point (no exact one), exact; compared per coefficient, the identities keep the stored flows
 
 
 def rebuild_composite_flows(data: dict[str, Any], loop) -> ExactComposite:
     """F_exact of the module docstring for the stored composite, from the rebuilt closed ``loop``."""
     composite = data["gamma"]["composite"]
     built = loop.exact_flows() if loop.exact_flows is not None else "the loop has no exact rebuild"
+    if isinstance(built, str) and loop.recast is None and built.endswith("(no exact rest point)"):
+        shifted = _at_stored_shift(composite, loop, built)
+        if shifted is not None:
+            return shifted
     if isinstance(built, str):
         return ExactComposite(None, ("a recast loop: " if loop.recast is not None else "") + built)
     raw, raw_box, raw_halfspaces, how = built[:4]
@@ -74,6 +80,50 @@ def rebuild_composite_flows(data: dict[str, Any], loop) -> ExactComposite:
         return ExactComposite(None, "the closed loop is not a polynomial with rational coefficients in z")
     return ExactComposite(tuple(tuple(piece) for piece in exact), f"{how} and gamma_min read exactly", tuple(box),
                           tuple(tuple(piece) for piece in halfspaces), denominator, box_gap)
+
+
+def _at_stored_shift(composite: dict, loop, reason: str) -> ExactComposite | None:
+    """The loop rebuilt exactly where z = 0 is no exact rest point (an irrational equilibrium, a kappa printed in
+    decimals): its half-spaces and box need no rest point, so they replace the stored ones in the exact identities;
+    its flows are exact but for their constant terms (the rest point's residual), compared per coefficient, and the
+    identities keep the stored flows (none with lambda > 0 can hold for a flow that vanishes at z* != 0)."""
+    built = loop.exact_flows(require_rest=False)
+    if isinstance(built, str):
+        return None
+    gamma = Fraction(float(composite["gamma"]))
+    s = sympy.Rational(gamma.numerator, gamma.denominator) / sympy.nsimplify(loop.gamma_ref)
+    symbols = [sympy.Symbol(name, real=True) for name in loop.variables]
+    flows = [[_at(f, s, symbols) for f in piece] for piece in built[0]]
+    box = [_at(g, s, symbols) for g in built[1]]
+    halfspaces = [[_at(h, s, symbols) for h in piece] for piece in built[2]]
+    if any(p is None for piece in flows + halfspaces for p in piece) or any(g is None for g in box):
+        return None
+    return ExactComposite(None, reason, tuple(box), tuple(tuple(piece) for piece in halfspaces),
+                          stored_flows=tuple(tuple(piece) for piece in flows))
+
+
+def shifted_gap(stored: list[dict], exact: tuple[RationalPolynomial, ...], at_rest: bool = True) -> tuple[float, float]:
+    """(gap, residual) of stored flows to the exact ones at a float rest point: gap, the largest |F - F_exact| of a
+    coefficient over its component's largest |F_exact| (1.0 for a term missing above DROPPED of it, inf for a term
+    F_exact lacks); residual, the largest |F_exact(0)| over the same scale (the rest point's residual) for the piece
+    that contains it (``at_rest``; its constant term may be missing), else 0 (a piece away from the rest point)."""
+    if len(stored) != len(exact):
+        return float("inf"), float("inf")
+    gap = residual = 0.0
+    for f, g in zip(stored, exact):
+        F = RationalPolynomial.from_dict(f, g.nvars)
+        scale = max([abs(c) for c in g.terms.values()] + [Fraction(1, 10**300)])
+        zero = (0,) * g.nvars
+        residual = max(residual, float(abs(g.terms.get(zero, Fraction(0))) / scale) if at_rest else 0.0)
+        for monomial in set(F.terms) | set(g.terms):
+            a, b = F.terms.get(monomial), g.terms.get(monomial, Fraction(0))
+            if monomial == zero and a is None and at_rest:
+                continue  # (the residual: dropped by the float loop)
+            if a is None:
+                gap = max(gap, 1.0 if abs(b) > scale * Fraction(DROPPED) else 0.0)
+            else:
+                gap = max(gap, float(abs(a - b) / scale) if b else float("inf"))
+    return gap, residual
 
 
 def _transcendental_arcs(box, raw_box, stored, symbols):

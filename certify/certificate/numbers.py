@@ -15,6 +15,7 @@ from certify.analysis.zero_dynamics import MU
 from certify.certificate.check_report import CheckReport
 from certify.certificate.exact_composite import ROUNDING as COMPOSITE_ROUNDING
 from certify.certificate.exact_composite import rounding_gap as composite_rounding_gap
+from certify.certificate.exact_composite import shifted_gap
 from certify.certificate.exact_flow import (ROUNDING_ULPS, STORED_SHIFT_ROUNDING, ExactFlow, rounding_gap,
                                            stored_shift_gap)
 from certify.certificate.provenance import Derived
@@ -315,6 +316,9 @@ def check_composite_system(data: dict[str, Any], derived: Derived, report: Check
     exact = link is not None and link.flows is not None and len(link.flows) == len(pieces) == len(link.halfspaces)
     if exact:
         _exact_pieces(composite, loop, link, report)
+    elif link is not None and link.stored_flows is not None and len(link.stored_flows) == len(pieces) == len(
+            link.halfspaces):
+        _stored_shift_pieces(composite, loop, link, report)
     else:
         _sampled_pieces(composite, loop, s, link, report)
     if composite.get("kappa_ref") is not None:
@@ -378,6 +382,26 @@ def _exact_pieces(composite: dict[str, Any], loop, link, report: CheckReport) ->
     report.add("composite: every piece's flow and half-spaces and the domain box are the float form of the closed loop "
                f"rebuilt exactly from {link.reason} (exact)", gap <= COMPOSITE_ROUNDING,
                f"max relative coefficient gap {gap:.3g} (allowed {COMPOSITE_ROUNDING:.2g})")
+
+
+def _stored_shift_pieces(composite: dict[str, Any], loop, link, report: CheckReport) -> None:
+    """The loop rebuilt exactly at its float rest point (``link.stored_flows``): the stored half-spaces and box are its
+    float form (the exact identities use the exact ones), the stored flows too but for their constant terms."""
+    pieces = composite["pieces"]
+    same = len(pieces) == len(loop.pieces) and all(
+        bool(stored.get("contains_origin")) == piece.contains_origin for stored, piece in zip(pieces, loop.pieces))
+    sets = max([composite_rounding_gap(p.get("halfspaces") or [], h) for p, h in zip(pieces, link.halfspaces)] +
+               [composite_rounding_gap(composite.get("box") or [], link.box)])
+    flows = [shifted_gap(p["flow"], f, bool(p.get("contains_origin"))) for p, f in zip(pieces, link.stored_flows)]
+    gap, residual = max(g for g, _ in flows), max(r for _, r in flows)
+    report.add("composite: the pieces' half-spaces and the domain box are the float form of the closed loop rebuilt "
+               "exactly (at the stored rest point, which they do not need) (exact)", same and sets <= COMPOSITE_ROUNDING,
+               f"{len(loop.pieces)} piece(s), max relative coefficient gap {sets:.3g} (allowed {COMPOSITE_ROUNDING:.2g})")
+    report.add("composite: every piece's flow is the float form of the closed loop rebuilt exactly, the piece at z = 0 "
+               "but for its constant term, the float rest point's residual (exact, per coefficient; the identities are "
+               f"proved for the stored flows: {link.reason})", gap <= STORED_SHIFT_ROUNDING and residual <= EQUILIBRIUM_RESIDUAL,
+               f"max coefficient gap {gap:.3g} of its component's largest (allowed {STORED_SHIFT_ROUNDING:.2g}), "
+               f"residual {residual:.3g} (allowed {EQUILIBRIUM_RESIDUAL:.2g})")
 
 
 def full_state_membership(data: dict[str, Any], derived: Derived, x: np.ndarray) -> dict[str, Any]:

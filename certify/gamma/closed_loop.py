@@ -355,11 +355,11 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
 
     z_of_x = z_of_x_map(nf, ratios, gamma_ref, eta_e, power, kappa_of)
 
-    def exact_flows() -> tuple | None:
+    def exact_flows(require_rest: bool = True) -> tuple | None:
         """(per piece its flow, the box, per piece its half-spaces, how) from exact numbers only, or why not (a str):
         see exact_loop_data."""
         return exact_loop_data(kind, kappa, nf, e, eta_e, mu_e, K, pieces, raw_flows, box_inequalities,
-                               (eta_sub, mu_value) if exact_point else None, bool(box_exact))
+                               (eta_sub, mu_value) if exact_point else None, bool(box_exact), require_rest)
 
     powers = sorted({k for piece in pieces for f in piece.flow for k in f} | {k for g in box for k in g})
     return ClosedLoop(names, r, tuple(pieces), tuple(box), tuple(box_text), gamma_ref, ratios, eta_e, kind, power,

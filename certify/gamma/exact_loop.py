@@ -24,11 +24,14 @@ from certify.gamma.loop import S
 from certify.model.expressions import parse_expression
 
 
-def exact_loop_data(kind, kappa, nf, e, eta_e, mu_e, K, pieces, raw_flows, box_inequalities, exact, has_box):
+def exact_loop_data(kind, kappa, nf, e, eta_e, mu_e, K, pieces, raw_flows, box_inequalities, exact, has_box,
+                    require_rest: bool = True):
     """(per piece its flow, the box, per piece its half-spaces, how the numbers were read), sympy in (z, S), or
     why not (a str) where a float must enter the loop. ``exact``: (shift, mu) of the exact equilibrium, or None.
     The piece containing the origin must vanish exactly at z = 0 (a printed kappa whose decimals are not exactly
-    mu_e at the shift moves the rest point by a rounding: such a loop is not rebuilt exactly)."""
+    mu_e at the shift moves the rest point by a rounding: such a loop is not rebuilt exactly); with
+    ``require_rest`` False the loop is returned all the same, for the checks that need no rest point at z = 0
+    (the half-spaces, the box, the flows compared per coefficient)."""
     if exact is not None:
         shift, mu = exact
         how = "the exact equilibrium shift"
@@ -41,7 +44,7 @@ def exact_loop_data(kind, kappa, nf, e, eta_e, mu_e, K, pieces, raw_flows, box_i
     if built is None:
         return "kappa's stored expression has float coefficients or another form"
     flows, halfspaces, what = built
-    if not _at_rest(flows[0]):
+    if require_rest and not _at_rest(flows[0]):
         return ("the loop rebuilt from " + ("the stored eta_e and mu_e read exactly" if exact is None else
                 f"the exact equilibrium shift and {what}") + " does not vanish exactly at z = 0 (no exact rest point)")
     box = tuple(box_inequalities(mu, shift)) if has_box else ()
