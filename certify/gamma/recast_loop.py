@@ -240,7 +240,7 @@ def exact_recast_loop(rcS, derivatives, to_y, y_syms, y_names, box_exprs, nf, an
     sin(m) s + cos(m) c >= cos(w) is rebuilt with m, w from the problem's bounds and the exact eta_e
     (cos(w) is transcendental in general: such a box entry keeps sympy's exact sin/cos, compared by the check)."""
     if exact_point is None:
-        return "no exact equilibrium shift (a float eta_e)"
+        return "no exact equilibrium shift (a float eta_e: sin and cos of a nonzero rational are transcendental)"
     if bare:
         return "a bare angle (its Taylor enclosure has a float remainder)"
     if not fixed_input:
