@@ -24,7 +24,8 @@ from typing import Any
 import numpy as np
 
 from certify.certificate import (comparison, designed_cascade, designed_policy, exact_composite, exact_flow,
-                                 input_bounds, kappa_region, numbers, proofs, provenance, saturated, sector)
+                                 input_bounds, kappa_region, numbers, proofs, provenance, region_domain, saturated,
+                                 sector)
 from certify.certificate.check_report import CheckReport
 from certify.certificate.coverage import track, unchecked
 from certify.certificate.equilibrium import check_exact_equilibrium
@@ -112,6 +113,7 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
     if derived is not None and verdict == "certified":
         numbers.check_kappa(data, derived, report)
         numbers.check_flow(data, derived, report, link)
+        region_domain.check_region_domain(data, derived, report)
         kappa_region.check_kappa_region(data, derived, report, link)
         saturated.check_saturated_numbers(data, derived, report, pieces)
         designed_policy.check_design(data, derived, report)
