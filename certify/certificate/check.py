@@ -11,8 +11,11 @@ In order:
    the identities rebuilt from V, the eigenvector equations; the composite certificate of gamma.
 4. **The numbers the claims use**: kappa rebuilt from its data, the proof's flow recomputed from the
    system (exactly where the equilibrium is exact, certify.certificate.exact_flow / exact_composite: the
-   proofs in 3. are then checked for that exact flow; else sampled), v'b and v'd, gamma_min and the full-state region equal to the composite's, x0's
-   membership recomputed.
+   proofs in 3. are then checked for that exact flow; at an irrational equilibrium exactly in the stored
+   coordinates, per coefficient, with kappa(w), max(0, p)'s p and flow_off, the composite's half-spaces and
+   box in the exact identities; sampled only where a number is transcendental or a Krawczyk box), the
+   region's inequalities against the domain (certify.certificate.region_domain), v'b and v'd, gamma_min and
+   the full-state region equal to the composite's, x0's membership recomputed.
 5. **Coverage**: every field of the file was read by a check above or is declared informational in
    the schema; anything else is an "unchecked claim" and fails.
 """

@@ -13,9 +13,13 @@ loop's float form drops, may be missing).
 
 The pieces' half-spaces (a saturated kappa: mu_e - K e >= 0 and its complement, K read exactly; or p >= 0
 for max(0, p)) are rebuilt the same way (certify.gamma.exact_loop) and replace the stored ones in the exact
-identities. Not rebuilt exactly (the sampled comparison of certify.certificate.numbers stays, and says so):
-recast (trigonometric or rational) loops, designed kappas whose expression has float coefficients, and loops
-with neither an exact equilibrium shift nor stored floats that are an exact rest point. The domain's box
+identities. A loop with neither an exact equilibrium shift nor stored floats that are an exact rest point (an
+irrational equilibrium, a kappa printed in decimals) is rebuilt all the same at its shift (``_at_stored_shift``):
+its half-spaces and box need no rest point and replace the stored ones in the exact identities, its flows are
+compared per coefficient (but for the constant term of the piece at z = 0, the rest point's residual) and the
+identities keep the stored flows. Not rebuilt exactly (the sampled comparison of certify.certificate.numbers
+stays, and says so): recast (trigonometric or rational) loops with a float eta_e (sin and cos of a nonzero
+rational are transcendental), and designed kappas whose expression has float coefficients. The domain's box
 inequalities g(z) >= 0 of the S-procedure are rebuilt the same way (x's bounds through x(z) at gamma_min)
 and replace the stored ones in the exact identities; the stored box must agree like the flow.
 """

@@ -18,10 +18,15 @@ absorbed into the Gram matrices, exactly), and the stored F must be F_exact's fl
 
 Without ``proof.equilibrium`` (a user kappa's positive feedback) the stored floats eta_e, mu_e, read as
 the exact rationals they are, are used when q(eta_e, mu) = 0 holds exactly there (eta_e = 0, say).
-Where this is not possible, ``ExactFlow.flow`` is None and ``reason`` says why: the equilibrium is
-a Krawczyk box or irrational (no exact rational shift exists, the stored F is shifted at a float point),
-a coordinate is not sin/cos/the identity of an eta, or a coefficient is irrational. The check then
-compares F with the zero dynamics at sampled points and says so.
+Else the proof's coordinates are still exact: w = z(eta) - z_e with z_e the stored V.z_e read exactly
+(``stored_coordinates``). There kappa(w) is exact (kappa >= 0 on the region needs no rest point), and so is
+the flow; where it vanishes exactly at w = 0 (sin(eta_e) = 1/2 read from z_e = (1/2, ...)) it is the flow
+the identities are proved for (``shift`` "stored"), else (an irrational equilibrium: no exact shift exists,
+and no identity with eps > 0 holds for a flow that vanishes at w* != 0) it is ``stored_flow``, which the
+stored F must match per coefficient but for its dropped constant term, and the identities keep the stored F.
+Where even that is impossible (a Krawczyk box, a coordinate that is not sin/cos/the identity of an eta, an
+irrational coefficient), ``ExactFlow.flow`` is None and ``reason`` says why; the check then compares F with
+the zero dynamics at sampled points and says so.
 """
 
 from __future__ import annotations
