@@ -13,7 +13,8 @@ In order:
    system (exactly where the equilibrium is exact, certify.certificate.exact_flow / exact_composite: the
    proofs in 3. are then checked for that exact flow; at an irrational equilibrium exactly in the stored
    coordinates, per coefficient, with kappa(w), max(0, p)'s p and flow_off, the composite's half-spaces and
-   box in the exact identities; sampled only where a number is transcendental or a Krawczyk box), the
+   box in the exact identities; sampled only where a number is not exact: transcendental, a Krawczyk box, a
+   kappa stored with floats), the
    region's inequalities against the domain (certify.certificate.region_domain), v'b and v'd, gamma_min and
    the full-state region equal to the composite's, x0's membership recomputed.
 5. **Coverage**: every field of the file was read by a check above or is declared informational in

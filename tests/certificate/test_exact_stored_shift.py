@@ -128,3 +128,26 @@ def test_a_flow_that_vanishes_at_the_stored_shift_is_the_exact_one(certificates)
     bad = copy.deepcopy(data)
     bad["proof"]["flow"][0]["coefficients"][0] *= 1 + 1e-11
     assert any(name.startswith("proof.flow is the float form") for name in _failed(bad))
+
+
+COMPOSITE_FLOW = "composite: every piece's flow is the float form of the closed loop rebuilt exactly"
+COMPOSITE_SETS = "composite: the pieces' half-spaces and the domain box are the float form of the closed loop rebuilt"
+
+
+def test_a_composite_without_an_exact_rest_point_is_compared_per_coefficient(certificates):
+    """max(0, p)'s composite at an irrational rest point: half-spaces exact, flows per coefficient; a 1e-11 edit of
+    a flow or of a half-space (the old 16-point comparison allowed 1e-8) fails."""
+    data = certificates["cubic-user-kappa-regional"]
+    checks = _checks(data)
+    names = [name for name, _, _ in checks]
+    assert any(name.startswith(COMPOSITE_FLOW) for name in names)
+    assert any(name.startswith(COMPOSITE_SETS) for name in names)
+    assert not any(name.startswith("composite: every piece's flow and half-spaces") and "sampled" in name
+                   for name in names)
+    for field in ("flow", "halfspaces"):
+        bad = copy.deepcopy(data)
+        stored = bad["gamma"]["composite"]["pieces"][0][field][0]["coefficients"]
+        i = max(range(len(stored)), key=lambda j: abs(stored[j]))
+        stored[i] *= 1 + 1e-11
+        line = COMPOSITE_FLOW if field == "flow" else COMPOSITE_SETS
+        assert any(name.startswith(line) for name in _failed(bad)), field
