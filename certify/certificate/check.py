@@ -28,8 +28,8 @@ from typing import Any
 import numpy as np
 
 from certify.certificate import (comparison, designed_cascade, designed_policy, exact_composite, exact_flow,
-                                 input_bounds, kappa_region, numbers, proofs, provenance, region_domain, saturated,
-                                 sector)
+                                 input_bounds, kappa_region, numbers, proofs, provenance, region_domain,
+                                 robust_composite, robust_equilibrium, saturated, sector)
 from certify.certificate.check_report import CheckReport
 from certify.certificate.coverage import track, unchecked
 from certify.certificate.equilibrium import check_exact_equilibrium
@@ -106,7 +106,10 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
     pieces = saturated.rebuild_pieces(data, derived)
     checker = PROOF_CHECKERS.get(method)
     if checker is proofs.check_sos and CLAIMS_BY_METHOD[method][0] == verdict:
-        proofs.check_sos(data, report, link.flow if link is not None else None)
+        proofs.check_sos(data, report, link.flow if link is not None else None,
+                         less_offset=link is not None and link.offset is not None)
+        if link is not None and link.offset is not None:  # a Krawczyk box: the proof about the true equilibrium
+            robust_equilibrium.check_robust_sos(data, derived, link, report)
     elif checker is saturated.check_saturated_polynomial and CLAIMS_BY_METHOD[method][0] == verdict:
         saturated.check_saturated_polynomial(data, report, pieces)
     elif checker is not None and CLAIMS_BY_METHOD[method][0] == verdict:
@@ -127,7 +130,10 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
     proofs.check_gamma_section(data, report, composite_link.flows if exact_loop else None,
                                composite_link.box if exact_sets else None,
                                composite_link.halfspaces if exact_sets else None,
-                               composite_link.denominator if exact_loop else None)
+                               composite_link.denominator if exact_loop else None,
+                               less_offset=exact_loop and composite_link.offsets is not None)
+    if exact_loop and composite_link.offsets is not None:  # a Krawczyk box: the proof about the true rest point
+        robust_composite.check_robust_composite(data, composite_link, report)
     numbers.check_gamma_numbers(data, derived, report, composite_link)
     if verdict == "certified":
         designed_cascade.check_designed_cascade(data, derived, report)

@@ -18,13 +18,18 @@ absorbed into the Gram matrices, exactly), and the stored F must be F_exact's fl
 
 Without ``proof.equilibrium`` (a user kappa's positive feedback) the stored floats eta_e, mu_e, read as
 the exact rationals they are, are used when q(eta_e, mu) = 0 holds exactly there (eta_e = 0, say).
+For a Krawczyk box (an irrational equilibrium e*, certify.certificate.equilibrium) the shift is the stored z_e
+read as the exact rationals its floats are: the rewriting of D dz/deta q in the coordinates holds whatever the
+shift, so F_exact(w) is still exactly the true flow in w, but F_exact(0) != 0 (z_e is not z(e*)). That offset
+is kept apart (``ExactFlow.offset``), ``flow`` is F_exact - F_exact(0), and certify.certificate.robust_equilibrium
+proves the identities about the true equilibrium for every point the box allows.
 Else the proof's coordinates are still exact: w = z(eta) - z_e with z_e the stored V.z_e read exactly
 (``stored_coordinates``). There kappa(w) is exact (kappa >= 0 on the region needs no rest point), and so is
 the flow; where it vanishes exactly at w = 0 (sin(eta_e) = 1/2 read from z_e = (1/2, ...)) it is the flow
 the identities are proved for (``shift`` "stored"), else (an irrational equilibrium: no exact shift exists,
 and no identity with eps > 0 holds for a flow that vanishes at w* != 0) it is ``stored_flow``, which the
 stored F must match per coefficient but for its dropped constant term, and the identities keep the stored F.
-Where even that is impossible (a Krawczyk box, a coordinate that is not sin/cos/the identity of an eta, an
+Where even that is impossible (a coordinate that is not sin/cos/the identity of an eta, an
 irrational coefficient), ``ExactFlow.flow`` is None and ``reason`` says why; the check then compares F with
 the zero dynamics at sampled points and says so.
 """
@@ -59,8 +64,9 @@ class ExactFlow:
     flow: tuple[RationalPolynomial, ...] | None
     reason: str
     kappa: RationalPolynomial | None = None  # a feedback's kappa(eta) in w (proof.kappa_nonnegative's kappa(w))
-    shift: str = "exact"  # "exact": at the exact equilibrium; "stored": at the stored z_e read exactly
+    shift: str = "exact"  # "exact": at the exact equilibrium; "stored": at the stored z_e read exactly; "boxed"
     stored_flow: tuple[RationalPolynomial, ...] | None = None  # without flow: D dz/deta q at the stored z_e, exactly
+    offset: tuple[Fraction, ...] | None = None  # an enclosure's F_exact(0) != 0, removed from ``flow``
 
 
 def rebuild_flow(data: dict[str, Any], derived) -> ExactFlow | None:
@@ -73,7 +79,9 @@ def rebuild_flow(data: dict[str, Any], derived) -> ExactFlow | None:
     if zd.leftover:
         return ExactFlow(None, "the zero dynamics keep manifold states")
     record = proof.get("equilibrium")
-    point = _exact_point(record, len(zd.eta)) if record is not None else _float_point(data, zd)
+    boxed = record is not None and record.get("kind") == "enclosure"
+    point = _box_point(record, len(zd.eta)) if boxed else \
+        _exact_point(record, len(zd.eta)) if record is not None else _float_point(data, zd)
     if isinstance(point, str):
         return ExactFlow(None, point)
     eta_e, mu_e = point
@@ -83,13 +91,20 @@ def rebuild_flow(data: dict[str, Any], derived) -> ExactFlow | None:
     if record is None and any(qi.subs(MU, mu).subs(dict(zip(zd.eta, eta_e))) != 0 for qi in zd.q):
         return _at_stored_shift(data, zd, mu)
     at = dict(zip(zd.eta, eta_e))
-    coordinates = stored_coordinates(data, zd, lambda zi: exact_value(zi.subs(at)))
+    coordinates = stored_coordinates(data, zd) if boxed else \
+        stored_coordinates(data, zd, lambda zi: exact_value(zi.subs(at)))
     if isinstance(coordinates, str):
         return ExactFlow(None, coordinates)
     D = _stored_polynomial(proof.get("denominator"), coordinates.w)
     flow = coordinates.flow([qi.subs(MU, mu) for qi in zd.q], D)
     if flow is None:
         return ExactFlow(None, "D dz/deta q(eta, mu) is not a rational polynomial in the stored coordinates")
+    if boxed:  # the shift is not an equilibrium: F(0) = F_exact(0) is the offset, kept apart
+        offset = tuple(F.terms.get((0,) * F.nvars, Fraction(0)) for F in flow)
+        flow = tuple(RationalPolynomial(F.nvars, {m: c for m, c in F.terms.items() if any(m)}) for F in flow)
+        size = max((float(abs(c)) for c in offset), default=0.0)
+        return ExactFlow(flow, "the Krawczyk box's rational shift z_e (the stored floats read exactly) and its "
+                         f"exact mu_e, the offset F(0) (max |.| = {size:.2g}) kept apart", shift="boxed", offset=offset)
     how = "the exact equilibrium" if record is not None else \
         "the stored eta_e, an exact zero of q (floats read exactly)"
     how += " and kappa's exact expression" if _is_feedback(data) else " and its exact mu_e"
@@ -218,8 +233,6 @@ def _exact_point(record: dict | None, n: int) -> tuple[list[sympy.Expr], sympy.R
     """(eta_e, mu_e) exactly from ``proof.equilibrium`` (re-proved by certify.certificate.equilibrium), or why not."""
     if record is None:
         return "the certificate stores no exact equilibrium, so the flow is shifted at a float point"
-    if record.get("kind") == "enclosure":
-        return "the equilibrium is a Krawczyk box (irrational), so the flow is shifted at a float point of it"
     if record.get("kind") != "exact":
         return f"unknown equilibrium kind {record.get('kind')!r}"
     eta = [parse_expression(text, {}, key="proof.equilibrium.eta") for text in record["eta"]]
@@ -227,6 +240,15 @@ def _exact_point(record: dict | None, n: int) -> tuple[list[sympy.Expr], sympy.R
         return "the exact equilibrium has the wrong number of coordinates"
     mu = Fraction(str(record["mu"]))
     return eta, sympy.Rational(mu.numerator, mu.denominator)
+
+
+def _box_point(record: dict, n: int) -> tuple[list[sympy.Expr], sympy.Rational] | str:
+    """(the box's rational midpoint, mu_e exactly) of an enclosure record (only mu_e is used: the shift is z_e)."""
+    midpoint = record["enclosure"]["midpoint"]
+    if len(midpoint) != n:
+        return "the enclosure has the wrong number of coordinates"
+    mu = Fraction(str(record["mu"]))
+    return [sympy.Rational(str(Fraction(str(m)))) for m in midpoint], sympy.Rational(mu.numerator, mu.denominator)
 
 
 def _float_point(data: dict, zd) -> tuple[list[sympy.Expr], sympy.Rational] | str:

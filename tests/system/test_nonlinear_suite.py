@@ -9,6 +9,7 @@ the comparison refutation) must make the check fail.
 from __future__ import annotations
 
 import copy
+from fractions import Fraction
 import json
 import math
 from pathlib import Path
@@ -404,3 +405,130 @@ def test_two_inputs_designed_policy_gets_a_global_composite_checked_against_an_r
         x = x + dt / 6 * (k1 + 2 * k2_ + 2 * k3 + k4)
         assert np.max(np.abs(x)) < 10
     assert np.max(np.abs(x)) < 1e-4
+
+
+BOXED = {  # name: (b' of the internal b, its one equilibrium in the domain, by hand: sqrt 2; Cardano's real root)
+    "sqrt2-internal": (lambda b: 2 - b**2, math.sqrt(2), (-1, 1), (0.5, 3)),
+    "cardano-internal": (lambda b: 1 - b - b**3, math.cbrt(0.5 + math.sqrt(31 / 108)) - math.cbrt(math.sqrt(31 / 108) - 0.5),
+                         (-1, 1), (-1, 2)),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BOXED))
+def test_an_irrational_equilibrium_is_certified_about_the_true_point_in_its_box(certificates, name):
+    """a' = -a + mu_e, b' = drift(b) (header): e* = (mu_e, b*) with b* irrational. The certificate carries a Krawczyk
+    box holding e*; V centred at e* (the robust claim) decreases along the hand vector field, dV/deta . q <= -eps
+    |eta - e*|^2, on the domain inside {V <= rho}, and our RK4 takes b from both ends of the domain to b*."""
+    from certify.analysis.enclosure import Enclosure
+    from certify.sos import Polynomial
+
+    drift, b_star, a_range, b_range = BOXED[name]
+    data = certificates[name]
+    assert data["verdict"] == "certified" and data["method"] == "sos-fixed-input"
+    record = data["proof"]["equilibrium"]
+    assert record["kind"] == "enclosure"
+    box = Enclosure.from_dict(record["enclosure"])
+    mu_e = float(data["mu_e"])
+    assert box.contains([mu_e, b_star]) and float(box.radius) < 1e-12
+    report = check_certificate(copy.deepcopy(data))
+    assert report.passed, [c for c in report.checks if not c.ok]
+    assert any("about the true equilibrium e*" in n and ok for n, ok, _ in report.checks)
+    assert not any("sampled" in n for n, _, _ in report.checks if "flow" in n)
+    V = Polynomial.from_dict(data["V"]["polynomial"])
+    grad = V.gradient()
+    a, b = np.meshgrid(np.linspace(*a_range, 81), np.linspace(*b_range, 81))
+    eta = np.stack([a.ravel(), b.ravel()], axis=1)
+    u = eta - np.array([mu_e, b_star])
+    inside = (V.evaluate(u) <= data["region"]["rho"]) & (np.linalg.norm(u, axis=1) > 1e-3)
+    assert inside.sum() > 100
+    q = np.stack([-eta[:, 0] + mu_e, drift(eta[:, 1])], axis=1)[inside]
+    V_dot = sum(g.evaluate(u[inside]) * q[:, i] for i, g in enumerate(grad))
+    assert np.all(V_dot <= -float(data["proof"]["epsilon"]) * np.sum(u[inside] ** 2, axis=1) + 1e-12)
+    for start in b_range:
+        assert abs(_rk4(drift, float(start), 20.0)[-1] - b_star) < 1e-9
+
+
+TWO_STATE = {  # the flows of the three files' headers, written here, with the hand rate bounds (low, high)
+    "two-state-shifted-sine": (lambda z, mu: np.array([-z[0] + z[1], -z[0] - 2 * z[1] + math.sin(z[0] - 1) + mu]),
+                               1.0, 3.0),
+    "two-state-exp-damping": (lambda z, mu: np.array([-z[0] + z[1], -z[0] - z[1] - (math.exp(z[1]) - 1) + mu]),
+                              2.0 * 0.99, 2.0),
+    "two-state-trig-exp": (lambda z, mu: np.array([-2 * z[0] + z[1] + math.cos(z[0] - z[1]) / 2,
+                                                   -z[0] - 2 * z[1] - math.cos(z[0] - z[1]) / 2 + math.exp(-z[1]) - 1
+                                                   + mu]), 2.0, 4.0),
+}
+
+
+def _newton(f, z0: np.ndarray) -> np.ndarray:
+    """A zero of f near z0 by Newton's method with a finite-difference Jacobian (our own)."""
+    z = np.array(z0, dtype=float)
+    for _ in range(50):
+        J = np.column_stack([(f(z + 1e-7 * e) - f(z - 1e-7 * e)) / 2e-7 for e in np.eye(len(z))])
+        z = z - np.linalg.solve(J, f(z))
+    assert np.abs(f(z)).max() < 1e-12
+    return z
+
+
+@pytest.mark.parametrize("name", sorted(TWO_STATE))
+def test_two_internal_states_with_sin_or_exp_are_certified_globally(certificates, name):
+    """The circle-criterion certificate (V = w'Pw, w = eta - e*) against the headers' hand truths.
+
+    The equilibrium (Newton, here) lies in the stored Krawczyk box; the certified rate eps / alpha2 lies between the
+    hand V = |w|^2's rate and the bound no global quadratic V can beat (the flow where the secants vanish); our RK4
+    converges to e* from far states, with the stored V decreasing along every step; and V' <= -eps |w|^2 holds at
+    random states of the true flow.
+    """
+    data = certificates[name]
+    _checked(data)
+    assert data["verdict"] == "certified" and data["method"] == "sector-fixed-input"
+    assert data["region"]["kind"] == "global" and data["proof"]["kind"] == "circle-criterion-lmi"
+    flow, low, high = TWO_STATE[name]
+    mu_e = data["mu_e"]
+    f = lambda z: flow(z, mu_e)
+    e_star = _newton(f, np.array(data["eta_e"]))
+    box = data["proof"]["equilibrium"]["enclosure"]
+    radius = float(Fraction(box["radius"]))
+    assert all(abs(float(Fraction(m)) - e) <= radius + 1e-15 for m, e in zip(box["midpoint"], e_star))
+    P = np.array([[float(Fraction(v)) for v in row] for row in data["proof"]["P"]])
+    eps = float(Fraction(data["proof"]["epsilon"]))
+    rate = eps / float(np.linalg.eigvalsh(P).max())
+    assert low <= rate <= high
+    V = lambda z: float((z - e_star) @ P @ (z - e_star))
+    rng = np.random.default_rng(7)
+    for z in rng.uniform(-6, 6, size=(400, 2)) + e_star:
+        assert 2 * (z - e_star) @ P @ f(z) <= -eps * float((z - e_star) @ (z - e_star)) + 1e-9
+    for start in ([5.0, 4.0], [-6.0, -5.0], [6.0, -6.0], [-4.0, 3.0]):
+        y, dt, last = np.array(start), 1e-3, math.inf
+        for _ in range(20000):
+            k1 = f(y)
+            k2 = f(y + dt / 2 * k1)
+            k3 = f(y + dt / 2 * k2)
+            k4 = f(y + dt * k3)
+            y = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            assert V(y) <= last * (1 + 1e-12) + 1e-18
+            last = V(y)
+        assert np.linalg.norm(y - e_star) < 1e-6
+
+
+@pytest.mark.parametrize("edit", ["P", "tau", "epsilon", "lower", "B", "alpha2", "box"])
+def test_a_tampered_circle_criterion_certificate_breaks_the_check(certificates, edit):
+    """One number changed in the stored proof: the exact re-proof (or the recomputed sectors, or Krawczyk) fails."""
+    data = copy.deepcopy(certificates["two-state-trig-exp"])
+    proof = data["proof"]
+    if edit == "P":
+        proof["P"][0][1] = str(Fraction(proof["P"][0][1]) + Fraction(1, 10))
+        proof["P"][1][0] = proof["P"][0][1]
+    elif edit == "tau":
+        proof["tau"][0] = str(Fraction(proof["tau"][0]) * 2)
+    elif edit == "epsilon":
+        proof["epsilon"] = str(Fraction(proof["epsilon"]) * 2)
+    elif edit == "lower":
+        proof["sectors"][0]["lower"] = -0.5  # a tighter sector than the enclosure proves
+    elif edit == "B":
+        proof["sectors"][0]["B"][0] = "1/4"
+    elif edit == "alpha2":
+        proof["alpha2"] = str(Fraction(proof["alpha2"]) / 2)
+    else:
+        proof["equilibrium"]["enclosure"]["midpoint"][0] = str(Fraction(proof["equilibrium"]["enclosure"]["midpoint"][0])
+                                                               + Fraction(1, 1000))
+    assert not check_certificate(data).passed
