@@ -18,11 +18,12 @@ irrational equilibrium, a kappa printed in decimals) is rebuilt all the same at 
 its half-spaces and box need no rest point and replace the stored ones in the exact identities, its flows are
 compared per coefficient (but for the constant term of the piece at z = 0, the rest point's residual) and the
 identities keep the stored flows. A Krawczyk-boxed (irrational) equilibrium goes further: the loop is rebuilt
-exactly at the stored floats read exactly, its offset F(0) != 0 kept apart (``offsets``), and
-certify.certificate.robust_composite proves the identities about the loop's true rest point. Not rebuilt exactly
-(the sampled comparison of certify.certificate.numbers stays, and says so): recast (trigonometric or rational)
-loops with a float eta_e (sin and cos of a nonzero rational are transcendental), and designed kappas whose
-expression has float coefficients. The domain's box
+exactly at the stored floats read exactly (a recast loop: at a rational point on the circle near them,
+certify.gamma.exact_point.circle_point, as sin/cos of a float are not rational), its offset F(0) != 0 kept apart
+(``offsets``), and certify.certificate.robust_composite proves the identities about the loop's true rest point.
+Not rebuilt exactly (the sampled comparison of certify.certificate.numbers stays, and says so): recast
+(trigonometric or rational) loops with a float eta_e that is not boxed (sin and cos of a nonzero rational are
+transcendental), and designed kappas whose expression has float coefficients. The domain's box
 inequalities g(z) >= 0 of the S-procedure are rebuilt the same way (x's bounds through x(z) at gamma_min)
 and replace the stored ones in the exact identities; the stored box must agree like the flow.
 """
@@ -66,7 +67,7 @@ class ExactComposite:
 def rebuild_composite_flows(data: dict[str, Any], loop) -> ExactComposite:
     """F_exact of the module docstring for the stored composite, from the rebuilt closed ``loop``."""
     composite = data["gamma"]["composite"]
-    boxed = ((data.get("proof") or {}).get("equilibrium") or {}).get("kind") == "enclosure" and loop.recast is None
+    boxed = ((data.get("proof") or {}).get("equilibrium") or {}).get("kind") == "enclosure"
     built = "the loop has no exact rebuild" if loop.exact_flows is None else \
         loop.exact_flows(require_rest=False) if boxed else loop.exact_flows()
     if isinstance(built, str) and loop.recast is None and built.endswith("(no exact rest point)"):
