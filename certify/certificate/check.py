@@ -11,8 +11,12 @@ In order:
    the identities rebuilt from V, the eigenvector equations; the composite certificate of gamma.
 4. **The numbers the claims use**: kappa rebuilt from its data, the proof's flow recomputed from the
    system (exactly where the equilibrium is exact, certify.certificate.exact_flow / exact_composite: the
-   proofs in 3. are then checked for that exact flow; else sampled), v'b and v'd, gamma_min and the full-state region equal to the composite's, x0's
-   membership recomputed.
+   proofs in 3. are then checked for that exact flow; at an irrational equilibrium exactly in the stored
+   coordinates, per coefficient, with kappa(w), max(0, p)'s p and flow_off, the composite's half-spaces and
+   box in the exact identities; sampled only where a number is not exact: transcendental, a Krawczyk box, a
+   kappa stored with floats), the
+   region's inequalities against the domain (certify.certificate.region_domain), v'b and v'd, gamma_min and
+   the full-state region equal to the composite's, x0's membership recomputed.
 5. **Coverage**: every field of the file was read by a check above or is declared informational in
    the schema; anything else is an "unchecked claim" and fails.
 """
@@ -24,8 +28,8 @@ from typing import Any
 import numpy as np
 
 from certify.certificate import (comparison, designed_cascade, designed_policy, exact_composite, exact_flow,
-                                 input_bounds, kappa_region, numbers, proofs, provenance, robust_composite, robust_equilibrium,
-                                 saturated, sector)
+                                 input_bounds, kappa_region, numbers, proofs, provenance, region_domain,
+                                 robust_composite, robust_equilibrium, saturated, sector)
 from certify.certificate.check_report import CheckReport
 from certify.certificate.coverage import track, unchecked
 from certify.certificate.equilibrium import check_exact_equilibrium
@@ -99,12 +103,15 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
     if verdict == "inconclusive":
         return
     link = exact_flow.rebuild_flow(data, derived) if derived is not None and verdict == "certified" else None
+    pieces = saturated.rebuild_pieces(data, derived)
     checker = PROOF_CHECKERS.get(method)
     if checker is proofs.check_sos and CLAIMS_BY_METHOD[method][0] == verdict:
         proofs.check_sos(data, report, link.flow if link is not None else None,
                          less_offset=link is not None and link.offset is not None)
         if link is not None and link.offset is not None:  # a Krawczyk box: the proof about the true equilibrium
             robust_equilibrium.check_robust_sos(data, derived, link, report)
+    elif checker is saturated.check_saturated_polynomial and CLAIMS_BY_METHOD[method][0] == verdict:
+        saturated.check_saturated_polynomial(data, report, pieces)
     elif checker is not None and CLAIMS_BY_METHOD[method][0] == verdict:
         checker(data, report)
     check_denominator(data, report)
@@ -113,14 +120,16 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
     if derived is not None and verdict == "certified":
         numbers.check_kappa(data, derived, report)
         numbers.check_flow(data, derived, report, link)
+        region_domain.check_region_domain(data, derived, report)
         kappa_region.check_kappa_region(data, derived, report, link)
-        saturated.check_saturated_numbers(data, derived, report)
+        saturated.check_saturated_numbers(data, derived, report, pieces)
         designed_policy.check_design(data, derived, report)
     composite_link = _composite_link(data, derived)
     exact_loop = composite_link is not None and composite_link.flows is not None
+    exact_sets = exact_loop or (composite_link is not None and composite_link.stored_flows is not None)
     proofs.check_gamma_section(data, report, composite_link.flows if exact_loop else None,
-                               composite_link.box if exact_loop else None,
-                               composite_link.halfspaces if exact_loop else None,
+                               composite_link.box if exact_sets else None,
+                               composite_link.halfspaces if exact_sets else None,
                                composite_link.denominator if exact_loop else None,
                                less_offset=exact_loop and composite_link.offsets is not None)
     if exact_loop and composite_link.offsets is not None:  # a Krawczyk box: the proof about the true rest point

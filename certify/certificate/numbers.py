@@ -15,7 +15,9 @@ from certify.analysis.zero_dynamics import MU
 from certify.certificate.check_report import CheckReport
 from certify.certificate.exact_composite import ROUNDING as COMPOSITE_ROUNDING
 from certify.certificate.exact_composite import rounding_gap as composite_rounding_gap
-from certify.certificate.exact_flow import ROUNDING_ULPS, ExactFlow, rounding_gap
+from certify.certificate.exact_composite import shifted_gap
+from certify.certificate.exact_flow import (ROUNDING_ULPS, STORED_SHIFT_ROUNDING, ExactFlow, rounding_gap,
+                                           stored_shift_gap)
 from certify.certificate.provenance import Derived
 from certify.errors import CertifyError
 from certify.model.expressions import parse_expression
@@ -25,6 +27,9 @@ from certify.synthesis.kappa import gamma_scaling
 
 FLOW_SAMPLES = 64
 FLOW_TOLERANCE = 1e-6
+EQUILIBRIUM_RESIDUAL = 1e-10
+"""|F(0)| allowed at a float equilibrium, of its component's largest coefficient (the synthesis's own bound,
+certify.synthesis.lyapunov._drop_equilibrium_residual)."""
 
 
 def _eta_names(derived: Derived) -> dict[str, sympy.Symbol]:
@@ -123,11 +128,26 @@ def check_flow(data: dict[str, Any], derived: Derived, report: CheckReport, link
     V, proof = data.get("V") or {}, data.get("proof") or {}
     if "flow" not in proof or "z_of_eta" not in V:
         return
+    if link is not None and link.flow is not None and link.shift == "stored":
+        gap, residual = stored_shift_gap(proof["flow"], link.flow)
+        report.add("proof.flow is the float form of the re-derived zero dynamics under kappa, rebuilt exactly in the "
+                   f"proof's coordinates from {link.reason} (exact)", gap <= STORED_SHIFT_ROUNDING and residual == 0,
+                   f"max coefficient gap {gap:.3g} of its component's largest (allowed {STORED_SHIFT_ROUNDING:.2g})")
+        return
     if link is not None and link.flow is not None:
         gap = rounding_gap(proof["flow"], link.flow)
         report.add("proof.flow is the float rounding of the re-derived zero dynamics under kappa, rebuilt exactly in "
                    f"the proof's coordinates from {link.reason} (exact)", gap <= ROUNDING_ULPS,
                    f"max relative coefficient gap {gap:.3g} (allowed {ROUNDING_ULPS:.2g})")
+        return
+    if link is not None and link.stored_flow is not None:
+        gap, residual = stored_shift_gap(proof["flow"], link.stored_flow)
+        report.add("proof.flow is the re-derived zero dynamics under kappa, rebuilt exactly in the proof's coordinates at "
+                   "the stored z_e read exactly (exact, per coefficient; its constant term, the float equilibrium's "
+                   "residual, is dropped, so the SOS identities are proved for the stored flow: not exact: "
+                   f"{link.reason})", gap <= STORED_SHIFT_ROUNDING and residual <= EQUILIBRIUM_RESIDUAL,
+                   f"max coefficient gap {gap:.3g} of its component's largest (allowed {STORED_SHIFT_ROUNDING:.2g}), "
+                   f"residual {residual:.3g} (allowed {EQUILIBRIUM_RESIDUAL:.2g})")
         return
     zd = derived.zd
     if zd.leftover:
@@ -296,6 +316,9 @@ def check_composite_system(data: dict[str, Any], derived: Derived, report: Check
     exact = link is not None and link.flows is not None and len(link.flows) == len(pieces) == len(link.halfspaces)
     if exact:
         _exact_pieces(composite, loop, link, report)
+    elif link is not None and link.stored_flows is not None and len(link.stored_flows) == len(pieces) == len(
+            link.halfspaces):
+        _stored_shift_pieces(composite, loop, link, report)
     else:
         _sampled_pieces(composite, loop, s, link, report)
     if composite.get("kappa_ref") is not None:
@@ -359,6 +382,26 @@ def _exact_pieces(composite: dict[str, Any], loop, link, report: CheckReport) ->
     report.add("composite: every piece's flow and half-spaces and the domain box are the float form of the closed loop "
                f"rebuilt exactly from {link.reason} (exact)", gap <= COMPOSITE_ROUNDING,
                f"max relative coefficient gap {gap:.3g} (allowed {COMPOSITE_ROUNDING:.2g})")
+
+
+def _stored_shift_pieces(composite: dict[str, Any], loop, link, report: CheckReport) -> None:
+    """The loop rebuilt exactly at its float rest point (``link.stored_flows``): the stored half-spaces and box are its
+    float form (the exact identities use the exact ones), the stored flows too but for their constant terms."""
+    pieces = composite["pieces"]
+    same = len(pieces) == len(loop.pieces) and all(
+        bool(stored.get("contains_origin")) == piece.contains_origin for stored, piece in zip(pieces, loop.pieces))
+    sets = max([composite_rounding_gap(p.get("halfspaces") or [], h) for p, h in zip(pieces, link.halfspaces)] +
+               [composite_rounding_gap(composite.get("box") or [], link.box)])
+    flows = [shifted_gap(p["flow"], f, bool(p.get("contains_origin"))) for p, f in zip(pieces, link.stored_flows)]
+    gap, residual = max(g for g, _ in flows), max(r for _, r in flows)
+    report.add("composite: the pieces' half-spaces and the domain box are the float form of the closed loop rebuilt "
+               "exactly (at the stored rest point, which they do not need) (exact)", same and sets <= COMPOSITE_ROUNDING,
+               f"{len(loop.pieces)} piece(s), max relative coefficient gap {sets:.3g} (allowed {COMPOSITE_ROUNDING:.2g})")
+    report.add("composite: every piece's flow is the float form of the closed loop rebuilt exactly, the piece at z = 0 "
+               "but for its constant term, the float rest point's residual (exact, per coefficient; the identities are "
+               f"proved for the stored flows: {link.reason})", gap <= STORED_SHIFT_ROUNDING and residual <= EQUILIBRIUM_RESIDUAL,
+               f"max coefficient gap {gap:.3g} of its component's largest (allowed {STORED_SHIFT_ROUNDING:.2g}), "
+               f"residual {residual:.3g} (allowed {EQUILIBRIUM_RESIDUAL:.2g})")
 
 
 def full_state_membership(data: dict[str, Any], derived: Derived, x: np.ndarray) -> dict[str, Any]:

@@ -244,7 +244,7 @@ def exact_recast_loop(rcS, derivatives, to_y, y_syms, y_names, box_exprs, nf, an
     (cos(w) is transcendental in general: such a box entry keeps sympy's exact sin/cos, compared by the check).
     ``rest=False``: ``exact_point`` is a point near the equilibrium (no rest point), so the flow need not vanish."""
     if exact_point is None:
-        return "no exact equilibrium shift (a float eta_e)"
+        return "no exact equilibrium shift (a float eta_e: sin and cos of a nonzero rational are transcendental)"
     if bare:
         return "a bare angle (its Taylor enclosure has a float remainder)"
     if not fixed_input:
