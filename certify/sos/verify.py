@@ -131,6 +131,7 @@ def verify(data: dict[str, Any], *, level: str = "sound", equal_tol: float = 1e-
     notes: list[str] = []
     grams: dict[str, tuple[np.ndarray, np.ndarray, dict]] = {}
     min_eig: dict[str, float] = {}
+    eig_scale: dict[str, float] = {}  # max(1, |lambda|_max) of the numerical test, from the same spectrum
     slack: dict[str, float] = {}
     for g in data["grams"]:
         basis = np.array(g["basis"], dtype=np.int64).reshape(-1, len(variables))
@@ -144,7 +145,9 @@ def verify(data: dict[str, Any], *, level: str = "sound", equal_tol: float = 1e-
         q = 0.5 * (q + q.T)
         grams[g["name"]] = (basis, q, g)
         n = basis.shape[0]
-        min_eig[g["name"]] = float(np.linalg.eigvalsh(q)[0]) if n else float("inf")
+        w = np.linalg.eigvalsh(q) if n else None
+        min_eig[g["name"]] = float(w[0]) if n else float("inf")
+        eig_scale[g["name"]] = max(1.0, float(np.abs(w).max(initial=0.0))) if n else 1.0
         slack[g["name"]] = 10.0 * n * U * float(np.linalg.norm(q))
     required: dict[str, float] = {name: slack[name] for name in grams}
     residuals: dict[str, float] = {}
@@ -209,8 +212,8 @@ def verify(data: dict[str, Any], *, level: str = "sound", equal_tol: float = 1e-
     margin = max([float(g.get("margin", 0.0)) for _, _, g in grams.values()] + [float(data.get("margin", 0.0))])
     sound = not failures
     num_fail = list(hard_failures)
-    for name, (basis, q, g) in grams.items():
-        scale = max(1.0, float(np.abs(np.linalg.eigvalsh(q)).max(initial=0.0))) if basis.shape[0] else 1.0
+    for name in grams:
+        scale = eig_scale[name]
         if min_eig[name] < -numerical_tol * scale:
             num_fail.append(f"Gram {name}: lambda_min {min_eig[name]:.3e} < -{numerical_tol:.1e} * {scale:.3g}")
     for name, res in residuals.items():
