@@ -181,7 +181,7 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float, choice=None) -> S
 
     if st == "optimal" and outcome.z is not None:
         z, cert, report = _best_candidate(prog, comp, outcome.z, theta)
-        obj = _objective_value(prog, z, theta)
+        obj = cert["objective"]  # _objective_value at this z, theta (the certificate was written there)
         if report.passed:
             return finish(FEASIBLE, f"solved and verified ({report.level})", obj, report, z, cert)
         rescued = None
@@ -193,7 +193,7 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float, choice=None) -> S
                 raw_cert = certificate(prog, raw, theta)
                 rescued = _exact_rescue(prog, raw, theta, verify(raw_cert, level=prog.verification_level))
                 if rescued is not None:
-                    z, cert, obj = raw, raw_cert, _objective_value(prog, raw, theta)
+                    z, cert, obj = raw, raw_cert, raw_cert["objective"]
                 else:
                     prog._kept_basis = kept
         if rescued is not None:
@@ -561,7 +561,7 @@ def certificate(prog, z: np.ndarray, theta: np.ndarray) -> dict[str, Any]:
         basis, q = b.basis, b.matrix(z)
         k = keep.get(b.index)
         if k is not None:  # zero rows removed by post-processing
-            basis, q = basis[k], q[np.ix_(k, k)]
+            basis, q = basis[k], q[k][:, k]
         grams.append({"name": b.name, "cone": b.cone, "role": b.role, "margin": b.margin, "basis": basis, "gram": q})
     identities = []
     for ident in prog._identities:
