@@ -200,7 +200,10 @@ def _run_clarabel(comp: _Compiled, theta, time_limit, verbose, options) -> Solve
     t1 = time.perf_counter()
     try:
         with captured_output(log):
-            solution = clarabel.DefaultSolver(comp.cache["p_zero"], q, a, b, comp.cache["clarabel_cones"], settings).solve()
+            # q and b as lists: Clarabel reads vectors item by item, and a list's items are already floats
+            # (a numpy array makes a scalar object per item); the same float64 values either way
+            solution = clarabel.DefaultSolver(comp.cache["p_zero"], q.tolist(), a, b.tolist(), comp.cache["clarabel_cones"],
+                                              settings).solve()
     except BaseException as exc:  # Rust panics surface as BaseException subclasses: never feasible
         if isinstance(exc, (KeyboardInterrupt, SystemExit)):
             raise
