@@ -479,6 +479,16 @@ class Polynomial:
         """Numeric polynomial after fixing decision values z (shape (D,)) and parameters theta (shape (K,))."""
         if self.is_numeric:  # no decision, no parameter entry: canonical as it stands, and immutable
             return self
+        exps, coefficients = self.numeric_terms(decision_values, parameter_values)
+        z0 = np.zeros(coefficients.size, dtype=np.int64)
+        return Polynomial._make(self.variables, exps, np.arange(coefficients.size), z0, z0, coefficients)
+
+    def numeric_terms(self, decision_values: np.ndarray | None = None,
+                      parameter_values: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(exponents (M, n), coefficients (M,)) of :meth:`numeric`'s polynomial, without building it (a
+        certificate stores only these two arrays: certify.sos.result.certificate)."""
+        if self.is_numeric:
+            return self.exponents, self.coefficients
         v = self._c.copy()
         if np.count_nonzero(self._v):
             if decision_values is None:
@@ -495,16 +505,14 @@ class Polynomial:
         keep = v != 0.0
         rows, v = (self._r, v) if keep.all() else (self._r[keep], v[keep])
         if v.size == 0:
-            return Polynomial.zero(self.variables)
+            return np.zeros((0, self.nvars), dtype=np.int64), np.zeros(0)
         new = np.empty(rows.size, dtype=bool)
         new[0] = True
         np.not_equal(rows[1:], rows[:-1], out=new[1:])
         starts = np.flatnonzero(new)
         sums = np.add.reduceat(v, starts)
         nz = sums != 0.0
-        used, sums = rows[starts][nz], sums[nz]
-        z0 = np.zeros(sums.size, dtype=np.int64)
-        return Polynomial._make(self.variables, self.exponents[used], np.arange(sums.size), z0, z0, sums)
+        return self.exponents[rows[starts][nz]], sums[nz]
 
     def value(self, result) -> Polynomial | float:
         """Numeric value in a solved program: ``result.value(self)``."""

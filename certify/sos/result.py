@@ -552,8 +552,8 @@ def certificate(prog, z: np.ndarray, theta: np.ndarray) -> dict[str, Any]:
     """
 
     def pd(p: Polynomial) -> dict[str, Any]:
-        num = p.numeric(z, theta)
-        return {"exponents": num.exponents, "coefficients": num.coefficients}
+        exponents, coefficients = p.numeric_terms(z, theta)
+        return {"exponents": exponents, "coefficients": coefficients}
 
     keep = getattr(prog, "_kept_basis", {})
     grams = []

@@ -170,3 +170,7 @@ def test_numeric_values_sum_each_monomials_entries_and_stay_canonical():
         assert all(abs(got_terms[k] - want[k]) <= 1e-12 * max(1.0, abs(want[k])) for k in got_terms)
         rev = [tuple(e[::-1]) for e in got.exponents.tolist()]
         assert rev == sorted(set(rev)) and np.array_equal(got._r, np.arange(got.nterms)) and np.all(got._c != 0)
+        exps, coefficients = p.numeric_terms(z, theta)  # the certificate's arrays: the same hand sums, no Polynomial
+        assert exps.shape == (len(want_nz := {k for k, c in want.items() if c != 0.0}), 2) and coefficients.dtype == float
+        terms = {tuple(int(e) for e in ex): c for ex, c in zip(exps, coefficients)}
+        assert terms.keys() == want_nz and all(abs(terms[k] - want[k]) <= 1e-12 * max(1.0, abs(want[k])) for k in terms)
