@@ -30,6 +30,7 @@ from certify.gamma.recast_program import (
 from certify.gamma.settings import (
     CERTIFIED,
     GRAM_MARGIN,
+    KAPPA_SHAPE_FRACTIONS,
     NOT_CERTIFIED,
     OUTER_GRID,
     PRODUCT_GRID,
@@ -255,21 +256,66 @@ def _polynomial_settings(cp: CompositeProgram, s: float, lam: float, z0) -> tupl
                     "no quadratic W has W' <= -lambda W near the equilibrium (a necessary condition), not solved")
     M0 = scipy.linalg.solve_continuous_lyapunov(shifted.T, -np.eye(n))
     M0 = 0.5 * (M0 + M0.T)
+    shapes = []
     if cp.target == "x0":
         M0 = M0 / float(z0 @ M0 @ z0)
+        if loop.kappa_on_region:
+            shapes = _kappa_outer_shapes(loop, J, lam, z0)
     else:
         Y = cp.target_Y
         L = np.linalg.cholesky(np.linalg.inv(Y))
         M0 = M0 / float(np.linalg.eigvalsh(L.T @ M0[r:, r:] @ L).max())
     out = []
-    for c in OUTER_GRID:
-        M = M0 / c
+    for M1, c, label in [(M0, c, f"outer B = {{z'M_lin z <= {c:g}}}") for c in OUTER_GRID] + shapes:
+        M = M1 / c
         setting = {f"M_{i}_{j}": float(M[i, j]) for i in range(n) for j in range(i, n)}
         if cp.target != "x0":
             Y = cp.target_Y
             setting.update({f"Y_{i}_{j}": float(Y[i - r, j - r]) for i in range(r, n) for j in range(i, n)})
-        out.append(setting | {"_label": f"outer B = {{z'M_lin z <= {c:g}}}", "_M": M, "_c": c})
+        out.append(setting | {"_label": label, "_M": M, "_c": c})
     return out, None
+
+
+def _kappa_outer_shapes(loop: ClosedLoop, J: np.ndarray, lam: float, z0: np.ndarray) -> list[tuple]:
+    """Outer ellipsoids shaped by kappa >= 0 on B, for a kappa proved >= 0 on a region only (x0 target).
+
+    The linearisation's shape M_lin (Lyapunov with Q = I) ignores where kappa < 0, so kappa - t (1 - z'Mz) SOS
+    (``_kappa_on_outer_set``) fails on every scale of it long before the decrease does (nonlinear-spiral's V <->
+    kappa alternation: gamma_min 6.845 with M_lin only, every solve below failing on that identity alone). One
+    small SDP per gamma, linear in (N, t): kappa - t + z'Nz SOS (kappa >= 0 on {z'Nz <= t}), (J + (lambda/2) I)'N
+    + N (J + (lambda/2) I) <= 0 (z'Nz decreases along the linearisation: a W-like shape), z0'Nz0 <= t (x0 in it),
+    maximising t - z0'Nz0 (x0 deep inside). Returns (M, c, label) with M = N / z0'Nz0 (x0 on its unit level) and
+    c over ``KAPPA_SHAPE_FRACTIONS`` of the largest scale t / z0'Nz0 the kappa identity allows, or [] when the SDP
+    fails. Only the shape is chosen here: the composite's own identities are solved and checked as for M_lin."""
+    names = loop.variables
+    n = len(names)
+    prog = SOSProgram(names, margin=GRAM_MARGIN, name="outer shape for kappa >= 0 on B")
+    linear_basis = np.eye(n, dtype=np.int64)
+    zNz, _ = prog.sos_poly(linear_basis, name="N")
+    t = prog.scalar("t", nonneg=True)
+    z = Polynomial.variables_of(names)
+    shifted = J + 0.5 * lam * np.eye(n)
+    flow = [sum((float(shifted[i, j]) * z[j] for j in range(n) if shifted[i, j]), Polynomial.zero(names))
+            for i in range(n)]
+    decrease = sum((zNz.diff(names[i]) * flow[i] for i in range(n)), Polynomial.zero(names))
+    prog.add_sos(-1.0 * decrease, basis=linear_basis, name="N decreases along J")
+    prog.add_sos(loop.kappa_ref - t + zNz, name="kappa >= 0 on {z'Nz <= t}")
+    at_z0 = zNz.subs({v: float(x) for v, x in zip(names, z0)})  # affine in the decisions N
+    prog.add_nonneg(t - at_z0, name="x0 in {z'Nz <= t}")
+    prog.maximize(t - at_z0)
+    result = prog.solve(time_limit=TIME_LIMIT)
+    if not result.feasible:
+        return []
+    t_value = result.value(t)
+    N = result.value(zNz)
+    N = np.array([[float(N.diff(a).diff(b).evaluate(np.zeros(n))) * 0.5 for b in names] for a in names])
+    level = float(z0 @ N @ z0)
+    if not (level > 0 and t_value > level and np.all(np.linalg.eigvalsh(N) > 0)):
+        return []
+    largest = t_value / level
+    scales = dict.fromkeys(max(1.0, f * largest) for f in KAPPA_SHAPE_FRACTIONS)  # in order, without repeats
+    return [(N / level, c, f"outer B = {{z'M_kappa z <= {c:.4g}}} (kappa-shaped; kappa >= 0 up to {largest:.4g})")
+            for c in scales]
 
 
 def _region_settings(cp: CompositeProgram, tau2_grid: Sequence[float]) -> list[dict]:

@@ -46,6 +46,14 @@ OUTER_GRID = (2.0, 1.25, 5.0)
 target (x0 on its unit level, or the zero-dynamics target inside its unit level)."""
 
 
+KAPPA_SHAPE_FRACTIONS = (0.5, 0.25, 0.9)
+
+
+"""polynomial kappa >= 0 on a region only, x0 target: the kappa-shaped outer ellipsoids B tried, as fractions of the
+largest scale on which kappa >= 0 holds (``certify.gamma.composite._kappa_outer_shapes``; a scale below 1 is
+raised to 1, x0's level)."""
+
+
 ZD_TARGET_FRACTION = 0.25
 
 
