@@ -266,7 +266,8 @@ def _polynomial_settings(cp: CompositeProgram, s: float, lam: float, z0) -> tupl
         L = np.linalg.cholesky(np.linalg.inv(Y))
         M0 = M0 / float(np.linalg.eigvalsh(L.T @ M0[r:, r:] @ L).max())
     out = []
-    for M1, c, label in [(M0, c, f"outer B = {{z'M_lin z <= {c:g}}}") for c in OUTER_GRID] + shapes:
+    # kappa-shaped B first: where kappa >= 0 is proved on a region only, M_lin's scales fail on kappa >= 0 on B
+    for M1, c, label in shapes + [(M0, c, f"outer B = {{z'M_lin z <= {c:g}}}") for c in OUTER_GRID]:
         M = M1 / c
         setting = {f"M_{i}_{j}": float(M[i, j]) for i in range(n) for j in range(i, n)}
         if cp.target != "x0":

@@ -46,7 +46,7 @@ OUTER_GRID = (2.0, 1.25, 5.0)
 target (x0 on its unit level, or the zero-dynamics target inside its unit level)."""
 
 
-KAPPA_SHAPE_FRACTIONS = (0.5, 0.25, 0.9)
+KAPPA_SHAPE_FRACTIONS = (0.9, 0.5)
 
 
 """polynomial kappa >= 0 on a region only, x0 target: the kappa-shaped outer ellipsoids B tried, as fractions of the

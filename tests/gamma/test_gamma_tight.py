@@ -202,11 +202,12 @@ def _spiral_kappa(data: dict):
     return (lambda a, b: float(kappa_w.evaluate(np.array([a, b]) - eta_e))), eta_e
 
 
-SPIRAL_RATIO_BOUND = {"square": 2.0, "alternation": 3.5}
+SPIRAL_RATIO_BOUND = {"square": 2.0, "alternation": 2.0}
 """Measured certified / linearisation-threshold ratios: the designed square 3.536 / 2.699 = 1.31 (region around
-the zero-dynamics target, x0 outside); the V <-> kappa alternation's kappa (the default since the escalation)
-6.845 / 2.042 = 3.35, with x0 inside {W <= 1}: one quadratic W over a region two orders of magnitude larger
-(our RK4 of ``_spiral_field`` from x0 converges for gamma >= about 2.1)."""
+the zero-dynamics target, x0 outside); the V <-> kappa alternation's kappa (the default since the escalation), with
+x0 inside {W <= 1}: 6.845 / 2.042 = 3.35 with the linearisation's outer shape B only, 3.856 / 2.033 = 1.90 with the
+kappa-shaped B (certify.gamma.composite._kappa_outer_shapes; our RK4 of ``_spiral_field`` from x0 converges for
+gamma >= about 2.1)."""
 
 
 def test_polynomial_kappa_gamma_min_is_sound_and_within_bound_of_the_linearisation_threshold():
@@ -314,3 +315,44 @@ def test_saturated_polynomial_kappa_in_one_dimension_against_the_hand_threshold(
         k4 = f(x + dt * k3)
         x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     assert abs(x[1] - z_e) < 1e-3
+
+
+def _rk4_converges(f, x, dt: float = 1e-3, t_final: float = 60.0) -> np.ndarray:
+    """RK4 of x' = f(x) from x; returns x(t_final)."""
+    for _ in range(int(t_final / dt)):
+        k1 = f(x)
+        k2 = f(x + dt / 2 * k1)
+        k3 = f(x + dt / 2 * k2)
+        k4 = f(x + dt * k3)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+def test_alternated_kappa_composite_is_checked_sound_and_within_two():
+    """nonlinear-spiral by default (kappa from the V <-> kappa alternation, >= 0 proved on a region only): the
+    composite's outer set B is shaped by kappa >= 0 (issue 15 item 6), x0 lies in {W <= 1}, the certificate passes
+    ``certify check`` and fails it with one number of B edited, gamma_min is not below the linearisation threshold
+    (Jacobian of ``_spiral_field``, written by hand) and within 2 of it, and our RK4 from x0 at gamma_min converges."""
+    import copy
+    import json
+
+    import certify as cf
+    from certify.certificate.check import check_certificate
+
+    problem = cf.load_problem(PROBLEMS / "nonlinear-spiral.toml")
+    data = json.loads(cf.certify(problem, validation=False).dumps())
+    kappa_ref, eta_e = _spiral_kappa(data)
+    assert "K" not in data["kappa"] and data["gamma"]["x0_in_region"] is True
+    report = check_certificate(data)
+    assert report.passed, report.failures()
+    tampered = copy.deepcopy(data)
+    tampered["gamma"]["composite"]["outer"]["M"][2][2] *= 0.9
+    assert not check_certificate(tampered).passed
+    certified = float(data["gamma"]["gamma_min"])
+    threshold = _linearisation_threshold(certified, kappa_ref, eta_e)
+    print(f"nonlinear-spiral (alternation, fresh): certified {certified:.4g}, linearisation threshold "
+          f"{threshold:.4g}, ratio {certified / threshold:.3f}")
+    assert certified >= threshold * (1 - 0.011) and certified / threshold <= SPIRAL_RATIO_BOUND["alternation"]
+    f = _spiral_field(certified, kappa_ref, eta_e)
+    x_end = _rk4_converges(f, np.array(problem.x0, dtype=float))
+    assert np.abs(f(x_end)).max() < 1e-4 and abs(x_end[2] - eta_e[0]) < 1e-2 and abs(x_end[3] - eta_e[1]) < 1e-2
