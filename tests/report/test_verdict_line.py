@@ -7,7 +7,7 @@ import pytest
 from certify.report.verdict_line import cbf_part, filter_part
 
 SPIRAL_LIKE = {  # the claims of nonlinear-spiral with kappa_alternations = 0 (the designed square: a composite W at one
-    # gamma, x0 outside; the default escalates to the alternation's kappa, 6.845 with x0 inside: SPIRAL_DEFAULT)
+    # gamma, x0 outside; the default escalates to the alternation's kappa, 3.856 with x0 inside: SPIRAL_DEFAULT)
     "verdict": "certified", "condition": "positive-feedback", "kappa": {"expression": "eta1**2"},
     "gamma": {"x0_in_region": False},
     "claims": [{"kind": "zero-dynamics", "region": {"kind": "sublevel", "rho": 0.1}},
@@ -19,7 +19,7 @@ SPIRAL_LIKE = {  # the claims of nonlinear-spiral with kappa_alternations = 0 (t
 SPIRAL_DEFAULT = SPIRAL_LIKE | {"gamma": {"x0_in_region": True},
                                 "claims": [SPIRAL_LIKE["claims"][0],
                                            {"kind": "full-state", "region": {"kind": "sublevel", "rho": 1.0},
-                                            "gamma": {"kind": "at", "values": [6.8450121]}}]}
+                                            "gamma": {"kind": "at", "values": [3.8555271]}}]}
 
 
 def _run(**changes):
@@ -63,9 +63,9 @@ def test_the_escalated_default_states_its_own_gamma_and_x0_inside():
     """nonlinear-spiral's default certificate carries one kappa (the alternation's): the verdict line states its
     gamma_min, and the filter part points to it as certified from x0."""
     assert cbf_part(SPIRAL_DEFAULT) == ("CBF minimum phase: certified (positive feedback; full state bounded at "
-                                        "gamma = 6.845, from a region of x)")
+                                        "gamma = 3.856, from a region of x)")
     diverged = filter_part(SPIRAL_DEFAULT | {"validation": {"filter_from_x0": _run(bounded=False)}})["text"]
-    assert "at gamma = 6.845 (certified bounded from x0" in diverged and "does not contain x0" not in diverged
+    assert "at gamma = 3.856 (certified bounded from x0" in diverged and "does not contain x0" not in diverged
 
 
 def test_a_sampled_safety_violation_is_unsafe_not_unbounded():
