@@ -25,6 +25,7 @@ from helpers import scratch_dir
 
 SUITE = Path(__file__).resolve().parents[1] / "system" / "nonlinear_suite"
 SATURATED_LINE = "max(0, p): p and the flows of both pieces are the float form of the re-derived zero dynamics"
+EXACT_FLOW_LINE = "proof.flow is the float rounding of the re-derived zero dynamics under kappa, rebuilt exactly"
 KAPPA_LINE = "kappa >= 0: the proof's kappa(w) is the float rounding of the certificate's kappa"
 FLOW_LINE = "proof.flow is the re-derived zero dynamics under kappa, rebuilt exactly in the proof's coordinates at the " \
             "stored z_e"
@@ -97,13 +98,17 @@ def test_a_saturated_coefficient_edit_below_the_sampling_tolerance_fails(certifi
 
 
 def test_kappa_and_flow_at_a_float_equilibrium_are_checked_exactly(certificates):
-    """The alternation's kappa has decimal coefficients and z' = z + z^3 + kappa(z) an irrational rest point:
-    kappa(w) at the stored z_e is exact (kappa >= 0 needs no rest point), the flow exact but for its constant."""
+    """The alternation's kappa: kappa(w) in the stored coordinates is exact (kappa >= 0 needs no rest point), and
+    the flow is exact: at the stored z_e but for its constant where z' = z + z^3 + kappa(z) has an irrational rest
+    point (a kappa with decimal coefficients), or wholly, where the synthesis rationalised kappa so that the
+    equilibrium is an exact rational point (the escalation does, certify.synthesis.kappa_alternation)."""
     data = certificates["cubic-designed-alternation"]
     checks = _checks(data)
     assert all(ok for _, ok, _ in checks), [c for c in checks if not c[1]]
     assert any(name.startswith(KAPPA_LINE) and name.endswith("(exact)") for name, _, _ in checks)
-    assert any(name.startswith(FLOW_LINE) for name, _, _ in checks)
+    flow_lines = [name for name, _, _ in checks if name.startswith(FLOW_LINE) or
+                  (name.startswith(EXACT_FLOW_LINE) and name.endswith("(exact)"))]
+    assert len(flow_lines) == 1
     assert not any("sampled" in name and ("kappa(w)" in name or "proof.flow" in name) for name, _, _ in checks)
     bad = copy.deepcopy(data)
     bad["proof"]["kappa_nonnegative"]["polynomial"]["coefficients"][0] *= 1 + 1e-11
@@ -112,7 +117,7 @@ def test_kappa_and_flow_at_a_float_equilibrium_are_checked_exactly(certificates)
     flow = bad["proof"]["flow"][0]["coefficients"]
     i = max(range(len(flow)), key=lambda j: abs(flow[j]))
     flow[i] *= 1 + 1e-11
-    assert any(name.startswith(FLOW_LINE) for name in _failed(bad))
+    assert flow_lines[0] in _failed(bad)
 
 
 def test_a_flow_that_vanishes_at_the_stored_shift_is_the_exact_one(certificates):
