@@ -28,7 +28,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--synthesis", action="append", default=[], metavar="KEY=VALUE",
                         help="override a [synthesis] setting: v_degree=2,4 multiplier_degree=2 cone=sos|sdsos|dsos "
                              "time_budget=SECONDS alternations=N kappa_alternations=N kappa_degree=D alternation_time=SECONDS "
-                             "(repeatable)")
+                             "(repeatable; kappa_alternations unset: automatic, the V <-> kappa alternation runs when the "
+                             "designed kappa's region misses eta(x0); 0: never)")
     return parser
 
 
