@@ -27,9 +27,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "refinement is a fixed number of bisection steps, so reruns give the same gamma_min)")
     parser.add_argument("--synthesis", action="append", default=[], metavar="KEY=VALUE",
                         help="override a [synthesis] setting: v_degree=2,4 multiplier_degree=2 cone=sos|sdsos|dsos "
-                             "time_budget=SECONDS alternations=N kappa_alternations=N kappa_degree=D alternation_time=SECONDS "
-                             "(repeatable; kappa_alternations unset: automatic, the V <-> kappa alternation runs when the "
-                             "designed kappa's region misses eta(x0); 0: never)")
+                             "time_budget=SECONDS alternations=N kappa_alternations=N kappa_degree=D "
+                             "alternation_time=SECONDS (repeatable; kappa_alternations unset: automatic, the "
+                             "V <-> kappa alternation runs when the designed kappa's region misses eta(x0); 0: never)")
     return parser
 
 
