@@ -75,3 +75,29 @@ def bundled_run() -> tuple[Path, tuple[dict, ...], tuple[str, ...]]:
             continue
         records.append(json.loads(buffer.getvalue()))
     return out, tuple(records), tuple(failures)
+
+
+INTERNAL_STATE_PROBLEM = """
+[problem]
+name = "{name}"
+[system]
+states = ["x1", {states}]
+inputs = ["u"]
+[dynamics]
+f = ["0", {f}]
+g = [["1"], {g}]
+[cbf]
+h = "x1"
+gamma = [1]
+[domain]
+bounds = {{ x1 = [0, 2], {bounds} }}
+[reference]
+u = ["-x1"]
+[simulation]
+x0 = [0.5, {x0}]
+t_final = 5.0
+dt = 0.01
+"""
+"""A relative-degree-1 problem (h = x1, x1' = u) whose internal states, dynamics f, input columns g, bounds and
+x0 are filled in by str.format: states, f, g, bounds, x0 (and name). Its zero dynamics are the internal rows at
+x1 = 0, with mu entering through g."""

@@ -26,6 +26,8 @@ from certify.certificate.robust_equilibrium import IntervalPolynomial, robust_ab
 from certify.model.problem import problem_from_text
 from certify.synthesis.verdict import certify_problem
 
+from helpers import INTERNAL_STATE_PROBLEM
+
 IDENTITY = {"name": "p", "basis": [[1, 0], [0, 1]], "gram": [["1", "0"], ["0", "1"]]}
 
 
@@ -51,28 +53,6 @@ def test_shift_by_an_interval_holds_every_shifted_polynomial():
     assert exact_of(mpmath.iv.mpf(0.25).a) == Fraction(1, 4)
 
 
-PROBLEM = """
-[problem]
-name = "{name}"
-[system]
-states = ["x1", {states}]
-inputs = ["u"]
-[dynamics]
-f = ["0", {f}]
-g = [["1"], {g}]
-[cbf]
-h = "x1"
-gamma = [1]
-[domain]
-bounds = {{ x1 = [0, 2], {bounds} }}
-[reference]
-u = ["-x1"]
-[simulation]
-x0 = [0.5, {x0}]
-t_final = 5.0
-dt = 0.01
-"""
-
 SQRT2 = ("sqrt2-fixed", '"a", "b"', '"-a + x1", "2 - b**2"', '["0"], ["0"]', "a = [-1, 1], b = [0.5, 3]", "0.1, 1.5")
 PENDULUM = ("pendulum-offset", '"a", "b", "c"', '"b", "-sin(a) - b + 0.3", "-c + x1"', '["0"], ["0"], ["0"]',
             "a = [-1, 1], b = [-1, 1], c = [-1, 3]", "0.1, 0.1, 0.5")
@@ -81,7 +61,7 @@ PENDULUM = ("pendulum-offset", '"a", "b", "c"', '"b", "-sin(a) - b + 0.3", "-c +
 @pytest.fixture(scope="module")
 def sqrt2() -> dict:
     name, states, f, g, bounds, x0 = SQRT2
-    text = PROBLEM.format(name=name, states=states, f=f, g=g, bounds=bounds, x0=x0)
+    text = INTERNAL_STATE_PROBLEM.format(name=name, states=states, f=f, g=g, bounds=bounds, x0=x0)
     return json.loads(certify_problem(problem_from_text(text, source=name)).dumps())
 
 
@@ -144,7 +124,7 @@ def test_a_proved_but_wide_box_or_an_edited_gram_fails_the_robust_test(sqrt2):
 
 def test_recast_pendulum_offset_is_proved_about_asin_three_tenths():
     name, states, f, g, bounds, x0 = PENDULUM
-    text = PROBLEM.format(name=name, states=states, f=f, g=g, bounds=bounds, x0=x0)
+    text = INTERNAL_STATE_PROBLEM.format(name=name, states=states, f=f, g=g, bounds=bounds, x0=x0)
     data = json.loads(certify_problem(problem_from_text(text, source=name)).dumps())
     assert data["verdict"] == "certified" and data["proof"]["equilibrium"]["kind"] == "enclosure"
     mu = float(Fraction(data["proof"]["equilibrium"]["mu"]))

@@ -25,29 +25,9 @@ from certify.model.problem import problem_from_text
 from certify.synthesis.exact_equilibrium import rational_equilibrium
 from certify.synthesis.verdict import certify_problem
 
-e1, e2 = sympy.symbols("eta1 eta2", real=True)
+from helpers import INTERNAL_STATE_PROBLEM
 
-PROBLEM = """
-[problem]
-name = "{name}"
-[system]
-states = ["x1", {states}]
-inputs = ["u"]
-[dynamics]
-f = ["0", {f}]
-g = [["1"], {g}]
-[cbf]
-h = "x1"
-gamma = [1]
-[domain]
-bounds = {{ x1 = [0, 2], {bounds} }}
-[reference]
-u = ["-x1"]
-[simulation]
-x0 = [0.5, {x0}]
-t_final = 5.0
-dt = 0.01
-"""
+e1, e2 = sympy.symbols("eta1 eta2", real=True)
 
 
 def _zd(q, eta) -> ZeroDynamics:
@@ -56,7 +36,7 @@ def _zd(q, eta) -> ZeroDynamics:
 
 
 def _certificate(name, states, f, g, bounds, x0) -> dict:
-    text = PROBLEM.format(name=name, states=states, f=f, g=g, bounds=bounds, x0=x0)
+    text = INTERNAL_STATE_PROBLEM.format(name=name, states=states, f=f, g=g, bounds=bounds, x0=x0)
     return json.loads(certify_problem(problem_from_text(text, source=name)).dumps())
 
 
