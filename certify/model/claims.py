@@ -32,6 +32,7 @@ from fractions import Fraction
 from typing import Any
 
 from certify.model.bounded_claims import bounded_claims, input_set_text
+from certify.model.readable import kappa_text, readable_polynomial
 
 CLAIM_KINDS = ("zero-dynamics", "full-state", "not-minimum-phase", "filter-feasibility", "bounded-zero-dynamics",
                "bounded-full-state")
@@ -85,7 +86,7 @@ def _zero_dynamics_claim(data: dict) -> dict:
         law = f"the constant barrier input mu = mu_e = {_fmt(mu_e)}"
         definition = "Def. 3, fixed virtual input" if condition != "closed-loop" else "Def. 6, closed loop"
     else:
-        law = f"the nonnegative feedback mu = kappa(eta) = {kappa.get('expression')}" + (
+        law = f"the nonnegative feedback mu = kappa(eta) {kappa_text(kappa.get('expression'))}" + (
             " (at the problem's gamma)" if "gamma" in str(kappa.get("expression")) else "")
         definition = "Def. 4, positive feedback" if condition != "closed-loop" else "Def. 6, closed loop"
     target = f"eta_e = {_fmt(eta_e)}"
@@ -176,9 +177,12 @@ def _law_at(kappa: dict, composite: dict, gamma: float) -> str:
         return (f"mu = mu_e (gamma/{gamma_ref:g})^{power} = {mu_e * s**power:.6g}" if power else f"mu = mu_e = {mu_e:.6g}")
     if expression and "gamma" in expression:
         return f"mu = kappa(eta) = {expression} (gamma = {gamma:.5g})"
+    shown, rounded = readable_polynomial(expression)
+    if power and rounded:
+        return f"mu = (gamma/{gamma_ref:g})^{power} kappa(eta) = {s**power:.6g} kappa(eta), kappa(eta) {kappa_text(expression)}"
     if power:
         return f"mu = (gamma/{gamma_ref:g})^{power} kappa(eta) = {s**power:.6g} ({expression})"
-    return f"mu = kappa(eta) = {expression}"
+    return f"mu = kappa(eta) {kappa_text(expression)}"
 
 
 REFUTATION_TOLERANCE = 1e-9

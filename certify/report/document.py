@@ -26,6 +26,7 @@ from certify.certificate.io import write_atomic  # one writer for every output
 from certify.model.problem import Problem
 from certify.report.input_bounds import input_bounds_blocks
 from certify.report.verdict_line import verdict_lines
+from certify.model.readable import kappa_text
 
 # ----------------------------------------------------------------------------------------
 # blocks: the common form of both renderings
@@ -243,7 +244,7 @@ def normal_form_markdown(nf: NormalForm) -> str:
 def _numbers_blocks(c: Certificate) -> list[Block]:
     rows: list[tuple[str, ...]] = [("verdict", f"{c.verdict} ({c.condition or 'no condition'})"), ("method", c.method)]
     if c.kappa:
-        rows.append(("kappa(eta)", f"{c.kappa.get('expression')} ({c.kappa.get('kind')})"))
+        rows.append(("kappa(eta)", f"{kappa_text(c.kappa.get('expression')).removeprefix('= ')} ({c.kappa.get('kind')})"))
     if c.mu_e is not None:
         rows.append(("mu_e", _fmt(c.mu_e, 6)))
     if c.eta_e is not None:

@@ -12,6 +12,7 @@ from typing import Any
 from certify.analysis.normal_form import NormalForm
 from certify.model.certificate import Certificate
 from certify.report.document import headline, normal_form_markdown, normal_form_math
+from certify.model.readable import kappa_text
 
 
 def normal_form_latex(nf: NormalForm) -> str:
@@ -32,7 +33,7 @@ def certificate_summary_markdown(certificate: Certificate) -> str:
     c = certificate
     rows = [("verdict", f"**{c.verdict}**" + (f" ({c.condition})" if c.condition else "")), ("method", c.method)]
     if c.kappa:
-        rows.append(("kappa(eta)", f"`{c.kappa.get('expression')}`"))
+        rows.append(("kappa(eta)", f"`{kappa_text(c.kappa.get('expression')).removeprefix('= ')}`"))
     if c.V and "P" in c.V:
         rows.append(("V", f"quadratic, P = {fmt(c.V['P'])}, center = {fmt(c.V.get('center'))}"))
     elif c.V and "expression" in c.V:

@@ -23,6 +23,7 @@ import scipy.linalg
 import sympy
 
 from certify.model.certificate import Certificate
+from certify.model.readable import kappa_text
 from certify.errors import CertifyError
 from certify.synthesis.kappa import gamma_scaling, negative_on_domain, negative_text
 from certify.synthesis.lipschitz import lipschitz_phi
@@ -199,7 +200,7 @@ def _certify_kappa(nf, zd, kappa, eta_e, bounds, constraints, described, say, *,
         scaling = gamma_scaling(nf)
         return Certificate(
             problem=nf.problem.name, verdict="certified", condition="positive-feedback", method="sos-positive-feedback",
-            reason=(f"the feedback kappa(eta) = {sympy.sstr(sympy.expand(kappa))} ({nonneg_reason}) makes the zero "
+            reason=(f"the feedback kappa(eta) {kappa_text(sympy.sstr(sympy.expand(kappa)))} ({nonneg_reason}) makes the zero "
                     f"dynamics converge to eta_e = {np.round(eta_e, 6).tolist()} (mu_e = kappa(eta_e) = {mu_at:.6g}): the "
                     f"degree-{degree} V decreases at rate >= {found.epsilon:g} |w|^2 on {region_text} (Def. 4, regional);"
                     " the full CBF-filtered system needs gamma large enough (Theorem 2; see gamma_min)"),
