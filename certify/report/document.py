@@ -357,7 +357,8 @@ def _validation_blocks(c: Certificate) -> list[Block]:
     if run:
         blocks.append(Block("table", rows=(
             ("filter from x0", "value"), ("controller", f"{run.get('controller')} ({run.get('description', '')})"),
-            ("x0", _fmt(run.get("x0"))), ("horizon", f"{_fmt(run.get('t_final'))} s, dt = {_fmt(run.get('dt'))} s"),
+            ("x0", _fmt(run.get("x0"))), ("horizon", f"{_fmt(run.get('t_final'))} s, dt = {_fmt(run.get('dt'))} s"
+                                                 + (f" ({run['horizon_rule']})" if run.get("horizon_rule") else "")),
             ("step", run.get("dt_rule") or "-"),
             ("min h", _fmt(run.get("min_h"))), ("max |eta|", _fmt(run.get("max_abs_eta"))),
             ("final state", _fmt(run.get("final_state"))), ("bounded", f"{_fmt(run.get('bounded'))} "

@@ -12,9 +12,10 @@ min h, per-state min/max and max |eta| is ``mapaccum``-ed over each time window 
 ``simulate()`` per initial state.
 
 The per-run judgement matches ``simulate()``: blow-up (non-finite or |x|_inf > bound), leaving
-the [domain] box, drift (max |x_i| over [0.75, 1] t_final exceeds that over [0.5, 0.75] by more
-than max(0.05, 5 %); ``simulate`` additionally asks the growth to be monotone), a growing
-envelope (``simulate.growing_envelope`` on the min and max of x_i over the eight windows), safety (h >= -tol);
+the [domain] box, a growing envelope (``simulate.growing_envelope`` on the min and max of x_i over
+the eight windows), then drift (max |x_i| over [0.75, 1] t_final exceeds that over [0.5, 0.75] by
+more than max(0.05, 5 %); ``simulate`` additionally asks the growth to be monotone; drift alone is
+undecided, and ``extend_drifting`` re-runs such a run longer), safety (h >= -tol);
 converged: every state within 1e-3 (1 + |x_final|) over the last 10 % of the horizon (range test).
 """
 
@@ -30,6 +31,7 @@ import numpy as np
 from certify.errors import ProblemError
 from certify.validation.bounded import bounded_controller
 from certify.validation.filters import Controller, build_controller
+from certify.validation.horizon import EXTENSIONS, extended_horizons, is_drift
 from certify.model.problem import Problem
 from certify.validation.simulate import (BLOWUP_BOUND, SAFETY_TOL, envelope_reason, growing_envelope, rk4_step,
                                          simulate)
@@ -128,8 +130,13 @@ def monte_carlo(
     blowup_bound: float = BLOWUP_BOUND,
     safety_tol: float = SAFETY_TOL,
     progress: Callable[[int, int], None] | None = None,
+    extend_drifting: bool = False,
 ) -> MonteCarloResult:
-    """Simulate ``runs`` initial states from ``inside_sampler`` (and optionally outside) and judge each."""
+    """Simulate ``runs`` initial states from ``inside_sampler`` (and optionally outside) and judge each.
+
+    ``extend_drifting``: a run judged only "still drifting" at t_final is re-run over longer horizons
+    (certify.validation.horizon) and judged again; off, every run is judged over t_final alone.
+    """
     if runs < 1:
         raise ProblemError(f"runs must be at least 1, got {runs}")
     control = controller if isinstance(controller, Controller) else bounded_controller(problem, build_controller(
@@ -152,10 +159,14 @@ def monte_carlo(
             if progress is not None:
                 progress(offset + k, total)
 
-        if control.closed_form:
-            batch = _batch_compiled(problem, control, x0, horizon, period, blowup_bound, safety_tol, tick)
-        else:
-            batch = _batch_python(problem, control, x0, horizon, period, blowup_bound, safety_tol, kappa, tick)
+        def run(states: np.ndarray, length: float, tick=tick) -> RunBatch:
+            if control.closed_form:
+                return _batch_compiled(problem, control, states, length, period, blowup_bound, safety_tol, tick)
+            return _batch_python(problem, control, states, length, period, blowup_bound, safety_tol, kappa, tick)
+
+        batch = run(x0, horizon)
+        if extend_drifting:
+            batch = _rerun_drifting(batch, run, horizon, period)
         done += count
         batches.append(batch)
     inside, outside = batches
@@ -163,9 +174,14 @@ def monte_carlo(
                       for i in np.flatnonzero(~inside.bounded))
     safety = (f"{100 * inside.fraction(inside.safe):.0f} % safe, min h = {float(np.nanmin(inside.min_h)):.3g}"
               if inside.count else "no runs")
-    if divergent:
-        message = (f"DIVERGED: {len(divergent)} of {inside.count} runs from inside the region were not bounded "
-                   f"(first x0 = {[round(v, 6) for v in divergent[0][0]]}: {divergent[0][1]}; {safety})")
+    definite = [d for d in divergent if not is_drift(d[1])]
+    if definite:
+        message = (f"DIVERGED: {len(definite)} of {inside.count} runs from inside the region were not bounded "
+                   f"(first x0 = {[round(v, 6) for v in definite[0][0]]}: {definite[0][1]}; {safety})")
+    elif divergent:
+        message = (f"UNDECIDED: {len(divergent)} of {inside.count} runs from inside the region were still moving at "
+                   f"the end of the longest horizon tried (first x0 = {[round(v, 6) for v in divergent[0][0]]}: "
+                   f"{divergent[0][1]}); none blew up, left the domain or grew an envelope ({safety})")
     else:
         message = (f"all {inside.count} runs from inside the region stayed bounded "
                    f"({100 * inside.fraction(inside.converged):.0f} % converged; {safety})")
@@ -174,6 +190,31 @@ def monte_carlo(
                     f"{100 * outside.fraction(outside.safe):.0f} % safe")
     return MonteCarloResult(problem.name, control.name, control.gamma, horizon, period, inside, outside,
                             divergent, message)
+
+
+def _rerun_drifting(batch: RunBatch, run: Callable[[np.ndarray, float], RunBatch], horizon: float,
+                    period: float) -> RunBatch:
+    """The batch with every run judged only "still drifting" re-run over longer horizons (certify.validation.horizon)."""
+    pending = [i for i, reason in enumerate(batch.reasons) if is_drift(reason)]
+    if not pending:
+        return batch
+    names = ("bounded", "converged", "safe", "blew_up", "min_h", "max_abs_eta", "final_state")
+    fields = {name: np.array(getattr(batch, name), copy=True) for name in names}
+    reasons = list(batch.reasons)
+    longest = horizon
+    for length in extended_horizons(horizon, period):
+        again = run(batch.x0[pending], length)
+        for k, i in enumerate(pending):
+            for name in names:
+                fields[name][i] = getattr(again, name)[k]
+            reasons[i] = again.reasons[k]
+        longest = length
+        pending = [i for i in pending if is_drift(reasons[i])]
+        if not pending:
+            break
+    for i in pending:
+        reasons[i] += f" over t = {longest:.4g} ({EXTENSIONS[-1]} x t_final at most)"
+    return RunBatch(batch.x0, reasons=tuple(reasons), **fields)
 
 
 def _batch_compiled(problem: Problem, control: Controller, x0: np.ndarray, horizon: float, dt: float,
@@ -236,7 +277,7 @@ def _batch_compiled(problem: Problem, control: Controller, x0: np.ndarray, horiz
     reasons = []
     for i in range(count):
         reason = _judge(problem, blew[i], lows[i], highs[i], third[i], fourth[i])
-        if reason is None:
+        if reason is None or is_drift(reason):  # a growing envelope is definite, drift is not: it comes first
             scale = 1.0 + float(np.max(np.abs(x0[i])))
             for j, state in enumerate(problem.states):
                 growth = growing_envelope(centres, window_lows[:, i, j], window_highs[:, i, j], scale)

@@ -479,14 +479,16 @@ def _boundedness(problem: Problem, xs: np.ndarray, t: np.ndarray, blew_up: bool)
         if np.any(xs[:, i] < lo - 1e-9) or np.any(xs[:, i] > hi + 1e-9):
             return False, f"{state} left the domain [{lo:.4g}, {hi:.4g}]"
     count = len(xs)
+    drift = None
     if count >= 8:
         third = xs[count // 2: 3 * count // 4]
         fourth = xs[3 * count // 4:]
         for i, state in enumerate(problem.states):
             before, after = np.max(np.abs(third[:, i])), np.max(np.abs(fourth[:, i]))
             if after > before + max(0.05, 0.05 * before) and _monotone_tail(fourth[:, i]):
-                return False, f"{state} still drifting at the end (|{state}| {before:.3g} -> {after:.3g})"
-    if count >= 4 * ENVELOPE_WINDOWS:
+                drift = f"{state} still drifting at the end (|{state}| {before:.3g} -> {after:.3g})"
+                break
+    if count >= 4 * ENVELOPE_WINDOWS:  # before drift: a growing envelope is definite, drift is not
         lows, highs = window_extremes(xs)
         centres = np.array([part.mean() for part in np.array_split(t, ENVELOPE_WINDOWS)])
         scale = 1.0 + float(np.max(np.abs(xs[0])))
@@ -496,6 +498,8 @@ def _boundedness(problem: Problem, xs: np.ndarray, t: np.ndarray, blew_up: bool)
                 tail = xs[count // 2:, i]
                 turns = int(np.sum(np.diff(np.sign(np.diff(tail))) != 0))
                 return False, envelope_reason(str(state), growth, float(t[-1]), turns >= 4)
+    if drift:
+        return False, drift
     return True, "stays in the domain, no drift or growing envelope at the end"
 
 

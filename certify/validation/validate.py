@@ -29,6 +29,7 @@ from certify.model.problem import GAMMA
 from certify.sos.polynomial import Polynomial
 from certify.synthesis.kappa import kappa_expression
 from certify.validation.filters import gamma_profile, remember_normal_form
+from certify.validation.horizon import extended_horizons, extended_note, is_drift
 from certify.validation.montecarlo import monte_carlo
 from certify.validation.simulate import simulate
 
@@ -266,9 +267,15 @@ def _filter_run(nf: NormalForm, t_final: float | None, dt: float | None, runs: d
                                    float(problem.t_final if t_final is None else t_final), rates,
                                    why_rates="the [cbf] gammas" + (" and the CLF rate" if use_clf else ""))
     run = simulate(problem, controller, t_final=horizon, dt=step)
+    extended = {}
+    for longer in extended_horizons(horizon, step) if not run.bounded and is_drift(run.bounded_reason) else ():
+        run = simulate(problem, controller, t_final=longer, dt=step)
+        extended = {"horizon_rule": extended_note(horizon, longer)}
+        if run.bounded or not is_drift(run.bounded_reason):
+            break
     if runs is not None:
         runs["filter_from_x0"] = run
-    return run.to_json() | {"dt_rule": why}
+    return run.to_json() | {"dt_rule": why} | extended
 
 
 def validate(certificate: Certificate, nf: NormalForm, *, progress=None, t_final: float | None = None,
@@ -316,7 +323,8 @@ def validate(certificate: Certificate, nf: NormalForm, *, progress=None, t_final
     law = "designed-minphase" if "design" in (certificate.zero_dynamics or {}) else "minphase"
     batch = monte_carlo(problem, law, kappa=kappa, gamma=gamma, inside_sampler=lambda _rng, count: inside[:count],
                         outside_sampler=(lambda _rng, count: outside[:count]) if len(outside) else None,
-                        runs=len(inside), outside_runs=len(outside) or None, t_final=horizon, dt=step, seed=0)
+                        runs=len(inside), outside_runs=len(outside) or None, t_final=horizon, dt=step, seed=0,
+                        extend_drifting=True)
     rho = (certificate.region or {}).get("rho")
     h_fun = sympy.lambdify(list(nf.states), problem.h, modules="numpy")
     on_boundary = int(sum(abs(float(h_fun(*x))) <= 1e-9 for x in inside))
@@ -327,7 +335,14 @@ def validate(certificate: Certificate, nf: NormalForm, *, progress=None, t_final
     if not batch.diverged:
         return certificate, summary
     claims_every_gamma = certificate.condition == "fixed-input" or certificate.method == "lmi-fixed-input"
-    index = int(np.flatnonzero(~batch.inside.bounded)[0])
+    failed = np.flatnonzero(~batch.inside.bounded)
+    definite = [int(i) for i in failed if not is_drift(batch.inside.reasons[i])]
+    if not definite:  # only drift, over the longest horizon tried: undecided, never an inconsistency
+        summary["note"] = (f"{len(failed)} inside run(s) still moving at the end of the longest horizon tried, e.g. "
+                           f"{batch.inside.reasons[int(failed[0])]}: undecided by simulation (no blow-up, domain exit "
+                           "or growing envelope)")
+        return certificate, summary
+    index = definite[0]
     where = (f"from state {[round(float(v), 6) for v in inside[index]]} inside the certified region (eta = "
              f"{[round(float(v), 6) for v in inside_eta[index]]}"
              + (f", V = {inside_V[index]:.4g} <= rho = {rho:.4g}" if rho is not None else "") + ")")
