@@ -13,6 +13,7 @@ from certify.model.problem import load_problem, problem_from_text
 from certify.pipeline.run import run_problem
 from certify.validation.horizon import EXTENSIONS, is_drift
 from certify.validation.montecarlo import monte_carlo
+from helpers import INTERNAL_STATE_PROBLEM
 
 HERE = Path(__file__).parent / "problems"
 
@@ -33,27 +34,9 @@ def test_a_slow_approach_stays_certified_and_bounded():
     assert not mc["diverged"] and "alarm" not in certificate.validation
 
 
-DRIFT = """
-[problem]
-name = "linear-drift"
-[system]
-states = ["x1", "x2"]
-inputs = ["u"]
-[dynamics]
-f = ["0", "1/5"]
-g = [["1"], ["0"]]
-[cbf]
-h = "x1"
-gamma = [1]
-[domain]
-bounds = { x1 = [0, 2] }
-[reference]
-u = ["-x1"]
-[simulation]
-x0 = [0.5, 0]
-t_final = 5.0
-dt = 0.01
-"""
+DRIFT = INTERNAL_STATE_PROBLEM.format(name="linear-drift", states='"x2"', f='"1/5"', g='["0"]',
+                                      bounds="x2 = [-1000, 1000]", x0="0")
+"""x2' = 1/5 whatever the input: x2(t) = x2(0) + t/5 by hand, unbounded and never leaving its wide box by t = 80."""
 
 
 def test_a_true_drift_stays_undecided_over_the_longest_horizon():
