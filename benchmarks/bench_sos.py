@@ -175,24 +175,33 @@ def run_certify(case, solver="auto"):
 
 # --------------------------------------------------------------------------- shared sympy model
 def sympy_model(case, poly_var):
-    """(list of sympy SOS expressions, objective symbol or None, extra SOS-constrained exprs)."""
+    """(list of sympy SOS expressions, objective symbol or None, extra SOS-constrained exprs, symbols fixed at 0).
+
+    The same program as :func:`run_certify` builds: for roa_top the multiplier s has degree 4 with every
+    coefficient of its quartic part a decision variable fixed at 0 by an equality constraint."""
     xs = case["xs"]
     kind = case["kind"]
     if kind == "lyap":
         v = poly_var("V", xs, 4, 2)
         n2 = sum(s**2 for s in xs)
         vdot = sum(sp.diff(v, s) * fi for s, fi in zip(xs, case["f"]))
-        return [sp.expand(v - 0.01 * n2), sp.expand(-vdot - 0.01 * n2)], None, []
+        return [sp.expand(v - 0.01 * n2), sp.expand(-vdot - 0.01 * n2)], None, [], []
     g = sp.Symbol("gamma")
     if kind == "bound":
-        return [sp.expand(case["p"] - g)], g, []
+        return [sp.expand(case["p"] - g)], g, [], []
     if kind == "bound_mult":
-        return [sp.expand((case["p"] - g) * case["mult"])], g, []
-    # roa_top: s of degree 4 with its quartic part 0 is exactly an SOS of degree 2 (Q's quadratic rows vanish)
+        return [sp.expand((case["p"] - g) * case["mult"])], g, [], []
     v = case["V"]
     vdot = sp.expand(sum(sp.diff(v, s) * fi for s, fi in zip(xs, case["f"])))
-    s = poly_var("s", xs, 2, 0)
-    return [sp.expand((v - g) * sum(t**2 for t in xs) - s * vdot)], g, [s]
+    s = poly_var("s", xs, 2 if kind == "roa" else 4, 0)
+    zero = [] if kind == "roa" else _top_coefficients(s, xs, 4)
+    return [sp.expand((v - g) * sum(t**2 for t in xs) - s * vdot)], g, [s], zero
+
+
+def _top_coefficients(poly, xs, degree):
+    """The coefficient symbols of ``poly``'s terms of total degree ``degree`` (a linear form in them)."""
+    p = sp.Poly(poly, *xs)
+    return [c for m, c in p.terms() if sum(m) == degree]
 
 
 def _coef_poly(prefix, xs, deg, mindeg):
@@ -206,10 +215,12 @@ def run_sumofsquares(case):
     from SumOfSquares import SOSProblem
 
     t0 = time.perf_counter()
-    exprs, g, extra = sympy_model(case, _coef_poly)
+    exprs, g, extra, zero = sympy_model(case, _coef_poly)
     prob = SOSProblem()
     for e in exprs + extra:
         prob.add_sos_constraint(e, list(case["xs"]), sparse=True)
+    for c in zero:
+        prob.add_constraint(prob.sym_to_var(c) == 0)
     if g is not None:
         prob.set_objective("max", prob.sym_to_var(g))
     t_build = time.perf_counter() - t0
@@ -248,7 +259,7 @@ def run_naive(case):
     """Full half-degree basis, m'Qm expanded by sympy, one cvxpy equality per monomial."""
     t0 = time.perf_counter()
     xs = case["xs"]
-    exprs, g, extra = sympy_model(case, _coef_poly)
+    exprs, g, extra, zero = sympy_model(case, _coef_poly)
     dec = {}
 
     def var_of(sym):
@@ -277,6 +288,7 @@ def run_naive(case):
                 else:
                     terms.append(float(c) * var_of(sym))
             cons.append(sum(terms) + const == 0)
+    cons += [var_of(c) == 0 for c in zero]
     objective = cp.Maximize(var_of(g)) if g is not None else cp.Minimize(0)
     prob = cp.Problem(objective, cons)
     prob.get_problem_data(cp.CLARABEL)  # compile, counted as build

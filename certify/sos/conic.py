@@ -62,9 +62,13 @@ class ConicForm:
     def _weights(self, theta: np.ndarray) -> np.ndarray:
         return np.concatenate([[1.0], np.asarray(theta, dtype=float)])
 
+    def matrix_data(self, theta: np.ndarray) -> np.ndarray:
+        """A(theta)'s values on the shared pattern (``indices``, ``indptr``)."""
+        return self._weights(theta) @ self.a_data
+
     def matrix(self, theta: np.ndarray) -> sp.csc_matrix:
         """A(theta) (nrows, nx), CSC with the shared pattern."""
-        return sp.csc_matrix((self._weights(theta) @ self.a_data, self.indices, self.indptr), shape=(self.nrows, self.nx))
+        return sp.csc_matrix((self.matrix_data(theta), self.indices, self.indptr), shape=(self.nrows, self.nx))
 
     def rhs(self, theta: np.ndarray) -> np.ndarray:
         return self._weights(theta) @ self.b_data

@@ -136,7 +136,7 @@ def _prepare(comp: _Compiled, solver: str, backend: str) -> None:
     comp.solver, comp.backend = solver, backend
     if backend == "clarabel" and "clarabel_cones" not in comp.cache:
         comp.cache["clarabel_cones"] = [_clarabel_cone(kind, size) for kind, size in comp.form.cones]
-        comp.cache["p_zero"] = sp.csc_matrix((comp.form.nx, comp.form.nx))
+        comp.cache["p_zero"] = _CscLists([], [], [0] * (comp.form.nx + 1), (comp.form.nx, comp.form.nx))
     elif backend == "cvxpy" and "cvxpy" not in comp.cache:
         comp.cache["cvxpy"] = _cvxpy_problem(comp.form, comp.param_names)
     if backend == "cvxpy":
@@ -176,6 +176,27 @@ def _clarabel_cone(kind: str, size: int):
             "psd": clarabel.PSDTriangleConeT}[kind](size)
 
 
+class _CscLists:
+    """A CSC matrix as Clarabel's Python interface reads one: ``data``, ``indices``, ``indptr``, ``nnz``, ``shape``
+    and ``has_canonical_format`` (sorted, duplicate-free indices per column) read as attributes, the arrays
+    converted item by item. Python lists of floats and ints convert without the numpy scalar object per item
+    that a scipy matrix's arrays make, and no scipy matrix (whose constructor checks its format) is built: the
+    same float64 values and pattern, so the same solve (tests/sos/test_backends.py pins it against a scipy
+    matrix). Only for patterns that are canonical: the conic form's (:func:`certify.sos.conic._pattern`, kept
+    sorted by the facial restriction)."""
+
+    __slots__ = ("data", "indices", "indptr", "nnz", "shape")
+    has_canonical_format = True
+
+    def __init__(self, data: list, indices: list, indptr: list, shape: tuple[int, int]):
+        self.data, self.indices, self.indptr, self.nnz, self.shape = data, indices, indptr, len(data), shape
+
+
+def _clarabel_matrix(form: ConicForm, theta) -> _CscLists:
+    """A(theta) for Clarabel (see :class:`_CscLists`)."""
+    return _CscLists(form.matrix_data(theta).tolist(), form.indices.tolist(), form.indptr.tolist(), (form.nrows, form.nx))
+
+
 def _clarabel_settings(time_limit: float, verbose: bool, options: dict):
     settings = clarabel.DefaultSettings()
     settings.verbose = bool(verbose)
@@ -190,7 +211,7 @@ def _clarabel_settings(time_limit: float, verbose: bool, options: dict):
 def _run_clarabel(comp: _Compiled, theta, time_limit, verbose, options) -> SolverOutcome:
     t_wall = time.perf_counter()
     form = comp.form
-    a = form.matrix(theta)
+    a = _clarabel_matrix(form, theta)
     b = form.rhs(theta)
     q, c0 = form.cost(theta)
     settings = _clarabel_settings(time_limit, verbose, options)
