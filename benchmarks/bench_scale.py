@@ -31,7 +31,7 @@ BUDGET = 150.0
 """Stop growing n for a degree once one configuration takes longer than this (seconds)."""
 
 
-def lyapunov_program(n: int, degree: int):
+def lyapunov_program(n: int, degree: int, sparsity: str = "none"):
     names = tuple(f"x{i + 1}" for i in range(n))
     x = Polynomial.variables_of(names)
     zero = Polynomial.zero(names)
@@ -48,9 +48,9 @@ def lyapunov_program(n: int, degree: int):
     prog = SOSProgram(names, margin=1e-6, name=f"lyapunov n={n} d={degree}")
     basis = np.vstack([row for row in monomials(n, degree // 2) if row.sum() >= 1])
     V, _ = prog.sos_poly(basis, name="V")
-    prog.add_sos(V - EPSILON * norm2, basis=basis, name="V_positive")
+    prog.add_sos(V - EPSILON * norm2, basis=basis, name="V_positive", sparsity=sparsity)
     V_dot = sum((V.diff(v) * f for v, f in zip(names, flow)), zero)
-    prog.add_sos(-V_dot - EPSILON * norm2, name="V_decrease")
+    prog.add_sos(-V_dot - EPSILON * norm2, name="V_decrease", sparsity=sparsity)
     # Normalise the trace of V's quadratic part: the Laplacian AT 0. (Equating the whole Laplacian
     # polynomial to a constant, as certify/synthesis/nonlinear.py does, forces V's quartic part to be harmonic,
     # which a positive definite quartic cannot be: the degree-4 program is then always infeasible.)
@@ -117,6 +117,23 @@ def growth_exponent(rows: list[dict], low: int = 4) -> float | None:
     return float(slope)
 
 
+def sparsity_blocks(n: int = 10, degree: int = 4) -> str:
+    """Gram blocks of the (n, degree) program dense and with ``add_sos(..., sparsity=...)``, each mode's verdict
+    against the dense one (built, not solved: a split with as many entries as the dense program or more saves
+    nothing)."""
+    parts, entries = [], {}
+    for mode in ("none", "term", "correlative"):
+        prog = lyapunov_program(n, degree, sparsity=mode)
+        sizes = sorted((b.size for b in prog.blocks if b.cone == "sos"), reverse=True)
+        entries[mode] = prog.gram_entries
+        shown = ", ".join(map(str, sizes[:4])) + (", ..." if len(sizes) > 4 else "")
+        verdict = "" if mode == "none" else (" (smaller than dense)" if entries[mode] < entries["none"] else
+                                             " (no smaller than dense: no help)")
+        parts.append(f"{'dense' if mode == 'none' else mode}: {len(sizes)} blocks ({shown}), {entries[mode]} entries"
+                     f"{verdict}")
+    return "; ".join(parts)
+
+
 def guard_demo() -> str:
     from certify.sos.program import ProgramTooLarge
 
@@ -170,6 +187,10 @@ def main() -> None:
     if quad10:
         lines.append(f"- Target quadratic V, 10 states, under 10 s: {quad10['total']:.2f} s "
                      f"({'met' if quad10['total'] < 10 and quad10['status'] == 'feasible' else 'MISSED'}).")
+    lines.append("- Sparsity, quartic n = 10 (Gram blocks by size, dense and with `add_sos(..., sparsity=...)` on "
+                 "V - eps|x|^2 and -V' - eps|x|^2): " + sparsity_blocks() + ". (-V' couples every pair of variables "
+                 "through |x|^2, so correlative sparsity finds one clique; the term-sparsity chordal extension's "
+                 "cliques overlap.)")
     lines.append(f"- Size guard (`SOSProgram(max_gram_entries=5000)`, quartic n = 10): \"{guard_demo()}\"")
     write_section("scale", "\n".join(lines))
     print("\n".join(lines))
