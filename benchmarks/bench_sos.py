@@ -88,8 +88,8 @@ def case_large126():
 
 def case_roa_top():
     case = case_roa()
-    case.update(name="region of attraction, degree-4 multiplier with its quartic part forced to 0 (post-processing regression)",
-                kind="roa_top")
+    case.update(name="region of attraction, degree-4 multiplier, its quartic part fixed at 0 by 5 equalities (the same "
+                     "program for every engine; post-processing regression)", kind="roa_top")
     return case
 
 
@@ -426,7 +426,11 @@ def main(argv=None):
              "the default `solver=\"auto\"`; the solver it ran is in brackets. SumOfSquares.py 1.3 runs on picos "
              "with CVXOPT (no Clarabel in picos); the naive formulation (sympy-expanded coefficient matching, one "
              "cvxpy constraint per monomial) uses Clarabel. Objective agreement: |obj - obj_SoS.py| / max(1, "
-             "|obj_SoS.py|). Every engine is warmed up once; small programs: best of "
+             "|obj_SoS.py|). Every engine solves the same program: on the degree-4 multiplier row SumOfSquares.py and "
+             "the naive formulation also get s of degree 4 (a 6x6 Gram) with its five quartic coefficients fixed at 0 by "
+             "equality constraints, as certify does (before issue 17's fairness fix they got the equivalent reduced "
+             "program, s of degree 2, so that row compared unequal programs). Every engine is warmed up once; small "
+             "programs: best of "
              f"{SMALL_REPEATS} runs per engine; large programs: one run. Other jobs may share the 2 cores, so "
              "small-program times are noisy (a few ms); the benchmark ran under `nice` while two other engineers' "
              "jobs shared the machine. certify.sos runs with verification='numerical' here "
