@@ -164,6 +164,9 @@ def recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict,
         rcS, rc.time_derivatives(dict(zip(coords, near[1]))), to_y, y_syms, y_names,
         [b for b in _box_expressions(nf, near[2], kappa is None) if (b[0], b[2]) in {(a, t) for a, _, t in box_exprs}],
         nf, angle_states, near[0], len(rc.inequalities), bool(rc.bare), kappa is None, rest=False)
+    if isinstance(exact, str) and not isinstance(moved, str) and _floats_at_rest(moved, near[0], eta_e):
+        exact = (*moved[:3], "the stored floats of eta_e read exactly (angles 0: sin and cos rational), an exact rest "
+                 "point (the flow vanishes there exactly), the exact mu_e", *moved[4:])
     back = {sympy.Symbol(name, real=True): y for y, name in zip(y_syms, y_names)}
     if not isinstance(exact, str):  # store the exact loop's rounding (the float sums above cancel to ~1e-13 relative)
         flow, offset = [laurent(F.xreplace(back), y_syms, y_names) for F in exact[0][0]], 0.0
@@ -290,6 +293,15 @@ def exact_recast_loop(rcS, derivatives, to_y, y_syms, y_names, box_exprs, nf, an
     how = "the exact equilibrium shift (sin/cos of eta_e exact), the exact mu_e" if rest else \
         "a rational point on the circle near the float eta_e (angles 2 atan(t), t rational), mu_e read exactly"
     return (tuple(flow),), tuple(box), ((),), how, denominator
+
+
+def _floats_at_rest(moved: tuple, point: list, eta_e) -> bool:
+    """Whether the loop rebuilt exactly at the circle point ``point`` is at rest there and ``point`` is the stored
+    floats read exactly (an angle at 0, where 2 atan(t) = 0 = the float, every other coordinate its rational): the
+    floats are then an exact equilibrium although no exact solver found one (a designed multi-input policy)."""
+    if any(sympy.Rational(float(v)) != x for v, x in zip(eta_e, point)):
+        return False
+    return all(sympy.expand(F.subs({y: 0 for y in F.free_symbols - {S}})) == 0 for F in moved[0][0])
 
 
 def _box_expressions(nf, box_states: dict, fixed_input: bool) -> list:
