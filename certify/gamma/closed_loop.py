@@ -14,7 +14,7 @@ import sympy
 from certify.analysis.normal_form import NormalForm, cascade
 from certify.errors import CertifyError
 from certify.gamma.exact_loop import exact_loop_data
-from certify.gamma.exact_point import circle_point, exact_shift
+from certify.gamma.exact_point import rest_circle_point, circle_point, exact_shift
 from certify.gamma.loop import ClosedLoop, Laurent, Piece, S, laurent, z_of_x_map
 from certify.gamma.recast_loop import needs_recast, recast_closed_loop
 from certify.gamma.settings import POLYNOMIAL_KINDS
@@ -303,11 +303,18 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
                                "coordinate with c0 >= sqrt(alpha^2 + beta^2)); this kappa is neither")
         kappa_e = kappa_eta.subs(eta_sub)
         kappa_num = sympy.lambdify(list(nf.eta_symbols), kappa_eta, modules="numpy")
+        near = None
+        if not exact_point:  # a candidate exact rest point behind the floats (kept only if the loop rests there)
+            point = rest_circle_point(nf, eta_e)
+            at = dict(zip(nf.eta_symbols, [v + ej for v, ej in zip(point, e)]))
+            near = (point, raw_flows(kappa_eta.subs(at), expand=False, at=at),
+                    {state: state_in_z(state, sigma * kappa_eta.subs(at), at) for state in nf.problem.bounds})
         return recast_closed_loop(nf, names, w, e, raw_flows(kappa_e, expand=False),
                                    {state: state_in_z(state, sigma * kappa_e) for state in nf.problem.bounds},
                                    ratios=ratios, gamma_ref=gamma_ref, eta_e=eta_e, mu_e=mu_e, power=power,
                                    notes=notes, kind=kind, kappa=(kappa_e, _form_in_e(square_root, eta_sub),
-                                                                  lambda eta0, ee: float(kappa_num(*eta0))))
+                                                                  lambda eta0, ee: float(kappa_num(*eta0))),
+                                   exact_point=eta_point if exact_point else None, near=near)
     elif kind == "constant" and needs_recast(nf):
         near = None
         if not exact_point:  # a Krawczyk-boxed equilibrium: the loop rebuilt exactly at a rational circle point

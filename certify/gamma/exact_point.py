@@ -14,6 +14,8 @@ product of the flow; the float point is kept then (docs/limitations.md).
 
 from __future__ import annotations
 
+from fractions import Fraction
+
 import numpy as np
 import sympy
 
@@ -85,3 +87,39 @@ def circle_point(nf: NormalForm, eta_e) -> list[sympy.Expr]:
             exact = 2 * sympy.atan(sympy.Rational(t.numerator, t.denominator))
         out.append(exact)
     return out
+
+
+SIMPLE_DENOMINATOR = 10**6
+"""The largest denominator of the simple rationals tried by ``rest_circle_point``."""
+
+
+def rest_circle_point(nf: NormalForm, eta_e) -> list[sympy.Expr]:
+    """A candidate exact rest point behind the float eta_e of a recast loop (issue 14): each angle as 2 atan(t), t the
+    rational of denominator <= 10^6 nearest tan(eta_e / 2), every other coordinate the rational of denominator
+    <= 10^6 nearest its float, each kept only within 1e-9 of the stored float (else the angle's 64-bit t of
+    ``circle_point`` or the float read exactly; a Newton solution is not correctly rounded). A user kappa's
+    equilibrium atan(3/4) = 2 atan(1/3) is found so; the caller keeps the point only if the loop rebuilt exactly
+    there vanishes exactly (a proof, not a guess)."""
+    import mpmath
+
+    from certify.analysis.enclosure import exact_of
+
+    near = circle_point(nf, eta_e)
+    out = []
+    for exact, value in zip(near, eta_e):
+        value = float(value)
+        if exact.has(sympy.atan):
+            with mpmath.workdps(40):
+                t = exact_of(mpmath.tan(mpmath.mpf(value) / 2)).limit_denominator(SIMPLE_DENOMINATOR)
+                candidate = 2 * sympy.atan(sympy.Rational(t.numerator, t.denominator))
+                same = _near(2 * mpmath.atan(mpmath.mpf(t.numerator) / t.denominator), value)
+        else:
+            q = Fraction(value).limit_denominator(SIMPLE_DENOMINATOR)
+            candidate, same = sympy.Rational(q.numerator, q.denominator), _near(float(q), value)
+        out.append(candidate if same else exact)
+    return out
+
+
+def _near(candidate, value: float) -> bool:
+    """Whether a candidate is within 1e-9 (relative, as ``exact_shift``'s rational solutions) of a stored float."""
+    return abs(float(candidate) - value) <= 1e-9 * max(1.0, abs(value))

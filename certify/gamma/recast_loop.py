@@ -163,10 +163,11 @@ def recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict,
     moved = "no point near eta_e with exact sin/cos" if near is None else exact_recast_loop(
         rcS, rc.time_derivatives(dict(zip(coords, near[1]))), to_y, y_syms, y_names,
         [b for b in _box_expressions(nf, near[2], kappa is None) if (b[0], b[2]) in {(a, t) for a, _, t in box_exprs}],
-        nf, angle_states, near[0], len(rc.inequalities), bool(rc.bare), kappa is None, rest=False)
+        nf, angle_states, near[0], len(rc.inequalities), bool(rc.bare), kappa is None, rest=kappa is not None)
     if isinstance(exact, str) and not isinstance(moved, str) and _floats_at_rest(moved, near[0], eta_e):
-        exact = (*moved[:3], "the stored floats of eta_e read exactly (angles 0: sin and cos rational), an exact rest "
-                 "point (the flow vanishes there exactly), the exact mu_e", *moved[4:])
+        exact = (*moved[:3], f"the exact rest point eta_e = ({', '.join(map(sympy.sstr, near[0]))}) within 1e-9 of "
+                 "the stored floats (sin and cos of 2 atan(t), t rational, are rational; the flow vanishes there "
+                 "exactly), " + ("the exact mu_e" if kappa is None else "kappa read exactly"), *moved[4:])
     back = {sympy.Symbol(name, real=True): y for y, name in zip(y_syms, y_names)}
     if not isinstance(exact, str):  # store the exact loop's rounding (the float sums above cancel to ~1e-13 relative)
         flow, offset = [laurent(F.xreplace(back), y_syms, y_names) for F in exact[0][0]], 0.0
@@ -250,8 +251,8 @@ def exact_recast_loop(rcS, derivatives, to_y, y_syms, y_names, box_exprs, nf, an
         return "no exact equilibrium shift (a float eta_e: sin and cos of a nonzero rational are transcendental)"
     if bare:
         return "a bare angle (its Taylor enclosure has a float remainder)"
-    if not fixed_input:
-        return "a feedback kappa on a recast loop (not rebuilt exactly)"
+    if not fixed_input and not rest:
+        return "a feedback kappa on a recast loop off its rest point (not rebuilt exactly)"
     named = {y: sympy.Symbol(name, real=True) for y, name in zip(y_syms, y_names)}
 
     def exact_y(expr):
@@ -296,10 +297,11 @@ def exact_recast_loop(rcS, derivatives, to_y, y_syms, y_names, box_exprs, nf, an
 
 
 def _floats_at_rest(moved: tuple, point: list, eta_e) -> bool:
-    """Whether the loop rebuilt exactly at the circle point ``point`` is at rest there and ``point`` is the stored
-    floats read exactly (an angle at 0, where 2 atan(t) = 0 = the float, every other coordinate its rational): the
-    floats are then an exact equilibrium although no exact solver found one (a designed multi-input policy)."""
-    if any(sympy.Rational(float(v)) != x for v, x in zip(eta_e, point)):
+    """Whether the loop rebuilt exactly at the circle point ``point`` is at rest there and the stored floats of eta_e
+    are within 1e-9 of ``point`` (as certify.gamma.exact_point.exact_shift's rational solutions; an angle at 0 =
+    2 atan(0), or 2 atan(1/3) = atan(3/4) for a user kappa's equilibrium): ``point`` is then an exact equilibrium
+    although no exact solver found one (a designed multi-input policy, a feedback kappa)."""
+    if any(abs(float(x) - float(v)) > 1e-9 * max(1.0, abs(float(v))) for v, x in zip(eta_e, point)):
         return False
     return all(sympy.expand(F.subs({y: 0 for y in F.free_symbols - {S}})) == 0 for F in moved[0][0])
 

@@ -57,7 +57,7 @@ def test_the_floats_at_an_exact_rest_point_make_the_recast_composite_exact(certi
     names = [name for name, _, _ in report.checks]
     assert not any("sampled, 16 points" in name for name in names)
     (line,) = [name for name in names if name.startswith(EXACT)]
-    assert "the stored floats of eta_e read exactly" in line and line.endswith("(exact)")
+    assert "the exact rest point eta_e = (0, 0)" in line and line.endswith("(exact)")
     assert list(composite["variables"]) == ["w1", "e1", "e2"]
     stored = [{tuple(e): c for e, c in zip(f["exponents"], f["coefficients"])} for f in composite["pieces"][0]["flow"]]
     assert stored == _hand_flow(float(composite["gamma"]))
@@ -73,3 +73,58 @@ def test_a_moved_flow_coefficient_fails_the_exact_flow_line(certificate):
         k = [list(map(int, e)) for e in component["exponents"]].index(exponent)
         component["coefficients"][k] *= 1 + 1e-11
         assert any(name.startswith(EXACT) for name in _failed(bad)), (variable, monomial)
+
+
+FEEDBACK = Path(__file__).resolve().parents[1] / "gamma" / "recast_feedback" / "sine-cosine-kappa.toml"
+
+
+@pytest.fixture(scope="module")
+def feedback() -> dict:
+    return json.loads(run_problem(load_problem(FEEDBACK), validation=False).certificate.dumps())
+
+
+def _newton_rest_angle():
+    """The closed loop's rest angle by our own Newton iteration (tests/gamma/recast_feedback/sine-cosine-kappa.toml:
+    p' = sin p - x, x' = gamma (kappa(p) - x), kappa = 11/5 - 2 cos p, so sin p = 11/5 - 2 cos p at rest)."""
+    import mpmath
+
+    with mpmath.workdps(60):
+        p = mpmath.mpf("0.64")
+        for _ in range(40):
+            p -= (mpmath.sin(p) - mpmath.mpf(11) / 5 + 2 * mpmath.cos(p)) / (mpmath.cos(p) - 2 * mpmath.sin(p))
+        return p
+
+
+def test_a_recast_feedback_composite_is_rebuilt_exactly_at_its_rational_circle_point(feedback):
+    """Under kappa = gamma (11/5 - 2 cos p) the rest angle is atan(3/4) = 2 atan(1/3) (sin 3/5, cos 4/5, by hand;
+    tan(p/2) = (1 - cos p) / sin p = 1/3): the loop is rebuilt exactly there, and the line names that point."""
+    import mpmath
+
+    with mpmath.workdps(60):
+        assert abs(_newton_rest_angle() - 2 * mpmath.atan(mpmath.mpf(1) / 3)) < mpmath.mpf(10) ** -50
+    composite = feedback["gamma"]["composite"]
+    assert composite["recast"]["kappa_nonnegative"]["form"] == "circle-affine"
+    report = check_certificate(copy.deepcopy(feedback))
+    assert report.passed, report.failures()
+    names = [name for name, _, _ in report.checks]
+    assert not any("sampled, 16 points" in name for name in names)
+    (line,) = [name for name in names if name.startswith(EXACT)]
+    assert "the exact rest point eta_e = (2*atan(1/3))" in line and line.endswith("(exact)")
+    # by hand, at p* = 2 atan(1/3): x = w1 + kappa(p* + e) = w1 + 3/5 + 6/5 s - 8/5 (c - 1) (gamma/gamma_min = 1) and
+    # sin(p* + e) = 3/5 c + 4/5 s, so p' = -w1 - 2/5 s + 11/5 (c - 1); s' = c p', (c - 1)' = -s p'
+    assert list(composite["variables"]) == ["w1", "s_e1", "c_e1m1"]
+    p_dot = {(1, 0, 0): -1.0, (0, 1, 0): -2 / 5, (0, 0, 1): 11 / 5}
+    s_dot = {**p_dot, **{(m[0], m[1], m[2] + 1): c for m, c in p_dot.items()}}
+    c_dot = {(m[0], m[1] + 1, m[2]): -c for m, c in p_dot.items()}
+    for stored, hand in zip(composite["pieces"][0]["flow"][1:], (s_dot, c_dot)):
+        terms = {tuple(e): c for e, c in zip(stored["exponents"], stored["coefficients"])}
+        assert set(terms) == set(hand) and all(terms[m] == pytest.approx(hand[m], rel=1e-15) for m in hand)
+
+
+def test_a_moved_recast_feedback_flow_coefficient_fails_the_exact_flow_line(feedback):
+    bad = copy.deepcopy(feedback)
+    composite = bad["gamma"]["composite"]
+    row = composite["pieces"][0]["flow"][list(composite["variables"]).index("s_e1")]
+    k = [list(map(int, e)) for e in row["exponents"]].index([int(n == "c_e1m1") for n in composite["variables"]])
+    row["coefficients"][k] *= 1 + 1e-11
+    assert any(name.startswith(EXACT) for name in _failed(bad))
