@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from certify.certificate import (comparison, designed_cascade, designed_policy, exact_composite, exact_flow,
-                                 input_bounds, kappa_region, numbers, proofs, provenance, region_domain,
+                                 input_bounds, kappa_region, numbers, proofs, provenance, recast_arcs, region_domain,
                                  robust_composite, robust_equilibrium, saturated, sector)
 from certify.certificate.check_report import CheckReport
 from certify.certificate.coverage import track, unchecked
@@ -132,6 +132,8 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
                                composite_link.halfspaces if exact_sets else None,
                                composite_link.denominator if exact_loop else None,
                                less_offset=exact_loop and composite_link.offsets is not None)
+    if exact_loop:  # a recast loop's arc constraints inside the domain's bounds (certify.certificate.recast_arcs)
+        recast_arcs.check_recast_arcs(data, _rebuilt_loop(data), composite_link, report)
     if exact_loop and composite_link.offsets is not None:  # a Krawczyk box: the proof about the true rest point
         robust_composite.check_robust_composite(data, composite_link, report)
     numbers.check_gamma_numbers(data, derived, report, composite_link)
@@ -139,16 +141,21 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
         designed_cascade.check_designed_cascade(data, derived, report)
 
 
+def _rebuilt_loop(data: dict[str, Any]):
+    """The composite's rebuilt closed loop (cached by certify.certificate.numbers), or None if it cannot be rebuilt."""
+    try:
+        return numbers.rebuilt_loop(data)
+    except (CertifyError, KeyError, TypeError, ValueError):
+        return None
+
+
 def _composite_link(data: dict[str, Any], derived) -> exact_composite.ExactComposite | None:
     """The composite's flows rebuilt exactly from the problem (None: no composite, or its loop cannot be rebuilt,
     which check_composite_system reports)."""
     if derived is None or not (data.get("gamma") or {}).get("composite"):
         return None
-    try:
-        loop = numbers.rebuilt_loop(data)
-    except (CertifyError, KeyError, TypeError, ValueError):
-        return None
-    return exact_composite.rebuild_composite_flows(data, loop)
+    loop = _rebuilt_loop(data)
+    return None if loop is None else exact_composite.rebuild_composite_flows(data, loop)
 
 
 def _check_support(verdict: str, method: str | None, condition: str | None, report: CheckReport) -> None:

@@ -180,8 +180,11 @@ def recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict,
         if abs(float(g.evaluate(np.zeros(len(y_names))))) > 0:
             raise CertifyError("internal: a recast equality has a constant term in y")
     box, texts = [], []
-    for g in rc.inequalities:  # arc constraints (and Taylor enclosures of bare angles): s-free
-        box.append({0: Polynomial.from_sympy(to_y(g), y_syms)})
+    built = exact if not isinstance(exact, str) else moved if not isinstance(moved, str) else None
+    for k, g in enumerate(rc.inequalities):  # arc constraints (and Taylor enclosures of bare angles): s-free
+        if built is not None:  # the exact loop's rational arc (inside the domain's), as its float rounding
+            g = built[1][k].xreplace(back)
+        box.append({0: Polynomial.from_sympy(to_y(g) if built is None else g, y_syms)})
     texts += [n for n in rc.notes]
     for state, g, text in box_exprs:
         num, den = rcS.rewrite(g)
@@ -244,9 +247,11 @@ def exact_recast_loop(rcS, derivatives, to_y, y_syms, y_names, box_exprs, nf, an
     ``y_names``. The same steps as the float loop, but each N / D is normalised by D's exact value at the
     equilibrium (a rational: sin/cos of the exact eta_e = 2 atan(t) are rational), equal denominators are matched
     exactly, the flow must vanish exactly at y = 0 (no dropped constants), and each arc constraint
-    sin(m) s + cos(m) c >= cos(w) is rebuilt with m, w from the problem's bounds and the exact eta_e
-    (cos(w) is transcendental in general: such a box entry keeps sympy's exact sin/cos, compared by the check).
-    ``rest=False``: ``exact_point`` is a point near the equilibrium (no rest point), so the flow need not vanish."""
+    sin(m) s + cos(m) c >= cos(w) (m, w from the problem's bounds and the exact eta_e; transcendental in general) is
+    replaced by ``rational_arc``'s rational one inside it; the 6th entry lists the arcs (box index, state, lo, hi,
+    the angle's exact shift, s and c - 1 names) for certify.certificate.recast_arcs. ``rest=False``:
+    ``exact_point`` is a point near the equilibrium (no rest point), so the flow need not vanish; a feedback kappa
+    is rebuilt only at a rest point (``rest=True``)."""
     if exact_point is None:
         return "no exact equilibrium shift (a float eta_e: sin and cos of a nonzero rational are transcendental)"
     if bare:
@@ -283,17 +288,21 @@ def exact_recast_loop(rcS, derivatives, to_y, y_syms, y_names, box_exprs, nf, an
         flow.append(F)
     order = list(rcS.angles)  # the arcs in the recast's order of its angles
     arcs = sorted((order.index(e_j), state, e_j) for state, e_j in angle_states.items() if e_j in rcS.angles)
-    box = [_exact_arc(nf, state, e_j, exact_point, named) for _, state, e_j in arcs
-           if sympy.Rational(nf.problem.bounds[state][1]) - sympy.Rational(nf.problem.bounds[state][0]) < 2 * sympy.pi]
+    arcs = [(state, e_j) for _, state, e_j in arcs
+            if sympy.Rational(nf.problem.bounds[state][1]) - sympy.Rational(nf.problem.bounds[state][0]) < 2 * sympy.pi]
+    box = [rational_arc(nf, state, e_j, exact_point, named) for state, e_j in arcs]
     if len(box) != n_arcs:
         return "the arc constraints do not match the recast's inequalities"
+    records = tuple((k, state, *(sympy.Rational(v) for v in nf.problem.bounds[state]),
+                     exact_point[list(nf.eta_symbols).index(nf.inversion.solved[state])], f"s_{e_j}", f"c_{e_j}m1")
+                    for k, (state, e_j) in enumerate(arcs))
     for _, g, _ in box_exprs:
         num, den = rcS.rewrite(g)
         box.append(exact_y(num / den))
     denominator = sympy.expand(sympy.Mul(*denominators)) if denominators else sympy.Integer(1)
     how = "the exact equilibrium shift (sin/cos of eta_e exact), the exact mu_e" if rest else \
         "a rational point on the circle near the float eta_e (angles 2 atan(t), t rational), mu_e read exactly"
-    return (tuple(flow),), tuple(box), ((),), how, denominator
+    return (tuple(flow),), tuple(box), ((),), how, denominator, records
 
 
 def _floats_at_rest(moved: tuple, point: list, eta_e) -> bool:
@@ -319,16 +328,34 @@ def _box_expressions(nf, box_states: dict, fixed_input: bool) -> list:
     return out
 
 
-def _exact_arc(nf, state, e_j, exact_point, named) -> sympy.Expr:
-    """sin(m) s + cos(m) c - cos(w) of synthesis.recast with m, w from the problem's bounds shifted by the exact
-    eta_e (c = (cos - 1) + 1), trigonometric constants exact (sympy; cos(w) transcendental in general)."""
+ARC_MARGIN = sympy.Rational(1, 2**40)
+"""How much the rational arc constraint's constant exceeds cos(w) (~9e-13): the arc it carves lies strictly inside the
+domain's (certify.certificate.recast_arcs proves it), though its coefficients are rounded from sin(m), cos(m)."""
+
+
+def rational_arc(nf, state, e_j, exact_point, named) -> sympy.Expr:
+    """An arc constraint with rational coefficients inside the domain's arc (issue 14): synthesis.recast's
+    sin(m) s + cos(m) c - cos(w) (m, w from the problem's bounds shifted by the exact point, c = (cos - 1) + 1) has
+    transcendental constants in general; here sin(m), cos(m) are rounded to 2^-120 and cos(w) rounded up to 2^-120
+    plus ARC_MARGIN, so {g >= 0} on the circle is an arc within |e - m| <= w (certify check proves that with
+    outward-rounded intervals, certify.certificate.recast_arcs)."""
+    import mpmath
+
+    from certify.analysis.enclosure import exact_of
+
     lo, hi = (sympy.Rational(v) for v in nf.problem.bounds[state])
     j = list(nf.eta_symbols).index(nf.inversion.solved[state])
     m, w = (lo + hi) / 2 - exact_point[j], (hi - lo) / 2
-    s_var, c_var = (sympy.Symbol(f"{p}_{e_j}", real=True) for p in ("s", "c"))
+    s_var = sympy.Symbol(f"s_{e_j}", real=True)
     s_y, cm1 = named.get(s_var, s_var), sympy.Symbol(f"c_{e_j}m1", real=True)
-    return sympy.expand(sympy.expand_trig(sympy.sin(m)) * s_y + sympy.expand_trig(sympy.cos(m)) * (cm1 + 1)
-                        - sympy.cos(w))
+    with mpmath.workdps(60):
+        def rounded(expr, up: bool = False) -> sympy.Rational:
+            value = exact_of(mpmath.mpf(sympy.N(expr, 60)) * 2**120)
+            whole = -((-value.numerator) // value.denominator) if up else round(value)
+            return sympy.Rational(int(whole), 2**120)
+        a, b = rounded(sympy.sin(m)), rounded(sympy.cos(m))
+        k = rounded(sympy.cos(w), up=True)
+    return sympy.expand(a * s_y + b * (cm1 + 1) - k - ARC_MARGIN)
 
 
 def _recast_polynomial(rcS, to_y, expr: sympy.Expr, y_syms, what: str) -> Polynomial:
