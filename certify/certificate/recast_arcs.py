@@ -41,24 +41,35 @@ def _sin_cos(a0: sympy.Expr):
     raise ValueError(f"the shift {sympy.sstr(a0)} is neither rational nor 2 atan(t) with t rational")
 
 
+def from_shifted_angle(a0: sympy.Expr):
+    """The composite's (s, c - 1) = (sin(theta - a0), cos(theta - a0) - 1) of an angle theta (an interval)."""
+    def values(x):
+        sin0, cos0 = _sin_cos(a0)
+        return (mpmath.iv.sin(x) * cos0 - mpmath.iv.cos(x) * sin0,
+                mpmath.iv.cos(x) * cos0 + mpmath.iv.sin(x) * sin0 - 1)
+    return values
+
+
+def from_stored_shift(z_s: Fraction, z_c: Fraction):
+    """A zero-dynamics proof's (sin theta - z_s, cos theta - z_c) of an angle theta (z_e read exactly)."""
+    return lambda x: (mpmath.iv.sin(x) - point_interval(z_s), mpmath.iv.cos(x) - point_interval(z_c))
+
+
 def arc_within(g: RationalPolynomial, names: list[str], s_name: str, c_name: str, lo: Fraction, hi: Fraction,
-               a0: sympy.Expr) -> str:
-    """'' when {g >= 0} on the circle of (s_name, c_name) lies in lo - a0 < e < hi - a0 (module docstring), else why."""
+               coordinates) -> str:
+    """'' when {g >= 0} on the circle lies in lo < theta < hi (module docstring), else why not; ``coordinates`` maps
+    an angle theta (an interval) to the values of the variables ``s_name``, ``c_name`` (affine in sin, cos theta)."""
     i, j = names.index(s_name), names.index(c_name)
     allowed = {(0,) * len(names), tuple(int(k == i) for k in range(len(names))),
                tuple(int(k == j) for k in range(len(names)))}
     if any(m not in allowed for m, c in g.terms.items() if c):
         return f"the arc constraint of {s_name} has a term other than 1, {s_name}, {c_name}"
     with interval_precision(PRECISION_BITS):
-        sin0, cos0 = _sin_cos(a0)
-
-        def at(theta: Fraction):  # g at e = theta - a0
-            x = point_interval(theta)
-            s = mpmath.iv.sin(x) * cos0 - mpmath.iv.cos(x) * sin0
-            c = mpmath.iv.cos(x) * cos0 + mpmath.iv.sin(x) * sin0
+        def at(theta: Fraction):
+            s, c = coordinates(point_interval(theta))
             value = mpmath.iv.mpf(0)
             for m, coefficient in g.terms.items():
-                value += point_interval(coefficient) * (s if m[i] else (c - 1) if m[j] else 1)
+                value += point_interval(coefficient) * (s if m[i] else c if m[j] else 1)
             return value
 
         ends, middle = [at(lo), at(hi)], at((lo + hi) / 2)
@@ -83,7 +94,7 @@ def check_recast_arcs(data: dict[str, Any], loop, link, report) -> None:
     for k, state, lo, hi, a0, s_name, c_name in built[5]:
         try:
             why = arc_within(link.box[k], names, s_name, c_name, Fraction(int(lo.p), int(lo.q)),
-                             Fraction(int(hi.p), int(hi.q)), a0)
+                             Fraction(int(hi.p), int(hi.q)), from_shifted_angle(a0))
         except (ValueError, IndexError) as error:
             why = str(error)
         if why:

@@ -14,11 +14,16 @@ synthesis's mu_e), and the domain's extra constraints.
 
 from __future__ import annotations
 
+from fractions import Fraction
 from typing import Any
+
+import sympy
 
 from certify.certificate.check_report import CheckReport
 from certify.certificate.exact_flow import STORED_SHIFT_ROUNDING, stored_coordinates, stored_shift_gap
 from certify.certificate.provenance import Derived
+from certify.model.expressions import parse_expression
+from certify.sos import RationalPolynomial
 
 _METHODS = ("sos-fixed-input", "sos-positive-feedback", "sos-saturated-feedback")
 
@@ -48,6 +53,46 @@ def domain_bounds_in_w(data: dict[str, Any], derived: Derived) -> tuple[list, in
     return rebuilt, left_out
 
 
+ARC_LINE = ("region: each recast angle's arc constraint g >= 0 (stored, the identities use it as stored) lies inside "
+            "its domain bound on the circle (certify.certificate.recast_arcs: g < 0 at both ends, > 0 at the middle, "
+            "outward-rounded intervals)")
+
+
+def _proved_arcs(data: dict[str, Any], derived: Derived, stored: list, matched: set) -> tuple[list[str], list[str]]:
+    """(bounds whose arc constraint, one of the stored g_i not ``matched``, is proved inside the bound, failures): a
+    bound lo <= x <= hi (hi - lo < 2 pi) of an eta angle x the proof's coordinates hold as sin(x) and cos(x)."""
+    import math
+
+    from certify.certificate.recast_arcs import arc_within, from_stored_shift
+
+    V = data.get("V") or {}
+    names = list(V.get("z_of_eta") or [])
+    z_e = V.get("z_e") or []
+    if len(z_e) != len(names):
+        return [], []
+    symbols = {str(v): v for v in derived.zd.eta}
+    z = [parse_expression(V["z_of_eta"][name], symbols, key="V.z_of_eta") for name in names]
+    proved, failures = [], []
+    for state, (lo, hi) in derived.nf.problem.bounds.items():
+        x = derived.nf.inversion.solved.get(state)
+        if x not in derived.zd.eta or float(hi) - float(lo) >= 2 * math.pi:
+            continue
+        where = {str(expr.func): i for i, expr in enumerate(z) if expr.args == (x,) and expr.func in (sympy.sin, sympy.cos)}
+        if set(where) != {"sin", "cos"}:
+            continue
+        i, j = where["sin"], where["cos"]
+        shift = from_stored_shift(Fraction(float(z_e[i])), Fraction(float(z_e[j])))
+        bound = (Fraction(str(sympy.Rational(lo))), Fraction(str(sympy.Rational(hi))))
+        found = next((k for k, g in enumerate(stored) if k not in matched and not arc_within(
+            RationalPolynomial.from_dict(g, len(names)), names, names[i], names[j], *bound, shift)), None)
+        if found is None:
+            failures.append(f"{state}: no stored constraint is proved inside [{lo}, {hi}]")
+        else:
+            matched = matched | {found}
+            proved.append(f"{state} in [{lo}, {hi}]: g{found}")
+    return proved, failures
+
+
 def check_region_domain(data: dict[str, Any], derived: Derived, report: CheckReport) -> None:
     """Every rebuilt domain bound is one of the stored g_i, as its float form (module docstring)."""
     region = data.get("region") or {}
@@ -68,9 +113,14 @@ def check_region_domain(data: dict[str, Any], derived: Derived, report: CheckRep
         worst = max(worst, gap)
         if gap <= STORED_SHIFT_ROUNDING:
             matched.add(i)
-    others = len(stored) - len(matched)
-    note = "" if not others else (f"; the other {others} not rebuilt: a recast angle's arc (transcendental), a bound "
-                                  "on a state that moves with mu, or an extra domain constraint")
+    arcs, arc_failures = _proved_arcs(data, derived, stored, matched)
+    others = len(stored) - len(matched) - len(arcs)
+    note = (f"; {len(arcs)} recast angle's arc(s) proved inside the bound instead (the arc line)" if arcs else "") + (
+        "" if not others else (f"; the other {others} not rebuilt: a recast angle's arc (transcendental), a bound "
+                               "on a state that moves with mu, or an extra domain constraint"))
+    if arcs or arc_failures:
+        report.add(ARC_LINE, not arc_failures, "; ".join(arc_failures) if arc_failures else ", ".join(arcs))
+    left_out -= len(arcs)
     report.add("region: the domain's bounds on the internal states, rebuilt exactly in the proof's coordinates at the "
                f"stored z_e, are stored inequality polynomials as their float form (exact, {len(matched)} of "
                f"{len(stored)}{note})", worst <= STORED_SHIFT_ROUNDING and others <= left_out + len(

@@ -3,7 +3,7 @@
 * sin/cos of an angle theta (a coordinate of the zero dynamics) become new variables (s, c)
   on the circle s^2 + c^2 = 1, with s' = c theta', c' = -s theta'; multiple angles are
   expanded first (sin(2 theta) = 2 s c). Domain bounds lo <= theta <= hi (hi - lo < 2 pi) become
-  the exact arc constraint sin(m) s + cos(m) c >= cos(w), m = (lo + hi)/2, w = (hi - lo)/2.
+  the arc constraint sin(m) s + cos(m) c >= cos(w) + ARC_MARGIN, m = (lo + hi)/2, w = (hi - lo)/2.
 * Where theta also appears bare (a joint limit, theta' = -theta + ...), theta stays a
   variable and is tied to (s, c) on its bounds by sound enclosures: |s - T_s(theta)| <= R_s and
   |c - T_c(theta)| <= R_c with Taylor polynomials T and Lagrange remainder bounds
@@ -28,6 +28,9 @@ from certify.errors import CertifyError
 
 TAYLOR_ORDER = 7
 """Degree of the Taylor polynomials of sin and cos used for a bare angle."""
+ARC_MARGIN = 2.0**-40
+"""cos(w) of an arc constraint is raised by this (~9e-13), so the float arc lies strictly inside the bound whatever its
+rounding (certify check proves it with outward-rounded intervals, certify.certificate.recast_arcs)."""
 
 
 @dataclass(frozen=True)
@@ -105,7 +108,8 @@ def recast(exprs: Sequence[sympy.Expr], coordinates: Sequence[sympy.Symbol],
             lo, hi = (float(v) for v in bounds[x])
             if hi - lo < 2 * math.pi:
                 m, w = (lo + hi) / 2, (hi - lo) / 2
-                inequalities.append(sympy.Float(math.sin(m)) * s + sympy.Float(math.cos(m)) * c - sympy.Float(math.cos(w)))
+                inequalities.append(sympy.Float(math.sin(m)) * s + sympy.Float(math.cos(m)) * c
+                                    - sympy.Float(math.cos(w) + ARC_MARGIN))
                 notes.append(f"{x} in [{lo:.6g}, {hi:.6g}]: arc constraint sin(m) s + cos(m) c >= cos(w) on the circle")
         if appears_bare:
             if x not in bounds:

@@ -9,7 +9,7 @@ are rational)
 arithmetic and proves W' <= -lambda W for them. An edit of one stored flow or half-space coefficient by
 1e-12 relative, which the sampled comparison (16 points at 1e-8) cannot see, fails; so does one of an
 input-bounds step's composite (linear-siso-bounded). A recast composite's denominator D and its arc
-constraint (cos(w) transcendental: compared with the true coefficients to 40 digits) fail a 1e-12 edit too.
+constraint (rational, inside the domain's arc: certify.certificate.recast_arcs) fail a 1e-12 edit too.
 """
 
 from __future__ import annotations
@@ -114,7 +114,8 @@ def test_a_recast_denominator_edit_fails(certificates):
 
 
 def test_a_recast_arc_constraint_edit_fails(certificates):
-    """The arc constraint sin(m) s + cos(m) c >= cos(3/2) (transcendental) is compared to 40 digits."""
+    """The arc constraint, sin(m) s + cos(m) c >= cos(3/2) rounded to rationals and tightened (recast_loop.rational_arc),
+    is compared exactly with its rebuilt rational form."""
     bad = copy.deepcopy(certificates[RECAST])
     arc = next(g for g in bad["gamma"]["composite"]["box"] if any(e[2] for e in g["exponents"]))
     failed = _edit_fails(bad, arc)

@@ -13,6 +13,7 @@ Tamper: the stored arc's constant moved by 1e-11 fails the exact box line.
 from __future__ import annotations
 
 import copy
+import math
 import json
 from fractions import Fraction
 from pathlib import Path
@@ -22,7 +23,7 @@ import pytest
 import sympy
 
 from certify.certificate.check import check_certificate
-from certify.certificate.recast_arcs import LINE, arc_within
+from certify.certificate.recast_arcs import LINE, arc_within, from_shifted_angle
 from certify.model.problem import load_problem
 from certify.pipeline.run import run_problem
 from certify.sos import RationalPolynomial
@@ -83,13 +84,13 @@ def test_arc_within_decides_the_arc_against_the_bound(shift):
         sin_m, cos_m, cos_w = (Fraction(mpmath.nstr(v, 45)) for v in (mpmath.sin(m), mpmath.cos(m), mpmath.cos(w)))
     names = ["s", "cm1"]
     inside = _polynomial(sin_m, cos_m, cos_w + Fraction(1, 10**12))
-    assert arc_within(inside, names, "s", "cm1", lo, hi, shift) == ""
+    assert arc_within(inside, names, "s", "cm1", lo, hi, from_shifted_angle(shift)) == ""
     beyond = _polynomial(sin_m, cos_m, cos_w - Fraction(1, 10**12))
-    assert "may reach an end" in arc_within(beyond, names, "s", "cm1", lo, hi, shift)
+    assert "may reach an end" in arc_within(beyond, names, "s", "cm1", lo, hi, from_shifted_angle(shift))
     whole = _polynomial(sin_m, cos_m, Fraction(-2))
-    assert arc_within(whole, names, "s", "cm1", lo, hi, shift) != ""
+    assert arc_within(whole, names, "s", "cm1", lo, hi, from_shifted_angle(shift)) != ""
     other = RationalPolynomial(3, {(1, 0, 0): sin_m, (0, 1, 0): cos_m, (0, 0, 1): Fraction(1)})
-    assert "a term other than" in arc_within(other, ["s", "cm1", "x"], "s", "cm1", lo, hi, shift)
+    assert "a term other than" in arc_within(other, ["s", "cm1", "x"], "s", "cm1", lo, hi, from_shifted_angle(shift))
 
 
 def test_a_moved_arc_constant_fails_the_exact_box_line(certificate):
@@ -99,3 +100,35 @@ def test_a_moved_arc_constant_fails_the_exact_box_line(certificate):
     g["coefficients"][k] *= 1 + 1e-11
     failed = [name for name, ok, _ in check_certificate(bad).checks if not ok]
     assert any(name.startswith(EXACT) for name in failed)
+
+
+ZERO_DYNAMICS = Path(__file__).resolve().parents[1] / "system" / "nonlinear_suite" / "angle-cbf-trig-kappa.toml"
+
+
+@pytest.fixture(scope="module")
+def zero_dynamics() -> dict:
+    return json.loads(run_problem(load_problem(ZERO_DYNAMICS), validation=False).certificate.dumps())
+
+
+def test_the_zero_dynamics_arc_is_proved_inside_its_bound(zero_dynamics):
+    """p in [-3/2, 3/2] (m = 0, w = 3/2): the arc is cos p >= cos(3/2) + margin, in the proof's w = z(eta) - z_e with
+    z = (sin p, cos p): w2 + z_e2 - cos(3/2) - margin >= 0. A constant raised by 2e-12 lets it reach past the bound
+    (g = +1e-12 at p = +-3/2), and the arc line fails."""
+    from certify.certificate.region_domain import ARC_LINE
+
+    report = check_certificate(copy.deepcopy(zero_dynamics))
+    assert report.passed, report.failures()
+    (found,) = [(ok, detail) for name, ok, detail in report.checks if name == ARC_LINE]
+    assert found[0] and "p in [-3/2, 3/2]" in found[1]
+    V = zero_dynamics["V"]
+    assert [V["z_of_eta"][n] for n in ("w1", "w2")] == ["sin(eta1)", "cos(eta1)"]
+    (g,) = zero_dynamics["region"]["constraints"]
+    terms = {tuple(e): c for e, c in zip(g["exponents"], g["coefficients"])}
+    assert set(terms) == {(0, 0), (0, 1)} and terms[(0, 1)] == 1.0
+    margin = (V["z_e"][1] - math.cos(1.5)) - terms[(0, 0)]
+    assert 5e-13 < margin < 2e-12
+    bad = copy.deepcopy(zero_dynamics)
+    k = [list(e) for e in bad["region"]["constraints"][0]["exponents"]].index([0, 0])
+    bad["region"]["constraints"][0]["coefficients"][k] += 2e-12
+    failed = [name for name, ok, _ in check_certificate(bad).checks if not ok]
+    assert ARC_LINE in failed
