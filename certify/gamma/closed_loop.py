@@ -308,7 +308,8 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
             point = rest_circle_point(nf, eta_e)
             at = dict(zip(nf.eta_symbols, [v + ej for v, ej in zip(point, e)]))
             near = (point, raw_flows(kappa_eta.subs(at), expand=False, at=at),
-                    {state: state_in_z(state, sigma * kappa_eta.subs(at), at) for state in nf.problem.bounds})
+                    {state: state_in_z(state, sigma * kappa_eta.subs(at), at) for state in nf.problem.bounds},
+                    kappa_eta.subs(at))
         return recast_closed_loop(nf, names, w, e, raw_flows(kappa_e, expand=False),
                                    {state: state_in_z(state, sigma * kappa_e) for state in nf.problem.bounds},
                                    ratios=ratios, gamma_ref=gamma_ref, eta_e=eta_e, mu_e=mu_e, power=power,

@@ -60,8 +60,8 @@ def recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict,
 
     ``exact_point``: the exact equilibrium eta_e (sympy numbers) the raw flows are shifted by, or None; with it
     the loop carries ``exact_flows`` (certify check's exact flow link, ``exact_recast_loop``). ``near``: without
-    one, (a point near eta_e with exact sin/cos, certify.gamma.exact_point.circle_point; the raw flows and the
-    states in z shifted by it): ``exact_flows(require_rest=False)`` is then the loop rebuilt exactly there, not at
+    one, (a point near eta_e with exact sin/cos, certify.gamma.exact_point.circle_point or rest_circle_point; the
+    raw flows and the states in z shifted by it[, a feedback kappa there]): ``exact_flows(require_rest=False)`` is then the loop rebuilt exactly there, not at
     rest (a Krawczyk-boxed equilibrium; its offset is kept apart by certify.certificate.exact_composite).
 
     Long because the recasting, the denominator bookkeeping and the arc/bound constraints share the recast variables and the substitution maps built at its start; split, each part would take them all.
@@ -164,7 +164,8 @@ def recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict,
         rcS, rc.time_derivatives(dict(zip(coords, near[1]))), to_y, y_syms, y_names,
         [b for b in _box_expressions(nf, near[2], kappa is None) if (b[0], b[2]) in {(a, t) for a, _, t in box_exprs}],
         nf, angle_states, near[0], len(rc.inequalities), bool(rc.bare), kappa is None, rest=kappa is not None)
-    if isinstance(exact, str) and not isinstance(moved, str) and _floats_at_rest(moved, near[0], eta_e):
+    rested = isinstance(exact, str) and not isinstance(moved, str) and _floats_at_rest(moved, near[0], eta_e)
+    if rested:
         exact = (*moved[:3], f"the exact rest point eta_e = ({', '.join(map(sympy.sstr, near[0]))}) within 1e-9 of "
                  "the stored floats (sin and cos of 2 atan(t), t rational, are rational; the flow vanishes there "
                  "exactly), " + ("the exact mu_e" if kappa is None else "kappa read exactly"), *moved[4:])
@@ -210,7 +211,8 @@ def recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict,
         + (", except recast.py's sound enclosures of bare angles" if rc.bare else "") + ")",)
     kappa_y, square = None, None
     if kappa is not None:
-        kappa_y = _recast_polynomial(rcS, to_y, kappa[0], y_syms, "kappa")
+        # at an exact rest point found near the floats, kappa there (its exact form's rounding, as the flow's)
+        kappa_y = _recast_polynomial(rcS, to_y, near[3] if rested and len(near) > 3 else kappa[0], y_syms, "kappa")
         form = kappa[1]
         if form["form"] == "square":
             square = {"form": "square", "c": float(form["c"]),
