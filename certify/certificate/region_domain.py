@@ -77,7 +77,8 @@ def _proved_arcs(data: dict[str, Any], derived: Derived, stored: list, matched: 
         x = derived.nf.inversion.solved.get(state)
         if x not in derived.zd.eta or float(hi) - float(lo) >= 2 * math.pi:
             continue
-        where = {str(expr.func): i for i, expr in enumerate(z) if expr.args == (x,) and expr.func in (sympy.sin, sympy.cos)}
+        where = {str(expr.func): i for i, expr in enumerate(z)
+                 if expr.args == (x,) and expr.func in (sympy.sin, sympy.cos)}
         if set(where) != {"sin", "cos"}:
             continue
         i, j = where["sin"], where["cos"]

@@ -61,8 +61,9 @@ def recast_closed_loop(nf: NormalForm, names, w, e, raw: list, box_states: dict,
     ``exact_point``: the exact equilibrium eta_e (sympy numbers) the raw flows are shifted by, or None; with it
     the loop carries ``exact_flows`` (certify check's exact flow link, ``exact_recast_loop``). ``near``: without
     one, (a point near eta_e with exact sin/cos, certify.gamma.exact_point.circle_point or rest_circle_point; the
-    raw flows and the states in z shifted by it[, a feedback kappa there]): ``exact_flows(require_rest=False)`` is then the loop rebuilt exactly there, not at
-    rest (a Krawczyk-boxed equilibrium; its offset is kept apart by certify.certificate.exact_composite).
+    raw flows and the states in z shifted by it[, a feedback kappa there]): ``exact_flows(require_rest=False)`` is
+    then the loop rebuilt exactly there, not at rest (a Krawczyk-boxed equilibrium; its offset is kept apart by
+    certify.certificate.exact_composite), or ``exact_flows()`` where it rests exactly (``_floats_at_rest``).
 
     Long because the recasting, the denominator bookkeeping and the arc/bound constraints share the recast variables and the substitution maps built at its start; split, each part would take them all.
     """

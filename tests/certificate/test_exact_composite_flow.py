@@ -114,8 +114,8 @@ def test_a_recast_denominator_edit_fails(certificates):
 
 
 def test_a_recast_arc_constraint_edit_fails(certificates):
-    """The arc constraint, sin(m) s + cos(m) c >= cos(3/2) rounded to rationals and tightened (recast_loop.rational_arc),
-    is compared exactly with its rebuilt rational form."""
+    """The arc constraint, sin(m) s + cos(m) c >= cos(3/2) rounded to rationals and tightened
+    (recast_loop.rational_arc), is compared exactly with its rebuilt rational form."""
     bad = copy.deepcopy(certificates[RECAST])
     arc = next(g for g in bad["gamma"]["composite"]["box"] if any(e[2] for e in g["exponents"]))
     failed = _edit_fails(bad, arc)

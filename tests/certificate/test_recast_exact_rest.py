@@ -120,7 +120,8 @@ def test_a_recast_feedback_composite_is_rebuilt_exactly_at_its_rational_circle_p
         terms = {tuple(e): c for e, c in zip(stored["exponents"], stored["coefficients"])}
         assert set(terms) == set(hand) and all(terms[m] == pytest.approx(hand[m], rel=1e-15) for m in hand)
     # kappa_ref = kappa(p* + e) / gamma-scaling = 3/5 + 6/5 s - 8/5 (c - 1), the rounding of the exact rationals
-    kappa_ref = {tuple(e): c for e, c in zip(composite["kappa_ref"]["exponents"], composite["kappa_ref"]["coefficients"])}
+    stored = composite["kappa_ref"]
+    kappa_ref = {tuple(e): c for e, c in zip(stored["exponents"], stored["coefficients"])}
     assert kappa_ref == {(0, 0, 0): 3 / 5, (0, 1, 0): 6 / 5, (0, 0, 1): -8 / 5}
 
 
