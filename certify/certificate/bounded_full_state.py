@@ -27,6 +27,7 @@ from certify.certificate.check_report import CheckReport
 from certify.certificate.exact_composite import rebuild_composite_flows
 from certify.certificate.numbers import check_composite_system, rebuilt_loop
 from certify.certificate.proofs import check_regional_kappa
+from certify.certificate.robust_composite import check_robust_composite
 from certify.gamma.bounded import GRID, input_map, slab_rho
 from certify.gamma.bounded_nonlinear import KINDS, METHOD
 from certify.gamma.bounded_interval import check_pieces
@@ -85,13 +86,14 @@ def _check_continuum(record, claimed: list, data: dict[str, Any], derived, repor
 def composite_view(step, data: dict[str, Any]) -> dict[str, Any]:
     """The certificate as the gamma section's checks read it, with this step's composite in place of its own."""
     return {**{k: data.get(k) for k in ("verdict", "condition", "method", "kappa", "eta_e", "mu_e", "V", "problem",
-                                        "meta")},
+                                        "meta", "proof")},
             "gamma": {"composite": step["composite"], "profile": (data.get("gamma") or {}).get("profile")}}
 
 
 def check_step_composite(step, data: dict[str, Any], derived, report: CheckReport):
-    """One claimed gamma's composite re-checked like the gamma section's: (the rebuilt loop, all passed?), or
-    (None, False) when the step is not an admissible one at its own gamma."""
+    """One claimed gamma's composite re-checked like the gamma section's: ((the rebuilt loop, its exact link), all
+    passed?), or (None, False) when the step is not an admissible one at its own gamma. At a Krawczyk-boxed
+    equilibrium the identities are proved about the loop's true rest point z* (certify.certificate.robust_composite)."""
     composite = step["composite"]
     gamma = step["gamma"]
     if step["outcome"] != "admissible" or float(composite["gamma"]) != float(gamma):
@@ -101,25 +103,32 @@ def check_step_composite(step, data: dict[str, Any], derived, report: CheckRepor
     loop = rebuilt_loop(view)
     link = rebuild_composite_flows(view, loop)  # the step's flows, half-spaces and box from exact numbers
     exact = link.flows is not None
-    checks = check_composite(composite, *((link.flows, link.box, link.halfspaces, link.denominator) if exact else ()))
+    checks = check_composite(composite, *((link.flows, link.box, link.halfspaces, link.denominator) if exact else ()),
+                             less_offset=exact and link.offsets is not None)
     for name, passed, detail in checks:
         report.add(f"input bounds, full state at gamma = {gamma}: {name}", passed, detail)
     check_regional_kappa(data, composite, report, f"input bounds, full state at gamma = {gamma}: ")
+    robust = CheckReport()
+    if exact and link.offsets is not None:  # a Krawczyk-boxed equilibrium: W about the loop's true rest point
+        check_robust_composite(view, link, robust)
+        for name, passed, detail in robust.checks:
+            report.add(f"input bounds, full state at gamma = {gamma}: {name}", passed, detail)
     check_composite_system(view, derived, report, link)
-    return loop, all(passed for _, passed, _ in checks)
+    return (loop, link), all(passed for _, passed, _ in checks + robust.checks)
 
 
 def _check_nonlinear_step(step, data: dict[str, Any], derived, report: CheckReport) -> bool:
     """One claimed gamma (polynomial system): its composite re-checked, then its S-procedures re-proved."""
-    loop, ok = check_step_composite(step, data, derived, report)
-    return loop is not None and check_nonlinear_step(step, loop, data, derived, report) and ok
+    built, ok = check_step_composite(step, data, derived, report)
+    return built is not None and check_nonlinear_step(step, *built, composite_view(step, data), derived, report) and ok
 
 
 def _check_step(step, data: dict[str, Any], derived, report: CheckReport) -> bool:
     """One claimed gamma (linear system): its composite re-checked, rho_u and W(z0) recomputed exactly."""
-    loop, ok = check_step_composite(step, data, derived, report)
-    if loop is None:
+    built, ok = check_step_composite(step, data, derived, report)
+    if built is None:
         return False
+    loop = built[0]
     gamma, composite = step["gamma"], step["composite"]
     u0, g, z0 = input_map(derived.nf, loop, float(gamma))
     (u,) = derived.problem.inputs

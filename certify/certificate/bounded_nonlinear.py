@@ -13,7 +13,12 @@ positive, and (for a box composite) the state stays in the domain box, so {W <= 
    which contains {W <= 1}); for the box composite the box slacks are among the rebuilt ones; otherwise the
    composite must be global (no rho);
 3. proves every slack - t (rho_u - W) SOS in rational arithmetic (the exact slack, the exact W, t from the
-   stored exact Gram matrices; certify.sos.check_certificate), and every t PSD.
+   stored exact Gram matrices; certify.sos.check_certificate), and every t PSD;
+4. at a Krawczyk-boxed equilibrium (the composite's W is then centred at the loop's true rest point z*,
+   certify.certificate.robust_composite), proves 2 and 3 about every z* of the rest point box: W(z0 - z*) <= rho_u
+   by interval arithmetic, and slack(u + z*) - t(u) (rho_u - W(u)) SOS in u = z - z* (interval coefficients
+   absorbed by the stored Gram matrices, certify.certificate.robust_equilibrium), so {W(z - z*) <= rho_u} is the
+   invariant set on which the law's input stays in U.
 """
 
 from __future__ import annotations
@@ -21,11 +26,16 @@ from __future__ import annotations
 from fractions import Fraction
 from typing import Any
 
+import mpmath
 import numpy as np
 import sympy
 
+from certify.analysis.enclosure import PRECISION_BITS, box_intervals, exact_of, interval_precision
+
 from certify.certificate.check_report import CheckReport
 from certify.certificate.exact_rebuild import has_exact, multipliers_psd, sympy_rational
+from certify.certificate.robust_composite import rest_point_box
+from certify.certificate.robust_equilibrium import IntervalPolynomial, absorb_identities, point_interval
 from certify.errors import CertifyError
 from certify.gamma.bounded_nonlinear import law_slacks
 from certify.gamma.loop import IDENTITY_TOLERANCE, gram_polynomial, replace_identity
@@ -42,8 +52,9 @@ def _quadratic(P: sympy.Matrix, n: int) -> RationalPolynomial:
     return RationalPolynomial(n, terms)
 
 
-def check_nonlinear_step(step, loop, data: dict[str, Any], derived, report: CheckReport) -> bool:
-    """Steps 1-3 of the module docstring for one claimed gamma (its composite already re-checked)."""
+def check_nonlinear_step(step, loop, link, data: dict[str, Any], derived, report: CheckReport) -> bool:
+    """Steps 1-4 of the module docstring for one claimed gamma (its composite already re-checked; ``link`` its exact
+    rebuild, certify.certificate.exact_composite; ``data`` the certificate with this step's composite in place)."""
     gamma, composite, proof = step["gamma"], step["composite"], step["input_proof"]
     label = f"input bounds, full state at gamma = {gamma}"
     try:
@@ -79,6 +90,7 @@ def check_nonlinear_step(step, loop, data: dict[str, Any], derived, report: Chec
     W_exact = _quadratic(P, len(names))
     rho_exact = RationalPolynomial(len(names), {(0,) * len(names): Fraction(int(rho_u.p), int(rho_u.q))})
     floats, exact, ok = {}, {}, inside and bool(invariant)
+    exact_slacks, t_exact = {}, {}
     for record, (side, slack) in zip(records, slacks):
         stored = Polynomial.from_dict(record["polynomial"])
         rebuilt = Polynomial.from_sympy(slack, z)
@@ -96,6 +108,7 @@ def check_nonlinear_step(step, loop, data: dict[str, Any], derived, report: Chec
             block = next(g for g in sos["exact"]["grams"] if g["name"] == multiplier)
             t = RationalPolynomial.from_gram(block["basis"], block["gram"])
             exact[identity] = exact_slack - t * (rho_exact - W_exact)
+            exact_slacks[identity], t_exact[identity] = exact_slack, t
         ok = ok and close and exact_slack is not None
     gaps = [replace_identity(identity, floats[identity["name"]]) for identity in sos["identities"]
             if identity["name"] in floats]
@@ -105,6 +118,45 @@ def check_nonlinear_step(step, loop, data: dict[str, Any], derived, report: Chec
     passed, how, detail = check_certificate(sos, exact if len(exact) == len(records) else floats)
     report.add(f"{label}: every slack >= 0 on {{W <= rho_u}}: slack - t (rho_u - W) SOS ({how})",
                passed and len(exact) == len(records), detail)
+    if link is not None and link.offsets is not None and passed and len(exact) == len(records):
+        passed = _robust_step(data, link, exact_slacks, t_exact, W_exact, rho_exact, z0, rho_u, sos, label, report)
     psd, psd_how = multipliers_psd(sos, [record["multiplier"] for record in records])
     report.add(f"{label}: the multipliers t are SOS", psd, psd_how)
     return ok and passed and len(exact) == len(records) and psd
+
+
+def _robust_step(data, link, slacks, multipliers, W, rho, z0, rho_u, sos, label: str, report: CheckReport) -> bool:
+    """Step 4 (a Krawczyk-boxed equilibrium): about every rest point z* of the box (certify.certificate.
+    robust_composite.rest_point_box), x0 lies in {W(z - z*) <= rho_u} (W(z0 - z*) bounded by interval arithmetic)
+    and each slack(u + z*) - t(u) (rho_u - W(u)) is SOS in u = z - z* (interval coefficients absorbed by the Gram
+    matrices, certify.certificate.robust_equilibrium), so the law's input stays in U on the set centred at z*."""
+    line = (f"{label}: about the loop's true rest point z* (Krawczyk box): x0 in {{W(z - z*) <= rho_u}} and every "
+            "slack(u + z*) - t(u) (rho_u - W(u)) SOS for every z* in the box (interval coefficients, exact LDL')")
+    found = rest_point_box(data, link)
+    if isinstance(found, str):
+        report.add(line, False, found)
+        return False
+    box, z = found
+    n = len(z)
+    with interval_precision(PRECISION_BITS):
+        star = box_intervals(box, z)
+        shift = [star[v] for v in z]
+        u0 = [point_interval(Fraction(int(sympy.Rational(c).p), int(sympy.Rational(c).q))) - star[v]
+              for c, v in zip(z0, z)]
+        P = {m: c for m, c in W.terms.items()}
+        reach = sum((point_interval(c) * _power(u0, m) for m, c in P.items()), mpmath.iv.mpf(0))
+        inside = exact_of(reach.b) <= Fraction(int(rho_u.p), int(rho_u.q))
+        identities = {name: IntervalPolynomial.exact(slack).shifted(shift) - IntervalPolynomial.exact(
+            multipliers[name] * (rho - W)) for name, slack in slacks.items()}
+        failures, done = absorb_identities(identities, sos, f"{label} input_proof.sos")
+    ok = inside and not failures and len(done) == len(slacks)
+    report.add(line, ok, "; ".join(failures) if failures else
+               f"W(z0 - z*) <= {float(exact_of(reach.b)):.6g} <= rho_u = {float(rho_u):.6g}; {', '.join(done)}")
+    return ok
+
+
+def _power(point: list, monomial: tuple[int, ...]):
+    value = mpmath.iv.mpf(1)
+    for v, e in zip(point, monomial):
+        value = value * v**e
+    return value

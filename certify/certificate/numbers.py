@@ -19,6 +19,7 @@ from certify.certificate.exact_composite import shifted_gap
 from certify.certificate.exact_flow import (ROUNDING_ULPS, STORED_SHIFT_ROUNDING, ExactFlow, rounding_gap,
                                            stored_shift_gap)
 from certify.certificate.provenance import Derived
+from certify.certificate.x0_region import x0_membership
 from certify.errors import CertifyError
 from certify.model.expressions import parse_expression
 from certify.model.problem import GAMMA
@@ -217,19 +218,30 @@ def check_gamma_numbers(data: dict[str, Any], derived: Derived | None, report: C
                    clf.get("feasible_on_region") is True and clf.get("lambda") == composite.get("lambda"), "")
     if derived is not None:
         check_composite_system(data, derived, report, link)
-        _check_x0(data, derived, report)
+        _check_x0(data, derived, report, link)
 
 
-def _check_x0(data: dict[str, Any], derived: Derived, report: CheckReport) -> None:
+def _check_x0(data: dict[str, Any], derived: Derived, report: CheckReport, link=None) -> None:
+    """x0_in_region is x0's exact membership in the composite's region (certify.certificate.x0_region), in floats
+    only where that is not available (the line says so); a stored True needs a proved membership."""
     gamma = data["gamma"]
     x0 = derived.problem.x0
     if x0 is None:
         report.add("gamma: no x0 in the problem, so no x0 membership", gamma.get("x0_in_region") is None, "")
         return
-    inside = composite_contains(data, derived, np.array([float(v) for v in x0]))
-    report.add("gamma: x0_in_region recomputed from the problem's x0 and the composite region",
-               inside is not None and gamma.get("x0_in_region") == inside, f"recomputed {inside}, stored "
-               f"{gamma.get('x0_in_region')}")
+    try:
+        inside, how = x0_membership(data, derived.nf, rebuilt_loop(data), link)
+    except (CertifyError, KeyError, TypeError, ValueError) as error:
+        inside, how = None, f"float: {type(error).__name__}: {error}"
+    if how.startswith("float:"):
+        inside = composite_contains(data, derived, np.array([float(v) for v in x0]))
+        report.add(f"gamma: x0_in_region recomputed from the problem's x0 and the composite region (float; not exact: "
+                   f"{how[7:]})", inside is not None and gamma.get("x0_in_region") == inside,
+                   f"recomputed {inside}, stored {gamma.get('x0_in_region')}")
+        return
+    report.add("gamma: x0_in_region decided exactly from the problem's x0 and the composite region (z0 = z(x0), W and "
+               "rho, the domain box)", gamma.get("x0_in_region") == bool(inside),
+               f"recomputed {inside}, stored {gamma.get('x0_in_region')}; {how}")
 
 
 @functools.lru_cache(maxsize=32)

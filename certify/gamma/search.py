@@ -11,6 +11,7 @@ import numpy as np
 
 from certify.analysis.normal_form import NormalForm
 from certify.errors import CertifyError
+from certify.gamma.bounded_law import exact_kappa, x0_in_sublevel
 from certify.gamma.closed_loop import closed_loop
 from certify.gamma.composite import (
     StepResult,
@@ -156,7 +157,7 @@ def find_gamma_min(nf: NormalForm, certificate: Certificate, *, profile: Sequenc
         gamma_min = hi if chosen is not None else None
         bracket = (lo, hi)
         reason = _feedback_reason(loop, runner, chosen, lo, hi, g, max_doublings=max_doublings, tol=tol)
-    region, x0_in, data = _region(loop, certificate, chosen, x0)
+    region, x0_in, data = _region(nf, loop, certificate, chosen, x0)
     if nf.multi_input:
         notes.append("several inputs: the closed loop is the declared filter's policy pi with mu = kappa (the "
                      "corollary of Theorem 2 for the closed-loop condition)")
@@ -340,7 +341,7 @@ def _feedback_reason(loop: ClosedLoop, runner: _Steps, chosen, lo, hi, g, *, max
     return reason
 
 
-def _region(loop: ClosedLoop, certificate: Certificate, chosen, x0: np.ndarray | None):
+def _region(nf: NormalForm, loop: ClosedLoop, certificate: Certificate, chosen, x0: np.ndarray | None):
     """The certified region in x, whether x0 lies in it, and the composite data completed for ``check``."""
     region, x0_in = {"kind": "none", "description": "no composite certificate"}, None
     data = chosen.certificate if chosen else None
@@ -359,10 +360,14 @@ def _region(loop: ClosedLoop, certificate: Certificate, chosen, x0: np.ndarray |
                                  f"{data['gamma']:.5g}" +
                                  (" within the domain " + "; ".join(loop.box_text) if loop.box_text else "")}
     if x0 is not None:
-        z0 = loop.z_of_x(x0, data["gamma"])
-        inside = rho is None or float(z0 @ P @ z0) <= rho * (1 + 1e-9)
-        if loop.box:
-            inside = inside and all(g.evaluate(z0) >= 0 for g in loop.box_at(data["s"]))
+        kappa = exact_kappa(nf, loop, certificate.kappa or {}) if not loop.is_recast else "recast"
+        if isinstance(kappa, str) or not data.get("P_exact"):  # floats (certify check says so on its line)
+            z0 = loop.z_of_x(x0, data["gamma"])
+            inside = rho is None or float(z0 @ P @ z0) <= rho * (1 + 1e-9)
+            if loop.box:
+                inside = inside and all(g.evaluate(z0) >= 0 for g in loop.box_at(data["s"]))
+        else:
+            inside = x0_in_sublevel(nf, loop, data, kappa)
         x0_in = bool(inside)
     data = data | {"eta_e": loop.eta_e.tolist(), "ratios": list(loop.ratios), "gamma_ref": loop.gamma_ref,
                    "kappa_power": loop.kappa_power, "kappa_kind": loop.kappa_kind, "mu_e": loop.mu_e,

@@ -35,12 +35,13 @@ def input_set_text(section: dict) -> str:
     return ", ".join(parts)
 
 
-def bounded_claims(section: dict | None) -> list[dict]:
-    """The claims of the bounded minimum-phase entries of an ``input_bounds`` section, in print order."""
-    return _zero_dynamics_claims(section) + _full_state_claims(section)
+def bounded_claims(section: dict | None, boxed: bool = False) -> list[dict]:
+    """The claims of the bounded minimum-phase entries of an ``input_bounds`` section, in print order (``boxed``:
+    the equilibrium is a Krawczyk box, so each W is centred at its loop's true rest point z*)."""
+    return _zero_dynamics_claims(section) + _full_state_claims(section, boxed)
 
 
-def _full_state_claims(section: dict | None) -> list[dict]:
+def _full_state_claims(section: dict | None, boxed: bool = False) -> list[dict]:
     """bounded-full-state: the grid gammas at which the min-phase law from x0 needs only inputs in U."""
     entry = (section or {}).get("full_state") or {}
     interval = entry.get("gamma_interval")
@@ -54,6 +55,8 @@ def _full_state_claims(section: dict | None) -> list[dict]:
                  f"each of the gammas {', '.join(f'{g:.4g}' for g in gammas)} (the smallest gamma, times the "
                  f"problem's profile; admissible from {low} to gamma_max = {interval[1]:.4g} on the grid): there the "
                  "composite W is certified and x0 lies in {W <= rho_u}, " + (
+                     "W(z - z*) centred at the closed loop's one rest point z* in a Krawczyk box about z = 0 (proved for "
+                     "every z* in the box), " if boxed else "") + (
                      "a sublevel set of W that the state never leaves and on which that law's input stays in U (one "
                      "S-procedure per side of U, and per side of the domain box where the composite's decrease is "
                      "proved on that box; each proved in exact arithmetic)." if entry.get("method") == METHOD else

@@ -276,7 +276,8 @@ def derive_claims(data: dict) -> list[dict]:
         for claim in claims:
             claim["statement"] += (" This claim ignores the input bounds: the barrier input it uses may need inputs "
                                    "outside them.")
-    return claims + bounded_claims(data.get("input_bounds")) + _feasibility_claims(data.get("input_bounds"))
+    boxed = ((data.get("proof") or {}).get("equilibrium") or {}).get("kind") == "enclosure"
+    return claims + bounded_claims(data.get("input_bounds"), boxed) + _feasibility_claims(data.get("input_bounds"))
 
 
 def _feasibility_claims(section: dict | None) -> list[dict]:
