@@ -118,8 +118,9 @@ def check_nonlinear_step(step, loop, link, data: dict[str, Any], derived, report
     passed, how, detail = check_certificate(sos, exact if len(exact) == len(records) else floats)
     report.add(f"{label}: every slack >= 0 on {{W <= rho_u}}: slack - t (rho_u - W) SOS ({how})",
                passed and len(exact) == len(records), detail)
-    if link is not None and link.offsets is not None and passed and len(exact) == len(records):
-        passed = _robust_step(data, link, exact_slacks, t_exact, W_exact, rho_exact, z0, rho_u, sos, label, report)
+    if link is not None and link.offsets is not None and len(exact) == len(records):
+        passed = _robust_step(data, link, exact_slacks, t_exact, W_exact, rho_exact, z0, rho_u, sos, label,
+                              report) and passed
     psd, psd_how = multipliers_psd(sos, [record["multiplier"] for record in records])
     report.add(f"{label}: the multipliers t are SOS", psd, psd_how)
     return ok and passed and len(exact) == len(records) and psd

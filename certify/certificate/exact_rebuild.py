@@ -62,6 +62,32 @@ def multipliers_psd(sos: dict, names) -> tuple[bool, str]:
         f"{len(blocks)} by float eigenvalues"
 
 
+def gram_form(V: dict, sos: dict, name: str = "V") -> tuple[bool, str]:
+    """(passed, detail): the stored V (its floats read exactly, the V of the claims) is m'Qm for a PSD Q exactly.
+
+    Q is the exact Gram matrix ``name`` of the certificate with the exact difference V - m'Q m absorbed per
+    monomial (certify.sos.verify_exact on that one identity: every entry of a monomial shares its coefficient's gap,
+    then the corrected Q passes an exact LDL'), so the Gram form is proved for V itself, not compared in floats."""
+    from certify.sos.exact import EXACT_FORMAT, verify_exact
+
+    block = next((g for g in sos["exact"]["grams"] if g["name"] == name), None)
+    copy = next((g for g in sos["grams"] if g["name"] == name), None)
+    if block is None or copy is None:
+        return False, f"no Gram matrix {name!r} in the certificate"
+    n = len(sos["variables"])
+    p = RationalPolynomial.from_gram(block["basis"], block["gram"]).to_dict()
+    one = {"variables": sos["variables"], "grams": [copy],
+           "identities": [{"name": name, "kind": "sos", "p": p, "ineq_terms": [], "eq_terms": [], "grams": [name]}],
+           "exact": {"format": EXACT_FORMAT, "grams": [block], "inequalities": [],
+                     "identities": [{"name": name, "kind": "sos", "p": p, "l": []}]}}
+    outcome = verify_exact(one, {name: RationalPolynomial.from_dict(V, n)})
+    gap = RationalPolynomial.from_dict(V, n) - RationalPolynomial.from_dict(p, n)
+    largest = max((abs(float(c)) for c in gap.terms.values()), default=0.0)
+    return outcome.passed, ("; ".join(outcome.failures) if outcome.failures else
+                            f"V (as stored, read exactly) = m'Qm, Q the exact Gram plus the absorbed gap (largest "
+                            f"{largest:.2g}), PSD by exact LDL'")
+
+
 def kappa_region_identity(data: dict, record: dict, kappa=None) -> dict[str, RationalPolynomial]:
     """kappa(w) - t (rho - V) - sum s_i g_i - sum l_k e_k, exactly (certify.certificate.kappa_region); ``kappa``:
     kappa(w) rebuilt exactly from the problem (certify.certificate.exact_flow) in place of the stored float copy."""

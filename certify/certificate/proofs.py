@@ -14,7 +14,7 @@ import sympy
 
 from certify.certificate.check_report import CheckReport
 from certify.gamma.checks import LESS_OFFSET
-from certify.certificate.exact_rebuild import multipliers_psd
+from certify.certificate.exact_rebuild import gram_form, multipliers_psd
 from certify.gamma.loop import IDENTITY_TOLERANCE, gram_polynomial, replace_identity
 from certify.sos import Polynomial, RationalPolynomial, check_certificate
 from certify.synthesis import lmi
@@ -274,9 +274,12 @@ def check_sos(data, report: CheckReport, exact_flow=None, less_offset: bool = Fa
         for k, e in enumerate(equalities):
             decrease = decrease - multipliers[f"m{k}"] * e
     rebuilt = {"V_positive": positive, "V_decrease": decrease}
-    if "V" in grams:
+    if "V" in grams and isinstance(sos.get("exact"), dict):
+        report.add("V (the claims' V, as stored) is its Gram form m'Q_V m with Q_V PSD (exact rational arithmetic)",
+                   *gram_form(data["V"]["polynomial"], sos))
+    elif "V" in grams:  # an older certificate without the exact section
         gap = (V - gram_polynomial(grams["V"], names)).coefficients
-        report.add("V equals its Gram form m'Q_V m", float(np.abs(gap).max(initial=0.0)) <= 1e-8,
+        report.add("V equals its Gram form m'Q_V m (float, 1e-8)", float(np.abs(gap).max(initial=0.0)) <= 1e-8,
                    f"max coefficient gap {float(np.abs(gap).max(initial=0.0)):.3g}")
     else:  # region-of-attraction form: V is a fixed quadratic form w'Pw
         P = lmi.rational_matrix(lmi.quadratic_matrix(V, names, strict=True))

@@ -27,7 +27,7 @@ import sympy
 from certify.analysis.zero_dynamics import MU
 from certify.certificate.check_report import CheckReport
 from certify.certificate.exact_flow import STORED_SHIFT_ROUNDING, stored_coordinates, stored_shift_gap
-from certify.certificate.exact_rebuild import has_exact, multipliers_psd, saturated_identities
+from certify.certificate.exact_rebuild import gram_form, has_exact, multipliers_psd, saturated_identities
 from certify.certificate.numbers import _eta_names, _sample_eta, kappa_of
 from certify.certificate.proofs import _check_sublevel
 from certify.certificate.provenance import Derived
@@ -108,8 +108,12 @@ def check_saturated_polynomial(data: dict[str, Any], report: CheckReport, pieces
             P - sympy.Rational(lmi.rational(eps)) * sympy.eye(len(names))), "")
         rho = float(data["region"]["rho"])
     else:
-        gap = float(np.abs((V - gram_polynomial(grams["V"], names)).coefficients).max(initial=0.0))
-        report.add("max(0, p): V equals its Gram form", gap <= 1e-8, f"max coefficient gap {gap:.3g}")
+        if has_exact(sos):
+            report.add("max(0, p): V (as stored) is its Gram form with a PSD Gram (exact rational arithmetic)",
+                       *gram_form(data["V"]["polynomial"], sos))
+        else:
+            gap = float(np.abs((V - gram_polynomial(grams["V"], names)).coefficients).max(initial=0.0))
+            report.add("max(0, p): V equals its Gram form (float, 1e-8)", gap <= 1e-8, f"max coefficient gap {gap:.3g}")
         positive = V - eps * norm2
         for k, e in enumerate(equalities):
             positive = positive - multipliers[f"l{k}"] * e
