@@ -78,7 +78,8 @@ def test_cli_check_exit_codes(saved, tmp_path, capsys):
     capsys.readouterr()
     assert main(["check", str(bad)]) == 1
     out = capsys.readouterr().out
-    assert "NO LONGER HOLDS" in out and "V equals its Gram form" in out
+    # V is proved SOS for the stored V exactly (the edit may still be SOS); its decrease identities fail
+    assert "NO LONGER HOLDS" in out and "FAIL  SOS identities rebuilt from V" in out
     assert main(["check", str(tmp_path / "missing.json")]) == 2
 
 
