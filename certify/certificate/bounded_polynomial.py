@@ -15,7 +15,9 @@ certified region's domain inequalities, some u in U gives mu(x, u) = kappa(eta) 
    with the exact slack (certify.sos.check_certificate; the float sound test where the file has no
    exact section), the multipliers t, s_i are PSD, and the stored identity and slack polynomial
    are the rebuilt ones;
-3. rho (the claim's) is the least of the slacks' rho_s and the region's rho ("oo": no slack, no region).
+3. rho (the claim's) is the least of the slacks' rho_s and the region's rho ("oo": no slack, no region);
+4. at a Krawczyk-boxed equilibrium (the claims' V is centred at the true e*, certify.certificate.robust_equilibrium)
+   each slack's S-procedure is proved again in u = w - w* for every w* = z(e*) - z_e of the box.
 """
 
 from __future__ import annotations
@@ -26,7 +28,10 @@ from typing import Any
 import numpy as np
 import sympy
 
+from certify.analysis.enclosure import PRECISION_BITS, Enclosure, exact_of, interval_precision
 from certify.certificate.check_report import CheckReport
+from certify.certificate.robust_equilibrium import (IntervalPolynomial, absorb_identities, equilibrium_shift,
+                                                    point_interval)
 from certify.certificate.exact_rebuild import has_exact, multipliers_psd, sympy_rational
 from certify.certificate.numbers import kappa_of
 from certify.gamma.loop import IDENTITY_TOLERANCE, gram_polynomial, replace_identity
@@ -88,7 +93,7 @@ def check_polynomial_bounded(entry, data: dict[str, Any], derived, report: Check
         rho_s = _exact_number(record["rho"])
         rhos.append(rho_s)
         if record["side"] in slacks and rho_s > 0:
-            _check_slack(record, slacks[record["side"]], data, rho_s, report)
+            _check_slack(record, slacks[record["side"]], data, derived, rho_s, report)
         else:
             record.consume("polynomial")
     rho = _exact_number(entry["rho"])
@@ -97,7 +102,7 @@ def check_polynomial_bounded(entry, data: dict[str, Any], derived, report: Check
                f"rho = {entry['rho']}, slacks {[r['rho'] for r in stored]}, region {sympy.sstr(rho_region)}")
 
 
-def _check_slack(record, slack: sympy.Expr, data: dict[str, Any], rho_s, report: CheckReport) -> None:
+def _check_slack(record, slack: sympy.Expr, data: dict[str, Any], derived, rho_s, report: CheckReport) -> None:
     """s - t (rho_s - V) - sum s_i g_i SOS for one slack, rebuilt and proved (module docstring, step 2)."""
     V_data, region = data["V"], data["region"]
     names = tuple(V_data["variables"])
@@ -125,6 +130,9 @@ def _check_slack(record, slack: sympy.Expr, data: dict[str, Any], rho_s, report:
     passed, how, detail = check_certificate(sos, rebuilt)
     report.add(f"input bounds, zero dynamics: {side} slack >= 0 on {{V <= {record['rho']}}} (S-procedure, {how})",
                passed and exact_slack is not None, detail)
+    boxed = ((data.get("proof") or {}).get("equilibrium") or {}).get("kind") == "enclosure"
+    if boxed and exact_slack is not None and has_exact(sos):
+        report.add(*_robust_slack(record, exact_slack, data, derived, rho_s))
     report.add(f"input bounds, zero dynamics: the {side} slack's multipliers t, s_i are SOS",
                *multipliers_psd(sos, [name for name in grams if name.startswith("slack_")]))
     record.consume("multipliers")
@@ -142,3 +150,33 @@ def _exact_identity(slack: RationalPolynomial, sos: dict, V_data: dict, inequali
     for i, g in enumerate(inequalities):
         expr = expr - gram(f"slack_s{i}") * RationalPolynomial.from_dict(g, n)
     return expr
+
+
+def _robust_slack(record, slack: RationalPolynomial, data: dict[str, Any], derived, rho_s) -> tuple[str, bool, str]:
+    """Step 4: at a Krawczyk-boxed equilibrium (the claims' V centred at the true e*), the slack's S-procedure
+    s(u + w*) - t(u) (rho_s - V(u)) - sum s_i(u) g_i(u + w*) is SOS in u = w - w* for every w* = z(e*) - z_e of the
+    box (interval coefficients absorbed by the stored Gram matrices, certify.certificate.robust_equilibrium)."""
+    line = (f"input bounds, zero dynamics: the {record['side']} slack >= 0 on {{V <= {record['rho']}}} with V centred "
+            "at the true equilibrium e*, for every e* of the Krawczyk box (interval coefficients, exact LDL')")
+    sos, n = record["sos"], len(data["V"]["variables"])
+    try:
+        box = Enclosure.from_dict(data["proof"]["equilibrium"]["enclosure"])
+        with interval_precision(PRECISION_BITS):
+            _, shift = equilibrium_shift(data, derived, box)
+            V = IntervalPolynomial.exact(RationalPolynomial.from_dict(data["V"]["polynomial"], n))
+            rho = IntervalPolynomial(n, {(0,) * n: point_interval(Fraction(int(rho_s.p), int(rho_s.q)))})
+            expr = IntervalPolynomial.exact(slack).shifted(shift) - _interval_gram(sos, "slack_t") * (rho - V)
+            for i, g in enumerate(data["region"].get("constraints", [])):
+                g_u = IntervalPolynomial.exact(RationalPolynomial.from_dict(g, n)).shifted(shift)
+                expr = expr - _interval_gram(sos, f"slack_s{i}") * g_u
+            failures, done = absorb_identities({"bounded_slack": expr}, sos, "input_bounds.zero_dynamics")
+    except (ValueError, KeyError, StopIteration) as error:
+        return line, False, str(error)
+    width = max(max(abs(exact_of(s.a)), abs(exact_of(s.b))) for s in shift)
+    return line, not failures and done == ["bounded_slack"], "; ".join(failures) if failures else \
+        f"|z(e*) - z_e| <= {float(width):.2g}"
+
+
+def _interval_gram(sos: dict, name: str) -> IntervalPolynomial:
+    block = next(g for g in sos["exact"]["grams"] if g["name"] == name)
+    return IntervalPolynomial.exact(RationalPolynomial.from_gram(block["basis"], block["gram"]))

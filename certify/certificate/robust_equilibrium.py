@@ -183,18 +183,24 @@ def _true_equalities(data: dict, z_star: list, n: int) -> list[IntervalPolynomia
     return out
 
 
+def equilibrium_shift(data: dict, derived, box: Enclosure) -> tuple[list, list]:
+    """(z(e*), z(e*) - z_e) as interval vectors over every e* of the box, in the proof's coordinates w (call inside
+    ``interval_precision``)."""
+    V_data = data["V"]
+    names = list(V_data["z_of_eta"])
+    eta = {str(s): s for s in derived.zd.eta}
+    z = [parse_expression(V_data["z_of_eta"][w], eta, key="V.z_of_eta") for w in names]
+    c = [Fraction(float(x)) for x in V_data["z_e"]]
+    z_star = [interval_value(zi, box_intervals(box, derived.zd.eta)) for zi in z]
+    return z_star, [zs - mpmath.iv.mpf(ci.numerator) / ci.denominator for zs, ci in zip(z_star, c)]
+
+
 def robust_identities(data: dict, derived, flow: tuple[RationalPolynomial, ...], box: Enclosure
                       ) -> tuple[dict[str, tuple[IntervalPolynomial, str]], str]:
     """{identity name: (its p rebuilt in u over every w* of the box, the proof section)} and the box W's size."""
     V_data, proof, region = data["V"], data["proof"], data["region"]
-    names = list(V_data["z_of_eta"])
-    n = len(names)
-    eta = {str(s): s for s in derived.zd.eta}
-    z = [parse_expression(V_data["z_of_eta"][w], eta, key="V.z_of_eta") for w in names]
-    c = [Fraction(float(x)) for x in V_data["z_e"]]
-    iv = mpmath.iv
-    z_star = [interval_value(zi, box_intervals(box, derived.zd.eta)) for zi in z]
-    shift = [zs - iv.mpf(ci.numerator) / ci.denominator for zs, ci in zip(z_star, c)]
+    n = len(V_data["z_of_eta"])
+    z_star, shift = equilibrium_shift(data, derived, box)
     V = _rational(V_data["polynomial"], n)
     epsilon = point_interval(Fraction(float(proof["epsilon"])))
     eps = IntervalPolynomial(n, {tuple(2 * int(i == j) for j in range(n)): epsilon for i in range(n)})

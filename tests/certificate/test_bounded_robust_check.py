@@ -146,3 +146,22 @@ def test_the_V_gram_form_is_exact_and_a_negative_V_fails(certificate):
         coefficients[0] = -abs(coefficients[0]) - 1.0
 
     assert any(name.startswith(GRAM_LINE) for name in _failed(_tampered(certificate, edit)))
+
+
+ZD_ROBUST = "with V centred at the true equilibrium e*"
+
+
+def test_the_bounded_zero_dynamics_is_proved_about_the_true_equilibrium(certificate):
+    # by hand: on the boundary x1 = mu_e, mu = u + x1 = mu_e needs u = 0, inside U everywhere: both slacks are the
+    # constant 3, so the bounded set is the region's own {V <= rho}
+    entry = certificate["input_bounds"]["zero_dynamics"]
+    assert Fraction(entry["rho"]) == Fraction(certificate["region"]["rho"])
+    lines = [(name, ok) for name, ok, _ in _checks(certificate) if ZD_ROBUST in name]
+    assert len(lines) == 2 and all(ok for _, ok in lines)
+
+    def edit(data):
+        block = next(g for g in data["input_bounds"]["zero_dynamics"]["slacks"][0]["sos"]["exact"]["grams"]
+                     if g["name"] == "slack_t")
+        block["gram"][0][0] = str(-Fraction(block["gram"][0][0]) - 1)
+
+    assert any(ZD_ROBUST in name for name in _failed(_tampered(certificate, edit)))
