@@ -165,3 +165,22 @@ def test_the_bounded_zero_dynamics_is_proved_about_the_true_equilibrium(certific
         block["gram"][0][0] = str(-Fraction(block["gram"][0][0]) - 1)
 
     assert any(ZD_ROBUST in name for name in _failed(_tampered(certificate, edit)))
+
+
+def _without_composite(data: dict) -> None:
+    """The gamma section as certify writes it when no grid gamma's composite is certified (its own claims)."""
+    gamma = data["gamma"]
+    gamma.update(composite=None, gamma_min=None, x0_in_region=None, bracket=[None, None],
+                 region={"kind": "none", "description": "no composite certificate"},
+                 clf_cbf_qp={"feasible_on_region": False, "lambda": None,
+                             "statement": "no composite certificate, no feasibility claim"})
+
+
+def test_a_gamma_section_without_composite_is_checked_field_by_field(certificate):
+    plain = _tampered(certificate, _without_composite)
+    assert _failed(plain) == []
+    line = "gamma: without a composite the region is none"
+    for edit in (lambda d: d["gamma"].update(gamma_matters=not d["gamma"]["gamma_matters"]),
+                 lambda d: d["gamma"]["clf_cbf_qp"].update(feasible_on_region=True),
+                 lambda d: d["gamma"].update(profile=[2.0])):
+        assert any(name.startswith(line) for name in _failed(_tampered(plain, edit)))
