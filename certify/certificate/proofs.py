@@ -195,8 +195,32 @@ def _check_sublevel(data, V: Polynomial, inequalities, equalities, names, report
                 rebuilt[identity["name"]] = expr
     report.add("{V <= rho} inside the domain: the stored identities are the rebuilt ones",
                max(gaps, default=0.0) <= IDENTITY_TOLERANCE, f"max relative gap {max(gaps, default=0.0):.3g}")
+    if isinstance(sos.get("exact"), dict):  # the same identities in rational arithmetic: V as stored, t_i exact
+        rebuilt = _exact_sublevel(data, proof, sos, len(names), rebuilt)
     passed, how, detail = check_certificate(sos, rebuilt)
     report.add(f"{{V <= rho}} inside the domain (SOS identities rebuilt from V, {how})", passed, detail)
+
+
+def _exact_sublevel(data, proof, sos, n: int, names: dict) -> dict:
+    """V - rho_box + t_i g_i - sum l_ik e_k per sublevel identity in rational arithmetic (V, rho_box, g_i, e_k, l_ik
+    read exactly, t_i the exact Gram matrices whose PSD the multiplier line proves), for the identities in
+    ``names``; the float rebuild's products of float Gram copies are not what the exact check should absorb."""
+    exact_grams = {g["name"]: g for g in sos["exact"]["grams"]}
+    V = RationalPolynomial.from_dict(data["V"]["polynomial"], n)
+    rho = RationalPolynomial(n, {(0,) * n: Fraction(float(proof["rho"]))})
+    equalities = [RationalPolynomial.from_dict(e, n) for e in data["region"].get("equalities", [])]
+    multipliers = {k: RationalPolynomial.from_dict(v, n) for k, v in proof.get("multipliers", {}).items()}
+    out = {}
+    for i, g in enumerate(data["region"].get("constraints", [])):
+        name = f"sublevel{i}"
+        if name not in names:
+            continue
+        t = RationalPolynomial.from_gram(exact_grams[f"t{i}"]["basis"], exact_grams[f"t{i}"]["gram"])
+        expr = V - rho + t * RationalPolynomial.from_dict(g, n)
+        for k, e in enumerate(equalities):
+            expr = expr - multipliers[f"l{i}_{k}"] * e
+        out[name] = expr
+    return out
 
 
 def _exact_identities(data, sos, names, rho_multiplier, exact_flow=None) -> dict:
