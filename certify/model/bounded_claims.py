@@ -55,8 +55,8 @@ def _full_state_claims(section: dict | None, boxed: bool = False) -> list[dict]:
                  f"each of the gammas {', '.join(f'{g:.4g}' for g in gammas)} (the smallest gamma, times the "
                  f"problem's profile; admissible from {low} to gamma_max = {interval[1]:.4g} on the grid): there the "
                  "composite W is certified and x0 lies in {W <= rho_u}, " + (
-                     "W(z - z*) centred at the closed loop's one rest point z* in a Krawczyk box about z = 0 (proved for "
-                     "every z* in the box), " if boxed else "") + (
+                     "W(z - z*) centred at the closed loop's one rest point z* in a Krawczyk box about z = 0 "
+                     "(proved for every z* in the box), " if boxed else "") + (
                      "a sublevel set of W that the state never leaves and on which that law's input stays in U (one "
                      "S-procedure per side of U, and per side of the domain box where the composite's decrease is "
                      "proved on that box; each proved in exact arithmetic)." if entry.get("method") == METHOD else
