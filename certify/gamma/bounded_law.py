@@ -85,13 +85,16 @@ def law_in_z(nf: NormalForm, loop: ClosedLoop, gamma: float, kappa_eta: sympy.Ex
 
 def exact_kappa(nf: NormalForm, loop: ClosedLoop, kappa: dict) -> sympy.Expr | None | str:
     """kappa(eta) at the problem's gamma exactly, for ``x0_in_z`` (None: the loop's constant mu_e), or why not (a
-    str): a polynomial or user kappa from its data (every float read exactly), a saturated linear one as
+    str): a polynomial, user or max(0, p) kappa from its data (every float read exactly), a saturated linear one as
     max(0, mu_e - K (eta - eta_e)) at the exact shift."""
     kind = kappa.get("kind")
     if kind == "constant":
         return None
     if kind in ("polynomial", "user"):
         return kappa_polynomial(kappa, nf.eta_symbols)
+    if kind == "saturated-polynomial":  # max(0, p(eta)), as the loop's z uses it (certify.gamma.closed_loop)
+        expr = kappa_polynomial(kappa, nf.eta_symbols)
+        return expr if isinstance(expr, sympy.Max) else f"the saturated kappa {sympy.sstr(expr)} is not max(0, p)"
     if kind == "saturated-linear" and loop.K is not None:
         eta_point, mu_value, _ = exact_shift(nf, loop.eta_e, loop.mu_e)
         exact = [rational(v) if isinstance(v, sympy.Float) else v for v in eta_point]
