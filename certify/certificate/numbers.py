@@ -203,13 +203,16 @@ def check_gamma_numbers(data: dict[str, Any], derived: Derived | None, report: C
                    not (gamma.get("region") or {}).get("rho"), f"gamma_min = {gamma.get('gamma_min')}")
         clf, profile = gamma.get("clf_cbf_qp") or {}, list(gamma.get("profile") or [])
         r = derived.nf.relative_degree if derived is not None else len(profile)
+        region = gamma.get("region")
         report.add("gamma: without a composite the region is none, the CLF-CBF-QP corollary claims nothing, gamma "
-                   "matters as kappa's kind says, and the profile is r positive ratios (the smallest 1)",
-                   (gamma.get("region") or {}).get("kind") == "none" and not clf.get("feasible_on_region")
-                   and clf.get("lambda") is None
-                   and gamma.get("gamma_matters") == ((data.get("kappa") or {}).get("kind") != "constant")
-                   and len(profile) == r and all(float(c) > 0 for c in profile) and min(profile) == 1.0,
-                   f"region {(gamma.get('region') or {}).get('kind')}, profile {profile}")
+                   "matters as kappa's kind says, and the profile is r positive ratios (the smallest 1); each where "
+                   "stated (a composite not attempted states none of them)", (region is None or region.get("kind") == "none")
+                   and not clf.get("feasible_on_region") and clf.get("lambda") is None
+                   and gamma.get("gamma_matters", "absent") in ("absent", (data.get("kappa") or {}).get("kind")
+                                                                  != "constant")
+                   and (not profile or (len(profile) == r and all(float(c) > 0 for c in profile)
+                                        and min(profile) == 1.0)),
+                   f"region {(region or {}).get('kind')}, profile {profile}")
         return
     report.add("gamma: gamma_min is the composite certificate's gamma",
                gamma.get("gamma_min") is not None and float(gamma["gamma_min"]) == float(composite["gamma"]),

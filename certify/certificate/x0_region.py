@@ -50,7 +50,7 @@ def x0_membership(data: dict[str, Any], nf, loop, link) -> tuple[bool | None, st
         value = sum((P[i][j] * z0[i] * z0[j] for i in range(len(z0)) for j in range(len(z0))), Fraction(0))
         inside = in_box and (rho is None or value <= rho)
         at_box = "; box inequalities exact at z0" if box else ""
-        return inside, f"W(z0) = {float(value):.9g} (exact) against rho = {rho_text}{at_box}"
+        return inside, f"W(z0) = {float(value):.17g} (exact) against rho = {rho_text}{at_box}"
     found = rest_point_box(data, link)
     if isinstance(found, str):
         return None, f"the rest point is not boxed: {found}"
