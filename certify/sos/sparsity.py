@@ -11,7 +11,11 @@ the default stays dense.
 Correlative sparsity (``sparsity="correlative"``; Waki, Kim, Kojima, Muramatsu 2006): the
 variables graph joins x_i and x_j when some monomial of p's support contains both; a chordal
 extension has maximal cliques I_1..I_r of variables, and the basis monomials supported in I_k form
-block k (a monomial in several cliques, e.g. 1, belongs to each). Also a restriction of the dense
+block k (a monomial in several cliques, e.g. 1, belongs to each). A basis monomial m no clique
+holds (its variables never occur together in the support; the Newton basis has such m, e.g. x_1 x_5
+for a chain) is dropped: m^2 is then outside p's support and no clique block's product can make it,
+so coefficient matching forces Q_mm = 0 and a PSD Gram has a zero row there (with a Gram margin
+> 0 a block of its own would make the program infeasible). Also a restriction of the dense
 program. It helps when p couples few variables at a time (a chain, a banded system); a p with a
 monomial in every pair of variables (e.g. a Lyapunov derivative through |x|^2) has one clique.
 
@@ -63,7 +67,7 @@ def variable_cliques(support: np.ndarray) -> list[np.ndarray]:
 def correlative_sparsity_cliques(support: np.ndarray, basis: np.ndarray) -> list[np.ndarray]:
     """Per variable clique, the basis monomials supported in it (index arrays into ``basis``; empty
     ones dropped). A monomial no clique holds (its variables never occur together in the support)
-    becomes a block of its own, so the basis is kept whole."""
+    is in no piece: its Gram row is forced to zero (module docstring)."""
     if basis.shape[0] <= 2:
         return [np.arange(basis.shape[0])]
     pieces = []
@@ -72,11 +76,6 @@ def correlative_sparsity_cliques(support: np.ndarray, basis: np.ndarray) -> list
         inside = np.flatnonzero(~np.any(basis[:, outside] != 0, axis=1))
         if inside.size:
             pieces.append(inside)
-    covered = np.zeros(basis.shape[0], dtype=bool)
-    for piece in pieces:
-        covered[piece] = True
-    if not covered.all():  # a monomial whose variables no clique holds (a supplied basis): its own block
-        pieces += [np.array([k]) for k in np.flatnonzero(~covered)]
     return pieces
 
 
