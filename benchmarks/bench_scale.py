@@ -8,8 +8,13 @@ process (so the peak RSS is its own). Reports Gram entries, build / solve / tota
 solver's share, peak memory, the log-log growth exponent of the total time in n, and the size
 guard's refusal of an over-large program.
 
+A second, genuinely sparse family (:func:`chain_program`): the open chain
+x_i' = -x_i - x_i^3 + a (x_{i+1} - x_{i-1}), quartic V, dense and with ``add_sos(..., sparsity=...)``
+'correlative' / 'term' (V's monomials on the chain's cliques), rows to n = 20.
+
 Run from the repository root: ``python -m benchmarks.bench_scale`` (writes the ``scale`` section
-of results/benchmarks.md).
+of results/benchmarks.md); ``python -m benchmarks.bench_scale --sparse-only`` runs the chain rows
+alone and prints them (writes nothing).
 """
 
 from __future__ import annotations
@@ -29,6 +34,10 @@ from certify.sos import Polynomial, SOSProgram, monomials
 EPSILON = 1e-3
 BUDGET = 150.0
 """Stop growing n for a degree once one configuration takes longer than this (seconds)."""
+CHAIN_COUPLING = 1.0
+"""a in the chain x_i' = -x_i - x_i^3 + a (x_{i+1} - x_{i-1}) (any real a is stable: chain_program)."""
+CHAIN_DIMS = (4, 5, 6, 7, 8, 9, 10, 15, 20)
+SPARSITY_MODES = ("none", "correlative", "term")
 
 
 def lyapunov_program(n: int, degree: int, sparsity: str = "none"):
@@ -59,33 +68,107 @@ def lyapunov_program(n: int, degree: int, sparsity: str = "none"):
     return prog
 
 
+def chain_program(n: int, sparsity: str = "none"):
+    """Quartic Lyapunov program for the open chain x_i' = -x_i - x_i^3 + a (x_{i+1} - x_{i-1}) (x_0 = x_{n+1} = 0).
+
+    Globally asymptotically stable for every real a (by hand): V = sum_i x_i^2 gives
+    V' = 2 sum_i x_i x_i' = -2 sum_i x_i^2 - 2 sum_i x_i^4 + 2a (sum_{i=1}^{n-1} x_i x_{i+1} - sum_{i=2}^n x_i x_{i-1})
+    and the coupling sum telescopes to 0 (the coupling is skew), so V' = -2|x|^2 - 2 sum x_i^4 < 0 for x != 0;
+    V = |x|^2 is also a feasible point of the program below (trace 2n, V - eps|x|^2 and -V' - eps|x|^2 SOS).
+    The program is :func:`lyapunov_program`'s (the fixed-input step of certify.synthesis.nonlinear) with
+    d = 4. ``sparsity="none"``: V = m'Qm over every monomial of degree 1..2, both conditions dense (Newton
+    basis). Otherwise V is restricted by the chain's correlative sparsity, as chordal SOS / TSSOS do:
+    V = sum_i m_i' Q_i m_i with m_i the monomials of degree 1..2 in the clique {x_i, x_{i+1}} of the flow's
+    variables graph; -V' then couples x_{i-1}, x_i, x_{i+1} only (cliques of three: x_{i-1}^3 x_{i+1} from
+    d/dx_i of x_{i-1}^3 x_i times a x_{i+1}), and its basis is the monomials of degree 1..3 on the cliques of
+    its own variables graph (:func:`certify.sos.sparsity.variable_cliques`; no global Newton polytope).
+    Both conditions go to ``add_sos(..., sparsity=sparsity)`` ('correlative' or 'term').
+    """
+    from certify.sos.sparsity import variable_cliques
+
+    names = tuple(f"x{i + 1}" for i in range(n))
+    x = Polynomial.variables_of(names)
+    zero = Polynomial.zero(names)
+    norm2 = sum((xi * xi for xi in x), zero)
+    flow = [-1.0 * x[i] - x[i] * x[i] * x[i]
+            + CHAIN_COUPLING * ((x[i + 1] if i + 1 < n else zero) - (x[i - 1] if i > 0 else zero)) for i in range(n)]
+    prog = SOSProgram(names, margin=1e-6, name=f"chain n={n} d=4 {sparsity}")
+    if sparsity == "none":
+        basis = np.vstack([row for row in monomials(n, 2) if row.sum() >= 1])
+        V, _ = prog.sos_poly(basis, name="V")
+    else:
+        cliques = [np.array([i, i + 1]) for i in range(n - 1)]
+        pieces = [_on_clique(n, c, 2) for c in cliques]
+        V = sum((prog.sos_poly(b, name=f"V[{k}]")[0] for k, b in enumerate(pieces)), zero)
+        basis = np.unique(np.vstack(pieces), axis=0)
+    positive = prog.add_sos(V - EPSILON * norm2, basis=basis, name="V_positive", sparsity=sparsity)
+    V_dot = sum((V.diff(v) * f for v, f in zip(names, flow)), zero)
+    decrease = -V_dot - EPSILON * norm2
+    dot_basis = None if sparsity == "none" else np.unique(
+        np.vstack([_on_clique(n, c, 3) for c in variable_cliques(decrease.exponents)]), axis=0)
+    decreasing = prog.add_sos(decrease, basis=dot_basis, name="V_decrease", sparsity=sparsity)
+    trace = sum((V.diff(v).diff(v) for v in names), zero).subs({v: 0.0 for v in names})
+    prog.add_equal(trace, Polynomial.constant(2.0 * n, names))
+    return prog, (positive, decreasing)
+
+
+def _on_clique(n: int, clique: np.ndarray, degree: int) -> np.ndarray:
+    """Exponents (shape (N, n)) of the monomials of degree 1..degree in the variables ``clique``."""
+    local = monomials(len(clique), degree, 1)
+    out = np.zeros((local.shape[0], n), dtype=np.int64)
+    out[:, clique] = local
+    return out
+
+
 def run_one(n: int, degree: int) -> dict:
     python_peak = _python_peak(n, degree) if n <= 6 else None
     t0 = time.perf_counter()
     prog = lyapunov_program(n, degree)
-    build = time.perf_counter() - t0
-    t1 = time.perf_counter()
+    row = _solved_row(prog, time.perf_counter() - t0)
+    row.pop("_result", None)
+    row.update({"n": n, "degree": degree, "python_peak_mb": python_peak})
+    return row
+
+
+def run_chain(n: int, sparsity: str) -> dict:
+    """One chain row: the program's blocks, V_decrease's blocks before / after the split, the solve, and
+    an independent sound re-check of the certificate dict (:func:`certify.sos.verify.verify`)."""
+    from certify.sos import verify
+
+    t0 = time.perf_counter()
+    prog, handles = chain_program(n, sparsity)
+    row = _solved_row(prog, time.perf_counter() - t0)
+    decreasing = handles[1]
+    before = list(decreasing.dense_sizes) if sparsity != "none" else [b.size for b in decreasing.blocks]
+    row.update({"n": n, "sparsity": sparsity, "dot_before": before,
+                "dot_after": sorted((b.size for b in decreasing.blocks), reverse=True)})
+    result = row.pop("_result", None)
+    row["verified"] = bool(result is not None and result.status == "feasible"
+                           and verify(result.certificate_data(), level="sound").passed)
+    return row
+
+
+def _solved_row(prog, build: float) -> dict:
+    """Solve ``prog`` (``solver="auto"``) and measure it; the size guard's refusal is a row too."""
     from certify.sos.program import ProgramTooLarge
 
+    blocks = [b.size for b in prog.blocks if b.cone == "sos"]
+    row = {"gram_entries": prog.gram_entries, "blocks": len(blocks), "largest_block": max(blocks), "build": build}
+    t1 = time.perf_counter()
     try:
         result = prog.solve(time_limit=300.0)
     except ProgramTooLarge:  # the default size guard: report the refusal as a row
-        blocks = [b.size for b in prog.blocks if b.cone == "sos"]
-        return {"n": n, "degree": degree, "status": "refused by the size guard", "solver_status": "-", "solver_used": "-",
-                "gram_entries": prog.gram_entries, "blocks": len(blocks), "largest_block": max(blocks),
-                "build": build, "solve_wall": 0.0, "solver": 0.0, "total": build, "solver_share": 0.0,
-                "python_peak_mb": python_peak, "rss_peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-                "refused": True}
+        row.update({"status": "refused by the size guard", "solver_status": "-", "solver_used": "-", "solve_wall": 0.0,
+                    "solver": 0.0, "total": build, "solver_share": 0.0, "refused": True,
+                    "rss_peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024})
+        return row
     wall = time.perf_counter() - t1
     total = build + wall
-    blocks = [b.size for b in prog.blocks if b.cone == "sos"]
-    return {"n": n, "degree": degree, "status": result.status, "solver_status": result.solver_status,
-            "solver_used": result.solver_choice.solver,
-            "gram_entries": prog.gram_entries, "blocks": len(blocks), "largest_block": max(blocks),
-            "build": build, "solve_wall": wall, "solver": result.timings.get("solver", result.solve_time),
-            "total": total, "solver_share": result.timings.get("solver", 0.0) / total,
-            "python_peak_mb": python_peak,
-            "rss_peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+    row.update({"status": result.status, "solver_status": result.solver_status, "solver_used": result.solver_choice.solver,
+                "solve_wall": wall, "solver": result.timings.get("solver", result.solve_time), "total": total,
+                "solver_share": result.timings.get("solver", 0.0) / total,
+                "rss_peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "_result": result})
+    return row
 
 
 def _python_peak(n: int, degree: int) -> float:
@@ -100,8 +183,9 @@ def _python_peak(n: int, degree: int) -> float:
     return peak
 
 
-def _child(n: int, degree: int) -> dict:
-    done = subprocess.run([sys.executable, "-m", "benchmarks.bench_scale", "--one", str(n), str(degree)],
+def _child(n: int, degree) -> dict:
+    flag = "--chain" if isinstance(degree, str) else "--one"
+    done = subprocess.run([sys.executable, "-m", "benchmarks.bench_scale", flag, str(n), str(degree)],
                           capture_output=True, text=True, timeout=900)
     if done.returncode != 0:
         raise RuntimeError(done.stderr[-2000:])
@@ -146,9 +230,76 @@ def guard_demo() -> str:
     return "not refused"
 
 
+def chain_rows() -> dict[str, list[dict]]:
+    """The chain rows, mode by mode (each a fresh process), a mode stopping after a refusal or BUDGET."""
+    rows: dict[str, list[dict]] = {mode: [] for mode in SPARSITY_MODES}
+    for mode in SPARSITY_MODES:
+        for n in CHAIN_DIMS:
+            row = _child(n, mode)
+            rows[mode].append(row)
+            print(f"chain {mode} n={n}: {row['total']:.2f} s ({row['status']}, {row['blocks']} blocks, "
+                  f"largest {row['largest_block']})", flush=True)
+            if row["total"] > BUDGET or row.get("refused"):
+                break
+    return rows
+
+
+def chain_lines(rows: dict[str, list[dict]]) -> list[str]:
+    """The chain table and its target lines (quartic V; 10 states with sparsity; block sizes before / after)."""
+    lines = ["", f"Sparse family (`chain_program`): the open chain x_i' = -x_i - x_i^3 + a (x_{{i+1}} - x_{{i-1}}), "
+             f"a = {CHAIN_COUPLING:g} (stable for every a: V = |x|^2 gives V' = -2|x|^2 - 2 sum x_i^4, the coupling "
+             "being skew), the same quartic program. dense: V over every monomial of degree 1..2, Newton bases. "
+             "correlative / term: V = sum_i of SOS on the cliques {x_i, x_{i+1}}, -V' - eps|x|^2 over the monomials of "
+             "degree 1..3 on its variables graph's cliques (three neighbours), both conditions "
+             "`add_sos(..., sparsity=...)`. Verified: `certify.sos.verify(certificate, level=\"sound\")` re-run on the "
+             "stored certificate. Each row a fresh process.", "",
+             "| sparsity | n | status | verified (sound) | solver | Gram entries | blocks (largest) | -V' blocks before -> "
+             "after | build s | solve s | total s |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for mode in SPARSITY_MODES:
+        for r in rows[mode]:
+            lines.append(f"| {'dense' if mode == 'none' else mode} | {r['n']} | {r['status']} | "
+                         f"{'yes' if r['verified'] else 'no'} | {r['solver_used']} | {r['gram_entries']} | "
+                         f"{r['blocks']} ({r['largest_block']}) | {_sizes(r['dot_before'])} -> {_sizes(r['dot_after'])} "
+                         f"| {r['build']:.3f} | {r['solve_wall']:.3f} | {r['total']:.3f} |")
+    lines.append("")
+    at = {mode: {r["n"]: r for r in rows[mode]} for mode in SPARSITY_MODES}
+    for n_target in (8, 10):
+        for mode in SPARSITY_MODES:
+            r = at[mode].get(n_target)
+            if r:
+                met = r["total"] < 60 and r["status"] == "feasible" and r["verified"]
+                lines.append(f"- Target quartic V, chain, {n_target} states, {'dense' if mode == 'none' else mode}, "
+                             f"under 60 s: {r['total']:.2f} s, {r['status']}, verified {'yes' if r['verified'] else 'no'} "
+                             f"({'met' if met else 'MISSED'}); {r['blocks']} Gram blocks, largest {r['largest_block']}, "
+                             f"{r['gram_entries']} entries.")
+    for n_big in (15, 20):
+        parts = [f"{'dense' if m == 'none' else m} {r['total']:.2f} s ({r['status']}, largest block {r['largest_block']})"
+                 for m in SPARSITY_MODES if (r := at[m].get(n_big))]
+        if parts:
+            lines.append(f"- Chain, {n_big} states: " + "; ".join(parts) + ".")
+    return lines
+
+
+def _sizes(sizes: list[int]) -> str:
+    """Block sizes, largest first, runs collapsed (``19 x 8, 1 x 2``)."""
+    runs: list[list[int]] = []
+    for size in sorted(sizes, reverse=True):
+        if runs and runs[-1][0] == size:
+            runs[-1][1] += 1
+        else:
+            runs.append([size, 1])
+    return ", ".join(f"{size}" if count == 1 else f"{size} x {count}" for size, count in runs)
+
+
 def main() -> None:
     if len(sys.argv) == 4 and sys.argv[1] == "--one":
         print(json.dumps(run_one(int(sys.argv[2]), int(sys.argv[3]))))
+        return
+    if len(sys.argv) == 4 and sys.argv[1] == "--chain":
+        print(json.dumps(run_chain(int(sys.argv[2]), sys.argv[3])))
+        return
+    if len(sys.argv) == 2 and sys.argv[1] == "--sparse-only":  # the chain rows alone, printed, nothing written
+        print("\n".join(chain_lines(chain_rows())))
         return
     rows: dict[int, list[dict]] = {2: [], 4: []}
     for degree, dims in ((2, range(2, 11)), (4, range(2, 11))):
@@ -192,6 +343,7 @@ def main() -> None:
                  "through |x|^2, so correlative sparsity finds one clique; the term-sparsity chordal extension's "
                  "cliques overlap.)")
     lines.append(f"- Size guard (`SOSProgram(max_gram_entries=5000)`, quartic n = 10): \"{guard_demo()}\"")
+    lines += chain_lines(chain_rows())
     write_section("scale", "\n".join(lines))
     print("\n".join(lines))
 
