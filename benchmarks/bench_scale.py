@@ -20,6 +20,7 @@ alone and prints them (writes nothing).
 from __future__ import annotations
 
 import json
+import math
 import resource
 import subprocess
 import sys
@@ -37,6 +38,9 @@ BUDGET = 150.0
 CHAIN_COUPLING = 1.0
 """a in the chain x_i' = -x_i - x_i^3 + a (x_{i+1} - x_{i-1}) (any real a is stable: chain_program)."""
 CHAIN_DIMS = (4, 5, 6, 7, 8, 9, 10, 15, 20)
+DENSE_CHAIN_MAX = 10
+"""The dense chain stops here: at n = 15 its -V' block (815 monomials) is over the size guard, found only after
+minutes of Newton-polytope LPs."""
 SPARSITY_MODES = ("none", "correlative", "term")
 
 
@@ -234,7 +238,7 @@ def chain_rows() -> dict[str, list[dict]]:
     """The chain rows, mode by mode (each a fresh process), a mode stopping after a refusal or BUDGET."""
     rows: dict[str, list[dict]] = {mode: [] for mode in SPARSITY_MODES}
     for mode in SPARSITY_MODES:
-        for n in CHAIN_DIMS:
+        for n in (d for d in CHAIN_DIMS if mode != "none" or d <= DENSE_CHAIN_MAX):
             row = _child(n, mode)
             rows[mode].append(row)
             print(f"chain {mode} n={n}: {row['total']:.2f} s ({row['status']}, {row['blocks']} blocks, "
@@ -253,6 +257,7 @@ def chain_lines(rows: dict[str, list[dict]]) -> list[str]:
              "degree 1..3 on its variables graph's cliques (three neighbours), both conditions "
              "`add_sos(..., sparsity=...)`. Verified: `certify.sos.verify(certificate, level=\"sound\")` re-run on the "
              "stored certificate. Each row a fresh process.", "",
+             "-V' blocks before -> after: the condition's basis as one block per sign class, then as split.", "",
              "| sparsity | n | status | verified (sound) | solver | Gram entries | blocks (largest) | -V' blocks before -> "
              "after | build s | solve s | total s |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for mode in SPARSITY_MODES:
@@ -272,6 +277,22 @@ def chain_lines(rows: dict[str, list[dict]]) -> list[str]:
                              f"under 60 s: {r['total']:.2f} s, {r['status']}, verified {'yes' if r['verified'] else 'no'} "
                              f"({'met' if met else 'MISSED'}); {r['blocks']} Gram blocks, largest {r['largest_block']}, "
                              f"{r['gram_entries']} entries.")
+    ten = {mode: at[mode].get(10) for mode in SPARSITY_MODES}
+    if all(ten.values()):
+        lines.append(f"- Blocks at n = 10, before -> after: dense -V' {_sizes(ten['none']['dot_after'])} -> correlative "
+                     f"{_sizes(ten['correlative']['dot_after'])}, term {_sizes(ten['term']['dot_after'])} (largest Gram "
+                     f"block of the program {ten['none']['largest_block']} -> {ten['correlative']['largest_block']} / "
+                     f"{ten['term']['largest_block']}); total time dense / correlative "
+                     f"{ten['none']['total'] / ten['correlative']['total']:.0f}x, dense / term "
+                     f"{ten['none']['total'] / ten['term']['total']:.0f}x.")
+    from certify.sos.program import MAX_GRAM_ENTRIES
+
+    dense_built = at["none"].get(DENSE_CHAIN_MAX)
+    size = math.comb(DENSE_CHAIN_MAX + 8, 3) - 1  # the dense -V' Newton basis at n + 5: every monomial of degree 1..3
+    lines.append(f"- Dense not run above n = {DENSE_CHAIN_MAX}: at n = {DENSE_CHAIN_MAX + 5} its -V' block alone has "
+                 f"{size} monomials, {size * (size + 1) // 2} Gram entries, over the size guard's {MAX_GRAM_ENTRIES}, "
+                 "refused only after the build's Newton-polytope LPs" +
+                 (f" ({dense_built['build']:.1f} s of build at n = {DENSE_CHAIN_MAX} above)." if dense_built else "."))
     for n_big in (15, 20):
         parts = [f"{'dense' if m == 'none' else m} {r['total']:.2f} s ({r['status']}, largest block {r['largest_block']})"
                  for m in SPARSITY_MODES if (r := at[m].get(n_big))]
