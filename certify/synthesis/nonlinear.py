@@ -153,7 +153,7 @@ def _fixed_input_choice(nf: NormalForm, zd: ZeroDynamics, candidates: list[Equil
     at_zero = next((e for e in candidates if e.mu_e == 0.0 or e.grid_mu == 0.0), None)  # or moved by < 1e-7 from 0
     positive = [e for e in candidates if e is not at_zero]
     best = max(positive, key=lambda e: e.decay) if positive else at_zero  # as before issue 14: mu_e > 0
-    regional_at_zero, why_not_zero = None, "mu_e = 0 has no locally exponentially stable equilibrium"
+    regional_at_zero, why_not_zero = None, "mu_e = 0 has no locally exponentially stable equilibrium in the domain"
     if at_zero is not None:
         found = _fixed_input_at(nf, zd, at_zero, say, search)
         if found is not None and found.region.get("kind") == "global":
@@ -304,6 +304,7 @@ def _equilibria(nf: NormalForm, zd: ZeroDynamics, say) -> list[Equilibrium] | st
         branches = _branches(zd, solutions)
         equations_of = sympy.lambdify([list(zd.eta), MU], list(zd.q), modules="numpy")
         jacobian_of = sympy.lambdify([list(zd.eta), MU], J, modules="numpy")
+        in_domain = _domain_test(nf, zd)
         for mu_value in grid:
             exact = _exact_equilibria(zd, sympy.Rational(mu_value)) if mu_value == 0 else []
             candidates = [np.array([complex(v) for v in point]) for point in exact]
@@ -313,7 +314,7 @@ def _equilibria(nf: NormalForm, zd: ZeroDynamics, say) -> list[Equilibrium] | st
                 if np.max(np.abs(np.imag(eta_e))) > 1e-9 or not np.all(np.isfinite(np.real(eta_e))):
                     continue
                 eta_e = _polished(zd, np.real(eta_e), float(mu_value))
-                if not _inside_eta_box(nf, zd, eta_e):
+                if not in_domain(eta_e, float(mu_value)):
                     continue
                 point = next((p for p in exact if np.allclose([complex(v) for v in p], eta_e, atol=1e-9)), None)
                 mu_exact = sympy.Rational(mu_value) if point is not None else None
@@ -398,14 +399,29 @@ def _distinct(points: list[np.ndarray]) -> list[np.ndarray]:
     return kept
 
 
-def _inside_eta_box(nf: NormalForm, zd: ZeroDynamics, eta_e: np.ndarray) -> bool:
-    """Whether eta_e respects the domain bounds of the states that equal an internal coordinate."""
-    for j, coordinate in enumerate(nf.eta):
-        if coordinate in nf.states and coordinate in nf.problem.bounds:
-            lo, hi = nf.problem.bounds[coordinate]
-            if not float(lo) <= eta_e[j] <= float(hi):
-                return False
-    return True
+def _domain_test(nf: NormalForm, zd: ZeroDynamics):
+    """(eta_e, mu) -> whether the equilibrium's full state lies in the domain box.
+
+    The state is x(xi, eta) at xi = T^-1 Gamma mu (the manifold phi = Gamma mu_e, as _eta_domain
+    builds it) and eta = eta_e: every bounded state, those the CBF sees included (with h = x1 and
+    x1 >= 1/10 in the domain, mu_e = 0 puts x1 = 0 outside it and is no candidate).
+    """
+    bounded = [(s, float(lo), float(hi)) for s, (lo, hi) in nf.problem.bounds.items() if s in nf.inversion.solved]
+    if not bounded:
+        return lambda eta_e, mu: True
+    xi_on = nf.cascade.T.inv() * nf.cascade.Gamma * MU
+    on = {x: e for x, e in zip(nf.xi_symbols, xi_on)}
+    values = sympy.lambdify([list(zd.eta), MU], [nf.inversion.solved[s].subs(on) for s, _, _ in bounded],
+                            modules="numpy")
+
+    def inside(eta_e: np.ndarray, mu: float) -> bool:
+        with np.errstate(all="ignore"):
+            x = np.array(values(list(eta_e), mu), dtype=complex)
+        if not np.all(np.isfinite(x)) or np.max(np.abs(x.imag), initial=0.0) > 1e-9:
+            return True  # undecided here: _eta_domain decides it exactly for the candidate taken
+        return all(lo - 1e-12 <= v <= hi + 1e-12 for v, (_, lo, hi) in zip(x.real, bounded))
+
+    return inside
 
 
 def _branches(zd: ZeroDynamics, solutions) -> list[dict]:
