@@ -168,131 +168,19 @@ def exact_certificate(prog, z_float: np.ndarray, theta: np.ndarray) -> tuple[dic
                 return data, ExactReport(True, [], seconds, [f"rounded to 2^-{bits} and projected (facial reduction: "
                                                              f"{tolerance})"])
             failures.append(f"grid 2^-{bits}, facial reduction {tolerance}: {why}")
-    from .kernel_facial import KERNEL_TOLERANCES
+    from .kernel_facial import faces, project_on_face
 
-    for tolerance, bits in ((t, b) for t in KERNEL_TOLERANCES for b in GRID_BITS):  # non-coordinate kernels
-        data, why = _project_on_kernel(prog, np.asarray(z_float, dtype=float), theta, bits, tolerance)
-        if data is not None:
-            seconds = time.perf_counter() - start
-            data["seconds"] = seconds
-            projected = data.pop("_z")
-            return data, ExactReport(True, [], seconds, [f"rounded to 2^-{bits} and projected with Q v = 0 on the "
-                                                         f"numerical kernel (facial reduction, eigenvalues <= "
-                                                         f"{tolerance:g})"], projected)
-        failures.append(f"grid 2^-{bits}, kernel facial reduction ({tolerance:g}): {why}")
-    for bits in GRID_BITS:  # an irrational kernel: its rational closure (certify.sos.kernel_facial)
-        data, why = _project_on_kernel(prog, np.asarray(z_float, dtype=float), theta, bits, closure=True)
-        if data is not None:
-            seconds = time.perf_counter() - start
-            data["seconds"] = seconds
-            projected = data.pop("_z")
-            return data, ExactReport(True, [], seconds, [f"rounded to 2^-{bits} and projected with Q u = 0 on the "
-                                                         "rational closure of an irrational kernel (facial "
-                                                         "reduction)"], projected)
-        failures.append(f"grid 2^-{bits}, rational closure of the kernel: {why}")
+    for face in faces(prog, np.asarray(z_float, dtype=float)):  # non-coordinate kernels, then rational closures
+        for bits in GRID_BITS:
+            data, why = project_on_face(prog, np.asarray(z_float, dtype=float), theta, bits, face)
+            if data is not None:
+                seconds = time.perf_counter() - start
+                data["seconds"] = seconds
+                projected = data.pop("_z")
+                return data, ExactReport(True, [], seconds, [f"rounded to 2^-{bits} and projected with Q v = 0 on "
+                                                             f"{face.how} (facial reduction)"], projected)
+            failures.append(f"grid 2^-{bits}, Q v = 0 on {face.how}: {why}")
     return None, ExactReport(False, failures, time.perf_counter() - start)
-
-
-KERNEL_ROWS = 400
-"""Largest exact system (identity monomials plus kernel rows) the kernel projection solves."""
-
-
-def _project_on_kernel(prog, z_float, theta, bits, tolerance=None, closure=False):
-    """Round z, then one exact least-norm correction of every non-zeroed decision value so that the
-    identities and Q v = 0 for each rational kernel vector v (certify.sos.facial) hold exactly; (section, "")
-    or (None, why). For small programs only (KERNEL_ROWS): the correction moves all Gram entries at once."""
-    from .kernel_facial import closure_vectors, kernel_vectors
-
-    z = [round_rational(v, bits) for v in z_float[: prog.kinds.size]]
-    th = [Fraction(1)] + [Fraction(float(t)) for t in theta]
-    fixed, notes = _zero_rows(prog, z_float, 1e-7)
-    for k in fixed:
-        z[k] = Fraction(0)
-    rows = []  # ({var: coefficient}, constant)
-    for ident in prog._identities:
-        constant, linear = _rows_of(ident.expr, z, th)
-        rows += [({k: a for k, a in lin.items() if k not in fixed}, c, lin) for c, lin in zip(constant, linear)]
-    kernel_rows = 0
-    for block in prog._blocks:
-        index, k = {}, block.offset
-        for i in range(block.size):
-            for j in range(i, block.size):
-                index[(i, j)] = index[(j, i)] = k
-                k += 1
-        keep = [i for i in range(block.size) if index[(i, i)] not in fixed]
-        find = closure_vectors if closure else kernel_vectors
-        vectors = find(block.matrix(z_float), keep, *(() if tolerance is None else (tolerance,)))
-        for v in vectors:
-            for i in keep:
-                rows.append(({index[(i, j)]: a for j, a in v.items()}, Fraction(0), {}))
-                kernel_rows += 1
-        if vectors:
-            notes.append(f"{block.name}: Q v = 0 on {len(vectors)} kernel direction(s) "
-                         f"{[[str(v.get(i, 0)) for i in range(block.size)] for v in vectors]}")
-    if not kernel_rows:
-        return None, "no non-coordinate kernel direction"
-    if len(rows) > KERNEL_ROWS:
-        return None, f"{len(rows)} rows: too large for the exact kernel projection"
-
-    def residual(constant, lin):
-        return constant + sum((a * z[k] for k, a in lin.items()), Fraction(0))
-
-    system, rhs = [], []
-    for moving, c, lin in rows:
-        r = residual(c, lin) if lin else sum((a * z[k] for k, a in moving.items()), Fraction(0))
-        if not moving:
-            if r != 0:
-                return None, "a monomial with a nonzero residual has no decision value left to absorb it"
-            continue
-        system.append(moving)
-        rhs.append(-r)
-    if any(rhs) and not _small_float_correction(system, rhs, CLOSURE_CORRECTION if closure else KERNEL_CORRECTION):
-        return None, "the least-norm correction (in floating point) is not small: the numerical kernel is not the face"
-    dz = _solve_least_norm(system, rhs) if any(rhs) else {}
-    if dz is None:
-        return None, "the identities and the kernel constraints are inconsistent in exact arithmetic"
-    for k, d in dz.items():
-        z[k] += d
-    for moving, c, lin in rows:
-        if (residual(c, lin) if lin else sum((a * z[k] for k, a in moving.items()), Fraction(0))) != 0:
-            return None, "an identity or a kernel constraint does not hold after projection"
-    for k in np.flatnonzero(prog.kinds == KIND_NONNEG).tolist():
-        if z[k] < 0:
-            return None, f"the nonnegative scalar z{k} is {float(z[k]):.3g} < 0 after projection"
-    grams = []
-    for block in prog._blocks:
-        q = _block_matrix(block, z)
-        ok, why = psd_by_ldl(q)
-        if not ok:
-            return None, f"Gram {block.name}: not PSD in exact arithmetic ({why})"
-        grams.append({"name": block.name, "basis": block.basis.tolist(),
-                      "gram": [[fraction_text(v) for v in row] for row in q]})
-    return _section(prog, z, th, grams, notes, bits) | {"_z": [float(v) for v in z]}, ""
-
-
-KERNEL_CORRECTION = 1e-3
-"""Largest float least-norm correction for which the exact kernel projection is attempted."""
-
-
-CLOSURE_CORRECTION = 1.0
-"""The same bound for a rational closure: its face is smaller than the solver's (seen: a 2 x 2 block with
-eigenvalue 0.79 that the closure makes 0), so the move is an eigenvalue, not a rounding; the LDL' decides."""
-
-
-def _small_float_correction(system: list[dict[int, Fraction]], rhs: list[Fraction], limit: float) -> bool:
-    """The least-norm correction, solved first in floating point, moves no value by more than
-    KERNEL_CORRECTION: a true face of a near-feasible solution needs only a rounding-sized move, while a
-    numerical kernel that is not the face needs large ones (seen: successes move values by ~1e-4,
-    failures by 2e-3 to 1e4) that the exact solve would find only after seconds of Fraction arithmetic,
-    to be refused at the PSD or sign test anyway. A skip only forgoes an exact proof, never makes one."""
-    columns = sorted({k for row in system for k in row})
-    where = {k: j for j, k in enumerate(columns)}
-    A = np.zeros((len(system), len(columns)))
-    for i, row in enumerate(system):
-        for k, a in row.items():
-            A[i, where[k]] = float(a)
-    dz = np.linalg.lstsq(A, np.array([float(r) for r in rhs]), rcond=None)[0]
-    return bool(np.all(np.isfinite(dz))) and float(np.max(np.abs(dz), initial=0.0)) <= limit
 
 
 def _round_and_project(prog, z_float, theta, tolerance, bits):

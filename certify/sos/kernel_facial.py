@@ -13,9 +13,13 @@ zero row), so a wrong guess of the kernel can only make the rounding fail, never
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from fractions import Fraction
 
 import numpy as np
+
+from .handles import KIND_NONNEG
+from .rational import fraction_text, psd_by_ldl, round_rational
 
 KERNEL_TOLERANCE = 1e-7
 """Eigenvalues below this (relative to the largest diagonal entry) span the numerical kernel."""
@@ -89,43 +93,75 @@ def _row_echelon(rows: np.ndarray) -> np.ndarray:
 
 
 CLOSURE_TOLERANCE = 1e-3
-"""Integer relations among a kernel vector's entries are accepted to this residual (the solver's ~1e-4)."""
+"""An integer relation c among the rows of an orthonormal kernel basis N found at the eigenvalue threshold t is
+accepted when |c' N| <= max(this, sqrt t) |c|: a PSD point at distance d from a face has off-face entries of
+order d and near-kernel eigenvalues of order d^2 (a Schur complement), so its kernel vectors are off by about
+sqrt t (seen: entries 2e-3 beside eigenvalues 1e-4 on Clarabel's inaccurate (x^3 - 2 x y^2 + y^3)^2 + 1)."""
 CLOSURE_COEFFICIENT = 12
-"""Largest relation coefficient: the true relations of a polynomial's zero vectors are small integers, while
-spurious ones at CLOSURE_TOLERANCE need coefficients of ~(1/tolerance)^(1/(n-1))."""
+"""Largest relation coefficient: the true relations of a polynomial's zero vectors are small integers."""
+CLOSURE_SCALES = (1e8, 1e6)
+"""Weights S of the relation lattice [I | round(S N)], tried in order. Its LLL-reduced basis has the true
+relations (|c' N| the kernel's error, 3e-5 seen) among its short vectors while S times that error stays
+below the lattice's typical length det^(1/m) = S^(k/m) (m rows, k kernel dimensions); a light weight lets
+spurious ones through (S = 1e3 on a 6 x 2 kernel: coefficients <= 12 at residual 6e-4)."""
+CLOSURE_KERNEL_TOLERANCES = KERNEL_TOLERANCES + (1e-2,)
+"""Numerical-kernel thresholds of the closure. 1e-2: a block that must be 0 came back from Clarabel with
+eigenvalues 1e-4 to 5.6e-3 ((x^3 - 2 x y^2 + y^3)^2 + x^2 + y^2, whose unique Gram is rational)."""
+CLOSURE_MAX_ROWS = 40
+"""Largest block (rows kept) whose kernel closure is computed (sympy's LLL in integers, ~m^4 operations)."""
 
 
-def closure_vectors(q: np.ndarray, keep: list[int], tolerance: float = KERNEL_TOLERANCE) -> list[dict[int, Fraction]]:
-    """The smallest rational subspace containing a one-dimensional irrational numerical kernel, as kernel rows.
+def closure_vectors(q: np.ndarray, keep: list[int], tolerance: float = KERNEL_TOLERANCE,
+                    scale: float = CLOSURE_SCALES[0]) -> list[dict[int, Fraction]]:
+    """A basis of the smallest rational subspace containing the numerical kernel (any dimension), as kernel rows.
 
-    A rational Gram's kernel is a rational subspace; when the solver's kernel vector v (a real zero's monomial
-    vector such as (1, a, 1, a + 3), a = (sqrt 13 - 3)/2) is irrational, every rational Gram on the face also
-    annihilates v's conjugates, i.e. the rational span of v: the vectors u with c'u = 0 for every integer
-    relation c'v = 0 among v's entries (found by PSLQ, one coordinate eliminated per relation). The face is
-    then smaller than the solver's, so the exact projection moves further (and may fail); a spurious relation
-    can only make it fail. [] unless the numerical kernel is one-dimensional and not rational.
+    A rational Gram's kernel is a rational subspace; when the solver's kernel is spanned by irrational vectors
+    (real zeros' monomial vectors such as (1, a, 1, a + 3), a = (sqrt 13 - 3)/2, or two such zeros at once),
+    every rational Gram on the face also annihilates their conjugates, i.e. the rational closure: the vectors
+    u with c'u = 0 for every integer relation c'N = 0 among the rows of the kernel basis N. The relations are
+    the short vectors of the lattice spanned by the rows of [I | round(S N)] (Lenstra-Lenstra-Lovasz, as in
+    simultaneous integer-relation finding); with no relation the closure is everything and the block is 0 on
+    ``keep``. The face is then smaller than the solver's, so the exact projection moves further (and may
+    fail); a spurious relation can only make it fail. [] when the restricted matrix is numerically definite,
+    too large (CLOSURE_MAX_ROWS), or the relations would not leave the numerical kernel inside the closure.
     """
-    import mpmath
-
     _, _, null = _numerical_kernel(q, keep, tolerance)
-    if null.shape[1] != 1:
+    k, m = null.shape[1], len(keep)
+    if not k or m > CLOSURE_MAX_ROWS:
         return []
-    v = null[:, 0] / np.abs(null[:, 0]).max()
-    v[np.abs(v) < SUPPORT_TOLERANCE] = 0.0
-    relations = [[Fraction(int(i == j)) for j in range(len(v))] for i in range(len(v)) if v[i] == 0.0]
-    active = [i for i in range(len(v)) if v[i] != 0.0]
-    while len(active) >= 2:
-        with mpmath.workdps(20):
-            found = mpmath.pslq([mpmath.mpf(float(v[i])) for i in active], tol=CLOSURE_TOLERANCE,
-                                maxcoeff=CLOSURE_COEFFICIENT, maxsteps=2000)
-        if found is None:
-            break
-        row = [Fraction(0)] * len(v)
-        for i, c in zip(active, found):
-            row[i] = Fraction(int(c))
+    support = np.linalg.norm(null, axis=1) >= SUPPORT_TOLERANCE
+    relations = [[Fraction(int(i == j)) for j in range(m)] for i in range(m) if not support[i]]
+    active = np.flatnonzero(support).tolist()
+    for c in _integer_relations(null[active], scale, max(CLOSURE_TOLERANCE, float(np.sqrt(tolerance)))):
+        row = [Fraction(0)] * m
+        for i, a in zip(active, c):
+            row[i] = Fraction(a)
         relations.append(row)
-        active.remove(max(i for i, c in zip(active, found) if c))
-    return [{keep[i]: x for i, x in enumerate(u) if x} for u in _rational_nullspace(relations, len(v))]
+    basis = _rational_nullspace(relations, m)
+    if len(basis) < k:
+        return []
+    return [{keep[i]: x for i, x in enumerate(u) if x} for u in basis]
+
+
+def _integer_relations(null: np.ndarray, scale: float, residual: float) -> list[list[int]]:
+    """Integer vectors c (|c| <= CLOSURE_COEFFICIENT) with |c' null| <= residual |c|: the accepted rows
+    of an LLL-reduced basis of the lattice [I | round(scale null)] (sympy, exact integers)."""
+    from sympy import ZZ
+    from sympy.polys.matrices import DomainMatrix
+
+    m, k = null.shape
+    if m < 2:
+        return []
+    rows = [[ZZ(int(i == j)) for j in range(m)] + [ZZ(int(round(scale * null[i, c]))) for c in range(k)]
+            for i in range(m)]
+    reduced = DomainMatrix(rows, (m, m + k), ZZ).lll().to_Matrix()
+    found = []
+    for r in range(m):
+        c = np.array([int(reduced[r, j]) for j in range(m)])
+        size = float(np.linalg.norm(c))
+        if size and np.abs(c).max() <= CLOSURE_COEFFICIENT and np.linalg.norm(c @ null) <= residual * size:
+            found.append(c.tolist())
+    return found
 
 
 def _rational_nullspace(rows: list[list[Fraction]], n: int) -> list[list[Fraction]]:
@@ -151,3 +187,142 @@ def _rational_nullspace(rows: list[list[Fraction]], n: int) -> list[list[Fractio
             u[col] = -A[i][free]
         basis.append(u)
     return basis
+
+
+# ----------------------------------------------------------------------------------------
+# the exact projection onto a face (identities and Q v = 0 together)
+
+KERNEL_ROWS = 400
+"""Largest exact system (identity monomials plus kernel rows) the kernel projection solves."""
+KERNEL_CORRECTION = 1e-3
+"""Largest float least-norm correction for which the exact kernel projection is attempted."""
+CLOSURE_CORRECTION = 1.0
+"""The same bound for a rational closure: its face is smaller than the solver's (seen: a 2 x 2 block with
+eigenvalue 0.79 that the closure makes 0), so the move is an eigenvalue, not a rounding; the LDL' decides."""
+
+
+@dataclass(frozen=True)
+class Face:
+    """A guess of the face an exact Gram must lie on: zeroed decision indices and, per block, kernel vectors."""
+
+    fixed: frozenset[int]
+    vectors: tuple[tuple[dict[int, Fraction], ...], ...]  # per program block
+    correction: float  # KERNEL_CORRECTION or CLOSURE_CORRECTION
+    how: str
+    notes: tuple[str, ...] = ()
+
+    def key(self) -> tuple:
+        return tuple(tuple(tuple(sorted(v.items())) for v in block) for block in self.vectors)
+
+
+def faces(prog, z_float: np.ndarray):
+    """The faces tried in order, each once: rational kernels (KERNEL_TOLERANCES), then rational closures
+    (CLOSURE_KERNEL_TOLERANCES x CLOSURE_SCALES). Rows with a diagonal <= 1e-7 are zeroed first."""
+    from .exact import _zero_rows
+
+    fixed, notes = _zero_rows(prog, z_float, 1e-7)
+    keeps = []
+    for block in prog._blocks:
+        index = _upper_indices(block)
+        keeps.append([i for i in range(block.size) if index[(i, i)] not in fixed])
+    attempts = [(lambda q, keep, t=t: kernel_vectors(q, keep, t), KERNEL_CORRECTION,
+                 f"the numerical kernel (eigenvalues <= {t:g})") for t in KERNEL_TOLERANCES]
+    attempts += [(lambda q, keep, t=t, s=s: closure_vectors(q, keep, t, s), CLOSURE_CORRECTION,
+                  f"the rational closure of the numerical kernel (eigenvalues <= {t:g}, LLL weight {s:g})")
+                 for t in CLOSURE_KERNEL_TOLERANCES for s in CLOSURE_SCALES]
+    seen = set()
+    for find, correction, how in attempts:
+        vectors = tuple(tuple(find(block.matrix(z_float), keep)) for block, keep in zip(prog._blocks, keeps))
+        face = Face(frozenset(fixed), vectors, correction, how, tuple(notes))
+        if not any(vectors) or face.key() in seen:
+            continue
+        seen.add(face.key())
+        yield face
+
+
+def _upper_indices(block) -> dict[tuple[int, int], int]:
+    """(i, j) -> decision index of the block's entry (both orders)."""
+    index, k = {}, block.offset
+    for i in range(block.size):
+        for j in range(i, block.size):
+            index[(i, j)] = index[(j, i)] = k
+            k += 1
+    return index
+
+
+def project_on_face(prog, z_float, theta, bits, face: Face):
+    """Round z, then one exact least-norm correction of every non-zeroed decision value so that the
+    identities and Q v = 0 for each kernel vector v of ``face`` hold exactly; (section, "") or (None, why).
+    For small programs only (KERNEL_ROWS): the correction moves all Gram entries at once."""
+    from .exact import _block_matrix, _rows_of, _section, _solve_least_norm
+
+    z = [round_rational(v, bits) for v in z_float[: prog.kinds.size]]
+    th = [Fraction(1)] + [Fraction(float(t)) for t in theta]
+    fixed = face.fixed
+    for k in fixed:
+        z[k] = Fraction(0)
+    notes = list(face.notes)
+    rows = []  # ({moving var: coefficient}, constant, {var: coefficient}); constant and lin empty for a kernel row
+    for ident in prog._identities:
+        constant, linear = _rows_of(ident.expr, z, th)
+        rows += [({k: a for k, a in lin.items() if k not in fixed}, c, lin) for c, lin in zip(constant, linear)]
+    for block, vectors in zip(prog._blocks, face.vectors):
+        index = _upper_indices(block)
+        keep = [i for i in range(block.size) if index[(i, i)] not in fixed]
+        for v in vectors:
+            rows += [({index[(i, j)]: a for j, a in v.items()}, Fraction(0), {}) for i in keep]
+        if vectors:
+            notes.append(f"{block.name}: Q v = 0 on {len(vectors)} kernel direction(s) "
+                         f"{[[str(v.get(i, 0)) for i in range(block.size)] for v in vectors]}")
+    if len(rows) > KERNEL_ROWS:
+        return None, f"{len(rows)} rows: too large for the exact kernel projection"
+
+    def residual(moving, constant, lin):
+        return constant + sum((a * z[k] for k, a in (lin or moving).items()), Fraction(0))
+
+    system, rhs = [], []
+    for moving, c, lin in rows:
+        r = residual(moving, c, lin)
+        if not moving:
+            if r != 0:
+                return None, "a monomial with a nonzero residual has no decision value left to absorb it"
+            continue
+        system.append(moving)
+        rhs.append(-r)
+    if any(rhs) and not _small_float_correction(system, rhs, face.correction):
+        return None, "the least-norm correction (in floating point) is not small: the numerical kernel is not the face"
+    dz = _solve_least_norm(system, rhs) if any(rhs) else {}
+    if dz is None:
+        return None, "the identities and the kernel constraints are inconsistent in exact arithmetic"
+    for k, d in dz.items():
+        z[k] += d
+    if any(residual(*row) != 0 for row in rows):
+        return None, "an identity or a kernel constraint does not hold after projection"
+    for k in np.flatnonzero(prog.kinds == KIND_NONNEG).tolist():
+        if z[k] < 0:
+            return None, f"the nonnegative scalar z{k} is {float(z[k]):.3g} < 0 after projection"
+    grams = []
+    for block in prog._blocks:
+        q = _block_matrix(block, z)
+        ok, why = psd_by_ldl(q)
+        if not ok:
+            return None, f"Gram {block.name}: not PSD in exact arithmetic ({why})"
+        grams.append({"name": block.name, "basis": block.basis.tolist(),
+                      "gram": [[fraction_text(v) for v in row] for row in q]})
+    return _section(prog, z, th, grams, notes, bits) | {"_z": [float(v) for v in z]}, ""
+
+
+def _small_float_correction(system: list[dict[int, Fraction]], rhs: list[Fraction], limit: float) -> bool:
+    """The least-norm correction, solved first in floating point, moves no value by more than ``limit``:
+    a true face of a near-feasible solution needs only a rounding-sized move, while a numerical kernel that
+    is not the face needs large ones (seen: successes move values by ~1e-4, failures by 2e-3 to 1e4) that
+    the exact solve would find only after seconds of Fraction arithmetic, to be refused at the PSD or sign
+    test anyway. A skip only forgoes an exact proof, never makes one."""
+    columns = sorted({k for row in system for k in row})
+    where = {k: j for j, k in enumerate(columns)}
+    A = np.zeros((len(system), len(columns)))
+    for i, row in enumerate(system):
+        for k, a in row.items():
+            A[i, where[k]] = float(a)
+    dz = np.linalg.lstsq(A, np.array([float(r) for r in rhs]), rcond=None)[0]
+    return bool(np.all(np.isfinite(dz))) and float(np.max(np.abs(dz), initial=0.0)) <= limit

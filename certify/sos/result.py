@@ -179,10 +179,11 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float, choice=None) -> S
         timings["total"] = wall + timings["postprocess"]
         return SOSResult(status, message=message, objective=objective, verification=verification, timings=timings, _z=z, _certificate=cert, **common)
 
-    if st == "optimal" and outcome.z is not None:
+    inaccurate = st == "optimal_inaccurate"  # a proof from its numbers is a proof (sound test or exact LDL')
+    if (st == "optimal" or inaccurate) and outcome.z is not None:
         z, cert, report = _best_candidate(prog, comp, outcome.z, theta)
         obj = cert["objective"]  # _objective_value at this z, theta (the certificate was written there)
-        if report.passed:
+        if report.passed and (report.sound_passed or not inaccurate):
             return finish(FEASIBLE, f"solved and verified ({report.level})", obj, report, z, cert)
         rescued = None
         if report.level == "sound":  # the exact rounding of the chosen candidate, then of the raw solution
@@ -205,6 +206,9 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float, choice=None) -> S
                                       "certificate passed)", obj, rescued[1], z, cert)
             result._exact.update(section=rescued[0], report=rescued[2])
             return result
+        if inaccurate:
+            return finish(UNKNOWN, "solver stopped at an inaccurate solution (no exact certificate from it: "
+                          + "; ".join(report.failures[:1]) + ")", obj, report, z, cert)
         msg = "solver reported optimal but the certificate failed verification: " + "; ".join(report.failures[:3])
         if report.notes:
             msg += ". " + report.notes[-1]
