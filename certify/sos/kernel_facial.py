@@ -93,10 +93,11 @@ def _row_echelon(rows: np.ndarray) -> np.ndarray:
 
 
 CLOSURE_TOLERANCE = 1e-3
-"""An integer relation c among the rows of an orthonormal kernel basis N found at the eigenvalue threshold t is
-accepted when |c' N| <= max(this, sqrt t) |c|: a PSD point at distance d from a face has off-face entries of
-order d and near-kernel eigenvalues of order d^2 (a Schur complement), so its kernel vectors are off by about
-sqrt t (seen: entries 2e-3 beside eigenvalues 1e-4 on Clarabel's inaccurate (x^3 - 2 x y^2 + y^3)^2 + 1)."""
+"""An integer relation c among the rows of an orthonormal kernel basis N whose largest eigenvalue is lam (relative
+to the block's scale) is accepted when |c' N| <= max(this, sqrt lam) |c|: a PSD point at distance d from a face
+has off-face entries of order d and near-kernel eigenvalues of order d^2 (a Schur complement), so its kernel
+vectors are off by about sqrt lam (seen: entries 2e-3 beside eigenvalues 2e-4 on Clarabel's inaccurate
+(x^3 - 2 x y^2 + y^3)^2 + 1)."""
 CLOSURE_COEFFICIENT = 12
 """Largest relation coefficient: the true relations of a polynomial's zero vectors are small integers."""
 CLOSURE_SCALES = (1e8, 1e6)
@@ -107,8 +108,9 @@ spurious ones through (S = 1e3 on a 6 x 2 kernel: coefficients <= 12 at residual
 CLOSURE_KERNEL_TOLERANCES = KERNEL_TOLERANCES + (1e-2,)
 """Numerical-kernel thresholds of the closure. 1e-2: a block that must be 0 came back from Clarabel with
 eigenvalues 1e-4 to 5.6e-3 ((x^3 - 2 x y^2 + y^3)^2 + x^2 + y^2, whose unique Gram is rational)."""
-CLOSURE_MAX_ROWS = 40
-"""Largest block (rows kept) whose kernel closure is computed (sympy's LLL in integers, ~m^4 operations)."""
+CLOSURE_MAX_ROWS = 20
+"""Largest block (rows kept) whose kernel closure is computed (sympy's LLL in integers: 0.05 s at 10 rows,
+0.5 s at 20, 2.5 s at 30, 7.6 s at 40 rows with a 10-dimensional kernel)."""
 
 
 def closure_vectors(q: np.ndarray, keep: list[int], tolerance: float = KERNEL_TOLERANCE,
@@ -125,14 +127,18 @@ def closure_vectors(q: np.ndarray, keep: list[int], tolerance: float = KERNEL_TO
     fail); a spurious relation can only make it fail. [] when the restricted matrix is numerically definite,
     too large (CLOSURE_MAX_ROWS), or the relations would not leave the numerical kernel inside the closure.
     """
-    _, _, null = _numerical_kernel(q, keep, tolerance)
+    sub, size, null = _numerical_kernel(q, keep, tolerance)
     k, m = null.shape[1], len(keep)
     if not k or m > CLOSURE_MAX_ROWS:
         return []
+    largest = float(np.linalg.norm(sub @ null, 2)) / size  # the kernel's largest |eigenvalue|, relative
     support = np.linalg.norm(null, axis=1) >= SUPPORT_TOLERANCE
     relations = [[Fraction(int(i == j)) for j in range(m)] for i in range(m) if not support[i]]
     active = np.flatnonzero(support).tolist()
-    for c in _integer_relations(null[active], scale, max(CLOSURE_TOLERANCE, float(np.sqrt(tolerance)))):
+    found = _integer_relations(null[active], scale, max(CLOSURE_TOLERANCE, float(np.sqrt(largest))))
+    if found is None:
+        return []
+    for c in found:
         row = [Fraction(0)] * m
         for i, a in zip(active, c):
             row[i] = Fraction(a)
@@ -143,15 +149,20 @@ def closure_vectors(q: np.ndarray, keep: list[int], tolerance: float = KERNEL_TO
     return [{keep[i]: x for i, x in enumerate(u) if x} for u in basis]
 
 
-def _integer_relations(null: np.ndarray, scale: float, residual: float) -> list[list[int]]:
+def _integer_relations(null: np.ndarray, scale: float, residual: float) -> list[list[int]] | None:
     """Integer vectors c (|c| <= CLOSURE_COEFFICIENT) with |c' null| <= residual |c|: the accepted rows
-    of an LLL-reduced basis of the lattice [I | round(scale null)] (sympy, exact integers)."""
+    of an LLL-reduced basis of the lattice [I | round(scale null)] (sympy, exact integers). None when that
+    lattice's expected shortest length (Gaussian heuristic, sqrt(m / (2 pi e)) scale^(k/m) for m rows and k
+    columns of null) is below CLOSURE_COEFFICIENT: small spurious relations then exist at any residual (seen:
+    40 accepted on a random 40 x 2 kernel), and their absence would not mean that there are none."""
     from sympy import ZZ
     from sympy.polys.matrices import DomainMatrix
 
     m, k = null.shape
     if m < 2:
         return []
+    if np.sqrt(m / (2 * np.pi * np.e)) * scale ** (k / m) < CLOSURE_COEFFICIENT:
+        return None
     rows = [[ZZ(int(i == j)) for j in range(m)] + [ZZ(int(round(scale * null[i, c]))) for c in range(k)]
             for i in range(m)]
     reduced = DomainMatrix(rows, (m, m + k), ZZ).lll().to_Matrix()
@@ -227,12 +238,23 @@ def faces(prog, z_float: np.ndarray):
         keeps.append([i for i in range(block.size) if index[(i, i)] not in fixed])
     attempts = [(lambda q, keep, t=t: kernel_vectors(q, keep, t), KERNEL_CORRECTION,
                  f"the numerical kernel (eigenvalues <= {t:g})") for t in KERNEL_TOLERANCES]
-    attempts += [(lambda q, keep, t=t, s=s: closure_vectors(q, keep, t, s), CLOSURE_CORRECTION,
+    closures: dict[tuple, list] = {}  # (block, kernel dimension, weight) -> closure: one LLL per kernel and weight
+
+    def closure(q, keep, t, s):
+        key = (id(q), _numerical_kernel(q, keep, t)[2].shape[1], s)
+        if key not in closures:
+            closures[key] = closure_vectors(q, keep, t, s)
+        return closures[key]
+
+    attempts += [(lambda q, keep, t=t, s=s: closure(q, keep, t, s), CLOSURE_CORRECTION,
                   f"the rational closure of the numerical kernel (eigenvalues <= {t:g}, LLL weight {s:g})")
                  for t in CLOSURE_KERNEL_TOLERANCES for s in CLOSURE_SCALES]
+    if sum(ident.expr.exponents.shape[0] for ident in prog._identities) > KERNEL_ROWS:
+        return  # project_on_face would refuse every face: spare the eigen-solves and the LLL
+    matrices = [block.matrix(z_float) for block in prog._blocks]
     seen = set()
     for find, correction, how in attempts:
-        vectors = tuple(tuple(find(block.matrix(z_float), keep)) for block, keep in zip(prog._blocks, keeps))
+        vectors = tuple(tuple(find(q, keep)) for q, keep in zip(matrices, keeps))
         face = Face(frozenset(fixed), vectors, correction, how, tuple(notes))
         if not any(vectors) or face.key() in seen:
             continue
