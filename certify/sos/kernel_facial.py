@@ -9,6 +9,9 @@ matrix is read as a rational subspace (a reduced row-echelon basis with small de
 exact projection then makes Q v = 0 hold exactly for every such v, together with the identities. The
 result is checked like every other exact certificate (exact LDL', which accepts a zero pivot with a
 zero row), so a wrong guess of the kernel can only make the rounding fail, never pass a false claim.
+An irrational numerical kernel (of any dimension) is replaced by its rational closure (``closure_vectors``,
+integer relations by LLL): the face every rational Gram lies on. ``faces`` lists the guesses in order and
+``project_on_face`` is the exact projection onto one (identities and Q v = 0 together).
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from fractions import Fraction
 
 import numpy as np
 
+from .exact_rows import _block_matrix, _rows_of, _section, _solve_least_norm, _zero_rows
 from .handles import KIND_NONNEG
 from .rational import fraction_text, psd_by_ldl, round_rational
 
@@ -105,9 +109,6 @@ CLOSURE_SCALES = (1e8, 1e6)
 relations (|c' N| the kernel's error, 3e-5 seen) among its short vectors while S times that error stays
 below the lattice's typical length det^(1/m) = S^(k/m) (m rows, k kernel dimensions); a light weight lets
 spurious ones through (S = 1e3 on a 6 x 2 kernel: coefficients <= 12 at residual 6e-4)."""
-CLOSURE_KERNEL_TOLERANCES = KERNEL_TOLERANCES + (1e-2,)
-"""Numerical-kernel thresholds of the closure. 1e-2: a block that must be 0 came back from Clarabel with
-eigenvalues 1e-4 to 5.6e-3 ((x^3 - 2 x y^2 + y^3)^2 + x^2 + y^2, whose unique Gram is rational)."""
 CLOSURE_MAX_ROWS = 20
 """Largest block (rows kept) whose kernel closure is computed (sympy's LLL in integers: 0.05 s at 10 rows,
 0.5 s at 20, 2.5 s at 30, 7.6 s at 40 rows with a 10-dimensional kernel)."""
@@ -228,9 +229,7 @@ class Face:
 
 def faces(prog, z_float: np.ndarray):
     """The faces tried in order, each once: rational kernels (KERNEL_TOLERANCES), then rational closures
-    (CLOSURE_KERNEL_TOLERANCES x CLOSURE_SCALES). Rows with a diagonal <= 1e-7 are zeroed first."""
-    from .exact import _zero_rows
-
+    (KERNEL_TOLERANCES x CLOSURE_SCALES). Rows with a diagonal <= 1e-7 are zeroed first."""
     fixed, notes = _zero_rows(prog, z_float, 1e-7)
     keeps = []
     for block in prog._blocks:
@@ -248,7 +247,7 @@ def faces(prog, z_float: np.ndarray):
 
     attempts += [(lambda q, keep, t=t, s=s: closure(q, keep, t, s), CLOSURE_CORRECTION,
                   f"the rational closure of the numerical kernel (eigenvalues <= {t:g}, LLL weight {s:g})")
-                 for t in CLOSURE_KERNEL_TOLERANCES for s in CLOSURE_SCALES]
+                 for t in KERNEL_TOLERANCES for s in CLOSURE_SCALES]
     if sum(ident.expr.exponents.shape[0] for ident in prog._identities) > KERNEL_ROWS:
         return  # project_on_face would refuse every face: spare the eigen-solves and the LLL
     matrices = [block.matrix(z_float) for block in prog._blocks]
@@ -276,8 +275,6 @@ def project_on_face(prog, z_float, theta, bits, face: Face):
     """Round z, then one exact least-norm correction of every non-zeroed decision value so that the
     identities and Q v = 0 for each kernel vector v of ``face`` hold exactly; (section, "") or (None, why).
     For small programs only (KERNEL_ROWS): the correction moves all Gram entries at once."""
-    from .exact import _block_matrix, _rows_of, _section, _solve_least_norm
-
     z = [round_rational(v, bits) for v in z_float[: prog.kinds.size]]
     th = [Fraction(1)] + [Fraction(float(t)) for t in theta]
     fixed = face.fixed
