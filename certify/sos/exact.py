@@ -400,8 +400,11 @@ def solve_exact(prog, margins: tuple[float, ...] = MARGINS, **solve_options):
     with every absorbing Gram matrix required to be >= margin * I (Q - margin I in the cone), which
     moves a boundary solution strictly inside the cone where rounding keeps it PSD. The margins of the
     program are restored afterwards; the returned result's ``message`` says which margin was used.
-    A margin can make a feasible program infeasible (a polynomial exactly on the boundary): then the
-    plain result is returned.
+    A margin can make a feasible program infeasible (a polynomial exactly on the boundary): then,
+    unless the caller chose a solver, the other installed solvers are tried in turn (their rounding
+    likewise): a program with no strictly feasible point can stop one interior-point method at an
+    inaccurate solution and not another (Clarabel and CVXOPT on (x^3 - 2 x y^2 + y^3)^2 + 1, whose
+    unique Gram SCS and SDPA reach). Else the plain result is returned.
     """
     import dataclasses
 
@@ -420,4 +423,14 @@ def solve_exact(prog, margins: tuple[float, ...] = MARGINS, **solve_options):
     finally:
         prog._blocks = original
         prog._version += 1
+    if solve_options.get("solver", "auto") != "auto":
+        return result
+    from .lowering import available_solvers
+
+    first = result.solver_choice.solver if result.solver_choice is not None else ""
+    for solver in (s for s in available_solvers() if s != first):
+        retry = prog.solve(**{**solve_options, "solver": solver})
+        if retry.feasible and retry.exact_certificate() is not None:
+            return retry.with_message(f"{retry.message}; exact from {solver} after {first or 'the first solve'}: "
+                                      f"{result.message}")
     return result

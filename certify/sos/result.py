@@ -179,13 +179,23 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float, choice=None) -> S
         timings["total"] = wall + timings["postprocess"]
         return SOSResult(status, message=message, objective=objective, verification=verification, timings=timings, _z=z, _certificate=cert, **common)
 
-    if st in ("optimal", "optimal_inaccurate") and outcome.z is not None:  # a proof from inaccurate numbers is one
-        inaccurate = st == "optimal_inaccurate"  # too (the sound test or the exact LDL'), a numerical pass is not
+    if st == "optimal" and outcome.z is not None:
         z, cert, report = _best_candidate(prog, comp, outcome.z, theta)
         obj = cert["objective"]  # _objective_value at this z, theta (the certificate was written there)
-        if report.passed and (report.sound_passed or not inaccurate):
+        if report.passed:
             return finish(FEASIBLE, f"solved and verified ({report.level})", obj, report, z, cert)
-        rescued, z, cert, obj = _rescue(prog, comp, outcome.z, theta, report, z, cert, obj)
+        rescued = None
+        if report.level == "sound":  # the exact rounding of the chosen candidate, then of the raw solution
+            rescued = _exact_rescue(prog, z, theta, report)
+            if rescued is None:  # post-processing can spoil a good solution (issue 17): start from the raw one
+                raw, kept = _on_face(comp, outcome.z)[: prog.kinds.size].copy(), prog._kept_basis
+                prog._kept_basis = dict(comp.reduction.kept)
+                raw_cert = certificate(prog, raw, theta)
+                rescued = _exact_rescue(prog, raw, theta, verify(raw_cert, level=prog.verification_level))
+                if rescued is not None:
+                    z, cert, obj = raw, raw_cert, raw_cert["objective"]
+                else:
+                    prog._kept_basis = kept
         if rescued is not None:
             if rescued[2].z is not None:  # a kernel projection moved the solution onto its face: keep the float copy
                 z = np.asarray(rescued[2].z, dtype=float)  # of the exact certificate (certify.sos.exact)
@@ -195,9 +205,7 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float, choice=None) -> S
                                       "certificate passed)", obj, rescued[1], z, cert)
             result._exact.update(section=rescued[0], report=rescued[2])
             return result
-        msg = ("solver stopped at an inaccurate solution (no proof from it" if inaccurate else
-               "solver reported optimal but the certificate failed verification") + ": " + "; ".join(report.failures[:3])
-        msg += ")" if inaccurate else ""
+        msg = "solver reported optimal but the certificate failed verification: " + "; ".join(report.failures[:3])
         if report.notes:
             msg += ". " + report.notes[-1]
         return finish(UNKNOWN, msg, obj, report, z, cert)
@@ -225,24 +233,6 @@ def make_result(prog, outcome, theta: np.ndarray, wall: float, choice=None) -> S
     if log and st == "solver_error":
         msg += " [solver output: " + solver_log_summary(log) + "]"
     return finish(UNKNOWN, msg)
-
-
-def _rescue(prog, comp, z_raw: np.ndarray, theta: np.ndarray, report, z, cert, obj):
-    """(exact rescue or None, z, certificate, objective): the exact rounding of the chosen candidate, then of the
-    raw solution (post-processing can spoil a good solution, issue 17), when the float test was the sound one."""
-    if report.level != "sound":
-        return None, z, cert, obj
-    rescued = _exact_rescue(prog, z, theta, report)
-    if rescued is None:
-        raw, kept = _on_face(comp, z_raw)[: prog.kinds.size].copy(), prog._kept_basis
-        prog._kept_basis = dict(comp.reduction.kept)
-        raw_cert = certificate(prog, raw, theta)
-        rescued = _exact_rescue(prog, raw, theta, verify(raw_cert, level=prog.verification_level))
-        if rescued is None:
-            prog._kept_basis = kept
-            return None, z, cert, obj
-        return rescued, raw, raw_cert, raw_cert["objective"]
-    return rescued, z, cert, obj
 
 
 def _exact_objective(prog, section, fallback: float | None) -> float | None:

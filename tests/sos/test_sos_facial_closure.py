@@ -17,8 +17,8 @@ m3' Q33 m3 = f^2, so Q33 m3(w_i) = 0 for three independent m3(w_i): Q33 = c c', 
 block a c'. Degree 2: Q on (x, y) is I. Degree 4: 2 (a . (x, y)) f + m2' Q22 m2 = 0 with m2 = (x^2, x y, y^2),
 so m2(w_i)' Q22 m2(w_i) = 0 at the three lines: Q22 = 0, then a = 0. Unique Gram: 0 on the even block, I (+) c c'
 on the odd one. p = f^2 + 1: the same with the even block (1, m2) = [[1, b'], [b, Q22]]: Q22 = 0 and a = 0,
-then b = 0 (PSD) and the degree-2 terms make Q on (x, y) equal to -2 b-terms = 0: diag(1, 0, 0, 0) and
-0 (+) c c'. Every Gram of these is singular, so the float sound test fails; the exact one must hold.
+then b = 0 (a PSD matrix with Q22 = 0 has zero rows there), and the degree-2 coefficients (those of
+(x, y) Q11 (x, y)' + 2 b' m2, p has none) make Q11 = 0: diag(1, 0, 0, 0) and 0 (+) c c'. Every Gram of these is singular, so the float sound test fails; the exact one must hold.
 
 The Motzkin polynomial x^4 y^2 + x^2 y^4 - 3 x^2 y^2 + 1 is nonnegative and not a sum of squares (Motzkin
 1967), and a polynomial negative somewhere is not SOS: no exact certificate may exist for either.
@@ -30,6 +30,7 @@ from fractions import Fraction
 import sympy
 
 from certify.sos import Polynomial, RationalPolynomial, SOSProgram, verify, verify_exact
+from certify.sos.exact import solve_exact
 
 x, y = Polynomial.variables_of(("x", "y"))
 F = x ** 3 - 2 * x * y ** 2 + y ** 3
@@ -97,8 +98,12 @@ def test_a_kernel_in_one_block_and_a_zero_block_beside_it():
     assert _psd_by_sympy(data)
 
 
-def test_an_inaccurate_solve_is_rounded_onto_its_face():
-    _, data = _solved(F ** 2 + 1)
+def test_another_solver_after_an_inaccurate_solve():
+    prog = SOSProgram(("x", "y"))
+    prog.add_sos(F ** 2 + 1, name="p")
+    result = solve_exact(prog, time_limit=20)
+    assert result.feasible, result.message
+    data = result.certificate_data()
     assert not verify(data).passed and verify_exact(data).passed
     assert _block(data, [[0, 0]] + EVEN2) == [[1, 0, 0, 0]] + [[0] * 4 for _ in range(3)]
     assert _block(data, ODD) == _odd(0)
@@ -133,3 +138,34 @@ def test_near_feasible_polynomials_that_are_negative_somewhere_get_no_certificat
         result = prog.solve(time_limit=20)
         assert result.status == "unknown", result.message  # the solver's near-feasible point, refused
         assert result.exact_certificate() is None and not result.exact_report.passed
+
+
+def test_a_point_off_its_face_is_closed_to_the_face_not_to_a_zero_block():
+    # Clarabel's inaccurate even block of f^2 + 1 on (1, x^2, x y, y^2) (4 digits): the face (above) is
+    # diag(1, 0, 0, 0), so the kernel closure is the three coordinates x^2, x y, y^2. Its near-kernel vectors
+    # carry 2e-3 on the coordinate 1 (the off-face entries) beside eigenvalues up to 2e-4: the relation e_1 must
+    # be accepted at that distance (sqrt 2e-4 = 1.4e-2), or the closure would be everything and Q(1, 1) = 1 lost.
+    import numpy as np
+
+    from certify.sos.kernel_facial import closure_vectors
+
+    q = np.array([[1.0, -2.1393e-03, 8.2064e-04, -2.1361e-03],
+                  [-2.1393e-03, 6.5251e-05, 4.7743e-05, -6.7921e-05],
+                  [8.2064e-04, 4.7743e-05, 5.4085e-05, -6.6391e-05],
+                  [-2.1361e-03, -6.7921e-05, -6.6391e-05, 9.7377e-05]])
+    assert closure_vectors(q, [0, 1, 2, 3], 1e-3) == [{1: 1}, {2: 1}, {3: 1}]
+
+
+def test_a_thin_kernel_in_many_rows_is_not_closed():
+    # one kernel direction in 20 rows: the relation lattice's expected shortest vector (Gaussian heuristic,
+    # sqrt(20 / (2 pi e)) 1e8^(1/20) = 2.7) is below the coefficient bound 12, so small integer vectors nearly
+    # orthogonal to a random direction exist whatever the direction: no closure is guessed
+    import numpy as np
+
+    from certify.sos.kernel_facial import CLOSURE_SCALES, _integer_relations, closure_vectors
+
+    v = np.random.default_rng(1).standard_normal(20)
+    v /= np.linalg.norm(v)
+    q = np.eye(20) - np.outer(v, v)
+    assert _integer_relations(v[:, None], CLOSURE_SCALES[0], 1e-3) is None
+    assert closure_vectors(q, list(range(20))) == []
