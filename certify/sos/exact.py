@@ -34,13 +34,13 @@ import numpy as np
 
 from certify.errors import CertifyError
 
+from .exact_rows import EXACT_FORMAT, _block_matrix, _rows_of, _section, _solve_least_norm, _zero_rows
 from .handles import KIND_FREE, KIND_GRAM_ABS, KIND_GRAM_MULT, KIND_NONNEG, KIND_SCALAR
 from .rational import RationalPolynomial, fraction, fraction_text, psd_by_ldl, round_rational
 
 __all__ = ["EXACT_FORMAT", "ExactReport", "check_certificate", "exact_certificate", "rational_of", "solve_exact",
            "verify_exact"]
 
-EXACT_FORMAT = "certify.sos.exact/1"
 DROP_TOLERANCES = (None, 1e-9, 1e-7)
 """Facial-reduction thresholds tried in order (relative to the block's largest diagonal); None: none."""
 GRID_BITS = (40, 20)
@@ -66,90 +66,6 @@ class ExactReport:
 # rounding and projection (from a program)
 
 
-def _rows_of(poly, z: list[Fraction], theta: list[Fraction]):
-    """Per monomial row of a decision polynomial: (constant part, {var index: coefficient}) exactly."""
-    constant = [Fraction(0)] * poly.exponents.shape[0]
-    linear: list[dict[int, Fraction]] = [dict() for _ in range(poly.exponents.shape[0])]
-    for r, p, v, c in zip(poly._r.tolist(), poly._p.tolist(), poly._v.tolist(), poly._c.tolist()):
-        value = Fraction(c) * theta[p]
-        if v == 0:
-            constant[r] += value
-        else:
-            linear[r][v - 1] = linear[r].get(v - 1, Fraction(0)) + value
-    return constant, linear
-
-
-def _value(poly, z: list[Fraction], theta: list[Fraction]) -> RationalPolynomial:
-    """The exact numeric polynomial of a decision polynomial at rational z and theta."""
-    constant, linear = _rows_of(poly, z, theta)
-    terms = {}
-    for row, (c, lin) in enumerate(zip(constant, linear)):
-        total = c + sum((a * z[k] for k, a in lin.items()), Fraction(0))
-        if total:
-            terms[tuple(int(e) for e in poly.exponents[row])] = total
-    return RationalPolynomial(poly.exponents.shape[1], terms)
-
-
-def _solve_least_norm(rows: list[dict[int, Fraction]], rhs: list[Fraction]) -> dict[int, Fraction] | None:
-    """The least-norm dz with rows . dz = rhs, exactly (normal equations, elimination); None if inconsistent."""
-    m = len(rows)
-    gram = [[sum((a * rows[j].get(k, 0) for k, a in rows[i].items()), Fraction(0)) for j in range(m)] for i in range(m)]
-    augmented = [gram[i] + [rhs[i]] for i in range(m)]
-    pivots, r = [], 0
-    for col in range(m):
-        pivot = next((i for i in range(r, m) if augmented[i][col] != 0), None)
-        if pivot is None:
-            continue
-        augmented[r], augmented[pivot] = augmented[pivot], augmented[r]
-        lead = augmented[r][col]
-        augmented[r] = [x / lead for x in augmented[r]]
-        for i in range(m):
-            if i != r and augmented[i][col] != 0:
-                f = augmented[i][col]
-                augmented[i] = [x - f * y for x, y in zip(augmented[i], augmented[r])]
-        pivots.append(col)
-        r += 1
-    if any(augmented[i][m] != 0 for i in range(r, m)):
-        return None
-    y = [Fraction(0)] * m
-    for i, col in enumerate(pivots):
-        y[col] = augmented[i][m]
-    dz: dict[int, Fraction] = {}
-    for i, row in enumerate(rows):
-        if y[i]:
-            for k, a in row.items():
-                dz[k] = dz.get(k, Fraction(0)) + a * y[i]
-    return dz
-
-
-def _zero_rows(prog, z_float: np.ndarray, tolerance: float | None) -> tuple[set[int], list[str]]:
-    """Decision indices fixed to 0 by facial reduction (rows of numerically-zero Gram diagonals)."""
-    fixed: set[int] = set()
-    notes = []
-    if tolerance is None:
-        return fixed, notes
-    for block in prog._blocks:
-        q = block.matrix(z_float)
-        diag = np.diag(q)
-        if not diag.size:
-            continue
-        scale = max(1.0, float(np.abs(diag).max()))
-        dropped = np.flatnonzero(diag <= tolerance * scale)
-        if not dropped.size:
-            continue
-        n = block.size
-        index = {}
-        k = block.offset
-        for i in range(n):
-            for j in range(i, n):
-                index[(i, j)] = k
-                k += 1
-        for i in dropped.tolist():
-            for j in range(n):
-                fixed.add(index[(min(i, j), max(i, j))])
-        notes.append(f"{block.name}: {dropped.size} basis monomial(s) with zero diagonal removed")
-    return fixed, notes
-
 
 def exact_certificate(prog, z_float: np.ndarray, theta: np.ndarray) -> tuple[dict[str, Any] | None, ExactReport]:
     """The exact section for a solved program (steps of the module docstring), or None and why not.
@@ -168,131 +84,19 @@ def exact_certificate(prog, z_float: np.ndarray, theta: np.ndarray) -> tuple[dic
                 return data, ExactReport(True, [], seconds, [f"rounded to 2^-{bits} and projected (facial reduction: "
                                                              f"{tolerance})"])
             failures.append(f"grid 2^-{bits}, facial reduction {tolerance}: {why}")
-    from .kernel_facial import KERNEL_TOLERANCES
+    from .kernel_facial import faces, project_on_face
 
-    for tolerance, bits in ((t, b) for t in KERNEL_TOLERANCES for b in GRID_BITS):  # non-coordinate kernels
-        data, why = _project_on_kernel(prog, np.asarray(z_float, dtype=float), theta, bits, tolerance)
-        if data is not None:
-            seconds = time.perf_counter() - start
-            data["seconds"] = seconds
-            projected = data.pop("_z")
-            return data, ExactReport(True, [], seconds, [f"rounded to 2^-{bits} and projected with Q v = 0 on the "
-                                                         f"numerical kernel (facial reduction, eigenvalues <= "
-                                                         f"{tolerance:g})"], projected)
-        failures.append(f"grid 2^-{bits}, kernel facial reduction ({tolerance:g}): {why}")
-    for bits in GRID_BITS:  # an irrational kernel: its rational closure (certify.sos.kernel_facial)
-        data, why = _project_on_kernel(prog, np.asarray(z_float, dtype=float), theta, bits, closure=True)
-        if data is not None:
-            seconds = time.perf_counter() - start
-            data["seconds"] = seconds
-            projected = data.pop("_z")
-            return data, ExactReport(True, [], seconds, [f"rounded to 2^-{bits} and projected with Q u = 0 on the "
-                                                         "rational closure of an irrational kernel (facial "
-                                                         "reduction)"], projected)
-        failures.append(f"grid 2^-{bits}, rational closure of the kernel: {why}")
+    for face in faces(prog, np.asarray(z_float, dtype=float)):  # non-coordinate kernels, then rational closures
+        for bits in GRID_BITS:
+            data, why = project_on_face(prog, np.asarray(z_float, dtype=float), theta, bits, face)
+            if data is not None:
+                seconds = time.perf_counter() - start
+                data["seconds"] = seconds
+                projected = data.pop("_z")
+                return data, ExactReport(True, [], seconds, [f"rounded to 2^-{bits} and projected with Q v = 0 on "
+                                                             f"{face.how} (facial reduction)"], projected)
+            failures.append(f"grid 2^-{bits}, Q v = 0 on {face.how}: {why}")
     return None, ExactReport(False, failures, time.perf_counter() - start)
-
-
-KERNEL_ROWS = 400
-"""Largest exact system (identity monomials plus kernel rows) the kernel projection solves."""
-
-
-def _project_on_kernel(prog, z_float, theta, bits, tolerance=None, closure=False):
-    """Round z, then one exact least-norm correction of every non-zeroed decision value so that the
-    identities and Q v = 0 for each rational kernel vector v (certify.sos.facial) hold exactly; (section, "")
-    or (None, why). For small programs only (KERNEL_ROWS): the correction moves all Gram entries at once."""
-    from .kernel_facial import closure_vectors, kernel_vectors
-
-    z = [round_rational(v, bits) for v in z_float[: prog.kinds.size]]
-    th = [Fraction(1)] + [Fraction(float(t)) for t in theta]
-    fixed, notes = _zero_rows(prog, z_float, 1e-7)
-    for k in fixed:
-        z[k] = Fraction(0)
-    rows = []  # ({var: coefficient}, constant)
-    for ident in prog._identities:
-        constant, linear = _rows_of(ident.expr, z, th)
-        rows += [({k: a for k, a in lin.items() if k not in fixed}, c, lin) for c, lin in zip(constant, linear)]
-    kernel_rows = 0
-    for block in prog._blocks:
-        index, k = {}, block.offset
-        for i in range(block.size):
-            for j in range(i, block.size):
-                index[(i, j)] = index[(j, i)] = k
-                k += 1
-        keep = [i for i in range(block.size) if index[(i, i)] not in fixed]
-        find = closure_vectors if closure else kernel_vectors
-        vectors = find(block.matrix(z_float), keep, *(() if tolerance is None else (tolerance,)))
-        for v in vectors:
-            for i in keep:
-                rows.append(({index[(i, j)]: a for j, a in v.items()}, Fraction(0), {}))
-                kernel_rows += 1
-        if vectors:
-            notes.append(f"{block.name}: Q v = 0 on {len(vectors)} kernel direction(s) "
-                         f"{[[str(v.get(i, 0)) for i in range(block.size)] for v in vectors]}")
-    if not kernel_rows:
-        return None, "no non-coordinate kernel direction"
-    if len(rows) > KERNEL_ROWS:
-        return None, f"{len(rows)} rows: too large for the exact kernel projection"
-
-    def residual(constant, lin):
-        return constant + sum((a * z[k] for k, a in lin.items()), Fraction(0))
-
-    system, rhs = [], []
-    for moving, c, lin in rows:
-        r = residual(c, lin) if lin else sum((a * z[k] for k, a in moving.items()), Fraction(0))
-        if not moving:
-            if r != 0:
-                return None, "a monomial with a nonzero residual has no decision value left to absorb it"
-            continue
-        system.append(moving)
-        rhs.append(-r)
-    if any(rhs) and not _small_float_correction(system, rhs, CLOSURE_CORRECTION if closure else KERNEL_CORRECTION):
-        return None, "the least-norm correction (in floating point) is not small: the numerical kernel is not the face"
-    dz = _solve_least_norm(system, rhs) if any(rhs) else {}
-    if dz is None:
-        return None, "the identities and the kernel constraints are inconsistent in exact arithmetic"
-    for k, d in dz.items():
-        z[k] += d
-    for moving, c, lin in rows:
-        if (residual(c, lin) if lin else sum((a * z[k] for k, a in moving.items()), Fraction(0))) != 0:
-            return None, "an identity or a kernel constraint does not hold after projection"
-    for k in np.flatnonzero(prog.kinds == KIND_NONNEG).tolist():
-        if z[k] < 0:
-            return None, f"the nonnegative scalar z{k} is {float(z[k]):.3g} < 0 after projection"
-    grams = []
-    for block in prog._blocks:
-        q = _block_matrix(block, z)
-        ok, why = psd_by_ldl(q)
-        if not ok:
-            return None, f"Gram {block.name}: not PSD in exact arithmetic ({why})"
-        grams.append({"name": block.name, "basis": block.basis.tolist(),
-                      "gram": [[fraction_text(v) for v in row] for row in q]})
-    return _section(prog, z, th, grams, notes, bits) | {"_z": [float(v) for v in z]}, ""
-
-
-KERNEL_CORRECTION = 1e-3
-"""Largest float least-norm correction for which the exact kernel projection is attempted."""
-
-
-CLOSURE_CORRECTION = 1.0
-"""The same bound for a rational closure: its face is smaller than the solver's (seen: a 2 x 2 block with
-eigenvalue 0.79 that the closure makes 0), so the move is an eigenvalue, not a rounding; the LDL' decides."""
-
-
-def _small_float_correction(system: list[dict[int, Fraction]], rhs: list[Fraction], limit: float) -> bool:
-    """The least-norm correction, solved first in floating point, moves no value by more than
-    KERNEL_CORRECTION: a true face of a near-feasible solution needs only a rounding-sized move, while a
-    numerical kernel that is not the face needs large ones (seen: successes move values by ~1e-4,
-    failures by 2e-3 to 1e4) that the exact solve would find only after seconds of Fraction arithmetic,
-    to be refused at the PSD or sign test anyway. A skip only forgoes an exact proof, never makes one."""
-    columns = sorted({k for row in system for k in row})
-    where = {k: j for j, k in enumerate(columns)}
-    A = np.zeros((len(system), len(columns)))
-    for i, row in enumerate(system):
-        for k, a in row.items():
-            A[i, where[k]] = float(a)
-    dz = np.linalg.lstsq(A, np.array([float(r) for r in rhs]), rcond=None)[0]
-    return bool(np.all(np.isfinite(dz))) and float(np.max(np.abs(dz), initial=0.0)) <= limit
 
 
 def _round_and_project(prog, z_float, theta, tolerance, bits):
@@ -389,37 +193,6 @@ def _diagonal_entries(prog) -> set[int]:
             indices.add(k)
             k += n - i
     return indices
-
-
-def _block_matrix(block, z: list[Fraction]) -> list[list[Fraction]]:
-    n = block.size
-    q = [[Fraction(0)] * n for _ in range(n)]
-    k = block.offset
-    for i in range(n):
-        for j in range(i, n):
-            q[i][j] = q[j][i] = z[k]
-            k += 1
-    return q
-
-
-def _section(prog, z, th, grams, notes, bits) -> dict[str, Any]:
-    identities = []
-    for ident in prog._identities:
-        if ident.kind == "equal":
-            identities.append({"name": ident.name, "kind": "equal", "lhs": _value(ident.lhs, z, th).to_dict(),
-                               "rhs": _value(ident.rhs, z, th).to_dict()})
-        else:
-            identities.append({"name": ident.name, "kind": "sos", "p": _value(ident.p, z, th).to_dict(),
-                               "l": [_value(lj, z, th).to_dict() for _, lj in ident.eq_terms]})
-    inequalities = [{"name": prog._scalar_names.get(int(i), f"z{i}"), "value": fraction_text(z[i])}
-                    for i in np.flatnonzero(prog.kinds == KIND_NONNEG)]
-    for name, expr in prog._ineqs:
-        value = _value(expr, z, th)
-        inequalities.append({"name": name, "value": fraction_text(value.terms.get((0,) * value.nvars, Fraction(0)))})
-    return {"format": EXACT_FORMAT, "grams": grams, "identities": identities, "inequalities": inequalities,
-            "scalars": {name: fraction_text(z[i]) for i, name in prog._scalar_names.items()},
-            "parameters": {n: fraction_text(t) for n, t in zip(prog._param_names, th[1:])},
-            "facial_reduction": notes, "grid_bits": bits}
 
 
 
@@ -627,8 +400,11 @@ def solve_exact(prog, margins: tuple[float, ...] = MARGINS, **solve_options):
     with every absorbing Gram matrix required to be >= margin * I (Q - margin I in the cone), which
     moves a boundary solution strictly inside the cone where rounding keeps it PSD. The margins of the
     program are restored afterwards; the returned result's ``message`` says which margin was used.
-    A margin can make a feasible program infeasible (a polynomial exactly on the boundary): then the
-    plain result is returned.
+    A margin can make a feasible program infeasible (a polynomial exactly on the boundary): then,
+    unless the caller chose a solver, the other installed solvers are tried in turn (their rounding
+    likewise): a program with no strictly feasible point can stop one interior-point method at an
+    inaccurate solution and not another (Clarabel and CVXOPT on (x^3 - 2 x y^2 + y^3)^2 + 1, whose
+    unique Gram SCS and SDPA reach). Else the plain result is returned.
     """
     import dataclasses
 
@@ -647,4 +423,14 @@ def solve_exact(prog, margins: tuple[float, ...] = MARGINS, **solve_options):
     finally:
         prog._blocks = original
         prog._version += 1
+    if solve_options.get("solver", "auto") != "auto":
+        return result
+    from .lowering import available_solvers
+
+    first = result.solver_choice.solver if result.solver_choice is not None else ""
+    for solver in (s for s in available_solvers() if s != first):
+        retry = prog.solve(**{**solve_options, "solver": solver})
+        if retry.feasible and retry.exact_certificate() is not None:
+            return retry.with_message(f"{retry.message}; exact from {solver} after {first or 'the first solve'}: "
+                                      f"{result.message}")
     return result
