@@ -112,6 +112,8 @@ def _check(data: dict[str, Any], plain: dict[str, Any], report: CheckReport) -> 
             robust_equilibrium.check_robust_sos(data, derived, link, report)
     elif checker is saturated.check_saturated_polynomial and CLAIMS_BY_METHOD[method][0] == verdict:
         saturated.check_saturated_polynomial(data, report, pieces)
+        if derived is not None:  # a closed-loop Krawczyk box: the proof about the true rest point
+            robust_equilibrium.check_robust_saturated(data, derived, pieces, report)
     elif checker is not None and CLAIMS_BY_METHOD[method][0] == verdict:
         checker(data, report)
     check_denominator(data, report)

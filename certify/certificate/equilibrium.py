@@ -9,7 +9,9 @@ certify.synthesis.exact_equilibrium stores, with a nonlinear SOS certificate, ei
   shift V.z_e must be that point's roundings. The claims' equilibrium is then exact, not "within
   rounding" of a float; or
 * "enclosure": mu read as a rational, and a box that the Krawczyk test (certify.analysis.enclosure,
-  interval arithmetic) proves to hold exactly one zero of q(., mu); eta_e must lie in it.
+  interval arithmetic) proves to hold exactly one zero of q(., mu); eta_e must lie in it. With
+  ``closed_loop`` (the saturated feedback max(0, p)) there is no mu: the box holds exactly one zero of the
+  closed loop q(., p(.)) and p > 0 on it, so it is the one rest point of q(., max(0, p)) there.
 """
 
 from __future__ import annotations
@@ -20,7 +22,8 @@ from typing import Any
 import numpy as np
 import sympy
 
-from certify.analysis.enclosure import Enclosure, krawczyk
+from certify.analysis.enclosure import PRECISION_BITS, Enclosure, box_intervals, interval_precision, \
+    interval_value, krawczyk
 from certify.analysis.zero_dynamics import MU
 from certify.certificate.check_report import CheckReport
 from certify.model.expressions import parse_expression
@@ -71,14 +74,44 @@ def _check_exact(data: dict, zd, record: dict, report: CheckReport) -> None:
 
 
 def _check_enclosure(data: dict, zd, record: dict, report: CheckReport) -> None:
-    mu = Fraction(str(record["mu"]))
     box = Enclosure.from_dict(record["enclosure"])
+    if record.get("closed_loop") is not None:
+        _check_closed_loop_box(data, zd, record, box, report)
+        return
+    mu = Fraction(str(record["mu"]))
     q = [qi.subs(MU, sympy.Rational(mu.numerator, mu.denominator)) for qi in zd.q]
     proved = record["enclosure"]["method"] == "krawczyk" and len(box.midpoint) == len(zd.eta) and \
         krawczyk(q, zd.eta, box)
     inside = proved and mu == Fraction(float(data["mu_e"])) and box.contains(data["eta_e"])
     report.add("equilibrium: the stored box holds exactly one zero of q(., mu_e) (Krawczyk test, interval "
                "arithmetic) and eta_e lies in it", inside, f"radius {float(box.radius):.1e}")
+
+
+def _check_closed_loop_box(data: dict, zd, record: dict, box: Enclosure, report: CheckReport) -> None:
+    """The saturated feedback's box (certify.synthesis.exact_equilibrium.closed_loop_record): kappa = max(0, p) of
+    the stored expression (exact rationals), p > 0 on the box (interval arithmetic, so kappa = p there), and the
+    Krawczyk test proves exactly one zero of q(., p(.)) in it: the closed loop's one rest point e* in the box."""
+    line = ("equilibrium: the stored box holds exactly one zero of the closed loop q(., kappa(.)), with kappa = p > 0 "
+            "on it (Krawczyk test, interval arithmetic), and eta_e lies in it")
+    names = {str(s): s for s in zd.eta}
+    kappa = parse_expression((data.get("kappa") or {}).get("expression", ""), names, key="kappa.expression")
+    inner = [a for a in kappa.args if a != 0] if isinstance(kappa, sympy.Max) and len(kappa.args) == 2 else []
+    if record["closed_loop"] != "p" or len(inner) != 1 or inner[0].has(sympy.Float) or \
+            len(box.midpoint) != len(zd.eta):
+        report.add(line, False, "kappa is not max(0, p) with p in exact rationals, or the box has the wrong size")
+        return
+    p = inner[0]
+    with interval_precision(PRECISION_BITS):
+        try:
+            p_box = interval_value(p, box_intervals(box, zd.eta))
+        except (ValueError, ZeroDivisionError):
+            p_box = None
+    positive = p_box is not None and p_box.a > 0
+    proved = positive and record["enclosure"]["method"] == "krawczyk" and \
+        krawczyk([qi.subs(MU, p) for qi in zd.q], zd.eta, box)
+    report.add(line, proved and box.contains(data["eta_e"]),
+               f"radius {float(box.radius):.1e}, p >= {float(p_box.a) if p_box is not None else float('nan'):.3g} "
+               "on the box")
 
 
 def exact_value(expr: sympy.Expr) -> sympy.Rational | None:

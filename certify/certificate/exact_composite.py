@@ -91,11 +91,13 @@ def rebuild_composite_flows(data: dict[str, Any], loop) -> ExactComposite:
             len(built) > 4 and denominator is None):
         return ExactComposite(None, "the closed loop is not a polynomial with rational coefficients in z")
     offsets = None
-    if boxed:  # the float shift is no rest point: F(0) is the offset, kept apart as for the zero dynamics' flow
+    if boxed:  # the float shift is no rest point: F(0) of the piece at rest (piece 0) is the offset, kept apart as for
+        # the zero dynamics' flow; another piece (max(0, p)'s p <= 0) keeps its constant (offset 0)
         origin = (0,) * len(symbols)
-        offsets = tuple(tuple(F.terms.get(origin, Fraction(0)) for F in piece) for piece in exact)
-        exact = [[RationalPolynomial(F.nvars, {m: c for m, c in F.terms.items() if any(m)}) for F in piece]
-                 for piece in exact]
+        offsets = tuple(tuple(F.terms.get(origin, Fraction(0)) if k == 0 else Fraction(0) for F in piece)
+                        for k, piece in enumerate(exact))
+        exact = [[RationalPolynomial(F.nvars, {m: c for m, c in F.terms.items() if any(m) or k != 0}) for F in piece]
+                 for k, piece in enumerate(exact)]
         size = max((float(abs(c)) for piece in offsets for c in piece), default=0.0)
         how += f", the offset F(0) (max |.| = {size:.2g}) kept apart"
     return ExactComposite(tuple(tuple(piece) for piece in exact), f"{how} and gamma_min read exactly", tuple(box),

@@ -26,6 +26,7 @@ to e* (the equilibrium in the box)" holds exactly, and no float shift enters it.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from fractions import Fraction
 from typing import Any
 
@@ -183,55 +184,121 @@ def _true_equalities(data: dict, z_star: list, n: int) -> list[IntervalPolynomia
     return out
 
 
-def robust_identities(data: dict, derived, flow: tuple[RationalPolynomial, ...], box: Enclosure
-                      ) -> tuple[dict[str, tuple[IntervalPolynomial, str]], str]:
-    """{identity name: (its p rebuilt in u over every w* of the box, the proof section)} and the box W's size."""
-    V_data, proof, region = data["V"], data["proof"], data["region"]
+@dataclass(frozen=True)
+class ShiftFrame:
+    """The data every robust identity shares: n variables, the interval shift w* = z(e*) - c over the box, V and
+    eps |u|^2, the domain constraints g(u + w*) and the circle relations in u (module docstring)."""
+
+    n: int
+    shift: list
+    V: IntervalPolynomial
+    eps: IntervalPolynomial
+    g_u: list[IntervalPolynomial]
+    e_u: list[IntervalPolynomial]
+
+    def size(self) -> str:
+        width = max(max(abs(exact_of(s.a)), abs(exact_of(s.b))) for s in self.shift)
+        return f"|z(e*) - z_e| <= {float(width):.2g}"
+
+
+def shift_frame(data: dict, derived, box: Enclosure) -> ShiftFrame:
+    """The ShiftFrame of a zero-dynamics proof in w = z(eta) - z_e about the one zero e* of ``box`` (raises
+    ValueError where an equality is not a circle relation)."""
+    V_data, region = data["V"], data["region"]
     names = list(V_data["z_of_eta"])
     n = len(names)
     eta = {str(s): s for s in derived.zd.eta}
     z = [parse_expression(V_data["z_of_eta"][w], eta, key="V.z_of_eta") for w in names]
     c = [Fraction(float(x)) for x in V_data["z_e"]]
-    iv = mpmath.iv
     z_star = [interval_value(zi, box_intervals(box, derived.zd.eta)) for zi in z]
-    shift = [zs - iv.mpf(ci.numerator) / ci.denominator for zs, ci in zip(z_star, c)]
-    V = _rational(V_data["polynomial"], n)
-    epsilon = point_interval(Fraction(float(proof["epsilon"])))
+    shift = [zs - mpmath.iv.mpf(ci.numerator) / ci.denominator for zs, ci in zip(z_star, c)]
+    epsilon = point_interval(Fraction(float(data["proof"]["epsilon"])))
     eps = IntervalPolynomial(n, {tuple(2 * int(i == j) for j in range(n)): epsilon for i in range(n)})
-    G = [IntervalPolynomial.exact(f).shifted(shift, keep_constant=False) for f in flow]
-    g_u = [_rational(g, n).shifted(shift) for g in region.get("constraints", [])]
     e_u = _true_equalities(data, z_star, n)
     if isinstance(e_u, str):
         raise ValueError(e_u)
+    g_u = [_rational(g, n).shifted(shift) for g in region.get("constraints", [])]
+    return ShiftFrame(n, shift, _rational(V_data["polynomial"], n), eps, g_u, e_u)
+
+
+def _sublevel_identities(data: dict, frame: ShiftFrame) -> dict[str, tuple[IntervalPolynomial, str]]:
+    """{V <= rho} inside the domain, about e*: V - rho + t_i g_i(u + w*) - sum l e = SOS, one per constraint."""
+    sub = data["proof"].get("sublevel")
+    if not sub:
+        return {}
+    n = frame.n
+    rho_box = IntervalPolynomial(n, {(0,) * n: point_interval(Fraction(float(sub["rho"])))})
+    sub_multipliers = {k: _rational(v, n) for k, v in sub.get("multipliers", {}).items()}
+    out = {}
+    for i, g in enumerate(frame.g_u):
+        expr = frame.V - rho_box + _gram(sub["sos"], f"t{i}") * g
+        for k, e in enumerate(frame.e_u):
+            expr = expr - sub_multipliers[f"l{i}_{k}"] * e
+        out[f"sublevel{i}"] = (expr, "proof.sublevel.sos")
+    return out
+
+
+def robust_identities(data: dict, derived, flow: tuple[RationalPolynomial, ...], box: Enclosure
+                      ) -> tuple[dict[str, tuple[IntervalPolynomial, str]], str]:
+    """{identity name: (its p rebuilt in u over every w* of the box, the proof section)} and the box W's size."""
+    frame = shift_frame(data, derived, box)
+    V_data, proof, region, n = data["V"], data["proof"], data["region"], frame.n
+    G = [IntervalPolynomial.exact(f).shifted(frame.shift, keep_constant=False) for f in flow]
     multipliers = {k: _rational(v, n) for k, v in proof.get("multipliers", {}).items() if isinstance(v, dict)}
     sos = proof["sos"]
-    positive = V - eps
-    for k, e in enumerate(e_u):
+    positive = frame.V - frame.eps
+    for k, e in enumerate(frame.e_u):
         positive = positive - multipliers[f"l{k}"] * e
-    decrease = IntervalPolynomial(n) - eps
+    decrease = IntervalPolynomial(n) - frame.eps
     for i, Gi in enumerate(G):
         decrease = decrease - _diff(V_data["polynomial"], n, i) * Gi
     rho_multiplier = proof.get("multipliers", {}).get("rho_multiplier")
     if rho_multiplier:
         rho = IntervalPolynomial(n, {(0,) * n: point_interval(Fraction(float(region["rho"])))})
-        decrease = decrease - _gram(sos, rho_multiplier) * (rho - V)
+        decrease = decrease - _gram(sos, rho_multiplier) * (rho - frame.V)
     else:
-        for i, g in enumerate(g_u):
+        for i, g in enumerate(frame.g_u):
             decrease = decrease - _gram(sos, f"s{i}") * g
-        for k, e in enumerate(e_u):
+        for k, e in enumerate(frame.e_u):
             decrease = decrease - multipliers[f"m{k}"] * e
     out = {"V_positive": (positive, "proof.sos"), "V_decrease": (decrease, "proof.sos")}
-    sub = proof.get("sublevel")
-    if sub:
-        rho_box = IntervalPolynomial(n, {(0,) * n: point_interval(Fraction(float(sub["rho"])))})
-        sub_multipliers = {k: _rational(v, n) for k, v in sub.get("multipliers", {}).items()}
-        for i, g in enumerate(g_u):
-            expr = V - rho_box + _gram(sub["sos"], f"t{i}") * g
-            for k, e in enumerate(e_u):
-                expr = expr - sub_multipliers[f"l{i}_{k}"] * e
-            out[f"sublevel{i}"] = (expr, "proof.sublevel.sos")
-    width = max(max(abs(exact_of(s.a)), abs(exact_of(s.b))) for s in shift)
-    return out, f"|z(e*) - z_e| <= {float(width):.2g}"
+    return out | _sublevel_identities(data, frame), frame.size()
+
+
+def robust_saturated_identities(data: dict, derived, pieces, box: Enclosure
+                                ) -> tuple[dict[str, tuple[IntervalPolynomial, str]], str]:
+    """max(0, p)'s identities (certify.synthesis.saturated_polynomial) rebuilt in u about the closed loop's one rest
+    point e* in ``box`` (paper Def. 4): p(u + w*), flow_off(u + w*) and flow_on(u + w*) - flow_on(w*), flow_on(w*) = 0
+    exactly (e* is a zero of q(., p(.)), certify.certificate.equilibrium), with the exact pieces of
+    certify.certificate.saturated.rebuild_pieces; the same V, multipliers and Gram matrices."""
+    frame = shift_frame(data, derived, box)
+    V_data, proof, region, n = data["V"], data["proof"], data["region"], frame.n
+    multipliers = {k: _rational(v, n) for k, v in proof.get("multipliers", {}).items() if isinstance(v, dict)}
+    roa = proof.get("multipliers", {}).get("rho_multiplier") == "r"
+    sos = proof["sos"]
+    p_u = IntervalPolynomial.exact(pieces.p).shifted(frame.shift)
+    out: dict[str, tuple[IntervalPolynomial, str]] = {}
+    if not roa:
+        positive = frame.V - frame.eps
+        for k, e in enumerate(frame.e_u):
+            positive = positive - multipliers[f"l{k}"] * e
+        out["V_positive"] = (positive, "proof.sos")
+    for piece, flow, sign in (("on", pieces.flow_on, 1), ("off", pieces.flow_off, -1)):
+        G = [IntervalPolynomial.exact(f).shifted(frame.shift, keep_constant=piece == "off") for f in flow]
+        expr = IntervalPolynomial(n) - frame.eps
+        for i, Gi in enumerate(G):
+            expr = expr - _diff(V_data["polynomial"], n, i) * Gi
+        expr = expr - _gram(sos, f"{piece}_p") * p_u * sign
+        if roa:
+            rho = IntervalPolynomial(n, {(0,) * n: point_interval(Fraction(float(region["rho"])))})
+            expr = expr - _gram(sos, f"{piece}_r") * (rho - frame.V)
+        else:
+            for i, g in enumerate(frame.g_u):
+                expr = expr - _gram(sos, f"{piece}_s{i}") * g
+            for k, e in enumerate(frame.e_u):
+                expr = expr - multipliers[f"{piece}_m{k}"] * e
+        out[f"V_decrease_{piece}"] = (expr, "proof.sos")
+    return out | _sublevel_identities(data, frame), frame.size()
 
 
 def _diff(d: dict, n: int, i: int) -> IntervalPolynomial:
@@ -243,13 +310,36 @@ def check_robust_sos(data: dict[str, Any], derived, link, report: CheckReport) -
     record = (data.get("proof") or {}).get("equilibrium") or {}
     if record.get("kind") != "enclosure" or link is None or link.flow is None or link.offset is None:
         return
-    box = Enclosure.from_dict(record["enclosure"])
+    _check_robust(data, lambda box: robust_identities(data, derived, link.flow, box), report,
+                  "SOS identities hold for the true flow about the true equilibrium e* in the Krawczyk box, for "
+                  "every shift the box allows (V centred at e*; interval coefficients, exact LDL' of Q - tau I)")
+
+
+SATURATED_LINE = ("max(0, p): V_decrease_on/off (and V_positive, {V <= rho} in the domain) hold for the true pieces "
+                  "about the closed loop's one rest point e* in the Krawczyk box, for every shift the box allows (V "
+                  "centred at e*; interval coefficients, exact LDL' of Q - tau I)")
+
+
+def check_robust_saturated(data: dict[str, Any], derived, pieces, report: CheckReport) -> None:
+    """The module docstring's proof for max(0, p) with a closed-loop box (``pieces``: the exact p and flows in the
+    stored coordinates, certify.certificate.saturated.rebuild_pieces)."""
+    record = (data.get("proof") or {}).get("equilibrium") or {}
+    if record.get("kind") != "enclosure" or record.get("closed_loop") is None:
+        return
+    if pieces is None or pieces.p is None:
+        report.add(SATURATED_LINE, False, f"p and the flows are not rebuilt exactly ({getattr(pieces, 'reason', '')})")
+        return
+    _check_robust(data, lambda box: robust_saturated_identities(data, derived, pieces, box), report, SATURATED_LINE)
+
+
+def _check_robust(data: dict[str, Any], build, report: CheckReport, line: str) -> None:
+    """Absorb every identity ``build(box)`` gives (per proof section) and report ``line``."""
+    box = Enclosure.from_dict(data["proof"]["equilibrium"]["enclosure"])
     with interval_precision(PRECISION_BITS):
         try:
-            identities, size = robust_identities(data, derived, link.flow, box)
+            identities, size = build(box)
         except (ValueError, KeyError, StopIteration) as error:
-            report.add("SOS identities hold for the true flow about the true equilibrium in the Krawczyk box "
-                       "(robust exact test)", False, str(error))
+            report.add(line, False, str(error))
             return
         sections = {"proof.sos": data["proof"]["sos"], "proof.sublevel.sos": (data["proof"].get("sublevel") or {}).get("sos")}
         failures, done = [], []
@@ -260,6 +350,4 @@ def check_robust_sos(data: dict[str, Any], derived, link, report: CheckReport) -
                 failures, done = failures + more, done + proved
         missing = [name for name in identities if name not in done and not any(name in f for f in failures)]
         failures += [f"{name}: no such identity in the proof" for name in missing]
-    report.add("SOS identities hold for the true flow about the true equilibrium e* in the Krawczyk box, for every "
-               "shift the box allows (V centred at e*; interval coefficients, exact LDL' of Q - tau I)",
-               not failures, "; ".join(failures) if failures else f"{', '.join(done)}; {size}")
+    report.add(line, not failures, "; ".join(failures) if failures else f"{', '.join(done)}; {size}")

@@ -45,12 +45,18 @@ class ExactPieces:
     flow_on: tuple[RationalPolynomial, ...] | None
     flow_off: tuple[RationalPolynomial, ...] | None
     reason: str
+    boxed: bool = False  # proof.equilibrium is the closed loop's Krawczyk box (certify.certificate.equilibrium)
 
     def identities_data(self) -> dict:
-        """The exact data the identities use: p and flow_off, and flow_on only where it vanishes at w = 0."""
+        """The exact data the identities use: p and flow_off, and flow_on where it vanishes at w = 0; with a box,
+        flow_on less its constant F_on(0) (certify.certificate.robust_equilibrium proves the true one about e*)."""
         if self.p is None:
             return {}
-        return {"p": self.p, "flow_off": self.flow_off, "flow_on": self.flow_on if self.on_rest_point else None}
+        on = self.flow_on if self.on_rest_point else self.on_less_offset() if self.boxed else None
+        return {"p": self.p, "flow_off": self.flow_off, "flow_on": on}
+
+    def on_less_offset(self) -> tuple[RationalPolynomial, ...]:
+        return tuple(RationalPolynomial(f.nvars, {m: c for m, c in f.terms.items() if any(m)}) for f in self.flow_on)
 
     @property
     def on_rest_point(self) -> bool:
@@ -81,7 +87,8 @@ def rebuild_pieces(data: dict[str, Any], derived: Derived | None) -> ExactPieces
     off = coordinates.flow([q.subs(MU, 0) for q in zd.q])
     if p is None or on is None or off is None:
         return ExactPieces(None, None, None, "p or q is not a rational polynomial in the stored coordinates")
-    return ExactPieces(p, on, off, "p and q at the stored z_e read exactly")
+    boxed = ((data.get("proof") or {}).get("equilibrium") or {}).get("closed_loop") is not None
+    return ExactPieces(p, on, off, "p and q at the stored z_e read exactly", boxed)
 
 
 def check_saturated_polynomial(data: dict[str, Any], report: CheckReport, pieces: ExactPieces | None = None) -> None:
@@ -132,7 +139,10 @@ def check_saturated_polynomial(data: dict[str, Any], report: CheckReport, pieces
                f"{len(gaps)} of {len(rebuilt)}, max relative gap {max(gaps, default=0.0):.3g}")
     exact = pieces.identities_data() if pieces is not None and has_exact(sos) else {}
     passed, how, detail = check_certificate(sos, saturated_identities(data, exact) if has_exact(sos) else rebuilt)
-    used = ("" if not exact else "; for p and both flows rebuilt exactly from the problem" if exact["flow_on"] is not None
+    used = ("" if not exact else "; for p and both flows rebuilt exactly from the problem, flow_on less its constant "
+            "F_on(0) at the Krawczyk-boxed rest point, which the robust line proves about" if pieces.boxed and
+            not pieces.on_rest_point else "; for p and both flows rebuilt exactly from the problem"
+            if exact["flow_on"] is not None
             else "; for p and flow_off rebuilt exactly from the problem, the stored flow_on: w = 0 (the stored z_e) is "
                  "not an exact rest point of the on piece, so no exact shift exists")
     report.add(f"max(0, p): decrease on p >= 0 (mu = p) and on p <= 0 (mu = 0), SOS with PSD Gram matrices ({how}"

@@ -91,8 +91,10 @@ def _zero_dynamics_claim(data: dict) -> dict:
     target = f"eta_e = {_fmt(eta_e)}"
     boxed = ((data.get("proof") or {}).get("equilibrium") or {}).get("kind") == "enclosure"
     if boxed:  # irrational: certify.certificate.robust_equilibrium proves V about the true one, over the box
-        radius = float(Fraction(str(data["proof"]["equilibrium"]["enclosure"]["radius"])))
-        target = (f"the equilibrium e* ~ {_fmt(eta_e)} (the one zero of q(., mu_e) in the proved box of radius "
+        record = data["proof"]["equilibrium"]
+        radius = float(Fraction(str(record["enclosure"]["radius"])))
+        of = "the closed loop q(., kappa(.))" if record.get("closed_loop") else "q(., mu_e)"
+        target = (f"the equilibrium e* ~ {_fmt(eta_e)} (the one zero of {of} in the proved box of radius "
                   f"{radius:.1e} about eta_e; V centred at e*)")
     statement = (f"The CBF zero dynamics{_policy(data)} converge to {target} under {law} "
                  f"{_region_text(region, 'internal state', '{{V(eta) <= {rho}}} (V of this certificate)')} ({definition}).")

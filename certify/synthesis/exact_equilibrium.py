@@ -173,7 +173,8 @@ def _snaps(x: float, mu_value: float):
 
 
 def enclosure_of(zd: ZeroDynamics, eta_e, mu_value: sympy.Expr) -> Enclosure | None:
-    """A Krawczyk box proved to hold exactly one zero of q(., mu_value), around the float eta_e."""
+    """A Krawczyk box proved to hold exactly one zero of q(., mu_value), around the float eta_e (mu_value may be
+    an expression in eta: kappa(eta), the closed loop's rest point)."""
     if zd.leftover or zd.manifold or zd.free_inputs or not len(zd.eta):
         return None
     q = [qi.subs(MU, mu_value) for qi in zd.q]
@@ -208,3 +209,19 @@ def equilibrium_record(zd: ZeroDynamics, point, mu_exact, eta_e, mu_e: float, ka
     mu = sympy.Rational(float(mu_e))
     box = enclosure_of(zd, eta_e, mu)
     return None if box is None else {"kind": "enclosure", "mu": str(mu), "enclosure": box.to_dict()}
+
+
+def closed_loop_record(zd: ZeroDynamics, p: sympy.Expr, eta_e) -> dict | None:
+    """``proof.equilibrium`` of the saturated feedback max(0, p) (paper Def. 4) when the float eta_e is no exact rest
+    point of its on piece eta' = q(eta, p(eta)) (an irrational root; the user's p read as exact rationals): a box
+    proved to hold exactly one zero of q(., p(.)), with p > 0 on it (checked again by certify check), so that
+    certify.certificate.robust_equilibrium proves the two-piece identities about that true rest point e*. None when
+    the floats are an exact rest point (the exact flow link needs no box), p has float coefficients, or no box is
+    proved."""
+    if p.has(sympy.Float) or zd.leftover or zd.manifold or zd.free_inputs:
+        return None
+    at = {s: sympy.Rational(*Fraction(float(v)).as_integer_ratio()) for s, v in zip(zd.eta, eta_e)}
+    if all(sympy.expand(qi.subs(MU, p).subs(at)) == 0 for qi in zd.q):
+        return None
+    box = enclosure_of(zd, eta_e, p)
+    return None if box is None else {"kind": "enclosure", "closed_loop": "p", "enclosure": box.to_dict()}

@@ -216,6 +216,7 @@ def sampled_decrease(found: dict, q, eta, p, bounds, constraints) -> tuple[bool,
 def saturated_feedback(nf, zd, p, eta_e, domain, say, search=None):
     """A positive-feedback Certificate for kappa = max(0, p) (degrees from ``search``), or None."""
     from certify.model.certificate import Certificate
+    from certify.synthesis.exact_equilibrium import closed_loop_record
     from certify.synthesis.kappa import gamma_scaling
     from certify.synthesis.lipschitz import lipschitz_phi
 
@@ -261,6 +262,7 @@ def saturated_feedback(nf, zd, p, eta_e, domain, say, search=None):
             proof={"sos": found["sos"], "p": found["p"].to_dict(), "flow_on": [f.to_dict() for f in found["flow_on"]],
                    "flow_off": [f.to_dict() for f in found["flow_off"]], "multipliers": found["multipliers"],
                    "epsilon": EPSILON, "sublevel": found["sublevel"],
+                   "equilibrium": closed_loop_record(zd, p, eta_e),
                    "statement": "V - eps|w|^2 - sum l e, and on each piece -grad V . F - eps|w|^2 -+ s p - sum s_i g_i "
                                 "- sum m e, are SOS (F_on = q(eta, p), F_off = q(eta, 0))"},
             verification={"sampled_max_margin": worst, "samples": SAMPLES})
