@@ -251,6 +251,9 @@ def rebuilt_loop(data: dict[str, Any]):
         "reason": ""}
     if "design" in (data.get("zero_dynamics") or {}):  # the closed loop is under certify's designed policy
         key["zero_dynamics"] = data["zero_dynamics"]
+    record = (data.get("proof") or {}).get("equilibrium")
+    if isinstance(record, dict) and record.get("kind") == "exact":  # the loop's exact shift (re-proved by the check)
+        key["proof"] = {"equilibrium": record}
     overrides = json.dumps(sorted([str(k), float(v)] for k, v in (meta.get("parameter_overrides") or {}).items()))
     return _loop(meta["problem_text"], overrides, json.dumps(key, sort_keys=True),
                  tuple(float(r) for r in data["gamma"]["composite"]["ratios"]))

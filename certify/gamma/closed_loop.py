@@ -7,6 +7,7 @@ through ``certify.gamma.recast_loop``.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from fractions import Fraction
 
 import numpy as np
 import sympy
@@ -167,6 +168,25 @@ def kappa_expression(certificate: Certificate, nf: NormalForm) -> sympy.Expr | N
     return base
 
 
+def _recorded_point(certificate: Certificate, eta_e: np.ndarray, fallback: tuple) -> tuple:
+    """(eta_e, mu_e, True) from the zero-dynamics proof's exact rational equilibrium (``proof.equilibrium``, re-proved
+    by certify check; a designed kappa's rest point that is not dyadic, so exact_shift's solve at the float mu_e misses
+    it), when its floats are the stored eta_e; else ``fallback``."""
+    record = (certificate.proof or {}).get("equilibrium") or {}
+    if record.get("kind") != "exact":
+        return fallback
+    try:
+        point = [sympy.Rational(f.numerator, f.denominator) for f in map(Fraction, map(str, record["eta"]))]
+        mu = Fraction(str(record["mu"]))
+    except (TypeError, ValueError, KeyError, ZeroDivisionError):  # (an angle 2*atan(t): not this route)
+        return fallback
+    mu = sympy.Rational(mu.numerator, mu.denominator)
+    if len(point) != len(eta_e) or any(abs(float(v) - float(x)) > 1e-12 * max(1.0, abs(float(x)))
+                                       for v, x in zip(point, eta_e)):
+        return fallback
+    return point, mu, True
+
+
 def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[float] | None = None) -> ClosedLoop:
     """Build the closed loop of the module docstring from the zero-dynamics certificate.
 
@@ -218,6 +238,8 @@ def closed_loop(nf: NormalForm, certificate: Certificate, profile: Sequence[floa
     cas = cascade(gammas)
     D = sympy.diag(*[S**i for i in range(r)])
     eta_point, mu_value, exact_point = exact_shift(nf, eta_e, mu_e)
+    if not exact_point:
+        eta_point, mu_value, exact_point = _recorded_point(certificate, eta_e, (eta_point, mu_value, exact_point))
     if exact_point and any(sympy.Rational(float(x)) != v for x, v in zip(eta_e, eta_point)):
         notes.append(f"the closed loop is shifted by the exact equilibrium eta_e = ({', '.join(map(sympy.sstr, eta_point))}) "
                      "(an exact root of q(eta, mu_e) = 0, not the float stored), so its flow has no rounding constant terms")
