@@ -124,30 +124,6 @@ def _at_stored_shift(composite: dict, loop, reason: str) -> ExactComposite | Non
                           stored_flows=tuple(tuple(piece) for piece in flows))
 
 
-def shifted_gap(stored: list[dict], exact: tuple[RationalPolynomial, ...], at_rest: bool = True) -> tuple[float, float]:
-    """(gap, residual) of stored flows to the exact ones at a float rest point: gap, the largest |F - F_exact| of a
-    coefficient over its component's largest |F_exact| (1.0 for a term missing above DROPPED of it, inf for a term
-    F_exact lacks); residual, the largest |F_exact(0)| over the same scale (the rest point's residual) for the piece
-    that contains it (``at_rest``; its constant term may be missing), else 0 (a piece away from the rest point)."""
-    if len(stored) != len(exact):
-        return float("inf"), float("inf")
-    gap = residual = 0.0
-    for f, g in zip(stored, exact):
-        F = RationalPolynomial.from_dict(f, g.nvars)
-        scale = max([abs(c) for c in g.terms.values()] + [Fraction(1, 10**300)])
-        zero = (0,) * g.nvars
-        residual = max(residual, float(abs(g.terms.get(zero, Fraction(0))) / scale) if at_rest else 0.0)
-        for monomial in set(F.terms) | set(g.terms):
-            a, b = F.terms.get(monomial), g.terms.get(monomial, Fraction(0))
-            if monomial == zero and a is None and at_rest:
-                continue  # (the residual: dropped by the float loop)
-            if a is None:
-                gap = max(gap, 1.0 if abs(b) > scale * Fraction(DROPPED) else 0.0)
-            else:
-                gap = max(gap, float(abs(a - b) / scale) if b else float("inf"))
-    return gap, residual
-
-
 def _transcendental_arcs(box, raw_box, stored, symbols):
     """A recast loop's box with each arc constraint whose cos(w) (or sin/cos of m) is transcendental replaced by the
     stored one read exactly, and the stored ones' largest relative gap to the true coefficients (40 digits).

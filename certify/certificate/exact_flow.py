@@ -197,32 +197,37 @@ def rounding_gap(stored: list[dict], exact: tuple[RationalPolynomial, ...]) -> f
     return worst
 
 
-def stored_shift_gap(stored: list[dict], exact: tuple[RationalPolynomial, ...], drop_constant: bool = True
-                     ) -> tuple[float, float]:
-    """(gap, residual) of stored polynomials to the exact ones at the stored z_e: gap, the largest |F - F_exact| of a
-    coefficient over its component's largest |F_exact| coefficient (the synthesis expanded the shift in floats, so a
-    sum with cancellation carries the error of its largest term; inf on a monomial F_exact does not have); with
-    ``drop_constant`` the constant terms are left out of gap and residual is the largest |F_exact(0)| where the
-    stored one is dropped (the float equilibrium's residual, certify.synthesis.lyapunov._drop_equilibrium_residual),
-    over the same scale; without, residual is that of F_exact(0) alone, all coefficients in gap."""
+def stored_shift_gap(stored: list[dict], exact: tuple[RationalPolynomial, ...], drop_constant: bool = True,
+                     forgive: float = 0.0, residual: bool = True) -> tuple[float, float]:
+    """(gap, residual) of stored polynomials to the exact ones at a float shift (the zero dynamics' stored z_e, or a
+    composite's float rest point). gap: the largest |F - F_exact| of a coefficient over its component's largest
+    |F_exact| coefficient (the synthesis expanded the shift in floats, so a sum with cancellation carries the error of
+    its largest term); inf on a monomial F_exact does not have.
+
+    ``drop_constant``: a stored constant term may be missing (the float equilibrium's residual, dropped by
+    certify.synthesis.lyapunov._drop_equilibrium_residual or the float loop); a stored one is compared.
+    ``forgive``: a term missing from (or 0 in) the stored polynomial counts 0 when |F_exact| of it is at most
+    ``forgive`` of the scale (the float loop drops terms below certify.certificate.exact_composite.DROPPED), else |F_exact| / scale.
+    ``residual``: report the largest |F_exact(0)| over the same scale (the rest point's residual; False: 0, for a
+    piece away from the rest point)."""
     if len(stored) != len(exact):
         return float("inf"), float("inf")
-    gap = residual = 0.0
+    gap = worst_residual = 0.0
     for f, g in zip(stored, exact):
         F = RationalPolynomial.from_dict(f, g.nvars)
         scale = max([abs(c) for c in g.terms.values()] + [Fraction(1, 10**300)])
         zero = (0,) * g.nvars
-        residual = max(residual, float(abs(g.terms.get(zero, Fraction(0))) / scale))
+        if residual:
+            worst_residual = max(worst_residual, float(abs(g.terms.get(zero, Fraction(0))) / scale))
         for monomial in set(F.terms) | set(g.terms):
-            a, b = F.terms.get(monomial, Fraction(0)), g.terms.get(monomial, Fraction(0))
-            if monomial == zero and drop_constant:
-                if a != 0:
-                    gap = max(gap, float(abs(a - b) / scale))
-            elif b == 0 and a != 0:
+            a, b = F.terms.get(monomial), g.terms.get(monomial, Fraction(0))
+            if not a and (monomial == zero and drop_constant or abs(b) <= scale * Fraction(forgive)):  # (missing or 0)
+                continue
+            if b == 0 and a:
                 gap = float("inf")
             else:
-                gap = max(gap, float(abs(a - b) / scale))
-    return gap, residual
+                gap = max(gap, float(abs((a or 0) - b) / scale))
+    return gap, worst_residual
 
 
 def _is_feedback(data: dict) -> bool:

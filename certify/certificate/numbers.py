@@ -13,9 +13,8 @@ import sympy
 
 from certify.analysis.zero_dynamics import MU
 from certify.certificate.check_report import CheckReport
-from certify.certificate.exact_composite import ROUNDING as COMPOSITE_ROUNDING
+from certify.certificate.exact_composite import DROPPED, ROUNDING as COMPOSITE_ROUNDING
 from certify.certificate.exact_composite import rounding_gap as composite_rounding_gap
-from certify.certificate.exact_composite import shifted_gap
 from certify.certificate.exact_flow import (ROUNDING_ULPS, STORED_SHIFT_ROUNDING, ExactFlow, rounding_gap,
                                            stored_shift_gap)
 from certify.certificate.provenance import Derived
@@ -395,7 +394,8 @@ def _stored_shift_pieces(composite: dict[str, Any], loop, link, report: CheckRep
         bool(stored.get("contains_origin")) == piece.contains_origin for stored, piece in zip(pieces, loop.pieces))
     sets = max([composite_rounding_gap(p.get("halfspaces") or [], h) for p, h in zip(pieces, link.halfspaces)] +
                [composite_rounding_gap(composite.get("box") or [], link.box)])
-    flows = [shifted_gap(p["flow"], f, bool(p.get("contains_origin"))) for p, f in zip(pieces, link.stored_flows)]
+    flows = [stored_shift_gap(p["flow"], f, drop_constant=bool(p.get("contains_origin")), forgive=DROPPED,
+                              residual=bool(p.get("contains_origin"))) for p, f in zip(pieces, link.stored_flows)]
     gap, residual = max(g for g, _ in flows), max(r for _, r in flows)
     report.add("composite: the pieces' half-spaces and the domain box are the float form of the closed loop rebuilt "
                "exactly (at the stored rest point, which they do not need) (exact)", same and sets <= COMPOSITE_ROUNDING,

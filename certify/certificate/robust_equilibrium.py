@@ -31,7 +31,6 @@ from fractions import Fraction
 from typing import Any
 
 import mpmath
-import sympy
 
 from certify.analysis.enclosure import PRECISION_BITS, Enclosure, box_intervals, exact_of, interval_precision, \
     interval_value
@@ -341,7 +340,8 @@ def _check_robust(data: dict[str, Any], build, report: CheckReport, line: str) -
         except (ValueError, KeyError, StopIteration) as error:
             report.add(line, False, str(error))
             return
-        sections = {"proof.sos": data["proof"]["sos"], "proof.sublevel.sos": (data["proof"].get("sublevel") or {}).get("sos")}
+        sections = {"proof.sos": data["proof"]["sos"],
+                    "proof.sublevel.sos": (data["proof"].get("sublevel") or {}).get("sos")}
         failures, done = [], []
         for section, sos in sections.items():
             if sos is not None:
