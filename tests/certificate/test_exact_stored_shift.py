@@ -80,7 +80,8 @@ def test_saturated_pieces_are_checked_exactly(certificates):
     assert "(exact, per coefficient)" in line[0]
     assert not any(name.startswith("max(0, p)") and "sampled" in name for name, _, _ in checks)
     decrease = next(c for c in checks if c[0].startswith("max(0, p): decrease on p >= 0"))
-    assert "p and flow_off rebuilt exactly from the problem" in decrease[0]
+    # the closed loop's Krawczyk box (proof.equilibrium): flow_on exact less its constant, proved about e* robustly
+    assert "p and both flows rebuilt exactly from the problem, flow_on less its constant" in decrease[0]
     c = Fraction(data["V"]["z_e"][0])
     proof = data["proof"]
     assert _close(proof["p"], _cubic([Fraction(-1, 2), Fraction(-3)], c))
@@ -135,18 +136,19 @@ def test_a_flow_that_vanishes_at_the_stored_shift_is_the_exact_one(certificates)
     assert any(name.startswith("proof.flow is the float form") for name in _failed(bad))
 
 
-COMPOSITE_FLOW = "composite: every piece's flow is the float form of the closed loop rebuilt exactly"
-COMPOSITE_SETS = "composite: the pieces' half-spaces and the domain box are the float form of the closed loop rebuilt"
+COMPOSITE_EXACT = "composite: every piece's flow and half-spaces and the domain box are the float form of the closed " \
+    "loop rebuilt exactly"
 
 
 def test_a_composite_without_an_exact_rest_point_is_compared_per_coefficient(certificates):
-    """max(0, p)'s composite at an irrational rest point: half-spaces exact, flows per coefficient; a 1e-11 edit of
-    a flow or of a half-space (the old 16-point comparison allowed 1e-8) fails."""
+    """max(0, p)'s composite at an irrational rest point: the loop is rebuilt exactly at the stored float shift (the
+    piece at rest less its constant F(0), proved about the rest point z* by certify.certificate.robust_composite), its
+    flows, half-spaces and box compared per coefficient; a 1e-11 edit of a flow or of a half-space (the old 16-point
+    comparison allowed 1e-8) fails."""
     data = certificates["cubic-user-kappa-regional"]
     checks = _checks(data)
     names = [name for name, _, _ in checks]
-    assert any(name.startswith(COMPOSITE_FLOW) for name in names)
-    assert any(name.startswith(COMPOSITE_SETS) for name in names)
+    assert any(name.startswith(COMPOSITE_EXACT) and "offset F(0)" in name for name in names)
     assert not any(name.startswith("composite: every piece's flow and half-spaces") and "sampled" in name
                    for name in names)
     for field in ("flow", "halfspaces"):
@@ -154,5 +156,5 @@ def test_a_composite_without_an_exact_rest_point_is_compared_per_coefficient(cer
         stored = bad["gamma"]["composite"]["pieces"][0][field][0]["coefficients"]
         i = max(range(len(stored)), key=lambda j: abs(stored[j]))
         stored[i] *= 1 + 1e-11
-        line = COMPOSITE_FLOW if field == "flow" else COMPOSITE_SETS
+        line = COMPOSITE_EXACT
         assert any(name.startswith(line) for name in _failed(bad)), field
