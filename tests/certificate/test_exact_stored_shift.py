@@ -158,3 +158,24 @@ def test_a_composite_without_an_exact_rest_point_is_compared_per_coefficient(cer
         stored[i] *= 1 + 1e-11
         line = COMPOSITE_EXACT
         assert any(name.startswith(line) for name in _failed(bad)), field
+
+
+def test_the_alternation_composite_is_shifted_by_the_exact_rest_point(certificates):
+    """z' = z + z^3 + mu (gamma = 1, h = mu on the manifold): the alternation's rest point is an exact non-dyadic
+    rational (proof.equilibrium), z + z^3 + mu_e = 0 in Fraction arithmetic here. The composite's loop is shifted by
+    that point (not by the float eta_e, which is no exact rest point), so its flows are wholly exact: no line keeps
+    the stored flows, and a 1e-11 edit of the piece's flow fails the exact comparison."""
+    data = certificates["cubic-designed-alternation"]
+    record = data["proof"]["equilibrium"]
+    z, mu = Fraction(record["eta"][0]), Fraction(record["mu"])
+    assert record["kind"] == "exact" and z + z**3 + mu == 0 and Fraction(data["eta_e"][0]) != z
+    checks = _checks(data)
+    assert all(ok for _, ok, _ in checks), [c for c in checks if not c[1]]
+    names = [name for name, _, _ in checks]
+    assert any(name.startswith(COMPOSITE_EXACT) and "the exact equilibrium shift" in name for name in names)
+    assert not any("proved for the stored flows" in name or "sampled, 16" in name for name in names)
+    bad = copy.deepcopy(data)
+    stored = bad["gamma"]["composite"]["pieces"][0]["flow"][1]["coefficients"]
+    i = max(range(len(stored)), key=lambda j: abs(stored[j]))
+    stored[i] *= 1 + 1e-11
+    assert any(name.startswith(COMPOSITE_EXACT) for name in _failed(bad))
