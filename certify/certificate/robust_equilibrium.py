@@ -21,6 +21,13 @@ tau^2 = sum_g e_g^2 / N_g (e_g the coefficient's interval magnitude, N_g its slo
 So V(z(eta) - z(e*)), the certificate's V centred at the TRUE equilibrium, satisfies the alpha conditions
 with the stored eps for the true zero dynamics, on the stated domain: the claim "the zero dynamics converge
 to e* (the equilibrium in the box)" holds exactly, and no float shift enters it.
+
+The saturated feedback max(0, p) (paper Def. 4, certify.synthesis.saturated_polynomial) at an irrational rest point
+is proved the same way (``check_robust_saturated``): its box holds the one zero e* of the closed loop q(., p(.)), with
+p > 0 on it (certify.certificate.equilibrium); in u the on piece is F_on(u + w*) - F_on(w*) (F_on(w*) = 0 exactly), the
+off piece F_off(u + w*) and the sign constraint p(u + w*), each exact in the stored coordinates
+(certify.certificate.saturated.rebuild_pieces), and V_decrease_on/off (V_positive, the sublevel identities) are
+absorbed as above.
 """
 
 from __future__ import annotations
