@@ -91,11 +91,13 @@ def rebuild_composite_flows(data: dict[str, Any], loop) -> ExactComposite:
             len(built) > 4 and denominator is None):
         return ExactComposite(None, "the closed loop is not a polynomial with rational coefficients in z")
     offsets = None
-    if boxed:  # the float shift is no rest point: F(0) is the offset, kept apart as for the zero dynamics' flow
+    if boxed:  # the float shift is no rest point: F(0) of the piece at rest (piece 0) is the offset, kept apart as for
+        # the zero dynamics' flow; another piece (max(0, p)'s p <= 0) keeps its constant (offset 0)
         origin = (0,) * len(symbols)
-        offsets = tuple(tuple(F.terms.get(origin, Fraction(0)) for F in piece) for piece in exact)
-        exact = [[RationalPolynomial(F.nvars, {m: c for m, c in F.terms.items() if any(m)}) for F in piece]
-                 for piece in exact]
+        offsets = tuple(tuple(F.terms.get(origin, Fraction(0)) if k == 0 else Fraction(0) for F in piece)
+                        for k, piece in enumerate(exact))
+        exact = [[RationalPolynomial(F.nvars, {m: c for m, c in F.terms.items() if any(m) or k != 0}) for F in piece]
+                 for k, piece in enumerate(exact)]
         size = max((float(abs(c)) for piece in offsets for c in piece), default=0.0)
         how += f", the offset F(0) (max |.| = {size:.2g}) kept apart"
     return ExactComposite(tuple(tuple(piece) for piece in exact), f"{how} and gamma_min read exactly", tuple(box),
@@ -120,30 +122,6 @@ def _at_stored_shift(composite: dict, loop, reason: str) -> ExactComposite | Non
         return None
     return ExactComposite(None, reason, tuple(box), tuple(tuple(piece) for piece in halfspaces),
                           stored_flows=tuple(tuple(piece) for piece in flows))
-
-
-def shifted_gap(stored: list[dict], exact: tuple[RationalPolynomial, ...], at_rest: bool = True) -> tuple[float, float]:
-    """(gap, residual) of stored flows to the exact ones at a float rest point: gap, the largest |F - F_exact| of a
-    coefficient over its component's largest |F_exact| (1.0 for a term missing above DROPPED of it, inf for a term
-    F_exact lacks); residual, the largest |F_exact(0)| over the same scale (the rest point's residual) for the piece
-    that contains it (``at_rest``; its constant term may be missing), else 0 (a piece away from the rest point)."""
-    if len(stored) != len(exact):
-        return float("inf"), float("inf")
-    gap = residual = 0.0
-    for f, g in zip(stored, exact):
-        F = RationalPolynomial.from_dict(f, g.nvars)
-        scale = max([abs(c) for c in g.terms.values()] + [Fraction(1, 10**300)])
-        zero = (0,) * g.nvars
-        residual = max(residual, float(abs(g.terms.get(zero, Fraction(0))) / scale) if at_rest else 0.0)
-        for monomial in set(F.terms) | set(g.terms):
-            a, b = F.terms.get(monomial), g.terms.get(monomial, Fraction(0))
-            if monomial == zero and a is None and at_rest:
-                continue  # (the residual: dropped by the float loop)
-            if a is None:
-                gap = max(gap, 1.0 if abs(b) > scale * Fraction(DROPPED) else 0.0)
-            else:
-                gap = max(gap, float(abs(a - b) / scale) if b else float("inf"))
-    return gap, residual
 
 
 def _transcendental_arcs(box, raw_box, stored, symbols):

@@ -13,9 +13,8 @@ import sympy
 
 from certify.analysis.zero_dynamics import MU
 from certify.certificate.check_report import CheckReport
-from certify.certificate.exact_composite import ROUNDING as COMPOSITE_ROUNDING
+from certify.certificate.exact_composite import DROPPED, ROUNDING as COMPOSITE_ROUNDING
 from certify.certificate.exact_composite import rounding_gap as composite_rounding_gap
-from certify.certificate.exact_composite import shifted_gap
 from certify.certificate.exact_flow import (ROUNDING_ULPS, STORED_SHIFT_ROUNDING, ExactFlow, rounding_gap,
                                            stored_shift_gap)
 from certify.certificate.provenance import Derived
@@ -275,6 +274,9 @@ def rebuilt_loop(data: dict[str, Any]):
         "reason": ""}
     if "design" in (data.get("zero_dynamics") or {}):  # the closed loop is under certify's designed policy
         key["zero_dynamics"] = data["zero_dynamics"]
+    record = (data.get("proof") or {}).get("equilibrium")
+    if isinstance(record, dict) and record.get("kind") == "exact":  # the loop's exact shift (re-proved by the check)
+        key["proof"] = {"equilibrium": record}
     overrides = json.dumps(sorted([str(k), float(v)] for k, v in (meta.get("parameter_overrides") or {}).items()))
     return _loop(meta["problem_text"], overrides, json.dumps(key, sort_keys=True),
                  tuple(float(r) for r in data["gamma"]["composite"]["ratios"]))
@@ -416,7 +418,8 @@ def _stored_shift_pieces(composite: dict[str, Any], loop, link, report: CheckRep
         bool(stored.get("contains_origin")) == piece.contains_origin for stored, piece in zip(pieces, loop.pieces))
     sets = max([composite_rounding_gap(p.get("halfspaces") or [], h) for p, h in zip(pieces, link.halfspaces)] +
                [composite_rounding_gap(composite.get("box") or [], link.box)])
-    flows = [shifted_gap(p["flow"], f, bool(p.get("contains_origin"))) for p, f in zip(pieces, link.stored_flows)]
+    flows = [stored_shift_gap(p["flow"], f, drop_constant=bool(p.get("contains_origin")), forgive=DROPPED,
+                              residual=bool(p.get("contains_origin"))) for p, f in zip(pieces, link.stored_flows)]
     gap, residual = max(g for g, _ in flows), max(r for _, r in flows)
     report.add("composite: the pieces' half-spaces and the domain box are the float form of the closed loop rebuilt "
                "exactly (at the stored rest point, which they do not need) (exact)", same and sets <= COMPOSITE_ROUNDING,
