@@ -3,16 +3,20 @@
 from __future__ import annotations
 
 import contextlib
-import functools
+import copy
+import fcntl
+import hashlib
 import io
 import json
+import pickle
 import tempfile
 import tomllib
 from pathlib import Path
+from typing import Any, Callable, TypeVar
 
 import sympy
 
-from certify.model.problem import Problem, load_problem, problem_from_data
+from certify.model.problem import Problem, load_problem, problem_from_data, problem_from_text
 
 TESTS = Path(__file__).resolve().parent
 ROOT = TESTS.parent
@@ -21,6 +25,13 @@ BAD_PROBLEMS = TESTS / "bad_problems"
 
 SCRATCH: Path | None = None
 """pytest's session folder (set by conftest.py), so that tests write nowhere but pytest's own temporary folders."""
+
+SHARED: Path | None = None
+"""The folder of this test session that every xdist worker sees (set by conftest.py): `session_once` results."""
+
+T = TypeVar("T")
+_ONCE: dict[str, Any] = {}
+_COMPUTING: list[str] = []
 
 
 def scratch_dir(prefix: str) -> Path:
@@ -43,6 +54,15 @@ def variant(name: str, **tables) -> Problem:
     return problem_from_data(data, source=f"{name} (variant)")
 
 
+def spiral_one_shot() -> Problem:
+    """problems/nonlinear-spiral.toml with [synthesis] kappa_alternations = 0: the designed square's certificate
+    (the bundled file has no [synthesis] table; its default escalates to the V-kappa alternation)."""
+    text = (PROBLEMS / "nonlinear-spiral.toml").read_text()
+    assert "[synthesis]" not in text
+    return problem_from_text(text + "\n[synthesis]\nkappa_alternations = 0\n",
+                             source="nonlinear-spiral, kappa_alternations = 0")
+
+
 def same(a: sympy.Expr, b: sympy.Expr) -> bool:
     return sympy.simplify(sympy.expand(a - b)) == 0
 
@@ -51,29 +71,113 @@ def symbols(problem: Problem) -> dict[str, sympy.Symbol]:
     return {str(s): s for s in problem.states + problem.inputs}
 
 
-@functools.lru_cache(maxsize=1)
+def session_once(key: str, compute: Callable[[], T]) -> T:
+    """compute() once per test session, shared by the xdist workers; each caller gets its own deep copy.
+
+    The first worker to ask computes under an exclusive lock on SHARED/<digest>.lock and pickles the value
+    there; the others wait on the lock and unpickle it. A compute() that raises is not stored (the next
+    caller computes again and sees the same error). compute() must not call session_once itself (two
+    workers holding each other's locks would wait forever), so nesting raises.
+    """
+    if _COMPUTING:
+        raise RuntimeError(f"session_once({key!r}) inside the computation of {_COMPUTING[-1]!r}")
+    if key not in _ONCE:
+        folder = SHARED if SHARED is not None else Path(tempfile.mkdtemp(prefix="certify-once-"))
+        digest = hashlib.sha256(key.encode()).hexdigest()[:32]
+        stored = folder / f"{digest}.pickle"
+        with open(folder / f"{digest}.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            try:
+                if stored.exists():
+                    _ONCE[key] = pickle.loads(stored.read_bytes())
+                else:
+                    _COMPUTING.append(key)
+                    try:
+                        value = compute()
+                    finally:
+                        _COMPUTING.pop()
+                    partial = stored.with_suffix(".partial")
+                    partial.write_bytes(pickle.dumps(value))
+                    partial.replace(stored)
+                    _ONCE[key] = value
+            finally:
+                fcntl.flock(lock, fcntl.LOCK_UN)
+    return copy.deepcopy(_ONCE[key])
+
+
+def _problem_key(problem: Problem) -> str:
+    """What a Problem is built from (its data and parameter overrides) and what its certificate's meta records
+    (source, source text). A problem edited after it was built (dataclasses.replace) is refused: its key would
+    not say what it is."""
+    rebuilt = problem_from_data(copy.deepcopy(dict(problem.data)), source=problem.source,
+                                source_text=problem.source_text, overrides=problem.overrides)
+    if rebuilt != problem or rebuilt.synthesis != problem.synthesis:
+        raise ValueError(f"{problem.source}: not the problem its data build; certify it directly")
+    data = json.dumps(problem.data, sort_keys=True, default=repr)
+    overrides = json.dumps(dict(problem.overrides), sort_keys=True)
+    return f"{problem.source}\n{problem.source_text}\n{data}\n{overrides}"
+
+
+def shared_certificate(problem: Problem):
+    """`certify_problem(problem)` (synthesis and re-verification), computed once per session for this problem."""
+    from certify.synthesis.verdict import certify_problem
+
+    return session_once("certify_problem\n" + _problem_key(problem), lambda: certify_problem(problem))
+
+
+def shared_run(problem: Problem, *, validation: bool = False):
+    """`run_problem(problem, validation=...).certificate` (the whole pipeline), computed once per session."""
+    from certify.pipeline.run import run_problem
+
+    return session_once(f"run_problem validation={validation}\n" + _problem_key(problem),
+                        lambda: run_problem(problem, validation=validation).certificate)
+
+
+class SharedCertificates(dict):
+    """name -> `shared_certificate(load_problem(folder / "<name>.toml"))` as its certificate file's JSON, each
+    computed when a test first asks for it (a module fixture of these certifies no file its tests do not use)."""
+
+    def __init__(self, folder: Path) -> None:
+        super().__init__()
+        self.folder = folder
+
+    def __missing__(self, name: str) -> dict:
+        self[name] = json.loads(shared_certificate(load_problem(self.folder / f"{name}.toml")).dumps())
+        return self[name]
+
+
 def bundled_run() -> tuple[Path, tuple[dict, ...], tuple[str, ...]]:
-    """`certify run FILE --no-validation --json` for each bundled problem, in this process, once per session.
+    """`certify run FILE --no-validation --json` for each bundled problem, once per session (`session_once`).
 
     Returns the output folder, the run objects, and one message per problem whose run failed (so one
     crashing problem does not hide the others).
     """
-    from certify.cli import main
+    return session_once("bundled_run", _bundled_run)
 
-    out = scratch_dir("certify-results-")
+
+def cli_main(argv: list[str]) -> tuple[int, str, str]:
+    """`certify ARGV` through the CLI's main in this process: (exit code, stdout, stderr). An exception escaping
+    main (it catches every error itself) is exit code 1 with "certify crashed: ..." on stderr."""
+    from certify.cli.main import main
+
+    stdout, stderr = io.StringIO(), io.StringIO()
+    try:
+        with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+            code = main(argv)
+    except Exception as error:  # noqa: BLE001 - reported to the caller as a failed run
+        return 1, stdout.getvalue(), f"certify crashed: {type(error).__name__}: {error}"
+    return code, stdout.getvalue(), stderr.getvalue()
+
+
+def _bundled_run() -> tuple[Path, tuple[dict, ...], tuple[str, ...]]:
+    out = Path(tempfile.mkdtemp(prefix="certify-results-", dir=SHARED if SHARED is not None else SCRATCH))
     records, failures = [], []
     for path in sorted(PROBLEMS.glob("*.toml")):
-        buffer = io.StringIO()
-        try:
-            with contextlib.redirect_stdout(buffer), contextlib.redirect_stderr(io.StringIO()):
-                code = main(["run", str(path), "--out", str(out), "--no-validation", "--json"])
-        except Exception as error:  # noqa: BLE001 - reported below, per problem
-            failures.append(f"{path.name}: certify run crashed: {type(error).__name__}: {error}")
-            continue
+        code, stdout, stderr = cli_main(["run", str(path), "--out", str(out), "--no-validation", "--json"])
         if code != 0:
-            failures.append(f"{path.name}: certify run exited with {code}")
+            failures.append(f"{path.name}: certify run exited with {code}: {stderr.strip()[-300:]}")
             continue
-        records.append(json.loads(buffer.getvalue()))
+        records.append(json.loads(stdout))
     return out, tuple(records), tuple(failures)
 
 

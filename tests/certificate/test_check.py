@@ -7,15 +7,14 @@ import pytest
 
 from certify.certificate.check import check_certificate
 from certify.cli import main
-from certify.synthesis.verdict import certify_problem
 
-from helpers import bundled
+from helpers import bundled, shared_certificate
 
 
 @pytest.fixture(scope="module")
 def saved():
     names = ["linear-siso-minphase", "linear-siso-nonminphase", "linear-complex-pair", "polynomial-duffing"]
-    return {name: json.loads(json.dumps(certify_problem(bundled(name)).to_json())) for name in names}
+    return {name: json.loads(json.dumps(shared_certificate(bundled(name)).to_json())) for name in names}
 
 
 @pytest.mark.parametrize("name", ["linear-siso-minphase", "linear-siso-nonminphase", "linear-complex-pair",
@@ -83,7 +82,7 @@ def test_cli_check_exit_codes(saved, tmp_path, capsys):
 
 
 def test_structural_refutation_is_rechecked():
-    data = json.loads(json.dumps(certify_problem(bundled("unicycle-wall")).to_json()))
+    data = json.loads(json.dumps(shared_certificate(bundled("unicycle-wall")).to_json()))
     assert check_certificate(copy.deepcopy(data)).passed
     data["proof"]["equations"] = ["sin(theta)"]  # a zero dynamics that does have equilibria
     assert not check_certificate(data).passed

@@ -17,8 +17,8 @@ from pathlib import Path
 import pytest
 
 from certify.certificate.check import check_certificate
-from certify.model.problem import load_problem
-from certify.synthesis.verdict import certify_problem
+
+from helpers import SharedCertificates
 
 SUITE = Path(__file__).resolve().parents[1] / "system" / "nonlinear_suite"
 
@@ -34,10 +34,8 @@ KINDS = {
 
 @pytest.fixture(scope="module")
 def certificates() -> dict[str, dict]:
-    import json
-
-    problems = sorted({problem for problem, _ in KINDS.values()})
-    return {p: json.loads(certify_problem(load_problem(SUITE / f"{p}.toml")).dumps()) for p in problems}
+    """certify_problem(load_problem(SUITE / "<name>.toml")), shared with tests/system/test_nonlinear_suite.py."""
+    return SharedCertificates(SUITE)
 
 
 def _section(data: dict, path: tuple[str, ...]) -> dict:

@@ -16,9 +16,8 @@ import importlib
 sos_verify = importlib.import_module("certify.sos.verify")  # the package attribute is the function
 from certify.certificate.check import check_certificate
 from certify.sos import verify
-from certify.synthesis.verdict import certify_problem
 
-from helpers import bundled
+from helpers import bundled, shared_certificate
 
 
 def _fake_motzkin_certificate():
@@ -43,7 +42,7 @@ def test_gram_eigenvalue_test_is_what_rejects_a_fake_motzkin_certificate(monkeyp
 
 @pytest.fixture(scope="module")
 def saved():
-    return {name: json.loads(json.dumps(certify_problem(bundled(name)).to_json()))
+    return {name: json.loads(json.dumps(shared_certificate(bundled(name)).to_json()))
             for name in ("linear-siso-minphase", "polynomial-duffing")}
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import copy
-import dataclasses
 import json
 from fractions import Fraction
 
@@ -21,6 +20,8 @@ from certify.analysis.normal_form import normal_form
 from certify.pipeline.run import gamma_stage
 from certify.model.problem import load_problem
 from certify.synthesis.verdict import certify_problem
+
+from helpers import shared_certificate, spiral_one_shot
 
 
 @pytest.fixture(scope="module")
@@ -157,10 +158,9 @@ def test_pipeline_stage_fills_the_gamma_section(complex_pair):
 
 @pytest.fixture(scope="module")
 def spiral():
-    problem = load_problem("problems/nonlinear-spiral.toml")
-    problem = dataclasses.replace(problem, synthesis=dataclasses.replace(problem.synthesis, kappa_alternations=0))
+    problem = spiral_one_shot()
     nf = normal_form(problem)
-    certificate = certify_problem(problem, nf=nf)
+    certificate = shared_certificate(problem)  # certify_problem(problem), shared with tests/synthesis/
     assert certificate.kappa["kind"] == "polynomial"
     return problem, nf, certificate
 

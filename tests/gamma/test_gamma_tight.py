@@ -339,8 +339,12 @@ def test_alternated_kappa_composite_is_checked_sound_and_within_two():
     import certify as cf
     from certify.certificate.check import check_certificate
 
+    from helpers import bundled_run
+
     problem = cf.load_problem(PROBLEMS / "nonlinear-spiral.toml")
-    data = json.loads(cf.certify(problem, validation=False).dumps())
+    out, _, failures = bundled_run()  # this session's `certify run problems/nonlinear-spiral.toml --no-validation`
+    assert not [f for f in failures if "nonlinear-spiral" in f]
+    data = json.loads((out / "nonlinear-spiral" / "certificate.json").read_text())
     kappa_ref, eta_e = _spiral_kappa(data)
     assert "K" not in data["kappa"] and data["gamma"]["x0_in_region"] is True
     report = check_certificate(data)

@@ -24,7 +24,7 @@ from certify.model.problem import make_problem
 from certify.sos import Polynomial, SOSProgram, verify
 from certify.synthesis.verdict import certify_problem
 
-from helpers import bundled
+from helpers import bundled, shared_certificate
 
 
 def _unstable_real(rng, size):
@@ -185,7 +185,7 @@ def test_region_crossing_the_singular_set_is_not_certified():
 @pytest.fixture(scope="module")
 def saved():
     names = ["linear-siso-minphase", "linear-complex-pair", "polynomial-duffing", "linear-siso-nonminphase"]
-    return {name: json.loads(json.dumps(certify_problem(bundled(name)).to_json())) for name in names}
+    return {name: json.loads(json.dumps(shared_certificate(bundled(name)).to_json())) for name in names}
 
 
 def _decrease_gram(data):

@@ -36,6 +36,8 @@ from certify.synthesis.alternation import quadratic_P
 from certify.synthesis.settings import Search
 from certify.synthesis.verdict import certify_problem
 
+from helpers import shared_certificate, spiral_one_shot
+
 ROOT = Path(__file__).resolve().parents[2]
 CUBIC = ROOT / "tests" / "system" / "nonlinear_suite" / "cubic-designed-alternation.toml"
 SPIRAL = ROOT / "problems" / "nonlinear-spiral.toml"
@@ -55,10 +57,7 @@ def cubic() -> tuple[dict, dict]:
 @pytest.fixture(scope="module")
 def spiral() -> tuple[dict, dict]:
     """(kappa_alternations = 0, the default): the bundled file has no [synthesis] table."""
-    text = SPIRAL.read_text()
-    assert "[synthesis]" not in text
-    return (_certificate(text + "\n[synthesis]\nkappa_alternations = 0\n", "nonlinear-spiral, kappa_alternations = 0"),
-            _certificate(text, SPIRAL.name))
+    return (json.loads(shared_certificate(spiral_one_shot()).dumps()), _certificate(SPIRAL.read_text(), SPIRAL.name))
 
 
 def _kappa_coefficients(data: dict) -> np.ndarray:

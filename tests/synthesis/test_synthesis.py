@@ -8,14 +8,14 @@ import sympy
 from certify.model.problem import make_problem
 from certify.synthesis.verdict import certify_problem
 
-from helpers import bundled, variant
+from helpers import bundled, shared_certificate, spiral_one_shot, variant
 
 
 @pytest.fixture(scope="module")
 def verdicts():
     names = ["linear-siso-minphase", "linear-siso-nonminphase", "linear-complex-pair", "linear-mimo", "acc",
              "cartpole-drag", "polynomial-duffing", "unicycle-wall", "cartpole-mimo"]
-    return {name: certify_problem(bundled(name)) for name in names}
+    return {name: shared_certificate(bundled(name)) for name in names}
 
 
 def test_linear_siso_minphase_is_certified_with_the_paper_equilibrium(verdicts):
@@ -136,7 +136,7 @@ def test_random_linear_verdicts_agree_with_the_eigenvalue_test(seed):
 
 
 def test_trig_problem_certified_through_recasting():
-    c = certify_problem(bundled("pendulum-internal"))
+    c = shared_certificate(bundled("pendulum-internal"))
     assert (c.verdict, c.method) == ("certified", "sos-fixed-input")
     assert "arc constraint" in c.reason
     assert c.verification["passed"] and c.verification["falsification_min"] >= 0
@@ -144,7 +144,7 @@ def test_trig_problem_certified_through_recasting():
 
 def test_nonlinear_positive_feedback_designed_kappa():
     # kappa_alternations = 0: the designed square, no escalation (tests/synthesis/test_kappa_alternation.py)
-    c = certify_problem(variant("nonlinear-spiral", synthesis={"kappa_alternations": 0}))
+    c = shared_certificate(spiral_one_shot())
     assert (c.verdict, c.condition, c.method) == ("certified", "positive-feedback", "sos-positive-feedback")
     assert c.kappa["kind"] == "polynomial" and "square" in c.kappa["nonnegative"]
     assert c.region["rho"] > 0

@@ -19,14 +19,16 @@ import pytest
 
 from certify.certificate.check import check_certificate
 from certify.model.problem import load_problem
-from certify.synthesis.verdict import certify_problem
+
+from helpers import SharedCertificates
 
 SUITE = Path(__file__).resolve().parent / "nonlinear_suite"
 
 
 @pytest.fixture(scope="module")
 def certificates() -> dict[str, dict]:
-    return {path.stem: json.loads(certify_problem(load_problem(path)).dumps()) for path in sorted(SUITE.glob("*.toml"))}
+    """certify_problem(load_problem(SUITE / "<name>.toml")) per name asked, once per session (helpers)."""
+    return SharedCertificates(SUITE)
 
 
 def _rk4(f, y0: float, t_final: float, dt: float = 1e-3) -> list[float]:

@@ -28,10 +28,7 @@ marker is then removed.
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import tomllib
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -40,6 +37,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import solve_continuous_lyapunov
+
+from helpers import cli_main
 
 HERE = Path(__file__).parent / "adversarial"
 BLOW = 1e3  # |state| above this counts as a blow-up
@@ -432,29 +431,26 @@ def params(kind):
 
 
 # ----------------------------------------------------------------------------------------------
-# certify runs: all at once, two in parallel, cached for the module.
+# certify runs: all of them once for the module.
 
 _RUNS: dict[str, dict] = {}
 
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
+    """`certify run FILE --json [--no-validation]` per case, in this process (the CLI's main, the code path of a
+    subprocess without the interpreter's start-up per file), with the certificate read from the file written."""
     if _RUNS:
         return _RUNS
     out = tmp_path_factory.mktemp("trust-suite")
-
-    def run(case: Case):
-        argv = [sys.executable, "-m", "certify", "run", str(HERE / f"{case.name}.toml"),
-                "--out", str(out), "--json"] + ([] if case.validation else ["--no-validation"])
-        p = subprocess.run(argv, capture_output=True, text=True, timeout=300)
-        if p.returncode != 0:
-            return case.name, {"verdict": "error", "rc": p.returncode, "stderr": p.stderr}
-        res = json.loads(p.stdout)
+    for case in CASES:
+        code, stdout, stderr = cli_main(["run", str(HERE / f"{case.name}.toml"), "--out", str(out), "--json"]
+                                        + ([] if case.validation else ["--no-validation"]))
+        if code != 0:
+            _RUNS[case.name] = {"verdict": "error", "rc": code, "stderr": stderr}
+            continue
+        res = _RUNS[case.name] = json.loads(stdout)
         res["cert"] = json.loads(Path(res["certificate"]).read_text())
-        return case.name, res
-
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        _RUNS.update(dict(pool.map(run, CASES)))
     return _RUNS
 
 
