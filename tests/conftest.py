@@ -25,3 +25,24 @@ def _scratch_under_pytest(tmp_path_factory):
     else:
         helpers.SHARED = tmp_path_factory.mktemp("once")
     yield
+
+
+# The costliest modules (seconds on 2 idle cores, from --durations), scheduled first: with --dist loadfile a module
+# runs on one worker, and a long one picked up last would leave the other worker idle (longest first balances
+# the two). pyproject.toml's addopts turns off xdist's own reordering by test count (--no-loadscope-reorder).
+SLOW_FIRST = (
+    "system/test_trust_suite.py",
+    "system/test_rerun_clean.py",
+    "system/test_nonlinear_suite.py",
+    "synthesis/test_kappa_alternation.py",
+    "system/test_notebooks.py",
+    "gamma/test_gamma_tight.py",
+    "synthesis/test_alternation.py",
+)
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """Modules in SLOW_FIRST first (in that order), then the others in collection order; a module's tests keep
+    their order."""
+    rank = {f"tests/{name}": index for index, name in enumerate(SLOW_FIRST)}
+    items.sort(key=lambda item: rank.get(item.nodeid.split("::", 1)[0], len(rank)))

@@ -14,6 +14,7 @@ import tomllib
 from pathlib import Path
 from typing import Any, Callable, TypeVar
 
+import numpy as np
 import sympy
 
 from certify.model.problem import Problem, load_problem, problem_from_data, problem_from_text
@@ -61,6 +62,27 @@ def spiral_one_shot() -> Problem:
     assert "[synthesis]" not in text
     return problem_from_text(text + "\n[synthesis]\nkappa_alternations = 0\n",
                              source="nonlinear-spiral, kappa_alternations = 0")
+
+
+def polynomial_values(poly: dict) -> Callable:
+    """p(w) of a certificate's polynomial ({"exponents", "coefficients"}, columns in the order of its variables),
+    evaluated here with powers by repeated multiplication: w of shape (N, n) -> (N,), a point (n,) -> float."""
+    exponents = np.asarray(poly["exponents"], dtype=int)
+    coefficients = np.asarray(poly["coefficients"], dtype=float)
+    degree = int(exponents.max(initial=0))
+
+    def value(w):
+        w = np.asarray(w, dtype=float)
+        points = np.atleast_2d(w)
+        powers = [np.ones_like(points)]
+        for _ in range(degree):
+            powers.append(powers[-1] * points)
+        table = np.stack(powers)  # (degree + 1, N, n)
+        monomials = np.prod([table[exponents[:, i], :, i] for i in range(points.shape[1])], axis=0)
+        out = coefficients @ monomials
+        return float(out[0]) if w.ndim == 1 else out
+
+    return value
 
 
 def same(a: sympy.Expr, b: sympy.Expr) -> bool:

@@ -50,13 +50,13 @@ def test_alternation_grows_the_spiral_region_inside_the_simulated_basin():
     certified_area = math.pi * rho / math.sqrt(np.linalg.det(P))
     axis = np.linspace(-1.5, 1.5, 61)
     grid = np.array([(a, b) for a in axis for b in axis])
-    converged = np.linalg.norm(_rk4_grid(f, grid, 60.0) - eta_e, axis=1) < 1e-3
-    basin_area = converged.mean() * 9.0
     rng = np.random.default_rng(5)
     directions = rng.normal(size=(200, 2))
     directions /= np.sqrt(np.einsum("ij,jk,ik->i", directions, P, directions))[:, None]
     inside = eta_e + directions * math.sqrt(rho) * rng.uniform(0, 1, size=(200, 1))
-    assert np.all(np.linalg.norm(_rk4_grid(f, inside, 60.0) - eta_e, axis=1) < 1e-3)
+    converged = np.linalg.norm(_rk4_grid(f, np.vstack([grid, inside]), 60.0) - eta_e, axis=1) < 1e-3  # one batch
+    basin_area = converged[: len(grid)].mean() * 9.0
+    assert np.all(converged[len(grid):])
     print(f"alternation: volumes {record[0]:.4g} -> {record[-1]:.4g}; certified area {certified_area:.4g}, "
           f"simulated basin in the box {basin_area:.4g} ({certified_area / basin_area:.2%})")
     assert certified_area < basin_area

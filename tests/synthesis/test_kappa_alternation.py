@@ -36,7 +36,7 @@ from certify.synthesis.alternation import quadratic_P
 from certify.synthesis.settings import Search
 from certify.synthesis.verdict import certify_problem
 
-from helpers import shared_certificate, spiral_one_shot
+from helpers import polynomial_values, shared_certificate, spiral_one_shot
 
 ROOT = Path(__file__).resolve().parents[2]
 CUBIC = ROOT / "tests" / "system" / "nonlinear_suite" / "cubic-designed-alternation.toml"
@@ -128,8 +128,8 @@ class _Spiral:
     def __init__(self, data: dict) -> None:
         self.eta_e = np.array(data["eta_e"])
         record = data["proof"].get("kappa_nonnegative")
-        if record is not None:
-            self.kappa_w = Polynomial.from_dict(record["polynomial"])
+        if record is not None:  # evaluated here (helpers.polynomial_values), a batch of states at once
+            self.kappa_w = polynomial_values(record["polynomial"])
         else:
             mu_e, K = data["kappa"]["mu_e"], np.array(data["kappa"]["K"])
             self.kappa_w = None
@@ -137,7 +137,7 @@ class _Spiral:
 
     def kappa(self, eta: np.ndarray) -> np.ndarray:
         w = eta - self.eta_e
-        return self.kappa_w.evaluate(w) if self.kappa_w is not None else self.square(w)
+        return self.kappa_w(w) if self.kappa_w is not None else self.square(w)
 
     def __call__(self, eta: np.ndarray) -> np.ndarray:
         e1, e2 = eta[:, 0], eta[:, 1]
@@ -167,12 +167,12 @@ def test_spiral_alternation_grows_the_region_to_contain_x0_inside_the_simulated_
     directions = rng.normal(size=(300, 2))
     directions /= np.sqrt(np.einsum("ij,jk,ik->i", directions, P, directions))[:, None]
     starts = flow.eta_e + directions * math.sqrt(rho) * np.sqrt(rng.uniform(0, 1, size=(300, 1)))
-    final, low = _rk4(flow, np.vstack([starts, eta0]), 60.0)
-    assert np.all(np.linalg.norm(final - flow.eta_e, axis=1) < 1e-3) and np.all(low >= 0)
     axis = np.linspace(-1.5, 1.5, 41)
     grid = np.array([(a, b) for a in axis for b in axis])
-    final, low = _rk4(flow, grid, 60.0)
-    basin = float(np.mean((np.linalg.norm(final - flow.eta_e, axis=1) < 1e-3) & (low >= 0))) * 9.0
+    final, low = _rk4(flow, np.vstack([starts, eta0, grid]), 60.0)  # one batch: the rows are independent
+    ok = (np.linalg.norm(final - flow.eta_e, axis=1) < 1e-3) & (low >= 0)
+    assert np.all(ok[:301])
+    basin = float(np.mean(ok[301:])) * 9.0
     print(f"spiral: certified area {before:.4g} (one-shot) -> {after:.4g} (alternation); simulated basin of the "
           f"alternation's kappa (kappa >= 0 along the way) in the box {basin:.4g} ({after / basin:.1%})")
     assert after <= basin

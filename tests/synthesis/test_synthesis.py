@@ -8,7 +8,7 @@ import sympy
 from certify.model.problem import make_problem
 from certify.synthesis.verdict import certify_problem
 
-from helpers import bundled, shared_certificate, spiral_one_shot, variant
+from helpers import bundled, shared_certificate, spiral_one_shot
 
 
 @pytest.fixture(scope="module")
