@@ -147,14 +147,6 @@ def shared_certificate(problem: Problem):
     return session_once("certify_problem\n" + _problem_key(problem), lambda: certify_problem(problem))
 
 
-def shared_run(problem: Problem, *, validation: bool = False):
-    """`run_problem(problem, validation=...).certificate` (the whole pipeline), computed once per session."""
-    from certify.pipeline.run import run_problem
-
-    return session_once(f"run_problem validation={validation}\n" + _problem_key(problem),
-                        lambda: run_problem(problem, validation=validation).certificate)
-
-
 class SharedCertificates(dict):
     """name -> `shared_certificate(load_problem(folder / "<name>.toml"))` as its certificate file's JSON, each
     computed when a test first asks for it (a module fixture of these certifies no file its tests do not use)."""
