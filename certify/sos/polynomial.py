@@ -468,8 +468,9 @@ class Polynomial:
         mons = np.ones((pts.shape[0], self.nterms))
         for i in range(self.nvars):
             col = self.exponents[:, i]
-            if col.any():
-                mons *= pts[:, i : i + 1] ** col[None, :]
+            if col.any():  # a table of powers by repeated multiplication: float ** int64 arrays cost ~25x more
+                powers = np.cumprod(np.repeat(pts[:, i : i + 1], int(col.max()), axis=1), axis=1)
+                mons *= np.hstack([np.ones((pts.shape[0], 1)), powers])[:, col]
         out = mons @ self.coefficients
         return float(out[0]) if single else out
 
