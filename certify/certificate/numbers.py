@@ -241,7 +241,8 @@ def _check_x0(data: dict[str, Any], derived: Derived, report: CheckReport, link=
         report.add("gamma: no x0 in the problem, so no x0 membership", gamma.get("x0_in_region") is None, "")
         return
     try:
-        inside, how = x0_membership(data, derived.nf, rebuilt_loop(data), link)
+        loop = rebuilt_loop(data)
+        inside, how = x0_membership(data, derived.nf, loop, link)
     except (CertifyError, KeyError, TypeError, ValueError) as error:
         inside, how = None, f"float: {type(error).__name__}: {error}"
     if how.startswith("float:"):
@@ -250,8 +251,13 @@ def _check_x0(data: dict[str, Any], derived: Derived, report: CheckReport, link=
                    f"{how[7:]})", inside is not None and gamma.get("x0_in_region") == inside,
                    f"recomputed {inside}, stored {gamma.get('x0_in_region')}")
         return
-    report.add("gamma: x0_in_region decided exactly from the problem's x0 and the composite region (z0 = z(x0), W and "
-               "rho, the domain box)", gamma.get("x0_in_region") == bool(inside),
+    if loop.is_recast:
+        line = ("gamma: x0_in_region decided by interval arithmetic from the problem's x0 and the composite region "
+                "(y0 = y(x0) exactly, sin/cos enclosed; W and rho, the domain and arc inequalities)")
+    else:
+        line = ("gamma: x0_in_region decided exactly from the problem's x0 and the composite region (z0 = z(x0), W "
+                "and rho, the domain box)")
+    report.add(line, gamma.get("x0_in_region") == bool(inside) and (inside is not None or not gamma.get("x0_in_region")),
                f"recomputed {inside}, stored {gamma.get('x0_in_region')}; {how}")
 
 

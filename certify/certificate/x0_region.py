@@ -8,8 +8,9 @@ kappa from its stored data read exactly), W(z0) = z0' P_exact z0 against rho rea
 inequality g(z0) >= 0 with g the exact polynomial the decrease proof used (certify.certificate.exact_composite).
 At a Krawczyk-boxed rest point z* (the claim's W is centred there, certify.certificate.robust_composite) the
 value W(z0 - z*) is bounded by interval arithmetic over the box: inside when its upper end is <= rho, outside when
-its lower end is > rho, otherwise undecided (which is no membership). A recast loop (sin, cos coordinates) and a
-kappa this module cannot rebuild exactly are decided in floats, and the caller's line says so.
+its lower end is > rho, otherwise undecided (which is no membership). A recast loop (sin, cos coordinates) is
+decided by interval arithmetic at y(x0) (certify.certificate.x0_recast); a kappa this module cannot rebuild
+exactly is decided in floats, and the caller's line says so.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import sympy
 from certify.analysis.enclosure import PRECISION_BITS, box_intervals, exact_of, interval_precision
 from certify.certificate.robust_composite import rest_point_box
 from certify.certificate.robust_equilibrium import point_interval
+from certify.certificate.x0_recast import recast_membership
 from certify.gamma.bounded_law import exact_kappa, x0_in_z
 from certify.sos.rational import fraction
 
@@ -32,7 +34,7 @@ def x0_membership(data: dict[str, Any], nf, loop, link) -> tuple[bool | None, st
     starts with "float:" when the exact decision is not available (the caller then decides in floats)."""
     composite = data["gamma"]["composite"]
     if loop.is_recast:
-        return None, "float: a recast loop's coordinates (sin, cos) are not rebuilt exactly here"
+        return recast_membership(data, nf, loop, link)
     kappa = exact_kappa(nf, loop, data.get("kappa") or {})
     if isinstance(kappa, str):
         return None, f"float: {kappa}"

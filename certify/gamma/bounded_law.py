@@ -39,12 +39,16 @@ def _frame(nf: NormalForm, loop: ClosedLoop, gamma: float, kappa_eta: sympy.Expr
     return s, cas, D, eta_point, kappa_eta
 
 
-def x0_in_z(nf: NormalForm, loop: ClosedLoop, gamma: float, kappa_eta: sympy.Expr | None = None) -> list | None:
+def x0_in_z(nf: NormalForm, loop: ClosedLoop, gamma: float, kappa_eta: sympy.Expr | None = None,
+            eta_point: list | None = None) -> list | None:
     """x0's coordinates z0 = (D^-1 (T xi(x0) - Gamma kappa_gamma(eta(x0))), eta(x0) - eta_e) at gamma, exactly (eq.
-    error-dynamics; ``kappa_eta`` as in ``law_in_z``, which may be a Max of a saturated kappa); None: no x0."""
+    error-dynamics; ``kappa_eta`` as in ``law_in_z``, which may be a Max of a saturated kappa); None: no x0.
+    ``eta_point``: the exact shift eta_e the loop was rebuilt at (a recast loop's circle point 2 atan(t)), in place
+    of ``exact_shift``'s."""
     if nf.problem.x0 is None:
         return None
-    return _z0(nf, loop, *_frame(nf, loop, gamma, kappa_eta))
+    s, cas, D, shift, kappa = _frame(nf, loop, gamma, kappa_eta)
+    return _z0(nf, loop, s, cas, D, shift if eta_point is None else list(eta_point), kappa)
 
 
 def _z0(nf: NormalForm, loop: ClosedLoop, s, cas, D, eta_point, kappa_eta) -> list | None:

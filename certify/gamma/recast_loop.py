@@ -252,7 +252,8 @@ def exact_recast_loop(rcS, derivatives, to_y, y_syms, y_names, box_exprs, nf, an
     exactly, the flow must vanish exactly at y = 0 (no dropped constants), and each arc constraint
     sin(m) s + cos(m) c >= cos(w) (m, w from the problem's bounds and the exact eta_e; transcendental in general) is
     replaced by ``rational_arc``'s rational one inside it; the 6th entry lists the arcs (box index, state, lo, hi,
-    the angle's exact shift, s and c - 1 names) for certify.certificate.recast_arcs. ``rest=False``:
+    the angle's exact shift, s and c - 1 names) for certify.certificate.recast_arcs, the 7th the exact shift itself
+    (certify.certificate.x0_recast). ``rest=False``:
     ``exact_point`` is a point near the equilibrium (no rest point), so the flow need not vanish; a feedback kappa
     is rebuilt only at a rest point (``rest=True``)."""
     if exact_point is None:
@@ -305,7 +306,7 @@ def exact_recast_loop(rcS, derivatives, to_y, y_syms, y_names, box_exprs, nf, an
     denominator = sympy.expand(sympy.Mul(*denominators)) if denominators else sympy.Integer(1)
     how = "the exact equilibrium shift (sin/cos of eta_e exact), the exact mu_e" if rest else \
         "a rational point on the circle near the float eta_e (angles 2 atan(t), t rational), mu_e read exactly"
-    return (tuple(flow),), tuple(box), ((),), how, denominator, records
+    return (tuple(flow),), tuple(box), ((),), how, denominator, records, tuple(exact_point)
 
 
 def _floats_at_rest(moved: tuple, point: list, eta_e) -> bool:
