@@ -84,7 +84,8 @@ class ClosedLoop:
     recast: RecastData | None = None  # a recast (trig / rational) closed loop: z are the recast variables
     exact_flows: Callable[[], tuple | str] | None = None  # (per piece its flow, the box, per piece its half-spaces,
     # how) as sympy expressions in (z, S) from exact numbers only (certify check's exact link,
-    # certify.gamma.exact_loop), or why not (a str) where a float enters the loop
+    # certify.gamma.exact_loop), or why not (a str) where a float enters the loop; a recast loop adds its
+    # denominator, arc records and exact shift (certify.gamma.recast_loop.exact_recast_loop)
     kappa_on_region: bool = False  # kappa >= 0 is proved on a region only: the composite proves it on its own region
 
     @property
