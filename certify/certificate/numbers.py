@@ -257,7 +257,7 @@ def _check_x0(data: dict[str, Any], derived: Derived, report: CheckReport, link=
     else:
         line = ("gamma: x0_in_region decided exactly from the problem's x0 and the composite region (z0 = z(x0), W "
                 "and rho, the domain box)")
-    report.add(line, gamma.get("x0_in_region") == bool(inside) and (inside is not None or not gamma.get("x0_in_region")),
+    report.add(line, gamma.get("x0_in_region") == bool(inside),  # undecided (None): no membership
                f"recomputed {inside}, stored {gamma.get('x0_in_region')}; {how}")
 
 
