@@ -11,7 +11,8 @@ certify.synthesis.exact_equilibrium stores, with a nonlinear SOS certificate, ei
 * "enclosure": mu read as a rational, and a box that the Krawczyk test (certify.analysis.enclosure,
   interval arithmetic) proves to hold exactly one zero of q(., mu); eta_e must lie in it. With
   ``closed_loop`` (the saturated feedback max(0, p)) there is no mu: the box holds exactly one zero of the
-  closed loop q(., p(.)) and p > 0 on it, so it is the one rest point of q(., max(0, p)) there.
+  closed loop q(., p(.)) and p > 0 on it, so it is the one rest point of q(., max(0, p)) there; with
+  ``closed_loop`` "kappa" (a polynomial positive feedback) it holds exactly one zero of q(., kappa(.)).
 """
 
 from __future__ import annotations
@@ -91,10 +92,13 @@ def _check_closed_loop_box(data: dict, zd, record: dict, box: Enclosure, report:
     """The saturated feedback's box (certify.synthesis.exact_equilibrium.closed_loop_record): kappa = max(0, p) of
     the stored expression (exact rationals), p > 0 on the box (interval arithmetic, so kappa = p there), and the
     Krawczyk test proves exactly one zero of q(., p(.)) in it: the closed loop's one rest point e* in the box."""
-    line = ("equilibrium: the stored box holds exactly one zero of the closed loop q(., kappa(.)), with kappa = p > 0 "
-            "on it (Krawczyk test, interval arithmetic), and eta_e lies in it")
     names = {str(s): s for s in zd.eta}
     kappa = parse_expression((data.get("kappa") or {}).get("expression", ""), names, key="kappa.expression")
+    if record["closed_loop"] == "kappa":  # a feedback kappa itself (sos-positive-feedback): no sign needed on the box
+        _check_feedback_box(data, zd, record, box, kappa, report)
+        return
+    line = ("equilibrium: the stored box holds exactly one zero of the closed loop q(., kappa(.)), with kappa = p > 0 "
+            "on it (Krawczyk test, interval arithmetic), and eta_e lies in it")
     inner = [a for a in kappa.args if a != 0] if isinstance(kappa, sympy.Max) and len(kappa.args) == 2 else []
     if record["closed_loop"] != "p" or len(inner) != 1 or inner[0].has(sympy.Float) or \
             len(box.midpoint) != len(zd.eta):
@@ -112,6 +116,27 @@ def _check_closed_loop_box(data: dict, zd, record: dict, box: Enclosure, report:
     report.add(line, proved and box.contains(data["eta_e"]),
                f"radius {float(box.radius):.1e}, p >= {float(p_box.a) if p_box is not None else float('nan'):.3g} "
                "on the box")
+
+
+def _check_feedback_box(data: dict, zd, record: dict, box: Enclosure, kappa: sympy.Expr, report: CheckReport) -> None:
+    """A positive feedback's box (paper Def. 4; certify.synthesis.exact_equilibrium.closed_loop_record, ``of`` kappa):
+    kappa read with its exact rationals, and the Krawczyk test proves exactly one zero of q(., kappa(.)) in the box,
+    the closed loop's one rest point e* there (kappa >= 0 about e* is proof.kappa_nonnegative's, re-proved robustly
+    by certify.certificate.robust_equilibrium.check_robust_kappa)."""
+    line = ("equilibrium: the stored box holds exactly one zero of the closed loop q(., kappa(.)) of the exact kappa "
+            "(Krawczyk test, interval arithmetic), and eta_e lies in it")
+    if data.get("method") != "sos-positive-feedback" or kappa.has(sympy.Float) or isinstance(kappa, sympy.Max) or \
+            len(box.midpoint) != len(zd.eta):
+        report.add(line, False, "not a positive feedback with kappa in exact rationals, or the box has the wrong size")
+        return
+    with interval_precision(PRECISION_BITS):
+        try:
+            k_box = interval_value(kappa, box_intervals(box, zd.eta))
+        except (ValueError, ZeroDivisionError):
+            k_box = None
+    proved = record["enclosure"]["method"] == "krawczyk" and krawczyk([qi.subs(MU, kappa) for qi in zd.q], zd.eta, box)
+    report.add(line, proved and box.contains(data["eta_e"]), f"radius {float(box.radius):.1e}" + (
+        f", kappa in [{float(k_box.a):.6g}, {float(k_box.b):.6g}] on the box" if k_box is not None else ""))
 
 
 def exact_value(expr: sympy.Expr) -> sympy.Rational | None:

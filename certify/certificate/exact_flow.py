@@ -103,8 +103,11 @@ def rebuild_flow(data: dict[str, Any], derived) -> ExactFlow | None:
         offset = tuple(F.terms.get((0,) * F.nvars, Fraction(0)) for F in flow)
         flow = tuple(RationalPolynomial(F.nvars, {m: c for m, c in F.terms.items() if any(m)}) for F in flow)
         size = max((float(abs(c)) for c in offset), default=0.0)
-        return ExactFlow(flow, "the Krawczyk box's rational shift z_e (the stored floats read exactly) and its "
-                         f"exact mu_e, the offset F(0) (max |.| = {size:.2g}) kept apart", shift="boxed", offset=offset)
+        kappa_w = coordinates.polynomial(mu) if _is_feedback(data) and "kappa_nonnegative" in proof else None
+        of = "kappa's exact expression" if _is_feedback(data) else "its exact mu_e"
+        return ExactFlow(flow, "the Krawczyk box's rational shift z_e (the stored floats read exactly) and "
+                         f"{of}, the offset F(0) (max |.| = {size:.2g}) kept apart", kappa_w, shift="boxed",
+                         offset=offset)
     how = "the exact equilibrium" if record is not None else \
         "the stored eta_e, an exact zero of q (floats read exactly)"
     how += " and kappa's exact expression" if _is_feedback(data) else " and its exact mu_e"
@@ -248,11 +251,12 @@ def _exact_point(record: dict | None, n: int) -> tuple[list[sympy.Expr], sympy.R
 
 
 def _box_point(record: dict, n: int) -> tuple[list[sympy.Expr], sympy.Rational] | str:
-    """(the box's rational midpoint, mu_e exactly) of an enclosure record (only mu_e is used: the shift is z_e)."""
+    """(the box's rational midpoint, mu_e exactly) of an enclosure record (only mu_e is used: the shift is z_e; a
+    feedback's closed-loop box has no mu, and its mu is kappa's expression, ``_exact_mu``)."""
     midpoint = record["enclosure"]["midpoint"]
     if len(midpoint) != n:
         return "the enclosure has the wrong number of coordinates"
-    mu = Fraction(str(record["mu"]))
+    mu = Fraction(str(record["mu"] if record.get("closed_loop") is None else 0))
     return [sympy.Rational(str(Fraction(str(m)))) for m in midpoint], sympy.Rational(mu.numerator, mu.denominator)
 
 

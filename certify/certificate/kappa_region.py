@@ -12,6 +12,9 @@ the region's rho to be at most the proof's, (3) rebuilds kappa - t (rho - V) - s
 from V, the region's inequalities and equalities and the stored multipliers, and (4) proves it with the
 SOS engine's exact check (the same identity rebuilt in rational arithmetic from the exact Gram
 multipliers, certify.certificate.exact_rebuild; the float sound test where a file has no exact section).
+At a closed-loop Krawczyk box (an irrational rest point e*) (5) proves the same identity about e* for every shift
+the box allows (certify.certificate.robust_equilibrium.check_robust_kappa), so kappa >= 0 holds on the claim's
+{V(z(eta) - z(e*)) <= rho}.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from certify.certificate.exact_flow import ROUNDING_ULPS, STORED_SHIFT_ROUNDING,
 from certify.certificate.exact_rebuild import has_exact, kappa_region_identity, multipliers_psd
 from certify.certificate.numbers import _eta_names, _sample_eta, kappa_of
 from certify.certificate.provenance import Derived
+from certify.certificate.robust_equilibrium import check_robust_kappa
 from certify.gamma.loop import IDENTITY_TOLERANCE, gram_polynomial, replace_identity
 from certify.model.expressions import parse_expression
 from certify.sos import Polynomial, check_certificate
@@ -86,6 +90,8 @@ def check_kappa_region(data: dict[str, Any], derived: Derived | None, report: Ch
     report.add(f"kappa >= 0 on {{V <= rho}} (S-procedure identity with PSD Gram matrices, {how})", passed, detail)
     multiplier_grams = [g for name, g in grams.items() if name.startswith("kappa_")]
     report.add("kappa >= 0: the multipliers t, s_i are SOS", *multipliers_psd(sos, [g["name"] for g in multiplier_grams]))
+    if derived is not None:  # a closed-loop Krawczyk box: the same proof about the true rest point e*
+        check_robust_kappa(data, derived, link, report)
 
 
 def _check_same_kappa(data: dict[str, Any], derived: Derived, kappa_w: Polynomial, report: CheckReport,

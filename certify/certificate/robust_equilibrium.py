@@ -27,7 +27,11 @@ is proved the same way (``check_robust_saturated``): its box holds the one zero 
 p > 0 on it (certify.certificate.equilibrium); in u the on piece is F_on(u + w*) - F_on(w*) (F_on(w*) = 0 exactly), the
 off piece F_off(u + w*) and the sign constraint p(u + w*), each exact in the stored coordinates
 (certify.certificate.saturated.rebuild_pieces), and V_decrease_on/off (V_positive, the sublevel identities) are
-absorbed as above.
+absorbed as above. A polynomial positive feedback kappa (sos-positive-feedback) at an irrational rest point stores the
+closed loop's box (one zero e* of q(., kappa(.))): its flow is F_exact with kappa read exactly, proved as above
+(``check_robust_sos``), and its kappa >= 0 proof on {V <= rho} is rebuilt about the same e* (``check_robust_kappa``:
+kappa(u + w*), the region's constraints g(u + w*) and circle relations in u), so the region of the claim, its
+sublevel set and kappa's sign are all centred at the true rest point.
 """
 
 from __future__ import annotations
@@ -345,6 +349,40 @@ def check_robust_saturated(data: dict[str, Any], derived, pieces, report: CheckR
     _check_robust(data, lambda box: robust_saturated_identities(data, derived, pieces, box), report, SATURATED_LINE)
 
 
+def robust_kappa_identities(data: dict, derived, kappa_w: RationalPolynomial, box: Enclosure
+                            ) -> tuple[dict[str, tuple[IntervalPolynomial, str]], str]:
+    """kappa >= 0 on {V <= rho} about the closed loop's rest point e* (paper Def. 4; certify.synthesis.region_kappa):
+    kappa(u + w*) - t (rho - V(u)) - sum s_i g_i(u + w*) - sum l_k e_k(u), e_k the circle relations in u, with
+    kappa(w) exact in the stored coordinates (certify.certificate.exact_flow) and the stored multipliers."""
+    frame = shift_frame(data, derived, box)
+    record, n = data["proof"]["kappa_nonnegative"], frame.n
+    sos = record["sos"]
+    rho = IntervalPolynomial(n, {(0,) * n: point_interval(Fraction(float(record["rho"])))})
+    expr = IntervalPolynomial.exact(kappa_w).shifted(frame.shift) - _gram(sos, "kappa_t") * (rho - frame.V)
+    for i, g in enumerate(frame.g_u):
+        expr = expr - _gram(sos, f"kappa_s{i}") * g
+    for k, e in enumerate(frame.e_u):
+        expr = expr - _rational(record["multipliers"][f"kappa_l{k}"], n) * e
+    return {"kappa_nonnegative": (expr, "proof.kappa_nonnegative.sos")}, frame.size()
+
+
+KAPPA_LINE = ("kappa >= 0 on {V <= rho} about the closed loop's one rest point e* in the Krawczyk box (V centred at "
+              "e*, kappa exact in the stored coordinates, for every shift the box allows; interval coefficients, exact "
+              "LDL' of Q - tau I)")
+
+
+def check_robust_kappa(data: dict[str, Any], derived, link, report: CheckReport) -> None:
+    """The module docstring's proof for proof.kappa_nonnegative of a positive feedback whose ``proof.equilibrium`` is
+    the closed loop's box (``link``: certify.certificate.exact_flow's rebuild, whose ``kappa`` is kappa(w) exactly)."""
+    record = (data.get("proof") or {}).get("equilibrium") or {}
+    if record.get("kind") != "enclosure" or record.get("closed_loop") != "kappa":
+        return
+    if link is None or link.kappa is None:
+        report.add(KAPPA_LINE, False, f"kappa(w) is not rebuilt exactly ({getattr(link, 'reason', 'no flow')})")
+        return
+    _check_robust(data, lambda box: robust_kappa_identities(data, derived, link.kappa, box), report, KAPPA_LINE)
+
+
 def _check_robust(data: dict[str, Any], build, report: CheckReport, line: str) -> None:
     """Absorb every identity ``build(box)`` gives (per proof section) and report ``line``."""
     box = Enclosure.from_dict(data["proof"]["equilibrium"]["enclosure"])
@@ -355,7 +393,8 @@ def _check_robust(data: dict[str, Any], build, report: CheckReport, line: str) -
             report.add(line, False, str(error))
             return
         sections = {"proof.sos": data["proof"]["sos"],
-                    "proof.sublevel.sos": (data["proof"].get("sublevel") or {}).get("sos")}
+                    "proof.sublevel.sos": (data["proof"].get("sublevel") or {}).get("sos"),
+                    "proof.kappa_nonnegative.sos": (data["proof"].get("kappa_nonnegative") or {}).get("sos")}
         failures, done = [], []
         for section, sos in sections.items():
             if sos is not None:

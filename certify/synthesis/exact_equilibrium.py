@@ -204,24 +204,25 @@ def equilibrium_record(zd: ZeroDynamics, point, mu_exact, eta_e, mu_e: float, ka
         mu = sympy.simplify(sympy.expand_trig(mu)) if mu is not None else None
         if mu is not None and mu.is_Rational:
             return {"kind": "exact", "mu": str(mu), "eta": [sympy.sstr(v) for v in point]}
-    if kappa is not None:
-        return None
+    if kappa is not None:  # the closed loop's one rest point q(., kappa(.)) = 0, boxed (None if kappa has floats)
+        return closed_loop_record(zd, kappa, eta_e, of="kappa")
     mu = sympy.Rational(float(mu_e))
     box = enclosure_of(zd, eta_e, mu)
     return None if box is None else {"kind": "enclosure", "mu": str(mu), "enclosure": box.to_dict()}
 
 
-def closed_loop_record(zd: ZeroDynamics, p: sympy.Expr, eta_e) -> dict | None:
+def closed_loop_record(zd: ZeroDynamics, p: sympy.Expr, eta_e, of: str = "p") -> dict | None:
     """``proof.equilibrium`` of the saturated feedback max(0, p) (paper Def. 4) when the float eta_e is no exact rest
     point of its on piece eta' = q(eta, p(eta)) (an irrational root; the user's p read as exact rationals): a box
     proved to hold exactly one zero of q(., p(.)), with p > 0 on it (checked again by certify check), so that
     certify.certificate.robust_equilibrium proves the two-piece identities about that true rest point e*. None when
     the floats are an exact rest point (the exact flow link needs no box), p has float coefficients, or no box is
-    proved."""
+    proved. ``of`` "kappa": the same box for a feedback kappa itself (sos-positive-feedback: p is kappa, no max), whose
+    identities and kappa >= 0 proof are then proved about e* (certify.certificate.robust_equilibrium)."""
     if p.has(sympy.Float) or zd.leftover or zd.manifold or zd.free_inputs:
         return None
     at = {s: sympy.Rational(*Fraction(float(v)).as_integer_ratio()) for s, v in zip(zd.eta, eta_e)}
     if all(sympy.expand(qi.subs(MU, p).subs(at)) == 0 for qi in zd.q):
         return None
     box = enclosure_of(zd, eta_e, p)
-    return None if box is None else {"kind": "enclosure", "closed_loop": "p", "enclosure": box.to_dict()}
+    return None if box is None else {"kind": "enclosure", "closed_loop": of, "enclosure": box.to_dict()}
