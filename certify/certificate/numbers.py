@@ -128,7 +128,9 @@ def check_flow(data: dict[str, Any], derived: Derived, report: CheckReport, link
     V, proof = data.get("V") or {}, data.get("proof") or {}
     if "flow" not in proof or "z_of_eta" not in V:
         return
-    if link is not None and link.flow is not None and link.shift == "stored":
+    expanded = link is not None and (link.shift == "stored" or link.shift == "boxed" and
+                                     data.get("method") == "sos-positive-feedback")  # kappa expanded in floats at z_e
+    if link is not None and link.flow is not None and expanded:
         gap, residual = stored_shift_gap(proof["flow"], link.flow)
         report.add("proof.flow is the float form of the re-derived zero dynamics under kappa, rebuilt exactly in the "
                    f"proof's coordinates from {link.reason} (exact)", gap <= STORED_SHIFT_ROUNDING and residual == 0,

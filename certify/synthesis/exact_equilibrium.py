@@ -178,11 +178,15 @@ def enclosure_of(zd: ZeroDynamics, eta_e, mu_value: sympy.Expr) -> Enclosure | N
     if zd.leftover or zd.manifold or zd.free_inputs or not len(zd.eta):
         return None
     q = [qi.subs(MU, mu_value) for qi in zd.q]
-    try:
-        box = enclose(q, zd.eta, [float(v) for v in eta_e], radii=(1e-15, 1e-12, 1e-9))  # wide enough for the floats
-    except (ValueError, TypeError, ZeroDivisionError):
-        return None
-    return box if box is not None and box.contains([float(v) for v in eta_e]) else None
+    floats = [float(v) for v in eta_e]
+    for radius in (1e-15, 1e-12, 1e-9):  # the narrowest box that holds the floats (a root solver's ~1e-15 miss)
+        try:
+            box = enclose(q, zd.eta, floats, radii=(radius,))
+        except (ValueError, TypeError, ZeroDivisionError):
+            return None
+        if box is not None and box.contains(floats):
+            return box
+    return None
 
 
 def equilibrium_record(zd: ZeroDynamics, point, mu_exact, eta_e, mu_e: float, kappa: sympy.Expr | None = None
