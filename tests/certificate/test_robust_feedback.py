@@ -128,3 +128,25 @@ def test_one_rational_of_the_box_or_of_a_gram_edited_fails_the_check(certificate
         block["gram"][0][0] = str(Fraction(block["gram"][0][0]) + Fraction(1, 10**12))
         report = check_certificate(bad)
         assert not report.passed and not _line(report, line)[0], gram
+
+
+def test_sine_cosine_kappa_is_boxed_about_its_hand_rest_point_and_proved_there():
+    """tests/gamma/recast_feedback/sine-cosine-kappa.toml: p' = sin(p) - kappa, kappa = 11/5 - 2 cos(p) (gamma = 1),
+    whose rest point 2 atan(1/3) has sin = 3/5, cos = 4/5 (3/5 - 11/5 + 8/5 = 0). The root solver's float misses it by
+    ~1e-15, so the closed-loop box is the narrowest of the radii that also holds the float: it must hold 2 atan(1/3)
+    (mpmath, 50 digits), and both robust lines must pass."""
+    problem = Path(__file__).resolve().parents[1] / "gamma" / "recast_feedback" / "sine-cosine-kappa.toml"
+    data = json.loads(run_problem(load_problem(problem), validation=False).certificate.dumps())
+    record = data["proof"]["equilibrium"]
+    assert record["kind"] == "enclosure" and record["closed_loop"] == "kappa"
+    (midpoint,) = [Fraction(m) for m in record["enclosure"]["midpoint"]]
+    radius = Fraction(record["enclosure"]["radius"])
+    with mpmath.workdps(50):
+        e_star = 2 * mpmath.atan(mpmath.mpf(1) / 3)
+        assert abs(mpmath.sin(e_star) - mpmath.cos(e_star) * 3 / 4) < mpmath.mpf(10) ** -45
+        assert abs(mpmath.mpf(midpoint.numerator) / midpoint.denominator - e_star) <= \
+            mpmath.mpf(radius.numerator) / radius.denominator
+    assert radius <= Fraction(1, 10**9)
+    report = check_certificate(copy.deepcopy(data))
+    assert report.passed, report.failures()
+    assert _line(report, SOS_LINE)[0] and _line(report, KAPPA_LINE)[0]
