@@ -278,8 +278,8 @@ def robust_identities(data: dict, derived, flow: tuple[RationalPolynomial, ...],
             decrease = decrease - _gram(sos, f"s{i}") * g
         for k, e in enumerate(frame.e_u):
             decrease = decrease - multipliers[f"m{k}"] * e
-    out = {"V_positive": (positive, "proof.sos"), "V_decrease": (decrease, "proof.sos")}
-    return out | _sublevel_identities(data, frame), frame.size()
+    out = {"V_decrease": (decrease, "proof.sos")} | ({} if rho_multiplier else {"V_positive": (positive, "proof.sos")})
+    return out | _sublevel_identities(data, frame), frame.size()  # (V = w'Pw of a rho form: P - eps I > 0 in any u)
 
 
 def robust_saturated_identities(data: dict, derived, pieces, box: Enclosure
