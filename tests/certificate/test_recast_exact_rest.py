@@ -49,14 +49,20 @@ def _hand_flow(gamma: float) -> list[dict[tuple[int, ...], float]]:
     return [{(1, 0, 0): -gamma}, {(0, 0, 1): 1.0}, {(0, 1, 0): -1.0, (0, 0, 1): -433 / 250}]
 
 
-def test_the_floats_at_an_exact_rest_point_make_the_recast_composite_exact(certificate):
-    composite = certificate["gamma"]["composite"]
-    assert composite.get("recast") and [float(v) for v in composite["eta_e"]] == [0.0, 0.0]
+def _exact_composite_line(certificate) -> str:
+    """The one exact composite-link line of a passing check (no sampled link)."""
     report = check_certificate(copy.deepcopy(certificate))
     assert report.passed, report.failures()
     names = [name for name, _, _ in report.checks]
     assert not any("sampled, 16 points" in name for name in names)
     (line,) = [name for name in names if name.startswith(EXACT)]
+    return line
+
+
+def test_the_floats_at_an_exact_rest_point_make_the_recast_composite_exact(certificate):
+    composite = certificate["gamma"]["composite"]
+    assert composite.get("recast") and [float(v) for v in composite["eta_e"]] == [0.0, 0.0]
+    line = _exact_composite_line(certificate)
     assert "the exact rest point eta_e = (0, 0)" in line and line.endswith("(exact)")
     assert list(composite["variables"]) == ["w1", "e1", "e2"]
     stored = [{tuple(e): c for e, c in zip(f["exponents"], f["coefficients"])} for f in composite["pieces"][0]["flow"]]
@@ -104,11 +110,7 @@ def test_a_recast_feedback_composite_is_rebuilt_exactly_at_its_rational_circle_p
         assert abs(_newton_rest_angle() - 2 * mpmath.atan(mpmath.mpf(1) / 3)) < mpmath.mpf(10) ** -50
     composite = feedback["gamma"]["composite"]
     assert composite["recast"]["kappa_nonnegative"]["form"] == "circle-affine"
-    report = check_certificate(copy.deepcopy(feedback))
-    assert report.passed, report.failures()
-    names = [name for name, _, _ in report.checks]
-    assert not any("sampled, 16 points" in name for name in names)
-    (line,) = [name for name in names if name.startswith(EXACT)]
+    line = _exact_composite_line(feedback)
     assert "the exact rest point eta_e = (2*atan(1/3))" in line and line.endswith("(exact)")
     # by hand, at p* = 2 atan(1/3): x = w1 + kappa(p* + e) = w1 + 3/5 + 6/5 s - 8/5 (c - 1) (gamma/gamma_min = 1) and
     # sin(p* + e) = 3/5 c + 4/5 s, so p' = -w1 - 2/5 s + 11/5 (c - 1); s' = c p', (c - 1)' = -s p'
