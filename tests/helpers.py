@@ -11,6 +11,7 @@ import json
 import pickle
 import tempfile
 import tomllib
+from fractions import Fraction
 from pathlib import Path
 from typing import Any, Callable, TypeVar
 
@@ -219,3 +220,18 @@ dt = 0.01
 """A relative-degree-1 problem (h = x1, x1' = u) whose internal states, dynamics f, input columns g, bounds and
 x0 are filled in by str.format: states, f, g, bounds, x0 (and name). Its zero dynamics are the internal rows at
 x1 = 0, with mu entering through g."""
+
+
+def edited_composite(certificate: dict, where: str) -> dict:
+    """A copy of a certificate with one composite number edited: ``where`` = "gram" moves one exact rational of
+    piece0's Gram matrix by 1e-12 (symmetrically), "lambda" sets the decay rate to 1 (the composite at
+    gamma = 1/8)."""
+    bad = copy.deepcopy(certificate)
+    composite = bad["gamma"]["composite"]
+    if where == "gram":
+        gram = next(g for g in composite["sos"]["exact"]["grams"] if g["name"] == "piece0")["gram"]
+        gram[0][1] = gram[1][0] = str(Fraction(gram[0][1]) + Fraction(1, 10**12))
+    else:
+        assert float(composite["gamma"]) == 0.125
+        composite["lambda"] = 1.0
+    return bad

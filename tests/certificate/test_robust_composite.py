@@ -32,6 +32,7 @@ from certify.certificate.robust_composite import LINE, rest_point_box, robust_co
 from certify.certificate.robust_equilibrium import absorb_identities
 from certify.model.problem import load_problem
 from certify.pipeline.run import run_problem
+from helpers import edited_composite
 
 SUITE = Path(__file__).resolve().parents[1] / "system" / "nonlinear_suite"
 with mpmath.workdps(50):  # Cardano: the real cube roots of 1/2 +- sqrt(31/108) (the second is negative)
@@ -110,14 +111,7 @@ def test_editing_one_number_fails_the_robust_composite_line(certificates, where)
     """One exact Gram rational moved by 1e-12 (p = m'Qm no longer holds exactly), or lambda = 1: near z* the loop is
     linear with the eigenvalue -gamma_min = -1/8 (w1' = -w1/8), so along that eigenvector W(u(t)) = W(u0) e^(-t/4)
     and no quadratic W has W' <= -lambda W with lambda > 1/4."""
-    bad = copy.deepcopy(certificates["sqrt2-internal"])
-    composite = bad["gamma"]["composite"]
-    if where == "gram":
-        gram = next(g for g in composite["sos"]["exact"]["grams"] if g["name"] == "piece0")["gram"]
-        gram[0][1] = gram[1][0] = str(Fraction(gram[0][1]) + Fraction(1, 10**12))
-    else:
-        assert float(composite["gamma"]) == 0.125
-        composite["lambda"] = 1.0
+    bad = edited_composite(certificates["sqrt2-internal"], where)
     ok, detail = _line(check_certificate(bad))
     assert not ok and detail
 

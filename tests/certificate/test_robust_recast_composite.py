@@ -34,6 +34,7 @@ from certify.certificate.robust_composite import LINE, rest_point_box, robust_co
 from certify.certificate.robust_equilibrium import absorb_identities
 from certify.model.problem import load_problem
 from certify.pipeline.run import run_problem
+from helpers import edited_composite
 
 CASE = Path(__file__).resolve().parents[1] / "system" / "nonlinear_suite" / "pendulum-boxed.toml"
 REGION = "composite (recast): the region {W(z - z*) <= rho} lies in the domain inequalities"
@@ -117,14 +118,7 @@ def test_W_centred_at_the_true_rest_point_decreases_along_the_hand_vector_field(
 
 @pytest.mark.parametrize("where", ["gram", "lambda"])
 def test_editing_one_number_fails_the_robust_line(certificate, where):
-    bad = copy.deepcopy(certificate)
-    composite = bad["gamma"]["composite"]
-    if where == "gram":
-        gram = next(g for g in composite["sos"]["exact"]["grams"] if g["name"] == "piece0")["gram"]
-        gram[0][1] = gram[1][0] = str(Fraction(gram[0][1]) + Fraction(1, 10**12))
-    else:
-        assert float(composite["gamma"]) == 0.125
-        composite["lambda"] = 1.0
+    bad = edited_composite(certificate, where)
     ok, detail = _line(check_certificate(bad), LINE)
     assert not ok and detail
 
