@@ -308,12 +308,7 @@ def test_saturated_polynomial_kappa_in_one_dimension_against_the_hand_threshold(
     def f(x):
         return np.array([-certified * x[0] + certified * max(0.0, -3 * x[1] - 0.5), x[1] + x[1] ** 3 + x[0]])
 
-    for _ in range(60000):
-        k1 = f(x)
-        k2 = f(x + dt / 2 * k1)
-        k3 = f(x + dt / 2 * k2)
-        k4 = f(x + dt * k3)
-        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    x = _rk4_converges(f, x, dt, 60.0)
     assert abs(x[1] - z_e) < 1e-3
 
 
