@@ -94,14 +94,24 @@ def case_roa_top():
 
 
 def best_of(fn, case, repeats, **kwargs):
-    """Run ``fn(case)`` ``repeats`` times and keep the fastest (warm caches for every engine alike).
+    """Run ``fn(case)`` ``repeats`` times and keep the fastest, for every engine alike.
 
-    Garbage is collected before each run, for every engine alike: otherwise a collection of what earlier
-    runs left (picos and sympy objects by the million) can land in the next engine's timed build."""
+    Timed as :mod:`timeit` times: one garbage collection before the series, the collector off during the timed
+    runs when there are several (so no collection of what earlier engines left, picos and sympy objects by the
+    million, lands in a timed run). Not a collection before each run: it walks every object of the process and
+    leaves the caches cold for the run that follows, a fixed cost that weighs on millisecond programs only
+    (measured on the Van der Pol program, best of 9, median of 7 series: certify 2.07 ms without it, 3.64 ms with
+    it; SumOfSquares.py 31.1 and 32.2 ms). One run of a large program keeps the collector on: it is part of a
+    seconds-long run's cost, and its garbage would otherwise stay for the whole run."""
+    gc.collect()
     runs = []
-    for _ in range(repeats):
-        gc.collect()
-        runs.append(fn(case, **kwargs))
+    if repeats > 1:
+        gc.disable()
+    try:
+        for _ in range(repeats):
+            runs.append(fn(case, **kwargs))
+    finally:
+        gc.enable()
     return min(runs, key=lambda r: r["total"])
 
 
@@ -431,9 +441,11 @@ def main(argv=None):
              "equality constraints, as certify does (before issue 17's fairness fix they got the equivalent reduced "
              "program, s of degree 2, so that row compared unequal programs). Every engine is warmed up once; small "
              "programs: best of "
-             f"{SMALL_REPEATS} runs per engine; large programs: one run. Other jobs may share the 2 cores, so "
-             "small-program times are noisy (a few ms); the benchmark ran under `nice` while two other engineers' "
-             "jobs shared the machine. certify.sos runs with verification='numerical' here "
+             f"{SMALL_REPEATS} runs per engine, timed as timeit times (one garbage collection before each engine's "
+             "series, the collector off during its runs; before issue 17's last step a collection before every run "
+             "left the caches cold, which added about 1.4 ms to certify's millisecond rows and about 1 ms to "
+             "SumOfSquares.py's); large programs: one run, collector on. Other jobs may share the 2 cores (the load "
+             "average above says how much), so small-program times are noisy (a few tenths of a ms). certify.sos runs with verification='numerical' here "
              "(objectives at the optimum are on the boundary of the SOS cone); the proof column says what proves the "
              "row's certificate: 'sound' (the strict floating-point test), 'exact' (the exact rational certificate: "
              "rounding, projection, exact PSD test), 'exact (post hoc)' (a numerical-level pass of Clarabel or CVXOPT "

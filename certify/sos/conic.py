@@ -316,8 +316,7 @@ def conic_form(prog) -> ConicForm:
     m_rows = rows.count
     # A = -(linear part of s), b = constant part of s.
     indptr, indices, a_data = _pattern(lr, lp, lc, -lv, m_rows, nx, nparam)
-    b_data = np.zeros((nparam + 1, m_rows))
-    np.add.at(b_data, (cp_, cr), cv)
+    b_data = _summed(cp_, cr, cv, nparam + 1, m_rows)
     # The identities alone, as expr = E z + e (post-processing projects onto them).
     ident = lr < n_ident
     e_pattern = _pattern(lr[ident], lp[ident], lc[ident], lv[ident], n_ident, nz, nparam)
@@ -340,8 +339,18 @@ def _pattern(rows, params, cols, vals, nrows: int, ncols: int, nparam: int):
     """CSC pattern (indptr, indices) shared by all parameters and the values (K+1, nnz) on it."""
     key = cols * max(nrows, 1) + rows
     uniq, inv = np.unique(key, return_inverse=True)
-    data = np.zeros((nparam + 1, uniq.size))
-    np.add.at(data, (params, inv), vals)
+    data = _summed(params, inv, vals, nparam + 1, uniq.size)
     indices = (uniq % max(nrows, 1)).astype(np.int64)
     indptr = np.concatenate([[0], np.cumsum(np.bincount(uniq // max(nrows, 1), minlength=ncols))]).astype(np.int64)
     return indptr, indices, data
+
+
+def _summed(k: np.ndarray, i: np.ndarray, vals: np.ndarray, nk: int, ni: int) -> np.ndarray:
+    """(nk, ni) array with out[k, i] = sum of vals over the entries (k, i), added in entry order.
+
+    ``np.add.at(out, (k, i), vals)`` by another road: ``np.bincount`` with weights adds in entry order too, so
+    the sums are the same to the last bit, and it costs a few microseconds where ``np.add.at`` cost tens (a
+    small program's conic form made three such calls)."""
+    if nk == 1:
+        return np.bincount(i, weights=vals, minlength=ni).reshape(1, ni).astype(float, copy=False)
+    return np.bincount(k * ni + i, weights=vals, minlength=nk * ni).reshape(nk, ni).astype(float, copy=False)

@@ -90,9 +90,11 @@ def _forced_zero(form: ConicForm, blocks) -> dict[int, np.ndarray]:
         if not hit.any():
             break
         hit_cols = cols[hit]
-        for at in np.unique(col_block[hit_cols]).tolist():  # per block: its forced rows, their whole rows and columns
+        hit_block = col_block[hit_cols]
+        # per block: its forced rows, their whole rows and columns
+        for at in np.flatnonzero(np.bincount(hit_block, minlength=len(blocks))).tolist():
             b = blocks[at]
-            r = col_row[hit_cols[col_block[hit_cols] == at]]
+            r = col_row[hit_cols[hit_block == at]]
             dropped[b.index][r] = True
             zero_col[b.offset + _upper_index(b.size)[r]] = True
     return dropped
@@ -136,8 +138,9 @@ def _restrict(prog, form: ConicForm, kept: dict[int, np.ndarray]) -> tuple[Conic
         cones.append((kind, int(mask.sum())))
     fixed_cols = np.sort(np.concatenate(fixed))
     cols = np.repeat(np.arange(form.nx), np.diff(form.indptr))
-    live = np.ones(cols.size, dtype=bool)
-    live[np.isin(cols, fixed_cols)] = False
+    fixed_mask = np.zeros(form.nx, dtype=bool)
+    fixed_mask[fixed_cols] = True
+    live = ~fixed_mask[cols]
     zero = cones[0][1] if cones and cones[0][0] == "zero" else 0
     has_term = np.bincount(form.indices[live], minlength=form.nrows) > 0
     empty = ~has_term & ~np.any(form.b_data != 0, axis=0)

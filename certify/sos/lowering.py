@@ -197,10 +197,21 @@ def _clarabel_matrix(form: ConicForm, theta) -> _CscLists:
     return _CscLists(form.matrix_data(theta).tolist(), form.indices.tolist(), form.indptr.tolist(), (form.nrows, form.nx))
 
 
-def _clarabel_settings(time_limit: float, verbose: bool, options: dict):
+CLARABEL_SERIAL_BLOCK = 30
+"""Largest PSD block for which Clarabel runs on one thread (``max_threads = 1``) unless the options say otherwise.
+
+Clarabel's default (``max_threads = 0``: every core) costs time on small blocks and leaves the iterates
+bit-identical (measured on this 2-core machine: the 3-state quartic Lyapunov program, blocks 9 and 19,
+13.4 -> 11.5 ms; the sign-split degree-12 bound, 64 -> 37 ms; Van der Pol unchanged at 0.2 ms). On one 84x84
+block its threads help (9.0 s against 9.6 s on one thread), so larger blocks keep Clarabel's default."""
+
+
+def _clarabel_settings(time_limit: float, verbose: bool, options: dict, largest_block: int = 0):
     settings = clarabel.DefaultSettings()
     settings.verbose = bool(verbose)
     settings.time_limit = float(time_limit)
+    if largest_block <= CLARABEL_SERIAL_BLOCK:
+        settings.max_threads = 1
     for name, value in options.items():
         if not hasattr(settings, name) or name.startswith("_"):
             raise CertifyError(f"Clarabel has no setting {name!r}; see clarabel.DefaultSettings()")
@@ -214,7 +225,7 @@ def _run_clarabel(comp: _Compiled, theta, time_limit, verbose, options) -> Solve
     a = _clarabel_matrix(form, theta)
     b = form.rhs(theta)
     q, c0 = form.cost(theta)
-    settings = _clarabel_settings(time_limit, verbose, options)
+    settings = _clarabel_settings(time_limit, verbose, options, max((n for kind, n in form.cones if kind == "psd"), default=0))
     compile_time = time.perf_counter() - t_wall
     comp.compiled = True
     log: list[str] = []

@@ -88,3 +88,36 @@ def test_the_program_solves_through_the_list_path():
     r = _motzkin().solve(solver="clarabel")
     assert r.status == "feasible"
     assert r.objective == pytest.approx(0.0, abs=1e-6)  # the Motzkin polynomial's minimum is 0 (at |x| = |y| = 1)
+
+
+def _lyapunov_3state():
+    """Quartic Lyapunov V of a 3-state cubic system: PSD blocks 9 and 19, under CLARABEL_SERIAL_BLOCK."""
+    names = ("x1", "x2", "x3")
+    x1, x2, x3 = Polynomial.variables_of(names)
+    f = [-x1 - x1**3 + x2 * x3 + x2**2, -x2 - x2**3 - x1 * x3 - x1 * x2, -x3 - x3**3]
+    prog = SOSProgram(names, verification="numerical")
+    v = prog.free_poly(4, min_degree=2)
+    n2 = x1 * x1 + x2 * x2 + x3 * x3
+    prog.add_sos(v - 0.01 * n2)
+    prog.add_sos(-(v.diff("x1") * f[0] + v.diff("x2") * f[1] + v.diff("x3") * f[2]) - 0.01 * n2)
+    return prog
+
+
+def test_small_blocks_run_clarabel_on_one_thread_with_the_same_iterates():
+    from certify.sos.lowering import CLARABEL_SERIAL_BLOCK
+
+    assert _clarabel_settings(10.0, False, {}, CLARABEL_SERIAL_BLOCK).max_threads == 1
+    assert _clarabel_settings(10.0, False, {}, CLARABEL_SERIAL_BLOCK + 1).max_threads == clarabel.DefaultSettings().max_threads
+    assert _clarabel_settings(10.0, False, {"max_threads": 2}, 5).max_threads == 2  # the caller's option wins
+    prog = _lyapunov_3state()
+    comp = compile_program(prog)
+    assert max(n for kind, n in comp.form.cones if kind == "psd") == 19
+    form, theta = comp.form, prog._theta()
+    q, _ = form.cost(theta)
+    args = (comp.cache["p_zero"], q.tolist(), _clarabel_matrix(form, theta), form.rhs(theta).tolist(), comp.cache["clarabel_cones"])
+    every_core = clarabel.DefaultSolver(*args, _clarabel_settings(10.0, False, {"max_threads": 0}, 19)).solve()
+    one = clarabel.DefaultSolver(*args, _clarabel_settings(10.0, False, {}, 19)).solve()
+    assert str(one.status) == "Solved" and one.iterations == every_core.iterations
+    assert np.array_equal(np.array(one.x), np.array(every_core.x))  # the thread count changes the time, not the iterates
+    r = prog.solve(solver="clarabel")
+    assert r.status == "feasible"
