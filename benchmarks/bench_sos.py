@@ -102,10 +102,13 @@ def best_of(fn, case, repeats, **kwargs):
     leaves the caches cold for the run that follows, a fixed cost that weighs on millisecond programs only
     (measured on the Van der Pol program, best of 9, median of 7 series: certify 2.07 ms without it, 3.64 ms with
     it; SumOfSquares.py 31.1 and 32.2 ms). One run of a large program keeps the collector on: it is part of a
-    seconds-long run's cost, and its garbage would otherwise stay for the whole run."""
+    seconds-long run's cost, and its garbage would otherwise stay for the whole run. Several runs start with one
+    untimed run of the same program (a series that followed another engine's once came out 1.5x slower than the
+    same solver's later series: 19.8 ms against 13.4 ms on the 3-state Lyapunov program)."""
     gc.collect()
     runs = []
     if repeats > 1:
+        fn(case, **kwargs)
         gc.disable()
     try:
         for _ in range(repeats):
@@ -442,7 +445,7 @@ def main(argv=None):
              "program, s of degree 2, so that row compared unequal programs). Every engine is warmed up once; small "
              "programs: best of "
              f"{SMALL_REPEATS} runs per engine, timed as timeit times (one garbage collection before each engine's "
-             "series, the collector off during its runs; before issue 17's last step a collection before every run "
+             "series after one untimed run, the collector off during its runs; before issue 17's last step a collection before every run "
              "left the caches cold, which added about 1.4 ms to certify's millisecond rows and about 1 ms to "
              "SumOfSquares.py's); large programs: one run, collector on. Other jobs may share the 2 cores (the load "
              "average above says how much), so small-program times are noisy (a few tenths of a ms). certify.sos runs with verification='numerical' here "
