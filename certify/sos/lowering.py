@@ -206,6 +206,11 @@ bit-identical (measured on this 2-core machine: the 3-state quartic Lyapunov pro
 block its threads help (9.0 s against 9.6 s on one thread), so larger blocks keep Clarabel's default."""
 
 
+def _largest_psd(form: ConicForm) -> int:
+    """Rows of the form's largest PSD cone (0: none)."""
+    return max((n for kind, n in form.cones if kind == "psd"), default=0)
+
+
 def _clarabel_settings(time_limit: float, verbose: bool, options: dict, largest_block: int = 0):
     settings = clarabel.DefaultSettings()
     settings.verbose = bool(verbose)
@@ -225,7 +230,7 @@ def _run_clarabel(comp: _Compiled, theta, time_limit, verbose, options) -> Solve
     a = _clarabel_matrix(form, theta)
     b = form.rhs(theta)
     q, c0 = form.cost(theta)
-    settings = _clarabel_settings(time_limit, verbose, options, max((n for kind, n in form.cones if kind == "psd"), default=0))
+    settings = _clarabel_settings(time_limit, verbose, options, _largest_psd(form))
     compile_time = time.perf_counter() - t_wall
     comp.compiled = True
     log: list[str] = []
@@ -323,6 +328,8 @@ def _run_cvxpy(comp: _Compiled, theta, time_limit, verbose, options) -> SolverOu
     opts = dict(options)
     if comp.solver == "clarabel":
         opts.setdefault("time_limit", float(time_limit))
+        if _largest_psd(comp.form) <= CLARABEL_SERIAL_BLOCK:  # as the direct back end does
+            opts.setdefault("max_threads", 1)
     else:  # SCS: tight tolerances, its defaults leave PSD violations near 1e-4
         opts.setdefault("time_limit_secs", float(time_limit))
         opts.setdefault("eps_abs", 1e-9)
