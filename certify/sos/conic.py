@@ -350,7 +350,7 @@ def _summed(k: np.ndarray, i: np.ndarray, vals: np.ndarray, nk: int, ni: int) ->
 
     ``np.add.at(out, (k, i), vals)`` by another road: ``np.bincount`` with weights adds in entry order too, so
     the sums are the same to the last bit, and it costs a few microseconds where ``np.add.at`` cost tens (a
-    small program's conic form made three such calls)."""
+    small program's conic form made three such calls). The cast is for no entries: bincount then returns int64."""
     if nk == 1:
         return np.bincount(i, weights=vals, minlength=ni).reshape(1, ni).astype(float, copy=False)
     return np.bincount(k * ni + i, weights=vals, minlength=nk * ni).reshape(nk, ni).astype(float, copy=False)
